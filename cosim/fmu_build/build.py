@@ -1,0 +1,206 @@
+"""Build an FMI 2.0 Co-Simulation FMU from a Modelica model: the `cosim build-fmu` command.
+
+Pipeline: rumoca flattens the model (:mod:`.flat`), sympy sorts and solves it
+(:mod:`.causalize`), the per-model C file and the XML are generated
+(:mod:`.codegen`, :mod:`.model_description`), and fmpy's build tooling
+compiles the single translation unit ``sources/all.c`` (generated model plus
+the shared framework) into ``binaries/<platform>/``. The zip is written with
+fixed timestamps and sorted entries so that a rebuild from the same source
+gives the same archive contents.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import shutil
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+from .causalize import causalize
+from .codegen import build_layout, generate_model_c
+from .errors import ModelError
+from .flat import load_flat_model
+from .model_description import build_description_xml, model_description_xml
+
+FRAMEWORK_DIR = Path(__file__).parent / "c"
+FRAMEWORK_FILES = (
+    "fmi2_framework.c",
+    "fmi2_framework.h",
+    "fmi2Functions.h",
+    "fmi2FunctionTypes.h",
+    "fmi2TypesPlatform.h",
+)
+SOURCE_FILE = "all.c"
+GUID_PLACEHOLDER = "@GUID@"
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """What to build: the model, where its package lives, and the integrator step.
+
+    ``internal_step`` is the RK4 step inside the FMU (s). Its default, 0.25 ms,
+    is 20 sub-steps per 5 ms communication step and about 1/340 of the shaft
+    resonance period (2*pi/75 rad/s at T2 = 0.5*T2N, the stiffest case).
+    """
+
+    model: str
+    roots: tuple[Path, ...]
+    output: Path
+    identifier: str | None = None
+    internal_step: float = 2.5e-4
+    compile: bool = True
+
+    def __post_init__(self):
+        if not self.model or "." not in self.model and not self.model.isidentifier():
+            raise ModelError(f"model name '{self.model}' is not a Modelica class name")
+        if not (self.internal_step > 0):
+            raise ModelError(f"internal step must be positive, got {self.internal_step}")
+
+
+def _model_file(model: str, roots: tuple[Path, ...]) -> Path:
+    top = model.split(".")[0]
+    for root in roots:
+        for candidate in (Path(root) / top / "package.mo", Path(root) / f"{top}.mo"):
+            if candidate.exists():
+                return candidate
+    raise ModelError(
+        f"package '{top}' of model '{model}' not found under {', '.join(str(r) for r in roots)}"
+    )
+
+
+def _generation_tool() -> str:
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "unknown"
+
+    return f"mnekf-cosim {version('mnekf-cosim')} (rumoca {version('rumoca')}, sympy {version('sympy')})"
+
+
+def generate_sources(options: BuildOptions) -> dict[str, str]:
+    """All text files of the FMU (path inside the zip -> content), binaries excluded."""
+    model_file = _model_file(options.model, options.roots)
+    flat = load_flat_model(model_file, options.model, list(options.roots))
+    system = causalize(flat)
+    layout = build_layout(system, options.internal_step)
+    identifier = options.identifier or options.model.split(".")[0]
+    if not identifier.isidentifier():
+        raise ModelError(f"model identifier '{identifier}' is not a C identifier")
+
+    model_c = generate_model_c(system, layout, GUID_PLACEHOLDER, identifier)
+    description = model_description_xml(
+        model_name=options.model,
+        identifier=identifier,
+        guid=GUID_PLACEHOLDER,
+        description=flat.description,
+        generation_tool=_generation_tool(),
+        layout=layout,
+        experiment=flat.experiment,
+        source_file=SOURCE_FILE,
+    )
+    files = {
+        "sources/model.c": model_c,
+        "sources/" + SOURCE_FILE: (
+            "/* The FMU's single translation unit: the generated model, then the shared framework. */\n"
+            '#include "model.c"\n#include "fmi2_framework.c"\n'
+        ),
+        "sources/buildDescription.xml": build_description_xml(identifier, SOURCE_FILE),
+    }
+    for name in FRAMEWORK_FILES:
+        files["sources/" + name] = (FRAMEWORK_DIR / name).read_text(encoding="utf-8")
+    top = options.model.split(".")[0]
+    package_dir = model_file.parent if model_file.name == "package.mo" else None
+    if package_dir is not None:
+        for path in sorted(package_dir.rglob("*")):
+            if path.is_file() and (path.suffix == ".mo" or path.name == "package.order"):
+                relative = path.relative_to(package_dir.parent).as_posix()
+                files[f"resources/modelica/{relative}"] = path.read_text(encoding="utf-8")
+    else:
+        files[f"resources/modelica/{top}.mo"] = model_file.read_text(encoding="utf-8")
+
+    digest = hashlib.sha256()
+    for name in sorted(files):
+        digest.update(name.encode())
+        digest.update(files[name].encode())
+    digest.update(description.encode())
+    guid = "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
+    files = {name: text.replace(GUID_PLACEHOLDER, guid) for name, text in files.items()}
+    files["modelDescription.xml"] = description.replace(GUID_PLACEHOLDER, guid)
+    return files
+
+
+@contextlib.contextmanager
+def _captured_output(log_path: Path):
+    """Send the file descriptors 1 and 2 (CMake, the compiler) to a log file."""
+    with open(log_path, "w") as log:
+        saved = os.dup(1), os.dup(2)
+        try:
+            os.dup2(log.fileno(), 1)
+            os.dup2(log.fileno(), 2)
+            yield
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def compile_binary(unzipdir: Path) -> None:
+    """Compile ``sources/`` into ``binaries/<platform>/`` with fmpy's CMake tooling."""
+    from fmpy.build import build_platform_binary
+
+    with tempfile.TemporaryDirectory() as build_dir:
+        log_path = Path(build_dir).parent / (Path(build_dir).name + ".log")
+        try:
+            with _captured_output(log_path):
+                build_platform_binary(unzipdir, build_dir=build_dir)
+        except Exception as exc:
+            tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-25:])
+            raise ModelError(f"compiling the FMU failed ({exc}):\n{tail}") from None
+
+
+def write_zip(directory: Path, output: Path) -> None:
+    """Zip ``directory`` with sorted entries and a fixed timestamp."""
+    output.parent.mkdir(parents=True, exist_ok=True)
+    temporary = output.with_suffix(output.suffix + ".part")
+    with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(p for p in directory.rglob("*") if p.is_file()):
+            info = zipfile.ZipInfo(path.relative_to(directory).as_posix(), (1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if path.suffix in (".so", ".dll", ".dylib") else 0o644) << 16
+            archive.writestr(info, path.read_bytes())
+    temporary.replace(output)
+
+
+def build_fmu(options: BuildOptions) -> Path:
+    """Generate, compile and zip the FMU; returns the path of the written ``.fmu``."""
+    files = generate_sources(options)
+    with tempfile.TemporaryDirectory() as work:
+        unzipdir = Path(work) / "fmu"
+        for name, text in files.items():
+            path = unzipdir / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8")
+        if options.compile:
+            compile_binary(unzipdir)
+        write_zip(unzipdir, Path(options.output))
+    return Path(options.output)
+
+
+def recompile_fmu(fmu: Path, output: Path) -> Path:
+    """Recompile an FMU from its own ``sources/`` (as `fmpy compile` does) into ``output``."""
+    with tempfile.TemporaryDirectory() as work:
+        unzipdir = Path(work) / "fmu"
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(unzipdir)
+        shutil.rmtree(unzipdir / "binaries", ignore_errors=True)
+        compile_binary(unzipdir)
+        write_zip(unzipdir, output)
+    return output

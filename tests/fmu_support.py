@@ -1,0 +1,89 @@
+"""Plain fmpy helpers for the tests: an FMU2Slave whose log messages are kept."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from ctypes import byref
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+from fmpy import calloc, free
+
+
+class LoggedFMU:
+    """An extracted FMU from which instances with a capturing logger are made."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.description = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.description.modelVariables}
+        self.directory = extract(str(path))
+        self.messages: list[tuple[int, str]] = []
+
+        def logger(env, name, status, category, message):
+            self.messages.append((status, message.decode("utf-8", "replace")))
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self.callbacks))
+
+    def slave(self, name: str = "instance") -> FMU2Slave:
+        slave = FMU2Slave(
+            guid=self.description.guid,
+            unzipDirectory=self.directory,
+            modelIdentifier=self.description.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        slave.instantiate(callbacks=self.callbacks)
+        return slave
+
+    def close(self) -> None:
+        shutil.rmtree(self.directory, ignore_errors=True)
+
+
+def run_drive(
+    fmu: LoggedFMU,
+    time: np.ndarray,
+    inputs: dict[str, np.ndarray],
+    outputs: list[str],
+    parameters: dict[str, float] | None = None,
+) -> np.ndarray:
+    """Step ``fmu`` over ``time``: set the inputs at t_k, read the outputs at t_k, step."""
+    slave = fmu.slave()
+    try:
+        for name, value in (parameters or {}).items():
+            slave.setReal([fmu.vr[name]], [value])
+        slave.setupExperiment(startTime=float(time[0]))
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        in_refs = [fmu.vr[n] for n in inputs]
+        out_refs = [fmu.vr[n] for n in outputs]
+        columns = list(inputs.values())
+        result = np.empty((len(time), len(outputs)))
+        for k, t in enumerate(time):
+            slave.setReal(in_refs, [float(c[k]) for c in columns])
+            result[k] = slave.getReal(out_refs)
+            if k + 1 < len(time):
+                slave.doStep(float(t), float(time[k + 1] - t))
+        slave.terminate()
+    finally:
+        slave.freeInstance()
+    return result
+
+
+def temporary_copy(path: Path) -> Path:
+    directory = Path(tempfile.mkdtemp())
+    return Path(shutil.copy(path, directory / path.name))

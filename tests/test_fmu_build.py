@@ -1,0 +1,211 @@
+"""The exporter and the checked-in FMU (acceptance 1, 3, 7 and the staleness check)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from conftest import MODELICA, T2N
+from fmu_support import LoggedFMU, run_drive
+
+pytest.importorskip("rumoca")
+
+from cosim.fmu_build import BuildOptions, build_fmu  # noqa: E402
+
+
+def reversal_run(path: Path, parameters=None) -> np.ndarray:
+    time = np.arange(0, 2001) * 0.005
+    w_ref = np.where(time < 0.1, 0.0, np.where(time < 5, 1.0, -1.0))
+    m_load = np.where((time >= 2) & (time < 7), 0.8, 0.0)
+    fmu = LoggedFMU(path)
+    try:
+        return run_drive(
+            fmu, time, {"wRef": w_ref, "mL": m_load}, ["w1", "w2", "ms", "me"], parameters
+        )
+    finally:
+        fmu.close()
+
+
+def cosim(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
+
+
+def test_fmpy_validate_reports_no_problems(drive_fmu):
+    assert validate_fmu(str(drive_fmu)) == []
+    completed = subprocess.run(
+        [sys.executable, "-m", "fmpy.cli", "validate", str(drive_fmu)], capture_output=True, text=True
+    )
+    assert completed.returncode == 0
+    assert "No problems found" in completed.stdout
+
+
+def test_fmu_contents(drive_fmu):
+    with zipfile.ZipFile(drive_fmu) as archive:
+        names = set(archive.namelist())
+        description = archive.read("modelDescription.xml").decode()
+    assert {
+        "binaries/linux64/TwoMassDrive.so",
+        "sources/all.c",
+        "sources/model.c",
+        "sources/fmi2_framework.c",
+        "sources/buildDescription.xml",
+        "resources/modelica/TwoMassDrive/package.mo",
+        "resources/modelica/TwoMassDrive/Drive.mo",
+    } <= names
+    assert '<DefaultExperiment startTime="0.0" stopTime="10.0" stepSize="0.005"' in description
+    assert '<Unit name="s">' in description
+    for name in ("wRef", "mL", "w1", "w2", "ms", "me", "T2", "T2Design"):
+        assert f'name="{name}"' in description
+
+
+def test_rebuild_from_modelica_is_identical(drive_fmu, tmp_path):
+    """The committed FMU is not stale: rebuilt from modelica/ it has the same sources and
+    gives bit-identical results."""
+    rebuilt = tmp_path / "TwoMassDrive.fmu"
+    completed = cosim("build-fmu", "--modelica-path", str(MODELICA), "--output", str(rebuilt))
+    assert completed.returncode == 0, completed.stderr
+    with zipfile.ZipFile(drive_fmu) as old, zipfile.ZipFile(rebuilt) as new:
+        for name in sorted(n for n in old.namelist() if not n.startswith("binaries/")):
+            assert old.read(name) == new.read(name), f"{name} differs: run `cosim build-fmu`"
+        assert set(old.namelist()) == set(new.namelist())
+    committed = reversal_run(drive_fmu, {"T2": 3 * T2N})
+    fresh = reversal_run(rebuilt, {"T2": 3 * T2N})
+    assert np.array_equal(committed, fresh)
+
+
+def test_recompiles_from_its_own_sources(drive_fmu, tmp_path):
+    """`fmpy compile` on the FMU without its binary gives identical results (acceptance 3)."""
+    source_only = tmp_path / "TwoMassDrive.fmu"
+    with zipfile.ZipFile(drive_fmu) as old, zipfile.ZipFile(source_only, "w") as new:
+        for info in old.infolist():
+            if not info.filename.startswith("binaries/"):
+                new.writestr(info, old.read(info.filename))
+    completed = subprocess.run(
+        [sys.executable, "-m", "fmpy.cli", "compile", str(source_only)], capture_output=True, text=True
+    )
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    with zipfile.ZipFile(source_only) as archive:
+        assert "binaries/linux64/TwoMassDrive.so" in archive.namelist()
+    assert np.array_equal(reversal_run(drive_fmu), reversal_run(source_only))
+
+
+BAD_PACKAGE = """\
+within;
+package Bad "Models the exporter must refuse"
+  model Loop "nonlinear algebraic loop"
+    Real x(start = 0, fixed = true);
+    Real a;
+    Real b;
+  equation
+    der(x) = -a;
+    a = b + x;
+    b = sin(a) + 1;
+  end Loop;
+  model WhenClause
+    Real x(start = 1, fixed = true);
+    discrete Real y(start = 0);
+  equation
+    der(x) = -x;
+    when x < 0.5 then
+      y = pre(y) + 1;
+    end when;
+  end WhenClause;
+  model Delay
+    Real x(start = 1, fixed = true);
+  equation
+    der(x) = -delay(x, 0.1);
+  end Delay;
+  function f
+    input Real u;
+    output Real y;
+  algorithm
+    y := 2*u;
+  end f;
+  model Call
+    Real x(start = 1, fixed = true);
+  equation
+    der(x) = -f(x);
+  end Call;
+  model Implicit "solvable only numerically"
+    Real x(start = 1, fixed = true);
+    Real z;
+  equation
+    der(x) = -z;
+    x = z + exp(z);
+  end Implicit;
+end Bad;
+"""
+
+
+@pytest.mark.parametrize(
+    "model, construct, line",
+    [
+        ("Loop", "algebraic loop of 2 equations in a, b", 9),
+        ("WhenClause", "unsupported construct: when-clause", 17),
+        ("Delay", "unsupported construct: built-in delay()", 24),
+        ("Call", "unsupported construct: call of function 'f'", 35),
+        ("Implicit", "cannot be solved explicitly", 42),
+    ],
+)
+def test_unsupported_models_fail_with_one_line(tmp_path, model, construct, line):
+    package = tmp_path / "Bad"
+    package.mkdir()
+    (package / "package.mo").write_text(BAD_PACKAGE)
+    completed = cosim(
+        "build-fmu", "--modelica-path", str(tmp_path), "--model", f"Bad.{model}",
+        "--output", str(tmp_path / "out.fmu"),
+    )
+    assert completed.returncode == 2
+    lines = completed.stderr.strip().splitlines()
+    assert len(lines) == 1, completed.stderr
+    assert construct in lines[0]
+    assert f"{package / 'package.mo'}:{line}:" in lines[0]
+    assert "Traceback" not in completed.stderr
+    assert not (tmp_path / "out.fmu").exists()
+
+
+def test_missing_package_is_a_clear_error(tmp_path):
+    completed = cosim("build-fmu", "--modelica-path", str(tmp_path), "--model", "Nope.Drive")
+    assert completed.returncode == 2
+    assert "package 'Nope' of model 'Nope.Drive' not found" in completed.stderr
+
+
+def test_supported_continuous_constructs(tmp_path):
+    """if-expressions, abs, min/max and sign compile and behave as written."""
+    package = tmp_path / "Ok"
+    package.mkdir()
+    (package / "package.mo").write_text(textwrap.dedent("""\
+        within;
+        package Ok
+          model Switch
+            parameter Real k(min = 0) = 2;
+            Real x(start = 1, fixed = true);
+            output Real y;
+          equation
+            der(x) = if x > 0.5 then -x else -k*x;
+            y = abs(x) + max(x, 0.2) + sign(x - 2);
+          end Switch;
+        end Ok;
+        """))
+    path = build_fmu(BuildOptions(model="Ok.Switch", roots=(tmp_path,), output=tmp_path / "s.fmu"))
+    assert validate_fmu(str(path)) == []
+    fmu = LoggedFMU(path)
+    try:
+        time = np.arange(0, 401) * 0.005
+        y = run_drive(fmu, time, {}, ["y", "x"])
+    finally:
+        fmu.close()
+    x = y[:, 1]
+    crossing = np.log(2.0)  # x = exp(-t) reaches 0.5 at ln 2, then decays at rate k
+    expected = np.where(time < crossing, np.exp(-time), 0.5 * np.exp(-2 * (time - crossing)))
+    assert np.abs(x - expected).max() < 2e-3
+    assert np.allclose(y[:, 0], np.abs(x) + np.maximum(x, 0.2) - 1.0)
