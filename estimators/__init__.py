@@ -1,0 +1,34 @@
+"""NEKF, MNEKF and baseline multiple-model estimators for the two-mass drive (pure numpy).
+
+Symbols follow Wróbel, Śleszycki and Majdański, *Multi-Layer Nonlinear Extended Kalman
+Filters for Two-Mass Drive System Parameters Identification*, Energies 2026, 19, 28:
+state ``[w1, w2, ms, mL, 1/T2]``, input ``me``, measurement ``w1``, per unit.
+"""
+
+from .bank import FilterBank
+from .base import MultipleModelEstimator, Reset
+from .baselines import IMM, MMAE
+from .config import FilterConfig, initial_states
+from .errors import EstimatorConfigError, FilterDivergedError
+from .mnekf import MNEKF
+from .nekf import NEKF
+from .results import Estimate, Trajectory
+from .two_mass_model import DISCRETISATIONS, TwoMassModel
+
+__all__ = [
+    "DISCRETISATIONS",
+    "Estimate",
+    "EstimatorConfigError",
+    "FilterBank",
+    "FilterConfig",
+    "FilterDivergedError",
+    "IMM",
+    "MMAE",
+    "MNEKF",
+    "MultipleModelEstimator",
+    "NEKF",
+    "Reset",
+    "Trajectory",
+    "TwoMassModel",
+    "initial_states",
+]

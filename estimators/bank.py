@@ -1,0 +1,129 @@
+"""A bank of NEKFs advanced together: one set of array operations per sample.
+
+The first layer of the MNEKF (and of the baselines) is ``n`` extended Kalman filters
+that share the model, ``Q``, ``R`` and ``P0`` and differ in their initial state. The
+bank holds their states as an ``(n, 5)`` array and their covariances as ``(n, 5, 5)``
+and advances them with batched numpy operations, never a Python loop over filters.
+
+Per sample ``k`` (measurement ``y = w1(k)``, input ``u = me(k)`` held until ``k+1``):
+
+update (the measurement is the scalar ``y = C x``, ``C = [1, 0, 0, 0, 0]``)::
+
+    S = C P C^T + R,   K = P C^T / S,   x = x + K (y - C x)
+    P = (I - K C) P (I - K C)^T + K R K^T          (Joseph form)
+
+prediction (Eq. 8-10)::
+
+    x(k+1|k) = f_d(x(k|k), u(k)),   F = d f_d / d x at x(k|k)
+    P(k+1|k) = F P F^T + Q
+
+Both covariance updates are symmetrised, ``P = (P + P^T)/2``, so that round-off cannot
+make ``P`` drift away from symmetry. After each of them ``1/T2`` is clipped into the
+configured physical interval (see :class:`~estimators.config.FilterConfig`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import FilterConfig
+from .errors import FilterDivergedError
+from .two_mass_model import INV_T2, N_STATES, W1
+
+
+class FilterBank:
+    """``n`` NEKFs with shared settings, states ``(n, 5)``, covariances ``(n, 5, 5)``.
+
+    ``names`` label the filters in divergence errors (default ``NEKF1`` ... ``NEKFn``).
+    """
+
+    def __init__(self, config: FilterConfig, initial_states: np.ndarray, names: list[str] | None = None):
+        if not isinstance(config, FilterConfig):
+            raise TypeError("config must be a FilterConfig")
+        states = np.array(initial_states, dtype=float)
+        if states.ndim != 2 or states.shape[1] != N_STATES or states.shape[0] < 1:
+            raise ValueError(f"initial_states: expected an (n, 5) array with n >= 1, got shape {states.shape}")
+        self.config = config
+        self.model = config.model
+        self.n = states.shape[0]
+        self.names = list(names) if names is not None else [f"NEKF{i + 1}" for i in range(self.n)]
+        if len(self.names) != self.n:
+            raise ValueError(f"names: expected {self.n} names, got {len(self.names)}")
+        self.initial_states = states.copy()
+        self.x = states.copy()
+        self.P = np.broadcast_to(config.P0, (self.n, N_STATES, N_STATES)).copy()
+        self._R = float(config.R)
+        self._Q = np.array(config.Q)
+        self._F = (
+            self.model.jacobian_template((self.n,), config.Ts) if config.discretisation == "euler" else None
+        )
+        self._lo, self._hi = (float(v) for v in config.inv_T2_bounds)
+        self.innovation = np.zeros(self.n)
+        self.innovation_variance = np.ones(self.n)
+
+    def update(self, y) -> None:
+        """Measurement update with ``y`` (scalar, or one value per filter).
+
+        With ``C = e1`` the Joseph form needs no matrix product: ``(I - K C) P`` is
+        ``A = P - K p^T`` with ``p = C P`` (row 0 of P), and right-multiplying ``A`` by
+        ``(I - K C)^T`` then adding ``K R K^T`` gives ``A + (R K - a) K^T`` with
+        ``a = A C^T``. This is the arithmetic of the full products without their exact
+        multiplications by 0 and 1.
+        """
+        P = self.P
+        p = P[:, W1, :]
+        S = p[:, W1] + self._R
+        K = p / S[:, None]
+        innovation = y - self.x[:, W1]
+        self.x += K * innovation[:, None]
+        A = P - K[:, :, None] * p[:, None, :]
+        P = A + (self._R * K - A[:, :, W1])[:, :, None] * K[:, None, :]
+        P += P.transpose(0, 2, 1)
+        P *= 0.5
+        self.P = P
+        self._clip()
+        self.innovation = innovation
+        self.innovation_variance = S
+
+    def predict(self, u) -> None:
+        """Propagate every filter over one Ts with the input ``u`` held (Eq. 8-10)."""
+        self.x, F = self.model.transition(self.x, u, self._F)
+        P = F @ self.P @ F.transpose(0, 2, 1)
+        P += P.transpose(0, 2, 1)
+        P *= 0.5
+        P += self._Q
+        self.P = P
+        self._clip()
+
+    def _clip(self) -> None:
+        theta = self.x[:, INV_T2]
+        np.maximum(theta, self._lo, out=theta)
+        np.minimum(theta, self._hi, out=theta)
+
+    def reset(self, indices) -> None:
+        """Put the selected filters' ``1/T2`` back to its initial value and ``P`` to ``P0``."""
+        indices = np.asarray(indices, dtype=int)
+        self.x[indices, INV_T2] = self.initial_states[indices, INV_T2]
+        self.P[indices] = self.config.P0
+
+    def check(self, sample: int) -> None:
+        """Raise :class:`FilterDivergedError` for the first filter whose state or covariance
+        is not finite, or whose covariance is not positive definite."""
+        if np.isfinite(self.x).all() and np.isfinite(self.P).all():
+            # The Cholesky factorisation exists exactly for positive definite matrices.
+            try:
+                np.linalg.cholesky(self.P)
+                return
+            except np.linalg.LinAlgError:
+                pass
+        finite = np.isfinite(self.x).all(axis=1) & np.isfinite(self.P).all(axis=(1, 2))
+        time = sample * self.config.Ts
+        for i in range(self.n):
+            if not finite[i]:
+                raise FilterDivergedError(self.names[i], sample, time, "state or covariance is not finite")
+            try:
+                np.linalg.cholesky(self.P[i])
+            except np.linalg.LinAlgError:
+                raise FilterDivergedError(
+                    self.names[i], sample, time, "covariance P is no longer positive definite"
+                ) from None

@@ -1,0 +1,186 @@
+"""The shared machinery of the multiple-model estimators (MNEKF, MMAE, IMM).
+
+Each of them is a :class:`~estimators.bank.FilterBank` (the first layer) plus a rule
+that turns the members' errors into weights (the second layer). Online use calls
+:meth:`step` once per sample; :meth:`run` replays whole arrays, optionally batched over
+``R`` runs at once (``R * n`` filters advanced together), without touching the online
+state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bank import FilterBank
+from .config import FilterConfig, initial_states
+from .errors import EstimatorConfigError, FilterDivergedError
+from .results import Estimate, Trajectory
+from .two_mass_model import INV_T2, N_STATES
+
+
+@dataclass(frozen=True)
+class Reset:
+    """Reset the listed members (1-based, ``NEKF1`` is 1) at ``time`` (s)."""
+
+    time: float
+    filters: tuple[int, ...]
+
+
+@dataclass
+class _RunState:
+    bank: FilterBank
+    runs: int
+    scores: np.ndarray  # (runs, n)
+    extra: dict = field(default_factory=dict)
+
+
+class MultipleModelEstimator:
+    """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2``.
+
+    Subclasses define :meth:`_initial_scores` and :meth:`_weigh` (and may override
+    :meth:`_before_predict`).
+    """
+
+    kind = "multiple-model"
+
+    def __init__(self, config: FilterConfig, initial_T2, *, name: str, resets=()):
+        if not isinstance(config, FilterConfig):
+            raise EstimatorConfigError("config", "a FilterConfig", config)
+        if not isinstance(name, str) or not name:
+            raise EstimatorConfigError("name", "a non-empty string", name)
+        self.config = config
+        self.name = name
+        self.initial_states = initial_states(config, initial_T2)
+        self.n = self.initial_states.shape[0]
+        self.resets = self._validate_resets(resets)
+        self._online = self._start(1)
+        self._sample = 0
+
+    @property
+    def member_names(self) -> list[str]:
+        return [f"{self.name}.NEKF{i + 1}" for i in range(self.n)]
+
+    def _validate_resets(self, resets) -> dict[int, np.ndarray]:
+        schedule: dict[int, list[int]] = {}
+        for reset in resets:
+            if not isinstance(reset, Reset):
+                raise EstimatorConfigError("resets", "a list of Reset(time, filters)", reset)
+            if not np.isfinite(reset.time) or reset.time < 0:
+                raise EstimatorConfigError("resets.time", "a time >= 0 (s)", reset.time)
+            filters = list(reset.filters)
+            if not filters or any(not isinstance(f, (int, np.integer)) or not 1 <= f <= self.n for f in filters):
+                raise EstimatorConfigError("resets.filters", f"filter numbers between 1 and {self.n}", reset.filters)
+            sample = int(round(reset.time / self.config.Ts))
+            schedule.setdefault(sample, []).extend(f - 1 for f in filters)
+        return {k: np.array(sorted(set(v))) for k, v in schedule.items()}
+
+    # -- hooks -----------------------------------------------------------------
+
+    def _initial_scores(self, runs: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def _weigh(self, state: _RunState, y: np.ndarray) -> np.ndarray:
+        """Update ``state.scores`` after the measurement update; return weights ``(runs, n)``."""
+        raise NotImplementedError
+
+    def _before_predict(self, state: _RunState, weights: np.ndarray) -> None:
+        """Called between the measurement update and the prediction (IMM mixing)."""
+
+    # -- stepping --------------------------------------------------------------
+
+    def _start(self, runs: int) -> _RunState:
+        if runs == 1:
+            names = self.member_names
+        else:
+            names = [f"{self.name}[run {r}].NEKF{i + 1}" for r in range(runs) for i in range(self.n)]
+        bank = FilterBank(self.config, np.tile(self.initial_states, (runs, 1)), names)
+        return _RunState(bank=bank, runs=runs, scores=self._initial_scores(runs))
+
+    def _advance(self, state: _RunState, sample: int, u: np.ndarray, y: np.ndarray):
+        bank, runs, n = state.bank, state.runs, self.n
+        due = self.resets.get(sample)
+        if due is not None:
+            bank.reset((np.arange(runs)[:, None] * n + due[None, :]).reshape(-1))
+        bank.update(y[0] if runs == 1 else np.repeat(y, n))
+        weights = self._weigh(state, y)
+        members = bank.x.reshape(runs, n, N_STATES)
+        record = (
+            (weights[:, None, :] @ members)[:, 0, :],
+            (weights / members[..., INV_T2]).sum(axis=1),
+            members,
+            np.diagonal(bank.P, axis1=1, axis2=2).reshape(runs, n, N_STATES).copy(),
+            weights,
+            state.scores,
+            bank.innovation.reshape(runs, n),
+        )
+        self._before_predict(state, weights)
+        bank.predict(u[0] if runs == 1 else np.repeat(u, n))
+        bank.check(sample)
+        return record
+
+    def step(self, u: float, y: float) -> Estimate:
+        """Process one sample: measurement ``y = w1(k)``, then input ``u = me(k)`` held to k+1.
+
+        Returns the estimate after the measurement update of sample ``k``.
+        """
+        record = self._advance(self._online, self._sample, np.array([u], float), np.array([y], float))
+        self._sample += 1
+        return Estimate(*(part[0] for part in record))
+
+    def reset(self, filters) -> None:
+        """Reset members (1-based numbers) of the online estimator to their initial 1/T2 and P0."""
+        filters = list(filters)
+        if any(not isinstance(f, (int, np.integer)) or not 1 <= f <= self.n for f in filters):
+            raise EstimatorConfigError("filters", f"filter numbers between 1 and {self.n}", filters)
+        self._online.bank.reset(np.array(filters, dtype=int) - 1)
+
+    def run(self, u, y) -> Trajectory:
+        """Replay arrays ``u``, ``y`` of shape ``(N,)``, or ``(N, R)`` for ``R`` runs at once.
+
+        On divergence the :class:`FilterDivergedError` carries the estimates up to the
+        failing sample in its ``partial`` attribute.
+        """
+        u, y, single = _replay_arrays(u, y)
+        N, runs = y.shape
+        state = self._start(runs)
+        n = self.n
+        out = Trajectory(
+            x=np.empty((N, runs, N_STATES)),
+            T2=np.empty((N, runs)),
+            members=np.empty((N, runs, n, N_STATES)),
+            P_diag=np.empty((N, runs, n, N_STATES)),
+            weights=np.empty((N, runs, n)),
+            scores=np.empty((N, runs, n)),
+            innovations=np.empty((N, runs, n)),
+        )
+        arrays = (out.x, out.T2, out.members, out.P_diag, out.weights, out.scores, out.innovations)
+        for k in range(N):
+            try:
+                record = self._advance(state, k, u[k], y[k])
+            except FilterDivergedError as error:
+                error.partial = _trim(out, k, single)
+                raise
+            for target, value in zip(arrays, record):
+                target[k] = value
+        return _trim(out, N, single)
+
+
+def _replay_arrays(u, y):
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if u.shape != y.shape or u.ndim not in (1, 2) or u.shape[0] < 1:
+        raise EstimatorConfigError("u, y", "two arrays of the same shape (N,) or (N, R)", (u.shape, y.shape))
+    single = u.ndim == 1
+    if single:
+        u, y = u[:, None], y[:, None]
+    return u, y, single
+
+
+def _trim(out: Trajectory, N: int, single: bool) -> Trajectory:
+    def cut(a):
+        a = a[:N]
+        return a[:, 0] if single else a
+
+    return Trajectory(*(cut(getattr(out, f)) for f in ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")))

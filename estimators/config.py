@@ -1,0 +1,143 @@
+"""Validated configuration of the Kalman filters, shared by every estimator.
+
+All checks happen in the constructors: a wrong shape or an impossible value raises
+:class:`~estimators.errors.EstimatorConfigError` naming the argument, instead of
+failing later inside numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import EstimatorConfigError
+from .two_mass_model import DISCRETISATIONS, N_STATES, TwoMassModel
+
+
+def positive(name: str, value, *, allow_zero: bool = False) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise EstimatorConfigError(name, "a number", value) from None
+    if not np.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
+        raise EstimatorConfigError(name, "a finite number >= 0" if allow_zero else "a finite number > 0", value)
+    return number
+
+
+def covariance(name: str, value, *, definite: bool) -> np.ndarray:
+    """A 5x5 symmetric positive (semi)definite matrix, or 5 variances for a diagonal one."""
+    kind = "positive definite" if definite else "positive semidefinite"
+    expected = f"a symmetric {kind} 5x5 matrix or 5 {'positive' if definite else 'non-negative'} variances"
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise EstimatorConfigError(name, expected, value) from None
+    if array.shape == (N_STATES,):
+        array = np.diag(array)
+    if array.shape != (N_STATES, N_STATES) or not np.all(np.isfinite(array)):
+        raise EstimatorConfigError(name, expected, value)
+    if not np.array_equal(array, array.T):
+        if not np.allclose(array, array.T, rtol=1e-12, atol=0):
+            raise EstimatorConfigError(name, expected + " (it is not symmetric)", value)
+        array = 0.5 * (array + array.T)
+    eigenvalues = np.linalg.eigvalsh(array)
+    scale = max(float(np.abs(eigenvalues).max()), 1e-300)
+    if definite and eigenvalues.min() <= 0:
+        raise EstimatorConfigError(name, expected, value)
+    if not definite and eigenvalues.min() < -1e-12 * scale:
+        raise EstimatorConfigError(name, expected, value)
+    return array
+
+
+def state_vector(name: str, value) -> np.ndarray:
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise EstimatorConfigError(name, "5 numbers [w1, w2, ms, mL, 1/T2]", value) from None
+    if array.shape != (N_STATES,) or not np.all(np.isfinite(array)) or array[4] <= 0:
+        raise EstimatorConfigError(name, "5 finite numbers [w1, w2, ms, mL, 1/T2] with 1/T2 > 0", value)
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class FilterConfig:
+    """Everything an NEKF needs except its initial state.
+
+    T1, Tc, Ts
+        known motor and shaft time constants and the sampling time (s).
+    Q, R, P0
+        process-noise covariance (5x5 or its diagonal), measurement-noise variance of
+        ``w1`` (pu^2), initial covariance (5x5 or its diagonal). The defaults suit a speed
+        measurement with a noise of 0.002 pu: R = 0.002^2, a small Q on the speeds, more
+        on the shaft and load torques, and 1e-5 on 1/T2, which lets a filter started at
+        0.5 T2N settle within 5 % of T2 = 3 T2N in 0.15 s on the tests' data (zoh).
+    discretisation, substeps
+        ``"euler"`` (the paper's Eq. 9, default), ``"substeps"`` (``substeps`` Euler
+        sub-steps per Ts) or ``"zoh"`` (exact zero-order hold); see
+        :mod:`estimators.two_mass_model`.
+    inv_T2_bounds
+        the physical interval ``[lo, hi]`` (1/s) of ``1/T2``. After every update and
+        every prediction the estimate of ``1/T2`` is clipped into it (estimate
+        projection; the covariance is left as it is), so that a transient of the filter
+        cannot produce a negative or absurd inertia. Default: T2 between 0.02 s and 20 s.
+    """
+
+    T1: float = 0.203
+    Tc: float = 0.0026
+    Ts: float = 0.005
+    Q: np.ndarray = field(default_factory=lambda: np.diag([1e-6, 1e-6, 1e-4, 1e-3, 1e-5]))
+    R: float = 4e-6
+    P0: np.ndarray = field(default_factory=lambda: np.eye(N_STATES))
+    discretisation: str = "euler"
+    substeps: int = 10
+    inv_T2_bounds: tuple[float, float] = (0.05, 50.0)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        for name in ("T1", "Tc", "Ts"):
+            set_(self, name, positive(name, getattr(self, name)))
+        set_(self, "R", positive("R", self.R))
+        set_(self, "Q", covariance("Q", self.Q, definite=False))
+        set_(self, "P0", covariance("P0", self.P0, definite=True))
+        if self.discretisation not in DISCRETISATIONS:
+            raise EstimatorConfigError("discretisation", f"one of {', '.join(DISCRETISATIONS)}", self.discretisation)
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
+            raise EstimatorConfigError("substeps", "an integer >= 1", self.substeps)
+        try:
+            lo, hi = (float(v) for v in self.inv_T2_bounds)
+        except (TypeError, ValueError):
+            raise EstimatorConfigError("inv_T2_bounds", "two numbers [lo, hi] with 0 < lo < hi", self.inv_T2_bounds) from None
+        if not (0 < lo < hi < np.inf):
+            raise EstimatorConfigError("inv_T2_bounds", "two numbers [lo, hi] with 0 < lo < hi", self.inv_T2_bounds)
+        set_(self, "inv_T2_bounds", (lo, hi))
+        set_(self, "Q", _readonly(self.Q))
+        set_(self, "P0", _readonly(self.P0))
+
+    @property
+    def model(self) -> TwoMassModel:
+        return TwoMassModel(self.T1, self.Tc, self.Ts, self.discretisation, int(self.substeps))
+
+
+def initial_states(config: FilterConfig, initial_T2) -> np.ndarray:
+    """Initial states ``[0, 0, 0, 0, 1/T2_i]`` of a bank, one row per initial T2 (s)."""
+    try:
+        values = np.array(initial_T2, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise EstimatorConfigError("initial_T2", "a list of load time constants in seconds", initial_T2) from None
+    if values.size < 1 or not np.all(np.isfinite(values)) or np.any(values <= 0):
+        raise EstimatorConfigError("initial_T2", "at least one finite load time constant > 0 (s)", initial_T2)
+    lo, hi = config.inv_T2_bounds
+    if np.any(1 / values < lo) or np.any(1 / values > hi):
+        raise EstimatorConfigError(
+            "initial_T2", f"values inside the bounds [{1 / hi:g}, {1 / lo:g}] s set by inv_T2_bounds", initial_T2
+        )
+    states = np.zeros((values.size, N_STATES))
+    states[:, 4] = 1.0 / values
+    return states
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=float)
+    array.setflags(write=False)
+    return array

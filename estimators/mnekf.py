@@ -1,0 +1,121 @@
+"""The multi-layer nonlinear extended Kalman filter, MNEKF (paper Section 4, Eq. 11-14).
+
+First layer: ``n`` NEKFs identical but for their initial ``1/T2`` (a
+:class:`~estimators.bank.FilterBank`). Second layer, per sample ``k``:
+
+accumulated error, Eq. (11): a first-order leaky integral of the absolute speed error of
+each member, with learning coefficient gamma and forgetting coefficient beta::
+
+    d Delta_n / dt = gamma * |w1 - w1hat_n| - beta * Delta_n
+
+discretised exactly for an error held over one Ts::
+
+    Delta_n(k) = exp(-beta*Ts) * Delta_n(k-1) + gamma * (1 - exp(-beta*Ts))/beta * |e_n(k)|
+
+(``gamma * Ts * |e_n(k)|`` for beta = 0). An error therefore fades with the time constant
+1/beta: the forgetting turns the sum into a sliding window of about 1/beta seconds.
+
+weights, Eq. (12-13)::
+
+    a_n = 1 / (Delta_n + floor),   alpha_n = a_n / sum_i a_i
+
+``floor`` (default 1e-12) keeps the division defined while every error is still zero;
+all Delta start at 0, so the weights start equal.
+
+fused output, Eq. (14): ``x_M = sum_n alpha_n x_n`` for ``w1, w2, ms, mL``; the fused
+load time constant is ``T2_M = sum_n alpha_n T2_n`` with ``T2_n = 1/x_n[4]`` (the sum
+of the members' T2, not of their 1/T2), which makes the estimate at t = 0 the mean of
+the initial T2 values (3.5, 4, 3 and 3.5 x T2N for the paper's tests 1-4).
+
+Which estimate of w1 the error uses is not stated by the paper: ``error_source="prior"``
+uses the member's prediction before the update (its innovation), ``"posterior"``
+(default) the updated estimate. The updated estimate is the innovation scaled by
+R/(P_w1 + R), so the two differ through the members' covariances: a member that is
+still uncertain is penalised less. Measured over true T2 from 0.5 to 6.5 T2N, 2 to 4
+members and 3 noise seeds (``tests/test_convergence.py``), "posterior" gives the smaller
+mean T2 error (by about 2 %); "prior" wins for T2 above 4 T2N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import MultipleModelEstimator, Reset, _RunState
+from .config import FilterConfig, positive
+from .errors import EstimatorConfigError
+
+
+def leaky_integral_coefficients(gamma: float, beta: float, Ts: float) -> tuple[float, float]:
+    """``(decay, gain)`` of Eq. (11) discretised exactly for an error held over ``Ts``."""
+    if beta > 0:
+        decay = float(np.exp(-beta * Ts))
+        return decay, gamma * (1.0 - decay) / beta
+    return 1.0, gamma * Ts
+
+
+def accumulate_errors(scores: np.ndarray, errors: np.ndarray, decay: float, gain: float) -> np.ndarray:
+    """Eq. (11): ``Delta(k) = decay * Delta(k-1) + gain * |e(k)|``."""
+    return decay * scores + gain * np.abs(errors)
+
+
+def weights_from_errors(scores: np.ndarray, floor: float) -> np.ndarray:
+    """Eq. (12-13): ``alpha_n = (1/(Delta_n + floor)) / sum_i 1/(Delta_i + floor)`` along the last axis."""
+    inverse = 1.0 / (scores + floor)
+    return inverse / inverse.sum(axis=-1, keepdims=True)
+
+
+class MNEKF(MultipleModelEstimator):
+    """Multi-layer NEKF with ``len(initial_T2)`` members.
+
+    Parameters
+    ----------
+    config
+        the members' shared :class:`FilterConfig`.
+    initial_T2
+        initial load time constant of each member (s); the member's initial state is
+        ``[0, 0, 0, 0, 1/T2_n]``.
+    gamma, beta
+        learning (> 0) and forgetting (>= 0, 1/s) coefficients of Eq. (11).
+    error_source
+        ``"prior"`` or ``"posterior"``, see the module docstring.
+    error_floor
+        the positive constant added to Delta_n before inverting it.
+    resets
+        :class:`Reset` entries: members put back to their initial 1/T2 and P0 at a time.
+    """
+
+    kind = "MNEKF"
+
+    def __init__(
+        self,
+        config: FilterConfig,
+        initial_T2,
+        *,
+        gamma: float = 1e5,
+        beta: float = 10.0,
+        error_source: str = "posterior",
+        error_floor: float = 1e-12,
+        resets: tuple[Reset, ...] = (),
+        name: str = "MNEKF",
+    ):
+        self.gamma = positive("gamma", gamma)
+        self.beta = positive("beta", beta, allow_zero=True)
+        if error_source not in ("prior", "posterior"):
+            raise EstimatorConfigError("error_source", "'prior' or 'posterior'", error_source)
+        self.error_source = error_source
+        self.error_floor = positive("error_floor", error_floor)
+        Ts = config.Ts if isinstance(config, FilterConfig) else 1.0
+        self._decay, self._gain = leaky_integral_coefficients(self.gamma, self.beta, Ts)
+        super().__init__(config, initial_T2, name=name, resets=resets)
+
+    def _initial_scores(self, runs: int) -> np.ndarray:
+        return np.zeros((runs, self.n))
+
+    def _weigh(self, state: _RunState, y: np.ndarray) -> np.ndarray:
+        bank = state.bank
+        if self.error_source == "prior":
+            error = bank.innovation.reshape(state.runs, self.n)
+        else:
+            error = y[:, None] - bank.x[:, 0].reshape(state.runs, self.n)
+        state.scores = accumulate_errors(state.scores, error, self._decay, self._gain)
+        return weights_from_errors(state.scores, self.error_floor)

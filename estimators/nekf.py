@@ -1,0 +1,137 @@
+"""The classical nonlinear extended Kalman filter, NEKF (paper Section 3, Eq. 4-10).
+
+A single filter written with plain matrices, as the equations read; the batched
+:class:`~estimators.bank.FilterBank` does the same arithmetic for many filters at once
+and is tested against this class.
+
+State ``x = [w1, w2, ms, mL, 1/T2]``, input ``u = me``, measurement ``y = w1`` (Eq. 4);
+``C = [1, 0, 0, 0, 0]``. Per sample ``k``:
+
+1. update with ``y(k)``: ``S = C P C^T + R``, ``K = P C^T S^-1``,
+   ``x(k|k) = x(k|k-1) + K (y - C x(k|k-1))``,
+   ``P(k|k) = (I - K C) P (I - K C)^T + K R K^T`` (Joseph form);
+2. prediction with ``u(k)``: ``x(k+1|k) = f_d(x(k|k), u(k))`` and, with the Jacobian
+   ``F_E(k)`` of Eq. (8)-(9) at ``x(k|k)``, ``P(k+1|k) = F_E P(k|k) F_E^T + Q`` (Eq. 10).
+
+``1/T2`` is clipped into ``config.inv_T2_bounds`` after each of the two.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import FilterConfig, initial_states, state_vector
+from .errors import EstimatorConfigError, FilterDivergedError
+from .results import Estimate, Trajectory
+from .two_mass_model import INV_T2, N_STATES
+
+
+class NEKF:
+    """One NEKF started at ``initial_T2`` (s), or at a full ``initial_state``."""
+
+    kind = "NEKF"
+
+    def __init__(self, config: FilterConfig, initial_T2: float | None = None, *, initial_state=None, name: str = "NEKF"):
+        if not isinstance(config, FilterConfig):
+            raise EstimatorConfigError("config", "a FilterConfig", config)
+        if (initial_T2 is None) == (initial_state is None):
+            raise EstimatorConfigError("initial_T2", "either initial_T2 or initial_state", (initial_T2, initial_state))
+        self.config = config
+        self.model = config.model
+        self.name = name
+        if initial_state is not None:
+            self.initial_state = state_vector("initial_state", initial_state)
+        else:
+            self.initial_state = initial_states(config, [initial_T2])[0]
+        self.C = np.zeros((1, N_STATES))
+        self.C[0, 0] = 1.0
+        self._restart()
+
+    def _restart(self) -> None:
+        self.x = self.initial_state.copy()
+        self.P = np.array(self.config.P0)
+        self.sample = 0
+
+    @property
+    def member_names(self) -> list[str]:
+        return [self.name]
+
+    def _clip(self) -> None:
+        lo, hi = self.config.inv_T2_bounds
+        self.x[INV_T2] = min(max(self.x[INV_T2], lo), hi)
+
+    def update(self, y: float) -> float:
+        C, P, R = self.C, self.P, self.config.R
+        S = (C @ P @ C.T)[0, 0] + R
+        K = P @ C.T / S
+        innovation = float(y - (C @ self.x)[0])
+        self.x = self.x + K[:, 0] * innovation
+        I_KC = np.eye(N_STATES) - K @ C
+        P = I_KC @ P @ I_KC.T + R * (K @ K.T)
+        self.P = 0.5 * (P + P.T)
+        self._clip()
+        return innovation
+
+    def predict(self, u: float) -> None:
+        self.x, F = self.model.transition(self.x, u)
+        P = F @ self.P @ F.T + self.config.Q
+        self.P = 0.5 * (P + P.T)
+        self._clip()
+
+    def step(self, u: float, y: float) -> Estimate:
+        """Update with ``y = w1(k)``, then predict with ``u = me(k)``; returns x(k|k)."""
+        innovation = self.update(y)
+        estimate = Estimate(
+            x=self.x.copy(),
+            T2=1.0 / self.x[INV_T2],
+            members=self.x[None, :].copy(),
+            P_diag=np.diag(self.P)[None, :].copy(),
+            weights=np.ones(1),
+            scores=np.zeros(1),
+            innovations=np.array([innovation]),
+        )
+        self.predict(u)
+        self._check()
+        self.sample += 1
+        return estimate
+
+    def _check(self) -> None:
+        time = self.sample * self.config.Ts
+        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
+            raise FilterDivergedError(self.name, self.sample, time, "state or covariance is not finite")
+        try:
+            np.linalg.cholesky(self.P)
+        except np.linalg.LinAlgError:
+            raise FilterDivergedError(self.name, self.sample, time, "covariance P is no longer positive definite") from None
+
+    def run(self, u, y) -> Trajectory:
+        """Replay ``u``, ``y`` of shape ``(N,)`` (or ``(N, R)``, one run after the other)
+        from the initial state; the online state is left as it was."""
+        u = np.asarray(u, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if u.shape != y.shape or u.ndim not in (1, 2) or u.shape[0] < 1:
+            raise EstimatorConfigError("u, y", "two arrays of the same shape (N,) or (N, R)", (u.shape, y.shape))
+        if u.ndim == 2:
+            runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
+            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in _FIELDS))
+        saved = (self.x, self.P, self.sample)
+        self._restart()
+        estimates = []
+        try:
+            for k in range(len(u)):
+                estimates.append(self.step(u[k], y[k]))
+        except FilterDivergedError as error:
+            error.partial = _stack(estimates)
+            raise
+        finally:
+            self.x, self.P, self.sample = saved
+        return _stack(estimates)
+
+
+_FIELDS = ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")
+
+
+def _stack(estimates: list[Estimate]) -> Trajectory | None:
+    if not estimates:
+        return None
+    return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in _FIELDS))

@@ -1,0 +1,149 @@
+"""The filters' model of the two-mass drive and its discretisations.
+
+Symbols follow the paper (Wróbel et al., Energies 2026, 19, 28): ``w1``, ``w2`` motor
+and load speed, ``ms`` shaft torque, ``mL`` load torque, ``me`` electromagnetic torque,
+``T1``, ``T2``, ``Tc`` time constants, all per unit; ``Ts`` the sampling time.
+
+Extended state (Eq. 4): ``x = [w1, w2, ms, mL, 1/T2]``, input ``u = me``, output
+``y = w1``. Continuous model (Eq. 5-7, with Eq. 1-3):
+
+    dw1/dt = (me - ms)/T1
+    dw2/dt = (ms - mL)/T2
+    dms/dt = (w1 - w2)/Tc
+    dmL/dt = 0,  d(1/T2)/dt = 0        (random walks driven by the process noise)
+
+Every function works on a batch: ``x`` has shape ``(..., 5)``, ``u`` broadcasts against
+``x[..., 0]``; the Jacobians have shape ``(..., 5, 5)``.
+
+Three discretisations of the step ``x(k) -> x(k+1)`` over ``Ts`` with ``u`` held:
+
+``euler`` (the paper's, Eq. 8-9)
+    ``x + Ts*f(x, u)``, Jacobian ``F = I + Ts*J(x)``.
+``substeps``
+    ``N`` Euler steps of ``Ts/N``; the Jacobian is the chained product of the sub-step
+    Jacobians, so it is the exact derivative of the sub-stepped map.
+``zoh``
+    exact zero-order-hold solution of the model, which is linear in ``[w1, w2, ms, mL]``
+    for a fixed ``1/T2``: with ``z = [w1, w2, ms, mL, me]`` and ``dz/dt = M(1/T2) z``,
+    ``z(k+1) = expm(M*Ts) z(k)``. The column of the Jacobian for ``1/T2`` is
+    ``(d expm(M*Ts)/d(1/T2)) z(k)``, read from the upper-right block of
+    ``expm([[M, dM], [0, M]]*Ts)`` (Van Loan's block formula).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+W1, W2, MS, ML, INV_T2 = range(5)
+N_STATES = 5
+DISCRETISATIONS = ("euler", "substeps", "zoh")
+
+
+@dataclass(frozen=True)
+class TwoMassModel:
+    """The known parameters of the filters' model (per unit, seconds)."""
+
+    T1: float
+    Tc: float
+    Ts: float
+    discretisation: str = "euler"
+    substeps: int = 10
+
+    def derivative(self, x: np.ndarray, u) -> np.ndarray:
+        """Right-hand side ``f(x, u)`` of the continuous extended model (Eq. 5)."""
+        dx = np.zeros_like(x)
+        dx[..., W1] = (u - x[..., MS]) / self.T1
+        dx[..., W2] = x[..., INV_T2] * (x[..., MS] - x[..., ML])
+        dx[..., MS] = (x[..., W1] - x[..., W2]) / self.Tc
+        return dx
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """``J = df/dx`` of the continuous model; ``I + Ts*J`` is Eq. (9)."""
+        J = np.zeros(x.shape + (N_STATES,))
+        J[..., W1, MS] = -1.0 / self.T1
+        J[..., W2, MS] = x[..., INV_T2]
+        J[..., W2, ML] = -x[..., INV_T2]
+        J[..., W2, INV_T2] = x[..., MS] - x[..., ML]
+        J[..., MS, W1] = 1.0 / self.Tc
+        J[..., MS, W2] = -1.0 / self.Tc
+        return J
+
+    def jacobian_template(self, batch: tuple[int, ...], h: float) -> np.ndarray:
+        """``I + h*J`` with the entries that do not depend on the state filled in."""
+        F = np.zeros(batch + (N_STATES, N_STATES))
+        idx = np.arange(N_STATES)
+        F[..., idx, idx] = 1.0
+        F[..., W1, MS] = -h / self.T1
+        F[..., MS, W1] = h / self.Tc
+        F[..., MS, W2] = -h / self.Tc
+        return F
+
+    def transition(self, x: np.ndarray, u, F: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The discrete step: ``(x(k+1), F(k))`` with ``F = d x(k+1) / d x(k)``.
+
+        For ``euler`` a buffer ``F`` from :meth:`jacobian_template` (with ``h = Ts``) may
+        be passed; its state-dependent entries are overwritten and it is returned.
+        """
+        if self.discretisation == "euler":
+            return self._euler(x, u, self.Ts, F)
+        if self.discretisation == "substeps":
+            return self._substeps(x, u)
+        return self._zoh(x, u)
+
+    def _euler(self, x, u, h, F=None):
+        if F is None:
+            F = self.jacobian_template(x.shape[:-1], h)
+        theta = x[..., INV_T2]
+        ms = x[..., MS]
+        # the three entries of Eq. (9) that depend on the state
+        F[..., W2, MS] = h * theta
+        F[..., W2, ML] = -F[..., W2, MS]
+        F[..., W2, INV_T2] = h * (ms - x[..., ML])
+        new = x.copy()
+        new[..., W1] += (h / self.T1) * (u - ms)
+        new[..., W2] += F[..., W2, INV_T2] * theta
+        new[..., MS] += (h / self.Tc) * (x[..., W1] - x[..., W2])
+        return new, F
+
+    def _substeps(self, x, u):
+        h = self.Ts / self.substeps
+        x, F = self._euler(x, u, h)
+        for _ in range(self.substeps - 1):
+            x, F_step = self._euler(x, u, h)
+            F = F_step @ F
+        return x, F
+
+    def _zoh(self, x, u):
+        batch = x.shape[:-1]
+        theta = x[..., INV_T2]
+        M = np.zeros(batch + (5, 5))
+        M[..., W1, MS] = -1.0 / self.T1
+        M[..., W1, 4] = 1.0 / self.T1
+        M[..., W2, MS] = theta
+        M[..., W2, ML] = -theta
+        M[..., MS, W1] = 1.0 / self.Tc
+        M[..., MS, W2] = -1.0 / self.Tc
+        dM = np.zeros(batch + (5, 5))
+        dM[..., W2, MS] = 1.0
+        dM[..., W2, ML] = -1.0
+        block = np.zeros(batch + (10, 10))
+        block[..., :5, :5] = M
+        block[..., 5:, 5:] = M
+        block[..., :5, 5:] = dM
+        E = scipy.linalg.expm(block * self.Ts)
+        phi = E[..., :5, :5]
+        dphi = E[..., :5, 5:]
+        z = np.empty(batch + (5,))
+        z[..., :4] = x[..., :4]
+        z[..., 4] = u
+        new = np.empty_like(x)
+        new[..., :4] = np.einsum("...ij,...j->...i", phi[..., :4, :], z)
+        new[..., INV_T2] = theta
+        F = np.zeros(batch + (N_STATES, N_STATES))
+        F[..., :4, :4] = phi[..., :4, :4]
+        F[..., :4, INV_T2] = np.einsum("...ij,...j->...i", dphi[..., :4, :], z)
+        F[..., INV_T2, INV_T2] = 1.0
+        return new, F

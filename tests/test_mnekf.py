@@ -1,0 +1,133 @@
+"""The MNEKF's second layer (Eq. 11-14) and its resets (acceptance 3 and 4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimators import MNEKF, FilterConfig, Reset
+from estimators.mnekf import accumulate_errors, leaky_integral_coefficients, weights_from_errors
+from synthetic import T2N, simulate
+
+CONFIG = FilterConfig(R=4e-6)
+PAPER_SETS = {
+    "test1": ([6.5, 0.5], 3.5),
+    "test2": ([6.5, 0.5, 5.0], 4.0),
+    "test3": ([6.5, 0.5, 2.0], 3.0),
+    "test4": ([6.5, 0.5, 3.5], 3.5),
+}
+
+
+@pytest.fixture(scope="module")
+def data():
+    d = simulate(3 * T2N, 6.0)
+    return d, d.measured_w1(0.002, seed=11)
+
+
+@pytest.mark.parametrize("test", sorted(PAPER_SETS))
+def test_fused_T2_starts_at_the_mean_of_the_initial_set(test, data):
+    factors, start = PAPER_SETS[test]
+    d, y = data
+    estimate = MNEKF(CONFIG, np.array(factors) * T2N).step(d.me[0], y[0])
+    # equal weights at t = 0: the weighted sum of T2 (not of 1/T2) is the mean
+    assert np.all(estimate.weights == estimate.weights[0])
+    assert estimate.T2 / T2N == pytest.approx(start, rel=1e-14)
+
+
+def test_weights_positive_and_normalised_at_every_step(data):
+    d, y = data
+    trajectory = MNEKF(CONFIG, np.array([6.5, 0.5, 3.5]) * T2N).run(d.me, y)
+    assert np.all(trajectory.weights > 0)
+    assert np.allclose(trajectory.weights.sum(axis=1), 1.0, rtol=0, atol=1e-14)
+    fused = (trajectory.weights[:, :, None] * trajectory.members).sum(axis=1)
+    assert np.allclose(trajectory.x, fused, rtol=0, atol=1e-13)
+    assert np.allclose(trajectory.T2, (trajectory.weights / trajectory.members[:, :, 4]).sum(axis=1))
+
+
+def test_equal_filters_keep_equal_weights(data):
+    d, y = data
+    trajectory = MNEKF(CONFIG, np.array([2.0, 2.0, 5.0]) * T2N).run(d.me, y)
+    assert np.array_equal(trajectory.weights[:, 0], trajectory.weights[:, 1])
+    assert not np.allclose(trajectory.weights[:, 0], trajectory.weights[:, 2])
+
+
+def test_filter_with_smaller_error_gains_weight(data):
+    """Started at the true T2, a member makes smaller errors than one started far away
+    and its weight grows above 1/2."""
+    d, y = data
+    config = FilterConfig(R=4e-6, discretisation="zoh")
+    trajectory = MNEKF(config, np.array([3.0, 0.5]) * T2N).run(d.me, y)
+    scores, weights = trajectory.scores, trajectory.weights
+    # wherever a member's accumulated error is the smaller one, its weight is the larger
+    smaller = scores[:, 0] < scores[:, 1]
+    assert np.all(weights[smaller, 0] >= 0.5) and np.all(weights[~smaller, 0] <= 0.5)
+    # and while the far member converges (first half second), the near one is ahead
+    transient = slice(16, 100)
+    assert np.all(smaller[transient])
+    assert weights[transient, 0].max() > 0.7
+
+
+def test_gamma_scales_the_accumulated_error():
+    decay, gain = leaky_integral_coefficients(1e5, 10.0, 0.005)
+    decay2, gain2 = leaky_integral_coefficients(2e5, 10.0, 0.005)
+    assert decay == decay2 and gain2 == pytest.approx(2 * gain)
+    scores = accumulate_errors(np.zeros(2), np.array([0.01, -0.02]), decay, gain)
+    assert np.allclose(scores, gain * np.array([0.01, 0.02]))
+    # the weights do not depend on gamma's scale once the errors dominate the floor
+    assert np.allclose(weights_from_errors(scores, 1e-12), weights_from_errors(2 * scores, 1e-12))
+    assert weights_from_errors(scores, 1e-12) == pytest.approx([2 / 3, 1 / 3])
+
+
+@pytest.mark.parametrize("beta", [2.0, 10.0, 40.0])
+def test_forgetting_fades_old_errors_with_time_constant_one_over_beta(beta):
+    Ts = 0.005
+    decay, gain = leaky_integral_coefficients(1e5, beta, Ts)
+    scores = np.array([1.0])
+    samples = int(round(1 / beta / Ts))
+    for _ in range(samples):
+        scores = accumulate_errors(scores, np.zeros(1), decay, gain)
+    assert scores[0] == pytest.approx(np.exp(-samples * Ts * beta), rel=1e-12)
+    assert scores[0] == pytest.approx(np.exp(-1.0), rel=0.01)
+    # a constant error converges to gamma*|e|/beta, the sliding-window sum
+    for _ in range(int(20 / beta / Ts)):
+        scores = accumulate_errors(scores, np.array([1e-3]), decay, gain)
+    assert scores[0] == pytest.approx(1e5 * 1e-3 / beta, rel=1e-6)
+
+
+def test_without_forgetting_errors_add_up():
+    decay, gain = leaky_integral_coefficients(1e5, 0.0, 0.005)
+    assert decay == 1.0 and gain == pytest.approx(1e5 * 0.005)
+    scores = np.zeros(1)
+    for _ in range(100):
+        scores = accumulate_errors(scores, np.array([1e-3]), decay, gain)
+    assert scores[0] == pytest.approx(100 * 0.005 * 1e5 * 1e-3)
+
+
+def test_no_division_by_zero_when_all_errors_vanish():
+    weights = weights_from_errors(np.zeros((2, 3)), 1e-12)
+    assert np.array_equal(weights, np.full((2, 3), 1 / 3))
+
+
+def test_reset_puts_members_back_to_their_initial_parameter(data):
+    d, y = data
+    resets = (Reset(time=3.0, filters=(1, 3)),)
+    trajectory = MNEKF(CONFIG, np.array([5.0, 3.0, 1.0]) * T2N, resets=resets).run(d.me, y)
+    free = MNEKF(CONFIG, np.array([5.0, 3.0, 1.0]) * T2N).run(d.me, y)
+    k = int(round(3.0 / 0.005))
+    assert np.array_equal(trajectory.members[:k], free.members[:k])
+    # the reset happens before the update of sample k; one update moves 1/T2 only a little
+    before = trajectory.members[k - 1, :, 4]
+    initial = 1 / (np.array([5.0, 3.0, 1.0]) * T2N)
+    for i in (0, 2):
+        assert abs(trajectory.members[k, i, 4] - initial[i]) < abs(before[i] - initial[i])
+        # P was put back to P0: the updated covariance equals a fresh filter's at sample 0
+        assert np.array_equal(trajectory.P_diag[k, i], trajectory.P_diag[0, i])
+    assert np.array_equal(trajectory.members[k:, 1], free.members[k:, 1])
+
+
+def test_prior_and_posterior_error_sources_differ_in_the_second_layer_only(data):
+    d, y = data
+    prior = MNEKF(CONFIG, np.array([6.5, 0.5]) * T2N, error_source="prior").run(d.me, y)
+    posterior = MNEKF(CONFIG, np.array([6.5, 0.5]) * T2N, error_source="posterior").run(d.me, y)
+    assert np.array_equal(prior.members, posterior.members)  # the first layer is the same
+    assert np.abs(prior.weights - posterior.weights).max() > 0.05

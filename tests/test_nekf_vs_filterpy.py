@@ -1,0 +1,100 @@
+"""The NEKF against FilterPy's ExtendedKalmanFilter, sample by sample (acceptance 1).
+
+FilterPy is given the same discrete model and Jacobian (Eq. 9), the same clipping of 1/T2
+into its physical interval and the same data; its own update (Joseph form) and prediction
+``F P F^T + Q`` do the Kalman arithmetic. (Our filter also symmetrises P after each
+update; that changes P by round-off only.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimators import NEKF, FilterConfig, MNEKF
+from synthetic import T2N, simulate
+
+filterpy = pytest.importorskip("filterpy.kalman")
+
+
+def filterpy_run(config: FilterConfig, x0: np.ndarray, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+    model = config.model
+    ekf = filterpy.ExtendedKalmanFilter(dim_x=5, dim_z=1)
+    ekf.x = x0.copy()
+    ekf.P = np.array(config.P0)
+    ekf.Q = np.array(config.Q)
+    ekf.R = np.array([[config.R]])
+    H = np.array([[1.0, 0, 0, 0, 0]])
+    lo, hi = config.inv_T2_bounds
+    states, covariances = [], []
+    for k in range(len(u)):
+        ekf.update(np.array([y[k]]), HJacobian=lambda x: H, Hx=lambda x: x[:1])
+        ekf.x[4] = min(max(ekf.x[4], lo), hi)
+        states.append(ekf.x.copy())
+        covariances.append(np.diag(ekf.P).copy())
+        x_next, F = model.transition(ekf.x, u[k])
+        ekf.F = F
+
+        x_next[4] = min(max(x_next[4], lo), hi)
+
+        def predict_x(_u=0, x_next=x_next):
+            ekf.x = x_next
+
+        ekf.predict_x = predict_x
+        ekf.predict()
+    return np.array(states), np.array(covariances)
+
+
+@pytest.mark.parametrize("discretisation", ["euler", "substeps", "zoh"])
+def test_nekf_matches_filterpy(discretisation):
+    data = simulate(2 * T2N, 4.0)
+    y = data.measured_w1(0.002, seed=7)
+    config = FilterConfig(R=4e-6, discretisation=discretisation)
+    ours = NEKF(config, 0.5 * T2N).run(data.me, y)
+    x0 = np.array([0, 0, 0, 0, 1 / (0.5 * T2N)])
+    states, variances = filterpy_run(config, x0, data.me, y)
+    assert np.abs(ours.x - states).max() <= 1e-10
+    assert np.abs(ours.P_diag[:, 0, :] - variances).max() <= 1e-10 * max(1.0, variances.max())
+    # a real run: the filter moved far from its initial T2
+    assert abs(ours.T2[-1] - 0.5 * T2N) > 0.1
+
+
+def test_bank_of_one_equals_nekf_and_bank_equals_separate_filters():
+    """The batched bank against the plain-matrix NEKF (acceptance 2)."""
+    data = simulate(3 * T2N, 3.0)
+    y = data.measured_w1(0.002, seed=3)
+    config = FilterConfig(R=4e-6)
+    initial = [6.5 * T2N, 0.5 * T2N, 3.5 * T2N, 1.7 * T2N]
+    single = NEKF(config, initial[0]).run(data.me, y)
+    bank_of_one = MNEKF(config, initial[:1]).run(data.me, y)
+    assert np.abs(bank_of_one.members[:, 0] - single.x).max() <= 1e-12
+    assert np.abs(bank_of_one.x - single.x).max() <= 1e-12
+    bank = MNEKF(config, initial).run(data.me, y)
+    for i, T2 in enumerate(initial):
+        separate = NEKF(config, T2).run(data.me, y)
+        assert np.abs(bank.members[:, i] - separate.x).max() <= 1e-12
+        assert np.abs(bank.P_diag[:, i] - separate.P_diag[:, 0]).max() <= 1e-12
+
+
+def test_replay_batched_over_runs_equals_runs_one_by_one():
+    config = FilterConfig(R=4e-6)
+    runs = [simulate(f * T2N, 2.0) for f in (1.0, 4.0)]
+    u = np.stack([r.me for r in runs], axis=1)
+    y = np.stack([r.measured_w1(0.002, seed=i) for i, r in enumerate(runs)], axis=1)
+    estimator = MNEKF(config, [6.5 * T2N, 0.5 * T2N])
+    batched = estimator.run(u, y)
+    for r in range(2):
+        alone = estimator.run(u[:, r], y[:, r])
+        assert np.abs(batched.T2[:, r] - alone.T2).max() <= 1e-12
+        assert np.abs(batched.weights[:, r] - alone.weights).max() <= 1e-12
+
+
+def test_online_step_equals_replay():
+    data = simulate(3 * T2N, 1.0)
+    y = data.measured_w1(0.002, seed=5)
+    config = FilterConfig(R=4e-6)
+    estimator = MNEKF(config, [6.5 * T2N, 0.5 * T2N, 2 * T2N])
+    replay = estimator.run(data.me, y)
+    online = [estimator.step(u, m) for u, m in zip(data.me, y)]
+    assert np.array_equal(np.array([e.T2 for e in online]), replay.T2)
+    assert np.array_equal(np.array([e.weights for e in online]), replay.weights)
