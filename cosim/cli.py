@@ -43,6 +43,34 @@ def _build_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from .run import run_scenario
+    from .yaml_source import ScenarioError
+
+    try:
+        result = run_scenario(args.scenario, args.set or [], out=args.out, figures=False if args.no_figures else None)
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    print(result.table())
+    for problem in result.problems:
+        print(f"warning: {problem}", file=sys.stderr)
+    print(result.summary())
+    return 0 if result.complete else 1
+
+
+def _paper_tests(args: argparse.Namespace) -> int:
+    from .paper import run_paper_tests
+    from .yaml_source import ScenarioError
+
+    try:
+        run_paper_tests(Path(args.scenarios), Path(args.out))
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    except RuntimeError as exc:
+        raise UserError(str(exc)) from None
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
@@ -76,6 +104,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="step of the FMU's internal RK4 integrator (default %(default)s s)",
     )
     build.set_defaults(handler=_build_fmu)
+
+    run = commands.add_parser(
+        "run",
+        help="run a scenario file",
+        description="Co-simulate a scenario: plant FMU (or recording), signals, noise, estimators; "
+        "write timeseries, metrics and figures, print the Table-2-style table.",
+    )
+    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("--out", help="results folder (default results/<scenario name>/)")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a scenario key, e.g. --set estimators[0].gamma=2e5 (repeatable)")
+    run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    run.set_defaults(handler=_run)
+
+    paper = commands.add_parser(
+        "paper-tests",
+        help="run the paper's tests 1-4 and print Table 4",
+        description="Run scenarios/test1.yaml ... test4.yaml, print their tables and Table 4 "
+        "(tests 2-4 relative to test 1), draw Figure 4.",
+    )
+    paper.add_argument("--scenarios", default="scenarios", help="folder with test1.yaml ... test4.yaml")
+    paper.add_argument("--out", default="results/paper-tests", help="results folder (default %(default)s)")
+    paper.set_defaults(handler=_paper_tests)
 
     return parser
 

@@ -1,0 +1,202 @@
+"""The plant side of a run: an FMU stepped through fmpy, or a recording replayed.
+
+:class:`FmuRuntime` is the one small adapter between the master and fmpy: it opens an
+FMI 2.0 or 3.0 Co-Simulation FMU, resolves every variable name to its value reference
+once, keeps the FMU's log messages, and turns a failed FMI call into a
+:class:`PlantError` that quotes them.
+"""
+
+from __future__ import annotations
+
+import shutil
+from ctypes import byref
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class PlantError(Exception):
+    """The plant failed or refused a call; ``log`` holds the FMU's last messages."""
+
+    def __init__(self, message: str, log: list[str] | None = None):
+        self.log = list(log or [])
+        text = message
+        if self.log:
+            text += "; FMU log: " + " | ".join(self.log[-5:])
+        super().__init__(text)
+
+
+@dataclass(frozen=True)
+class FmuVariable:
+    name: str
+    vr: int
+    causality: str
+    variability: str
+    start: float | None
+
+
+class FmuRuntime:
+    """An instantiated, initialised co-simulation FMU with name-resolved access."""
+
+    def __init__(self, path: Path, instance_name: str = "plant"):
+        from fmpy import extract, read_model_description
+
+        self.path = Path(path)
+        try:
+            self.description = read_model_description(str(self.path))
+        except Exception as exc:  # fmpy raises plain exceptions for broken archives
+            raise PlantError(f"{self.path}: not a readable FMU ({exc})") from None
+        if self.description.coSimulation is None:
+            raise PlantError(f"{self.path}: the FMU does not support Co-Simulation")
+        self.fmi_version = self.description.fmiVersion
+        self.guid = self.description.guid
+        self.variables: dict[str, FmuVariable] = {}
+        for v in self.description.modelVariables:
+            if v.type in ("Real", "Float64"):
+                start = float(v.start) if v.start not in (None, "") else None
+                self.variables[v.name] = FmuVariable(v.name, v.valueReference, v.causality, v.variability, start)
+        self.log: list[str] = []
+        self.instance_name = instance_name
+        self._directory = extract(str(self.path))
+        self._slave = None
+        self._open()
+
+    # -- set-up ----------------------------------------------------------------
+
+    def _open(self) -> None:
+        identifier = self.description.coSimulation.modelIdentifier
+        common = dict(guid=self.guid, unzipDirectory=self._directory, modelIdentifier=identifier,
+                      instanceName=self.instance_name)
+        try:
+            if self.fmi_version.startswith("3"):
+                from fmpy.fmi3 import FMU3Slave
+
+                self._slave = FMU3Slave(**common)
+
+                def log3(environment, status, category, message):
+                    self.log.append(message.decode("utf-8", "replace"))
+
+                self._slave.instantiate(logMessage=log3)
+                self._get, self._set = self._slave.getFloat64, self._slave.setFloat64
+            else:
+                from fmpy import calloc, free
+                from fmpy.fmi2 import (
+                    FMU2Slave,
+                    fmi2CallbackAllocateMemoryTYPE,
+                    fmi2CallbackFreeMemoryTYPE,
+                    fmi2CallbackFunctions,
+                    fmi2CallbackLoggerTYPE,
+                )
+                from fmpy.logging import addLoggerProxy
+
+                def log2(environment, name, status, category, message):
+                    self.log.append(message.decode("utf-8", "replace"))
+
+                self._logger = fmi2CallbackLoggerTYPE(log2)
+                self._callbacks = fmi2CallbackFunctions()
+                self._callbacks.logger = self._logger
+                self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                addLoggerProxy(byref(self._callbacks))
+                self._slave = FMU2Slave(**common)
+                self._slave.instantiate(callbacks=self._callbacks)
+                self._get, self._set = self._slave.getReal, self._slave.setReal
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"{self.path}: cannot be instantiated ({exc})", self.log) from None
+
+    def references(self, names, role: str) -> list[int]:
+        """Value references of ``names``; a name the FMU lacks is a PlantError naming it."""
+        refs = []
+        for name in names:
+            if name not in self.variables:
+                raise PlantError(f"{self.path.name} has no real variable '{name}' ({role})")
+            refs.append(self.variables[name].vr)
+        return refs
+
+    def initialise(self, parameters: dict[str, float], start: dict[str, float], start_time: float = 0.0) -> None:
+        values = {**start, **parameters}
+        if values:
+            self.set(self.references(values, "parameter or start value"), list(values.values()), "setting parameters")
+        try:
+            if self.fmi_version.startswith("3"):
+                self._slave.enterInitializationMode(startTime=start_time)
+            else:
+                self._slave.setupExperiment(startTime=start_time)
+                self._slave.enterInitializationMode()
+            self._slave.exitInitializationMode()
+        except Exception as exc:
+            raise PlantError(f"initialisation of {self.path.name} failed ({exc})", self.log) from None
+
+    # -- stepping ---------------------------------------------------------------
+
+    def set(self, refs: list[int], values, what: str = "setting inputs") -> None:
+        try:
+            self._set(refs, [float(v) for v in values])
+        except Exception as exc:
+            raise PlantError(f"{what} failed ({exc})", self.log) from None
+
+    def get(self, refs: list[int]) -> list[float]:
+        try:
+            return self._get(refs)
+        except Exception as exc:
+            raise PlantError(f"reading outputs failed ({exc})", self.log) from None
+
+    def do_step(self, time: float, step: float) -> None:
+        try:
+            self._slave.doStep(time, step)
+        except Exception as exc:
+            raise PlantError(f"doStep at t = {time:.6g} s failed ({exc})", self.log) from None
+
+    def close(self) -> None:
+        if self._slave is not None:
+            try:
+                self._slave.terminate()
+            except Exception:
+                pass  # an FMU in its error state may refuse; freeing it is still right
+            try:
+                self._slave.freeInstance()
+            except Exception:
+                pass
+            self._slave = None
+        shutil.rmtree(self._directory, ignore_errors=True)
+
+
+ROLES = ("time", "me", "w1", "w2", "ms", "mL", "T2")
+
+
+@dataclass
+class Recording:
+    """A replayed measurement: columns by role (``time``, ``me``, ``w1``, optionally the true
+    ``w2``, ``ms``, ``mL`` and ``T2``)."""
+
+    columns: dict[str, np.ndarray]
+
+    @classmethod
+    def read(cls, path: Path, names: dict[str, str]) -> "Recording":
+        """Read a CSV (header row) or MAT file; ``names`` maps roles to column names."""
+        path = Path(path)
+        if path.suffix.lower() == ".mat":
+            import scipy.io
+
+            raw = scipy.io.loadmat(path, squeeze_me=True)
+            table = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in raw.items()
+                     if not k.startswith("__") and np.asarray(v).dtype.kind in "fiu"}
+        else:
+            import pandas as pd
+
+            frame = pd.read_csv(path)
+            table = {c: frame[c].to_numpy(dtype=float) for c in frame.columns}
+        columns = {}
+        for role in ROLES:
+            column = names.get(role, role)
+            if column in table:
+                columns[role] = table[column]
+            elif role in ("time", "me", "w1"):
+                raise KeyError(column)
+        lengths = {len(v) for v in columns.values()}
+        if len(lengths) != 1:
+            raise ValueError("the columns have different lengths")
+        return cls(columns)

@@ -1,0 +1,86 @@
+"""Figures in the style of the paper: Figure 3 (state and parameter transients of one run)
+and Figure 4 (T2/T2N transients of several runs on one axis). PNG and PDF."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+PANELS = (
+    ("w1", "motor speed ω1 [pu]"),
+    ("w2", "load speed ω2 [pu]"),
+    ("ms", "shaft torque ms [pu]"),
+    ("mL", "load torque mL [pu]"),
+    ("T2", "load time constant T2/T2N [-]"),
+)
+MAX_POINTS = 20_000
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _stride(n: int) -> int:
+    return max(1, n // MAX_POINTS)
+
+
+def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float) -> list[Path]:
+    """Five panels: reference, the estimator and each of its members."""
+    plt = _pyplot()
+    time = columns["time"]
+    step = _stride(len(time))
+    fig, axes = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
+    for ax, (variable, label) in zip(axes, PANELS):
+        scale = 1 / T2N if variable == "T2" else 1.0
+        for member in members:
+            key = f"{member}.{variable}"
+            if key in columns:
+                ax.plot(time[::step], columns[key][::step] * scale, lw=0.8, alpha=0.8, label=member.split(".")[-1])
+        if f"{estimator}.{variable}" in columns:
+            ax.plot(time[::step], columns[f"{estimator}.{variable}"][::step] * scale, lw=1.2, color="C3", label=estimator)
+        if variable in columns and not np.all(np.isnan(columns[variable])):
+            ax.plot(time[::step], columns[variable][::step] * scale, lw=1.0, color="k", ls="--", label="reference")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{estimator}: estimates against the reference")
+    fig.tight_layout()
+    return _save(fig, path_stem)
+
+
+def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
+            T2N: float, title: str = "Identification of the load time constant") -> list[Path]:
+    """T2/T2N of several runs (label, time, T2 in s) on one axis."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for label, time, T2 in runs:
+        step = _stride(len(time))
+        ax.plot(time[::step], T2[::step] / T2N, lw=1.1, label=label)
+    if T2_true is not None:
+        time, T2 = T2_true
+        step = _stride(len(time))
+        ax.plot(time[::step], T2[::step] / T2N, color="k", ls="--", lw=1.0, label="reference")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("T2 / T2N [-]")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path_stem)
+
+
+def _save(fig, stem: Path) -> list[Path]:
+    plt = _pyplot()
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
+    fig.savefig(paths[0], dpi=120)
+    fig.savefig(paths[1])
+    plt.close(fig)
+    return paths

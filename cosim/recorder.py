@@ -1,0 +1,122 @@
+"""Chunked recording of a run to disk, and the formats written from it.
+
+Rows are collected in a fixed-size buffer and appended to a raw float64 file when the
+buffer is full, so a run of any length records with constant memory. At the end the
+raw file is opened as a memory map and converted, chunk by chunk or column by column,
+to CSV, Parquet (row groups) and MAT (one variable per column, streamed), then deleted.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+
+class Recorder:
+    """Append rows of ``len(columns)`` floats; ``rows`` counts what has been recorded."""
+
+    def __init__(self, path: Path, columns: list[str], chunk: int = 8192):
+        self.path = Path(path)
+        self.columns = list(columns)
+        self.width = len(self.columns)
+        self.chunk = max(1, int(chunk))
+        self._buffer = np.empty((self.chunk, self.width))
+        self._filled = 0
+        self.rows = 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")
+
+    def append(self, row: np.ndarray) -> None:
+        self._buffer[self._filled] = row
+        self._filled += 1
+        self.rows += 1
+        if self._filled == self.chunk:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._filled:
+            self._file.write(self._buffer[: self._filled].tobytes())
+            self._filled = 0
+        self._file.flush()
+
+    def close(self) -> np.ndarray:
+        """Flush and return the recording as a read-only memory map ``(rows, width)``."""
+        self.flush()
+        self._file.close()
+        if self.rows == 0:
+            return np.empty((0, self.width))
+        return np.memmap(self.path, dtype=np.float64, mode="r", shape=(self.rows, self.width))
+
+
+def write_csv(path: Path, columns: list[str], data: np.ndarray, chunk: int = 65536) -> None:
+    import pandas as pd
+
+    with open(path, "w", newline="") as handle:
+        handle.write(",".join(columns) + "\n")
+        for start in range(0, len(data), chunk):
+            block = pd.DataFrame(np.asarray(data[start:start + chunk]), columns=columns)
+            block.to_csv(handle, header=False, index=False, float_format="%.17g", lineterminator="\n")
+
+
+def write_parquet(path: Path, columns: list[str], data: np.ndarray, chunk: int = 65536) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    schema = pa.schema([(c, pa.float64()) for c in columns])
+    with pq.ParquetWriter(path, schema) as writer:
+        for start in range(0, max(len(data), 1), chunk):
+            block = np.asarray(data[start:start + chunk])
+            writer.write_table(pa.Table.from_arrays([pa.array(block[:, i]) for i in range(len(columns))], schema=schema))
+
+
+def mat_name(column: str) -> str:
+    """A MATLAB variable name for a column (``MNEKF.NEKF1.T2`` -> ``MNEKF_NEKF1_T2``)."""
+    name = re.sub(r"[^0-9A-Za-z_]", "_", column)
+    if not name or not name[0].isalpha():
+        name = "v_" + name
+    return name[:63]
+
+
+def write_mat(path: Path, columns: list[str], data: np.ndarray) -> None:
+    """MAT v5, one variable per column written one at a time, plus ``column_names``."""
+    from scipy.io.matlab._mio5 import MatFile5Writer
+
+    with open(path, "wb") as handle:
+        writer = MatFile5Writer(handle, oned_as="column")
+        writer.put_variables({"column_names": np.array(columns, dtype=object)}, write_header=True)
+        seen = set()
+        for i, column in enumerate(columns):
+            name = mat_name(column)
+            while name in seen:
+                name = name[:60] + f"_{i}"
+            seen.add(name)
+            writer.put_variables({name: np.ascontiguousarray(data[:, i])}, write_header=False)
+
+
+def write_formats(folder: Path, columns: list[str], data: np.ndarray, formats: list[str]) -> list[str]:
+    """Write ``timeseries.<fmt>`` for each format; returns what could not be written and why."""
+    problems = []
+    for fmt in formats:
+        target = folder / f"timeseries.{fmt}"
+        try:
+            if fmt == "csv":
+                write_csv(target, columns, data)
+            elif fmt == "parquet":
+                write_parquet(target, columns, data)
+            elif fmt == "mat":
+                write_mat(target, columns, data)
+        except ImportError as exc:
+            problems.append(f"timeseries.{fmt} not written: {exc.name} is not installed (pip install pyarrow)")
+        except OSError as exc:
+            problems.append(f"timeseries.{fmt} not written: {exc}")
+    return problems
+
+
+def remove(path: Path) -> None:
+    try:
+        os.remove(path)
+    except FileNotFoundError:
+        pass

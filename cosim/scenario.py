@@ -1,0 +1,472 @@
+"""The scenario file: one YAML document describing a whole run, validated with pydantic.
+
+Top-level keys (all documented in the README's "Scenario files" section):
+
+``name``, ``description``, ``T2N`` (s), ``step`` (Ts, s), ``duration`` (s, a multiple of
+``step``), ``plant`` (an FMU or a recording), ``signals``, ``truth``, ``noise``,
+``estimators``, ``connections``, ``outputs``.
+
+Load time constants may be written in seconds (``0.609``) or as multiples of T2N
+(``3 T2N``, ``"3*T2N"``). Paths are relative to the scenario file.
+
+Every problem is reported as a :class:`~cosim.yaml_source.ScenarioError` naming the
+file, the key path and its line, and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from .yaml_source import Document, ScenarioError, apply_override, load_document
+
+DEFAULT_T2N = 0.203
+_MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
+
+
+def resolve_time_constant(value: Any, T2N: float) -> float:
+    """Seconds from ``0.609`` or ``"3 T2N"``; raises ValueError with the expected form."""
+    if isinstance(value, bool):
+        raise ValueError("expected a time constant in seconds or 'x T2N'")
+    if isinstance(value, (int, float)):
+        number = float(value)
+    elif isinstance(value, str):
+        match = _MULTIPLE.match(value)
+        try:
+            number = float(match.group(1)) * T2N if match else float(value)
+        except ValueError:
+            raise ValueError(f"expected a time constant in seconds or 'x T2N', got {value!r}") from None
+    else:
+        raise ValueError(f"expected a time constant in seconds or 'x T2N', got {value!r}")
+    if not math.isfinite(number) or number <= 0:
+        raise ValueError(f"expected a time constant > 0, got {value!r}")
+    return number
+
+
+def _T2N(info: ValidationInfo) -> float:
+    return (info.context or {}).get("T2N", DEFAULT_T2N)
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
+
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+TimeConstant = Annotated[Any, Field(description="seconds or 'x T2N'")]
+
+
+# -- signals -----------------------------------------------------------------------
+
+
+class ConstantSignal(Strict):
+    type: Literal["constant"]
+    value: Finite
+
+
+class StepsSignal(Strict):
+    type: Literal["steps"]
+    steps: list[tuple[Annotated[float, Field(ge=0, allow_inf_nan=False)], Finite]] = Field(min_length=1)
+    initial: Finite = 0.0
+
+    @field_validator("steps")
+    @classmethod
+    def _sorted(cls, steps):
+        times = [t for t, _ in steps]
+        if times != sorted(times):
+            raise ValueError("the step times must be in increasing order")
+        return steps
+
+
+class TableSignal(Strict):
+    type: Literal["table"]
+    points: list[tuple[Finite, Finite]] = Field(min_length=1)
+
+    @field_validator("points")
+    @classmethod
+    def _sorted(cls, points):
+        times = [t for t, _ in points]
+        if times != sorted(times):
+            raise ValueError("the table times must be in increasing order")
+        return points
+
+
+class RampSignal(Strict):
+    type: Literal["ramp"]
+    slope: Finite
+    start: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    stop: Annotated[float, Field(gt=0)] = math.inf
+    offset: Finite = 0.0
+
+
+class ReversalSignal(Strict):
+    type: Literal["reversal"]
+    amplitude: Finite
+    period: PositiveFloat
+    start: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    ramp_time: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    cycles: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _ramp_fits(self):
+        if self.ramp_time > self.period / 2:
+            raise ValueError("ramp_time must not exceed half the period")
+        return self
+
+
+class CsvSignal(Strict):
+    type: Literal["csv"]
+    file: str
+    time_column: str = "time"
+    value_column: str
+    interpolation: Literal["linear", "previous"] = "linear"
+
+
+Signal = Annotated[
+    Union[ConstantSignal, StepsSignal, TableSignal, RampSignal, ReversalSignal, CsvSignal],
+    Field(discriminator="type"),
+]
+
+
+# -- plant -------------------------------------------------------------------------
+
+
+class Mapping(Strict):
+    """A scaled connection: ``target = scale * source + offset`` (units and names)."""
+
+    source: str
+    scale: Finite = 1.0
+    offset: Finite = 0.0
+
+
+def _mapping(value):
+    return {"source": value} if isinstance(value, str) else value
+
+
+def _parameter_field(raw, info: ValidationInfo) -> float:
+    if isinstance(raw, str):
+        return resolve_time_constant(raw, _T2N(info))
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise ValueError(f"expected a number or 'x T2N', got {raw!r}")
+    if not math.isfinite(raw):
+        raise ValueError(f"expected a finite number, got {raw!r}")
+    return float(raw)
+
+
+ParameterValue = Annotated[float, BeforeValidator(_parameter_field)]
+
+
+class ParameterEvent(Strict):
+    time: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+    set: dict[str, ParameterValue] = Field(min_length=1)
+
+
+CANONICAL_OUTPUTS = ("w1", "w2", "ms", "me")
+
+
+class FmuPlant(Strict):
+    fmu: str
+    instance_name: str = "plant"
+    parameters: dict[str, ParameterValue] = {}
+    start: dict[str, Finite] = {}
+    inputs: dict[str, Mapping] = Field(
+        default_factory=lambda: {
+            "wRef": Mapping(source="speed_reference"),
+            "mL": Mapping(source="load_torque"),
+        }
+    )
+    outputs: dict[str, Mapping] = Field(
+        default_factory=lambda: {name: Mapping(source=name) for name in CANONICAL_OUTPUTS}
+    )
+    events: list[ParameterEvent] = []
+
+    @field_validator("inputs", "outputs", mode="before")
+    @classmethod
+    def _shorthand(cls, value):
+        if isinstance(value, dict):
+            return {k: _mapping(v) for k, v in value.items()}
+        return value
+
+class RecordingPlant(Strict):
+    recording: str
+    columns: dict[str, str] = {}
+    T2: TimeConstant | None = None
+
+    @field_validator("columns")
+    @classmethod
+    def _known(cls, value):
+        allowed = {"time", "me", "w1", "w2", "ms", "mL", "T2"}
+        unknown = sorted(set(value) - allowed)
+        if unknown:
+            raise ValueError(f"unknown column role {unknown[0]!r}; expected some of {sorted(allowed)}")
+        return value
+
+    @field_validator("T2")
+    @classmethod
+    def _seconds(cls, value, info: ValidationInfo):
+        return None if value is None else resolve_time_constant(value, _T2N(info))
+
+
+# -- estimators --------------------------------------------------------------------
+
+
+class FilterSpec(Strict):
+    T1: PositiveFloat = 0.203
+    Tc: PositiveFloat = 0.0026
+    Q: list[Finite] | list[list[Finite]] = [1e-6, 1e-6, 1e-4, 1e-3, 1e-5]
+    R: PositiveFloat = 4e-6
+    P0: list[Finite] | list[list[Finite]] = [1.0, 1.0, 1.0, 1.0, 1.0]
+    discretisation: Literal["euler", "substeps", "zoh"] = "euler"
+    substeps: Annotated[int, Field(ge=1, le=1000)] = 10
+    inv_T2_bounds: tuple[PositiveFloat, PositiveFloat] = (0.05, 50.0)
+
+
+class EstimatorInputs(Strict):
+    u: str = "me"
+    y: str = "w1"
+
+
+class ResetSpec(Strict):
+    time: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+    filters: list[Annotated[int, Field(ge=1)]] = Field(min_length=1)
+
+
+class _EstimatorBase(Strict):
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    filter: FilterSpec = FilterSpec()
+    inputs: EstimatorInputs = EstimatorInputs()
+
+
+def _time_constants(values, info: ValidationInfo) -> list[float]:
+    if not isinstance(values, list) or not values:
+        raise ValueError("expected a non-empty list of time constants (seconds or 'x T2N')")
+    return [resolve_time_constant(v, _T2N(info)) for v in values]
+
+
+class NekfSpec(_EstimatorBase):
+    type: Literal["NEKF"]
+    initial_T2: TimeConstant
+
+    @field_validator("initial_T2")
+    @classmethod
+    def _seconds(cls, value, info: ValidationInfo):
+        return resolve_time_constant(value, _T2N(info))
+
+
+class _BankSpec(_EstimatorBase):
+    initial_T2: list[Any] = Field(min_length=1)
+    resets: list[ResetSpec] = []
+
+    @field_validator("initial_T2")
+    @classmethod
+    def _seconds(cls, value, info: ValidationInfo):
+        return _time_constants(value, info)
+
+
+
+class MnekfSpec(_BankSpec):
+    type: Literal["MNEKF"]
+    gamma: PositiveFloat = 1e5
+    beta: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 10.0
+    error_source: Literal["prior", "posterior"] = "posterior"
+    error_floor: PositiveFloat = 1e-12
+
+
+class MmaeSpec(_BankSpec):
+    type: Literal["MMAE"]
+    weight_floor: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-3
+
+
+class ImmSpec(_BankSpec):
+    type: Literal["IMM"]
+    transition: Annotated[float, Field(gt=0, le=1)] | list[list[Finite]] = 0.98
+
+
+Estimator = Annotated[Union[NekfSpec, MnekfSpec, MmaeSpec, ImmSpec], Field(discriminator="type")]
+
+
+# -- the rest ----------------------------------------------------------------------
+
+
+class NoiseSpec(Strict):
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    std: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] = {}
+
+
+class TruthSpec(Strict):
+    """Where the reference values of the load torque and of T2 come from."""
+
+    mL: str | None = "load_torque"
+    T2: str | None = "T2"
+
+
+class Connection(Strict):
+    """``from`` an estimator output (``NAME.T2``, ``NAME.w2`` ...) ``to`` a plant input or
+    tunable parameter (``plant.NAME``); applied one step later (see the README)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    source: str = Field(alias="from")
+    target: str = Field(alias="to")
+    scale: Finite = 1.0
+    offset: Finite = 0.0
+
+
+class OutputsSpec(Strict):
+    folder: str | None = None
+    formats: list[Literal["csv", "mat", "parquet"]] = ["csv", "mat"]
+    figures: bool = True
+    chunk: Annotated[int, Field(ge=1, le=10_000_000)] = 8192
+
+
+def _plant_kind(value) -> str | None:
+    if isinstance(value, dict):
+        return "recording" if "recording" in value and "fmu" not in value else "fmu"
+    if isinstance(value, RecordingPlant):
+        return "recording"
+    return "fmu"
+
+
+class Scenario(Strict):
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    T2N: PositiveFloat = DEFAULT_T2N
+    step: PositiveFloat = 0.005
+    duration: PositiveFloat
+    plant: Annotated[
+        Union[Annotated[FmuPlant, Tag("fmu")], Annotated[RecordingPlant, Tag("recording")]],
+        Discriminator(_plant_kind),
+    ]
+    signals: dict[str, Signal] = {}
+    truth: TruthSpec = TruthSpec()
+    noise: NoiseSpec = NoiseSpec()
+    estimators: list[Estimator] = Field(default_factory=list)
+    connections: list[Connection] = []
+    outputs: OutputsSpec = OutputsSpec()
+
+    @property
+    def samples(self) -> int:
+        return int(round(self.duration / self.step)) + 1
+
+
+def _locate(document: Document, error: dict) -> tuple:
+    """Map a pydantic error location onto the document's key path."""
+    path = []
+    data = document.data
+    for part in error["loc"]:
+        if isinstance(part, str) and part in _UNION_TAGS:
+            continue  # pydantic names the union member; the document does not
+        if isinstance(data, dict) and isinstance(part, str):
+            key = part
+            if part == "source" and "from" in data:
+                key = "from"
+            elif part == "target" and "to" in data:
+                key = "to"
+            path.append(key)
+            data = data.get(key) if isinstance(data, dict) else None
+        elif isinstance(data, list) and isinstance(part, int):
+            path.append(part)
+            data = data[part] if 0 <= part < len(data) else None
+        else:
+            path.append(part)
+            data = None
+    return tuple(path)
+
+
+_UNION_TAGS = {
+    "fmu", "recording", "constant", "steps", "table", "ramp", "reversal", "csv",
+    "NEKF", "MNEKF", "MMAE", "IMM", "list[float]", "list[list[float]]", "float",
+    "function-after[_seconds(), list[any]]", "tuple[float, float]", "constrained-float",
+}
+
+
+def _message(error: dict) -> str:
+    text = error["msg"]
+    if text.startswith("Value error, "):
+        text = text[len("Value error, "):]
+    if error["type"] == "extra_forbidden":
+        return "unknown key"
+    if error["type"] == "missing":
+        return "required key is missing"
+    if error["type"] == "union_tag_invalid":
+        context = error.get("ctx", {})
+        return f"expected one of {context.get('expected_tags')}, got {context.get('tag')!r}"
+    given = error.get("input")
+    if error["type"] not in ("missing",) and not isinstance(given, (dict, list)):
+        return f"{text} (got {given!r})"
+    return text
+
+
+def validate(document: Document) -> Scenario:
+    raw_T2N = document.data.get("T2N", DEFAULT_T2N)
+    T2N = raw_T2N if isinstance(raw_T2N, (int, float)) and not isinstance(raw_T2N, bool) and raw_T2N > 0 else DEFAULT_T2N
+    context = {"T2N": float(T2N)}
+    try:
+        scenario = Scenario.model_validate(document.data, context=context)
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        # the most specific error first: a discriminated union reports one per member
+        first = max(errors, key=lambda e: len(e["loc"]))
+        if any(e["type"] in ("missing", "extra_forbidden") for e in errors):
+            first = next(e for e in errors if e["type"] in ("missing", "extra_forbidden"))
+        path = _locate(document, first)
+        if first["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            path = path + ("type",)
+        raise document.error(path, _message(first)) from None
+    except (TypeError, OverflowError, RecursionError) as exc:
+        raise ScenarioError(document.file, None, None, f"cannot be validated: {exc}") from None
+    check_semantics(scenario, document)
+    return scenario
+
+
+def check_semantics(scenario: Scenario, document: Document) -> None:
+    """What one key alone cannot say: consistency between keys."""
+    samples = scenario.duration / scenario.step
+    if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
+        raise document.error(("duration",), f"expected a multiple of step = {scenario.step} s, got {scenario.duration}")
+    if round(samples) > 100_000_000:
+        raise document.error(("duration",), f"expected at most 100 000 000 steps, got {round(samples)}")
+    seen = set()
+    for i, estimator in enumerate(scenario.estimators):
+        if estimator.name in seen:
+            raise document.error(("estimators", i, "name"), f"expected a unique name, {estimator.name!r} is used twice")
+        seen.add(estimator.name)
+        n = 1 if isinstance(estimator, NekfSpec) else len(estimator.initial_T2)
+        for j, reset in enumerate(getattr(estimator, "resets", [])):
+            for number in reset.filters:
+                if number > n:
+                    raise document.error(("estimators", i, "resets", j, "filters"),
+                                         f"expected filter numbers from 1 to {n}, got {number}")
+    plant = scenario.plant
+    if isinstance(plant, FmuPlant) and scenario.truth.T2:
+        name = scenario.truth.T2
+        if name in plant.parameters and plant.parameters[name] <= 0:
+            raise document.error(("plant", "parameters", name), f"expected a load time constant > 0, got {plant.parameters[name]}")
+        for j, event in enumerate(plant.events):
+            for key, value in event.set.items():
+                if key == name and value <= 0:
+                    raise document.error(("plant", "events", j, "set", key), f"expected a load time constant > 0, got {value}")
+            if event.time > scenario.duration:
+                raise document.error(("plant", "events", j, "time"), f"expected a time within the duration {scenario.duration} s")
+
+
+def load_scenario(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, Document]:
+    """Read, override (``--set``) and validate a scenario file."""
+    document = load_document(Path(path))
+    for assignment in overrides:
+        apply_override(document, assignment)
+    return validate(document), document

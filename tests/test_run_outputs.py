@@ -1,0 +1,105 @@
+"""`cosim run`: outputs, determinism, replay of a recording, stepping order (acceptance 1, 3, 5)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.io
+
+from conftest import ROOT
+from cosim.run import run_scenario
+from scenario_support import base_scenario, cosim, write
+
+
+def test_cosim_run_test4_writes_everything(tmp_path):
+    completed = cosim("run", ROOT / "scenarios" / "test4.yaml", "--out", tmp_path / "test4")
+    assert completed.returncode == 0, completed.stderr
+    assert "Traceback" not in completed.stderr
+    folder = tmp_path / "test4"
+    for name in ("timeseries.csv", "timeseries.mat", "metrics.json", "metrics.csv", "scenario.resolved.yaml",
+                 "run.json", "figures/figure3.png", "figures/figure3.pdf", "figures/figure4.png", "figures/figure4.pdf"):
+        assert (folder / name).stat().st_size > 0, name
+    lines = completed.stdout.splitlines()
+    assert lines[0].split() == ["Δw1", "Δw2", "Δms", "ΔmL", "ΔT2"]
+    assert any(line.startswith("MNEKF.NEKF3 ") for line in lines)
+    assert "complete" in lines[-1]
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert set(metrics["absolute"]) == {"MNEKF", "MNEKF.NEKF1", "MNEKF.NEKF2", "MNEKF.NEKF3"}
+    assert set(metrics["absolute"]["MNEKF"]) == {"w1", "w2", "ms", "mL", "T2"}
+    assert metrics["relative"]["MNEKF"]["T2"] == 100.0
+    status = json.loads((folder / "run.json").read_text())
+    assert status["complete"] and status["plant"]["guid"].startswith("{")
+    assert status["versions"]["fmpy"]
+    frame = pd.read_csv(folder / "timeseries.csv")
+    assert len(frame) == status["samples_planned"] == 2401
+    mat = scipy.io.loadmat(folder / "timeseries.mat", squeeze_me=True)
+    assert np.array_equal(mat["MNEKF_T2"], frame["MNEKF.T2"].to_numpy())
+    # the truth is never noisy; the estimators saw the noisy copy
+    assert np.std(frame["w1_measured"] - frame["w1"]) == pytest.approx(0.002, rel=0.1)
+
+
+def test_same_scenario_and_seed_twice_is_bit_identical(tmp_path):
+    scenario = write(tmp_path / "s.yaml", base_scenario())
+    first = run_scenario(scenario, out=tmp_path / "a")
+    second = run_scenario(scenario, out=tmp_path / "b")
+    assert (tmp_path / "a" / "timeseries.csv").read_bytes() == (tmp_path / "b" / "timeseries.csv").read_bytes()
+    assert first.absolute == second.absolute
+    other = run_scenario(scenario, ["noise.seed=4"], out=tmp_path / "c")
+    assert other.absolute != first.absolute
+
+
+def test_replaying_a_recording_gives_identical_estimates(tmp_path):
+    scenario = write(tmp_path / "s.yaml", base_scenario())
+    original = run_scenario(scenario, out=tmp_path / "run")
+    replay = base_scenario(
+        name="replay",
+        plant={"recording": str(tmp_path / "run" / "timeseries.csv"), "columns": {"w1": "w1_measured"}, "T2": "3 T2N"},
+        noise={"seed": 0, "std": {}},
+        signals={},
+    )
+    replayed = run_scenario(write(tmp_path / "replay.yaml", replay), out=tmp_path / "replay")
+    for column in ("MNEKF.T2", "MNEKF.w2", "MNEKF.NEKF1.weight", "NEKF.mL"):
+        assert np.array_equal(original.columns[column], replayed.columns[column]), column
+
+
+def test_an_estimate_reaches_the_plant_one_step_later(tmp_path, drive_fmu):
+    """connections: NEKF.w1 (scaled) drives the FMU's load torque; stepping the FMU by
+    hand with the estimate of the previous sample reproduces the run bit for bit."""
+    from fmu_support import LoggedFMU
+
+    spec = base_scenario(
+        plant={"fmu": str(drive_fmu), "parameters": {"T2": "2 T2N"}, "inputs": {"wRef": "speed_reference"}},
+        connections=[{"from": "NEKF.w1", "to": "plant.mL", "scale": 0.5}],
+        truth={"mL": None, "T2": "T2"},
+    )
+    result = run_scenario(write(tmp_path / "s.yaml", spec), out=tmp_path / "out")
+    estimate = result.columns["NEKF.w1"]
+    fmu = LoggedFMU(drive_fmu)
+    slave = fmu.slave()
+    slave.setReal([fmu.vr["T2"]], [2 * 0.203])
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    w2 = []
+    for k, t in enumerate(result.columns["time"]):
+        if k > 0:
+            slave.setReal([fmu.vr["mL"]], [0.5 * estimate[k - 1]])
+        slave.setReal([fmu.vr["wRef"]], [result.columns["speed_reference"][k]])
+        w2.append(slave.getReal([fmu.vr["w2"]])[0])
+        if k + 1 < len(result.columns["time"]):
+            slave.doStep(float(t), 0.005)
+    slave.freeInstance()
+    fmu.close()
+    assert np.array_equal(np.array(w2), result.columns["w2"])
+
+
+def test_parameter_event_changes_the_plant_and_the_reference_T2(tmp_path):
+    spec = base_scenario(plant={"fmu": base_scenario()["plant"]["fmu"], "parameters": {"T2": "1 T2N"},
+                                "events": [{"time": 0.5, "set": {"T2": "4 T2N"}}]})
+    result = run_scenario(write(tmp_path / "s.yaml", spec), out=tmp_path / "out")
+    T2 = result.columns["T2"] / 0.203
+    time = result.columns["time"]
+    assert np.all(T2[time < 0.5 - 1e-9] == pytest.approx(1.0)) and np.all(T2[time >= 0.5 - 1e-9] == pytest.approx(4.0))

@@ -1,0 +1,131 @@
+"""Every error path of a scenario: the message names the file, the key, the line and what
+was expected, and no Python traceback reaches the user (acceptance 4); a run killed
+midway keeps its partial results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from cosim.scenario import load_scenario
+from cosim.yaml_source import ScenarioError
+from scenario_support import base_scenario, cosim, write
+
+GOOD = yaml.safe_dump(base_scenario(), sort_keys=False)
+
+
+def line_of(text: str, needle: str) -> int:
+    for number, line in enumerate(text.splitlines(), start=1):
+        if needle in line:
+            return number
+    raise AssertionError(needle)
+
+
+CASES = [
+    # (description, replace this, with this, key in message, needle for the line, expected text)
+    ("unknown key", "duration: 1.0", "duration: 1.0\nspeed: 3", "speed", "speed: 3", "unknown key"),
+    ("wrong type", "duration: 1.0", "duration: long", "duration", "duration: long", "valid number"),
+    ("Ts <= 0", "step: 0.005", "step: 0", "step", "step: 0", "greater than 0"),
+    ("negative step", "step: 0.005", "step: -0.005", "step", "step: -0.005", "greater than 0"),
+    ("duration not a multiple", "duration: 1.0", "duration: 1.0023", "duration", "duration: 1.0023", "multiple of step"),
+    ("T2 <= 0", "T2: 3 T2N", "T2: -1 T2N", "plant.parameters.T2", "T2: -1 T2N", "time constant > 0"),
+    ("T2 zero seconds", "T2: 3 T2N", "T2: 0", "plant.parameters.T2", "T2: 0", "> 0"),
+    ("missing FMU", "fmu: ", "fmu: /nonexistent/", "plant.fmu", "fmu: /nonexistent/", "existing FMU file"),
+    ("bad initial T2", "- 6.5 T2N", "- fast", "estimators[0].initial_T2", "initial_T2", "time constant"),
+    ("unknown estimator type", "type: MNEKF", "type: UKF", "estimators[0].type", "type: UKF", "expected one of 'NEKF', 'MNEKF'"),
+    ("bad discretisation", "discretisation: zoh", "discretisation: rk4", "estimators[0].filter.discretisation",
+     "discretisation: rk4", "euler"),
+    ("negative gamma", "type: MNEKF", "type: MNEKF\n  gamma: -5", "estimators[0].gamma", "gamma: -5", "greater than 0"),
+    ("Q not PSD", "discretisation: zoh", "discretisation: zoh\n    Q: [1, 1, 1, 1, -1]", "estimators[0].filter.Q",
+     "Q: [1, 1, 1, 1, -1]", "positive semidefinite"),
+    ("reset of a missing filter", "type: MNEKF", "type: MNEKF\n  resets: [{time: 0.5, filters: [3]}]",
+     "estimators[0].resets[0].filters", "resets:", "from 1 to 2"),
+    ("unknown FMU variable", "T2: 3 T2N", "T2: 3 T2N\n    J2: 4", "plant.parameters.J2", "J2: 4", "real variable"),
+    ("unknown signal type", "type: reversal", "type: sawtooth", "signals.speed_reference.type", "type: sawtooth",
+     "got 'sawtooth'"),
+    ("noise of an unknown signal", "w1: 0.002", "w9: 0.002", "noise.std.w9", "w9: 0.002", "recorded signal"),
+    ("duplicate estimator name", "name: NEKF", "name: MNEKF", "estimators[1].name", "name: MNEKF\n", "unique name"),
+]
+
+
+@pytest.mark.parametrize("description, old, new, key, needle, expected", CASES, ids=[c[0] for c in CASES])
+def test_scenario_error_names_file_key_line_and_expectation(tmp_path, description, old, new, key, needle, expected):
+    assert old in GOOD, old
+    text = GOOD.replace(old, new, 1)
+    if description == "duplicate estimator name":
+        text = GOOD.replace("name: NEKF", "name: MNEKF", 1)
+        needle_line = [i for i, line in enumerate(text.splitlines(), 1) if "name: MNEKF" in line][1]
+    else:
+        needle_line = line_of(text, needle.rstrip("\n"))
+    path = write(tmp_path / "bad.yaml", text)
+    completed = cosim("run", path, "--out", tmp_path / "out")
+    assert completed.returncode == 2, completed.stdout + completed.stderr
+    assert "Traceback" not in completed.stderr
+    message = completed.stderr.strip()
+    assert len(message.splitlines()) == 1, message
+    assert f"{path}:{needle_line}: {key}:" in message, message
+    assert expected in message, message
+
+
+def test_invalid_yaml_names_the_line(tmp_path):
+    path = write(tmp_path / "bad.yaml", GOOD.replace("duration: 1.0", "duration: [1.0"))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert "not valid YAML" in str(info.value) and info.value.line is not None
+
+
+def test_missing_required_key_and_missing_file(tmp_path):
+    text = "\n".join(line for line in GOOD.splitlines() if not line.startswith("duration"))
+    with pytest.raises(ScenarioError, match=r"duration: required key is missing"):
+        load_scenario(write(tmp_path / "bad.yaml", text))
+    completed = cosim("run", tmp_path / "nothing.yaml")
+    assert completed.returncode == 2 and "nothing.yaml: no such file" in completed.stderr
+
+
+def test_set_overrides_any_key_and_its_errors_are_named(tmp_path):
+    path = write(tmp_path / "s.yaml", GOOD)
+    scenario, _ = load_scenario(path, ["estimators[0].gamma=2e5", "plant.parameters.T2=2 T2N", "noise.std.w1=0.01"])
+    assert scenario.estimators[0].gamma == 2e5
+    assert scenario.plant.parameters["T2"] == pytest.approx(2 * 0.203)
+    completed = cosim("run", path, "--set", "step=-1", "--out", tmp_path / "o")
+    assert completed.returncode == 2 and "step: Input should be greater than 0" in completed.stderr
+    assert "(set by --set)" in completed.stderr
+    completed = cosim("run", path, "--set", "estimators[7].gamma=1", "--out", tmp_path / "o")
+    assert completed.returncode == 2 and "index 7 is out of range" in completed.stderr
+
+
+def test_fmu_failure_midway_keeps_partial_results(tmp_path):
+    """A load torque ramp to absurd values makes the FMU's states overflow: the FMU refuses
+    the step, the run stops and says why (with the FMU's log line), and what was recorded
+    up to then is on disk, marked incomplete."""
+    spec = base_scenario(duration=2.0, estimators=[])
+    spec["signals"]["load_torque"] = {"type": "ramp", "slope": 1e306, "start": 0.5}
+    path = write(tmp_path / "s.yaml", spec)
+    completed = cosim("run", path, "--out", tmp_path / "out")
+    assert completed.returncode == 1
+    assert "Traceback" not in completed.stderr
+    assert "INCOMPLETE" in completed.stdout
+    assert "the plant failed at sample" in completed.stdout
+    assert "; FMU log: fmi2DoStep: " in completed.stdout and "is no longer finite" in completed.stdout
+    status = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert status["complete"] is False
+    recorded = status["samples_recorded"]
+    assert 100 <= recorded < status["samples_planned"]
+    assert status["stopped"]["sample"] == recorded
+    rows = (tmp_path / "out" / "timeseries.csv").read_text().count("\n") - 1
+    assert rows == recorded
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["complete"] is False and metrics["samples"] == recorded
+
+
+def test_estimator_divergence_midway_keeps_partial_results(tmp_path):
+    spec = base_scenario()
+    spec["noise"] = {"seed": 1, "std": {"w1": 1e300}}
+    path = write(tmp_path / "s.yaml", spec)
+    completed = cosim("run", path, "--out", tmp_path / "out")
+    assert completed.returncode == 1, completed.stderr
+    assert "estimator MNEKF.NEKF1 diverged at sample" in completed.stdout
+    status = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert status["complete"] is False and status["samples_recorded"] == status["stopped"]["sample"]
