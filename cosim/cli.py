@@ -7,6 +7,7 @@ exit status 2; a Python traceback reaching the user is a bug.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -71,6 +72,56 @@ def _paper_tests(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .figure5 import report
+    from .study import load_study
+    from .sweep import run_sweep
+    from .yaml_source import ScenarioError
+
+    try:
+        study, _ = load_study(args.study)
+        result = run_sweep(args.study, out=args.out, scheduler=args.scheduler, workers=args.workers, limit=args.limit)
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    print(f"{study.name}: {result.total} cases, {result.skipped} already done, {result.executed} run "
+          f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
+    print(f"results: {result.csv}")
+    if study.report == "figure5" and result.executed + result.skipped > 0:
+        verdicts = report(result.folder)["claims"]
+        for verdict in verdicts:
+            print(f"{'holds' if verdict['holds'] else 'does not hold'}: {verdict['claim']} ({verdict['evidence']})")
+        print(f"Figure 5 and the error matrices written to {result.folder}")
+    return 0 if result.failed == 0 else 1
+
+
+def _design(args: argparse.Namespace) -> int:
+    from .design import design
+    from .yaml_source import ScenarioError
+
+    low, high = args.interval
+    if not 0 < low < high:
+        raise UserError(f"--interval: expected 0 < LOW < HIGH (multiples of T2N), got {low} {high}")
+    if args.max_error <= 0:
+        raise UserError(f"--max-error: expected a positive T2 error, got {args.max_error}")
+    sweep_csv = Path(args.sweep) if args.sweep else None
+    if sweep_csv is not None and not sweep_csv.exists():
+        raise UserError(f"--sweep: {sweep_csv} not found")
+    try:
+        result = design(Path(args.out), Path(args.base), low, high, args.max_error, args.max_filters, args.max_us,
+                        sweep_csv, args.search_up_to, args.grid, args.workers, args.scheduler)
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    print(result["table"])
+    choice = result["choice"]
+    if choice is None:
+        print(f"no recommendation: {result['reason']}")
+        return 1
+    print(f"recommended: n = {choice.n}, initial T2 = {', '.join(f'{v:g}' for v in choice.initial)} x T2N "
+          f"(mean ΔT2 {choice.mean_error:.3f}, {choice.cost_us:.0f} µs per step): {result['reason']}")
+    print(f"trade-off figure and design.json written to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cosim",
@@ -128,6 +179,39 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", default="results/paper-tests", help="results folder (default %(default)s)")
     paper.set_defaults(handler=_paper_tests)
 
+    sweep = commands.add_parser(
+        "sweep",
+        help="run a study (a base scenario and axes) on Dask",
+        description="Expand a study into cases and run them on a Dask cluster; results stream to "
+        "OUT/sweep.csv, a rerun resumes.",
+    )
+    sweep.add_argument("study", help="study YAML file")
+    sweep.add_argument("--out", help="results folder (default results/<study name>/)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: cores; 0: serial)")
+    sweep.add_argument("--limit", type=int, help="run at most this many of the missing cases, then stop")
+    sweep.set_defaults(handler=_sweep)
+
+    plan = commands.add_parser(
+        "design",
+        help="recommend the number of internal filters and their initial T2",
+        description="Run (or read) the extended sweep over a T2 interval and recommend the smallest n "
+        "that meets the required identification error within the budget.",
+    )
+    plan.add_argument("--interval", nargs=2, type=float, default=[0.5, 6.5], metavar=("LOW", "HIGH"),
+                      help="where T2 may lie, in multiples of T2N (default 0.5 6.5)")
+    plan.add_argument("--max-error", type=float, required=True, help="required mean ΔT2 (in T2N) over the interval")
+    plan.add_argument("--max-filters", type=int, help="budget: at most this many filters")
+    plan.add_argument("--max-us", type=float, help="budget: at most this many µs per MNEKF step (measured here)")
+    plan.add_argument("--sweep", help="read this sweep.csv instead of running the sweep")
+    plan.add_argument("--base", default="scenarios/test1.yaml", help="base scenario (default %(default)s)")
+    plan.add_argument("--search-up-to", type=int, default=6, help="largest n to try (default %(default)s)")
+    plan.add_argument("--grid", type=int, default=25, help="true T2 values over the interval (default %(default)s)")
+    plan.add_argument("--workers", type=int, help="local Dask workers (default: cores; 0: serial)")
+    plan.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    plan.add_argument("--out", default="results/design", help="output folder (default %(default)s)")
+    plan.set_defaults(handler=_design)
+
     return parser
 
 
@@ -144,6 +228,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"cosim {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
+        sys.stdout = open(os.devnull, "w")
+        return 0
+    except Exception as exc:  # a bug of ours: one line for the user, the traceback on request
+        if os.environ.get("COSIM_DEBUG"):
+            raise
+        print(f"cosim {args.command}: internal error: {type(exc).__name__}: {exc} "
+              "(set COSIM_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

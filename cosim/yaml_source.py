@@ -47,6 +47,7 @@ class Document:
     file: str
     lines: dict = field(default_factory=dict)
     overridden: set = field(default_factory=set)
+    override_origin: str = "--set"
 
     def line_of(self, path) -> int | None:
         path = tuple(path)
@@ -59,7 +60,7 @@ class Document:
     def error(self, path, message: str) -> ScenarioError:
         path = tuple(path)
         if path and any(path[: i + 1] in self.overridden for i in range(len(path))):
-            return ScenarioError(self.file, format_path(path), None, message + " (set by --set)")
+            return ScenarioError(self.file, format_path(path), None, f"{message} (set by {self.override_origin})")
         return ScenarioError(self.file, format_path(path) or None, self.line_of(path), message)
 
 
@@ -152,13 +153,18 @@ def apply_override(document: Document, assignment: str) -> None:
         raise ScenarioError(document.file, assignment, None, "--set expects KEY=VALUE")
     key, _, raw = assignment.partition("=")
     try:
-        path = parse_key(key.strip())
-    except ValueError as exc:
-        raise ScenarioError(document.file, key, None, f"--set: {exc}") from None
-    try:
         value = yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError:
         value = raw
+    set_value(document, key.strip(), value)
+
+
+def set_value(document: Document, key: str, value) -> None:
+    """Set the value at a key path (``estimators[0].gamma``), creating mappings on the way."""
+    try:
+        path = parse_key(key)
+    except ValueError as exc:
+        raise ScenarioError(document.file, key, None, f"--set: {exc}") from None
     target = document.data
     for depth, part in enumerate(path[:-1]):
         nxt = path[depth + 1]

@@ -1,0 +1,118 @@
+"""The extended test's report: error matrices over (n, true T2), Figure 5, and the paper's claims.
+
+From ``sweep.csv`` of a study whose axes are the members' initial T2 sets (n = their
+number) and the true T2: the matrix of the MNEKF's identification error for every n and
+T2 (and of the other four variables), the three panels of the paper's Figure 5
+
+    (a) T2 error over n and true T2 (heat map),
+    (b) T2 error over n, averaged over the middle of the interval,
+    (c) the best n for each true T2,
+
+and a verdict on each of the paper's claims, with the numbers behind it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .metrics import VARIABLES
+from .plots import _pyplot, _save
+
+T2_AXIS = "plant.parameters.T2"
+SET_AXIS = "estimators[0].initial_T2"
+
+
+def _factor(value, T2N: float) -> float:
+    text = str(value)
+    match = re.match(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$", text)
+    return float(match.group(1)) if match else float(text) / T2N
+
+
+def matrices(frame: pd.DataFrame, estimator: str = "MNEKF", T2N: float = 0.203):
+    ok = frame[frame["status"] == "ok"].copy()
+    ok["n"] = ok[SET_AXIS].map(lambda v: len(json.loads(v)))
+    ok["T2_factor"] = ok[T2_AXIS].map(lambda v: _factor(v, T2N))
+    result = {}
+    for variable in VARIABLES:
+        table = ok.pivot_table(index="n", columns="T2_factor", values=f"{estimator}.{variable}", aggfunc="mean")
+        result[variable] = table.sort_index().sort_index(axis=1)
+    return result
+
+
+def claims(error: pd.DataFrame) -> list[dict]:
+    """The paper's Figure-5 claims, each with whether it holds here and why."""
+    ns = list(error.index)
+    T2 = np.array(error.columns, dtype=float)
+    values = error.to_numpy()
+    mid = (T2 >= 2.0) & (T2 <= 5.0)
+    mean_mid = values[:, mid].mean(axis=1)
+    out = []
+    few = values[[ns.index(n) for n in ns if n <= 3]].mean(axis=0)
+    many = values[[ns.index(n) for n in ns if n >= 4]].mean(axis=0)
+    share = float(np.mean(many < few))
+    out.append({"claim": "more internal filters give better T2 identification in most of the range",
+                "holds": share > 0.5,
+                "evidence": f"n >= 4 beats n <= 3 (mean error) at {100 * share:.0f} % of the true T2 values"})
+    drops = -np.diff(mean_mid)
+    out.append({"claim": "the biggest drop in error is from two to three filters",
+                "holds": bool(len(drops) > 1 and drops[0] == drops.max() and drops[0] > 0),
+                "evidence": "mid-range (2-5 T2N) mean error by n: "
+                            + ", ".join(f"n={n}: {e:.3f}" for n, e in zip(ns, mean_mid))})
+    lowest = int(np.argmin(T2))
+    best_low = ns[int(np.argmin(values[:, lowest]))]
+    out.append({"claim": "nearest 0.5 T2N, two filters are best",
+                "holds": best_low == 2,
+                "evidence": f"at T2 = {T2[lowest]:g} T2N the best n is {best_low}"})
+    nominal = int(np.argmin(np.abs(T2 - 1.0)))
+    small = min(values[ns.index(n), nominal] for n in ns if n <= 3)
+    large = [values[ns.index(n), nominal] for n in ns if n > 3]
+    out.append({"claim": "near T2N, more than three filters give larger errors",
+                "holds": bool(large) and all(v > small for v in large),
+                "evidence": f"at T2 = {T2[nominal]:g} T2N: best of n <= 3 {small:.3f}, n > 3 "
+                            + ", ".join(f"{v:.3f}" for v in large)})
+    return out
+
+
+def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test") -> list[Path]:
+    plt = _pyplot()
+    ns = np.array(error.index)
+    T2 = np.array(error.columns, dtype=float)
+    values = error.to_numpy()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    image = axes[0].pcolormesh(T2, ns, values, shading="nearest", cmap="viridis")
+    fig.colorbar(image, ax=axes[0], label="ΔT2 [-]")
+    axes[0].set_xlabel("true T2 / T2N")
+    axes[0].set_ylabel("number of internal filters n")
+    axes[0].set_title("(a) T2 error over n and true T2")
+    mid = (T2 >= 2.0) & (T2 <= 5.0)
+    axes[1].plot(ns, values[:, mid].mean(axis=1), "o-")
+    axes[1].set_xlabel("number of internal filters n")
+    axes[1].set_ylabel("mean ΔT2 over 2-5 T2N [-]")
+    axes[1].set_title("(b) T2 error over n, mid range")
+    axes[2].step(T2, ns[np.argmin(values, axis=0)], where="mid")
+    axes[2].plot(T2, ns[np.argmin(values, axis=0)], "o")
+    axes[2].set_xlabel("true T2 / T2N")
+    axes[2].set_ylabel("best n")
+    axes[2].set_yticks(ns)
+    axes[2].set_title("(c) best n for each true T2")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, stem)
+
+
+def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203) -> dict:
+    frame = pd.read_csv(folder / "sweep.csv")
+    tables = matrices(frame, estimator, T2N)
+    for variable, table in tables.items():
+        table.to_csv(folder / f"matrix_{variable}.csv")
+    verdicts = claims(tables["T2"])
+    figure5(folder / "figure5", tables["T2"], title=f"{estimator}: T2 identification error (extended test)")
+    (folder / "claims.json").write_text(json.dumps(verdicts, indent=2) + "\n")
+    return {"tables": tables, "claims": verdicts}

@@ -1,0 +1,144 @@
+"""Study files: a base scenario and the axes to vary, expanded into cases.
+
+    name: extended
+    base: test1.yaml                 # the base scenario, relative to the study file
+    axes:                            # the cartesian product of all axes
+      plant.parameters.T2: {from: 0.5, to: 6.5, count: 25, unit: T2N}
+      estimators[0].initial_T2:
+        - [6.5 T2N, 0.5 T2N]
+        - [6.5 T2N, 3.5 T2N, 0.5 T2N]
+      noise.seed: [1, 2]
+    cases:                           # or an explicit list (added after the product)
+      - {plant.parameters.T2: 2 T2N, noise.seed: 7}
+    outputs: {timeseries: false}
+
+Any scenario key can be an axis (the key syntax of ``cosim run --set``). A range is
+``{from, to, count}`` (evenly spaced, both ends included) or ``{from, to, step}``;
+``unit: T2N`` writes its values as multiples of T2N.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .scenario import Scenario, _locate, _message, check_semantics
+from .yaml_source import Document, ScenarioError, load_document, parse_key, set_value
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class RangeAxis(_Strict):
+    start: float = Field(alias="from", allow_inf_nan=False)
+    stop: float = Field(alias="to", allow_inf_nan=False)
+    count: Annotated[int, Field(ge=1, le=100_000)] | None = None
+    step: Annotated[float, Field(gt=0)] | None = None
+    unit: Literal["T2N"] | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.count is None) == (self.step is None):
+            raise ValueError("give either count or step")
+        if self.stop < self.start:
+            raise ValueError("'to' must not be below 'from'")
+        return self
+
+    def values(self) -> list:
+        if self.count is not None:
+            points = np.linspace(self.start, self.stop, self.count)
+        else:
+            points = np.arange(self.start, self.stop + self.step * 1e-9, self.step)
+        points = [float(round(p, 12)) for p in points]
+        return [f"{p:g} T2N" for p in points] if self.unit == "T2N" else points
+
+
+class StudyOutputs(_Strict):
+    folder: str | None = None
+    timeseries: bool = False
+
+
+class Study(_Strict):
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    base: str
+    axes: dict[str, RangeAxis | list[Any]] = {}
+    cases: list[dict[str, Any]] = []
+    outputs: StudyOutputs = StudyOutputs()
+    report: Literal["figure5"] | None = None
+
+    @model_validator(mode="after")
+    def _something(self):
+        if not self.axes and not self.cases:
+            raise ValueError("a study needs axes or cases")
+        for key in list(self.axes) + [k for case in self.cases for k in case]:
+            try:
+                parse_key(key)
+            except ValueError as exc:
+                raise ValueError(f"axis {key!r}: {exc}") from None
+        for key, values in self.axes.items():
+            if isinstance(values, list) and not values:
+                raise ValueError(f"axis {key!r} has no values")
+        return self
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a study: the values of the axes and the scenario they make."""
+
+    index: int
+    values: dict[str, Any]
+    case_id: str
+
+
+def load_study(path: str | Path) -> tuple[Study, Document]:
+    document = load_document(Path(path))
+    try:
+        study = Study.model_validate(document.data)
+    except ValidationError as exc:
+        first = max(exc.errors(include_url=False), key=lambda e: len(e["loc"]))
+        raise document.error(_locate(document, first), _message(first)) from None
+    base = Path(document.file).resolve().parent / study.base
+    if not base.exists():
+        raise document.error(("base",), f"expected an existing scenario file, {base} not found")
+    return study, document
+
+
+def expand(study: Study) -> list[Case]:
+    keys = list(study.axes)
+    value_lists = [axis.values() if isinstance(axis, RangeAxis) else list(axis) for axis in study.axes.values()]
+    combos = [dict(zip(keys, values)) for values in itertools.product(*value_lists)] if keys else []
+    combos += [dict(case) for case in study.cases]
+    cases = []
+    for i, values in enumerate(combos):
+        digest = hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
+        cases.append(Case(i, values, digest))
+    return cases
+
+
+def case_document(base: Document, case: Case) -> Document:
+    """The base scenario with the case's values set (as ``--set`` would)."""
+    document = Document(data=copy.deepcopy(base.data), file=base.file, lines=dict(base.lines),
+                        override_origin="the study")
+    for key, value in case.values.items():
+        set_value(document, key, copy.deepcopy(value))
+    return document
+
+
+def case_scenario(base: Document, case: Case) -> tuple[Scenario, Document]:
+    from .scenario import validate
+
+    document = case_document(base, case)
+    return validate(document), document
+
+
+__all__ = ["Case", "Study", "case_document", "case_scenario", "check_semantics", "expand", "load_study", "ScenarioError"]

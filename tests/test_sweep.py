@@ -1,0 +1,87 @@
+"""`cosim sweep` on a real Dask cluster (acceptance 1-4 of the studies issue)."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import yaml
+
+from cosim.sweep import run_sweep
+from scenario_support import base_scenario, cosim, write
+
+dask_distributed = pytest.importorskip("dask.distributed")
+
+
+@pytest.fixture
+def study(tmp_path):
+    base = base_scenario(duration=1.0)
+    base["estimators"] = [{"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "0.5 T2N"],
+                           "filter": {"discretisation": "zoh", "R": 0.1, "P0": [1, 1, 1, 1, 0.003]}}]
+    write(tmp_path / "base.yaml", base)
+    spec = {
+        "name": "small",
+        "base": "base.yaml",
+        "axes": {
+            "plant.parameters.T2": ["1 T2N", "3 T2N", "-1 T2N"],
+            "estimators[0].initial_T2": [["6.5 T2N", "0.5 T2N"], ["6.5 T2N", "3.5 T2N", "0.5 T2N"]],
+        },
+    }
+    return write(tmp_path / "study.yaml", spec)
+
+
+def read(path):
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_local_cluster_results_equal_the_serial_run_bit_for_bit(tmp_path, study):
+    with dask_distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None) as cluster:
+        distributed = run_sweep(study, out=tmp_path / "dask", scheduler=cluster.scheduler_address)
+    serial = run_sweep(study, out=tmp_path / "serial", workers=0)
+    assert distributed.path == serial.path == "replay"
+    assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (tmp_path / "serial" / "sweep.csv").read_bytes()
+    rows = read(tmp_path / "serial" / "sweep.csv")
+    assert len(rows) == 6
+    assert rows[0]["MNEKF.T2"] and rows[0]["MNEKF.NEKF2.w1"] and rows[1]["MNEKF.NEKF3.T2"]
+
+
+def test_a_failing_case_is_a_row_with_its_error_and_the_others_complete(tmp_path, study):
+    result = run_sweep(study, out=tmp_path / "out", workers=0)
+    rows = read(result.csv)
+    failed = [r for r in rows if r["status"] == "error"]
+    assert len(failed) == 2 and result.failed == 2
+    assert all(r["plant.parameters.T2"] == "-1 T2N" for r in failed)
+    assert "plant.parameters.T2: expected a time constant > 0" in failed[0]["error"]
+    assert all(r["MNEKF.T2"] for r in rows if r["status"] == "ok")
+    completed = cosim("sweep", study, "--out", tmp_path / "cli", "--workers", "0")
+    assert completed.returncode == 1 and "6 cases" in completed.stdout and "2 failed" in completed.stdout
+    assert "Traceback" not in completed.stderr
+
+
+def test_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study):
+    full = run_sweep(study, out=tmp_path / "full", workers=0)
+    first = run_sweep(study, out=tmp_path / "resumed", workers=0, limit=2)
+    assert first.executed == 2 and len(read(first.csv)) == 2
+    second = run_sweep(study, out=tmp_path / "resumed", workers=0)
+    assert second.skipped == 2 and second.executed == 4
+    assert (tmp_path / "resumed" / "sweep.csv").read_bytes() == full.csv.read_bytes()
+    third = run_sweep(study, out=tmp_path / "resumed", workers=0)
+    assert third.executed == 2  # only the failing cases are tried again
+
+
+def test_replay_and_full_cosimulation_give_identical_metrics(tmp_path, study):
+    replay = run_sweep(study, out=tmp_path / "replay", workers=0)
+    spec = yaml.safe_load(study.read_text())
+    spec["outputs"] = {"timeseries": True}
+    cosim_study = write(study.parent / "study_cosim.yaml", spec)
+    full = run_sweep(cosim_study, out=tmp_path / "cosim", workers=0)
+    assert replay.path == "replay" and full.path == "cosim"
+    a, b = read(replay.csv), read(full.csv)
+    metric_columns = [c for c in a[0] if c.startswith("MNEKF")]
+    for row_a, row_b in zip(a, b):
+        assert row_a["status"] == row_b["status"]
+        for column in metric_columns:
+            assert row_a[column] == row_b[column], column
+    assert (tmp_path / "cosim" / "case00000" / "timeseries.csv").exists()
