@@ -11,8 +11,12 @@ import os
 import sys
 from pathlib import Path
 
-PROJECT_FMU = Path("fmus/TwoMassDrive.fmu")
-PROJECT_MODEL = "TwoMassDrive.Drive"
+# The FMUs checked in under fmus/: (Modelica class, model identifier = file name).
+PROJECT_FMUS = (
+    ("TwoMassDrive.Drive", "TwoMassDrive"),
+    ("TwoMassDrive.Plant", "TwoMassPlant"),
+    ("TwoMassDrive.StateController", "TwoMassController"),
+)
 
 
 class UserError(Exception):
@@ -28,19 +32,21 @@ def _build_fmu(args: argparse.Namespace) -> int:
             raise UserError(
                 f"Modelica path '{root}' is not a directory (run from the project root or pass --modelica-path)"
             )
-    output = Path(args.output) if args.output else Path("fmus") / f"{args.model.split('.')[0]}.fmu"
-    try:
-        options = BuildOptions(
-            model=args.model,
-            roots=roots,
-            output=output,
-            identifier=args.identifier,
-            internal_step=args.internal_step,
-        )
-        path = build_fmu(options)
-    except ModelError as exc:
-        raise UserError(exc.one_line()) from None
-    print(f"built {path} from {args.model}")
+    if args.model is None:
+        if args.output or args.identifier:
+            raise UserError("--output and --identifier need --model (without it, all project FMUs are rebuilt)")
+        targets = [(model, identifier, Path("fmus") / f"{identifier}.fmu") for model, identifier in PROJECT_FMUS]
+    else:
+        identifier = args.identifier or args.model.split(".")[0]
+        targets = [(args.model, identifier, Path(args.output) if args.output else Path("fmus") / f"{identifier}.fmu")]
+    for model, identifier, output in targets:
+        try:
+            options = BuildOptions(model=model, roots=roots, output=output, identifier=identifier,
+                                   internal_step=args.internal_step)
+            path = build_fmu(options)
+        except ModelError as exc:
+            raise UserError(exc.one_line()) from None
+        print(f"built {path} from {model}")
     return 0
 
 
@@ -134,10 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="build an FMI 2.0 Co-Simulation FMU from a Modelica model",
         description=(
             "Flatten a Modelica model with rumoca, generate C with sympy and compile it with "
-            "fmpy's build tooling. Without arguments: rebuild fmus/TwoMassDrive.fmu from modelica/."
+            "fmpy's build tooling. Without --model: rebuild the project's FMUs in fmus/ from modelica/."
         ),
     )
-    build.add_argument("--model", default=PROJECT_MODEL, help="Modelica class (default %(default)s)")
+    build.add_argument("--model", help="Modelica class (default: all project FMUs)")
     build.add_argument(
         "--modelica-path",
         action="append",

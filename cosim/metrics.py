@@ -17,21 +17,49 @@ import numpy as np
 VARIABLES = ("w1", "w2", "ms", "mL", "T2")
 
 
+CHUNK = 65536  # rows per partial sum; the same in memory and when streaming from disk
+
+
 def mean_absolute_errors(columns: dict[str, np.ndarray], labels: list[str], T2N: float) -> dict:
-    """``{label: {variable: Delta or None}}`` from recorded columns (``w1`` ... truth,
-    ``LABEL.w1`` ... estimates)."""
+    """``{label: {variable: Delta or None}}`` from columns in memory (``w1`` ... truth,
+    ``LABEL.w1`` ... estimates); the same arithmetic as :func:`streamed_mean_absolute_errors`."""
+    names = [n for n in columns]
+    rows = len(next(iter(columns.values()))) if columns else 0
+
+    class _InMemory:
+        def __init__(self):
+            self.columns = names
+
+        def __len__(self):
+            return rows
+
+        def chunks(self, size):
+            stacked = np.stack([np.asarray(columns[n], dtype=float) for n in names], axis=1)
+            for start in range(0, rows, size):
+                yield stacked[start:start + size]
+
+    return streamed_mean_absolute_errors(_InMemory(), labels, T2N)
+
+
+def streamed_mean_absolute_errors(data, labels: list[str], T2N: float) -> dict:
+    """Eq. (15) accumulated over the chunks of a recording (:class:`~cosim.recorder.RawTable`)."""
+    index = {name: i for i, name in enumerate(data.columns)}
+    pairs = [(label, v) for label in labels for v in VARIABLES if v in index and f"{label}.{v}" in index]
+    sums = {pair: 0.0 for pair in pairs}
+    truth_seen = {v: False for v in VARIABLES}
+    for block in data.chunks(CHUNK):
+        for label, v in pairs:
+            truth = block[:, index[v]]
+            truth_seen[v] = truth_seen[v] or bool(np.any(~np.isnan(truth)))
+            sums[(label, v)] += float(np.sum(np.abs(truth - block[:, index[f"{label}.{v}"]])))
     result = {}
     for label in labels:
-        errors = {}
-        for variable in VARIABLES:
-            truth = columns.get(variable)
-            estimate = columns.get(f"{label}.{variable}")
-            if truth is None or estimate is None or len(truth) == 0 or np.all(np.isnan(truth)):
-                errors[variable] = None
-                continue
-            scale = 1.0 / T2N if variable == "T2" else 1.0
-            errors[variable] = float(np.mean(np.abs(np.asarray(truth) - np.asarray(estimate)))) * scale
-        result[label] = errors
+        result[label] = {}
+        for v in VARIABLES:
+            if (label, v) not in sums or not truth_seen[v] or len(data) == 0:
+                result[label][v] = None
+            else:
+                result[label][v] = sums[(label, v)] / len(data) * (1.0 / T2N if v == "T2" else 1.0)
     return result
 
 

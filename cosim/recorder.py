@@ -2,8 +2,9 @@
 
 Rows are collected in a fixed-size buffer and appended to a raw float64 file when the
 buffer is full, so a run of any length records with constant memory. At the end the
-raw file is opened as a memory map and converted, chunk by chunk or column by column,
-to CSV, Parquet (row groups) and MAT (one variable per column, streamed), then deleted.
+raw file is read back in chunks (:class:`RawTable`) and converted to CSV, Parquet (row
+groups) and MAT (a few columns per pass, one variable per column), then deleted; the
+metrics are accumulated over the same chunks.
 """
 
 from __future__ import annotations
@@ -42,33 +43,69 @@ class Recorder:
             self._filled = 0
         self._file.flush()
 
-    def close(self) -> np.ndarray:
-        """Flush and return the recording as a read-only memory map ``(rows, width)``."""
+    def close(self) -> "RawTable":
+        """Flush and return the recording for reading back."""
         self.flush()
         self._file.close()
-        if self.rows == 0:
-            return np.empty((0, self.width))
-        return np.memmap(self.path, dtype=np.float64, mode="r", shape=(self.rows, self.width))
+        return RawTable(self.path, self.rows, self.columns)
 
 
-def write_csv(path: Path, columns: list[str], data: np.ndarray, chunk: int = 65536) -> None:
+class RawTable:
+    """The raw recording, read in chunks so that reading it needs bounded memory."""
+
+    def __init__(self, path: Path, rows: int, columns: list[str]):
+        self.path, self.rows, self.columns = Path(path), rows, list(columns)
+        self.width = len(self.columns)
+
+    def __len__(self) -> int:
+        return self.rows
+
+    def chunks(self, size: int = 65536):
+        """Successive blocks ``(m, width)`` of rows."""
+        with open(self.path, "rb") as handle:
+            for _ in range(0, self.rows, size):
+                block = np.fromfile(handle, dtype=np.float64, count=size * self.width)
+                yield block.reshape(-1, self.width)
+
+    def load(self) -> np.ndarray:
+        return np.fromfile(self.path, dtype=np.float64, count=self.rows * self.width).reshape(self.rows, self.width)
+
+    def columns_of(self, indices: list[int], size: int = 65536) -> np.ndarray:
+        """Whole columns ``(rows, len(indices))``, gathered chunk by chunk."""
+        out = np.empty((self.rows, len(indices)))
+        start = 0
+        for block in self.chunks(size):
+            out[start:start + len(block)] = block[:, indices]
+            start += len(block)
+        return out
+
+    def strided(self, every: int, size: int = 65536) -> np.ndarray:
+        """Every ``every``-th row (for plots)."""
+        parts, offset = [], 0
+        for block in self.chunks(size):
+            first = (-offset) % every
+            parts.append(block[first::every])
+            offset += len(block)
+        return np.concatenate(parts) if parts else np.empty((0, self.width))
+
+
+def write_csv(path: Path, columns: list[str], data: RawTable) -> None:
     import pandas as pd
 
     with open(path, "w", newline="") as handle:
         handle.write(",".join(columns) + "\n")
-        for start in range(0, len(data), chunk):
-            block = pd.DataFrame(np.asarray(data[start:start + chunk]), columns=columns)
-            block.to_csv(handle, header=False, index=False, float_format="%.17g", lineterminator="\n")
+        for block in data.chunks():
+            frame = pd.DataFrame(block, columns=columns)
+            frame.to_csv(handle, header=False, index=False, float_format="%.17g", lineterminator="\n")
 
 
-def write_parquet(path: Path, columns: list[str], data: np.ndarray, chunk: int = 65536) -> None:
+def write_parquet(path: Path, columns: list[str], data: RawTable) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     schema = pa.schema([(c, pa.float64()) for c in columns])
     with pq.ParquetWriter(path, schema) as writer:
-        for start in range(0, max(len(data), 1), chunk):
-            block = np.asarray(data[start:start + chunk])
+        for block in data.chunks():
             writer.write_table(pa.Table.from_arrays([pa.array(block[:, i]) for i in range(len(columns))], schema=schema))
 
 
@@ -80,23 +117,29 @@ def mat_name(column: str) -> str:
     return name[:63]
 
 
-def write_mat(path: Path, columns: list[str], data: np.ndarray) -> None:
-    """MAT v5, one variable per column written one at a time, plus ``column_names``."""
+def write_mat(path: Path, columns: list[str], data: RawTable, per_pass: int = 8) -> None:
+    """MAT v5, one variable per column (``per_pass`` columns gathered per read of the
+    recording), plus ``column_names``."""
     from scipy.io.matlab._mio5 import MatFile5Writer
 
+    names, seen = [], set()
+    for i, column in enumerate(columns):
+        name = mat_name(column)
+        while name in seen:
+            name = name[:60] + f"_{i}"
+        seen.add(name)
+        names.append(name)
     with open(path, "wb") as handle:
         writer = MatFile5Writer(handle, oned_as="column")
         writer.put_variables({"column_names": np.array(columns, dtype=object)}, write_header=True)
-        seen = set()
-        for i, column in enumerate(columns):
-            name = mat_name(column)
-            while name in seen:
-                name = name[:60] + f"_{i}"
-            seen.add(name)
-            writer.put_variables({name: np.ascontiguousarray(data[:, i])}, write_header=False)
+        for first in range(0, len(columns), per_pass):
+            indices = list(range(first, min(first + per_pass, len(columns))))
+            block = data.columns_of(indices)
+            for j, i in enumerate(indices):
+                writer.put_variables({names[i]: np.ascontiguousarray(block[:, j])}, write_header=False)
 
 
-def write_formats(folder: Path, columns: list[str], data: np.ndarray, formats: list[str]) -> list[str]:
+def write_formats(folder: Path, columns: list[str], data: RawTable, formats: list[str]) -> list[str]:
     """Write ``timeseries.<fmt>`` for each format; returns what could not be written and why."""
     problems = []
     for fmt in formats:

@@ -35,6 +35,9 @@ from .recorder import Recorder, remove, write_formats
 from .scenario import FmuPlant, RecordingPlant, Scenario, load_scenario
 from .yaml_source import Document
 
+IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
+MAX_PLOT_POINTS = 20_000
+
 
 @dataclass
 class RunResult:
@@ -48,7 +51,7 @@ class RunResult:
     reference: str | None
     wall_time: float
     problems: list[str]
-    columns: dict[str, np.ndarray]
+    columns: dict[str, np.ndarray] | None  # None for runs too long to hold in memory
 
     def table(self) -> str:
         if not self.absolute:
@@ -113,21 +116,25 @@ def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, 
     try:
         return _finish(scenario, document, system, estimators, folder, data, stop, wall, figures)
     finally:
-        del data
         remove(raw)
 
 
 def _finish(scenario, document, system, estimators, folder, data, stop, wall, figures) -> RunResult:
     columns_list = system.layout.columns
     problems = write_formats(folder, columns_list, data, scenario.outputs.formats)
-    columns = {name: np.array(data[:, i]) for i, name in enumerate(columns_list)}
+    # The caller gets the columns in memory for runs of moderate size; a long run is read
+    # from its files (everything else below works chunk by chunk).
+    columns = None
+    if len(data) * len(columns_list) <= IN_MEMORY_VALUES:
+        table = data.load()
+        columns = {name: table[:, i] for i, name in enumerate(columns_list)}
     labels = []
     members_of = {}
     for estimator in estimators:
         labels.append(estimator.name)
         members_of[estimator.name] = [] if isinstance(estimator, NEKF) else list(estimator.member_names)
         labels.extend(members_of[estimator.name])
-    absolute = metrics_module.mean_absolute_errors(columns, labels, scenario.T2N) if len(data) else {}
+    absolute = metrics_module.streamed_mean_absolute_errors(data, labels, scenario.T2N) if len(data) else {}
     reference = _reference(estimators)
     relative = metrics_module.relative_errors(absolute, reference) if absolute else {}
     complete = stop is None
@@ -152,12 +159,15 @@ def _finish(scenario, document, system, estimators, folder, data, stop, wall, fi
     figure_paths = []
     if draw and len(data):
         figures_folder = folder / "figures"
+        every = max(1, len(data) // MAX_PLOT_POINTS)
+        sample = data.strided(every)
+        plotted = {name: sample[:, i] for i, name in enumerate(columns_list)}
         for estimator in estimators:
             suffix = "" if estimator is estimators[0] else f"_{estimator.name}"
-            figure_paths += figure3(figures_folder / f"figure3{suffix}", columns, estimator.name,
+            figure_paths += figure3(figures_folder / f"figure3{suffix}", plotted, estimator.name,
                                     members_of[estimator.name], scenario.T2N)
-        runs = [(label, columns["time"], columns[f"{label}.T2"]) for label in labels if f"{label}.T2" in columns]
-        figure_paths += figure4(figures_folder / "figure4", runs, (columns["time"], columns["T2"]), scenario.T2N,
+        runs = [(label, plotted["time"], plotted[f"{label}.T2"]) for label in labels if f"{label}.T2" in plotted]
+        figure_paths += figure4(figures_folder / "figure4", runs, (plotted["time"], plotted["T2"]), scenario.T2N,
                                 title=f"{scenario.name}: identification of T2")
 
     status = {

@@ -202,6 +202,29 @@ class FmuPlant(Strict):
             return {k: _mapping(v) for k, v in value.items()}
         return value
 
+class FmuComponent(Strict):
+    """A further FMU on the signal bus, e.g. a controller FMU beside a vendor's plant FMU.
+
+    ``inputs`` map FMU inputs to bus signals (signals, other FMUs' outputs, estimates
+    ``NAME.T2``); ``outputs`` publish FMU outputs on the bus under the given names.
+    """
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    fmu: str
+    parameters: dict[str, ParameterValue] = {}
+    start: dict[str, Finite] = {}
+    inputs: dict[str, Mapping] = {}
+    outputs: dict[str, Mapping] = {}
+    events: list[ParameterEvent] = []
+
+    @field_validator("inputs", "outputs", mode="before")
+    @classmethod
+    def _shorthand(cls, value):
+        if isinstance(value, dict):
+            return {k: _mapping(v) for k, v in value.items()}
+        return value
+
+
 class RecordingPlant(Strict):
     recording: str
     columns: dict[str, str] = {}
@@ -354,6 +377,8 @@ class Scenario(Strict):
     signals: dict[str, Signal] = {}
     truth: TruthSpec = TruthSpec()
     noise: NoiseSpec = NoiseSpec()
+    components: list[FmuComponent] = []
+    order: list[str] | None = None
     estimators: list[Estimator] = Field(default_factory=list)
     connections: list[Connection] = []
     outputs: OutputsSpec = OutputsSpec()
@@ -452,6 +477,14 @@ def check_semantics(scenario: Scenario, document: Document) -> None:
                     raise document.error(("estimators", i, "resets", j, "filters"),
                                          f"expected filter numbers from 1 to {n}, got {number}")
     plant = scenario.plant
+    names = ([plant.instance_name] if isinstance(plant, FmuPlant) else []) + [c.name for c in scenario.components]
+    for i, component in enumerate(scenario.components):
+        if names.count(component.name) > 1:
+            raise document.error(("components", i, "name"), f"expected a name used once, {component.name!r} is taken")
+        if isinstance(plant, RecordingPlant):
+            raise document.error(("components",), "expected no further FMUs when the plant is a recording")
+    if scenario.order is not None and sorted(scenario.order) != sorted(names):
+        raise document.error(("order",), f"expected each of {names} exactly once, got {scenario.order}")
     if isinstance(plant, FmuPlant) and scenario.truth.T2:
         name = scenario.truth.T2
         if name in plant.parameters and plant.parameters[name] <= 0:

@@ -57,9 +57,8 @@ def simulate_trajectory(base_file: str, values: dict) -> dict:
             stop = run.execute(recorder)
         finally:
             run.close()
-        data = recorder.close()
-        columns = {name: np.array(data[:, i]) for i, name in enumerate(run.layout.columns)}
-        del data
+        table = recorder.close().load()
+        columns = {name: table[:, i] for i, name in enumerate(run.layout.columns)}
     if stop is not None:
         raise RuntimeError(stop.message)
     return columns

@@ -39,6 +39,14 @@ def cosim(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     )
 
 
+PROJECT_FMUS = ("TwoMassDrive", "TwoMassPlant", "TwoMassController")
+
+
+@pytest.mark.parametrize("name", PROJECT_FMUS)
+def test_every_project_fmu_validates(project_root, name):
+    assert validate_fmu(str(project_root / "fmus" / f"{name}.fmu")) == []
+
+
 def test_fmpy_validate_reports_no_problems(drive_fmu):
     assert validate_fmu(str(drive_fmu)) == []
     completed = subprocess.run(
@@ -67,16 +75,17 @@ def test_fmu_contents(drive_fmu):
         assert f'name="{name}"' in description
 
 
-def test_rebuild_from_modelica_is_identical(drive_fmu, tmp_path):
-    """The committed FMU is not stale: rebuilt from modelica/ it has the same sources and
-    gives bit-identical results."""
-    rebuilt = tmp_path / "TwoMassDrive.fmu"
-    completed = cosim("build-fmu", "--modelica-path", str(MODELICA), "--output", str(rebuilt))
+def test_rebuild_from_modelica_is_identical(project_root, drive_fmu, tmp_path):
+    """The committed FMUs are not stale: `cosim build-fmu` rebuilds all of them from
+    modelica/ with the same sources, and the drive gives bit-identical results."""
+    completed = cosim("build-fmu", "--modelica-path", str(MODELICA), cwd=tmp_path)
     assert completed.returncode == 0, completed.stderr
-    with zipfile.ZipFile(drive_fmu) as old, zipfile.ZipFile(rebuilt) as new:
-        for name in sorted(n for n in old.namelist() if not n.startswith("binaries/")):
-            assert old.read(name) == new.read(name), f"{name} differs: run `cosim build-fmu`"
-        assert set(old.namelist()) == set(new.namelist())
+    for fmu in PROJECT_FMUS:
+        with zipfile.ZipFile(project_root / "fmus" / f"{fmu}.fmu") as old, zipfile.ZipFile(tmp_path / "fmus" / f"{fmu}.fmu") as new:
+            for name in sorted(n for n in old.namelist() if not n.startswith("binaries/")):
+                assert old.read(name) == new.read(name), f"{fmu}: {name} differs: run `cosim build-fmu`"
+            assert set(old.namelist()) == set(new.namelist())
+    rebuilt = tmp_path / "fmus" / "TwoMassDrive.fmu"
     committed = reversal_run(drive_fmu, {"T2": 3 * T2N})
     fresh = reversal_run(rebuilt, {"T2": 3 * T2N})
     assert np.array_equal(committed, fresh)

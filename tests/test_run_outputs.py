@@ -41,6 +41,18 @@ def test_cosim_run_test4_writes_everything(tmp_path):
     assert np.std(frame["w1_measured"] - frame["w1"]) == pytest.approx(0.002, rel=0.1)
 
 
+def test_parquet_output_equals_csv(tmp_path):
+    pytest.importorskip("pyarrow")
+    spec = base_scenario()
+    spec["outputs"]["formats"] = ["csv", "parquet", "mat"]
+    result = run_scenario(write(tmp_path / "s.yaml", spec), out=tmp_path / "out")
+    parquet = pd.read_parquet(tmp_path / "out" / "timeseries.parquet")
+    csv_frame = pd.read_csv(tmp_path / "out" / "timeseries.csv")
+    assert list(parquet.columns) == list(csv_frame.columns)
+    assert np.array_equal(parquet.to_numpy(), csv_frame.to_numpy(), equal_nan=True)
+    assert np.array_equal(parquet["MNEKF.T2"].to_numpy(), result.columns["MNEKF.T2"])
+
+
 def test_same_scenario_and_seed_twice_is_bit_identical(tmp_path):
     scenario = write(tmp_path / "s.yaml", base_scenario())
     first = run_scenario(scenario, out=tmp_path / "a")

@@ -85,3 +85,26 @@ def test_replay_and_full_cosimulation_give_identical_metrics(tmp_path, study):
         for column in metric_columns:
             assert row_a[column] == row_b[column], column
     assert (tmp_path / "cosim" / "case00000" / "timeseries.csv").exists()
+
+
+def test_design_recommends_from_a_sweep(tmp_path):
+    """`cosim design` on a small sweep over [1, 5] T2N: the table, the choice and its reason."""
+    import json
+
+    from conftest import ROOT
+
+    completed = cosim("design", "--interval", "1", "5", "--max-error", "10", "--max-filters", "3",
+                      "--search-up-to", "4", "--grid", "3", "--workers", "0",
+                      "--base", ROOT / "scenarios" / "test1.yaml", "--out", tmp_path / "design")
+    assert completed.returncode == 0, completed.stderr
+    assert "recommended: n = 2" in completed.stdout  # every n meets a loose requirement: the smallest wins
+    summary = json.loads((tmp_path / "design" / "design.json").read_text())
+    assert [o["n"] for o in summary["options"]] == [2, 3, 4]
+    assert [o["within_budget"] for o in summary["options"]] == [True, True, False]
+    assert summary["options"][1]["initial"] == [5.0, 3.0, 1.0]
+    assert (tmp_path / "design" / "design.png").exists()
+    strict = cosim("design", "--interval", "1", "5", "--max-error", "1e-6", "--max-filters", "3",
+                   "--sweep", tmp_path / "design" / "sweep.csv", "--base", ROOT / "scenarios" / "test1.yaml",
+                   "--out", tmp_path / "strict")
+    assert strict.returncode == 0
+    assert "no n reaches mean ΔT2 <= 1e-06 within the budget" in strict.stdout

@@ -1,0 +1,135 @@
+"""Benchmark: the master's stepping loop against a bare fmpy loop (prints figures).
+
+    python tests/benchmarks/bench_run_loop.py [--hours 1.0]
+
+In one process, on scenarios/test4.yaml (12 s, 2401 steps):
+- bare fmpy loop: setReal(wRef, mL) + getReal(w1, w2, ms, me) + doStep, same FMU and inputs;
+- the master without estimators (signals, noise, recording);
+- the master with test4's MNEKF (three members, closed-form ZOH model).
+Then a long run of ``--hours`` simulated hours (default 1 h = 720 000 steps) of the same
+scenario, with its peak resident memory against that of the 12 s run: the recording goes
+to disk in chunks, so memory does not grow with the length of the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from cosim.estimator_factory import build_estimators  # noqa: E402
+from cosim.master import Run  # noqa: E402
+from cosim.recorder import Recorder  # noqa: E402
+from cosim.run import run_scenario  # noqa: E402
+from cosim.scenario import load_scenario  # noqa: E402
+
+SCENARIO = ROOT / "scenarios" / "test4.yaml"
+
+
+def bare_loop(times: np.ndarray, w_ref: np.ndarray, m_load: np.ndarray) -> float:
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = ROOT / "fmus" / "TwoMassDrive.fmu"
+    description = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in description.modelVariables}
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu)), modelIdentifier="TwoMassDrive")
+    slave.instantiate()
+    slave.setReal([vr["T2"]], [2 * 0.203])
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    inputs = [vr["wRef"], vr["mL"]]
+    outputs = [vr["w1"], vr["w2"], vr["ms"], vr["me"]]
+    start = time.perf_counter()
+    for k, t in enumerate(times):
+        slave.setReal(inputs, [w_ref[k], m_load[k]])
+        slave.getReal(outputs)
+        if k + 1 < len(times):
+            slave.doStep(t, 0.005)
+    elapsed = time.perf_counter() - start
+    slave.terminate()
+    slave.freeInstance()
+    return elapsed
+
+
+def master_loop(overrides: list[str], with_estimators: bool) -> float:
+    scenario, document = load_scenario(SCENARIO, overrides)
+    if not with_estimators:
+        scenario = scenario.model_copy(update={"estimators": []})
+    run = Run(scenario, document, build_estimators(scenario, document), progress=False)
+    with tempfile.TemporaryDirectory() as folder:
+        recorder = Recorder(Path(folder) / "raw", run.layout.columns)
+        start = time.perf_counter()
+        run.execute(recorder)
+        elapsed = time.perf_counter() - start
+        recorder.close()
+    run.close()
+    return elapsed
+
+
+def peak_rss_during(function) -> tuple[float, int]:
+    process = psutil.Process()
+    peak = [process.memory_info().rss]
+    done = threading.Event()
+
+    def watch():
+        while not done.is_set():
+            peak[0] = max(peak[0], process.memory_info().rss)
+            time.sleep(0.2)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    start = time.perf_counter()
+    function()
+    elapsed = time.perf_counter() - start
+    done.set()
+    watcher.join()
+    return elapsed, peak[0]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--hours", type=float, default=1.0, help="length of the long run (0 to skip)")
+    args = parser.parse_args()
+    scenario, _ = load_scenario(SCENARIO)
+    times = np.arange(scenario.samples) * scenario.step
+    from cosim.master import build_signal
+
+    w_ref = build_signal(scenario.signals["speed_reference"], ROOT).values(times)
+    m_load = build_signal(scenario.signals["load_torque"], ROOT).values(times)
+    bare = min(bare_loop(times, w_ref, m_load) for _ in range(3))
+    plain = min(master_loop([], False) for _ in range(3))
+    full = min(master_loop([], True) for _ in range(3))
+    n = len(times)
+    print(f"test4, {n} steps, best of 3 runs:")
+    print(f"  bare fmpy loop (set + get + doStep)   {bare:7.3f} s  {bare / n * 1e6:7.1f} us/step")
+    print(f"  master, no estimator                  {plain:7.3f} s  {plain / n * 1e6:7.1f} us/step  ratio {plain / bare:5.2f}")
+    print(f"  master with the MNEKF (3 members)     {full:7.3f} s  {full / n * 1e6:7.1f} us/step  ratio {full / bare:5.2f}")
+    if args.hours > 0:
+        short_folder = tempfile.mkdtemp()
+        _, short_peak = peak_rss_during(lambda: run_scenario(SCENARIO, ["outputs.figures=false"], out=short_folder))
+        duration = args.hours * 3600
+        folder = tempfile.mkdtemp()
+        overrides = [f"duration={duration}", "outputs.figures=false", "outputs.formats=[csv]"]
+        elapsed, long_peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
+        steps = int(round(duration / 0.005)) + 1
+        size = (Path(folder) / "timeseries.csv").stat().st_size
+        print(f"long run: {duration:g} s simulated = {steps} steps in {elapsed:.1f} s "
+              f"({elapsed / steps * 1e6:.0f} us/step), timeseries.csv {size / 2**20:.0f} MiB")
+        print(f"  peak RSS {long_peak / 2**20:.0f} MiB (the 12 s run: {short_peak / 2**20:.0f} MiB); "
+              f"max RSS of the process {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
