@@ -36,9 +36,9 @@ import numpy as np
 from estimators import NEKF, FilterDivergedError
 
 from .plant import FmuRuntime, PlantError, Recording
-from .scenario import FmuComponent, FmuPlant, RecordingPlant, Scenario
+from .scenario import RecordingPlant, Scenario
 from .signals import Constant, Csv, Ramp, Reversal, Steps, Table
-from .yaml_source import Document, ScenarioError
+from .yaml_source import Document
 
 TRUTH = ("w1", "w2", "ms", "mL", "T2", "me")
 ESTIMATE_FIELDS = ("w1", "w2", "ms", "mL", "T2")

@@ -94,7 +94,8 @@ def write_csv(path: Path, columns: list[str], data: RawTable) -> None:
 
     with open(path, "w", newline="") as handle:
         handle.write(",".join(columns) + "\n")
-        for block in data.chunks():
+        # small blocks: formatting text is what costs memory here
+        for block in data.chunks(16384):
             frame = pd.DataFrame(block, columns=columns)
             frame.to_csv(handle, header=False, index=False, float_format="%.17g", lineterminator="\n")
 
@@ -117,9 +118,12 @@ def mat_name(column: str) -> str:
     return name[:63]
 
 
-def write_mat(path: Path, columns: list[str], data: RawTable, per_pass: int = 8) -> None:
-    """MAT v5, one variable per column (``per_pass`` columns gathered per read of the
-    recording), plus ``column_names``."""
+def write_mat(path: Path, columns: list[str], data: RawTable, per_pass: int = 1) -> None:
+    """MAT v5, one variable per column, plus ``column_names``.
+
+    A MAT variable is written whole, so each column is gathered from the recording on
+    its own pass (8 bytes per sample in memory, 5.8 MB for an hour at 5 ms).
+    """
     from scipy.io.matlab._mio5 import MatFile5Writer
 
     names, seen = [], set()

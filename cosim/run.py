@@ -32,7 +32,7 @@ from .estimator_factory import build_estimators
 from .master import Run, Stop
 from .plots import figure3, figure4
 from .recorder import Recorder, remove, write_formats
-from .scenario import FmuPlant, RecordingPlant, Scenario, load_scenario
+from .scenario import Scenario, load_scenario
 from .yaml_source import Document
 
 IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
@@ -196,4 +196,4 @@ def _reference(estimators) -> str | None:
     return estimators[0].name if estimators else None
 
 
-__all__ = ["RunResult", "run_scenario", "run_loaded", "FmuPlant", "RecordingPlant"]
+__all__ = ["RunResult", "run_scenario", "run_loaded"]

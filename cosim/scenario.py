@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -79,31 +80,26 @@ class ConstantSignal(Strict):
     value: Finite
 
 
+def _increasing_times(points):
+    times = [t for t, _ in points]
+    if times != sorted(times):
+        raise ValueError("the times must be in increasing order")
+    return points
+
+
 class StepsSignal(Strict):
     type: Literal["steps"]
-    steps: list[tuple[Annotated[float, Field(ge=0, allow_inf_nan=False)], Finite]] = Field(min_length=1)
+    steps: Annotated[
+        list[tuple[Annotated[float, Field(ge=0, allow_inf_nan=False)], Finite]],
+        Field(min_length=1),
+        AfterValidator(_increasing_times),
+    ]
     initial: Finite = 0.0
-
-    @field_validator("steps")
-    @classmethod
-    def _sorted(cls, steps):
-        times = [t for t, _ in steps]
-        if times != sorted(times):
-            raise ValueError("the step times must be in increasing order")
-        return steps
 
 
 class TableSignal(Strict):
     type: Literal["table"]
-    points: list[tuple[Finite, Finite]] = Field(min_length=1)
-
-    @field_validator("points")
-    @classmethod
-    def _sorted(cls, points):
-        times = [t for t, _ in points]
-        if times != sorted(times):
-            raise ValueError("the table times must be in increasing order")
-        return points
+    points: Annotated[list[tuple[Finite, Finite]], Field(min_length=1), AfterValidator(_increasing_times)]
 
 
 class RampSignal(Strict):
@@ -388,35 +384,33 @@ class Scenario(Strict):
         return int(round(self.duration / self.step)) + 1
 
 
+_ALIASES = {"source": "from", "target": "to"}
+_UNION_MEMBERS = {"NEKF", "MNEKF", "MMAE", "IMM", "fmu", "recording", "constant", "steps", "table", "ramp",
+                  "reversal", "csv"}
+
+
 def _locate(document: Document, error: dict) -> tuple:
-    """Map a pydantic error location onto the document's key path."""
+    """Map a pydantic error location onto the document's key path.
+
+    pydantic puts the names of union members (``MNEKF``, ``list[float]`` ...) into the
+    location; they are not keys of the document and are left out.
+    """
     path = []
     data = document.data
-    for part in error["loc"]:
-        if isinstance(part, str) and part in _UNION_TAGS:
-            continue  # pydantic names the union member; the document does not
-        if isinstance(data, dict) and isinstance(part, str):
-            key = part
-            if part == "source" and "from" in data:
-                key = "from"
-            elif part == "target" and "to" in data:
-                key = "to"
-            path.append(key)
-            data = data.get(key) if isinstance(data, dict) else None
-        elif isinstance(data, list) and isinstance(part, int):
+    loc = error["loc"]
+    for position, part in enumerate(loc):
+        if isinstance(part, int):
             path.append(part)
-            data = data[part] if 0 <= part < len(data) else None
-        else:
-            path.append(part)
-            data = None
+            data = data[part] if isinstance(data, list) and 0 <= part < len(data) else None
+        elif isinstance(data, dict):
+            key = part if part in data else _ALIASES.get(part, part)
+            deeper = position + 1 < len(loc)
+            if part in _UNION_MEMBERS and deeper and not isinstance(data.get(part), (dict, list)):
+                continue  # a union member's name (e.g. the plant kind "fmu"), not a key
+            if key in data or (part.isidentifier() and part not in _UNION_MEMBERS):
+                path.append(key)
+                data = data.get(key)
     return tuple(path)
-
-
-_UNION_TAGS = {
-    "fmu", "recording", "constant", "steps", "table", "ramp", "reversal", "csv",
-    "NEKF", "MNEKF", "MMAE", "IMM", "list[float]", "list[list[float]]", "float",
-    "function-after[_seconds(), list[any]]", "tuple[float, float]", "constrained-float",
-}
 
 
 def _message(error: dict) -> str:
@@ -431,7 +425,7 @@ def _message(error: dict) -> str:
         context = error.get("ctx", {})
         return f"expected one of {context.get('expected_tags')}, got {context.get('tag')!r}"
     given = error.get("input")
-    if error["type"] not in ("missing",) and not isinstance(given, (dict, list)):
+    if not isinstance(given, (dict, list)) and "got " not in text:
         return f"{text} (got {given!r})"
     return text
 

@@ -30,8 +30,8 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .scenario import Scenario, _locate, _message, check_semantics
-from .yaml_source import Document, ScenarioError, load_document, parse_key, set_value
+from .scenario import Scenario, _locate, _message
+from .yaml_source import Document, load_document, parse_key, set_value
 
 
 class _Strict(BaseModel):
@@ -141,4 +141,4 @@ def case_scenario(base: Document, case: Case) -> tuple[Scenario, Document]:
     return validate(document), document
 
 
-__all__ = ["Case", "Study", "case_document", "case_scenario", "check_semantics", "expand", "load_study", "ScenarioError"]
+__all__ = ["Case", "Study", "case_document", "case_scenario", "expand", "load_study"]

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics as metrics_module
+from .estimator_factory import build_estimators
 from .study import Case, Study, case_scenario, expand, load_study
 from .yaml_source import Document, ScenarioError, load_document
 
@@ -134,10 +135,8 @@ def plan(study: Study, document: Document) -> tuple[Path, Plan]:
     open_loop = True
     for case in cases:
         try:
-            scenario, _ = case_scenario(base, case)
-            from .estimator_factory import build_estimators
-
-            build_estimators(scenario, _)
+            scenario, case_doc = case_scenario(base, case)
+            build_estimators(scenario, case_doc)
         except ScenarioError as exc:
             errors[case.index] = str(exc)
             continue

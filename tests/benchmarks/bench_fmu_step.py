@@ -60,7 +60,7 @@ def main() -> None:
     description = read_model_description(str(FMU))
     directory = extract(str(FMU))
     try:
-        print(f"{"internal step [s]":>17} {'sub-steps':>9} {'doStep [us]':>12} {'loop [us]':>10}")
+        print(f"{'internal step [s]':>17} {'sub-steps':>9} {'doStep [us]':>12} {'loop [us]':>10}")
         for internal in (None, 1e-4, 1e-3):
             label = "2.5e-4 (default)" if internal is None else f"{internal:g}"
             sub = round(0.005 / (internal or 2.5e-4))

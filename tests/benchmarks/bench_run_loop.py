@@ -117,18 +117,16 @@ def main() -> None:
     print(f"  master, no estimator                  {plain:7.3f} s  {plain / n * 1e6:7.1f} us/step  ratio {plain / bare:5.2f}")
     print(f"  master with the MNEKF (3 members)     {full:7.3f} s  {full / n * 1e6:7.1f} us/step  ratio {full / bare:5.2f}")
     if args.hours > 0:
-        short_folder = tempfile.mkdtemp()
-        _, short_peak = peak_rss_during(lambda: run_scenario(SCENARIO, ["outputs.figures=false"], out=short_folder))
-        duration = args.hours * 3600
-        folder = tempfile.mkdtemp()
-        overrides = [f"duration={duration}", "outputs.figures=false", "outputs.formats=[csv]"]
-        elapsed, long_peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
-        steps = int(round(duration / 0.005)) + 1
-        size = (Path(folder) / "timeseries.csv").stat().st_size
-        print(f"long run: {duration:g} s simulated = {steps} steps in {elapsed:.1f} s "
-              f"({elapsed / steps * 1e6:.0f} us/step), timeseries.csv {size / 2**20:.0f} MiB")
-        print(f"  peak RSS {long_peak / 2**20:.0f} MiB (the 12 s run: {short_peak / 2**20:.0f} MiB); "
-              f"max RSS of the process {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+        print("long runs (csv + mat, no figures): peak resident memory against the simulated length")
+        for duration in (args.hours * 360, args.hours * 3600):
+            folder = tempfile.mkdtemp()
+            overrides = [f"duration={duration:g}", "outputs.figures=false", "outputs.formats=[csv, mat]"]
+            elapsed, peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
+            steps = int(round(duration / 0.005)) + 1
+            size = sum(f.stat().st_size for f in Path(folder).glob("timeseries.*"))
+            print(f"  {duration:7g} s = {steps:7d} steps in {elapsed:6.1f} s ({elapsed / steps * 1e6:4.0f} us/step, "
+                  f"files {size / 2**20:5.0f} MiB): peak RSS {peak / 2**20:4.0f} MiB")
+        print(f"  max RSS of the process {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
 
 
 if __name__ == "__main__":
