@@ -273,8 +273,10 @@ class Run:
         if isinstance(plant, RecordingPlant):
             return plant.T2 if plant.T2 is not None else math.nan
         name = self.scenario.truth.T2
-        if not name:
+        if name is None:
             return math.nan
+        if isinstance(name, float):
+            return name
         if name in plant.parameters:
             return plant.parameters[name]
         variable = self.units[[u.name for u in self.units].index(plant.instance_name)].runtime.variables.get(name)

@@ -328,10 +328,22 @@ class NoiseSpec(Strict):
 
 
 class TruthSpec(Strict):
-    """Where the reference values of the load torque and of T2 come from."""
+    """Where the reference values of the load torque and of T2 come from.
+
+    ``T2`` names the plant parameter that is the true load time constant (tracked through
+    events and connections), or gives its value (``2 T2N``, seconds) for an FMU that has
+    no such parameter, e.g. a vendor's plant parametrised by inertias.
+    """
 
     mL: str | None = "load_torque"
-    T2: str | None = "T2"
+    T2: str | float | None = "T2"
+
+    @field_validator("T2")
+    @classmethod
+    def _name_or_value(cls, value, info: ValidationInfo):
+        if isinstance(value, str) and value.isidentifier():
+            return value
+        return None if value is None else resolve_time_constant(value, _T2N(info))
 
 
 class Connection(Strict):

@@ -4,6 +4,7 @@ controller coupled with a vendor's plant), stepped in the documented order."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from conftest import ROOT
 from cosim.run import run_scenario
@@ -61,3 +62,60 @@ def test_split_drive_is_close_to_the_continuous_drive_fmu(tmp_path):
     for name, tolerance in (("w1", 0.02), ("w2", 0.02), ("ms", 0.1)):
         difference = np.abs(split.columns[name] - whole.columns[name]).max()
         assert 0 < difference < tolerance, (name, difference)
+
+
+SI_PLANT = """\
+within;
+package Vendor "A plant as a vendor might ship it: SI units, inertias and stiffness"
+  model TwoInertias "Two inertias coupled by a torsional spring"
+    parameter Real J1(unit = "kg.m2", min = 1e-9) = 0.004413 "Motor inertia";
+    parameter Real J2(unit = "kg.m2", min = 1e-9) = 0.008826 "Load inertia";
+    parameter Real c(unit = "N.m/rad", min = 1e-9) = 8.3612 "Shaft stiffness";
+    input Real tauMotor(unit = "N.m") "Motor torque";
+    input Real tauLoad(unit = "N.m") "Load torque";
+    output Real omegaMotor(unit = "rad/s", start = 0, fixed = true) "Motor speed";
+    output Real omegaLoad(unit = "rad/s", start = 0, fixed = true) "Load speed";
+    output Real tauShaft(unit = "N.m", start = 0, fixed = true) "Shaft torque";
+  equation
+    J1*der(omegaMotor) = tauMotor - tauShaft;
+    J2*der(omegaLoad) = tauShaft - tauLoad;
+    der(tauShaft) = c*(omegaMotor - omegaLoad);
+  end TwoInertias;
+end Vendor;
+"""
+
+
+def test_a_vendor_plant_in_SI_units_swaps_in_through_the_mapping(tmp_path):
+    """A plant FMU in SI units (built here from Modelica) replaces ours: the scenario maps
+    names and units (pu = SI / base), and the run reproduces the per-unit one."""
+    import yaml
+
+    from cosim.fmu_build import BuildOptions, build_fmu
+
+    omega_n, torque_n = 151.8, 3.3  # rad/s and N.m of the base
+    T1, T2, Tc = 0.203, 2 * 0.203, 0.0026
+    package = tmp_path / "Vendor"
+    package.mkdir()
+    (package / "package.mo").write_text(SI_PLANT)
+    fmu = build_fmu(BuildOptions(model="Vendor.TwoInertias", roots=(tmp_path,), output=tmp_path / "Vendor.fmu"))
+    spec = yaml.safe_load((ROOT / "scenarios" / "split_drive.yaml").read_text())
+    spec["duration"] = 4.0
+    spec["plant"] = {
+        "fmu": str(fmu),
+        "parameters": {"J1": T1 * torque_n / omega_n, "J2": T2 * torque_n / omega_n, "c": torque_n / (Tc * omega_n)},
+        "inputs": {"tauMotor": {"source": "me", "scale": torque_n},
+                   "tauLoad": {"source": "load_torque", "scale": torque_n}},
+        "outputs": {"w1": {"source": "omegaMotor", "scale": 1 / omega_n},
+                    "w2": {"source": "omegaLoad", "scale": 1 / omega_n},
+                    "ms": {"source": "tauShaft", "scale": 1 / torque_n}},
+    }
+    spec["components"][0]["fmu"] = str(ROOT / "fmus" / "TwoMassController.fmu")
+    spec["truth"] = {"T2": "2 T2N"}
+    path = tmp_path / "vendor.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    vendor = run_scenario(path, out=tmp_path / "vendor", figures=False)
+    ours = run_scenario(ROOT / "scenarios" / "split_drive.yaml", ["duration=4.0"], out=tmp_path / "ours", figures=False)
+    for name in ("w1", "w2", "ms", "me", "MNEKF.T2"):
+        assert np.abs(vendor.columns[name] - ours.columns[name]).max() < 1e-6, name
+    assert np.all(vendor.columns["T2"] == 2 * 0.203)
+    assert vendor.absolute["MNEKF"]["T2"] == pytest.approx(ours.absolute["MNEKF"]["T2"], rel=1e-4)
