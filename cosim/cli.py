@@ -101,7 +101,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from .design import design
+    from .design import DesignRequest, design
     from .yaml_source import ScenarioError
 
     low, high = args.interval
@@ -113,8 +113,11 @@ def _design(args: argparse.Namespace) -> int:
     if sweep_csv is not None and not sweep_csv.exists():
         raise UserError(f"--sweep: {sweep_csv} not found")
     try:
-        result = design(Path(args.out), Path(args.base), low, high, args.max_error, args.max_filters, args.max_us,
-                        sweep_csv, args.search_up_to, args.grid, args.workers, args.scheduler)
+        result = design(DesignRequest(
+            out=Path(args.out), base=Path(args.base), low=low, high=high, max_error=args.max_error,
+            max_filters=args.max_filters, max_us=args.max_us, sweep_csv=sweep_csv,
+            search_up_to=args.search_up_to, grid=args.grid, workers=args.workers, scheduler=args.scheduler,
+        ))
     except ScenarioError as exc:
         raise UserError(str(exc)) from None
     print(result["table"])

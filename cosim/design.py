@@ -79,8 +79,9 @@ def step_cost(base: Path, n: int, low: float, high: float, samples: int = 1500) 
     return (time.perf_counter() - start) / samples * 1e6
 
 
-def evaluate(frame: pd.DataFrame, base: Path, low: float, high: float, max_error: float,
-             max_filters: int | None, max_us: float | None, T2N: float) -> tuple[list[Option], Option | None, str]:
+def evaluate(frame: pd.DataFrame, request: "DesignRequest", T2N: float) -> tuple[list[Option], Option | None, str]:
+    base, low, high = request.base, request.low, request.high
+    max_error, max_filters, max_us = request.max_error, request.max_filters, request.max_us
     error = matrices(frame, "MNEKF", T2N)["T2"]
     error = error.loc[:, (error.columns >= low - 1e-9) & (error.columns <= high + 1e-9)]
     options = []
@@ -133,28 +134,46 @@ def figure(stem: Path, options: list[Option], choice: Option | None, max_error: 
     return _save(fig, stem)
 
 
-def design(out: Path, base: Path, low: float, high: float, max_error: float, max_filters: int | None,
-           max_us: float | None, sweep_csv: Path | None, search_up_to: int, grid: int,
-           workers: int | None, scheduler: str | None) -> dict:
+@dataclass(frozen=True)
+class DesignRequest:
+    """What the designer asks: the T2 interval (in T2N), the required mean T2 error, the
+    budget, and how to get the sweep (read ``sweep_csv``, or run it on Dask)."""
+
+    out: Path
+    base: Path
+    low: float
+    high: float
+    max_error: float
+    max_filters: int | None = None
+    max_us: float | None = None
+    sweep_csv: Path | None = None
+    search_up_to: int = 6
+    grid: int = 25
+    workers: int | None = None
+    scheduler: str | None = None
+
+
+def design(request: DesignRequest) -> dict:
     from .scenario import load_scenario
     from .sweep import run_sweep
 
-    scenario, _ = load_scenario(base)
+    r = request
+    scenario, _ = load_scenario(r.base)
+    sweep_csv = r.sweep_csv
     if sweep_csv is None:
-        study = write_study(out, base, low, high, search_up_to, grid)
-        result = run_sweep(study, out=out, workers=workers, scheduler=scheduler)
-        sweep_csv = result.csv
+        study = write_study(r.out, r.base, r.low, r.high, r.search_up_to, r.grid)
+        sweep_csv = run_sweep(study, out=r.out, workers=r.workers, scheduler=r.scheduler).csv
     frame = pd.read_csv(sweep_csv)
-    options, choice, reason = evaluate(frame, base, low, high, max_error, max_filters, max_us, scenario.T2N)
-    figure(out / "design", options, choice, max_error)
+    options, choice, reason = evaluate(frame, r, scenario.T2N)
+    figure(r.out / "design", options, choice, r.max_error)
     summary = {
-        "interval_T2N": [low, high],
-        "required_mean_dT2": max_error,
-        "budget": {"filters": max_filters, "us_per_step": max_us},
+        "interval_T2N": [r.low, r.high],
+        "required_mean_dT2": r.max_error,
+        "budget": {"filters": r.max_filters, "us_per_step": r.max_us},
         "options": [o.__dict__ for o in options],
         "recommended": None if choice is None else choice.__dict__,
         "reason": reason,
         "sweep": str(sweep_csv),
     }
-    (out / "design.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (r.out / "design.json").write_text(json.dumps(summary, indent=2) + "\n")
     return {"table": table(options), "choice": choice, "reason": reason, "summary": summary}
