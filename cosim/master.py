@@ -283,7 +283,15 @@ class Run:
         return variable.start if variable and variable.start is not None else math.nan
 
     def execute(self, recorder, chunk: int = 4096) -> Stop | None:
-        """Step all samples, appending rows to ``recorder``; returns why it stopped early."""
+        """Step all samples, appending rows to ``recorder``; returns why it stopped early.
+
+        numpy's floating-point warnings are silenced: a diverging estimator is reported
+        once, by its own check, with the filter and the sample.
+        """
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._execute(recorder, chunk)
+
+    def _execute(self, recorder, chunk: int) -> Stop | None:
         scenario, N, Ts = self.scenario, self.N, self.Ts
         rng = np.random.default_rng(scenario.noise.seed)
         row = np.full(len(self.layout.columns), np.nan)

@@ -78,7 +78,8 @@ def replay_estimator(spec_json: str, step: float, T2N: float, trajectories: list
     estimator = build_estimator(spec, step)
     u = np.stack([_seen(t, spec.inputs.u) for t in trajectories], axis=1)
     y = np.stack([_seen(t, spec.inputs.y) for t in trajectories], axis=1)
-    result = estimator.run(u, y)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        result = estimator.run(u, y)
     labels = [estimator.name] + ([] if isinstance(estimator, NEKF) else list(estimator.member_names))
     out = []
     for r, trajectory in enumerate(trajectories):
