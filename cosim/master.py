@@ -202,7 +202,7 @@ class Run:
     def _open(self, name: str, key: tuple, spec) -> FmuUnit:
         path = self.base / spec.fmu
         if not path.exists():
-            raise self.document.error(key + ("fmu",), f"expected an existing FMU file, {path} not found")
+            raise self.document.error(key + ("fmu",), f"expected an existing FMU file, {path.resolve()} not found")
         try:
             runtime = FmuRuntime(path, name)
         except PlantError as exc:

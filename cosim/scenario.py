@@ -15,6 +15,7 @@ file, the key path and its line, and what was expected.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 from pathlib import Path
@@ -425,12 +426,26 @@ def _locate(document: Document, error: dict) -> tuple:
     return tuple(path)
 
 
+def _known_keys() -> set[str]:
+    """Every key a scenario or study file may use (for "did you mean" hints)."""
+    keys, pending = set(), list(BaseModel.__subclasses__())
+    while pending:
+        model = pending.pop()
+        pending.extend(model.__subclasses__())
+        if model.__module__.startswith("cosim."):
+            for name, info in model.model_fields.items():
+                keys.add(info.alias or name)
+    return keys
+
+
 def _message(error: dict) -> str:
     text = error["msg"]
     if text.startswith("Value error, "):
         text = text[len("Value error, "):]
     if error["type"] == "extra_forbidden":
-        return "unknown key"
+        key = str(error["loc"][-1]) if error["loc"] else ""
+        close = difflib.get_close_matches(key, sorted(_known_keys()), n=1, cutoff=0.75)
+        return f"unknown key (did you mean {close[0]!r}?)" if close else "unknown key"
     if error["type"] == "missing":
         return "required key is missing"
     if error["type"] == "union_tag_invalid":
@@ -452,8 +467,11 @@ def validate(document: Document) -> Scenario:
         errors = exc.errors(include_url=False)
         # the most specific error first: a discriminated union reports one per member
         first = max(errors, key=lambda e: len(e["loc"]))
-        if any(e["type"] in ("missing", "extra_forbidden") for e in errors):
-            first = next(e for e in errors if e["type"] in ("missing", "extra_forbidden"))
+        # a misspelt key shows as an unknown key and a missing one: the unknown key has a line
+        for kind in ("extra_forbidden", "missing"):
+            if any(e["type"] == kind for e in errors):
+                first = next(e for e in errors if e["type"] == kind)
+                break
         path = _locate(document, first)
         if first["type"] in ("union_tag_invalid", "union_tag_not_found"):
             path = path + ("type",)

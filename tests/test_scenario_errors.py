@@ -69,6 +69,14 @@ def test_scenario_error_names_file_key_line_and_expectation(tmp_path, descriptio
     assert expected in message, message
 
 
+def test_a_misspelt_key_is_named_with_its_line_and_a_suggestion(tmp_path):
+    text = GOOD.replace("duration: 1.0", "duraton: 1.0")
+    path = write(tmp_path / "typo.yaml", text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert str(info.value) == f"{path}:{line_of(text, 'duraton')}: duraton: unknown key (did you mean 'duration'?)"
+
+
 def test_invalid_yaml_names_the_line(tmp_path):
     path = write(tmp_path / "bad.yaml", GOOD.replace("duration: 1.0", "duration: [1.0"))
     with pytest.raises(ScenarioError) as info:
