@@ -207,8 +207,15 @@ class Run:
             runtime = FmuRuntime(path, name)
         except PlantError as exc:
             raise self.document.error(key + ("fmu",), str(exc)) from None
-        unit = FmuUnit(name=name, runtime=runtime, key=key, spec=spec)
-        self.units.append(unit)  # closed with the others if a check below fails
+        try:
+            return self._bind(FmuUnit(name=name, runtime=runtime, key=key, spec=spec), path)
+        except BaseException:
+            runtime.close()
+            raise
+
+    def _bind(self, unit: FmuUnit, path: Path) -> FmuUnit:
+        """Check the spec's names against the FMU and resolve them to value references."""
+        runtime, key, spec = unit.runtime, unit.key, unit.spec
         for group in ("inputs", "parameters", "start"):
             for variable in getattr(spec, group):
                 if variable not in runtime.variables:
@@ -230,7 +237,6 @@ class Run:
         unit.output_scale = np.array([m.scale for m in spec.outputs.values()])
         unit.output_offset = np.array([m.offset for m in spec.outputs.values()])
         unit.events = sorted(((int(math.ceil(e.time / self.Ts - 1e-9)), e.set) for e in spec.events), key=lambda e: e[0])
-        self.units.pop()
         return unit
 
     def _prepare_bus(self) -> None:

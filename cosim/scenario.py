@@ -176,37 +176,9 @@ class ParameterEvent(Strict):
 CANONICAL_OUTPUTS = ("w1", "w2", "ms", "me")
 
 
-class FmuPlant(Strict):
-    fmu: str
-    instance_name: str = "plant"
-    parameters: dict[str, ParameterValue] = {}
-    start: dict[str, Finite] = {}
-    inputs: dict[str, Mapping] = Field(
-        default_factory=lambda: {
-            "wRef": Mapping(source="speed_reference"),
-            "mL": Mapping(source="load_torque"),
-        }
-    )
-    outputs: dict[str, Mapping] = Field(
-        default_factory=lambda: {name: Mapping(source=name) for name in CANONICAL_OUTPUTS}
-    )
-    events: list[ParameterEvent] = []
+class _FmuSpec(Strict):
+    """What every FMU of a scenario has: the file, its values, its bindings to the bus."""
 
-    @field_validator("inputs", "outputs", mode="before")
-    @classmethod
-    def _shorthand(cls, value):
-        if isinstance(value, dict):
-            return {k: _mapping(v) for k, v in value.items()}
-        return value
-
-class FmuComponent(Strict):
-    """A further FMU on the signal bus, e.g. a controller FMU beside a vendor's plant FMU.
-
-    ``inputs`` map FMU inputs to bus signals (signals, other FMUs' outputs, estimates
-    ``NAME.T2``); ``outputs`` publish FMU outputs on the bus under the given names.
-    """
-
-    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
     fmu: str
     parameters: dict[str, ParameterValue] = {}
     start: dict[str, Finite] = {}
@@ -220,6 +192,31 @@ class FmuComponent(Strict):
         if isinstance(value, dict):
             return {k: _mapping(v) for k, v in value.items()}
         return value
+
+
+class FmuPlant(_FmuSpec):
+    """The plant FMU; by default wired as the project's drive FMU."""
+
+    instance_name: str = "plant"
+    inputs: dict[str, Mapping] = Field(
+        default_factory=lambda: {
+            "wRef": Mapping(source="speed_reference"),
+            "mL": Mapping(source="load_torque"),
+        }
+    )
+    outputs: dict[str, Mapping] = Field(
+        default_factory=lambda: {name: Mapping(source=name) for name in CANONICAL_OUTPUTS}
+    )
+
+
+class FmuComponent(_FmuSpec):
+    """A further FMU on the signal bus, e.g. a controller FMU beside a vendor's plant FMU.
+
+    ``inputs`` map FMU inputs to bus signals (signals, other FMUs' outputs, estimates
+    ``NAME.T2``); ``outputs`` publish FMU outputs on the bus under the given names.
+    """
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
 
 
 class RecordingPlant(Strict):

@@ -9,8 +9,15 @@ import numpy as np
 from .two_mass_model import INV_T2
 
 
+class _MemberT2:
+    @property
+    def member_T2(self) -> np.ndarray:
+        """Every member's load time constant, ``1/x[4]``."""
+        return 1.0 / self.members[..., INV_T2]
+
+
 @dataclass(frozen=True, eq=False)
-class Estimate:
+class Estimate(_MemberT2):
     """The estimate after the measurement of one sample.
 
     x
@@ -38,13 +45,9 @@ class Estimate:
     scores: np.ndarray
     innovations: np.ndarray
 
-    @property
-    def member_T2(self) -> np.ndarray:
-        return 1.0 / self.members[:, INV_T2]
-
 
 @dataclass(frozen=True, eq=False)
-class Trajectory:
+class Trajectory(_MemberT2):
     """The estimates of a whole replay, the sample axis first.
 
     Shapes for ``N`` samples, ``n`` members and, when the replay was batched over ``R``
@@ -60,10 +63,6 @@ class Trajectory:
     weights: np.ndarray
     scores: np.ndarray
     innovations: np.ndarray
-
-    @property
-    def member_T2(self) -> np.ndarray:
-        return 1.0 / self.members[..., INV_T2]
 
     def __len__(self) -> int:
         return self.x.shape[0]

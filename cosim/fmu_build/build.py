@@ -57,7 +57,7 @@ class BuildOptions:
     compile: bool = True
 
     def __post_init__(self):
-        if not self.model or "." not in self.model and not self.model.isidentifier():
+        if not self.model or not all(part.isidentifier() for part in self.model.split(".")):
             raise ModelError(f"model name '{self.model}' is not a Modelica class name")
         if not (self.internal_step > 0):
             raise ModelError(f"internal step must be positive, got {self.internal_step}")
