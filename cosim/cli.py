@@ -24,7 +24,7 @@ class UserError(Exception):
 
 
 def _build_fmu(args: argparse.Namespace) -> int:
-    from .fmu_build import BuildOptions, ModelError, build_fmu
+    from .build import BuildOptions, ModelError, build_fmu
 
     roots = tuple(Path(p) for p in args.modelica_path)
     for root in roots:
@@ -52,7 +52,7 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from .run import run_scenario
-    from .yaml_source import ScenarioError
+    from .scenario import ScenarioError
 
     try:
         result = run_scenario(args.scenario, args.set or [], out=args.out, figures=False if args.no_figures else None)
@@ -66,8 +66,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _paper_tests(args: argparse.Namespace) -> int:
-    from .paper import run_paper_tests
-    from .yaml_source import ScenarioError
+    from .studies.paper import run_paper_tests
+    from .scenario import ScenarioError
 
     try:
         run_paper_tests(Path(args.scenarios), Path(args.out))
@@ -79,10 +79,10 @@ def _paper_tests(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .figure5 import report
-    from .study import load_study
-    from .sweep import run_sweep
-    from .yaml_source import ScenarioError
+    from .studies.figure5 import report
+    from .studies.study import load_study
+    from .studies.sweep import run_sweep
+    from .scenario import ScenarioError
 
     try:
         study, _ = load_study(args.study)
@@ -101,8 +101,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from .design import DesignRequest, design
-    from .yaml_source import ScenarioError
+    from .studies.design import DesignRequest, design
+    from .scenario import ScenarioError
 
     low, high = args.interval
     if not 0 < low < high:
@@ -132,6 +132,11 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command.
+
+    Long, but only declarations: one block per sub-command, read top to bottom like
+    the ``--help`` it prints.
+    """
     parser = argparse.ArgumentParser(
         prog="cosim",
         description="Co-simulation of two-mass drive FMUs with NEKF/MNEKF estimators.",

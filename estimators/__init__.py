@@ -12,21 +12,25 @@ from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
 from .mnekf import MNEKF
 from .nekf import NEKF
+from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting
 from .results import Estimate, Trajectory
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
 
 __all__ = [
     "DISCRETISATIONS",
+    "ESTIMATE_FIELDS",
     "Estimate",
     "EstimatorConfigError",
     "FilterBank",
     "FilterConfig",
     "FilterDivergedError",
     "IMM",
+    "MEMBER_FIELDS",
     "MMAE",
     "MNEKF",
     "MultipleModelEstimator",
     "NEKF",
+    "Reporting",
     "Reset",
     "Trajectory",
     "TwoMassModel",

@@ -16,6 +16,7 @@ import numpy as np
 from .bank import FilterBank
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
+from .reporting import Reporting
 from .results import Estimate, Trajectory
 from .two_mass_model import INV_T2, N_STATES
 
@@ -36,7 +37,7 @@ class _RunState:
     extra: dict = field(default_factory=dict)
 
 
-class MultipleModelEstimator:
+class MultipleModelEstimator(Reporting):
     """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2``.
 
     Subclasses define :meth:`_initial_scores` and :meth:`_weigh` (and may override
@@ -61,6 +62,10 @@ class MultipleModelEstimator:
     @property
     def member_names(self) -> list[str]:
         return [f"{self.name}.NEKF{i + 1}" for i in range(self.n)]
+
+    @property
+    def member_labels(self) -> list[str]:
+        return self.member_names
 
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:
         schedule: dict[int, list[int]] = {}
@@ -106,9 +111,12 @@ class MultipleModelEstimator:
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
         weights = self._weigh(state, y)
         members = bank.x.reshape(runs, n, N_STATES)
+        fused = (weights[:, None, :] @ members)[:, 0, :]
+        T2 = (weights / members[..., INV_T2]).sum(axis=1)  # Eq. (14) applied to T2
+        fused[:, INV_T2] = 1.0 / T2  # so that the fused state is [w1, w2, ms, mL, 1/T2_M]
         record = (
-            (weights[:, None, :] @ members)[:, 0, :],
-            (weights / members[..., INV_T2]).sum(axis=1),
+            fused,
+            T2,
             members,
             np.diagonal(bank.P, axis1=1, axis2=2).reshape(runs, n, N_STATES).copy(),
             weights,

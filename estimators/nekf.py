@@ -22,11 +22,12 @@ import numpy as np
 
 from .config import FilterConfig, initial_states, state_vector
 from .errors import EstimatorConfigError, FilterDivergedError
+from .reporting import Reporting
 from .results import Estimate, Trajectory
 from .two_mass_model import INV_T2, N_STATES
 
 
-class NEKF:
+class NEKF(Reporting):
     """One NEKF started at ``initial_T2`` (s), or at a full ``initial_state``."""
 
     kind = "NEKF"
@@ -55,6 +56,10 @@ class NEKF:
     @property
     def member_names(self) -> list[str]:
         return [self.name]
+
+    @property
+    def member_labels(self) -> list[str]:
+        return []  # a single filter is its own only member: no member columns
 
     def _clip(self) -> None:
         lo, hi = self.config.inv_T2_bounds

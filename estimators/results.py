@@ -21,7 +21,11 @@ class Estimate(_MemberT2):
     """The estimate after the measurement of one sample.
 
     x
-        fused state ``[w1, w2, ms, mL, 1/T2]`` (for one filter, its state).
+        fused state ``[w1, w2, ms, mL, 1/T2]`` (for one filter, its state). For a
+        multiple-model estimator the first four entries are Eq. (14), the weighted sum of
+        the members' states, and the fifth is ``1/T2`` of the fused ``T2`` below, so
+        that ``x[4] == 1/T2`` holds for every estimator (it is *not* the weighted sum of
+        the members' ``1/T2``).
     T2
         fused load time constant (s). For a multiple-model estimator this is the weighted
         sum of the members' T2 (Eq. 14 applied to T2, not to 1/T2).

@@ -96,6 +96,11 @@ def test_any_filter_argument_is_accepted_or_rejected_with_the_documented_error(a
     except EstimatorConfigError as error:
         assert error.argument == argument
         return
+    lo, hi = config.inv_T2_bounds
+    if not lo <= 1 / T2N <= hi:  # accepted bounds that exclude the start: the filter says so
+        with pytest.raises(EstimatorConfigError, match="inside the bounds"):
+            NEKF(config, T2N)
+        return
     # what was accepted runs, or reports its divergence with the documented error
     try:
         estimate = NEKF(config, T2N).step(0.1, 0.0)
@@ -185,12 +190,11 @@ def test_baselines_share_the_interface_and_keep_their_weights_alive():
     y = d.measured_w1(0.002, seed=2)
     config = FilterConfig(discretisation="zoh")
     initial = np.array([6.5, 0.5, 3.5]) * T2N
-    for estimator in (MMAE(config, initial), IMM(config, initial, transition=0.95)):
+    for estimator, least_weight in ((MMAE(config, initial), 1e-3 * 0.999), (IMM(config, initial, transition=0.95), 0.0)):
         run = estimator.run(d.me, y)
         assert np.allclose(run.weights.sum(axis=1), 1.0)
         assert np.all(run.weights > 0)
-        if isinstance(estimator, MMAE):
-            assert run.weights.min() >= estimator.weight_floor * 0.999
+        assert run.weights.min() >= least_weight  # the MMAE's floor, 1e-3 by default
         # both identify T2 on these data
         assert abs(run.T2[d.time > 2].mean() / (3 * T2N) - 1) < 0.05, type(estimator).__name__
         assert run.T2[0] == pytest.approx(np.mean(initial), rel=1e-12)

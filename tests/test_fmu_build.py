@@ -17,7 +17,7 @@ from fmu_support import LoggedFMU, run_drive
 
 pytest.importorskip("rumoca")
 
-from cosim.fmu_build import BuildOptions, build_fmu  # noqa: E402
+from cosim.build import BuildOptions, build_fmu  # noqa: E402
 
 
 def reversal_run(path: Path, parameters=None) -> np.ndarray:

@@ -40,8 +40,10 @@ def test_weights_positive_and_normalised_at_every_step(data):
     assert np.all(trajectory.weights > 0)
     assert np.allclose(trajectory.weights.sum(axis=1), 1.0, rtol=0, atol=1e-14)
     fused = (trajectory.weights[:, :, None] * trajectory.members).sum(axis=1)
-    assert np.allclose(trajectory.x, fused, rtol=0, atol=1e-13)
+    assert np.allclose(trajectory.x[:, :4], fused[:, :4], rtol=0, atol=1e-13)
     assert np.allclose(trajectory.T2, (trajectory.weights / trajectory.members[:, :, 4]).sum(axis=1))
+    # the fused state's fifth entry is 1/T2 of the fused T2 (Eq. 14 fuses T2, not 1/T2)
+    assert np.array_equal(trajectory.x[:, 4], 1.0 / trajectory.T2)
 
 
 def test_equal_filters_keep_equal_weights(data):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import pytest
 
 from conftest import ROOT
-from cosim.metrics import VARIABLES
+from cosim.run.metrics import VARIABLES
 from cosim.run import run_scenario
 
 

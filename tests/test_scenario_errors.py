@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from cosim.scenario import load_scenario
-from cosim.yaml_source import ScenarioError
+from cosim.scenario import ScenarioError
 from scenario_support import base_scenario, cosim, write
 
 GOOD = yaml.safe_dump(base_scenario(), sort_keys=False)
@@ -137,3 +137,31 @@ def test_estimator_divergence_midway_keeps_partial_results(tmp_path):
     assert "estimator MNEKF.NEKF1 diverged at sample" in completed.stdout
     status = json.loads((tmp_path / "out" / "run.json").read_text())
     assert status["complete"] is False and status["samples_recorded"] == status["stopped"]["sample"]
+
+
+UNKNOWN_BUS_NAMES = [
+    # (key path, how to break it, needle of its line, names that must be listed)
+    ("plant.inputs.mL", lambda s: s["plant"].update(inputs={"wRef": "speed_reference", "mL": "load_torqe"}),
+     "mL: load_torqe", ["load_torque", "speed_reference"]),
+    ("connections[0].from", lambda s: s.update(connections=[{"from": "MNEKF.T3", "to": "plant.T2"}]),
+     "from: MNEKF.T3", ["MNEKF.T2"]),
+    ("estimators[1].inputs.y", lambda s: s["estimators"][1].update(inputs={"u": "me", "y": "w_1"}),
+     "y: w_1", ["w1", "me", "speed_reference"]),
+]
+
+
+@pytest.mark.parametrize("key, breaks, needle, listed", UNKNOWN_BUS_NAMES, ids=[c[0] for c in UNKNOWN_BUS_NAMES])
+def test_a_name_not_on_the_bus_fails_at_load_with_its_line_and_the_names_there_are(tmp_path, key, breaks, needle, listed):
+    """Every bus name is resolved before the first step: a misspelt source is never a silent 0.0."""
+    scenario = base_scenario()
+    breaks(scenario)
+    text = yaml.safe_dump(scenario, sort_keys=False)
+    path = write(tmp_path / "bus.yaml", text)
+    completed = cosim("run", path, "--out", tmp_path / "out")
+    assert completed.returncode == 2, completed.stdout + completed.stderr
+    message = completed.stderr.strip()
+    assert len(message.splitlines()) == 1 and "Traceback" not in message, message
+    assert f"{path}:{line_of(text, needle)}: {key}:" in message, message
+    for name in listed:
+        assert name in message, (name, message)
+    assert not (tmp_path / "out" / "timeseries.csv").exists()

@@ -9,11 +9,12 @@ import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from cosim.estimator_factory import build_estimators
-from cosim.master import Run
-from cosim.recorder import Recorder
+from cosim.run.estimators import build_estimators
+from cosim.run import Simulation
+from cosim.run.recorder import Recorder
 from cosim.scenario import validate
-from cosim.yaml_source import ScenarioError, parse_yaml
+from cosim.scenario import ScenarioError
+from cosim.scenario.source import parse_yaml
 from scenario_support import base_scenario
 
 BASE = base_scenario(duration=0.1)
@@ -79,7 +80,7 @@ def test_generated_scenarios_run_or_fail_with_the_scenario_error(tmp_path_factor
         document = parse_yaml(text, str(folder / "fuzz.yaml"))
         scenario = validate(document)
         estimators = build_estimators(scenario, document)
-        run = Run(scenario, document, estimators, progress=False)
+        run = Simulation(scenario, document, estimators, progress=False)
     except ScenarioError as error:
         assert str(error).startswith(str(folder / "fuzz.yaml"))
         event(f"rejected: {error.key or 'document'}".split("[")[0])

@@ -7,7 +7,7 @@ import csv
 import pytest
 import yaml
 
-from cosim.sweep import run_sweep
+from cosim.studies.sweep import run_sweep
 from scenario_support import base_scenario, cosim, write
 
 dask_distributed = pytest.importorskip("dask.distributed")

@@ -27,9 +27,9 @@ import psutil
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from cosim.estimator_factory import build_estimators  # noqa: E402
-from cosim.master import Run  # noqa: E402
-from cosim.recorder import Recorder  # noqa: E402
+from cosim.run.estimators import build_estimators  # noqa: E402
+from cosim.run import Simulation  # noqa: E402
+from cosim.run.recorder import Recorder  # noqa: E402
 from cosim.run import run_scenario  # noqa: E402
 from cosim.scenario import load_scenario  # noqa: E402
 
@@ -67,7 +67,7 @@ def master_loop(overrides: list[str], with_estimators: bool) -> float:
     scenario, document = load_scenario(SCENARIO, overrides)
     if not with_estimators:
         scenario = scenario.model_copy(update={"estimators": []})
-    run = Run(scenario, document, build_estimators(scenario, document), progress=False)
+    run = Simulation(scenario, document, build_estimators(scenario, document), progress=False)
     with tempfile.TemporaryDirectory() as folder:
         recorder = Recorder(Path(folder) / "raw", run.layout.columns)
         start = time.perf_counter()
@@ -104,7 +104,7 @@ def main() -> None:
     args = parser.parse_args()
     scenario, _ = load_scenario(SCENARIO)
     times = np.arange(scenario.samples) * scenario.step
-    from cosim.master import build_signal
+    from cosim.run.signals import build_signal
 
     w_ref = build_signal(scenario.signals["speed_reference"], ROOT).values(times)
     m_load = build_signal(scenario.signals["load_torque"], ROOT).values(times)

@@ -28,7 +28,7 @@ def worker_peak_kib() -> int:
 def main() -> None:
     from dask.distributed import Client, LocalCluster
 
-    from cosim.sweep import run_sweep
+    from cosim.studies.sweep import run_sweep
 
     study = ROOT / "scenarios" / "extended.yaml"
     print(f"{'workers':>7} {'command [s]':>12} {'sweep [s]':>10} {'runs':>5} {'runs/s':>7} {'worker peak RSS [MiB]':>22}")

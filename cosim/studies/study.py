@@ -30,8 +30,8 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .scenario import Scenario, _locate, _message
-from .yaml_source import Document, load_document, parse_key, set_value
+from ..scenario import Document, Scenario, load_document, parse_key, set_value, validate
+from ..scenario.locate import scenario_error
 
 
 class _Strict(BaseModel):
@@ -105,8 +105,7 @@ def load_study(path: str | Path) -> tuple[Study, Document]:
     try:
         study = Study.model_validate(document.data)
     except ValidationError as exc:
-        first = max(exc.errors(include_url=False), key=lambda e: len(e["loc"]))
-        raise document.error(_locate(document, first), _message(first)) from None
+        raise scenario_error(document, exc.errors(include_url=False)) from None
     base = Path(document.file).resolve().parent / study.base
     if not base.exists():
         raise document.error(("base",), f"expected an existing scenario file, {base} not found")
@@ -135,8 +134,6 @@ def case_document(base: Document, case: Case) -> Document:
 
 
 def case_scenario(base: Document, case: Case) -> tuple[Scenario, Document]:
-    from .scenario import validate
-
     document = case_document(base, case)
     return validate(document), document
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .metrics import VARIABLES
-from .plots import _pyplot, _save
+from ..run.metrics import VARIABLES
+from ..run.plots import pyplot, save_figure
 
 T2_AXIS = "plant.parameters.T2"
 SET_AXIS = "estimators[0].initial_T2"
@@ -79,7 +79,7 @@ def claims(error: pd.DataFrame) -> list[dict]:
 
 
 def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test") -> list[Path]:
-    plt = _pyplot()
+    plt = pyplot()
     ns = np.array(error.index)
     T2 = np.array(error.columns, dtype=float)
     values = error.to_numpy()
@@ -104,7 +104,7 @@ def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test") -> li
         ax.grid(True, alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, stem)
+    return save_figure(fig, stem)
 
 
 def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203) -> dict:

@@ -213,7 +213,11 @@ def _tarjan(nodes: list[int], edges: dict[int, list[int]]) -> list[list[int]]:
 
 
 def causalize(model: FlatModel) -> ExplicitSystem:
-    """Match, sort and solve the flat equations; see the module docstring."""
+    """Match, sort and solve the flat equations; see the module docstring.
+
+    The steps (parameters, matching, Tarjan's sorting, solving each block) share the
+    symbol tables built at the top, which is why they stay in one function.
+    """
     parameters, values, calculated = _sort_parameters(model)
     state_names = [n for n in model.variables if n in model.derivatives]
     for name in model.derivatives:

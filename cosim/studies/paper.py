@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .metrics import VARIABLES
-from .plots import figure4
-from .run import run_scenario
+from ..run import run_scenario
+from ..run.metrics import VARIABLES
+from ..run.plots import figure4
 
 TESTS = ("test1", "test2", "test3", "test4")
 

@@ -42,7 +42,7 @@ def mean_absolute_errors(columns: dict[str, np.ndarray], labels: list[str], T2N:
 
 
 def streamed_mean_absolute_errors(data, labels: list[str], T2N: float) -> dict:
-    """Eq. (15) accumulated over the chunks of a recording (:class:`~cosim.recorder.RawTable`)."""
+    """Eq. (15) accumulated over the chunks of a recording (:class:`~cosim.run.recorder.RawTable`)."""
     index = {name: i for i, name in enumerate(data.columns)}
     pairs = [(label, v) for label in labels for v in VARIABLES if v in index and f"{label}.{v}" in index]
     sums = {pair: 0.0 for pair in pairs}

@@ -1,4 +1,4 @@
-"""The scenario file: one YAML document describing a whole run, validated with pydantic.
+"""The scenario schema: one YAML document describing a whole run, as pydantic models.
 
 Top-level keys (all documented in the README's "Scenario files" section):
 
@@ -9,17 +9,17 @@ Top-level keys (all documented in the README's "Scenario files" section):
 Load time constants may be written in seconds (``0.609``) or as multiples of T2N
 (``3 T2N``, ``"3*T2N"``). Paths are relative to the scenario file.
 
-Every problem is reported as a :class:`~cosim.yaml_source.ScenarioError` naming the
-file, the key path and its line, and what was expected.
+Validation (:mod:`cosim.scenario.load`) reports every problem as a
+:class:`~cosim.scenario.source.ScenarioError` naming the file, the key path and its line,
+and what was expected; the error locations are derived from this schema
+(:mod:`cosim.scenario.locate`).
 """
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
-from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import (
     AfterValidator,
@@ -29,13 +29,14 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
-    ValidationError,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 
-from .yaml_source import Document, ScenarioError, apply_override, load_document
+import numpy as np
+
+from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, Reset
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -197,6 +198,7 @@ class _FmuSpec(Strict):
 class FmuPlant(_FmuSpec):
     """The plant FMU; by default wired as the project's drive FMU."""
 
+    kind: ClassVar[str] = "fmu"
     instance_name: str = "plant"
     inputs: dict[str, Mapping] = Field(
         default_factory=lambda: {
@@ -220,6 +222,7 @@ class FmuComponent(_FmuSpec):
 
 
 class RecordingPlant(Strict):
+    kind: ClassVar[str] = "recording"
     recording: str
     columns: dict[str, str] = {}
     T2: TimeConstant | None = None
@@ -252,6 +255,20 @@ class FilterSpec(Strict):
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
     inv_T2_bounds: tuple[PositiveFloat, PositiveFloat] = (0.05, 50.0)
 
+    def config(self, Ts: float) -> FilterConfig:
+        """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself)."""
+        return FilterConfig(
+            T1=self.T1,
+            Tc=self.Tc,
+            Ts=Ts,
+            Q=np.array(self.Q, dtype=float),
+            R=self.R,
+            P0=np.array(self.P0, dtype=float),
+            discretisation=self.discretisation,
+            substeps=self.substeps,
+            inv_T2_bounds=tuple(self.inv_T2_bounds),
+        )
+
 
 class EstimatorInputs(Strict):
     u: str = "me"
@@ -267,6 +284,19 @@ class _EstimatorBase(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
     filter: FilterSpec = FilterSpec()
     inputs: EstimatorInputs = EstimatorInputs()
+
+    @property
+    def members(self) -> int:
+        """How many NEKFs the estimator runs (1 for a single NEKF)."""
+        return len(self.initial_T2) if isinstance(self.initial_T2, list) else 1
+
+    def build(self, Ts: float):
+        """The estimator this spec describes, stepping every ``Ts`` seconds.
+
+        Raises :class:`~estimators.EstimatorConfigError` for values only the estimators
+        can judge (definiteness of Q and P0, bounds of the initial T2 ...).
+        """
+        raise NotImplementedError
 
 
 def _time_constants(values, info: ValidationInfo) -> list[float]:
@@ -284,6 +314,9 @@ class NekfSpec(_EstimatorBase):
     def _seconds(cls, value, info: ValidationInfo):
         return resolve_time_constant(value, _T2N(info))
 
+    def build(self, Ts: float) -> NEKF:
+        return NEKF(self.filter.config(Ts), self.initial_T2, name=self.name)
+
 
 class _BankSpec(_EstimatorBase):
     initial_T2: list[Any] = Field(min_length=1)
@@ -294,6 +327,8 @@ class _BankSpec(_EstimatorBase):
     def _seconds(cls, value, info: ValidationInfo):
         return _time_constants(value, info)
 
+    def schedule(self) -> tuple[Reset, ...]:
+        return tuple(Reset(r.time, tuple(r.filters)) for r in self.resets)
 
 
 class MnekfSpec(_BankSpec):
@@ -303,15 +338,28 @@ class MnekfSpec(_BankSpec):
     error_source: Literal["prior", "posterior"] = "posterior"
     error_floor: PositiveFloat = 1e-12
 
+    def build(self, Ts: float) -> MNEKF:
+        return MNEKF(self.filter.config(Ts), self.initial_T2, gamma=self.gamma, beta=self.beta,
+                     error_source=self.error_source, error_floor=self.error_floor, resets=self.schedule(),
+                     name=self.name)
+
 
 class MmaeSpec(_BankSpec):
     type: Literal["MMAE"]
     weight_floor: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-3
 
+    def build(self, Ts: float) -> MMAE:
+        return MMAE(self.filter.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
+                    resets=self.schedule(), name=self.name)
+
 
 class ImmSpec(_BankSpec):
     type: Literal["IMM"]
     transition: Annotated[float, Field(gt=0, le=1)] | list[list[Finite]] = 0.98
+
+    def build(self, Ts: float) -> IMM:
+        return IMM(self.filter.config(Ts), self.initial_T2, transition=self.transition,
+                   resets=self.schedule(), name=self.name)
 
 
 Estimator = Annotated[Union[NekfSpec, MnekfSpec, MmaeSpec, ImmSpec], Field(discriminator="type")]
@@ -365,9 +413,7 @@ class OutputsSpec(Strict):
 def _plant_kind(value) -> str | None:
     if isinstance(value, dict):
         return "recording" if "recording" in value and "fmu" not in value else "fmu"
-    if isinstance(value, RecordingPlant):
-        return "recording"
-    return "fmu"
+    return getattr(value, "kind", "fmu")  # anything else is judged as an FMU plant (and rejected there)
 
 
 class Scenario(Strict):
@@ -377,7 +423,7 @@ class Scenario(Strict):
     step: PositiveFloat = 0.005
     duration: PositiveFloat
     plant: Annotated[
-        Union[Annotated[FmuPlant, Tag("fmu")], Annotated[RecordingPlant, Tag("recording")]],
+        Union[Annotated[FmuPlant, Tag(FmuPlant.kind)], Annotated[RecordingPlant, Tag(RecordingPlant.kind)]],
         Discriminator(_plant_kind),
     ]
     signals: dict[str, Signal] = {}
@@ -392,135 +438,3 @@ class Scenario(Strict):
     @property
     def samples(self) -> int:
         return int(round(self.duration / self.step)) + 1
-
-
-_ALIASES = {"source": "from", "target": "to"}
-_UNION_MEMBERS = {"NEKF", "MNEKF", "MMAE", "IMM", "fmu", "recording", "constant", "steps", "table", "ramp",
-                  "reversal", "csv"}
-
-
-def _locate(document: Document, error: dict) -> tuple:
-    """Map a pydantic error location onto the document's key path.
-
-    pydantic puts the names of union members (``MNEKF``, ``list[float]`` ...) into the
-    location; they are not keys of the document and are left out.
-    """
-    path = []
-    data = document.data
-    loc = error["loc"]
-    for position, part in enumerate(loc):
-        if isinstance(part, int):
-            path.append(part)
-            data = data[part] if isinstance(data, list) and 0 <= part < len(data) else None
-        elif isinstance(data, dict):
-            key = part if part in data else _ALIASES.get(part, part)
-            deeper = position + 1 < len(loc)
-            if part in _UNION_MEMBERS and deeper and not isinstance(data.get(part), (dict, list)):
-                continue  # a union member's name (e.g. the plant kind "fmu"), not a key
-            if key in data or (part.isidentifier() and part not in _UNION_MEMBERS):
-                path.append(key)
-                data = data.get(key)
-    return tuple(path)
-
-
-def _known_keys() -> set[str]:
-    """Every key a scenario or study file may use (for "did you mean" hints)."""
-    keys, pending = set(), list(BaseModel.__subclasses__())
-    while pending:
-        model = pending.pop()
-        pending.extend(model.__subclasses__())
-        if model.__module__.startswith("cosim."):
-            for name, info in model.model_fields.items():
-                keys.add(info.alias or name)
-    return keys
-
-
-def _message(error: dict) -> str:
-    text = error["msg"]
-    if text.startswith("Value error, "):
-        text = text[len("Value error, "):]
-    if error["type"] == "extra_forbidden":
-        key = str(error["loc"][-1]) if error["loc"] else ""
-        close = difflib.get_close_matches(key, sorted(_known_keys()), n=1, cutoff=0.75)
-        return f"unknown key (did you mean {close[0]!r}?)" if close else "unknown key"
-    if error["type"] == "missing":
-        return "required key is missing"
-    if error["type"] == "union_tag_invalid":
-        context = error.get("ctx", {})
-        return f"expected one of {context.get('expected_tags')}, got {context.get('tag')!r}"
-    given = error.get("input")
-    if not isinstance(given, (dict, list)) and "got " not in text:
-        return f"{text} (got {given!r})"
-    return text
-
-
-def validate(document: Document) -> Scenario:
-    raw_T2N = document.data.get("T2N", DEFAULT_T2N)
-    T2N = raw_T2N if isinstance(raw_T2N, (int, float)) and not isinstance(raw_T2N, bool) and raw_T2N > 0 else DEFAULT_T2N
-    context = {"T2N": float(T2N)}
-    try:
-        scenario = Scenario.model_validate(document.data, context=context)
-    except ValidationError as exc:
-        errors = exc.errors(include_url=False)
-        # the most specific error first: a discriminated union reports one per member
-        first = max(errors, key=lambda e: len(e["loc"]))
-        # a misspelt key shows as an unknown key and a missing one: the unknown key has a line
-        for kind in ("extra_forbidden", "missing"):
-            if any(e["type"] == kind for e in errors):
-                first = next(e for e in errors if e["type"] == kind)
-                break
-        path = _locate(document, first)
-        if first["type"] in ("union_tag_invalid", "union_tag_not_found"):
-            path = path + ("type",)
-        raise document.error(path, _message(first)) from None
-    except (TypeError, OverflowError, RecursionError) as exc:
-        raise ScenarioError(document.file, None, None, f"cannot be validated: {exc}") from None
-    check_semantics(scenario, document)
-    return scenario
-
-
-def check_semantics(scenario: Scenario, document: Document) -> None:
-    """What one key alone cannot say: consistency between keys."""
-    samples = scenario.duration / scenario.step
-    if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
-        raise document.error(("duration",), f"expected a multiple of step = {scenario.step} s, got {scenario.duration}")
-    if round(samples) > 100_000_000:
-        raise document.error(("duration",), f"expected at most 100 000 000 steps, got {round(samples)}")
-    seen = set()
-    for i, estimator in enumerate(scenario.estimators):
-        if estimator.name in seen:
-            raise document.error(("estimators", i, "name"), f"expected a unique name, {estimator.name!r} is used twice")
-        seen.add(estimator.name)
-        n = 1 if isinstance(estimator, NekfSpec) else len(estimator.initial_T2)
-        for j, reset in enumerate(getattr(estimator, "resets", [])):
-            for number in reset.filters:
-                if number > n:
-                    raise document.error(("estimators", i, "resets", j, "filters"),
-                                         f"expected filter numbers from 1 to {n}, got {number}")
-    plant = scenario.plant
-    names = ([plant.instance_name] if isinstance(plant, FmuPlant) else []) + [c.name for c in scenario.components]
-    for i, component in enumerate(scenario.components):
-        if names.count(component.name) > 1:
-            raise document.error(("components", i, "name"), f"expected a name used once, {component.name!r} is taken")
-        if isinstance(plant, RecordingPlant):
-            raise document.error(("components",), "expected no further FMUs when the plant is a recording")
-    if scenario.order is not None and sorted(scenario.order) != sorted(names):
-        raise document.error(("order",), f"expected each of {names} exactly once, got {scenario.order}")
-    if isinstance(plant, FmuPlant) and scenario.truth.T2:
-        name = scenario.truth.T2
-        if name in plant.parameters and plant.parameters[name] <= 0:
-            raise document.error(("plant", "parameters", name), f"expected a load time constant > 0, got {plant.parameters[name]}")
-        for j, event in enumerate(plant.events):
-            for key, value in event.set.items():
-                if key == name and value <= 0:
-                    raise document.error(("plant", "events", j, "set", key), f"expected a load time constant > 0, got {value}")
-            if event.time > scenario.duration:
-                raise document.error(("plant", "events", j, "time"), f"expected a time within the duration {scenario.duration} s")
-
-
-def load_scenario(path: str | Path, overrides: list[str] = ()) -> tuple[Scenario, Document]:
-    """Read, override (``--set``) and validate a scenario file."""
-    document = load_document(Path(path))
-    for assignment in overrides:
-        apply_override(document, assignment)
-    return validate(document), document

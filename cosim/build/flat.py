@@ -326,6 +326,9 @@ def load_flat_model(model_file: Path, model_name: str, roots: list[Path]) -> Fla
     Raises :class:`ModelError` for constructs the exporter does not support:
     when-clauses, algorithms, initial equations, discrete variables, arrays,
     user functions and built-ins outside the continuous set above.
+
+    One pass over rumoca's IR, kept in one function so that each unsupported construct
+    is rejected at the place the IR presents it.
     """
     try:
         import rumoca

@@ -21,8 +21,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from ..run.plots import pyplot, save_figure
 from .figure5 import matrices
-from .plots import _pyplot, _save
 
 
 @dataclass
@@ -60,13 +60,13 @@ def write_study(folder: Path, base: Path, low: float, high: float, max_filters: 
 
 def step_cost(base: Path, n: int, low: float, high: float, samples: int = 1500) -> float:
     """Microseconds per online step of the base scenario's first estimator with n members."""
-    from .estimator_factory import filter_config
-    from .scenario import load_scenario
     from estimators import MNEKF
+
+    from ..scenario import load_scenario
 
     scenario, _ = load_scenario(base)
     spec = scenario.estimators[0]
-    config = filter_config(spec.filter, scenario.step)
+    config = spec.filter.config(scenario.step)
     estimator = MNEKF(config, np.array(initial_sets(low, high, n)) * scenario.T2N)
     rng = np.random.default_rng(0)
     u = np.repeat(rng.uniform(-2, 2, samples // 50 + 1), 50)[:samples]
@@ -112,7 +112,7 @@ def table(options: list[Option]) -> str:
 
 
 def figure(stem: Path, options: list[Option], choice: Option | None, max_error: float) -> list[Path]:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ns = [o.n for o in options]
     ax.plot(ns, [o.mean_error for o in options], "o-", label="mean ΔT2 over the interval")
@@ -131,7 +131,7 @@ def figure(stem: Path, options: list[Option], choice: Option | None, max_error: 
     ax.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=8, loc="upper center")
     ax.set_title("Identification error and cost against the number of filters")
     fig.tight_layout()
-    return _save(fig, stem)
+    return save_figure(fig, stem)
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ class DesignRequest:
 
 
 def design(request: DesignRequest) -> dict:
-    from .scenario import load_scenario
+    from ..scenario import load_scenario
     from .sweep import run_sweep
 
     r = request

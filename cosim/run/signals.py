@@ -122,3 +122,18 @@ class Csv:
             index = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 1)
             return self.levels[index]
         return np.interp(t, self.times, self.levels)
+
+
+_BUILDERS = {
+    "constant": lambda spec, base: Constant(spec.value),
+    "steps": lambda spec, base: Steps(tuple(t for t, _ in spec.steps), tuple(v for _, v in spec.steps), spec.initial),
+    "table": lambda spec, base: Table(tuple(t for t, _ in spec.points), tuple(v for _, v in spec.points)),
+    "ramp": lambda spec, base: Ramp(spec.slope, spec.start, spec.stop, spec.offset),
+    "reversal": lambda spec, base: Reversal(spec.amplitude, spec.period, spec.start, spec.ramp_time, spec.cycles),
+    "csv": lambda spec, base: Csv.read(base / spec.file, spec.time_column, spec.value_column, spec.interpolation),
+}
+
+
+def build_signal(spec, base: Path):
+    """The source of a scenario's signal spec; CSV files are relative to ``base``."""
+    return _BUILDERS[spec.type](spec, base)

@@ -35,6 +35,12 @@ def model_description_xml(
     experiment: dict[str, float],
     source_file: str,
 ) -> str:
+    """The XML text of ``modelDescription.xml``.
+
+    Its keyword-only arguments are the attributes of the one document written, and its
+    body follows the document's element order (model attributes, co-simulation, log
+    categories, experiment, variables, model structure), hence its length.
+    """
     root = ET.Element(
         "fmiModelDescription",
         {

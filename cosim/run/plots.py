@@ -17,7 +17,8 @@ PANELS = (
 MAX_POINTS = 20_000
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (figures are files, never windows)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -32,7 +33,7 @@ def _stride(n: int) -> int:
 
 def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float) -> list[Path]:
     """Five panels: reference, the estimator and each of its members."""
-    plt = _pyplot()
+    plt = pyplot()
     time = columns["time"]
     step = _stride(len(time))
     fig, axes = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
@@ -52,13 +53,13 @@ def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, mem
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{estimator}: estimates against the reference")
     fig.tight_layout()
-    return _save(fig, path_stem)
+    return save_figure(fig, path_stem)
 
 
 def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
             T2N: float, title: str = "Identification of the load time constant") -> list[Path]:
     """T2/T2N of several runs (label, time, T2 in s) on one axis."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for label, time, T2 in runs:
         step = _stride(len(time))
@@ -73,11 +74,12 @@ def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path_stem)
+    return save_figure(fig, path_stem)
 
 
-def _save(fig, stem: Path) -> list[Path]:
-    plt = _pyplot()
+def save_figure(fig, stem: Path) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` and ``stem.pdf``; returns both paths."""
+    plt = pyplot()
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
     fig.savefig(paths[0], dpi=120)

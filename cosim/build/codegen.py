@@ -111,6 +111,8 @@ class _Printer(C99CodePrinter):
 
 
 def build_layout(system: ExplicitSystem, internal_step: float) -> list[ScalarVariable]:
+    """The FMU's variables in value-reference order: parameters, states, inputs, outputs,
+    the derivatives and the internal step (one ``add`` per group, hence its length)."""
     layout: list[ScalarVariable] = []
 
     def add(var, kind, start=None, name=None, **extra):
@@ -198,6 +200,8 @@ def _function(printer, name: str, reads, writes, header: str) -> str:
 
 
 def generate_model_c(system: ExplicitSystem, layout: list[ScalarVariable], guid: str, identifier: str) -> str:
+    """The model's C file over the shared framework: the sections of the file in order
+    (reads, calculated parameters, derivatives, outputs), printed as one template."""
     printer = _Printer()
     vr_of = {v.name: v.vr for v in layout}
     param_reads = [(var.symbol, vr_of[var.name]) for var in system.parameters]

@@ -1,0 +1,28 @@
+"""Build the estimators of a scenario from their validated specs.
+
+The estimators check their own arguments (symmetry and definiteness of Q and P0, bounds
+...); their :class:`~estimators.EstimatorConfigError` is turned here into a scenario
+error that points at the key in the file.
+"""
+
+from __future__ import annotations
+
+from estimators import EstimatorConfigError
+
+from ..scenario import Document, Scenario
+
+FILTER_KEYS = {"T1", "Tc", "Ts", "Q", "R", "P0", "discretisation", "substeps", "inv_T2_bounds"}
+
+
+def build_estimators(scenario: Scenario, document: Document) -> list:
+    built = []
+    for i, spec in enumerate(scenario.estimators):
+        try:
+            built.append(spec.build(scenario.step))
+        except EstimatorConfigError as error:
+            argument = error.argument.split(".")[0].split(",")[0]
+            path = ("estimators", i, "filter", argument) if argument in FILTER_KEYS else ("estimators", i, argument)
+            if argument == "Ts":
+                path = ("step",)
+            raise document.error(path, f"expected {error.expected}") from None
+    return built

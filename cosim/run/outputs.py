@@ -1,0 +1,188 @@
+"""The results folder of a run, written from its recording.
+
+Layout of ``OUT`` (default ``results/<scenario name>/``), stable for users' scripts:
+
+    timeseries.csv / .mat / .parquet   every recorded column (see ``columns`` in run.json)
+    metrics.json, metrics.csv          Eq. (15)-(16) for every estimator and member
+    scenario.resolved.yaml             the scenario as run (defaults filled, paths absolute)
+    run.json                           complete or not, where and why it stopped, versions,
+                                       the FMU's GUID, wall time
+    figures/figure3*.png|pdf, figures/figure4.png|pdf
+
+A run that stops early (an FMU error, a diverged estimator, Ctrl-C) writes everything it
+recorded up to that sample and says so in run.json and in its summary.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..scenario import Document, Scenario
+from . import metrics as metrics_module
+from .loop import Stop
+from .plots import figure3, figure4
+from .recorder import RawTable, write_formats
+
+IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
+MAX_PLOT_POINTS = 20_000
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    folder: Path
+    complete: bool
+    stop: Stop | None
+    samples: int
+    absolute: dict
+    relative: dict
+    reference: str | None
+    wall_time: float
+    problems: list[str]
+    columns: dict[str, np.ndarray] | None  # None for runs too long to hold in memory
+
+    def table(self) -> str:
+        if not self.absolute:
+            return "(no estimators)"
+        return metrics_module.table(self.absolute, self.relative)
+
+    def summary(self) -> str:
+        state = "complete" if self.complete else f"INCOMPLETE, stopped at sample {self.stop.sample}: {self.stop.message}"
+        simulated = max(self.samples - 1, 0) * self.scenario.step
+        return (f"{self.scenario.name}: {self.samples} samples ({simulated:.3f} s simulated) "
+                f"in {self.wall_time:.2f} s, {state}; results in {self.folder}")
+
+
+@dataclass
+class Recorded:
+    """What a finished (or stopped) loop hands to the writer."""
+
+    columns: list[str]
+    data: RawTable
+    stop: Stop | None
+    wall_time: float
+    plant_info: dict
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for package in ("mnekf-cosim", "fmpy", "numpy", "scipy", "pydantic"):
+        try:
+            out[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            out[package] = None
+    return out
+
+
+def resolved_scenario(scenario: Scenario, document: Document) -> dict:
+    data = scenario.model_dump(mode="json", by_alias=True)
+    base = Path(document.file).resolve().parent
+    plant = data["plant"]
+    for key in ("fmu", "recording"):
+        if key in plant:
+            plant[key] = str((base / plant[key]).resolve())
+    for signal in data["signals"].values():
+        if signal.get("type") == "csv":
+            signal["file"] = str((base / signal["file"]).resolve())
+    return data
+
+
+def reference_label(estimators) -> str | None:
+    """What the relative errors of Eq. (16) are relative to: the first MNEKF, else the first estimator."""
+    for estimator in estimators:
+        if getattr(estimator, "kind", "") == "MNEKF":
+            return estimator.name
+    return estimators[0].name if estimators else None
+
+
+class OutputWriter:
+    """Writes the results folder of one run: time series, metrics, resolved scenario, figures, run.json."""
+
+    def __init__(self, folder: Path, scenario: Scenario, document: Document, estimators: list, figures: bool):
+        self.folder = folder
+        self.scenario = scenario
+        self.document = document
+        self.estimators = estimators
+        self.figures = figures
+
+    @property
+    def labels(self) -> list[str]:
+        return [label for estimator in self.estimators for label in estimator.labels]
+
+    def write(self, recorded: Recorded) -> RunResult:
+        data = recorded.data
+        problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
+        # The caller gets the columns in memory for runs of moderate size; a long run is read
+        # from its files (everything else below works chunk by chunk).
+        columns = None
+        if len(data) * len(recorded.columns) <= IN_MEMORY_VALUES:
+            table = data.load()
+            columns = {name: table[:, i] for i, name in enumerate(recorded.columns)}
+        absolute = metrics_module.streamed_mean_absolute_errors(data, self.labels, self.scenario.T2N) if len(data) else {}
+        reference = reference_label(self.estimators)
+        relative = metrics_module.relative_errors(absolute, reference) if absolute else {}
+        complete = recorded.stop is None
+        self._metrics(absolute, relative, reference, len(data), complete)
+        with open(self.folder / "scenario.resolved.yaml", "w") as handle:
+            yaml.safe_dump(resolved_scenario(self.scenario, self.document), handle, sort_keys=False)
+        figure_paths = self._figures(recorded) if self.figures and len(data) else []
+        self._status(recorded, complete, figure_paths, problems)
+        return RunResult(self.scenario, self.folder, complete, recorded.stop, len(data), absolute, relative, reference,
+                         recorded.wall_time, problems, columns)
+
+    def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
+        metrics = {
+            "absolute": absolute,
+            "relative": relative,
+            "reference": reference,
+            "T2_unit": "T2N",
+            "samples": samples,
+            "complete": complete,
+        }
+        (self.folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        with open(self.folder / "metrics.csv", "w") as handle:
+            handle.write("label,kind," + ",".join(metrics_module.VARIABLES) + "\n")
+            for kind, table in (("absolute", absolute), ("relative_percent", relative)):
+                for label, errors in table.items():
+                    handle.write(f"{label},{kind}," + ",".join("" if errors[v] is None else repr(errors[v])
+                                                                for v in metrics_module.VARIABLES) + "\n")
+
+    def _figures(self, recorded: Recorded) -> list[Path]:
+        folder, scenario, data = self.folder / "figures", self.scenario, recorded.data
+        every = max(1, len(data) // MAX_PLOT_POINTS)
+        sample = data.strided(every)
+        plotted = {name: sample[:, i] for i, name in enumerate(recorded.columns)}
+        paths = []
+        for estimator in self.estimators:
+            suffix = "" if estimator is self.estimators[0] else f"_{estimator.name}"
+            paths += figure3(folder / f"figure3{suffix}", plotted, estimator.name, estimator.member_labels, scenario.T2N)
+        runs = [(label, plotted["time"], plotted[f"{label}.T2"]) for label in self.labels if f"{label}.T2" in plotted]
+        paths += figure4(folder / "figure4", runs, (plotted["time"], plotted["T2"]), scenario.T2N,
+                         title=f"{scenario.name}: identification of T2")
+        return paths
+
+    def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> None:
+        scenario, stop = self.scenario, recorded.stop
+        status = {
+            "scenario": scenario.name,
+            "scenario_file": str(Path(self.document.file).resolve()),
+            "complete": complete,
+            "stopped": None if complete else {"sample": stop.sample, "time": stop.time, "message": stop.message},
+            "samples_recorded": len(recorded.data),
+            "samples_planned": scenario.samples,
+            "step": scenario.step,
+            "wall_time_s": recorded.wall_time,
+            "plant": recorded.plant_info,
+            "versions": versions(),
+            "columns": recorded.columns,
+            "figures": [str(p.relative_to(self.folder)) for p in figure_paths],
+            "problems": problems,
+        }
+        (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")

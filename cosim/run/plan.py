@@ -1,0 +1,143 @@
+"""The plan of a run: every name of the scenario resolved to a place, once, before the first step.
+
+Built from the validated scenario and the estimators, it holds
+
+- the signal sources;
+- the plant stage (:mod:`cosim.run.plant`): the FMUs opened, bound and initialised, or
+  the recording;
+- the bus (:mod:`cosim.run.bus`) with a slot for every signal, FMU output, true value and
+  fused estimate, and a hidden slot per noisy signal for the measured copy the
+  estimators see;
+- the layout of the recorded row, as named slices;
+- each estimator's input slots and its slice of the row.
+
+A name that is not on the bus (an FMU input, a connection, the truth, the noise or an
+estimator input) is a :class:`~cosim.scenario.ScenarioError` at its key and line that
+lists the names there are; the loop never looks a name up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from estimators import ESTIMATE_FIELDS
+
+from ..scenario import Document, Scenario
+from .bus import Bus, Layout
+from .plant import TRUTH, FmuStage, RecordingStage, fmu_stage, recording_stage
+from .signals import build_signal
+
+
+@dataclass
+class EstimatorBinding:
+    """An estimator with the slots of its inputs and the places of its outputs."""
+
+    estimator: object
+    u_slot: int
+    y_slot: int
+    row: slice  # all its columns (fused, then members)
+    fused: slice  # its fused estimate on the bus
+
+
+@dataclass
+class Plan:
+    scenario: Scenario
+    signals: dict  # name -> source with values(t)
+    signal_slots: np.ndarray
+    stage: FmuStage | RecordingStage
+    bus: Bus
+    truth_slots: np.ndarray
+    noisy_slots: np.ndarray  # the bus slots of the noisy signals
+    measured_slots: np.ndarray  # where their measured copies are kept
+    noise_std: np.ndarray
+    layout: Layout
+    columns: dict  # group name -> slice of the row: signals, truth, measured
+    estimators: list[EstimatorBinding]
+
+    @property
+    def plant_info(self) -> dict:
+        return self.stage.info
+
+    def close(self) -> None:
+        self.stage.close()
+
+
+def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan:
+    """Resolve and check every name of the scenario; opens (and on failure closes) the FMUs."""
+    base = Path(document.file).resolve().parent
+    signals = _signals(scenario, document, base)
+    bus = Bus()
+    signal_slots = np.array([bus.add(name) for name in signals], dtype=int)
+    fused = {}
+    for estimator in estimators:
+        slots = [bus.add(f"{estimator.name}.{f}") for f in ESTIMATE_FIELDS]
+        fused[estimator.name] = slice(slots[0], slots[-1] + 1)
+    estimates = {f"{e.name}.{f}" for e in estimators for f in ESTIMATE_FIELDS}
+    if scenario.plant.kind == "recording":
+        stage = recording_stage(scenario, document, base)
+    else:
+        stage = fmu_stage(scenario, document, base, bus, estimates)
+    try:
+        truth_slots = np.array([bus.add(name) for name in TRUTH], dtype=int)
+        noisy = _noisy_signals(scenario, document, bus)
+        noisy_slots = np.array([bus.slots[name] for name in noisy], dtype=int)
+        measured_slots = np.arange(len(bus), len(bus) + len(noisy), dtype=int)  # hidden: no name on the bus
+        layout = Layout()
+        columns = {
+            "signals": layout.add(list(signals)),
+            "truth": layout.add(list(TRUTH)),
+            "measured": layout.add([f"{n}_measured" for n in noisy]),
+        }
+        seen = {**bus.slots, **dict(zip(noisy, measured_slots.tolist()))}
+        bindings = [EstimatorBinding(estimator, *_input_slots(spec, i, document, bus, seen), layout.add(estimator.columns),
+                                     fused[estimator.name])
+                    for i, (spec, estimator) in enumerate(zip(scenario.estimators, estimators))]
+    except BaseException:
+        stage.close()
+        raise
+    noise_std = np.array([scenario.noise.std[n] for n in noisy])
+    return Plan(scenario, signals, signal_slots, stage, bus, truth_slots, noisy_slots, measured_slots, noise_std,
+                layout, columns, bindings)
+
+
+def _noisy_signals(scenario: Scenario, document: Document, bus: Bus) -> list[str]:
+    for name in scenario.noise.std:
+        if name not in bus or "." in name:
+            raise document.error(("noise", "std", name), "expected a recorded signal: w1, w2, ms, me, mL or a signal "
+                                                         f"name; the bus has {_plain_names(bus)}")
+    return [name for name, std in scenario.noise.std.items() if std > 0]
+
+
+def _input_slots(spec, i: int, document: Document, bus: Bus, seen: dict[str, int]) -> tuple[int, int]:
+    """The slots of an estimator's ``u`` and ``y``: a noisy signal is seen as its measured copy."""
+    slots = []
+    for key in ("u", "y"):
+        source = getattr(spec.inputs, key)
+        if source not in bus or "." in source:
+            raise document.error(("estimators", i, "inputs", key),
+                                 f"expected a signal, an FMU output or a true value, got {source!r}; "
+                                 f"the bus has {_plain_names(bus)}")
+        slots.append(seen[source])
+    return slots[0], slots[1]
+
+
+def _plain_names(bus: Bus) -> str:
+    """The bus names that are not estimates (``NAME.field``)."""
+    return ", ".join(n for n in bus.names() if "." not in n)
+
+
+def _signals(scenario: Scenario, document: Document, base: Path) -> dict:
+    signals = {}
+    for name, spec in scenario.signals.items():
+        try:
+            signals[name] = build_signal(spec, base)
+        except FileNotFoundError as exc:
+            raise document.error(("signals", name, "file"), f"expected an existing CSV file, {exc.filename} not found") from None
+        except KeyError as exc:
+            raise document.error(("signals", name), f"expected a CSV with a column {exc.args[0]!r}") from None
+        except ValueError as exc:
+            raise document.error(("signals", name, "file"), str(exc)) from None
+    return signals

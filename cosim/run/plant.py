@@ -1,0 +1,357 @@
+"""The plant side of a planned run: the scenario's FMUs on the bus, or a recording.
+
+Both stages have one interface for the loop (:mod:`cosim.run.loop`):
+
+``publish(k, t, values)``
+    write the plant's values of sample ``k`` to the bus: for FMUs, in the scenario's
+    ``order``, apply the parameter events due, the connections (from ``k = 1`` on: an
+    estimate acts one step later), set the inputs from the bus and read the outputs;
+``truth(k, values, out)``
+    write the true ``w1 w2 ms mL T2 me`` of sample ``k`` into ``out`` (NaN where unknown);
+``advance(k, t, Ts, values)``
+    set again the inputs whose source is an FMU later in the order, then step every FMU
+    from ``t`` to ``t + Ts`` (a recording has nothing to advance).
+
+Every name was resolved when the stage was built: the loop sees slots and value
+references only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..fmi import FmuRuntime, PlantError, Recording
+from ..scenario import Document, Scenario
+from .bus import Bus
+
+TRUTH = ("w1", "w2", "ms", "mL", "T2", "me")
+ML, T2 = TRUTH.index("mL"), TRUTH.index("T2")
+
+
+class PlantFailure(Exception):
+    """An FMU failed at a sample; the run stops there and keeps what it recorded."""
+
+    def __init__(self, sample: int, time: float, error: PlantError):
+        self.sample, self.time = sample, time
+        super().__init__(f"the plant failed at sample {sample} (t = {time:.6g} s): {error}")
+
+
+@dataclass
+class Mapped:
+    """Scaled values between bus slots and FMU variables: ``target = scale * source + offset``."""
+
+    refs: list[int]
+    slots: np.ndarray
+    scale: np.ndarray
+    offset: np.ndarray
+
+    @classmethod
+    def of(cls, refs, slots, mappings) -> "Mapped":
+        return cls(list(refs), np.array(slots, dtype=int), np.array([m.scale for m in mappings], dtype=float),
+                   np.array([m.offset for m in mappings], dtype=float))
+
+    def __bool__(self) -> bool:
+        return bool(self.refs)
+
+    def subset(self, positions: list[int]) -> "Mapped":
+        return Mapped([self.refs[i] for i in positions], self.slots[positions], self.scale[positions],
+                      self.offset[positions])
+
+
+@dataclass
+class Event:
+    sample: int
+    refs: list[int]
+    values: list[float]
+    true_T2: float | None  # the plant's true T2 from this event on, if it sets it
+
+
+@dataclass
+class Link:
+    """A connection: an estimate written to an FMU variable one step later."""
+
+    slot: int
+    ref: int
+    scale: float
+    offset: float
+    label: str
+    sets_true_T2: bool
+
+
+@dataclass
+class FmuUnit:
+    """One FMU of the system with its bindings to the bus."""
+
+    name: str
+    runtime: FmuRuntime
+    key: tuple  # where it sits in the scenario: ("plant",) or ("components", i)
+    spec: object
+    inputs: Mapped | None = None
+    outputs: Mapped | None = None
+    refresh: Mapped | None = None  # inputs from FMUs later in the order, set again before doStep
+    events: list[Event] = field(default_factory=list)
+    links: list[Link] = field(default_factory=list)
+    next_event: int = 0
+
+
+class FmuStage:
+    """The scenario's FMUs, stepped in order; tracks the plant's true T2."""
+
+    def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict):
+        self.units = units
+        self.truth_slots = truth_slots  # bus slot of each TRUTH name, -1 where no FMU publishes it
+        self.mL_slot = mL_slot
+        self.true_T2 = true_T2
+        self.info = info
+
+    def publish(self, k: int, t: float, values: np.ndarray) -> None:
+        try:
+            for unit in self.units:
+                runtime = unit.runtime
+                while unit.next_event < len(unit.events) and unit.events[unit.next_event].sample <= k:
+                    event = unit.events[unit.next_event]
+                    runtime.set(event.refs, event.values, f"event at t = {t:g} s")
+                    if event.true_T2 is not None:
+                        self.true_T2 = event.true_T2
+                    unit.next_event += 1
+                if k > 0:
+                    for link in unit.links:
+                        value = link.scale * values[link.slot] + link.offset
+                        runtime.set([link.ref], [value], f"connection {link.label}")
+                        if link.sets_true_T2:
+                            self.true_T2 = value
+                if unit.inputs:
+                    runtime.set(unit.inputs.refs, values[unit.inputs.slots] * unit.inputs.scale + unit.inputs.offset)
+                if unit.outputs:
+                    read = np.asarray(runtime.get(unit.outputs.refs))
+                    values[unit.outputs.slots] = read * unit.outputs.scale + unit.outputs.offset
+        except PlantError as exc:
+            raise PlantFailure(k, t, exc) from None
+
+    def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
+        for i, slot in enumerate(self.truth_slots):
+            out[i] = values[slot] if slot >= 0 else math.nan
+        out[ML] = values[self.mL_slot] if self.mL_slot >= 0 else math.nan
+        out[T2] = self.true_T2
+
+    def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
+        for unit in self.units:
+            try:
+                if unit.refresh:
+                    refresh = unit.refresh
+                    unit.runtime.set(refresh.refs, values[refresh.slots] * refresh.scale + refresh.offset)
+                unit.runtime.do_step(t, Ts)
+            except PlantError as exc:
+                raise PlantFailure(k + 1, t + Ts, exc) from None
+
+    def close(self) -> None:
+        for unit in self.units:
+            unit.runtime.close()
+        self.units = []
+
+
+class RecordingStage:
+    """A recording in place of the FMUs: its rows are the truth and go to the bus."""
+
+    def __init__(self, recording: Recording, true_T2: float, info: dict):
+        self.columns = [recording.columns.get(name) for name in TRUTH]
+        self.true_T2 = true_T2
+        self.info = info
+
+    def publish(self, k: int, t: float, values: np.ndarray) -> None:
+        pass
+
+    def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
+        for i, column in enumerate(self.columns):
+            out[i] = column[k] if column is not None else (self.true_T2 if i == T2 else math.nan)
+
+    def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+# -- building the stages ---------------------------------------------------------------
+
+
+def recording_stage(scenario: Scenario, document: Document, base: Path) -> RecordingStage:
+    plant = scenario.plant
+    path = base / plant.recording
+    if not path.exists():
+        raise document.error(("plant", "recording"), f"expected an existing CSV or MAT file, {path} not found")
+    try:
+        recording = Recording.read(path, plant.columns)
+    except KeyError as exc:
+        raise document.error(("plant", "columns"), f"expected a column {exc.args[0]!r} in {path.name}") from None
+    except ValueError as exc:
+        raise document.error(("plant", "recording"), str(exc)) from None
+    times = recording.columns["time"]
+    N, Ts = scenario.samples, scenario.step
+    if len(times) < N:
+        raise document.error(("duration",), f"expected at most {(len(times) - 1) * Ts:g} s, the length of the recording")
+    steps = np.diff(times[:N])
+    if len(steps) and np.abs(steps - Ts).max() > 1e-6 * Ts + 1e-12:
+        raise document.error(("step",), f"expected the recording's sample time, {np.median(steps):g} s")
+    true_T2 = plant.T2 if plant.T2 is not None else math.nan
+    return RecordingStage(recording, true_T2, {"recording": str(path)})
+
+
+def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, estimates: set[str]) -> FmuStage:
+    """Open, bind and initialise the FMUs; every name is checked against the FMU and the bus."""
+    plant = scenario.plant
+    specs = {plant.instance_name: (("plant",), plant)}
+    for i, component in enumerate(scenario.components):
+        specs[component.name] = (("components", i), component)
+    order = scenario.order or list(specs)
+    units: list[FmuUnit] = []
+    try:
+        for name in order:
+            key, spec = specs[name]
+            true_T2_name = scenario.truth.T2 if name == plant.instance_name else None
+            units.append(_open(name, key, spec, base, document, scenario.step, true_T2_name))
+        for unit in units:
+            for bus_name in unit.spec.outputs:
+                bus.add(bus_name)
+        _bind_inputs(units, bus, document)
+        plant_unit = units[order.index(plant.instance_name)]
+        _bind_connections(scenario, document, units, plant_unit, bus, estimates)
+        for unit in units:
+            try:
+                unit.runtime.initialise(unit.spec.parameters, unit.spec.start)
+            except PlantError as exc:
+                raise document.error(unit.key, str(exc)) from None
+    except BaseException:
+        for unit in units:
+            unit.runtime.close()
+        raise
+    return FmuStage(units, [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus), _initial_T2(scenario, plant_unit),
+                    _info(plant_unit, units, order))
+
+
+def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float, true_T2_name) -> FmuUnit:
+    path = base / spec.fmu
+    if not path.exists():
+        raise document.error(key + ("fmu",), f"expected an existing FMU file, {path.resolve()} not found")
+    try:
+        runtime = FmuRuntime(path, name)
+    except PlantError as exc:
+        raise document.error(key + ("fmu",), str(exc)) from None
+    try:
+        return _bind_variables(FmuUnit(name=name, runtime=runtime, key=key, spec=spec), path, document, Ts,
+                               true_T2_name)
+    except BaseException:
+        runtime.close()
+        raise
+
+
+def _bind_variables(unit: FmuUnit, path: Path, document: Document, Ts: float, true_T2_name) -> FmuUnit:
+    """Check the spec's variable names against the FMU and resolve them to value references.
+
+    ``true_T2_name`` is the plant's parameter that is the true T2 (None for other FMUs):
+    an event that sets it changes the recorded truth from then on.
+    """
+    runtime, key, spec = unit.runtime, unit.key, unit.spec
+    for group in ("inputs", "parameters", "start"):
+        for variable in getattr(spec, group):
+            if variable not in runtime.variables:
+                raise document.error(key + (group, variable), f"expected a real variable of {path.name}")
+    for bus_name, mapping in spec.outputs.items():
+        if mapping.source not in runtime.variables:
+            raise document.error(key + ("outputs", bus_name),
+                                 f"expected a real variable of {path.name}, got {mapping.source!r}")
+    for j, event in enumerate(spec.events):
+        for variable in event.set:
+            if not _settable(runtime, variable):
+                raise document.error(key + ("events", j, "set", variable),
+                                     f"expected a tunable parameter or input of {path.name}")
+    unit.outputs = Mapped.of(runtime.references([m.source for m in spec.outputs.values()], "output"), [],
+                             list(spec.outputs.values()))
+    unit.events = sorted((Event(int(math.ceil(e.time / Ts - 1e-9)), runtime.references(list(e.set), "event"),
+                                list(e.set.values()), e.set.get(true_T2_name) if true_T2_name else None)
+                          for e in spec.events), key=lambda e: e.sample)
+    return unit
+
+
+def _settable(runtime: FmuRuntime, name: str) -> bool:
+    variable = runtime.variables.get(name)
+    return variable is not None and (variable.variability == "tunable" or variable.causality == "input")
+
+
+def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document) -> None:
+    """Every input's source on the bus; those from an FMU later in the order are refreshed."""
+    position = {}
+    for index, unit in enumerate(units):
+        unit.outputs.slots = np.array([bus.slots[n] for n in unit.spec.outputs], dtype=int)
+        for name in unit.spec.outputs:
+            position.setdefault(name, index)
+    for index, unit in enumerate(units):
+        mappings = list(unit.spec.inputs.values())
+        for input_name, mapping in unit.spec.inputs.items():
+            if mapping.source not in bus:
+                raise document.error(unit.key + ("inputs", input_name),
+                                     f"expected a signal, an FMU output or an estimate, got {mapping.source!r}; "
+                                     f"the bus has {bus.available()}")
+        unit.inputs = Mapped.of(unit.runtime.references(list(unit.spec.inputs), "input"),
+                                [bus.slots[m.source] for m in mappings], mappings)
+        unit.refresh = unit.inputs.subset([j for j, m in enumerate(mappings) if position.get(m.source, -1) > index])
+
+
+def _bind_connections(scenario, document, units, plant_unit, bus, estimates) -> None:
+    for j, connection in enumerate(scenario.connections):
+        if connection.source not in estimates:
+            raise document.error(("connections", j, "from"),
+                                 f"expected an estimate '<estimator>.<w1|w2|ms|mL|T2>', got {connection.source!r}; "
+                                 f"the estimates are {', '.join(sorted(estimates)) or '(none)'}")
+        target = connection.target.split(".", 1)
+        unit = next((u for u in units if len(target) == 2 and u.name == target[0]), None)
+        if unit is None or not _settable(unit.runtime, target[1]):
+            raise document.error(("connections", j, "to"),
+                                 f"expected '<FMU>.<tunable parameter or input>', got {connection.target!r}")
+        if target[1] in unit.spec.inputs:
+            raise document.error(("connections", j, "to"), f"{connection.target} is already fed by {unit.key[0]}.inputs")
+        sets_T2 = unit is plant_unit and target[1] == scenario.truth.T2
+        unit.links.append(Link(bus.slots[connection.source], unit.runtime.references([target[1]], "connection")[0],
+                               connection.scale, connection.offset, f"{connection.source} -> {connection.target}",
+                               sets_T2))
+
+
+def _mL_slot(scenario: Scenario, document: Document, bus: Bus) -> int:
+    """Where the true load torque is read; a name given in the file must be on the bus."""
+    name = scenario.truth.mL
+    if not name:
+        return -1
+    if name not in bus:
+        if "mL" in scenario.truth.model_fields_set:
+            raise document.error(("truth", "mL"), f"expected a signal or an FMU output, got {name!r}; "
+                                                  f"the bus has {bus.available()}")
+        return -1  # the default 'load_torque' is not there: no true load torque
+    return bus.slots[name]
+
+
+def _initial_T2(scenario: Scenario, plant_unit: FmuUnit) -> float:
+    name = scenario.truth.T2
+    if name is None:
+        return math.nan
+    if isinstance(name, float):
+        return name
+    if name in scenario.plant.parameters:
+        return scenario.plant.parameters[name]
+    variable = plant_unit.runtime.variables.get(name)
+    return variable.start if variable and variable.start is not None else math.nan
+
+
+def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str]) -> dict:
+    main = plant_unit.runtime
+    return {
+        "fmu": str(main.path),
+        "guid": main.guid,
+        "fmi_version": main.fmi_version,
+        "generation_tool": main.description.generationTool,
+        "components": {u.name: {"fmu": str(u.runtime.path), "guid": u.runtime.guid} for u in units},
+        "order": order,
+    }

@@ -1,0 +1,113 @@
+"""The ledger of a sweep: ``sweep.csv``, one row per case, appended as cases finish.
+
+A rerun reads the rows with status ``ok`` and skips those cases; a case that failed is a
+row with its error (and is run again next time). At the end the file is rewritten in
+case order, a failed row replaced by a later success of the same case.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time as clock
+from pathlib import Path
+
+from ..run import metrics as metrics_module
+from .study import Case, Study
+
+FIXED_COLUMNS = ("case", "case_id", "status", "path", "error")
+
+
+def header(study: Study, labels: list[str]) -> list[str]:
+    metrics = [f"{label}.{v}" for label in labels for v in metrics_module.VARIABLES]
+    return list(FIXED_COLUMNS) + list(dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])) + metrics
+
+
+def finished_cases(csv_path: Path, columns: list[str]) -> dict[str, dict]:
+    """The rows with status ``ok`` of an existing ledger with this header, by case id.
+
+    A ledger written by another study (another header) is removed: its rows cannot be
+    continued.
+    """
+    if not csv_path.exists():
+        return {}
+    with open(csv_path, newline="") as handle:
+        old_header = next(csv.reader(handle), None)
+    if old_header != columns:
+        csv_path.unlink()
+        return {}
+    with open(csv_path, newline="") as handle:
+        return {r["case_id"]: r for r in csv.DictReader(handle) if r.get("status") == "ok"}
+
+
+class Ledger:
+    """Appends one row per finished case to ``sweep.csv`` and counts the failures."""
+
+    def __init__(self, csv_path: Path, columns: list[str], progress: "Progress"):
+        self.csv_path, self.columns, self.progress = csv_path, columns, progress
+        self.failed = 0
+        new_file = not csv_path.exists()
+        self._handle = open(csv_path, "a", newline="")
+        self._writer = csv.DictWriter(self._handle, fieldnames=columns)
+        if new_file:
+            self._writer.writeheader()
+            self._handle.flush()
+
+    def emit(self, case: Case, status: str, path: str, error: str = "", absolute: dict | None = None) -> None:
+        self.failed += status != "ok"
+        self._writer.writerow(self._row(case, status, path, error, absolute or {}))
+        self._handle.flush()
+        self.progress.advance()
+
+    def _row(self, case: Case, status: str, path: str, error: str, absolute: dict) -> dict:
+        row = {c: "" for c in self.columns}
+        row.update(case=case.index, case_id=case.case_id, status=status, path=path, error=error)
+        for key, value in case.values.items():
+            row[key] = json.dumps(value) if isinstance(value, (list, dict)) else value
+        for label, errors in absolute.items():
+            for variable, value in errors.items():
+                key = f"{label}.{variable}"
+                if key in row and value is not None:
+                    row[key] = repr(value)
+        return row
+
+    def close(self) -> None:
+        self._handle.close()
+        self._rewrite_sorted()
+
+    def _rewrite_sorted(self) -> None:
+        with open(self.csv_path, newline="") as handle:
+            rows = list(csv.DictReader(handle))
+        latest = {}
+        for row in rows:  # a case that failed before and succeeded now keeps the new row
+            if row["case_id"] not in latest or row["status"] == "ok":
+                latest[row["case_id"]] = row
+        ordered = sorted(latest.values(), key=lambda r: int(r["case"]))
+        temporary = self.csv_path.with_suffix(".csv.part")
+        with open(temporary, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=self.columns)
+            writer.writeheader()
+            writer.writerows(ordered)
+        temporary.replace(self.csv_path)
+
+
+class Progress:
+    """``name: done/total runs, ... s left`` on stderr, when enabled."""
+
+    def __init__(self, total: int, name: str, enabled: bool):
+        self.total, self.name, self.enabled = total, name, enabled
+        self.done = 0
+        self.started = clock.perf_counter()
+
+    def advance(self, count: int = 1) -> None:
+        self.done += count
+        if not self.enabled:
+            return
+        elapsed = clock.perf_counter() - self.started
+        left = elapsed / self.done * (self.total - self.done) if self.done else math.nan
+        sys.stderr.write(f"\r{self.name}: {self.done}/{self.total} runs, {left:6.1f} s left ")
+        if self.done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()

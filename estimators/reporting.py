@@ -1,0 +1,75 @@
+"""What every estimator publishes: its labels, its columns, and how an estimate fills them.
+
+One interface for the master (a row per sample) and for batched replays (whole
+trajectories), so that no consumer needs to know which kind of estimator it holds.
+
+Columns, for an estimator called ``NAME`` with members ``NAME.NEKF1`` ... (a single
+NEKF has no member columns: it is its own only member)::
+
+    NAME.w1  NAME.w2  NAME.ms  NAME.mL  NAME.T2                        (the fused estimate)
+    NAME.NEKFi.w1 ... NAME.NEKFi.T2  NAME.NEKFi.weight  NAME.NEKFi.score   (each member)
+
+Every ``T2`` column is a load time constant in seconds: the fused one is Eq. (14)
+applied to T2, a member's is ``1/x[4]`` of that member.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .results import Estimate, Trajectory
+from .two_mass_model import INV_T2
+
+ESTIMATE_FIELDS = ("w1", "w2", "ms", "mL", "T2")
+MEMBER_FIELDS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
+
+
+class Reporting:
+    """Mixin of the estimators: ``name`` and ``member_labels`` make the columns."""
+
+    name: str
+
+    @property
+    def member_labels(self) -> list[str]:
+        """The labels of the members reported beside the fused estimate."""
+        raise NotImplementedError
+
+    @property
+    def labels(self) -> list[str]:
+        """Every label whose five estimates are scored: the fused estimate, then the members."""
+        return [self.name, *self.member_labels]
+
+    @property
+    def columns(self) -> list[str]:
+        fused = [f"{self.name}.{f}" for f in ESTIMATE_FIELDS]
+        return fused + [f"{m}.{f}" for m in self.member_labels for f in MEMBER_FIELDS]
+
+    def write_row(self, estimate: Estimate, out: np.ndarray) -> None:
+        """Write ``estimate`` into ``out``, a float view of ``len(self.columns)`` values."""
+        out[0:4] = estimate.x[:4]
+        out[4] = estimate.T2
+        for m in range(len(self.member_labels)):
+            start = 5 + m * len(MEMBER_FIELDS)
+            out[start:start + 4] = estimate.members[m, :4]
+            out[start + 4] = 1.0 / estimate.members[m, INV_T2]
+            out[start + 5] = estimate.weights[m]
+            out[start + 6] = estimate.scores[m]
+
+    def step_into(self, u: float, y: float, out: np.ndarray) -> None:
+        """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
+        self.write_row(self.step(u, y), out)
+
+    def trajectory_columns(self, trajectory: Trajectory, run: int | None = None) -> dict[str, np.ndarray]:
+        """The estimated columns of a replay (of run ``run`` of a batched one): name -> array."""
+        pick = (lambda a: a) if run is None else (lambda a: a[:, run])
+        x, T2, members = pick(trajectory.x), pick(trajectory.T2), pick(trajectory.members)
+        out = {f"{self.name}.{f}": x[:, i] for i, f in enumerate(ESTIMATE_FIELDS[:4])}
+        out[f"{self.name}.T2"] = T2
+        weights, scores = pick(trajectory.weights), pick(trajectory.scores)
+        for m, label in enumerate(self.member_labels):
+            for i, f in enumerate(ESTIMATE_FIELDS[:4]):
+                out[f"{label}.{f}"] = members[:, m, i]
+            out[f"{label}.T2"] = 1.0 / members[:, m, INV_T2]
+            out[f"{label}.weight"] = weights[:, m]
+            out[f"{label}.score"] = scores[:, m]
+        return out
