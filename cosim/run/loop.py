@@ -74,10 +74,13 @@ class Simulation:
 
     def _execute(self, recorder, chunk: int) -> None:
         plan, N, Ts = self.plan, self.scenario.samples, self.scenario.step
-        stage, columns = plan.stage, plan.columns
+        stage = plan.stage
+        signal_columns, truth_columns, measured_columns = (plan.columns[g] for g in ("signals", "truth", "measured"))
+        signal_slots, truth_slots = plan.signal_slots, plan.truth_slots
+        noisy_slots, measured_slots = plan.noisy_slots, plan.measured_slots
         rng = np.random.default_rng(self.scenario.noise.seed)
         row = np.full(len(plan.layout.columns), np.nan)
-        values = np.zeros(len(plan.bus) + len(plan.noisy_slots))
+        values = plan.new_values()
         progress = _Progress(self.scenario.name, N, self.progress)
         for c0 in range(0, N, chunk):
             times = np.arange(c0, min(c0 + chunk, N)) * Ts
@@ -86,11 +89,11 @@ class Simulation:
             for j, t in enumerate(times):
                 k = c0 + j
                 row[0] = t
-                row[columns["signals"]] = values[plan.signal_slots] = signal_values[:, j]
+                row[signal_columns] = values[signal_slots] = signal_values[:, j]
                 stage.publish(k, t, values)
-                stage.truth(k, values, row[columns["truth"]])
-                values[plan.truth_slots] = row[columns["truth"]]
-                row[columns["measured"]] = values[plan.measured_slots] = values[plan.noisy_slots] + noise[j]
+                stage.truth(k, values, row[truth_columns])
+                values[truth_slots] = row[truth_columns]
+                row[measured_columns] = values[measured_slots] = values[noisy_slots] + noise[j]
                 for binding in plan.estimators:
                     out = row[binding.row]
                     binding.estimator.step_into(values[binding.u_slot], values[binding.y_slot], out)

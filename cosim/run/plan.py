@@ -57,6 +57,13 @@ class Plan:
     columns: dict  # group name -> slice of the row: signals, truth, measured
     estimators: list[EstimatorBinding]
 
+    def new_values(self) -> np.ndarray:
+        """The bus's values at the start: 0.0 in every slot and the measured copies, NaN in
+        the last slot, which stands for "no source" (index -1)."""
+        values = np.zeros(len(self.bus) + len(self.measured_slots) + 1)
+        values[-1] = np.nan
+        return values
+
     @property
     def plant_info(self) -> dict:
         return self.stage.info

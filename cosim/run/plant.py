@@ -48,6 +48,10 @@ class Mapped:
     slots: np.ndarray
     scale: np.ndarray
     offset: np.ndarray
+    plain: bool = field(init=False)  # every scale 1 and offset 0: values pass unchanged
+
+    def __post_init__(self):
+        self.plain = bool(np.all(self.scale == 1.0) and np.all(self.offset == 0.0))
 
     @classmethod
     def of(cls, refs, slots, mappings) -> "Mapped":
@@ -56,6 +60,19 @@ class Mapped:
 
     def __bool__(self) -> bool:
         return bool(self.refs)
+
+    def from_bus(self, values: np.ndarray):
+        """The FMU-side values of the mapped bus slots."""
+        if self.plain:
+            return values[self.slots]
+        return values[self.slots] * self.scale + self.offset
+
+    def to_bus(self, read, values: np.ndarray) -> None:
+        """Write FMU-side values ``read`` into their bus slots."""
+        if self.plain:
+            values[self.slots] = read
+        else:
+            values[self.slots] = np.asarray(read) * self.scale + self.offset
 
     def subset(self, positions: list[int]) -> "Mapped":
         return Mapped([self.refs[i] for i in positions], self.slots[positions], self.scale[positions],
@@ -103,8 +120,10 @@ class FmuStage:
 
     def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict):
         self.units = units
-        self.truth_slots = truth_slots  # bus slot of each TRUTH name, -1 where no FMU publishes it
-        self.mL_slot = mL_slot
+        # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none
+        sources = list(truth_slots)
+        sources[ML] = mL_slot
+        self.truth_sources = np.array(sources, dtype=int)
         self.true_T2 = true_T2
         self.info = info
 
@@ -125,25 +144,21 @@ class FmuStage:
                         if link.sets_true_T2:
                             self.true_T2 = value
                 if unit.inputs:
-                    runtime.set(unit.inputs.refs, values[unit.inputs.slots] * unit.inputs.scale + unit.inputs.offset)
+                    runtime.set(unit.inputs.refs, unit.inputs.from_bus(values))
                 if unit.outputs:
-                    read = np.asarray(runtime.get(unit.outputs.refs))
-                    values[unit.outputs.slots] = read * unit.outputs.scale + unit.outputs.offset
+                    unit.outputs.to_bus(runtime.get(unit.outputs.refs), values)
         except PlantError as exc:
             raise PlantFailure(k, t, exc) from None
 
     def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
-        for i, slot in enumerate(self.truth_slots):
-            out[i] = values[slot] if slot >= 0 else math.nan
-        out[ML] = values[self.mL_slot] if self.mL_slot >= 0 else math.nan
+        out[:] = values[self.truth_sources]
         out[T2] = self.true_T2
 
     def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
         for unit in self.units:
             try:
                 if unit.refresh:
-                    refresh = unit.refresh
-                    unit.runtime.set(refresh.refs, values[refresh.slots] * refresh.scale + refresh.offset)
+                    unit.runtime.set(unit.refresh.refs, unit.refresh.from_bus(values))
                 unit.runtime.do_step(t, Ts)
             except PlantError as exc:
                 raise PlantFailure(k + 1, t + Ts, exc) from None
