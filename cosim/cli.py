@@ -93,7 +93,7 @@ def _sweep(args: argparse.Namespace) -> int:
           f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
     print(f"results: {result.csv}")
     if study.report == "figure5" and result.executed + result.skipped > 0:
-        verdicts = report(result.folder)["claims"]
+        verdicts = report(result.folder, formats=study.outputs.figure_formats)["claims"]
         for verdict in verdicts:
             print(f"{'holds' if verdict['holds'] else 'does not hold'}: {verdict['claim']} ({verdict['evidence']})")
         print(f"Figure 5 and the error matrices written to {result.folder}")
@@ -202,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("study", help="study YAML file")
     sweep.add_argument("--out", help="results folder (default results/<study name>/)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
-    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: cores; 0: serial)")
+    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core, "
+                       "or serial when the study is smaller than a cluster's start-up; 0: serial)")
     sweep.add_argument("--limit", type=int, help="run at most this many of the missing cases, then stop")
     sweep.set_defaults(handler=_sweep)
 
@@ -229,7 +230,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"cosim: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    warnings.showwarning = _one_line_warning  # e.g. the estimators falling back to numpy, said once
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "modelica_path", None) is None and args.command == "build-fmu":

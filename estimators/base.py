@@ -16,6 +16,7 @@ import numpy as np
 from .bank import FilterBank
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
+from .native import resolve_backend
 from .reporting import Reporting
 from .results import Estimate, Trajectory
 from .two_mass_model import INV_T2, N_STATES
@@ -41,12 +42,17 @@ class MultipleModelEstimator(Reporting):
     """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2``.
 
     Subclasses define :meth:`_initial_scores` and :meth:`_weigh` (and may override
-    :meth:`_before_predict`).
+    :meth:`_before_predict`), and may step wholly in the native kernel
+    (:meth:`_native_engine`).
+
+    ``backend``: ``"auto"`` (the native kernel when it is built, else numpy with one
+    warning), ``"native"`` or ``"numpy"`` (the reference); see :mod:`estimators.native`.
+    The backend in use is :attr:`backend`.
     """
 
     kind = "multiple-model"
 
-    def __init__(self, config: FilterConfig, initial_T2, *, name: str, resets=()):
+    def __init__(self, config: FilterConfig, initial_T2, *, name: str, resets=(), backend: str = "auto"):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
         if not isinstance(name, str) or not name:
@@ -56,7 +62,9 @@ class MultipleModelEstimator(Reporting):
         self.initial_states = initial_states(config, initial_T2)
         self.n = self.initial_states.shape[0]
         self.resets = self._validate_resets(resets)
-        self._online = self._start(1)
+        self.backend = resolve_backend(backend)
+        self._native = self._native_engine() if self.backend == "native" else None
+        self._online = self._start(1) if self._native is None else None
         self._sample = 0
 
     @property
@@ -66,6 +74,20 @@ class MultipleModelEstimator(Reporting):
     @property
     def member_labels(self) -> list[str]:
         return self.member_names
+
+    @property
+    def states(self) -> np.ndarray:
+        """The online members' states ``(n, 5)`` (x(k+1|k) after the last step), a copy."""
+        if self._native is not None:
+            return self._native.arrays["x"].copy()
+        return self._online.bank.x.copy()
+
+    @property
+    def covariances(self) -> np.ndarray:
+        """The online members' covariances ``(n, 5, 5)`` (P(k+1|k)), a copy."""
+        if self._native is not None:
+            return self._native.arrays["P"].copy()
+        return self._online.bank.P.copy()
 
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:
         schedule: dict[int, list[int]] = {}
@@ -93,6 +115,11 @@ class MultipleModelEstimator(Reporting):
     def _before_predict(self, state: _RunState, weights: np.ndarray) -> None:
         """Called between the measurement update and the prediction (IMM mixing)."""
 
+    def _native_engine(self):
+        """An engine that steps this estimator wholly in C, or None: then only the bank
+        runs natively and the second layer stays numpy."""
+        return None
+
     # -- stepping --------------------------------------------------------------
 
     def _start(self, runs: int) -> _RunState:
@@ -100,7 +127,11 @@ class MultipleModelEstimator(Reporting):
             names = self.member_names
         else:
             names = [f"{self.name}[run {r}].NEKF{i + 1}" for r in range(runs) for i in range(self.n)]
-        bank = FilterBank(self.config, np.tile(self.initial_states, (runs, 1)), names)
+        if self.backend == "native":
+            from .native.bank import NativeFilterBank as Bank
+        else:
+            Bank = FilterBank
+        bank = Bank(self.config, np.tile(self.initial_states, (runs, 1)), names)
         return _RunState(bank=bank, runs=runs, scores=self._initial_scores(runs))
 
     def _advance(self, state: _RunState, sample: int, u: np.ndarray, y: np.ndarray):
@@ -110,7 +141,7 @@ class MultipleModelEstimator(Reporting):
             bank.reset((np.arange(runs)[:, None] * n + due[None, :]).reshape(-1))
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
         weights = self._weigh(state, y)
-        members = bank.x.reshape(runs, n, N_STATES)
+        members = bank.x.reshape(runs, n, N_STATES).copy()  # the prediction may work in place (native bank)
         fused = (weights[:, None, :] @ members)[:, 0, :]
         T2 = (weights / members[..., INV_T2]).sum(axis=1)  # Eq. (14) applied to T2
         fused[:, INV_T2] = 1.0 / T2  # so that the fused state is [w1, w2, ms, mL, 1/T2_M]
@@ -133,6 +164,8 @@ class MultipleModelEstimator(Reporting):
 
         Returns the estimate after the measurement update of sample ``k``.
         """
+        if self._native is not None:
+            return self._native.step(u, y)
         record = self._advance(self._online, self._sample, np.array([u], float), np.array([y], float))
         self._sample += 1
         return Estimate(*(part[0] for part in record))
@@ -142,7 +175,15 @@ class MultipleModelEstimator(Reporting):
         filters = list(filters)
         if any(not isinstance(f, (int, np.integer)) or not 1 <= f <= self.n for f in filters):
             raise EstimatorConfigError("filters", f"filter numbers between 1 and {self.n}", filters)
-        self._online.bank.reset(np.array(filters, dtype=int) - 1)
+        if self._native is not None:
+            self._native.reset(np.array(filters, dtype=int) - 1)
+        else:
+            self._online.bank.reset(np.array(filters, dtype=int) - 1)
+
+    def row_writer(self, out: np.ndarray):
+        if self._native is not None:
+            return self._native.row_writer(out)
+        return super().row_writer(out)
 
     def run(self, u, y) -> Trajectory:
         """Replay arrays ``u``, ``y`` of shape ``(N,)``, or ``(N, R)`` for ``R`` runs at once.
@@ -152,6 +193,8 @@ class MultipleModelEstimator(Reporting):
         """
         u, y, single = _replay_arrays(u, y)
         N, runs = y.shape
+        if self._native is not None:
+            return self._native_run(u, y, single)
         state = self._start(runs)
         n = self.n
         out = Trajectory(
@@ -172,6 +215,19 @@ class MultipleModelEstimator(Reporting):
                 raise
             for target, value in zip(arrays, record):
                 target[k] = value
+        return _trim(out, N, single)
+
+    def _native_run(self, u, y, single: bool) -> Trajectory:
+        N, runs = y.shape
+        out, done, status, failed = self._native.run(u, y)
+        if done < N:
+            from .native.binding import REASONS
+
+            run, member = divmod(failed, self.n)
+            name = self.member_names[member] if runs == 1 else f"{self.name}[run {run}].NEKF{member + 1}"
+            error = FilterDivergedError(name, done, done * self.config.Ts, REASONS[status])
+            error.partial = _trim(out, done, single)
+            raise error
         return _trim(out, N, single)
 
 

@@ -82,6 +82,9 @@ class MNEKF(MultipleModelEstimator):
         the positive constant added to Delta_n before inverting it.
     resets
         :class:`Reset` entries: members put back to their initial 1/T2 and P0 at a time.
+    backend
+        ``"auto"``, ``"native"`` or ``"numpy"``: the kernel in C steps the whole estimator
+        (both layers) in one call per sample, the numpy code is the reference.
     """
 
     kind = "MNEKF"
@@ -97,6 +100,7 @@ class MNEKF(MultipleModelEstimator):
         error_floor: float = 1e-12,
         resets: tuple[Reset, ...] = (),
         name: str = "MNEKF",
+        backend: str = "auto",
     ):
         self.gamma = positive("gamma", gamma)
         self.beta = positive("beta", beta, allow_zero=True)
@@ -106,7 +110,12 @@ class MNEKF(MultipleModelEstimator):
         self.error_floor = positive("error_floor", error_floor)
         Ts = config.Ts if isinstance(config, FilterConfig) else 1.0
         self._decay, self._gain = leaky_integral_coefficients(self.gamma, self.beta, Ts)
-        super().__init__(config, initial_T2, name=name, resets=resets)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend)
+
+    def _native_engine(self):
+        from .native.mnekf import NativeMNEKF
+
+        return NativeMNEKF(self)
 
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.zeros((runs, self.n))

@@ -14,6 +14,10 @@ State ``x = [w1, w2, ms, mL, 1/T2]``, input ``u = me``, measurement ``y = w1`` (
    ``F_E(k)`` of Eq. (8)-(9) at ``x(k|k)``, ``P(k+1|k) = F_E P(k|k) F_E^T + Q`` (Eq. 10).
 
 ``1/T2`` is clipped into ``config.inv_T2_bounds`` after each of the two.
+
+With ``backend="native"`` (or ``"auto"`` when the kernel is built) the update, the
+prediction and the check run in C on the same ``x`` and ``P``; the matrices below are the
+reference they are tested against.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 
 from .config import FilterConfig, initial_states, state_vector
 from .errors import EstimatorConfigError, FilterDivergedError
+from .native import resolve_backend
 from .reporting import Reporting
 from .results import Estimate, Trajectory
 from .two_mass_model import INV_T2, N_STATES
@@ -32,7 +37,8 @@ class NEKF(Reporting):
 
     kind = "NEKF"
 
-    def __init__(self, config: FilterConfig, initial_T2: float | None = None, *, initial_state=None, name: str = "NEKF"):
+    def __init__(self, config: FilterConfig, initial_T2: float | None = None, *, initial_state=None, name: str = "NEKF",
+                 backend: str = "auto"):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
         if (initial_T2 is None) == (initial_state is None):
@@ -46,6 +52,13 @@ class NEKF(Reporting):
             self.initial_state = initial_states(config, [initial_T2])[0]
         self.C = np.zeros((1, N_STATES))
         self.C[0, 0] = 1.0
+        self.backend = resolve_backend(backend)
+        if self.backend == "native":
+            from .native.bank import NativeSingle
+
+            self._native = NativeSingle(config)
+        else:
+            self._native = None
         self._restart()
 
     def _restart(self) -> None:
@@ -66,6 +79,8 @@ class NEKF(Reporting):
         self.x[INV_T2] = min(max(self.x[INV_T2], lo), hi)
 
     def update(self, y: float) -> float:
+        if self._native is not None:
+            return self._native.update(self.x, self.P, y)
         C, P, R = self.C, self.P, self.config.R
         S = (C @ P @ C.T)[0, 0] + R
         K = P @ C.T / S
@@ -78,6 +93,9 @@ class NEKF(Reporting):
         return innovation
 
     def predict(self, u: float) -> None:
+        if self._native is not None:
+            self._native.predict(self.x, self.P, u)
+            return
         self.x, F = self.model.transition(self.x, u)
         P = F @ self.P @ F.T + self.config.Q
         self.P = 0.5 * (P + P.T)
@@ -102,6 +120,11 @@ class NEKF(Reporting):
 
     def _check(self) -> None:
         time = self.sample * self.config.Ts
+        if self._native is not None:
+            reason = self._native.check(self.x, self.P)
+            if reason:
+                raise FilterDivergedError(self.name, self.sample, time, reason)
+            return
         if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
             raise FilterDivergedError(self.name, self.sample, time, "state or covariance is not finite")
         try:

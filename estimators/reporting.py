@@ -59,6 +59,12 @@ class Reporting:
         """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
         self.write_row(self.step(u, y), out)
 
+    def row_writer(self, out: np.ndarray):
+        """A function ``(u, y)`` that steps and writes the estimate into ``out``, the
+        caller's buffer for this estimator's columns (kept for the whole run, so a native
+        estimator binds it once)."""
+        return lambda u, y: self.step_into(u, y, out)
+
     def trajectory_columns(self, trajectory: Trajectory, run: int | None = None) -> dict[str, np.ndarray]:
         """The estimated columns of a replay (of run ``run`` of a batched one): name -> array."""
         pick = (lambda a: a) if run is None else (lambda a: a[:, run])

@@ -10,13 +10,26 @@ from .two_mass_model import INV_T2
 
 
 class _MemberT2:
+    __slots__ = ()
+
     @property
     def member_T2(self) -> np.ndarray:
         """Every member's load time constant, ``1/x[4]``."""
         return 1.0 / self.members[..., INV_T2]
 
 
-@dataclass(frozen=True, eq=False)
+def block_size(n: int) -> int:
+    """Values of one sample's estimate of ``n`` members in one block (see :func:`split_block`)."""
+    return 6 + 13 * n
+
+
+def split_block(block: np.ndarray, n: int) -> tuple:
+    """The parts of an estimate kept in one block: ``x`` (5), ``T2`` (1), ``members`` and
+    ``P_diag`` (n x 5 each), ``weights``, ``scores`` and ``innovations`` (n each)."""
+    return (block[0:5], float(block[5]), block[6:6 + 5 * n].reshape(n, 5), block[6 + 5 * n:6 + 10 * n].reshape(n, 5),
+            block[6 + 10 * n:6 + 11 * n], block[6 + 11 * n:6 + 12 * n], block[6 + 12 * n:6 + 13 * n])
+
+
 class Estimate(_MemberT2):
     """The estimate after the measurement of one sample.
 
@@ -39,15 +52,34 @@ class Estimate(_MemberT2):
         single NEKF.
     innovations
         ``y - w1`` of each member before its update, ``(n,)``.
+
+    The native kernel hands its estimate over as one block (:meth:`from_block`), split
+    into these parts only when one is read: building an estimate costs next to nothing.
     """
 
-    x: np.ndarray
-    T2: float
-    members: np.ndarray
-    P_diag: np.ndarray
-    weights: np.ndarray
-    scores: np.ndarray
-    innovations: np.ndarray
+    __slots__ = ("_parts", "_block", "_n")
+
+    def __init__(self, x, T2, members, P_diag, weights, scores, innovations):
+        self._parts = (x, T2, members, P_diag, weights, scores, innovations)
+
+    @classmethod
+    def from_block(cls, block: np.ndarray, n: int) -> "Estimate":
+        estimate = cls.__new__(cls)
+        estimate._parts, estimate._block, estimate._n = None, block, n
+        return estimate
+
+    def _part(self, index: int):
+        if self._parts is None:
+            self._parts = split_block(self._block, self._n)
+        return self._parts[index]
+
+    x = property(lambda self: self._part(0))
+    T2 = property(lambda self: self._part(1))
+    members = property(lambda self: self._part(2))
+    P_diag = property(lambda self: self._part(3))
+    weights = property(lambda self: self._part(4))
+    scores = property(lambda self: self._part(5))
+    innovations = property(lambda self: self._part(6))
 
 
 @dataclass(frozen=True, eq=False)

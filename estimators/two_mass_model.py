@@ -26,7 +26,8 @@ Three discretisations of the step ``x(k) -> x(k+1)`` over ``Ts`` with ``u`` held
     exact zero-order-hold solution of the model, which is linear in ``[w1, w2, ms, mL]``
     for a fixed ``1/T2``: with ``z = [w1, w2, ms, mL, me]`` and ``dz/dt = M(1/T2) z``,
     ``z(k+1) = expm(M*Ts) z(k)``. The column of the Jacobian for ``1/T2`` is
-    ``(d expm(M*Ts)/d(1/T2)) z(k)``. Both come in closed form (:func:`zoh_blocks`).
+    ``(d expm(M*Ts)/d(1/T2)) z(k)``. Both come in closed form (``zoh_blocks``, generated
+    with the native kernel's C from one sympy derivation: ``estimators/native/generate.py``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .zoh_closed_form import zoh_blocks
 
 W1, W2, MS, ML, INV_T2 = range(5)
 N_STATES = 5
@@ -129,99 +132,3 @@ class TwoMassModel:
         F[..., ML, ML] = 1.0
         F[..., INV_T2, INV_T2] = 1.0
         return new, F
-
-
-def zoh_blocks(theta, T1: float, Tc: float, t: float):
-    """Rows ``w1, w2, ms`` of ``expm(M t)`` and of its derivative by ``theta = 1/T2``.
-
-    ``M`` is the model's matrix acting on ``z = [w1, w2, ms, mL, me]`` (``mL`` and ``me``
-    constant over the step). Its eigenvalues are 0 (three times) and ``+/- j w`` with
-    ``w^2 = (1/T1 + theta)/Tc``, the shaft resonance, so ``expm(M t)`` is the inverse
-    Laplace transform of ``(sI - M)^-1``: affine in ``t``, ``cos(w t)`` and ``sin(w t)``.
-    The expressions below were derived with sympy (inverse Laplace transform, then
-    ``d/dtheta = (1/(2 w Tc)) d/dw``) and printed after common-subexpression elimination;
-    the tests check them against scipy's ``expm`` of Van Loan's block matrix.
-    """
-    theta = np.asarray(theta, dtype=float)
-    w = np.sqrt((1.0 / T1 + theta) / Tc)
-    phi = np.empty(theta.shape + (3, 5))
-    dphi = np.empty(theta.shape + (3, 5))
-    c0 = w**2
-    c1 = T1*Tc
-    c2 = c0*c1
-    c3 = t*w
-    c4 = np.cos(c3)
-    c5 = c4 - 1
-    c6 = 1/c0
-    c7 = 1/T1
-    c8 = 1/Tc
-    c9 = c7*c8
-    c10 = c6*c9
-    c11 = -c10*c5
-    c12 = np.sin(c3)
-    c13 = c12/w
-    c14 = c13*c7
-    c15 = -c12
-    c16 = c15 + c3
-    c17 = c2 - 1
-    c18 = T1**(-2)
-    c19 = w**3
-    c20 = 1/c19
-    c21 = c18*c20*c8
-    c22 = c17*c21
-    c23 = -c10 + c4*c6*c7*c8 - c5
-    c24 = c13*c8
-    c25 = c12*c3
-    c26 = (1/2)*c25 + c5
-    c27 = Tc**(-2)
-    c28 = c27/w**4
-    c29 = c28*c7
-    c30 = c26*c29
-    c31 = c3*c4
-    c32 = c15 + c31
-    c33 = -c32
-    c34 = c20*c9
-    c35 = -3*c12 + 2*c3 + c31
-    c36 = -T1*Tc*c19*c4*t + c12*c2 + c35
-    c37 = (1/2)*c27
-    c38 = w**(-5)
-    c39 = c18*c37*c38
-    c40 = c1*c12*c19*t - c25 - 2*c4 + 2
-    c41 = (1/2)*c29
-    c42 = c40*c41
-    c43 = c12*c34
-    c44 = (1/2)*c4*t
-    c45 = (1/2)*c13 + c44
-    c46 = c18*c28
-    c47 = c20*c37
-    phi[..., 0, 0] = c10*(c2 + c5)
-    phi[..., 0, 1] = c11
-    phi[..., 0, 2] = -c14
-    phi[..., 0, 3] = -c16*c22
-    phi[..., 0, 4] = c21*(c12 + c17*c3)
-    phi[..., 1, 0] = c23
-    phi[..., 1, 1] = c10*(c17*c4 + 1)
-    phi[..., 1, 2] = c14*c17
-    phi[..., 1, 3] = c22*(-c12*c17 - c3)
-    phi[..., 1, 4] = c16*c22
-    phi[..., 2, 0] = c24
-    phi[..., 2, 1] = -c24
-    phi[..., 2, 2] = c4
-    phi[..., 2, 3] = c23
-    phi[..., 2, 4] = c11
-    dphi[..., 0, 0] = -c26*c29
-    dphi[..., 0, 1] = c30
-    dphi[..., 0, 2] = (1/2)*c33*c34
-    dphi[..., 0, 3] = -c36*c39
-    dphi[..., 0, 4] = c35*c39
-    dphi[..., 1, 0] = c42
-    dphi[..., 1, 1] = -c40*c41
-    dphi[..., 1, 2] = -c10*c44 + (1/2)*c43 + c45
-    dphi[..., 1, 3] = (3/2)*c12*c18*c27*c38 + c4*c6*c7*c8*t - c43 - c44*c46 - c45 - c46*t
-    dphi[..., 1, 4] = c36*c39
-    dphi[..., 2, 0] = c32*c47
-    dphi[..., 2, 1] = c33*c47
-    dphi[..., 2, 2] = -1/2*c24*t
-    dphi[..., 2, 3] = c42
-    dphi[..., 2, 4] = c30
-    return phi, dphi

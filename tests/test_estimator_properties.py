@@ -38,16 +38,17 @@ def test_covariance_stays_symmetric_positive_definite(seed, discretisation, n, a
     u = np.repeat(rng.uniform(-amplitude, amplitude, samples // 25), 25)
     y = np.cumsum(rng.normal(0, noise, samples)) + rng.normal(0, noise, samples)
     config = FilterConfig(discretisation=discretisation, substeps=4, R=noise**2)
-    estimator = MNEKF(config, rng.uniform(0.5, 6.5, n) * T2N)
-    bank = estimator._online.bank
-    for k in range(samples):
-        estimator.step(u[k], y[k])
-        if k % 100 == 99:
-            assert np.all(np.isfinite(bank.P))
-            assert np.array_equal(bank.P, bank.P.transpose(0, 2, 1))
-            assert np.all(np.linalg.eigvalsh(bank.P) > 0)
-            lo, hi = config.inv_T2_bounds
-            assert np.all((bank.x[:, 4] >= lo) & (bank.x[:, 4] <= hi))
+    for backend in ("numpy", "native"):
+        estimator = MNEKF(config, rng.uniform(0.5, 6.5, n) * T2N, backend=backend)
+        for k in range(samples):
+            estimator.step(u[k], y[k])
+            if k % 100 == 99:
+                P, x = estimator.covariances, estimator.states
+                assert np.all(np.isfinite(P))
+                assert np.array_equal(P, P.transpose(0, 2, 1))
+                assert np.all(np.linalg.eigvalsh(P) > 0)
+                lo, hi = config.inv_T2_bounds
+                assert np.all((x[:, 4] >= lo) & (x[:, 4] <= hi))
 
 
 BAD_FILTER_ARGUMENTS = [

@@ -45,12 +45,16 @@ def filterpy_run(config: FilterConfig, x0: np.ndarray, u: np.ndarray, y: np.ndar
     return np.array(states), np.array(covariances)
 
 
+BACKENDS = pytest.mark.parametrize("backend", ["numpy", "native"])
+
+
+@BACKENDS
 @pytest.mark.parametrize("discretisation", ["euler", "substeps", "zoh"])
-def test_nekf_matches_filterpy(discretisation):
+def test_nekf_matches_filterpy(discretisation, backend):
     data = simulate(2 * T2N, 4.0)
     y = data.measured_w1(0.002, seed=7)
     config = FilterConfig(R=4e-6, discretisation=discretisation)
-    ours = NEKF(config, 0.5 * T2N).run(data.me, y)
+    ours = NEKF(config, 0.5 * T2N, backend=backend).run(data.me, y)
     x0 = np.array([0, 0, 0, 0, 1 / (0.5 * T2N)])
     states, variances = filterpy_run(config, x0, data.me, y)
     assert np.abs(ours.x - states).max() <= 1e-10
@@ -59,29 +63,31 @@ def test_nekf_matches_filterpy(discretisation):
     assert abs(ours.T2[-1] - 0.5 * T2N) > 0.1
 
 
-def test_bank_of_one_equals_nekf_and_bank_equals_separate_filters():
+@BACKENDS
+def test_bank_of_one_equals_nekf_and_bank_equals_separate_filters(backend):
     """The batched bank against the plain-matrix NEKF (acceptance 2)."""
     data = simulate(3 * T2N, 3.0)
     y = data.measured_w1(0.002, seed=3)
     config = FilterConfig(R=4e-6)
     initial = [6.5 * T2N, 0.5 * T2N, 3.5 * T2N, 1.7 * T2N]
-    single = NEKF(config, initial[0]).run(data.me, y)
-    bank_of_one = MNEKF(config, initial[:1]).run(data.me, y)
+    single = NEKF(config, initial[0], backend=backend).run(data.me, y)
+    bank_of_one = MNEKF(config, initial[:1], backend=backend).run(data.me, y)
     assert np.abs(bank_of_one.members[:, 0] - single.x).max() <= 1e-12
     assert np.abs(bank_of_one.x - single.x).max() <= 1e-12
-    bank = MNEKF(config, initial).run(data.me, y)
+    bank = MNEKF(config, initial, backend=backend).run(data.me, y)
     for i, T2 in enumerate(initial):
-        separate = NEKF(config, T2).run(data.me, y)
+        separate = NEKF(config, T2, backend=backend).run(data.me, y)
         assert np.abs(bank.members[:, i] - separate.x).max() <= 1e-12
         assert np.abs(bank.P_diag[:, i] - separate.P_diag[:, 0]).max() <= 1e-12
 
 
-def test_replay_batched_over_runs_equals_runs_one_by_one():
+@BACKENDS
+def test_replay_batched_over_runs_equals_runs_one_by_one(backend):
     config = FilterConfig(R=4e-6)
     runs = [simulate(f * T2N, 2.0) for f in (1.0, 4.0)]
     u = np.stack([r.me for r in runs], axis=1)
     y = np.stack([r.measured_w1(0.002, seed=i) for i, r in enumerate(runs)], axis=1)
-    estimator = MNEKF(config, [6.5 * T2N, 0.5 * T2N])
+    estimator = MNEKF(config, [6.5 * T2N, 0.5 * T2N], backend=backend)
     batched = estimator.run(u, y)
     for r in range(2):
         alone = estimator.run(u[:, r], y[:, r])
@@ -89,11 +95,12 @@ def test_replay_batched_over_runs_equals_runs_one_by_one():
         assert np.abs(batched.weights[:, r] - alone.weights).max() <= 1e-12
 
 
-def test_online_step_equals_replay():
+@BACKENDS
+def test_online_step_equals_replay(backend):
     data = simulate(3 * T2N, 1.0)
     y = data.measured_w1(0.002, seed=5)
     config = FilterConfig(R=4e-6)
-    estimator = MNEKF(config, [6.5 * T2N, 0.5 * T2N, 2 * T2N])
+    estimator = MNEKF(config, [6.5 * T2N, 0.5 * T2N, 2 * T2N], backend=backend)
     replay = estimator.run(data.me, y)
     online = [estimator.step(u, m) for u, m in zip(data.me, y)]
     assert np.array_equal(np.array([e.T2 for e in online]), replay.T2)

@@ -20,7 +20,7 @@ def test_cosim_run_test4_writes_everything(tmp_path):
     assert "Traceback" not in completed.stderr
     folder = tmp_path / "test4"
     for name in ("timeseries.csv", "timeseries.mat", "metrics.json", "metrics.csv", "scenario.resolved.yaml",
-                 "run.json", "figures/figure3.png", "figures/figure3.pdf", "figures/figure4.png", "figures/figure4.pdf"):
+                 "run.json", "figures/figure3.png", "figures/figure4.png"):
         assert (folder / name).stat().st_size > 0, name
     lines = completed.stdout.splitlines()
     assert lines[0].split() == ["Δw1", "Δw2", "Δms", "ΔmL", "ΔT2"]
@@ -115,3 +115,12 @@ def test_parameter_event_changes_the_plant_and_the_reference_T2(tmp_path):
     T2 = result.columns["T2"] / 0.203
     time = result.columns["time"]
     assert np.all(T2[time < 0.5 - 1e-9] == pytest.approx(1.0)) and np.all(T2[time >= 0.5 - 1e-9] == pytest.approx(4.0))
+
+
+def test_figures_are_png_and_pdf_on_request(tmp_path):
+    scenario = base_scenario(outputs={"figures": True, "formats": ["csv"], "figure_formats": ["png", "pdf"]})
+    path = write(tmp_path / "pdf.yaml", scenario)
+    completed = cosim("run", path, "--out", tmp_path / "out")
+    assert completed.returncode == 0, completed.stderr
+    for name in ("figure3.png", "figure3.pdf", "figure4.png", "figure4.pdf"):
+        assert (tmp_path / "out" / "figures" / name).read_bytes()[:4] in (b"\x89PNG", b"%PDF"), name

@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg
 
 from estimators import FilterConfig
-from estimators.two_mass_model import zoh_blocks
+from estimators.zoh_closed_form import zoh_blocks
 
 
 def van_loan(theta: float, T1: float, Tc: float, t: float):

@@ -81,6 +81,9 @@ class Simulation:
         rng = np.random.default_rng(self.scenario.noise.seed)
         row = np.full(len(plan.layout.columns), np.nan)
         values = plan.new_values()
+        # each estimator writes into its slice of this one row buffer, bound once
+        estimators = [(b.estimator.row_writer(row[b.row]), row[b.row], b.u_slot, b.y_slot, b.fused)
+                      for b in plan.estimators]
         progress = _Progress(self.scenario.name, N, self.progress)
         for c0 in range(0, N, chunk):
             times = np.arange(c0, min(c0 + chunk, N)) * Ts
@@ -94,10 +97,9 @@ class Simulation:
                 stage.truth(k, values, row[truth_columns])
                 values[truth_slots] = row[truth_columns]
                 row[measured_columns] = values[measured_slots] = values[noisy_slots] + noise[j]
-                for binding in plan.estimators:
-                    out = row[binding.row]
-                    binding.estimator.step_into(values[binding.u_slot], values[binding.y_slot], out)
-                    values[binding.fused] = out[:5]
+                for write, out, u_slot, y_slot, fused in estimators:
+                    write(values[u_slot], values[y_slot])
+                    values[fused] = out[:5]
                 recorder.append(row)
                 if k + 1 < N:
                     stage.advance(k, t, Ts, values)

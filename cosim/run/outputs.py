@@ -7,7 +7,7 @@ Layout of ``OUT`` (default ``results/<scenario name>/``), stable for users' scri
     scenario.resolved.yaml             the scenario as run (defaults filled, paths absolute)
     run.json                           complete or not, where and why it stopped, versions,
                                        the FMU's GUID, wall time
-    figures/figure3*.png|pdf, figures/figure4.png|pdf
+    figures/figure3*.png, figures/figure4.png (and .pdf with outputs.figure_formats: [png, pdf])
 
 A run that stops early (an FMU error, a diverged estimator, Ctrl-C) writes everything it
 recorded up to that sample and says so in run.json and in its summary.
@@ -159,13 +159,14 @@ class OutputWriter:
         every = max(1, len(data) // MAX_PLOT_POINTS)
         sample = data.strided(every)
         plotted = {name: sample[:, i] for i, name in enumerate(recorded.columns)}
-        paths = []
+        paths, formats = [], scenario.outputs.figure_formats
         for estimator in self.estimators:
             suffix = "" if estimator is self.estimators[0] else f"_{estimator.name}"
-            paths += figure3(folder / f"figure3{suffix}", plotted, estimator.name, estimator.member_labels, scenario.T2N)
+            paths += figure3(folder / f"figure3{suffix}", plotted, estimator.name, estimator.member_labels, scenario.T2N,
+                             formats)
         runs = [(label, plotted["time"], plotted[f"{label}.T2"]) for label in self.labels if f"{label}.T2" in plotted]
         paths += figure4(folder / "figure4", runs, (plotted["time"], plotted["T2"]), scenario.T2N,
-                         title=f"{scenario.name}: identification of T2")
+                         title=f"{scenario.name}: identification of T2", formats=formats)
         return paths
 
     def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> None:
@@ -180,6 +181,7 @@ class OutputWriter:
             "step": scenario.step,
             "wall_time_s": recorded.wall_time,
             "plant": recorded.plant_info,
+            "estimators": {e.name: {"kind": e.kind, "backend": e.backend} for e in self.estimators},
             "versions": versions(),
             "columns": recorded.columns,
             "figures": [str(p.relative_to(self.folder)) for p in figure_paths],

@@ -15,6 +15,7 @@ PANELS = (
     ("T2", "load time constant T2/T2N [-]"),
 )
 MAX_POINTS = 20_000
+FORMATS = ("png",)
 
 
 def pyplot():
@@ -31,7 +32,8 @@ def _stride(n: int) -> int:
     return max(1, n // MAX_POINTS)
 
 
-def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float) -> list[Path]:
+def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float,
+            formats=FORMATS) -> list[Path]:
     """Five panels: reference, the estimator and each of its members."""
     plt = pyplot()
     time = columns["time"]
@@ -53,11 +55,11 @@ def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, mem
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{estimator}: estimates against the reference")
     fig.tight_layout()
-    return save_figure(fig, path_stem)
+    return save_figure(fig, path_stem, formats)
 
 
 def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
-            T2N: float, title: str = "Identification of the load time constant") -> list[Path]:
+            T2N: float, title: str = "Identification of the load time constant", formats=FORMATS) -> list[Path]:
     """T2/T2N of several runs (label, time, T2 in s) on one axis."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -74,15 +76,21 @@ def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return save_figure(fig, path_stem)
+    return save_figure(fig, path_stem, formats)
 
 
-def save_figure(fig, stem: Path) -> list[Path]:
-    """Write ``fig`` as ``stem.png`` and ``stem.pdf``; returns both paths."""
+def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` (and ``stem.pdf`` when asked); returns the paths.
+
+    PNG alone by default: a vector PDF costs as much again to write and is asked for by
+    ``outputs.figure_formats: [png, pdf]``.
+    """
     plt = pyplot()
     stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
-    fig.savefig(paths[0], dpi=120)
-    fig.savefig(paths[1])
+    paths = []
+    for fmt in formats:
+        path = stem.with_suffix(f".{fmt}")
+        fig.savefig(path, dpi=120) if fmt == "png" else fig.savefig(path)
+        paths.append(path)
     plt.close(fig)
     return paths

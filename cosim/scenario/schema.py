@@ -284,6 +284,8 @@ class _EstimatorBase(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
     filter: FilterSpec = FilterSpec()
     inputs: EstimatorInputs = EstimatorInputs()
+    # the native kernel when it is built (auto), required (native), or the numpy reference
+    backend: Literal["auto", "native", "numpy"] = "auto"
 
     @property
     def members(self) -> int:
@@ -315,7 +317,7 @@ class NekfSpec(_EstimatorBase):
         return resolve_time_constant(value, _T2N(info))
 
     def build(self, Ts: float) -> NEKF:
-        return NEKF(self.filter.config(Ts), self.initial_T2, name=self.name)
+        return NEKF(self.filter.config(Ts), self.initial_T2, name=self.name, backend=self.backend)
 
 
 class _BankSpec(_EstimatorBase):
@@ -341,7 +343,7 @@ class MnekfSpec(_BankSpec):
     def build(self, Ts: float) -> MNEKF:
         return MNEKF(self.filter.config(Ts), self.initial_T2, gamma=self.gamma, beta=self.beta,
                      error_source=self.error_source, error_floor=self.error_floor, resets=self.schedule(),
-                     name=self.name)
+                     name=self.name, backend=self.backend)
 
 
 class MmaeSpec(_BankSpec):
@@ -350,7 +352,7 @@ class MmaeSpec(_BankSpec):
 
     def build(self, Ts: float) -> MMAE:
         return MMAE(self.filter.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
-                    resets=self.schedule(), name=self.name)
+                    resets=self.schedule(), name=self.name, backend=self.backend)
 
 
 class ImmSpec(_BankSpec):
@@ -359,7 +361,7 @@ class ImmSpec(_BankSpec):
 
     def build(self, Ts: float) -> IMM:
         return IMM(self.filter.config(Ts), self.initial_T2, transition=self.transition,
-                   resets=self.schedule(), name=self.name)
+                   resets=self.schedule(), name=self.name, backend=self.backend)
 
 
 Estimator = Annotated[Union[NekfSpec, MnekfSpec, MmaeSpec, ImmSpec], Field(discriminator="type")]
@@ -407,6 +409,7 @@ class OutputsSpec(Strict):
     folder: str | None = None
     formats: list[Literal["csv", "mat", "parquet"]] = ["csv", "mat"]
     figures: bool = True
+    figure_formats: list[Literal["png", "pdf"]] = Field(default=["png"], min_length=1)
     chunk: Annotated[int, Field(ge=1, le=10_000_000)] = 8192
 
 

@@ -78,7 +78,7 @@ def claims(error: pd.DataFrame) -> list[dict]:
     return out
 
 
-def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test") -> list[Path]:
+def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test", formats=("png",)) -> list[Path]:
     plt = pyplot()
     ns = np.array(error.index)
     T2 = np.array(error.columns, dtype=float)
@@ -104,15 +104,15 @@ def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test") -> li
         ax.grid(True, alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    return save_figure(fig, stem)
+    return save_figure(fig, stem, formats)
 
 
-def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203) -> dict:
+def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203, formats=("png",)) -> dict:
     frame = pd.read_csv(folder / "sweep.csv")
     tables = matrices(frame, estimator, T2N)
     for variable, table in tables.items():
         table.to_csv(folder / f"matrix_{variable}.csv")
     verdicts = claims(tables["T2"])
-    figure5(folder / "figure5", tables["T2"], title=f"{estimator}: T2 identification error (extended test)")
+    figure5(folder / "figure5", tables["T2"], title=f"{estimator}: T2 identification error (extended test)", formats=formats)
     (folder / "claims.json").write_text(json.dumps(verdicts, indent=2) + "\n")
     return {"tables": tables, "claims": verdicts}

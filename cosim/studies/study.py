@@ -65,6 +65,7 @@ class RangeAxis(_Strict):
 class StudyOutputs(_Strict):
     folder: str | None = None
     timeseries: bool = False
+    figure_formats: list[Literal["png", "pdf"]] = Field(default=["png"], min_length=1)
 
 
 class Study(_Strict):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import sys
 import tempfile
@@ -199,9 +200,18 @@ class _Dask:
             self.cluster.close()
 
 
-def _pool(scheduler: str | None, workers: int | None):
-    if workers == 0 and scheduler is None:
-        return _Serial(), "serial (in this process)"
+# Without --workers, a study whose work is estimated below a local cluster's start-up
+# (about 1.5 s here for 2 worker processes) runs in this process: parallel it would only
+# finish later. The estimate counts the co-simulated samples at a conservative 20 µs each
+# (test4's master loop with its MNEKF takes 15 µs per sample on this machine).
+SECONDS_PER_SAMPLE = 20e-6
+CLUSTER_START_S = 2.0
+
+
+def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math.inf):
+    if scheduler is None and (workers == 0 or workers is None and work_seconds < CLUSTER_START_S):
+        why = "" if workers == 0 else f": about {work_seconds:.1f} s of work, less than starting a cluster"
+        return _Serial(), f"serial (in this process){why}"
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -228,7 +238,7 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     show = sys.stderr.isatty() if progress is None else progress
     started = clock.perf_counter()
     ledger = Ledger(csv_path, columns, Progress(len(pending), study.name, show))
-    pool, where = (None, "") if not pending else _pool(scheduler, workers)
+    pool, where = (None, "") if not pending else _pool(scheduler, workers, _work_seconds(todo, pending, use_replay))
     detail = ""
     try:
         for case in [c for c in pending if c.index in todo.errors]:
@@ -250,6 +260,14 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
         "study": study.name, "cases": len(todo.cases), "executed": len(pending), "already_done": len(done),
         "failed": ledger.failed, "path": path, "how": result.detail, "wall_time_s": wall}, indent=2) + "\n")
     return result
+
+
+def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
+    """The estimated seconds of co-simulation the pending cases need (replays are cheap)."""
+    runs = [todo.valid[c.index] for c in pending if c.index in todo.valid]
+    if use_replay:
+        runs = list({trajectory_key(s): s for s in runs}.values())
+    return sum(s.samples for s in runs) * SECONDS_PER_SAMPLE
 
 
 def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> str:

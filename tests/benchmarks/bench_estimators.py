@@ -1,82 +1,145 @@
-"""Benchmark: cost of one MNEKF step against n FilterPy EKFs (prints figures).
+"""Benchmark: one online MNEKF step, native and numpy, against n FilterPy EKFs and the C limit.
 
-    python tests/benchmarks/bench_estimators.py [--samples N]
+    python tests/benchmarks/bench_estimators.py [--samples N] [--repeats R]
 
-For n = 1, 2, 3, 6, 12 members: microseconds per online ``MNEKF.step`` (the bank is
-batched, one set of array operations per sample), microseconds per step of n FilterPy
-``ExtendedKalmanFilter`` objects fed the same model and data in a Python loop, and the
-replay path ``MNEKF.run`` batched over 64 runs (microseconds per run-sample). All in this
-one process, on the same data.
+For the discretisations zoh (what the scenarios use) and euler (the paper's Eq. 9) and
+n = 1, 3, 6, 12 members, microseconds per sample (median of R repeats after a warm-up):
+
+- ``MNEKF.step`` through the public API (returns an ``Estimate``), native kernel and
+  numpy reference;
+- the kernel looped in C without Python (``bench_kernel.c``, compiled here with the
+  flags of the extension): the C limit, and the native step's ratio to it;
+- n FilterPy ``ExtendedKalmanFilter`` objects in a Python loop, given hand-written
+  transitions and Jacobians (Eq. 9 for euler; the closed-form ZOH of one filter for zoh):
+  FilterPy's best case; and the speed-up of the native step over them;
+- the replay ``MNEKF.run`` batched over 64 runs (µs per run-sample), native.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+sys.path.insert(0, str(HERE.parent))
 from synthetic import T2N, simulate  # noqa: E402
 
 from estimators import MNEKF, FilterConfig  # noqa: E402
+from estimators.native.build import COMPILE_ARGS  # noqa: E402
+from estimators.zoh_closed_form import zoh_blocks  # noqa: E402
+
+SIZES = (1, 3, 6, 12)
 
 
-def filterpy_filters(config: FilterConfig, initial_T2: np.ndarray):
+def median_time(function, samples: int, repeats: int) -> float:
+    """Median over ``repeats`` of the seconds per sample of ``function()``, after one warm-up call."""
+    function()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append((time.perf_counter() - start) / samples)
+    return float(np.median(times))
+
+
+def filterpy_step_functions(config: FilterConfig):
+    """Hand-written ``(x, u) -> (x_next, F)`` for one filter, as a FilterPy user writes it."""
+    T1, Tc, Ts = config.T1, config.Tc, config.Ts
+
+    def euler(x, u):
+        w1, w2, ms, mL, theta = x
+        F = np.eye(5)
+        F[0, 2] = -Ts / T1
+        F[1, 2], F[1, 3], F[1, 4] = Ts * theta, -Ts * theta, Ts * (ms - mL)
+        F[2, 0], F[2, 1] = Ts / Tc, -Ts / Tc
+        return np.array([w1 + Ts / T1 * (u - ms), w2 + Ts * theta * (ms - mL), ms + Ts / Tc * (w1 - w2), mL, theta]), F
+
+    def zoh(x, u):
+        phi, dphi = zoh_blocks(x[4], T1, Tc, Ts)
+        z = np.array([x[0], x[1], x[2], x[3], u])
+        F = np.eye(5)
+        F[:3, :4] = phi[:, :4]
+        F[:3, 4] = dphi @ z
+        return np.concatenate([phi @ z, x[3:]]), F
+
+    return {"euler": euler, "zoh": zoh}[config.discretisation]
+
+
+def filterpy_time(config, initial, u, y, repeats) -> float:
     from filterpy.kalman import ExtendedKalmanFilter
 
-    filters = []
-    for T2 in initial_T2:
-        ekf = ExtendedKalmanFilter(dim_x=5, dim_z=1)
-        ekf.x = np.array([0, 0, 0, 0, 1 / T2])
-        ekf.P = np.array(config.P0)
-        ekf.Q = np.array(config.Q)
-        ekf.R = np.array([[config.R]])
-        filters.append(ekf)
-    return filters
-
-
-def time_filterpy(config, initial_T2, u, y) -> float:
-    model = config.model
+    transition = filterpy_step_functions(config)
     H = np.array([[1.0, 0, 0, 0, 0]])
-    filters = filterpy_filters(config, initial_T2)
     hj, hx = (lambda x: H), (lambda x: x[:1])
-    start = time.perf_counter()
-    for k in range(len(u)):
-        z = np.array([y[k]])
-        for ekf in filters:
-            ekf.update(z, HJacobian=hj, Hx=hx)
-            ekf.x, ekf.F = model.transition(ekf.x, u[k])
-            ekf.P = ekf.F @ ekf.P @ ekf.F.T + ekf.Q
-    return (time.perf_counter() - start) / len(u)
+
+    def loop():
+        filters = []
+        for T2 in initial:
+            ekf = ExtendedKalmanFilter(dim_x=5, dim_z=1)
+            ekf.x, ekf.P, ekf.Q, ekf.R = np.array([0, 0, 0, 0, 1 / T2]), np.array(config.P0), np.array(config.Q), np.array([[config.R]])
+            filters.append(ekf)
+        for k in range(len(u)):
+            z = np.array([y[k]])
+            for ekf in filters:
+                ekf.update(z, HJacobian=hj, Hx=hx)
+                ekf.x, ekf.F = transition(ekf.x, u[k])
+                ekf.P = ekf.F @ ekf.P @ ekf.F.T + ekf.Q
+
+    return median_time(loop, len(u), repeats)
+
+
+def c_limits() -> dict:
+    """``{(discretisation, n): µs}`` from the C harness, or {} without a compiler."""
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        return {}
+    native = ROOT / "estimators" / "native"
+    with tempfile.TemporaryDirectory() as folder:
+        binary = Path(folder) / "bench_kernel"
+        subprocess.run([compiler, *COMPILE_ARGS, f"-I{native}", str(HERE / "bench_kernel.c"), str(native / "kernel.c"),
+                        "-lm", "-o", str(binary)], check=True)
+        text = subprocess.run([str(binary)], check=True, capture_output=True, text=True).stdout
+    return {(d, int(n)): float(us) for d, n, us in (line.split() for line in text.splitlines())}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     data = simulate(3 * T2N, args.samples * 0.005)
     u, y = data.me[: args.samples], data.measured_w1(0.002, seed=1)[: args.samples]
-    config = FilterConfig()
     runs = 64
-    U, Y = np.tile(u[:, None], (1, runs)), np.tile(y[:, None], (1, runs))
-    print(f"{'n':>3} {'MNEKF.step [us]':>16} {'vs n=1':>7} {'n FilterPy [us]':>16} {'speed-up':>9} {'replay x64 [us/run-sample]':>27}")
-    base = None
-    for n in (1, 2, 3, 6, 12):
-        initial = np.linspace(6.5, 0.5, n) * T2N if n > 1 else np.array([0.5 * T2N])
-        estimator = MNEKF(config, initial)
-        start = time.perf_counter()
-        for k in range(len(u)):
-            estimator.step(u[k], y[k])
-        ours = (time.perf_counter() - start) / len(u)
-        base = base or ours
-        theirs = time_filterpy(config, initial, u, y)
-        start = time.perf_counter()
-        estimator.run(U[:500], Y[:500])
-        replay = (time.perf_counter() - start) / (500 * runs)
-        print(f"{n:>3} {ours * 1e6:16.1f} {ours / base:7.2f} {theirs * 1e6:16.1f} {theirs / ours:8.1f}x {replay * 1e6:27.2f}")
+    U, Y = np.tile(u[:500, None], (1, runs)), np.tile(y[:500, None], (1, runs))
+    limits = c_limits()
+    print(f"median of {args.repeats} repeats after a warm-up, {args.samples} samples, µs per sample")
+    print(f"{'disc':>5} {'n':>3} {'native':>8} {'numpy':>8} {'C limit':>8} {'native/C':>9} {'FilterPy':>9} "
+          f"{'FilterPy/native':>16} {'replay x64':>11}")
+    for discretisation in ("zoh", "euler"):
+        config = FilterConfig(discretisation=discretisation)
+        for n in SIZES:
+            initial = np.linspace(6.5, 0.5, n) * T2N if n > 1 else np.array([0.5 * T2N])
+            steps = {}
+            for backend in ("native", "numpy"):
+                def online(backend=backend):
+                    estimator = MNEKF(config, initial, backend=backend)
+                    for k in range(len(u)):
+                        estimator.step(u[k], y[k])
+                steps[backend] = median_time(online, len(u), args.repeats) * 1e6
+            theirs = filterpy_time(config, initial, u, y, args.repeats) * 1e6
+            replay_estimator = MNEKF(config, initial, backend="native")
+            replay = median_time(lambda: replay_estimator.run(U, Y), 500 * runs, args.repeats) * 1e6
+            limit = limits.get((discretisation, n), float("nan"))
+            print(f"{discretisation:>5} {n:>3} {steps['native']:8.2f} {steps['numpy']:8.1f} {limit:8.2f} "
+                  f"{steps['native'] / limit:8.2f}x {theirs:9.1f} {theirs / steps['native']:15.0f}x {replay:11.3f}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,80 @@
+"""Checked access to the kernel: C structs from the estimators' settings, and buffers.
+
+Every array handed to C goes through :func:`buffer`, which checks dtype, shape,
+contiguity and writability first: a wrong array is a ``ValueError`` naming it, never
+memory corruption.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import FilterConfig
+from ..results import block_size
+from . import ffi, lib
+
+DISCRETISATION_CODES = {"euler": 0, "substeps": 1, "zoh": 2}
+REASONS = {1: "state or covariance is not finite", 2: "covariance P is no longer positive definite"}
+
+
+def buffer(name: str, array: np.ndarray, shape: tuple, writable: bool = True):
+    """A ``double *`` to ``array``, which must be float64, C-contiguous, of ``shape``."""
+    if not isinstance(array, np.ndarray) or array.dtype != np.float64:
+        raise ValueError(f"{name}: expected a float64 numpy array, got {getattr(array, 'dtype', type(array))}")
+    if array.shape != tuple(shape):
+        raise ValueError(f"{name}: expected shape {tuple(shape)}, got {array.shape}")
+    if not array.flags.c_contiguous or (writable and not array.flags.writeable):
+        raise ValueError(f"{name}: expected a C-contiguous{' writable' if writable else ''} array")
+    # the caller keeps ``array`` alive as long as C may use the pointer
+    return ffi.from_buffer("double[]", array, require_writable=writable)
+
+
+def filter_struct(config: FilterConfig):
+    """The kernel's ``mnekf_filter`` for a :class:`FilterConfig`."""
+    f = ffi.new("mnekf_filter *")
+    f.T1, f.Tc, f.Ts, f.R = config.T1, config.Tc, config.Ts, config.R
+    for i, value in enumerate(np.asarray(config.Q, dtype=float).reshape(-1)):
+        f.Q[i] = value
+    for i, value in enumerate(np.asarray(config.P0, dtype=float).reshape(-1)):
+        f.P0[i] = value
+    f.lo, f.hi = config.inv_T2_bounds
+    f.discretisation = DISCRETISATION_CODES[config.discretisation]
+    f.substeps = int(config.substeps)
+    return f
+
+
+def layer_struct(decay: float, gain: float, floor: float, posterior: bool):
+    """The kernel's ``mnekf_layer`` (Eq. 11-13)."""
+    layer = ffi.new("mnekf_layer *")
+    layer.decay, layer.gain, layer.floor, layer.posterior = decay, gain, floor, int(posterior)
+    return layer
+
+
+class Record:
+    """The buffers of one sample's estimates for ``runs x n`` members, and their ``mnekf_record``.
+
+    ``block`` holds, per run: x (5), T2 (1), members (5 n), P_diag (5 n), weights (n),
+    scores (n), innovations (n) -- in separate arrays when ``arrays`` are given (a
+    replay's trajectories), else in one block (an online step).
+    """
+
+    def __init__(self, runs: int, n: int, arrays: dict | None = None):
+        shapes = {"x": (runs, 5), "T2": (runs,), "members": (runs, n, 5), "P_diag": (runs, n, 5),
+                  "weights": (runs, n), "scores": (runs, n), "innovations": (runs, n)}
+        if arrays is None:
+            self.block = np.zeros(block_size(n))
+            arrays, start = {}, 0
+            for name, shape in shapes.items():
+                size = int(np.prod(shape))
+                arrays[name] = self.block[start:start + size].reshape(shape)
+                start += size
+        self.arrays = arrays
+        self.struct = ffi.new("mnekf_record *")
+        for name, shape in shapes.items():
+            target = arrays[name]  # (runs, ...) for one sample, (N, runs, ...) for a replay
+            if target.shape[target.ndim - len(shape):] != shape:
+                raise ValueError(f"{name}: expected shape (..., {', '.join(map(str, shape))}), got {target.shape}")
+            setattr(self.struct, name, buffer(name, target, target.shape))
+
+
+__all__ = ["REASONS", "Record", "buffer", "filter_struct", "layer_struct", "lib", "ffi"]

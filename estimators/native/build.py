@@ -1,0 +1,44 @@
+"""The cffi build of the native kernel (API, out-of-line mode).
+
+Run by the setuptools build at ``pip install`` (``cffi_modules`` in ``setup.py``); it
+compiles ``kernel.c`` into the extension ``estimators.native._kernel``. Without a C
+compiler the install still succeeds and the estimators fall back to numpy, saying so
+once (see :mod:`estimators.native`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from cffi import FFI
+
+HERE = Path(__file__).resolve().parent
+# -O3 vectorises the small matrix loops (GCC keeps the order of floating-point sums
+# without -ffast-math); no contraction into fused multiply-adds, so the kernel rounds
+# like its numpy reference.
+COMPILE_ARGS = ["-O3", "-std=c99", "-ffp-contract=off"]
+
+
+def declarations() -> str:
+    """kernel.h as cffi's cdef reads it: the declarations without the include guard."""
+    text = (HERE / "kernel.h").read_text()
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    return "\n".join(line for line in text.splitlines()
+                     if not line.startswith("#") or re.match(r"#define \w+ \d+$", line))
+
+
+ffibuilder = FFI()
+ffibuilder.cdef(declarations())
+ffibuilder.set_source(
+    "estimators.native._kernel",
+    '#include "kernel.h"',
+    sources=[os.path.relpath(HERE / "kernel.c")],
+    include_dirs=[os.path.relpath(HERE)],
+    extra_compile_args=COMPILE_ARGS,
+    optional=True,  # a failed compilation warns; the install goes on and numpy is used
+)
+
+if __name__ == "__main__":  # a build in place, for development: python estimators/native/build.py
+    ffibuilder.compile(tmpdir=str(HERE.parents[1]), verbose=True)

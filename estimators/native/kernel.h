@@ -1,0 +1,94 @@
+/* The native core of the estimators: a bank of NEKFs and the MNEKF's second layer.
+ *
+ * The same algorithm as the numpy reference (estimators/bank.py, estimators/mnekf.py,
+ * estimators/two_mass_model.py), on arrays the caller owns: states x (m, 5), covariances
+ * P (m, 5, 5), row-major float64, m filters. No allocation, no I/O, no global state.
+ * State [w1, w2, ms, mL, 1/T2], input me, measurement w1, per unit (Eq. 4). */
+#ifndef MNEKF_KERNEL_H
+#define MNEKF_KERNEL_H
+
+#define MNEKF_STATES 5
+
+enum { MNEKF_EULER = 0, MNEKF_SUBSTEPS = 1, MNEKF_ZOH = 2 };
+enum { MNEKF_OK = 0, MNEKF_NOT_FINITE = 1, MNEKF_NOT_POSITIVE_DEFINITE = 2 };
+
+typedef struct {
+    double T1, Tc, Ts;   /* known time constants and the sampling time (s) */
+    double R;            /* variance of the w1 measurement */
+    double Q[25];        /* process noise covariance */
+    double P0[25];       /* initial covariance, also the covariance after a reset */
+    double lo, hi;       /* 1/T2 is clipped into [lo, hi] after every update and prediction */
+    int discretisation;  /* MNEKF_EULER (Eq. 9), MNEKF_SUBSTEPS or MNEKF_ZOH */
+    int substeps;
+} mnekf_filter;
+
+typedef struct {
+    double decay, gain;  /* Eq. (11) discretised: Delta = decay Delta + gain |e| */
+    double floor;        /* Eq. (12): a_n = 1 / (Delta_n + floor) */
+    int posterior;       /* the error is y - w1(k|k) (1) or the innovation y - w1(k|k-1) (0) */
+} mnekf_layer;
+
+/* Where one sample's estimates go, for runs x n members (row-major, run first):
+ * x (runs, 5), T2 (runs), members and P_diag (runs, n, 5), weights, scores and
+ * innovations (runs, n). */
+typedef struct {
+    double *x, *T2, *members, *P_diag, *weights, *scores, *innovations;
+} mnekf_record;
+
+/* The first layer. y and u hold one value per filter. S receives C P C^T + R. */
+void mnekf_bank_update(const mnekf_filter *f, int m, double *x, double *P, const double *y,
+                       double *innovation, double *S);
+void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u);
+/* The first filter whose state or covariance is not finite, or whose covariance is not
+ * positive definite (Cholesky), or -1; *reason says which. */
+int mnekf_bank_check(int m, const double *x, const double *P, int *reason);
+/* 1/T2 of the filters with mask[i] != 0 back to theta0[i], their P back to P0. */
+void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *theta0,
+                      const unsigned char *mask);
+
+/* One MNEKF sample for runs x n members (filters flat, run-major): reset (mask of m
+ * filters, or NULL), update with y (one per run), weights, record, prediction with u
+ * (one per run), check. Returns MNEKF_OK or the reason of a divergence, with the flat
+ * index of the filter in *failed. */
+int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, double *x, double *P,
+               double *scores, double *innovation, double *S, const double *theta0,
+               const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
+               int *failed);
+
+/* N samples: u, y (N, runs); resets: n_resets samples (ascending) with masks (n_resets, n)
+ * applied to every run; out holds the first sample's record, advanced by one sample per
+ * step. Returns the number of samples done (N, or the failing sample) and the reason in
+ * *status. */
+int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int N, double *x, double *P,
+              double *scores, double *innovation, double *S, const double *theta0, int n_resets,
+              const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
+              const mnekf_record *out, int *status, int *failed);
+
+/* An online MNEKF of n members: its settings, its state and its reset schedule in one
+ * place, stepped by mnekf_online_step (what the estimator FMU and the Python binding
+ * call once per sample). All pointers are the caller's. */
+typedef struct {
+    const mnekf_filter *filter;
+    const mnekf_layer *layer;
+    int n;
+    double *x, *P, *scores, *innovation, *S;
+    const double *theta0;               /* initial 1/T2 of each member, for resets */
+    mnekf_record record;                /* the estimate of the last sample */
+    int n_resets;                       /* resets at reset_samples[i] of the members with */
+    const int *reset_samples;           /* reset_masks[n i + j] != 0; samples ascending */
+    const unsigned char *reset_masks;
+    long sample;                        /* the next sample's index */
+    int next_reset;
+    int failed;                         /* the member that diverged, after a failed step */
+} mnekf_online;
+
+/* One sample: the resets due, mnekf_step with u and y, then sample + 1 on success.
+ * Returns MNEKF_OK or the reason of a divergence (member in s->failed). */
+int mnekf_online_step(mnekf_online *s, double u, double y);
+
+/* One sample's record (runs = 1) in the column layout of the estimators' reports
+ * (estimators/reporting.py): fused w1 w2 ms mL T2, then per member w1 w2 ms mL T2
+ * weight score (a member's T2 is 1/x[4]). */
+void mnekf_columns(int n, const mnekf_record *record, double *out);
+
+#endif

@@ -1,0 +1,115 @@
+"""The MNEKF on the kernel: one C call per online sample, one per whole replay."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import FilterDivergedError
+from ..results import Estimate, Trajectory
+from .binding import REASONS, Record, buffer, ffi, filter_struct, layer_struct, lib
+
+
+class NativeMNEKF:
+    """The stepping of an :class:`~estimators.MNEKF` (its settings, its resets) in C."""
+
+    def __init__(self, estimator):
+        self.estimator = estimator
+        self.n = estimator.n
+        self.filter = filter_struct(estimator.config)
+        self.layer = layer_struct(estimator._decay, estimator._gain, estimator.error_floor,
+                                  estimator.error_source == "posterior")
+        self.theta0 = np.ascontiguousarray(estimator.initial_states[:, 4])
+        samples = sorted(estimator.resets)
+        self.reset_samples = np.array(samples, dtype=np.int32)
+        self.reset_masks = np.zeros((len(samples), self.n), dtype=np.uint8)
+        for i, sample in enumerate(samples):
+            self.reset_masks[i, estimator.resets[sample]] = 1
+        self.status = ffi.new("int *")
+        self.failed = ffi.new("int *")
+        self.restart()
+
+    def _state(self, runs: int) -> dict:
+        """Fresh state buffers for ``runs`` runs of the bank."""
+        return {
+            "x": np.tile(self.estimator.initial_states, (runs, 1)),
+            "P": np.broadcast_to(self.estimator.config.P0, (runs * self.n, 5, 5)).copy(),
+            "scores": np.zeros(runs * self.n),
+            "innovation": np.zeros(runs * self.n),
+            "S": np.zeros(runs * self.n),
+            "theta0": np.tile(self.theta0, runs),
+        }
+
+    def _schedule(self):
+        return (ffi.cast("int *", ffi.from_buffer(self.reset_samples)),
+                ffi.cast("unsigned char *", ffi.from_buffer(self.reset_masks)))
+
+    # -- online -----------------------------------------------------------------
+
+    def restart(self) -> None:
+        """The online estimator at sample 0 (its buffers are owned here, its struct points at them)."""
+        self.arrays = self._state(1)
+        self.record = Record(1, self.n)
+        online = ffi.new("mnekf_online *")
+        online.filter, online.layer, online.n = self.filter, self.layer, self.n
+        for name, array in self.arrays.items():
+            setattr(online, name, buffer(name, array, array.shape))
+        online.record = self.record.struct[0]
+        online.n_resets = len(self.reset_samples)
+        online.reset_samples, online.reset_masks = self._schedule()
+        self.online = online
+        self._block = self.record.block
+
+    def _diverged(self, status: int):
+        sample = self.online.sample
+        raise FilterDivergedError(self.estimator.member_names[self.online.failed], sample,
+                                  sample * self.estimator.config.Ts, REASONS[status])
+
+    def step(self, u: float, y: float) -> Estimate:
+        """One sample (resets due included); the estimate after its measurement update."""
+        status = lib.mnekf_online_step(self.online, u, y)
+        if status:
+            self._diverged(status)
+        return Estimate.from_block(self._block.copy(), self.n)
+
+    def reset(self, indices) -> None:
+        mask = np.zeros(self.n, dtype=np.uint8)
+        mask[indices] = 1
+        lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.theta0,
+                             ffi.cast("unsigned char *", ffi.from_buffer(mask)))
+
+    def row_writer(self, out: np.ndarray):
+        """A function ``(u, y)`` that steps and writes the columns of the estimate into ``out``."""
+        p_out = buffer("out", out, (len(self.estimator.columns),))
+        online, record, n = self.online, ffi.addressof(self.online, "record"), self.n
+        step, columns = lib.mnekf_online_step, lib.mnekf_columns
+
+        def write(u: float, y: float) -> None:
+            status = step(online, u, y)
+            if status:
+                self._diverged(status)
+            columns(n, record, p_out)
+
+        return write
+
+    # -- replay -----------------------------------------------------------------
+
+    def run(self, u: np.ndarray, y: np.ndarray) -> tuple[Trajectory, int, int, int]:
+        """Replay ``(N, R)`` arrays; returns the trajectory, the samples done, the status
+        and the flat index of a failed filter."""
+        N, runs = y.shape
+        n = self.n
+        out = Trajectory(x=np.empty((N, runs, 5)), T2=np.empty((N, runs)), members=np.empty((N, runs, n, 5)),
+                         P_diag=np.empty((N, runs, n, 5)), weights=np.empty((N, runs, n)),
+                         scores=np.empty((N, runs, n)), innovations=np.empty((N, runs, n)))
+        record = Record(runs, n, arrays={f: getattr(out, f) for f in
+                                         ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")})
+        arrays = self._state(runs)
+        p = {name: buffer(name, a, a.shape) for name, a in arrays.items()}
+        u = np.ascontiguousarray(u, dtype=float)
+        y = np.ascontiguousarray(y, dtype=float)
+        samples, masks = self._schedule()
+        done = lib.mnekf_run(self.filter, self.layer, runs, n, N, p["x"], p["P"], p["scores"], p["innovation"],
+                             p["S"], p["theta0"], len(self.reset_samples), samples, masks,
+                             buffer("u", u, (N, runs), writable=False), buffer("y", y, (N, runs), writable=False),
+                             record.struct, self.status, self.failed)
+        return out, done, self.status[0], self.failed[0]
