@@ -131,6 +131,38 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _exporting(args: argparse.Namespace, export) -> int:
+    """Run ``export(scenario, document)`` with its errors as one line each."""
+    from .build import ModelError
+    from .export import ExportError
+    from .scenario import ScenarioError, load_scenario
+
+    try:
+        scenario, document = load_scenario(args.scenario)
+        path = export(scenario, document)
+    except (ScenarioError, ExportError) as exc:
+        raise UserError(str(exc)) from None
+    except ModelError as exc:
+        raise UserError(exc.one_line()) from None
+    except OSError as exc:
+        raise UserError(f"-o {args.output}: {exc.strerror or exc}") from None
+    print(f"wrote {path}: {scenario.name}'s {args.kind} estimator FMU{' in its system' if args.command == 'export-ssp' else ''}")
+    return 0
+
+
+def _export_estimator(args: argparse.Namespace) -> int:
+    from .export import export_estimator
+
+    return _exporting(args, lambda scenario, _: export_estimator(scenario, args.estimator, args.kind, Path(args.output)))
+
+
+def _export_ssp(args: argparse.Namespace) -> int:
+    from .export.ssp import export_ssp
+
+    return _exporting(args, lambda scenario, document: export_ssp(scenario, document, args.estimator, args.kind,
+                                                                  Path(args.output)))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command.
 
@@ -226,6 +258,30 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     plan.add_argument("--out", default="results/design", help="output folder (default %(default)s)")
     plan.set_defaults(handler=_design)
+
+    export = commands.add_parser(
+        "export-estimator",
+        help="write a scenario's estimator as an FMI 2.0 Co-Simulation FMU",
+        description="The scenario's NEKF/MNEKF as an FMU for other FMI tools: 'native' (the C kernel over the "
+        "project's FMI framework, no Python at run time) or 'python' (pythonfmu, this package's estimator).",
+    )
+    export.add_argument("scenario", help="scenario YAML file")
+    export.add_argument("--estimator", help="the estimator's name (default: the scenario's first)")
+    export.add_argument("--kind", choices=("native", "python"), default="native", help="default %(default)s")
+    export.add_argument("-o", "--output", required=True, help="FMU file to write")
+    export.set_defaults(handler=_export_estimator)
+
+    ssp = commands.add_parser(
+        "export-ssp",
+        help="write a scenario's FMUs and its estimator FMU as an SSP 1.0 system",
+        description="The coupled system (the scenario's FMUs, its estimator as an FMU, their connections, the "
+        "parameter values, a fixed-step default experiment) as an SSP archive for OSP libcosim, Vico ecos, fmpy.",
+    )
+    ssp.add_argument("scenario", help="scenario YAML file (its signals must be constant)")
+    ssp.add_argument("--estimator", help="the estimator's name (default: the scenario's first)")
+    ssp.add_argument("--kind", choices=("native", "python"), default="native", help="default %(default)s")
+    ssp.add_argument("-o", "--output", required=True, help="SSP file to write")
+    ssp.set_defaults(handler=_export_ssp)
 
     return parser
 

@@ -59,6 +59,9 @@ class Reporting:
         """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
         self.write_row(self.step(u, y), out)
 
+    def close(self) -> None:
+        """Release what the estimator holds outside Python's memory (nothing, here)."""
+
     def row_writer(self, out: np.ndarray):
         """A function ``(u, y)`` that steps and writes the estimate into ``out``, the
         caller's buffer for this estimator's columns (kept for the whole run, so a native

@@ -179,19 +179,23 @@ def write_zip(directory: Path, output: Path) -> None:
     temporary.replace(output)
 
 
-def build_fmu(options: BuildOptions) -> Path:
-    """Generate, compile and zip the FMU; returns the path of the written ``.fmu``."""
-    files = generate_sources(options)
+def package_fmu(files: dict[str, str], output: Path, compile: bool = True) -> Path:
+    """Write ``files`` (path in the zip -> text), compile ``sources/`` and zip the FMU."""
     with tempfile.TemporaryDirectory() as work:
         unzipdir = Path(work) / "fmu"
         for name, text in files.items():
             path = unzipdir / name
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text, encoding="utf-8")
-        if options.compile:
+        if compile:
             compile_binary(unzipdir)
-        write_zip(unzipdir, Path(options.output))
-    return Path(options.output)
+        write_zip(unzipdir, Path(output))
+    return Path(output)
+
+
+def build_fmu(options: BuildOptions) -> Path:
+    """Generate, compile and zip the FMU; returns the path of the written ``.fmu``."""
+    return package_fmu(generate_sources(options), Path(options.output), options.compile)
 
 
 def recompile_fmu(fmu: Path, output: Path) -> Path:

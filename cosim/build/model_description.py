@@ -34,6 +34,7 @@ def model_description_xml(
     layout: list[ScalarVariable],
     experiment: dict[str, float],
     source_file: str,
+    variable_step: bool = True,
 ) -> str:
     """The XML text of ``modelDescription.xml``.
 
@@ -59,7 +60,7 @@ def model_description_xml(
         {
             "modelIdentifier": identifier,
             "needsExecutionTool": "false",
-            "canHandleVariableCommunicationStepSize": "true",
+            "canHandleVariableCommunicationStepSize": "true" if variable_step else "false",
             "canInterpolateInputs": "false",
             "canRunAsynchronuously": "false",
             "canBeInstantiatedOnlyOncePerProcess": "false",

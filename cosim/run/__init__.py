@@ -10,7 +10,7 @@ import time as clock
 from pathlib import Path
 
 from ..scenario import Document, Scenario, load_scenario
-from .estimators import build_estimators
+from .estimators import build_estimators, close_estimators
 from .loop import Simulation, Stop
 from .outputs import OutputWriter, Recorded, RunResult
 from .recorder import Recorder, remove
@@ -34,7 +34,11 @@ def results_folder(scenario: Scenario, document: Document, out=None) -> Path:
 def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, figures=None) -> RunResult:
     estimators = build_estimators(scenario, document)
     folder = results_folder(scenario, document, out)
-    simulation = Simulation(scenario, document, estimators, progress=progress)
+    try:
+        simulation = Simulation(scenario, document, estimators, progress=progress)
+    except BaseException:
+        close_estimators(estimators)
+        raise
     folder.mkdir(parents=True, exist_ok=True)
     raw = folder / ".timeseries.raw"
     recorder = Recorder(raw, simulation.layout.columns, scenario.outputs.chunk)
@@ -46,6 +50,7 @@ def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, 
         stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user")
     finally:
         simulation.close()
+        close_estimators(estimators)
     recorded = Recorded(simulation.layout.columns, recorder.close(), stop, clock.perf_counter() - started,
                         simulation.plant_info)
     draw = scenario.outputs.figures if figures is None else figures

@@ -32,6 +32,8 @@ def _check_estimators(scenario: Scenario, document: Document) -> None:
             raise document.error(("estimators", i, "name"), f"expected a unique name, {estimator.name!r} is used twice")
         seen.add(estimator.name)
         n = estimator.members
+        if n is None:  # an estimator FMU checks its resets when it is opened
+            continue
         for j, reset in enumerate(getattr(estimator, "resets", [])):
             for number in reset.filters:
                 if number > n:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, Union
 
 from pydantic import (
@@ -292,8 +293,8 @@ class _EstimatorBase(Strict):
         """How many NEKFs the estimator runs (1 for a single NEKF)."""
         return len(self.initial_T2) if isinstance(self.initial_T2, list) else 1
 
-    def build(self, Ts: float):
-        """The estimator this spec describes, stepping every ``Ts`` seconds.
+    def build(self, Ts: float, base: Path | None = None):
+        """The estimator this spec describes, stepping every ``Ts`` seconds (files relative to ``base``).
 
         Raises :class:`~estimators.EstimatorConfigError` for values only the estimators
         can judge (definiteness of Q and P0, bounds of the initial T2 ...).
@@ -316,7 +317,7 @@ class NekfSpec(_EstimatorBase):
     def _seconds(cls, value, info: ValidationInfo):
         return resolve_time_constant(value, _T2N(info))
 
-    def build(self, Ts: float) -> NEKF:
+    def build(self, Ts: float, base: Path | None = None) -> NEKF:
         return NEKF(self.filter.config(Ts), self.initial_T2, name=self.name, backend=self.backend)
 
 
@@ -340,7 +341,7 @@ class MnekfSpec(_BankSpec):
     error_source: Literal["prior", "posterior"] = "posterior"
     error_floor: PositiveFloat = 1e-12
 
-    def build(self, Ts: float) -> MNEKF:
+    def build(self, Ts: float, base: Path | None = None) -> MNEKF:
         return MNEKF(self.filter.config(Ts), self.initial_T2, gamma=self.gamma, beta=self.beta,
                      error_source=self.error_source, error_floor=self.error_floor, resets=self.schedule(),
                      name=self.name, backend=self.backend)
@@ -350,7 +351,7 @@ class MmaeSpec(_BankSpec):
     type: Literal["MMAE"]
     weight_floor: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-3
 
-    def build(self, Ts: float) -> MMAE:
+    def build(self, Ts: float, base: Path | None = None) -> MMAE:
         return MMAE(self.filter.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
                     resets=self.schedule(), name=self.name, backend=self.backend)
 
@@ -359,12 +360,36 @@ class ImmSpec(_BankSpec):
     type: Literal["IMM"]
     transition: Annotated[float, Field(gt=0, le=1)] | list[list[Finite]] = 0.98
 
-    def build(self, Ts: float) -> IMM:
+    def build(self, Ts: float, base: Path | None = None) -> IMM:
         return IMM(self.filter.config(Ts), self.initial_T2, transition=self.transition,
                    resets=self.schedule(), name=self.name, backend=self.backend)
 
 
-Estimator = Annotated[Union[NekfSpec, MnekfSpec, MmaeSpec, ImmSpec], Field(discriminator="type")]
+class FmuEstimatorSpec(Strict):
+    """An estimator FMU (e.g. written by ``cosim export-estimator``) in place of an
+    in-process estimator: stepped once per sample with ``me`` and ``w1``, its outputs
+    recorded and scored like an estimator's (``NAME``, ``NAME.NEKFi``)."""
+
+    type: Literal["FMU"]
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    fmu: str
+    inputs: EstimatorInputs = EstimatorInputs()
+    parameters: dict[str, Finite] = {}
+    resets: list[ResetSpec] = []
+
+    @property
+    def members(self) -> None:
+        return None  # known once the FMU is opened
+
+    def build(self, Ts: float, base: Path | None = None):
+        from ..fmi.estimator import FmuEstimator
+
+        path = (base or Path(".")) / self.fmu
+        return FmuEstimator(path, self.name, Ts, dict(self.parameters),
+                            tuple(Reset(r.time, tuple(r.filters)) for r in self.resets))
+
+
+Estimator = Annotated[Union[NekfSpec, MnekfSpec, MmaeSpec, ImmSpec, FmuEstimatorSpec], Field(discriminator="type")]
 
 
 # -- the rest ----------------------------------------------------------------------

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..run import metrics as metrics_module
-from ..run.estimators import build_estimators
+from ..run.estimators import build_estimators, close_estimators
 from ..scenario import Document, ScenarioError, load_document
 from .ledger import Ledger, Progress, finished_cases, header
 from .study import Case, Study, case_scenario, expand, load_study
@@ -63,18 +63,21 @@ def simulate_trajectory(base_file: str, values: dict) -> dict:
     return columns
 
 
-def replay_estimator(spec_json: str, step: float, T2N: float, trajectories: list[dict]) -> list[dict]:
+def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict]) -> list[dict]:
     """One estimator configuration replayed on ``R`` trajectories at once; Eq. (15) per run."""
     from pydantic import TypeAdapter
 
     from ..scenario.schema import Estimator
 
     spec = TypeAdapter(Estimator).validate_python(json.loads(spec_json), context={"T2N": T2N})
-    estimator = spec.build(step)
+    estimator = spec.build(step, Path(base_dir))
     u = np.stack([_seen(t, spec.inputs.u) for t in trajectories], axis=1)
     y = np.stack([_seen(t, spec.inputs.y) for t in trajectories], axis=1)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        result = estimator.run(u, y)
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            result = estimator.run(u, y)
+    finally:
+        estimator.close()
     out = []
     for r, trajectory in enumerate(trajectories):
         columns = {v: trajectory[v] for v in metrics_module.VARIABLES}
@@ -125,6 +128,7 @@ def plan(study: Study, document: Document) -> tuple[Path, Plan]:
         try:
             scenario, case_doc = case_scenario(base, case)
             estimators = build_estimators(scenario, case_doc)
+            close_estimators(estimators)
         except ScenarioError as exc:
             errors[case.index] = str(exc)
             continue
@@ -296,7 +300,8 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
         for start in range(0, len(members), 64):
             chunk = members[start:start + 64]
             data = [trajectories[trajectory_key(todo.valid[c.index])] for c in chunk]
-            submitted[pool.submit(replay_estimator, spec_json, step, T2N, data, pure=False)] = chunk
+            submitted[pool.submit(replay_estimator, spec_json, step, T2N, str(base_file.parent), data,
+                                  pure=False)] = chunk
     for future in pool.as_completed(list(submitted)):
         chunk = submitted[future]
         try:

@@ -24,8 +24,15 @@ SCENARIOS = ("test1", "test2", "test3", "test4", "split_drive")
 
 
 def produce(tree: Path, out: Path) -> None:
-    """Run the scenarios and the extended sweep with the code of ``tree``."""
+    """Run the scenarios and the extended sweep with the code of ``tree``.
+
+    A tree with the native estimator kernel gets it built in place first, so that both
+    sides use the same backend (the installed one would belong to the other tree).
+    """
     env = dict(os.environ, PYTHONPATH=str(tree))
+    builder = tree / "estimators" / "native" / "build.py"
+    if builder.exists() and not list(builder.parent.glob("_kernel*.so")):
+        subprocess.run([sys.executable, str(builder)], check=True, env=env, cwd=tree, capture_output=True)
     for name in SCENARIOS:
         subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(tree / "scenarios" / f"{name}.yaml"),
                         "--out", str(out / name), "--no-figures"], check=True, env=env, cwd=tree,

@@ -258,6 +258,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     fmu_instance_t *c = (fmu_instance_t *)component;
     if (!check_mode(c, "fmi2ExitInitializationMode", MODE_INITIALIZATION)) return fmi2Error;
+#ifdef MODEL_DISCRETE
+    {
+        char message[256] = "";
+        if (!model_initialize(c->s.r, message, sizeof message))
+            FAIL(c, "fmi2ExitInitializationMode: %s", message);
+    }
+#endif
     evaluate(c);
     c->s.mode = MODE_STEP_COMPLETE;
     return fmi2OK;
@@ -531,6 +538,23 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoin
     if (c->s.stop_time_defined && currentCommunicationPoint + h > c->s.stop_time + tolerance)
         FAIL(c, "fmi2DoStep: step to %g goes past the stop time %g", currentCommunicationPoint + h,
              c->s.stop_time);
+#ifdef MODEL_DISCRETE
+    {
+        const double Ts = c->s.r[VR_SAMPLE_TIME];
+        char message[256] = "";
+        (void)n, (void)k, (void)i;
+        if (fabs(h - Ts) > 1e-9 * Ts)
+            FAIL(c, "fmi2DoStep: communication step %g s differs from the sampling time Ts = %g s; "
+                    "this FMU steps one sample at a time", h, Ts);
+        if (!model_step(c->s.r, currentCommunicationPoint, message, sizeof message)) {
+            c->s.mode = MODE_ERROR;
+            FAIL(c, "fmi2DoStep: %s", message);
+        }
+        c->s.time = currentCommunicationPoint + h;
+        c->outputs_valid = 1;
+        return fmi2OK;
+    }
+#endif
     n = (long)ceil(h / c->s.r[VR_INTERNAL_STEP] - 1e-9);
     if (n < 1) n = 1;
     for (k = 0; k < n; k++) rk4_step(c, currentCommunicationPoint + k * (h / n), h / n);

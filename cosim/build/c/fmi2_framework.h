@@ -9,6 +9,15 @@
  *   model_evaluate(r, time)         all derivatives and algebraic variables from the
  *                                   states, inputs and parameters in r.
  * All model variables live in one array r[] indexed by value reference.
+ *
+ * A discrete-time model (a sampled estimator) defines MODEL_DISCRETE, N_STATES 0 and
+ *   VR_SAMPLE_TIME                  the value reference of its fixed sampling time,
+ *   model_initialize(r, msg, size)  its internal state from its parameters at the end of
+ *                                   initialisation; 0 and a message when they are invalid,
+ *   model_step(r, t, msg, size)     one sample: the inputs held over [t, t + Ts) in, the
+ *                                   outputs of that sample out; 0 and a message on failure.
+ * fmi2DoStep then accepts only steps of the sampling time. Its internal state lives in r[]
+ * beyond the published variables, so FMU state get/set/serialise covers it.
  */
 #ifndef MNEKF_FMI2_FRAMEWORK_H
 #define MNEKF_FMI2_FRAMEWORK_H

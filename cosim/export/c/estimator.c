@@ -1,0 +1,139 @@
+/* The MNEKF as a discrete-time FMU model over the shared FMI 2.0 framework.
+ *
+ * Included by the generated model.c after its value references (VR_*), N_MEMBERS and
+ * VARIABLES table, and before the framework. The estimation itself is the project's one
+ * native kernel (estimators/native/kernel.c, in the same translation unit): this file only
+ * maps the FMU's variables onto the kernel's buffers, which live in r[] so that the FMU
+ * state (get, set, serialise) holds the whole estimator.
+ *
+ * One fmi2DoStep(t, Ts) is one sample: the measurement w1 and the torque me set before the
+ * step are the sample at t; after the step the outputs are that sample's estimate x(k|k)
+ * (available one sampling period later, as on a digital drive where the estimator
+ * computes during the period). A reset input rising above 0.5 puts its member back to its
+ * initial T2 and P0 at that sample. */
+#include <stdio.h>
+
+#include "kernel.c"
+
+#define N N_MEMBERS
+
+static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
+{
+    int i;
+    memset(f, 0, sizeof *f);
+    f->T1 = r[VR_T1];
+    f->Tc = r[VR_TC];
+    f->Ts = r[VR_SAMPLE_TIME];
+    f->R = r[VR_R];
+    for (i = 0; i < 5; i++) {
+        f->Q[6 * i] = r[VR_Q + i];
+        f->P0[6 * i] = r[VR_P0 + i];
+    }
+    f->lo = 1.0 / r[VR_T2_MAX];
+    f->hi = 1.0 / r[VR_T2_MIN];
+    f->discretisation = (int)r[VR_DISCRETISATION];
+    f->substeps = (int)r[VR_SUBSTEPS];
+    {
+        const double beta = r[VR_BETA], gamma = r[VR_GAMMA], Ts = r[VR_SAMPLE_TIME];
+        const double decay = beta > 0.0 ? exp(-beta * Ts) : 1.0;
+        l->decay = decay;
+        l->gain = beta > 0.0 ? gamma * (1.0 - decay) / beta : gamma * Ts; /* Eq. (11), exact for a held error */
+    }
+    l->floor = r[VR_ERROR_FLOOR];
+    l->posterior = r[VR_POSTERIOR] > 0.5;
+}
+
+static mnekf_record record_in(double *r)
+{
+    double *b = r + VR_BLOCK;
+    mnekf_record record = {b, b + 5, b + 6, b + 6 + 5 * N, b + 6 + 10 * N, b + 6 + 11 * N, b + 6 + 12 * N};
+    return record;
+}
+
+/* The outputs are the estimator's columns: fused w1 w2 ms mL T2, then per member
+ * w1 w2 ms mL T2 weight score (estimators/reporting.py). */
+static void publish(double *r)
+{
+    const mnekf_record record = record_in(r);
+    mnekf_columns(N, &record, r + VR_OUTPUTS);
+}
+
+static int whole(double value) { return value == floor(value); }
+
+static int model_initialize(double *r, char *message, size_t size)
+{
+    int i;
+    const double lo = r[VR_T2_MIN], hi = r[VR_T2_MAX];
+    double T2_sum = 0.0;
+    if (!(r[VR_SAMPLE_TIME] > 0.0)) return snprintf(message, size, "Ts = %g s must be > 0", r[VR_SAMPLE_TIME]), 0;
+    if (!(r[VR_R] > 0.0)) return snprintf(message, size, "R = %g must be > 0", r[VR_R]), 0;
+    if (!(r[VR_T1] > 0.0) || !(r[VR_TC] > 0.0))
+        return snprintf(message, size, "T1 = %g s and Tc = %g s must be > 0", r[VR_T1], r[VR_TC]), 0;
+    if (!(r[VR_GAMMA] > 0.0) || !(r[VR_BETA] >= 0.0) || !(r[VR_ERROR_FLOOR] > 0.0))
+        return snprintf(message, size, "gamma > 0, beta >= 0 and error_floor > 0 are required"), 0;
+    if (!(0.0 < lo && lo < hi)) return snprintf(message, size, "0 < T2_min < T2_max is required"), 0;
+    if (!whole(r[VR_DISCRETISATION]) || r[VR_DISCRETISATION] < 0 || r[VR_DISCRETISATION] > 2)
+        return snprintf(message, size, "discretisation = %g: expected 0 (euler), 1 (substeps) or 2 (zoh)",
+                        r[VR_DISCRETISATION]), 0;
+    if (!whole(r[VR_SUBSTEPS]) || r[VR_SUBSTEPS] < 1 || r[VR_SUBSTEPS] > 1000)
+        return snprintf(message, size, "substeps = %g: expected a whole number from 1 to 1000", r[VR_SUBSTEPS]), 0;
+    for (i = 0; i < 5; i++) {
+        if (!(r[VR_P0 + i] > 0.0)) return snprintf(message, size, "P0[%d] = %g must be > 0", i + 1, r[VR_P0 + i]), 0;
+        if (!(r[VR_Q + i] >= 0.0)) return snprintf(message, size, "Q[%d] = %g must be >= 0", i + 1, r[VR_Q + i]), 0;
+    }
+    for (i = 0; i < N; i++) {
+        const double T2 = r[VR_T2_INITIAL + i];
+        if (!(T2 > 0.0) || T2 < lo || T2 > hi)
+            return snprintf(message, size, "T2_initial[%d] = %g s must lie in [T2_min, T2_max] = [%g, %g] s", i + 1,
+                            T2, lo, hi), 0;
+    }
+    memset(r + VR_INTERNAL, 0, (N_REALS - VR_INTERNAL) * sizeof(double));
+    {
+        mnekf_record record = record_in(r);
+        for (i = 0; i < N; i++) {
+            const double theta = 1.0 / r[VR_T2_INITIAL + i];
+            int j;
+            r[VR_THETA0 + i] = theta;
+            r[VR_X + 5 * i + 4] = theta;
+            for (j = 0; j < 5; j++) r[VR_P + 25 * i + 6 * j] = r[VR_P0 + j];
+            record.members[5 * i + 4] = theta;
+            record.weights[i] = 1.0 / N;
+            T2_sum += r[VR_T2_INITIAL + i] / N;
+        }
+        record.T2[0] = T2_sum; /* before the first sample: equal weights, Eq. (14) */
+        record.x[4] = 1.0 / T2_sum;
+    }
+    publish(r);
+    return 1;
+}
+
+static int model_step(double *r, double time, char *message, size_t size)
+{
+    mnekf_filter f;
+    mnekf_layer l;
+    unsigned char reset[N];
+    int i, any = 0, failed = -1, status;
+    const double u = r[VR_ME], y = r[VR_W1];
+    mnekf_record record = record_in(r);
+    filter_settings(r, &f, &l);
+    for (i = 0; i < N; i++) { /* a rising edge of the reset input */
+        const int high = r[VR_RESET + i] > 0.5;
+        reset[i] = high && !(r[VR_RESET_PREVIOUS + i] > 0.5);
+        any |= reset[i];
+        r[VR_RESET_PREVIOUS + i] = high;
+    }
+    status = mnekf_step(&f, &l, 1, N, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
+                        r + VR_THETA0, any ? reset : NULL, &u, &y, &record, &failed);
+    if (status != MNEKF_OK) {
+        snprintf(message, size, "NEKF%d diverged at t = %g s: %s", failed + 1, time,
+                 status == MNEKF_NOT_FINITE ? "state or covariance is not finite"
+                                            : "covariance P is no longer positive definite");
+        return 0;
+    }
+    publish(r);
+    return 1;
+}
+
+static void model_start_values(double *r);
+static void model_calculated_parameters(double *r) { (void)r; }
+static void model_evaluate(double *r, double time) { (void)r, (void)time; }

@@ -1,0 +1,256 @@
+"""The scenario's estimator as an FMI 2.0 Co-Simulation FMU with no Python at run time.
+
+The FMU is the project's native kernel (``estimators/native/kernel.c``) compiled with the
+plant exporter's shared FMI framework (``cosim/build/c/``) as a discrete-time model
+(``cosim/export/c/estimator.c``): the same C as the in-process native estimator, so both
+give the same numbers.
+
+Variables (value references in this order):
+
+parameters (fixed, the scenario's values as start values)
+    ``Ts`` (the FMU's only communication step), ``T1``, ``Tc``, ``R``, ``gamma``, ``beta``,
+    ``error_floor``, ``posterior`` (1: Eq. 11's error from the updated estimate, 0: the
+    innovation), ``discretisation`` (0 euler, 1 substeps, 2 zoh), ``substeps``,
+    ``T2_min``, ``T2_max`` (the clipping interval of T2), ``Q[1..5]``, ``P0[1..5]``
+    (diagonals), ``NEKFi.T2_initial``;
+inputs
+    ``me``, ``w1`` (per unit; the sample at the start of the step), ``NEKFi.reset`` (a
+    rising edge above 0.5 resets member i);
+outputs (after each step: the estimate of the sample the step started with)
+    ``fused.w1 .. fused.T2``, and per member ``NEKFi.w1 .. NEKFi.T2``, ``NEKFi.weight``,
+    ``NEKFi.score``.
+
+The number of members is fixed at export. A single NEKF is exported as a one-member
+MNEKF, which computes the same estimate.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import uuid
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+import estimators.native as native
+
+from ..build.build import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
+from ..build.codegen import ScalarVariable, c_double
+from ..build.model_description import build_description_xml, model_description_xml
+
+NATIVE_DIR = Path(native.__file__).resolve().parent  # the kernel's C sources, installed with the package
+ESTIMATOR_C = Path(__file__).resolve().parent / "c" / "estimator.c"
+KERNEL_FILES = ("kernel.c", "kernel.h", "zoh_closed_form.h")
+SOURCE_FILE = "all.c"
+DISCRETISATION_CODES = {"euler": 0, "substeps": 1, "zoh": 2}
+MEMBER_OUTPUTS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
+
+
+class ExportError(Exception):
+    """The scenario's estimator cannot be exported; the message says why."""
+
+
+@dataclass
+class EstimatorVariable(ScalarVariable):
+    """An FMU variable of the estimator: its outputs change only at the samples."""
+
+    c_name: str = ""  # the VR_* constant of the first of a group, if any
+
+    @property
+    def variability(self) -> str:
+        return "discrete" if self.kind == "output" else super().variability
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """What the FMU is built from: the estimator's settings, taken from a scenario spec."""
+
+    name: str
+    Ts: float
+    T1: float
+    Tc: float
+    R: float
+    gamma: float
+    beta: float
+    error_floor: float
+    posterior: bool
+    discretisation: str
+    substeps: int
+    T2_bounds: tuple[float, float]
+    Q: tuple[float, ...]
+    P0: tuple[float, ...]
+    initial_T2: tuple[float, ...]
+
+    @classmethod
+    def from_spec(cls, spec, Ts: float) -> "EstimatorSettings":
+        if spec.type not in ("MNEKF", "NEKF"):
+            raise ExportError(f"estimator {spec.name!r} is an {spec.type}: only NEKF and MNEKF estimators "
+                              "are exported (the MMAE and IMM second layers exist in numpy only)")
+        config = spec.filter.config(Ts)
+        for name, matrix in (("Q", config.Q), ("P0", config.P0)):
+            if np.any(matrix != np.diag(np.diag(matrix))):
+                raise ExportError(f"estimator {spec.name!r}: filter.{name} must be diagonal to be exported")
+        mnekf = spec.type == "MNEKF"
+        lo, hi = config.inv_T2_bounds
+        return cls(
+            name=spec.name, Ts=Ts, T1=config.T1, Tc=config.Tc, R=config.R,
+            gamma=spec.gamma if mnekf else 1e5, beta=spec.beta if mnekf else 10.0,
+            error_floor=spec.error_floor if mnekf else 1e-12,
+            posterior=(spec.error_source == "posterior") if mnekf else True,
+            discretisation=config.discretisation, substeps=int(config.substeps), T2_bounds=(1 / hi, 1 / lo),
+            Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
+            initial_T2=tuple(spec.initial_T2) if mnekf else (float(spec.initial_T2),),
+        )
+
+    @property
+    def n(self) -> int:
+        return len(self.initial_T2)
+
+
+def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dict[str, int], int]:
+    """The published variables, the VR_* constants and the total number of reals (with the
+    internal state after the published ones)."""
+    out: list[EstimatorVariable] = []
+    constants: dict[str, int] = {}
+
+    def add(name, kind, start=None, unit=None, description="", low=None, constant=None):
+        if constant:
+            constants[constant] = len(out)
+        out.append(EstimatorVariable(name=name, vr=len(out), kind=kind, start=start, unit=unit,
+                                     description=description, min=low))
+
+    s = settings
+    add("Ts", "fixed", s.Ts, "s", "sampling time, the FMU's only communication step", 0.0, "VR_SAMPLE_TIME")
+    add("T1", "fixed", s.T1, "s", "motor time constant", 0.0, "VR_T1")
+    add("Tc", "fixed", s.Tc, "s", "shaft time constant", 0.0, "VR_TC")
+    add("R", "fixed", s.R, "1", "variance of the w1 measurement noise (pu^2)", 0.0, "VR_R")
+    add("gamma", "fixed", s.gamma, "1", "learning coefficient of Eq. (11)", 0.0, "VR_GAMMA")
+    add("beta", "fixed", s.beta, "1/s", "forgetting coefficient of Eq. (11)", 0.0, "VR_BETA")
+    add("error_floor", "fixed", s.error_floor, "1", "added to the accumulated errors before Eq. (12)", 0.0,
+        "VR_ERROR_FLOOR")
+    add("posterior", "fixed", 1.0 if s.posterior else 0.0, "1",
+        "1: Eq. (11) uses y - w1(k|k); 0: the innovation y - w1(k|k-1)", 0.0, "VR_POSTERIOR")
+    add("discretisation", "fixed", float(DISCRETISATION_CODES[s.discretisation]), "1",
+        "0 euler (Eq. 9), 1 substeps, 2 zoh (exact zero-order hold)", 0.0, "VR_DISCRETISATION")
+    add("substeps", "fixed", float(s.substeps), "1", "Euler sub-steps per Ts (discretisation 1)", 1.0, "VR_SUBSTEPS")
+    add("T2_min", "fixed", s.T2_bounds[0], "s", "the estimates of T2 are clipped into [T2_min, T2_max]", 0.0,
+        "VR_T2_MIN")
+    add("T2_max", "fixed", s.T2_bounds[1], "s", "", 0.0, "VR_T2_MAX")
+    states = ("w1", "w2", "ms", "mL", "1/T2")
+    for i, value in enumerate(s.Q):
+        add(f"Q[{i + 1}]", "fixed", value, None, f"process noise variance of {states[i]}", 0.0,
+            "VR_Q" if i == 0 else None)
+    for i, value in enumerate(s.P0):
+        add(f"P0[{i + 1}]", "fixed", value, None, f"initial variance of {states[i]}", 0.0,
+            "VR_P0" if i == 0 else None)
+    for i, value in enumerate(s.initial_T2):
+        add(f"NEKF{i + 1}.T2_initial", "fixed", value, "s", f"initial load time constant of member {i + 1}", 0.0,
+            "VR_T2_INITIAL" if i == 0 else None)
+    add("me", "input", 0.0, "1", "electromagnetic torque of the sample (pu)", constant="VR_ME")
+    add("w1", "input", 0.0, "1", "measured motor speed of the sample (pu)", constant="VR_W1")
+    for i in range(s.n):
+        add(f"NEKF{i + 1}.reset", "input", 0.0, "1", f"a rising edge above 0.5 resets member {i + 1}",
+            constant="VR_RESET" if i == 0 else None)
+    for field, unit in zip(("w1", "w2", "ms", "mL", "T2"), ("1", "1", "1", "1", "s")):
+        add(f"fused.{field}", "output", None, unit, f"fused estimate of {field} (Eq. 14)",
+            constant="VR_OUTPUTS" if field == "w1" else None)
+    for i in range(s.n):
+        for field in MEMBER_OUTPUTS:
+            add(f"NEKF{i + 1}.{field}", "output", None, "s" if field == "T2" else "1", f"member {i + 1}: {field}")
+    n = s.n
+    internal = len(out)
+    sizes = (("VR_X", 5 * n), ("VR_P", 25 * n), ("VR_SCORES", n), ("VR_INNOVATION", n), ("VR_S", n),
+             ("VR_THETA0", n), ("VR_BLOCK", 6 + 13 * n), ("VR_RESET_PREVIOUS", n))
+    constants["VR_INTERNAL"] = internal
+    position = internal
+    for name, size in sizes:
+        constants[name] = position
+        position += size
+    return out, constants, position
+
+
+def _model_c(settings: EstimatorSettings, published, constants, total: int, guid: str, identifier: str) -> str:
+    kinds = {"fixed": "KIND_FIXED_PARAMETER", "input": "KIND_INPUT", "output": "KIND_OUTPUT"}
+    rows = [f'    {{"{v.name}", {kinds[v.kind]}, {int(v.min is not None)}, {c_double(v.min or 0.0)}, 0, 0.0}},'
+            for v in published]
+    rows += [f'    {{"internal[{i}]", KIND_LOCAL, 0, 0.0, 0, 0.0}},' for i in range(total - len(published))]
+    starts = [f"    r[{v.vr}] = {c_double(v.start)};" for v in published if v.start is not None]
+    lines = [
+        f"/* The estimator {settings.name} ({settings.n} members) as a discrete-time FMU model; generated by",
+        " * cosim export-estimator. The model's code is estimator.c; the estimation is kernel.c. */",
+        '#include "fmi2_framework.h"',
+        "",
+        f'#define MODEL_IDENTIFIER_STRING "{identifier}"',
+        f'#define MODEL_GUID "{guid}"',
+        "#define MODEL_DISCRETE 1",
+        f"#define N_MEMBERS {settings.n}",
+        f"#define N_REALS {total}",
+        "#define N_STATES 0",
+    ]
+    lines += [f"#define {name} {value}" for name, value in sorted(constants.items(), key=lambda kv: kv[1])]
+    lines += [
+        "#define VR_INTERNAL_STEP VR_SAMPLE_TIME /* no integrator: fmi2DoStep calls model_step */",
+        "",
+        "static const unsigned int STATE_VRS[1] = {0};",
+        "static const unsigned int DERIVATIVE_VRS[1] = {0};",
+        "static const fmu_variable_t VARIABLES[N_REALS] = {",
+        *rows,
+        "};",
+        "",
+        '#include "estimator.c"',
+        "",
+        "static void model_start_values(double *r)",
+        "{",
+        *starts,
+        "}",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _generation_tool() -> str:
+    try:
+        version = metadata.version("mnekf-cosim")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    return f"mnekf-cosim {version} (cosim export-estimator, native kernel)"
+
+
+def generate_sources(settings: EstimatorSettings, identifier: str = "MNEKF") -> dict[str, str]:
+    """Every text file of the FMU (path in the zip -> content)."""
+    if not identifier.isidentifier():
+        raise ExportError(f"model identifier {identifier!r} is not a C identifier")
+    published, constants, total = variables(settings)
+    placeholder = "@GUID@"
+    description = model_description_xml(
+        model_name=f"{identifier}Estimator", identifier=identifier, guid=placeholder,
+        description=f"{settings.name}: MNEKF of {settings.n} NEKFs (Wrobel et al., Energies 2026), native kernel",
+        generation_tool=_generation_tool(), layout=published, experiment={"Interval": settings.Ts},
+        source_file=SOURCE_FILE, variable_step=False,
+    )
+    files = {
+        "sources/model.c": _model_c(settings, published, constants, total, placeholder, identifier),
+        "sources/estimator.c": ESTIMATOR_C.read_text(encoding="utf-8"),
+        "sources/" + SOURCE_FILE: ("/* The FMU's single translation unit: the model (with the kernel), then the "
+                                   "shared framework. */\n#include \"model.c\"\n#include \"fmi2_framework.c\"\n"),
+        "sources/buildDescription.xml": build_description_xml(identifier, SOURCE_FILE),
+    }
+    for name in KERNEL_FILES:
+        files["sources/" + name] = (NATIVE_DIR / name).read_text(encoding="utf-8")
+    for name in FRAMEWORK_FILES:
+        files["sources/" + name] = (FRAMEWORK_DIR / name).read_text(encoding="utf-8")
+    digest = hashlib.sha256()
+    for name in sorted(files):
+        digest.update(name.encode() + files[name].encode())
+    digest.update(description.encode())
+    guid = "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
+    files = {name: text.replace(placeholder, guid) for name, text in files.items()}
+    files["modelDescription.xml"] = description.replace(placeholder, guid)
+    return files
+
+
+def build_native(settings: EstimatorSettings, output: Path, identifier: str = "MNEKF") -> Path:
+    """Generate, compile and zip the native estimator FMU."""
+    return package_fmu(generate_sources(settings, identifier), Path(output))

@@ -1,0 +1,132 @@
+"""An estimator FMU in place of an in-process estimator.
+
+:class:`FmuEstimator` has the estimators' reporting interface (labels, columns, a row
+writer, ``step`` and ``run``), so the master records and scores it like any estimator.
+It expects the variables of ``cosim export-estimator``'s FMUs (native or Python-driven):
+inputs ``me``, ``w1`` and ``NEKFi.reset``, a parameter ``Ts``, outputs ``fused.w1 ..
+fused.T2`` and ``NEKFi.w1 .. NEKFi.T2, NEKFi.weight, NEKFi.score``. One ``doStep`` of
+``Ts`` is one sample: the inputs set before it are the sample, the outputs after it are
+that sample's estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from estimators import ESTIMATE_FIELDS, MEMBER_FIELDS, Estimate, EstimatorConfigError, FilterDivergedError, Reporting
+from estimators import Trajectory
+
+from .runtime import FmuRuntime, PlantError
+
+
+class FmuEstimator(Reporting):
+    kind = "FMU"
+    backend = "fmu"
+
+    def __init__(self, path: Path, name: str, Ts: float, parameters: dict, resets=()):
+        self.path, self.name, self.Ts = Path(path), name, Ts
+        self.parameters = dict(parameters)
+        self.resets = tuple(resets)
+        if not self.path.exists():
+            raise EstimatorConfigError("fmu", f"an existing estimator FMU file, {self.path} not found", str(self.path))
+        try:
+            self.runtime = FmuRuntime(self.path, name)
+        except PlantError as exc:
+            raise EstimatorConfigError("fmu", f"an estimator FMU: {exc}", str(self.path)) from None
+        try:
+            self._bind()
+        except BaseException:
+            self.runtime.close()
+            raise
+
+    def _bind(self) -> None:
+        variables = self.runtime.variables
+        self.n = 0
+        while f"NEKF{self.n + 1}.T2" in variables:
+            self.n += 1
+        fused = [f"fused.{f}" for f in ESTIMATE_FIELDS]
+        members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in MEMBER_FIELDS]
+        wanted = ["me", "w1", "Ts", *fused, *members, *(f"NEKF{i + 1}.reset" for i in range(self.n))]
+        missing = [v for v in wanted if v not in variables]
+        if missing or self.n == 0:
+            raise EstimatorConfigError("fmu", f"an estimator FMU with the variables of cosim export-estimator; "
+                                              f"{self.path.name} lacks {', '.join(missing) or 'its members'}",
+                                       str(self.path))
+        for reset in self.resets:
+            if any(not 1 <= f <= self.n for f in reset.filters):
+                raise EstimatorConfigError("resets", f"filter numbers from 1 to {self.n}", list(reset.filters))
+        unknown = [p for p in self.parameters if p not in variables or variables[p].causality != "parameter"]
+        if unknown:
+            raise EstimatorConfigError("parameters", f"parameters of {self.path.name}", unknown)
+        try:
+            self.runtime.initialise({"Ts": self.Ts, **self.parameters}, {})
+        except PlantError as exc:
+            raise EstimatorConfigError("parameters", f"values the FMU accepts ({exc})", self.parameters) from None
+        self._inputs = self.runtime.references(["me", "w1"], "input")
+        self._reset_refs = self.runtime.references([f"NEKF{i + 1}.reset" for i in range(self.n)], "input")
+        self._outputs = self.runtime.references(fused + members, "output")
+        self._schedule = {}
+        for reset in self.resets:
+            self._schedule.setdefault(int(round(reset.time / self.Ts)), set()).update(f - 1 for f in reset.filters)
+        self._sample = 0
+        self._resetting = False
+
+    @property
+    def member_labels(self) -> list[str]:
+        return [f"{self.name}.NEKF{i + 1}" for i in range(self.n)]
+
+    # -- stepping ---------------------------------------------------------------
+
+    def _advance(self, u: float, y: float) -> list[float]:
+        k = self._sample
+        due = self._schedule.get(k)
+        try:
+            if due or self._resetting:  # a reset is a pulse: high for its sample, low after
+                self.runtime.set(self._reset_refs, [1.0 if i in (due or ()) else 0.0 for i in range(self.n)], "reset")
+                self._resetting = bool(due)
+            self.runtime.set(self._inputs, [u, y])
+            self.runtime.do_step(k * self.Ts, self.Ts)
+            values = self.runtime.get(self._outputs)
+        except PlantError as exc:
+            raise FilterDivergedError(self.name, k, k * self.Ts, f"the estimator FMU failed: {exc}") from None
+        self._sample += 1
+        return values
+
+    def row_writer(self, out: np.ndarray):
+        if out.shape != (len(self.columns),):
+            raise ValueError(f"out: expected shape ({len(self.columns)},), got {out.shape}")
+
+        def write(u: float, y: float) -> None:
+            out[:] = self._advance(u, y)
+
+        return write
+
+    def step(self, u: float, y: float) -> Estimate:
+        values = np.asarray(self._advance(u, y))
+        fused, members = values[:5], values[5:].reshape(self.n, len(MEMBER_FIELDS))
+        states = np.column_stack([members[:, :4], 1.0 / members[:, 4]])
+        nan = np.full(self.n, math.nan)
+        return Estimate(np.append(fused[:4], 1.0 / fused[4]), float(fused[4]), states, np.full((self.n, 5), math.nan),
+                        members[:, 5].copy(), members[:, 6].copy(), nan)
+
+    def run(self, u, y) -> Trajectory:
+        """Replay ``(N,)`` arrays (or ``(N, R)``, run after run) on a fresh instance of the FMU."""
+        u, y = np.asarray(u, dtype=float), np.asarray(y, dtype=float)
+        if u.shape != y.shape or u.ndim not in (1, 2):
+            raise EstimatorConfigError("u, y", "two arrays of the same shape (N,) or (N, R)", (u.shape, y.shape))
+        if u.ndim == 2:
+            runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
+            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in Trajectory.__dataclass_fields__))
+        fresh = FmuEstimator(self.path, self.name, self.Ts, self.parameters, self.resets)
+        try:
+            estimates = [fresh.step(u[k], y[k]) for k in range(len(u))]
+        finally:
+            fresh.close()
+        return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates])
+                            for f in Trajectory.__dataclass_fields__))
+
+    def close(self) -> None:
+        self.runtime.close()
