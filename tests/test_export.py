@@ -196,10 +196,9 @@ def test_libcosim_and_ecos_reproduce_the_jacobi_loop_from_the_ssp_and_their_apis
         "libcosim, SSP": interop.libcosim_run(ssp, STEPS, {"MNEKF": OBSERVED}),
         "libcosim, API": interop.libcosim_api_run(components, initial, connections, TS, STEPS, {"MNEKF": OBSERVED}),
     }
-    if kind == "native":  # ecos's ecospy runs pythonfmu FMUs only through its proxy; see the README
-        runs["ecos, SSP"] = interop.ecos_run(TS, STEPS, {"MNEKF": OBSERVED}, ssp=ssp)
-        runs["ecos, API"] = interop.ecos_run(TS, STEPS, {"MNEKF": OBSERVED}, components=components, initial=initial,
-                                             connections=connections)
+    runs["ecos, SSP"] = interop.ecos_run(TS, STEPS, {"MNEKF": OBSERVED}, ssp=ssp)
+    runs["ecos, API"] = interop.ecos_run(TS, STEPS, {"MNEKF": OBSERVED}, components=components, initial=initial,
+                                         connections=connections)
     for master, rows in runs.items():
         assert scale_error(np.array(rows["MNEKF"]), reference) <= 1e-9, master
 
