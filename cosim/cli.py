@@ -146,7 +146,10 @@ def _exporting(args: argparse.Namespace, export) -> int:
         raise UserError(exc.one_line()) from None
     except OSError as exc:
         raise UserError(f"-o {args.output}: {exc.strerror or exc}") from None
-    print(f"wrote {path}: {scenario.name}'s {args.kind} estimator FMU{' in its system' if args.command == 'export-ssp' else ''}")
+    what = {"export-estimator": f"{scenario.name}'s {args.kind} estimator FMU",
+            "export-ssp": f"the system of {scenario.name} with its {args.kind} estimator FMU",
+            "export-system": f"{scenario.name} as one {args.kind} FMU"}[args.command]
+    print(f"wrote {path}: {what}")
     return 0
 
 
@@ -154,6 +157,18 @@ def _export_estimator(args: argparse.Namespace) -> int:
     from .export import export_estimator
 
     return _exporting(args, lambda scenario, _: export_estimator(scenario, args.estimator, args.kind, Path(args.output)))
+
+
+def _export_system(args: argparse.Namespace) -> int:
+    if args.kind == "container":
+        from .export.container import export_container
+
+        return _exporting(args, lambda scenario, document: export_container(scenario, document, args.estimator,
+                                                                            Path(args.output)))
+    from .export.system_fmu import export_system
+
+    return _exporting(args, lambda scenario, document: export_system(scenario, document, args.external or [],
+                                                                     Path(args.output)))
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
@@ -282,6 +297,21 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("--kind", choices=("native", "python"), default="native", help="default %(default)s")
     ssp.add_argument("-o", "--output", required=True, help="SSP file to write")
     ssp.set_defaults(handler=_export_ssp)
+
+    system = commands.add_parser(
+        "export-system",
+        help="write the whole co-simulation (FMUs, signals, noise, estimators) as one FMU",
+        description="'python' (default): a pythonfmu FMU that runs our master, the scenario and its FMUs in its "
+        "resources, external signals as inputs. 'container': fmpy's container FMU around the plant FMU and the "
+        "native estimator FMU, no Python in the host.",
+    )
+    system.add_argument("scenario", help="scenario YAML file")
+    system.add_argument("--external", action="append", metavar="SIGNAL",
+                        help="a signal the host sets, as an input (repeatable; or type: external in the scenario)")
+    system.add_argument("--kind", choices=("python", "container"), default="python", help="default %(default)s")
+    system.add_argument("--estimator", help="container: the estimator's name (default: the scenario's first)")
+    system.add_argument("-o", "--output", required=True, help="FMU file to write")
+    system.set_defaults(handler=_export_system)
 
     return parser
 

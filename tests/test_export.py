@@ -66,6 +66,7 @@ class Stepper:
     """An FMU instance stepped by hand through fmpy, by variable names."""
 
     def __init__(self, path: Path, name: str, parameters: dict | None = None, log: list | None = None):
+        self.log = log
         self.description = read_model_description(str(path))
         self.refs = {v.name: v.valueReference for v in self.description.modelVariables}
         self.outputs = [v.name for v in self.description.modelVariables if v.causality == "output"]

@@ -26,10 +26,11 @@ SLAVE_TEMPLATE = '''"""{name}: the MNEKF of mnekf-cosim, stepped by pythonfmu (g
 
 import json
 
-from cosim.export.python_slave import keep_alive, slave_class
+from cosim.export.python_slave import EstimatorSlave
+from cosim.export.pythonfmu_support import cached_class, keep_alive
 
 keep_alive(globals())
-{identifier} = slave_class("{identifier}", json.loads({settings!r}))
+{identifier} = cached_class("{identifier}", EstimatorSlave, json.loads({settings!r}))
 '''
 
 

@@ -1,40 +1,14 @@
 """The pythonfmu slave of the Python-driven estimator FMU (see :mod:`cosim.export.python_fmu`).
 
-An FMU's own script is three lines: it asks :func:`slave_class` for the subclass of
-:class:`EstimatorSlave` with its settings. pythonfmu (0.7.0) re-executes that script at
-every instantiation and keeps what the execution defines (``findClass`` never releases
-the classes' MRO list, and adds the resources folder to ``sys.path`` once per instance):
-the class is therefore made once and handed out again, and the implementation lives here,
-imported once.
+An FMU's own script is three lines that take the subclass of :class:`EstimatorSlave` with
+its settings from :func:`~cosim.export.pythonfmu_support.cached_class`; the implementation
+lives here, imported once (see :mod:`cosim.export.pythonfmu_support` for why).
 """
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
-
-_NAMESPACES = []
-_CLASSES: dict = {}
-
-
-def slave_class(name: str, settings: dict) -> type:
-    """The slave class ``name`` for ``settings``: made on the first call, the same object after."""
-    key = (name, repr(sorted(settings.items())))
-    if key not in _CLASSES:
-        _CLASSES[key] = type(name, (EstimatorSlave,), {"SETTINGS": settings, "__module__": __name__})
-    return _CLASSES[key]
-
-
-def keep_alive(namespace: dict) -> None:
-    """Hold one more reference to an FMU script's namespace, once per execution of the script.
-
-    pythonfmu 0.7.0's ``findClass`` (PySlaveInstance.cpp) re-executes the script at every
-    instantiation and then releases the module's namespace, a reference it borrowed and
-    never took: without this the namespace is freed after a few instantiations and the
-    host crashes. One reference per execution balances it (8 bytes each).
-    """
-    _NAMESPACES.append(namespace)
-
 
 FIELDS = ("w1", "w2", "ms", "mL", "T2")
 MEMBER_FIELDS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")

@@ -14,6 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
+# fmpy's logger proxy formats an FMU's variadic log messages in C, but it keeps one target
+# per process: the last instance that registers it receives every FMU's messages. Inside
+# another tool's process (the system FMU) registering it would take the host's messages, so
+# the system FMU turns it off; our own FMUs' messages need no formatting.
+LOGGER_PROXY = True
+
+
 class PlantError(Exception):
     """The plant failed or refused a call; ``log`` holds the FMU's last messages."""
 
@@ -96,7 +103,8 @@ class FmuRuntime:
                 self._callbacks.logger = self._logger
                 self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
                 self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-                addLoggerProxy(byref(self._callbacks))
+                if LOGGER_PROXY:
+                    addLoggerProxy(byref(self._callbacks))
                 self._slave = FMU2Slave(**common)
                 self._slave.instantiate(callbacks=self._callbacks)
                 self._get, self._set = self._slave.getReal, self._slave.setReal

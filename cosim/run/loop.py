@@ -74,16 +74,8 @@ class Simulation:
 
     def _execute(self, recorder, chunk: int) -> None:
         plan, N, Ts = self.plan, self.scenario.samples, self.scenario.step
-        stage = plan.stage
-        signal_columns, truth_columns, measured_columns = (plan.columns[g] for g in ("signals", "truth", "measured"))
-        signal_slots, truth_slots = plan.signal_slots, plan.truth_slots
-        noisy_slots, measured_slots = plan.noisy_slots, plan.measured_slots
         rng = np.random.default_rng(self.scenario.noise.seed)
-        row = np.full(len(plan.layout.columns), np.nan)
-        values = plan.new_values()
-        # each estimator writes into its slice of this one row buffer, bound once
-        estimators = [(b.estimator.row_writer(row[b.row]), row[b.row], b.u_slot, b.y_slot, b.fused)
-                      for b in plan.estimators]
+        stepper = SampleStepper(plan)
         progress = _Progress(self.scenario.name, N, self.progress)
         for c0 in range(0, N, chunk):
             times = np.arange(c0, min(c0 + chunk, N)) * Ts
@@ -91,18 +83,10 @@ class Simulation:
             noise = rng.standard_normal((len(times), len(plan.noisy_slots))) * plan.noise_std
             for j, t in enumerate(times):
                 k = c0 + j
-                row[0] = t
-                row[signal_columns] = values[signal_slots] = signal_values[:, j]
-                stage.publish(k, t, values)
-                stage.truth(k, values, row[truth_columns])
-                values[truth_slots] = row[truth_columns]
-                row[measured_columns] = values[measured_slots] = values[noisy_slots] + noise[j]
-                for write, out, u_slot, y_slot, fused in estimators:
-                    write(values[u_slot], values[y_slot])
-                    values[fused] = out[:5]
-                recorder.append(row)
+                stepper.sample(k, t, signal_values[:, j], noise[j])
+                recorder.append(stepper.row)
                 if k + 1 < N:
-                    stage.advance(k, t, Ts, values)
+                    stepper.advance(k, t, Ts)
             progress.report(min(c0 + chunk, N))
         progress.finish()
 
@@ -131,3 +115,39 @@ class _Progress:
     def finish(self) -> None:
         if self.enabled:
             sys.stderr.write("\n")
+
+
+class SampleStepper:
+    """The phases of one sample over a plan (see the module docstring), on one row buffer.
+
+    :meth:`sample` runs phases 1-5 for sample ``k`` with the signals' values and the
+    measurement noise of that sample and leaves the sample's row in :attr:`row`;
+    :meth:`advance` steps the FMUs to the next sample. The loop above drives it over a whole
+    run; the system FMU (:mod:`cosim.export.system_fmu`) drives it a sample at a time.
+    """
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+        self.stage = plan.stage
+        self.columns = tuple(plan.columns[g] for g in ("signals", "truth", "measured"))
+        self.row = np.full(len(plan.layout.columns), np.nan)
+        self.values = plan.new_values()
+        # each estimator writes into its slice of this one row buffer, bound once
+        self.estimators = [(b.estimator.row_writer(self.row[b.row]), self.row[b.row], b.u_slot, b.y_slot, b.fused)
+                           for b in plan.estimators]
+
+    def sample(self, k: int, t: float, signal_values: np.ndarray, noise: np.ndarray) -> None:
+        plan, row, values = self.plan, self.row, self.values
+        signal_columns, truth_columns, measured_columns = self.columns
+        row[0] = t
+        row[signal_columns] = values[plan.signal_slots] = signal_values
+        self.stage.publish(k, t, values)
+        self.stage.truth(k, values, row[truth_columns])
+        values[plan.truth_slots] = row[truth_columns]
+        row[measured_columns] = values[plan.measured_slots] = values[plan.noisy_slots] + noise
+        for write, out, u_slot, y_slot, fused in self.estimators:
+            write(values[u_slot], values[y_slot])
+            values[fused] = out[:5]
+
+    def advance(self, k: int, t: float, Ts: float) -> None:
+        self.stage.advance(k, t, Ts, self.values)

@@ -126,6 +126,7 @@ class Csv:
 
 _BUILDERS = {
     "constant": lambda spec, base: Constant(spec.value),
+    "external": lambda spec, base: Constant(spec.start),  # the system FMU's host sets it instead
     "steps": lambda spec, base: Steps(tuple(t for t, _ in spec.steps), tuple(v for _, v in spec.steps), spec.initial),
     "table": lambda spec, base: Table(tuple(t for t, _ in spec.points), tuple(v for _, v in spec.points)),
     "ramp": lambda spec, base: Ramp(spec.slope, spec.start, spec.stop, spec.offset),

@@ -136,8 +136,16 @@ class CsvSignal(Strict):
     interpolation: Literal["linear", "previous"] = "linear"
 
 
+class ExternalSignal(Strict):
+    """A signal the host sets when the scenario runs as a system FMU (``cosim export-system``);
+    ``cosim run`` holds it at ``start``."""
+
+    type: Literal["external"]
+    start: Finite = 0.0
+
+
 Signal = Annotated[
-    Union[ConstantSignal, StepsSignal, TableSignal, RampSignal, ReversalSignal, CsvSignal],
+    Union[ConstantSignal, StepsSignal, TableSignal, RampSignal, ReversalSignal, CsvSignal, ExternalSignal],
     Field(discriminator="type"),
 ]
 
