@@ -326,4 +326,4 @@ def test_an_estimator_that_cannot_be_exported_is_a_clear_error(tmp_path):
     completed = cosim("export-estimator", path, "-o", tmp_path / "imm.fmu")
     assert completed.returncode == 2 and "only NEKF and MNEKF" in completed.stderr
     completed = cosim("export-ssp", TEST4, "-o", tmp_path / "t4.ssp")
-    assert completed.returncode == 2 and "reversal signal" in completed.stderr
+    assert completed.returncode == 2 and "of type reversal" in completed.stderr

@@ -75,7 +75,7 @@ def _source(scenario, producers, bus_name: str, where: str):
     if signal is not None and signal.type == "constant":
         return "value", signal.value
     if signal is not None:
-        raise ExportError(f"{where}: signal {bus_name!r} is a {signal.type} signal; an SSP has no signal sources, "
+        raise ExportError(f"{where}: signal {bus_name!r} is of type {signal.type}; an SSP has no signal sources, "
                           "so only constant signals are exported (as start values)")
     raise ExportError(f"{where}: {bus_name!r} is neither an FMU output nor a constant signal")
 
