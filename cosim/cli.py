@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -51,12 +52,13 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .run import run_scenario
+    from .run import ResultsFolderError, run_scenario
     from .scenario import ScenarioError
 
     try:
-        result = run_scenario(args.scenario, args.set or [], out=args.out, figures=False if args.no_figures else None)
-    except ScenarioError as exc:
+        result = run_scenario(args.scenario, args.set or [], out=args.out, figures=False if args.no_figures else None,
+                              force=args.force)
+    except (ScenarioError, ResultsFolderError) as exc:
         raise UserError(str(exc)) from None
     print(result.table())
     for problem in result.problems:
@@ -228,6 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario key, e.g. --set estimators[0].gamma=2e5 (repeatable)")
     run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    run.add_argument("--force", action="store_true",
+                     help="replace --out even when it holds files that are not a results folder")
     run.set_defaults(handler=_run)
 
     paper = commands.add_parser(
@@ -316,6 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
     print(f"cosim: warning: {message}", file=sys.stderr)
 
@@ -324,6 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     warnings.showwarning = _one_line_warning  # e.g. the estimators falling back to numpy, said once
+    signal.signal(signal.SIGTERM, _terminated)  # stopped like Ctrl-C: the run keeps what it recorded
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "modelica_path", None) is None and args.command == "build-fmu":

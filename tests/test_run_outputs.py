@@ -124,3 +124,98 @@ def test_figures_are_png_and_pdf_on_request(tmp_path):
     assert completed.returncode == 0, completed.stderr
     for name in ("figure3.png", "figure3.pdf", "figure4.png", "figure4.pdf"):
         assert (tmp_path / "out" / "figures" / name).read_bytes()[:4] in (b"\x89PNG", b"%PDF"), name
+
+
+# -- the results folder: owned while written, replaced whole ---------------------------------
+
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+
+def start_run(path, out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(path), "--out", str(out), *map(str, extra)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def long_scenario(tmp_path, seconds=60.0):
+    return write(tmp_path / "long.yaml", base_scenario(duration=seconds, outputs={"figures": False, "formats": ["csv"]}))
+
+
+def wait_for_lock(out, process, timeout=30.0):
+    lock = out.with_name(out.name + ".lock")
+    deadline = time.monotonic() + timeout
+    while not lock.exists():
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.05)
+
+
+def test_a_second_run_into_a_busy_folder_is_refused_and_the_first_completes(tmp_path):
+    out = tmp_path / "out"
+    first = start_run(long_scenario(tmp_path, 600.0), out)  # seconds of work: still running when the second starts
+    wait_for_lock(out, first)
+    second = cosim("run", long_scenario(tmp_path, 600.0), "--out", out)
+    assert second.returncode == 2 and "another cosim run" in second.stderr, second.stderr
+    stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr
+    frame = pd.read_csv(out / "timeseries.csv")
+    assert len(frame) == 120001 and frame["time"].is_monotonic_increasing
+    assert not out.with_name("out.lock").exists() and not list(tmp_path.glob(".out.writing-*"))
+
+
+def test_a_rerun_replaces_the_whole_result_set(tmp_path):
+    out = tmp_path / "out"
+    with_everything = base_scenario(outputs={"figures": True, "formats": ["csv", "parquet", "mat"]})
+    assert cosim("run", write(tmp_path / "a.yaml", with_everything), "--out", out).returncode == 0
+    assert (out / "timeseries.parquet").exists() and (out / "figures" / "figure4.png").exists()
+    csv_only = base_scenario(outputs={"figures": False, "formats": ["csv"]})
+    completed = cosim("run", write(tmp_path / "b.yaml", csv_only), "--out", out)
+    assert completed.returncode == 0, completed.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.csv", "metrics.json", "run.json",
+                                                     "scenario.resolved.yaml", "timeseries.csv"]
+
+
+def test_a_folder_that_is_not_a_results_folder_is_left_alone_without_force(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    scenario = write(tmp_path / "s.yaml", base_scenario())
+    completed = cosim("run", scenario, "--out", out)
+    assert completed.returncode == 2 and "not a results folder" in completed.stderr
+    assert (out / "thesis.tex").read_text() == "precious"
+    assert cosim("run", scenario, "--out", out, "--force").returncode == 0
+    assert not (out / "thesis.tex").exists() and (out / "run.json").exists()
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    completed = cosim("run", scenario, "--out", a_file)
+    assert completed.returncode == 2 and "it is a file" in completed.stderr
+
+
+def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
+    out = tmp_path / "out"
+    process = start_run(long_scenario(tmp_path, 600.0), out)
+    wait_for_lock(out, process)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGTERM)
+    stdout, stderr = process.communicate(timeout=300)
+    assert process.returncode == 1, stderr
+    status = json.loads((out / "run.json").read_text())
+    assert status["complete"] is False and "interrupted" in status["stopped"]["message"]
+    assert len(pd.read_csv(out / "timeseries.csv")) == status["samples_recorded"] > 0
+    assert not (out / ".timeseries.raw").exists()
+    assert not out.with_name("out.lock").exists() and not list(tmp_path.glob(".out.writing-*"))
+
+
+def test_every_shipped_scenarios_resolved_file_runs_from_elsewhere_with_the_same_results(tmp_path):
+    for name in ("test1", "split_drive"):
+        first = tmp_path / name
+        completed = cosim("run", ROOT / "scenarios" / f"{name}.yaml", "--out", first, "--no-figures")
+        assert completed.returncode == 0, completed.stderr
+        elsewhere = tmp_path / "elsewhere"
+        elsewhere.mkdir(exist_ok=True)
+        again = cosim("run", first / "scenario.resolved.yaml", "--out", tmp_path / f"{name}_again", "--no-figures",
+                      cwd=elsewhere)
+        assert again.returncode == 0, again.stderr
+        assert (first / "timeseries.csv").read_bytes() == (tmp_path / f"{name}_again" / "timeseries.csv").read_bytes()

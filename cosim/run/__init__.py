@@ -6,20 +6,22 @@ and writes the results folder (:mod:`cosim.run.outputs`).
 
 from __future__ import annotations
 
+import dataclasses
 import time as clock
 from pathlib import Path
 
 from ..scenario import Document, Scenario, load_scenario
 from .estimators import build_estimators, close_estimators
 from .loop import Simulation, Stop
-from .outputs import OutputWriter, Recorded, RunResult
+from .folder import ResultsFolder, ResultsFolderError
+from .outputs import OutputWriter, Recorded, RunResult, write_failed_status
 from .recorder import Recorder, remove
 
 
 def run_scenario(path: str | Path, overrides=(), out: str | Path | None = None, progress: bool | None = None,
-                 figures: bool | None = None) -> RunResult:
+                 figures: bool | None = None, force: bool = False) -> RunResult:
     scenario, document = load_scenario(path, list(overrides))
-    return run_loaded(scenario, document, out=out, progress=progress, figures=figures)
+    return run_loaded(scenario, document, out=out, progress=progress, figures=figures, force=force)
 
 
 def results_folder(scenario: Scenario, document: Document, out=None) -> Path:
@@ -31,16 +33,21 @@ def results_folder(scenario: Scenario, document: Document, out=None) -> Path:
     return Path("results") / scenario.name
 
 
-def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, figures=None) -> RunResult:
+def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, figures=None,
+               force: bool = False) -> RunResult:
+    """Run a loaded scenario into its results folder (see :mod:`cosim.run.folder`)."""
     estimators = build_estimators(scenario, document)
-    folder = results_folder(scenario, document, out)
     try:
-        simulation = Simulation(scenario, document, estimators, progress=progress)
-    except BaseException:
+        with ResultsFolder(results_folder(scenario, document, out), force) as folder:
+            simulation = Simulation(scenario, document, estimators, progress=progress)
+            return _run(scenario, document, simulation, estimators, folder, figures)
+    finally:
         close_estimators(estimators)
-        raise
-    folder.mkdir(parents=True, exist_ok=True)
-    raw = folder / ".timeseries.raw"
+
+
+def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figures) -> RunResult:
+    """Step, record and write into the staging folder; publish it whatever happened."""
+    raw = folder.staging / ".timeseries.raw"
     recorder = Recorder(raw, simulation.layout.columns, scenario.outputs.chunk)
     started = clock.perf_counter()
     stop: Stop | None = None
@@ -50,14 +57,19 @@ def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, 
         stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user")
     finally:
         simulation.close()
-        close_estimators(estimators)
     recorded = Recorded(simulation.layout.columns, recorder.close(), stop, clock.perf_counter() - started,
                         simulation.plant_info)
     draw = scenario.outputs.figures if figures is None else figures
     try:
-        return OutputWriter(folder, scenario, document, estimators, draw).write(recorded)
-    finally:
-        remove(raw)
+        result = OutputWriter(folder.staging, scenario, document, estimators, draw).write(recorded)
+    except (OSError, KeyboardInterrupt) as exc:
+        # the recording stays (its raw file), and run.json says what happened
+        reason = "interrupted while writing" if isinstance(exc, KeyboardInterrupt) else f"writing failed: {exc}"
+        write_failed_status(folder.staging, scenario, recorded, reason)
+        target = folder.publish()
+        raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}") from None
+    remove(raw)  # only once every output exists
+    return dataclasses.replace(result, folder=folder.publish())
 
 
-__all__ = ["RunResult", "Simulation", "Stop", "results_folder", "run_loaded", "run_scenario"]
+__all__ = ["ResultsFolderError", "RunResult", "Simulation", "Stop", "results_folder", "run_loaded", "run_scenario"]

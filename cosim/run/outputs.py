@@ -82,15 +82,26 @@ def versions() -> dict:
 
 
 def resolved_scenario(scenario: Scenario, document: Document) -> dict:
+    """The scenario as run: defaults filled, every path (FMUs, recordings, CSV signals,
+    estimator FMUs, the results folder) absolute, so the file runs from anywhere."""
     data = scenario.model_dump(mode="json", by_alias=True)
     base = Path(document.file).resolve().parent
-    plant = data["plant"]
+
+    def absolute(mapping: dict, key: str) -> None:
+        if mapping.get(key):
+            mapping[key] = str((base / mapping[key]).resolve())
+
     for key in ("fmu", "recording"):
-        if key in plant:
-            plant[key] = str((base / plant[key]).resolve())
+        absolute(data["plant"], key)
+    for component in data.get("components", []):
+        absolute(component, "fmu")
+    for estimator in data.get("estimators", []):
+        if estimator.get("type") == "FMU":
+            absolute(estimator, "fmu")
     for signal in data["signals"].values():
         if signal.get("type") == "csv":
-            signal["file"] = str((base / signal["file"]).resolve())
+            absolute(signal, "file")
+    absolute(data["outputs"], "folder")
     return data
 
 
@@ -100,6 +111,24 @@ def reference_label(estimators) -> str | None:
         if getattr(estimator, "kind", "") == "MNEKF":
             return estimator.name
     return estimators[0].name if estimators else None
+
+
+def write_failed_status(folder: Path, scenario: Scenario, recorded: Recorded, reason: str) -> None:
+    """A run.json for a run whose outputs could not all be written: incomplete, and why."""
+    status = {
+        "scenario": scenario.name,
+        "complete": False,
+        "stopped": {"sample": len(recorded.data), "time": len(recorded.data) * scenario.step, "message": reason},
+        "samples_recorded": len(recorded.data),
+        "samples_planned": scenario.samples,
+        "recording": ".timeseries.raw (float64, row-major, the columns below)",
+        "columns": recorded.columns,
+        "versions": versions(),
+    }
+    try:
+        (folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")
+    except OSError:
+        pass  # a full disk: the folder keeps the recording and no run.json claims completeness
 
 
 class OutputWriter:
