@@ -8,6 +8,7 @@ import numpy as np
 import psutil
 import pytest
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
 from scipy.integrate import solve_ivp
 
 from conftest import T2N
@@ -208,3 +209,35 @@ def test_thousand_lifecycles_do_not_grow_memory(fmu):
     print(f"RSS growth over 1000 instantiate/step/reset/free cycles: {growth / 1024:.0f} KiB")
     assert growth < 64 * 1024
     slave.freeLibrary()
+
+
+def test_percent_signs_from_the_importer_are_text_not_formats(fmu):
+    """The logger's message is a printf format: a GUID or an instance name with '%s' in it
+    must come out as text (it crashed the host when passed as the format)."""
+    guid = "{%s%s%s%s%s%s%08x}"
+    slave = FMU2Slave(guid=guid, unzipDirectory=fmu.directory, instanceName="percent%s%n",
+                      modelIdentifier=fmu.description.coSimulation.modelIdentifier)
+    with pytest.raises(Exception):
+        slave.instantiate(callbacks=fmu.callbacks)
+    assert guid in fmu.messages[-1][1], fmu.messages[-1]
+
+
+def test_debug_logging_honours_its_categories_and_a_null_category_array(fmu):
+    from fmpy.fmi2 import fmi2True
+
+    slave = fmu.slave("categories")
+    with pytest.raises(FMICallException):  # refused with fmi2Error, no crash
+        slave.fmi2SetDebugLogging(slave.component, fmi2True, 1, None)
+    assert "category array is NULL" in fmu.messages[-1][1]
+    seen = []
+    for logging_on, categories in ((False, []), (True, ["logStatusError"]), (True, ["logAll"]), (True, [])):
+        slave.reset()
+        slave.setDebugLogging(logging_on, categories)
+        before = len(fmu.messages)
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        seen.append(any("initialised" in m for _, m in fmu.messages[before:]))
+    assert seen == [False, False, True, True]
+    slave.terminate()
+    slave.freeInstance()

@@ -42,6 +42,7 @@ typedef struct {
     fmu_snapshot_t s;
     int outputs_valid;
     int logging_on;
+    unsigned log_categories; /* LOG_* bits enabled by fmi2SetDebugLogging */
     char *instance_name;
     fmi2ComponentEnvironment environment;
     fmi2CallbackLogger logger;
@@ -63,19 +64,41 @@ static const char *mode_name(fmu_mode_t mode)
     }
 }
 
+#define LOG_ERROR 1u
+#define LOG_WARNING 2u
+#define LOG_ALL 4u
+
+static unsigned category_bit(const char *category)
+{
+    if (strcmp(category, "logStatusError") == 0) return LOG_ERROR;
+    if (strcmp(category, "logStatusWarning") == 0) return LOG_WARNING;
+    if (strcmp(category, "logAll") == 0) return LOG_ALL;
+    return 0;
+}
+
+/* Errors are always logged; other messages when debug logging is on for their category. */
 static void log_message(fmu_instance_t *c, fmi2Status status, const char *category,
                         const char *format, ...)
 {
-    char buffer[512];
+    char text[512], escaped[1024];
+    size_t i, j;
     va_list args;
     if (c == NULL || c->logger == NULL) return;
-    if (status == fmi2OK && !c->logging_on) return;
+    if (status < fmi2Error && !(c->logging_on && (c->log_categories & (category_bit(category) | LOG_ALL))))
+        return;
     va_start(args, format);
-    vsnprintf(buffer, sizeof buffer, format, args);
+    vsnprintf(text, sizeof text, format, args);
     va_end(args);
-    /* The message is passed as the format itself: importers written in Python ignore the
-       variadic arguments, and the text never contains a percent sign. */
-    c->logger(c->environment, c->instance_name, status, category, buffer);
+    /* The logger's message is a printf format (FMI 2.0): every '%' of the text (a GUID or
+       an instance name given by the importer, say) is doubled, so that importers that
+       format it and those that pass it on as it is (Python loggers without a proxy) both
+       show the text and none reads variadic arguments that are not there. */
+    for (i = 0, j = 0; text[i] != '\0' && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    c->logger(c->environment, c->instance_name, status, category, escaped);
 }
 
 #define FAIL(c, ...)                                                                  \
@@ -154,15 +177,20 @@ fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn,
 {
     fmu_instance_t *c = (fmu_instance_t *)component;
     size_t i;
+    unsigned enabled = 0;
     if (c == NULL) return fmi2Error;
+    if (nCategories > 0 && categories == NULL)
+        FAIL(c, "fmi2SetDebugLogging: %u categories announced, but the category array is NULL",
+             (unsigned)nCategories);
     for (i = 0; i < nCategories; i++) {
-        if (categories[i] == NULL ||
-            (strcmp(categories[i], "logStatusError") && strcmp(categories[i], "logStatusWarning") &&
-             strcmp(categories[i], "logAll")))
+        unsigned bit = categories[i] ? category_bit(categories[i]) : 0;
+        if (bit == 0)
             FAIL(c, "fmi2SetDebugLogging: unknown log category '%s'",
                  categories[i] ? categories[i] : "(null)");
+        enabled |= bit;
     }
     c->logging_on = loggingOn ? 1 : 0;
+    c->log_categories = nCategories > 0 ? enabled : (LOG_ERROR | LOG_WARNING | LOG_ALL);
     return fmi2OK;
 }
 
@@ -187,6 +215,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->logger = functions ? functions->logger : NULL;
     c->environment = functions ? functions->componentEnvironment : NULL;
     c->logging_on = loggingOn ? 1 : 0;
+    c->log_categories = LOG_ERROR | LOG_WARNING | LOG_ALL;
     if (instanceName == NULL) instanceName = "";
     c->instance_name = (char *)allocate(strlen(instanceName) + 1, 1);
     if (c->instance_name == NULL) {
@@ -267,6 +296,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 #endif
     evaluate(c);
     c->s.mode = MODE_STEP_COMPLETE;
+    log_message(c, fmi2OK, "logAll", "initialised at t = %g s", c->s.time);
     return fmi2OK;
 }
 
