@@ -218,3 +218,42 @@ def test_supported_continuous_constructs(tmp_path):
     expected = np.where(time < crossing, np.exp(-time), 0.5 * np.exp(-2 * (time - crossing)))
     assert np.abs(x - expected).max() < 2e-3
     assert np.allclose(y[:, 0], np.abs(x) + np.maximum(x, 0.2) - 1.0)
+
+
+DLOPEN = r"""
+#include <dlfcn.h>
+#include <stdio.h>
+int main(int argc, char **argv)
+{
+    for (int i = 1; i < argc; i++) {
+        void *library = dlopen(argv[i], RTLD_NOW | RTLD_LOCAL);
+        if (library == NULL || dlsym(library, "fmi2Instantiate") == NULL) {
+            printf("%s: %s\n", argv[i], dlerror());
+            return 1;
+        }
+    }
+    return 0;
+}
+"""
+
+
+def test_the_fmu_binaries_load_into_a_c_program_without_libm(project_root, tmp_path):
+    """A C master that does not itself link libm loads every project FMU (and an exported
+    estimator FMU): the binaries bring their own libm dependency."""
+    source = tmp_path / "load.c"
+    source.write_text(DLOPEN)
+    program = tmp_path / "load"
+    subprocess.run(["cc", "-std=c99", str(source), "-o", str(program), "-ldl"], check=True)
+    estimator = tmp_path / "MNEKF.fmu"
+    completed = subprocess.run([sys.executable, "-m", "cosim.cli", "export-estimator",
+                                str(project_root / "scenarios" / "test4.yaml"), "-o", str(estimator)],
+                               capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
+    libraries = []
+    for fmu in [*(project_root / "fmus" / f"{name}.fmu" for name in PROJECT_FMUS), estimator]:
+        with zipfile.ZipFile(fmu) as archive:
+            member = next(n for n in archive.namelist() if n.startswith("binaries/linux64/") and n.endswith(".so"))
+            archive.extract(member, tmp_path / fmu.stem)
+            libraries.append(str(tmp_path / fmu.stem / member))
+    completed = subprocess.run([str(program), *libraries], capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stdout

@@ -156,11 +156,14 @@ def compile_binary(unzipdir: Path) -> None:
     """Compile ``sources/`` into ``binaries/<platform>/`` with fmpy's CMake tooling."""
     from fmpy.build import build_platform_binary
 
+    # The binary needs libm (ceil, pow, fmin, fmax ...): linked, so that it loads into any
+    # host process, not only into one that has libm already (a C master, say).
+    options = {} if os.name == "nt" else {"CMAKE_C_STANDARD_LIBRARIES": "-lm"}
     with tempfile.TemporaryDirectory() as build_dir:
         log_path = Path(build_dir).parent / (Path(build_dir).name + ".log")
         try:
             with _captured_output(log_path):
-                build_platform_binary(unzipdir, build_dir=build_dir)
+                build_platform_binary(unzipdir, build_dir=build_dir, cmake_options=options)
         except Exception as exc:
             tail = "\n".join(log_path.read_text(errors="replace").splitlines()[-25:])
             raise ModelError(f"compiling the FMU failed ({exc}):\n{tail}") from None
