@@ -80,6 +80,20 @@ def _paper_tests(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(name: str, minimum: int):
+    """An argparse type: a whole number >= ``minimum``, else a one-line error naming ``name``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected a number >= {minimum}, got {value}")
+        return value
+    parse.__name__ = name
+    return parse
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from .studies.figure5 import report
     from .studies.study import load_study
@@ -95,16 +109,22 @@ def _sweep(args: argparse.Namespace) -> int:
           f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
     print(f"results: {result.csv}")
     if study.report == "figure5" and result.executed + result.skipped > 0:
-        verdicts = report(result.folder, formats=study.outputs.figure_formats)["claims"]
+        finished = result.skipped + result.executed - result.failed
+        partial = finished < result.total
+        verdicts = report(result.folder, formats=study.outputs.figure_formats,
+                          cases=(finished, result.total))["claims"]
+        if partial:
+            print(f"PARTIAL: {finished} of {result.total} cases finished; the verdicts below cover those only")
         for verdict in verdicts:
-            print(f"{'holds' if verdict['holds'] else 'does not hold'}: {verdict['claim']} ({verdict['evidence']})")
+            state = "holds" if verdict["holds"] else "does not hold"
+            print(f"{state}{' (partial)' if partial else ''}: {verdict['claim']} ({verdict['evidence']})")
         print(f"Figure 5 and the error matrices written to {result.folder}")
     return 0 if result.failed == 0 else 1
 
 
 def _design(args: argparse.Namespace) -> int:
-    from .studies.design import DesignRequest, design
     from .scenario import ScenarioError
+    from .studies.design import DesignError, DesignRequest, design
 
     low, high = args.interval
     if not 0 < low < high:
@@ -120,7 +140,7 @@ def _design(args: argparse.Namespace) -> int:
             max_filters=args.max_filters, max_us=args.max_us, sweep_csv=sweep_csv,
             search_up_to=args.search_up_to, grid=args.grid, workers=args.workers, scheduler=args.scheduler,
         ))
-    except ScenarioError as exc:
+    except (ScenarioError, DesignError) as exc:
         raise UserError(str(exc)) from None
     print(result["table"])
     choice = result["choice"]
@@ -130,7 +150,7 @@ def _design(args: argparse.Namespace) -> int:
     print(f"recommended: n = {choice.n}, initial T2 = {', '.join(f'{v:g}' for v in choice.initial)} x T2N "
           f"(mean ΔT2 {choice.mean_error:.3f}, {choice.cost_us:.0f} µs per step): {result['reason']}")
     print(f"trade-off figure and design.json written to {args.out}")
-    return 0
+    return 0 if choice.meets_error else 1  # the requirement is not met: say so in the status too
 
 
 def _exporting(args: argparse.Namespace, export) -> int:
@@ -253,9 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("study", help="study YAML file")
     sweep.add_argument("--out", help="results folder (default results/<study name>/)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
-    sweep.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core, "
+    sweep.add_argument("--workers", type=_count("workers", 0), help="worker processes of the local cluster (default: one per core, "
                        "or serial when the study is smaller than a cluster's start-up; 0: serial)")
-    sweep.add_argument("--limit", type=int, help="run at most this many of the missing cases, then stop")
+    sweep.add_argument("--limit", type=_count("limit", 1), help="run at most this many of the missing cases, then stop")
     sweep.set_defaults(handler=_sweep)
 
     plan = commands.add_parser(
@@ -273,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--base", default="scenarios/test1.yaml", help="base scenario (default %(default)s)")
     plan.add_argument("--search-up-to", type=int, default=6, help="largest n to try (default %(default)s)")
     plan.add_argument("--grid", type=int, default=25, help="true T2 values over the interval (default %(default)s)")
-    plan.add_argument("--workers", type=int, help="local Dask workers (default: cores; 0: serial)")
+    plan.add_argument("--workers", type=_count("workers", 0), help="local Dask workers (default: cores; 0: serial)")
     plan.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     plan.add_argument("--out", default="results/design", help="output folder (default %(default)s)")
     plan.set_defaults(handler=_design)

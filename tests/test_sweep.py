@@ -106,5 +106,54 @@ def test_design_recommends_from_a_sweep(tmp_path):
     strict = cosim("design", "--interval", "1", "5", "--max-error", "1e-6", "--max-filters", "3",
                    "--sweep", tmp_path / "design" / "sweep.csv", "--base", ROOT / "scenarios" / "test1.yaml",
                    "--out", tmp_path / "strict")
-    assert strict.returncode == 0
+    assert strict.returncode == 1  # the most accurate affordable n is shown, but the requirement is not met
     assert "no n reaches mean ΔT2 <= 1e-06 within the budget" in strict.stdout
+    # a sweep over another interval would answer another question: refused
+    other = cosim("design", "--interval", "0.5", "6.5", "--max-error", "10", "--sweep", tmp_path / "design" / "sweep.csv",
+                  "--base", ROOT / "scenarios" / "test1.yaml", "--out", tmp_path / "other")
+    assert other.returncode == 2 and "run the design without --sweep" in other.stderr, other.stderr
+    not_csv = tmp_path / "not.csv"
+    not_csv.write_bytes(b"\x00\xff garbage")
+    wrong = cosim("design", "--interval", "1", "5", "--max-error", "10", "--sweep", not_csv,
+                  "--base", ROOT / "scenarios" / "test1.yaml", "--out", tmp_path / "wrong")
+    assert wrong.returncode == 2 and "Traceback" not in wrong.stderr, wrong.stderr
+
+
+def test_a_ledger_with_other_columns_is_kept_aside_never_deleted(tmp_path, study):
+    first = run_sweep(study, out=tmp_path / "out", workers=0)
+    old = first.csv.read_bytes()
+    spec = yaml.safe_load(study.read_text())
+    spec["axes"]["noise.seed"] = [1, 2]  # another axis: another header
+    write(study, spec)
+    second = run_sweep(study, out=tmp_path / "out", workers=0)
+    assert (tmp_path / "out" / "sweep.csv.previous-1").read_bytes() == old
+    assert "kept aside as sweep.csv.previous-1" in second.detail and second.skipped == 0
+
+
+def test_a_row_cut_short_is_dropped_and_its_case_runs_again(tmp_path, study):
+    full = run_sweep(study, out=tmp_path / "full", workers=0)
+    run_sweep(study, out=tmp_path / "cut", workers=0, limit=3)
+    ledger = tmp_path / "cut" / "sweep.csv"
+    text = ledger.read_text()
+    ledger.write_text(text[: len(text) - 40])  # killed while writing the last row
+    resumed = run_sweep(study, out=tmp_path / "cut", workers=0)
+    assert "cut short" in resumed.detail and resumed.skipped == 2
+    assert ledger.read_bytes() == full.csv.read_bytes()
+
+
+def test_bad_worker_and_limit_counts_are_one_line_errors(tmp_path, study):
+    for option, value in (("--workers", "-1"), ("--limit", "-5"), ("--limit", "0"), ("--workers", "two")):
+        completed = cosim("sweep", study, "--out", tmp_path / "x", option, value)
+        assert completed.returncode == 2 and "Traceback" not in completed.stderr, completed.stderr
+        assert option in completed.stderr
+
+
+def test_a_limited_extended_sweep_marks_its_claims_partial(tmp_path):
+    from conftest import ROOT
+    import json
+
+    completed = cosim("sweep", ROOT / "scenarios" / "extended.yaml", "--out", tmp_path / "ext", "--limit", "30",
+                      "--workers", "0")
+    assert "PARTIAL: 30 of 125 cases" in completed.stdout
+    claims = json.loads((tmp_path / "ext" / "claims.json").read_text())
+    assert claims["partial"] is True and claims["cases_finished"] == 30 and claims["cases"] == 125

@@ -79,6 +79,31 @@ def step_cost(base: Path, n: int, low: float, high: float, samples: int = 1500) 
     return (time.perf_counter() - start) / samples * 1e6
 
 
+class DesignError(Exception):
+    """The request cannot be answered from the cases given; the message says why."""
+
+
+def check_coverage(frame: pd.DataFrame, low: float, high: float, T2N: float) -> None:
+    """A sweep read with ``--sweep`` must be the design sweep of this interval: true T2 over
+    it and, for each n, the members spread over it (Table 5's rule); else its cases answer
+    another question."""
+    from .figure5 import SET_AXIS, T2_AXIS, _factor
+
+    ok = frame[frame["status"] == "ok"]
+    if ok.empty or T2_AXIS not in ok or SET_AXIS not in ok:
+        raise DesignError(f"expected a sweep over {T2_AXIS} and {SET_AXIS} with finished cases")
+    true = ok[T2_AXIS].map(lambda v: _factor(v, T2N))
+    if true.min() > low + 1e-6 or true.max() < high - 1e-6:
+        raise DesignError(f"the sweep's true T2 span [{true.min():g}, {true.max():g}] T2N, not the interval "
+                          f"[{low:g}, {high:g}]: run the design without --sweep")
+    for sets in ok[SET_AXIS].unique():
+        members = [_factor(v, T2N) for v in json.loads(sets)]
+        # (the study writes the sets with 6 significant digits)
+        if not np.allclose(members, initial_sets(low, high, len(members)), rtol=1e-5, atol=1e-6):
+            raise DesignError(f"the sweep's members {members} (n = {len(members)}) are not spread over "
+                              f"[{low:g}, {high:g}] T2N: run the design without --sweep")
+
+
 def evaluate(frame: pd.DataFrame, request: "DesignRequest", T2N: float) -> tuple[list[Option], Option | None, str]:
     base, low, high = request.base, request.low, request.high
     max_error, max_filters, max_us = request.max_error, request.max_filters, request.max_us
@@ -163,7 +188,11 @@ def design(request: DesignRequest) -> dict:
     if sweep_csv is None:
         study = write_study(r.out, r.base, r.low, r.high, r.search_up_to, r.grid)
         sweep_csv = run_sweep(study, out=r.out, workers=r.workers, scheduler=r.scheduler).csv
-    frame = pd.read_csv(sweep_csv)
+    try:
+        frame = pd.read_csv(sweep_csv)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DesignError(f"--sweep {sweep_csv}: not a sweep.csv ({exc})") from None
+    check_coverage(frame, r.low, r.high, scenario.T2N)
     options, choice, reason = evaluate(frame, r, scenario.T2N)
     figure(r.out / "design", options, choice, r.max_error)
     summary = {

@@ -107,12 +107,18 @@ def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test", forma
     return save_figure(fig, stem, formats)
 
 
-def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203, formats=("png",)) -> dict:
+def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203, formats=("png",),
+           cases: tuple[int, int] | None = None) -> dict:
+    """Matrices, Figure 5 and the claims of ``folder/sweep.csv``; ``cases`` = (finished,
+    total) marks the verdicts partial in claims.json when the sweep is not complete."""
     frame = pd.read_csv(folder / "sweep.csv")
     tables = matrices(frame, estimator, T2N)
     for variable, table in tables.items():
         table.to_csv(folder / f"matrix_{variable}.csv")
     verdicts = claims(tables["T2"])
     figure5(folder / "figure5", tables["T2"], title=f"{estimator}: T2 identification error (extended test)", formats=formats)
-    (folder / "claims.json").write_text(json.dumps(verdicts, indent=2) + "\n")
+    finished, total = cases or (None, None)
+    summary = {"partial": bool(cases and finished < total), "cases_finished": finished, "cases": total,
+               "claims": verdicts}
+    (folder / "claims.json").write_text(json.dumps(summary, indent=2) + "\n")
     return {"tables": tables, "claims": verdicts}

@@ -25,21 +25,32 @@ def header(study: Study, labels: list[str]) -> list[str]:
     return list(FIXED_COLUMNS) + list(dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])) + metrics
 
 
-def finished_cases(csv_path: Path, columns: list[str]) -> dict[str, dict]:
-    """The rows with status ``ok`` of an existing ledger with this header, by case id.
+def finished_cases(csv_path: Path, columns: list[str]) -> tuple[dict[str, dict], str]:
+    """The rows with status ``ok`` of an existing ledger with this header, by case id, and
+    what was done to the file (empty when nothing).
 
-    A ledger written by another study (another header) is removed: its rows cannot be
-    continued.
+    A ledger with another header (another study, or this one with an axis added) cannot be
+    continued: it is kept aside as ``sweep.csv.previous-N``, never deleted. A last line cut
+    short (the sweep killed while writing it) is dropped: that case runs again.
     """
     if not csv_path.exists():
-        return {}
+        return {}, ""
     with open(csv_path, newline="") as handle:
         old_header = next(csv.reader(handle), None)
     if old_header != columns:
-        csv_path.unlink()
-        return {}
+        n = 1
+        while csv_path.with_name(f"{csv_path.name}.previous-{n}").exists():
+            n += 1
+        aside = csv_path.with_name(f"{csv_path.name}.previous-{n}")
+        csv_path.rename(aside)
+        return {}, f"{csv_path.name} had other columns (another study?): kept aside as {aside.name}"
+    text = csv_path.read_text()
+    note = ""
+    if text and not text.endswith("\n"):  # killed in the middle of a row
+        csv_path.write_text(text[: text.rfind("\n") + 1])
+        note = f"the last row of {csv_path.name} was cut short: dropped, its case runs again"
     with open(csv_path, newline="") as handle:
-        return {r["case_id"]: r for r in csv.DictReader(handle) if r.get("status") == "ok"}
+        return {r["case_id"]: r for r in csv.DictReader(handle) if r.get("status") == "ok"}, note
 
 
 class Ledger:

@@ -234,7 +234,7 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     folder.mkdir(parents=True, exist_ok=True)
     csv_path = folder / "sweep.csv"
     columns = header(study, todo.labels)
-    done = finished_cases(csv_path, columns)
+    done, ledger_note = finished_cases(csv_path, columns)
     pending = [c for c in todo.cases if c.case_id not in done]
     if limit is not None:
         pending = pending[:limit]
@@ -259,7 +259,7 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     wall = clock.perf_counter() - started
     path = "replay" if use_replay else "cosim"
     result = SweepResult(folder, csv_path, len(todo.cases), len(done), len(pending), ledger.failed, path, wall,
-                         f"{where}; {detail}" if where else detail)
+                         "; ".join(filter(None, [ledger_note, where, detail])))
     (folder / "sweep.json").write_text(json.dumps({
         "study": study.name, "cases": len(todo.cases), "executed": len(pending), "already_done": len(done),
         "failed": ledger.failed, "path": path, "how": result.detail, "wall_time_s": wall}, indent=2) + "\n")
