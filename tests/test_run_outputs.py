@@ -219,3 +219,16 @@ def test_every_shipped_scenarios_resolved_file_runs_from_elsewhere_with_the_same
                       cwd=elsewhere)
         assert again.returncode == 0, again.stderr
         assert (first / "timeseries.csv").read_bytes() == (tmp_path / f"{name}_again" / "timeseries.csv").read_bytes()
+
+
+def test_an_estimate_ending_at_its_clipping_bound_is_reported(tmp_path):
+    scenario = base_scenario(outputs={"figures": False, "formats": ["csv"]})
+    # the true T2 (3 T2N = 0.609 s) lies above the interval the filter may use (T2 <= 0.5 s)
+    scenario["estimators"] = [{"name": "NEKF", "type": "NEKF", "initial_T2": "0.6 T2N",
+                               "filter": {"discretisation": "zoh", "inv_T2_bounds": [2.0, 9.8]}}]
+    path = write(tmp_path / "clip.yaml", scenario)
+    completed = cosim("run", path, "--out", tmp_path / "out")
+    assert completed.returncode == 0, completed.stderr
+    assert "clipping bound" in completed.stderr
+    status = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert any("NEKF: T2 ends at its clipping bound" in p for p in status["problems"])

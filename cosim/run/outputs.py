@@ -148,6 +148,7 @@ class OutputWriter:
     def write(self, recorded: Recorded) -> RunResult:
         data = recorded.data
         problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
+        problems += self._clipped(recorded)
         # The caller gets the columns in memory for runs of moderate size; a long run is read
         # from its files (everything else below works chunk by chunk).
         columns = None
@@ -165,6 +166,30 @@ class OutputWriter:
         self._status(recorded, complete, figure_paths, problems)
         return RunResult(self.scenario, self.folder, complete, recorded.stop, len(data), absolute, relative, reference,
                          recorded.wall_time, problems, columns)
+
+    def _clipped(self, recorded: Recorded) -> list[str]:
+        """An estimate of T2 that ends at its clipping bound did not converge inside the
+        physical interval (``inv_T2_bounds``): said, not passed as an identification."""
+        data = recorded.data
+        if not len(data):
+            return []
+        last = next(iter(data.chunks(len(data)))) if len(data) <= 65536 else None
+        row = (last[-1] if last is not None else data.strided(len(data) - 1)[-1])
+        index = {name: i for i, name in enumerate(recorded.columns)}
+        found = []
+        for estimator in self.estimators:
+            config = getattr(estimator, "config", None)
+            if config is None:
+                continue
+            lo, hi = config.inv_T2_bounds
+            for label in estimator.labels:
+                T2 = row[index[f"{label}.T2"]]
+                for bound in (1.0 / lo, 1.0 / hi):
+                    # within 0.1 %: the update of the last sample may move it off the bound a little
+                    if abs(T2 - bound) <= 1e-3 * bound:
+                        found.append(f"{label}: T2 ends at its clipping bound {bound:g} s (inv_T2_bounds): the "
+                                     "estimate is not an identification")
+        return found
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
         metrics = {
@@ -195,7 +220,8 @@ class OutputWriter:
                              formats)
         runs = [(label, plotted["time"], plotted[f"{label}.T2"]) for label in self.labels if f"{label}.T2" in plotted]
         paths += figure4(folder / "figure4", runs, (plotted["time"], plotted["T2"]), scenario.T2N,
-                         title=f"{scenario.name}: identification of T2", formats=formats)
+                         title=f"{scenario.name}: identification of T2", formats=formats,
+                         fused=self.estimators[0].name if self.estimators else None)
         return paths
 
     def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> None:

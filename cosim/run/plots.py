@@ -14,8 +14,25 @@ PANELS = (
     ("mL", "load torque mL [pu]"),
     ("T2", "load time constant T2/T2N [-]"),
 )
-MAX_POINTS = 20_000
+MAX_POINTS = 2_000  # per line: about the width of the figure in pixels, more would not show
 FORMATS = ("png",)
+FUSED_COLOR = "C3"  # the fused estimate, red, in every figure
+MEMBER_COLORS = ("C0", "C1", "C2", "C4", "C5", "C6", "C8", "C9")  # members: never the fused red or grey
+
+
+def member_color(index: int) -> str:
+    """The colour of member ``index`` (0-based), the same in Figures 3 and 4."""
+    return MEMBER_COLORS[index % len(MEMBER_COLORS)]
+
+
+def label_color(label: str, fused: str | None = None) -> str | None:
+    """Figure 4's colour of a label: the fused estimate's red, a member's colour, else the cycle's."""
+    if label == fused:
+        return FUSED_COLOR
+    suffix = label.rsplit(".", 1)[-1]
+    if suffix.startswith("NEKF") and suffix[4:].isdigit():
+        return member_color(int(suffix[4:]) - 1)
+    return None
 
 
 def pyplot():
@@ -41,12 +58,14 @@ def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, mem
     fig, axes = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
     for ax, (variable, label) in zip(axes, PANELS):
         scale = 1 / T2N if variable == "T2" else 1.0
-        for member in members:
+        for i, member in enumerate(members):
             key = f"{member}.{variable}"
             if key in columns:
-                ax.plot(time[::step], columns[key][::step] * scale, lw=0.8, alpha=0.8, label=member.split(".")[-1])
+                ax.plot(time[::step], columns[key][::step] * scale, lw=0.8, alpha=0.8, color=member_color(i),
+                        label=member.split(".")[-1])
         if f"{estimator}.{variable}" in columns:
-            ax.plot(time[::step], columns[f"{estimator}.{variable}"][::step] * scale, lw=1.2, color="C3", label=estimator)
+            ax.plot(time[::step], columns[f"{estimator}.{variable}"][::step] * scale, lw=1.2, color=FUSED_COLOR,
+                    label=estimator)
         if variable in columns and not np.all(np.isnan(columns[variable])):
             ax.plot(time[::step], columns[variable][::step] * scale, lw=1.0, color="k", ls="--", label="reference")
         ax.set_ylabel(label)
@@ -54,18 +73,21 @@ def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, mem
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{estimator}: estimates against the reference")
-    fig.tight_layout()
+    # fixed margins: tight_layout would draw the figure twice, which is most of its cost
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.05, top=0.95, hspace=0.12)
     return save_figure(fig, path_stem, formats)
 
 
 def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
-            T2N: float, title: str = "Identification of the load time constant", formats=FORMATS) -> list[Path]:
-    """T2/T2N of several runs (label, time, T2 in s) on one axis."""
+            T2N: float, title: str = "Identification of the load time constant", formats=FORMATS,
+            fused: str | None = None) -> list[Path]:
+    """T2/T2N of several runs (label, time, T2 in s) on one axis; ``fused`` names the label
+    drawn in the fused estimate's red (members in their Figure 3 colours)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for label, time, T2 in runs:
         step = _stride(len(time))
-        ax.plot(time[::step], T2[::step] / T2N, lw=1.1, label=label)
+        ax.plot(time[::step], T2[::step] / T2N, lw=1.1, label=label, color=label_color(label, fused))
     if T2_true is not None:
         time, T2 = T2_true
         step = _stride(len(time))
@@ -75,7 +97,7 @@ def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.09, right=0.97, bottom=0.12, top=0.92)
     return save_figure(fig, path_stem, formats)
 
 
@@ -90,7 +112,7 @@ def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
     paths = []
     for fmt in formats:
         path = stem.with_suffix(f".{fmt}")
-        fig.savefig(path, dpi=120) if fmt == "png" else fig.savefig(path)
+        fig.savefig(path, dpi=100) if fmt == "png" else fig.savefig(path)
         paths.append(path)
     plt.close(fig)
     return paths

@@ -84,20 +84,22 @@ class RawTable:
         parts, offset = [], 0
         for block in self.chunks(size):
             first = (-offset) % every
-            parts.append(block[first::every])
+            parts.append(block[first::every].copy())  # a copy: a view would keep the whole block alive
             offset += len(block)
         return np.concatenate(parts) if parts else np.empty((0, self.width))
 
 
 def write_csv(path: Path, columns: list[str], data: RawTable) -> None:
-    import pandas as pd
+    """Every value with 17 significant digits (round-trip exact); a NaN is an empty field.
 
+    Formatted by Python's own ``%`` over small blocks: numpy's savetxt into a StringIO kept
+    growing the process's memory over a long run (hundreds of MiB for an hour).
+    """
     with open(path, "w", newline="") as handle:
         handle.write(",".join(columns) + "\n")
-        # small blocks: formatting text is what costs memory here
-        for block in data.chunks(16384):
-            frame = pd.DataFrame(block, columns=columns)
-            frame.to_csv(handle, header=False, index=False, float_format="%.17g", lineterminator="\n")
+        for block in data.chunks(2048):
+            lines = [",".join(["%.17g" % value for value in row]) for row in block.tolist()]
+            handle.write(("\n".join(lines) + "\n").replace("nan", ""))
 
 
 def write_parquet(path: Path, columns: list[str], data: RawTable) -> None:

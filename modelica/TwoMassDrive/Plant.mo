@@ -28,7 +28,7 @@ are constant while the equations are integrated (T2 may be changed between integ
 the shaft is the only, homogeneous and linear, elastic element, and there is no friction.</p>
 <p>The undamped resonant frequency of the shaft is
 &omega;<sub>r</sub> = sqrt((T1 + T2)/(T1&middot;T2&middot;Tc)), 61.6 rad/s for
-T1 = T2 = 0.203 s and Tc = 0.0026 s; it falls towards sqrt(1/(T1&middot;Tc)) = 43.6 rad/s as T2
+T1 = T2 = 0.203 s and Tc = 0.0026 s; it falls towards sqrt(1/(T1&middot;Tc)) = 43.5 rad/s as T2
 grows.</p>
 </html>"));
 end Plant;

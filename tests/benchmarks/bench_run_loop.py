@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import subprocess
 import sys
 import tempfile
 import threading
@@ -116,16 +117,26 @@ def main() -> None:
     print(f"  bare fmpy loop (set + get + doStep)   {bare:7.3f} s  {bare / n * 1e6:7.1f} us/step")
     print(f"  master, no estimator                  {plain:7.3f} s  {plain / n * 1e6:7.1f} us/step  ratio {plain / bare:5.2f}")
     print(f"  master with the MNEKF (3 members)     {full:7.3f} s  {full / n * 1e6:7.1f} us/step  ratio {full / bare:5.2f}")
+    commands = []
+    for _ in range(6):  # the whole command as a user types it; the first run warms the disk caches
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(SCENARIO), "--out", tempfile.mkdtemp()],
+                       check=True, capture_output=True)
+        commands.append(time.perf_counter() - start)
+    print(f"  `cosim run scenarios/test4.yaml` (figures, CSV + MAT), median of 5: {sorted(commands[1:])[2]:.2f} s")
     if args.hours > 0:
-        print("long runs (csv + mat, no figures): peak resident memory against the simulated length")
-        for duration in (args.hours * 360, args.hours * 3600):
-            folder = tempfile.mkdtemp()
-            overrides = [f"duration={duration:g}", "outputs.figures=false", "outputs.formats=[csv, mat]"]
-            elapsed, peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
-            steps = int(round(duration / 0.005)) + 1
-            size = sum(f.stat().st_size for f in Path(folder).glob("timeseries.*"))
-            print(f"  {duration:7g} s = {steps:7d} steps in {elapsed:6.1f} s ({elapsed / steps * 1e6:4.0f} us/step, "
-                  f"files {size / 2**20:5.0f} MiB): peak RSS {peak / 2**20:4.0f} MiB")
+        for figures in (False, True):
+            print(f"long runs (csv + mat, {'with' if figures else 'no'} figures): peak resident memory against "
+                  "the simulated length")
+            for duration in (args.hours * 360, args.hours * 3600):
+                folder = tempfile.mkdtemp()
+                overrides = [f"duration={duration:g}", f"outputs.figures={str(figures).lower()}",
+                             "outputs.formats=[csv, mat]"]
+                elapsed, peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
+                steps = int(round(duration / 0.005)) + 1
+                size = sum(f.stat().st_size for f in Path(folder).glob("timeseries.*"))
+                print(f"  {duration:7g} s = {steps:7d} steps in {elapsed:6.1f} s ({elapsed / steps * 1e6:4.0f} "
+                      f"us/step, files {size / 2**20:5.0f} MiB): peak RSS {peak / 2**20:4.0f} MiB")
         print(f"  max RSS of the process {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
 
 
