@@ -24,6 +24,16 @@ class UserError(Exception):
     """An error caused by the user's input, reported as one line without a traceback."""
 
 
+def project_path(relative: str) -> Path:
+    """``relative`` from the working directory, or else from the project (its scenarios),
+    so that a default such as ``scenarios/test1.yaml`` works from any directory."""
+    path = Path(relative)
+    if path.exists():
+        return path
+    project = Path(__file__).resolve().parents[1] / relative
+    return project if project.exists() else path
+
+
 def _build_fmu(args: argparse.Namespace) -> int:
     from .build import BuildOptions, ModelError, build_fmu
 
@@ -47,6 +57,8 @@ def _build_fmu(args: argparse.Namespace) -> int:
             path = build_fmu(options)
         except ModelError as exc:
             raise UserError(exc.one_line()) from None
+        except OSError as exc:
+            raise UserError(f"--output {output}: cannot be written ({exc.strerror or exc})") from None
         print(f"built {path} from {model}")
     return 0
 
@@ -72,7 +84,7 @@ def _paper_tests(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
 
     try:
-        run_paper_tests(Path(args.scenarios), Path(args.out))
+        run_paper_tests(project_path(args.scenarios), Path(args.out))
     except ScenarioError as exc:
         raise UserError(str(exc)) from None
     except RuntimeError as exc:
@@ -97,13 +109,13 @@ def _count(name: str, minimum: int):
 def _sweep(args: argparse.Namespace) -> int:
     from .studies.figure5 import report
     from .studies.study import load_study
-    from .studies.sweep import run_sweep
+    from .studies.sweep import SweepError, run_sweep
     from .scenario import ScenarioError
 
     try:
         study, _ = load_study(args.study)
         result = run_sweep(args.study, out=args.out, scheduler=args.scheduler, workers=args.workers, limit=args.limit)
-    except ScenarioError as exc:
+    except (ScenarioError, SweepError) as exc:
         raise UserError(str(exc)) from None
     print(f"{study.name}: {result.total} cases, {result.skipped} already done, {result.executed} run "
           f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
@@ -125,6 +137,7 @@ def _sweep(args: argparse.Namespace) -> int:
 def _design(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
     from .studies.design import DesignError, DesignRequest, design
+    from .studies.sweep import SweepError
 
     low, high = args.interval
     if not 0 < low < high:
@@ -136,11 +149,11 @@ def _design(args: argparse.Namespace) -> int:
         raise UserError(f"--sweep: {sweep_csv} not found")
     try:
         result = design(DesignRequest(
-            out=Path(args.out), base=Path(args.base), low=low, high=high, max_error=args.max_error,
+            out=Path(args.out), base=project_path(args.base), low=low, high=high, max_error=args.max_error,
             max_filters=args.max_filters, max_us=args.max_us, sweep_csv=sweep_csv,
             search_up_to=args.search_up_to, grid=args.grid, workers=args.workers, scheduler=args.scheduler,
         ))
-    except (ScenarioError, DesignError) as exc:
+    except (ScenarioError, DesignError, SweepError) as exc:
         raise UserError(str(exc)) from None
     print(result["table"])
     choice = result["choice"]

@@ -11,6 +11,7 @@ import yaml
 
 from cosim.scenario import load_scenario
 from cosim.scenario import ScenarioError
+from conftest import ROOT
 from scenario_support import base_scenario, cosim, write
 
 GOOD = yaml.safe_dump(base_scenario(), sort_keys=False)
@@ -165,3 +166,65 @@ def test_a_name_not_on_the_bus_fails_at_load_with_its_line_and_the_names_there_a
     for name in listed:
         assert name in message, (name, message)
     assert not (tmp_path / "out" / "timeseries.csv").exists()
+
+
+def bad_inputs(tmp_path):
+    """(what, command arguments, text expected in the one-line error) for inputs that once
+    ended as an internal error or passed silently."""
+    import numpy as np
+
+    good = base_scenario()
+    folder = tmp_path / "a_folder.csv"
+    folder.mkdir()
+    header_only = tmp_path / "header.csv"
+    header_only.write_text("time,me,w1\n")
+    with_nan = tmp_path / "nan.csv"
+    with_nan.write_text("time,me,w1\n0,0,0\n0.005,nan,0\n0.01,0,0\n")
+    recording = {"recording": None, "columns": {}}
+    cases = []
+    for what, path, expected in (("a recording that is a folder", folder, "is a folder"),
+                                 ("a header-only recording", header_only, "at least two samples"),
+                                 ("NaN in a recording", with_nan, "row 2")):
+        spec = dict(good, duration=0.005, plant=dict(recording, recording=str(path)), estimators=[], noise={})
+        cases.append((what, ["run", write(tmp_path / f"{len(cases)}.yaml", spec)], expected))
+    csv_signal = tmp_path / "signal.csv"
+    csv_signal.write_text("time,value\n0,1\n0.5,inf\n")
+    spec = dict(good, signals=dict(good["signals"], speed_reference={"type": "csv", "file": str(csv_signal),
+                                                                     "value_column": "value"}))
+    cases.append(("inf in a CSV signal", ["run", write(tmp_path / "csv.yaml", spec)], "row 2"))
+    cases.append(("duration: true", ["run", write(tmp_path / "bool.yaml", dict(good, duration=True))],
+                  "got a boolean"))
+    plant = dict(good["plant"], recording="x.csv")
+    cases.append(("a key of another kind of plant", ["run", write(tmp_path / "kind.yaml", dict(good, plant=plant))],
+                  "not a key of this kind"))
+    text = yaml.safe_dump(good, sort_keys=False)
+    cases.append(("a recursive YAML alias", ["run", write(tmp_path / "loop.yaml", text + "extra: &a [*a]\n")],
+                  "refers to the item that contains it"))
+    bomb = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join(['*' + chr(97 + i)] * 10)}]\n" for i in range(7))
+    cases.append(("a YAML alias bomb", ["run", write(tmp_path / "bomb.yaml", text + bomb)], "more than 200000 values"))
+    study = write(tmp_path / "study.yaml", {"name": "s", "base": str(write(tmp_path / "b.yaml", good)),
+                                            "axes": {"noise.seed": [1, 2]}})
+    cases.append(("an unreachable scheduler", ["sweep", study, "--out", tmp_path / "sw", "--scheduler",
+                                               "tcp://127.0.0.1:9"], "no Dask scheduler answers"))
+    cases.append(("build-fmu to an unwritable path", ["build-fmu", "--model", "TwoMassDrive.Plant", "--modelica-path",
+                                                      ROOT / "modelica", "-o", "/proc/no/plant.fmu"],
+                  "cannot be written"))
+    return cases
+
+
+def test_bad_inputs_are_one_line_errors(tmp_path):
+    for what, arguments, expected in bad_inputs(tmp_path):
+        completed = cosim(*arguments, *(["--out", tmp_path / "out"] if arguments[0] == "run" else []))
+        message = completed.stderr.strip()
+        assert completed.returncode == 2, (what, completed.stdout[-500:], message)
+        assert len(message.splitlines()) == 1 and "Traceback" not in message and "internal error" not in message, \
+            (what, message)
+        assert expected in message, (what, message)
+
+
+def test_the_default_scenarios_are_found_from_any_directory(tmp_path):
+    completed = cosim("design", "--max-error", "10", "--interval", "1", "5", "--search-up-to", "2", "--grid", "2",
+                      "--workers", "0", "--out", tmp_path / "design", cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    assert (tmp_path / "design" / "design.json").exists()

@@ -42,4 +42,9 @@ class Recording:
         lengths = {len(v) for v in columns.values()}
         if len(lengths) != 1:
             raise ValueError("the columns have different lengths")
+        for role, values in columns.items():
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.size:  # a gap or an overflow in a log: said where, not replayed as a number
+                raise ValueError(f"column {names.get(role, role)!r} has a value that is not a finite number "
+                                 f"(row {bad[0] + 1} of the data, {values[bad[0]]!r})")
         return cls(columns)

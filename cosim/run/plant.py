@@ -197,8 +197,9 @@ class RecordingStage:
 def recording_stage(scenario: Scenario, document: Document, base: Path) -> RecordingStage:
     plant = scenario.plant
     path = base / plant.recording
-    if not path.exists():
-        raise document.error(("plant", "recording"), f"expected an existing CSV or MAT file, {path} not found")
+    if not path.is_file():
+        found = "is a folder" if path.is_dir() else "not found"
+        raise document.error(("plant", "recording"), f"expected an existing CSV or MAT file, {path} {found}")
     try:
         recording = Recording.read(path, plant.columns)
     except KeyError as exc:
@@ -207,6 +208,8 @@ def recording_stage(scenario: Scenario, document: Document, base: Path) -> Recor
         raise document.error(("plant", "recording"), str(exc)) from None
     times = recording.columns["time"]
     N, Ts = scenario.samples, scenario.step
+    if len(times) < 2:
+        raise document.error(("plant", "recording"), f"expected at least two samples in {path.name}, it has {len(times)}")
     if len(times) < N:
         raise document.error(("duration",), f"expected at most {(len(times) - 1) * Ts:g} s, the length of the recording")
     steps = np.diff(times[:N])

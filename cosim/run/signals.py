@@ -113,6 +113,10 @@ class Csv:
                 raise KeyError(column)
         times = frame[time_column].to_numpy(dtype=float)
         values = frame[value_column].to_numpy(dtype=float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise ValueError(f"column {value_column!r} has a value that is not a finite number "
+                             f"(row {bad[0] + 1} of the data, {values[bad[0]]!r})")
         if times.size < 1 or np.any(np.diff(times) < 0) or not np.all(np.isfinite(times)):
             raise ValueError("the time column must be finite and non-decreasing")
         return cls(times, values, interpolation)

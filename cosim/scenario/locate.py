@@ -80,6 +80,8 @@ def message(error: dict) -> str:
         text = text[len("Value error, "):]
     if error["type"] == "extra_forbidden":
         key = str(error["loc"][-1]) if error["loc"] else ""
+        if key in known_keys():  # a real key, of another kind of item (a recording key in an FMU plant, say)
+            return "not a key of this kind of item"
         close = difflib.get_close_matches(key, sorted(known_keys()), n=1, cutoff=0.75)
         return f"unknown key (did you mean {close[0]!r}?)" if close else "unknown key"
     if error["type"] == "missing":

@@ -64,13 +64,34 @@ class Document:
         return ScenarioError(self.file, format_path(path) or None, self.line_of(path), message)
 
 
+MAX_VALUES = 200_000  # a scenario is far smaller; YAML aliases could make it explode
+
+
 class _Builder(yaml.constructor.SafeConstructor):
     def __init__(self, file: str):
         super().__init__()
         self.file = file
         self.lines: dict = {}
+        self.values = 0
+        self.active: set[int] = set()  # the nodes being built: an alias to one of them is a cycle
 
     def build(self, node, path=()):
+        self.values += 1
+        if self.values > MAX_VALUES:
+            raise ScenarioError(self.file, format_path(path) or None, node.start_mark.line + 1,
+                                f"expands to more than {MAX_VALUES} values (YAML aliases repeated?)")
+        if id(node) in self.active:
+            raise ScenarioError(self.file, format_path(path) or None, node.start_mark.line + 1,
+                                "a YAML alias refers to the item that contains it")
+        if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+            self.active.add(id(node))
+            try:
+                return self._build(node, path)
+            finally:
+                self.active.discard(id(node))
+        return self.construct_object(node, deep=True)
+
+    def _build(self, node, path):
         if isinstance(node, yaml.MappingNode):
             result = {}
             for key_node, value_node in node.value:
@@ -109,7 +130,7 @@ def parse_yaml(text: str, file: str) -> Document:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         raise ScenarioError(file, None, mark.line + 1 if mark else None, f"not valid YAML: {exc}") from None
-    except (ValueError, TypeError, OverflowError) as exc:
+    except (ValueError, TypeError, OverflowError, RecursionError) as exc:
         raise ScenarioError(file, None, None, f"not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ScenarioError(file, None, node.start_mark.line + 1,

@@ -39,6 +39,10 @@ from .ledger import Ledger, Progress, finished_cases, header
 from .study import Case, Study, case_scenario, expand, load_study
 
 
+class SweepError(Exception):
+    """The sweep cannot run as asked; the message says why."""
+
+
 # -- work done in the workers ---------------------------------------------------------
 
 
@@ -219,7 +223,10 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return _Dask(Client(scheduler, set_as_default=False)), f"Dask scheduler {scheduler}"
+        try:
+            return _Dask(Client(scheduler, set_as_default=False, timeout="10s")), f"Dask scheduler {scheduler}"
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
     count = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR)
