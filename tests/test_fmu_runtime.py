@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+from pathlib import Path
 
 import numpy as np
 import psutil
@@ -241,3 +242,28 @@ def test_debug_logging_honours_its_categories_and_a_null_category_array(fmu):
     assert seen == [False, False, True, True]
     slave.terminate()
     slave.freeInstance()
+
+
+def test_a_truncated_binary_is_a_clear_error_not_a_crash_and_leaves_nothing_behind(tmp_path, drive_fmu):
+    """A truncated .so crashes a process that loads it (SIGBUS): probed in a child first."""
+    import os
+    import subprocess
+    import sys
+    import zipfile
+
+    broken = tmp_path / "TwoMassDrive.fmu"
+    with zipfile.ZipFile(drive_fmu) as source, zipfile.ZipFile(broken, "w") as target:
+        for item in source.infolist():
+            data = source.read(item.filename)
+            target.writestr(item, data[: len(data) // 3] if item.filename.endswith(".so") else data)
+    scenario = tmp_path / "s.yaml"
+    from scenario_support import base_scenario, write
+
+    write(scenario, base_scenario(plant={"fmu": str(broken), "parameters": {"T2": "3 T2N"}}))
+    private = tmp_path / "tmp"  # the run's own temporary folder: what it leaves there is its own
+    private.mkdir()
+    completed = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(scenario), "--out", str(tmp_path / "o")],
+                               capture_output=True, text=True, env={**os.environ, "TMPDIR": str(private)})
+    assert completed.returncode == 2, completed.stderr
+    assert "cannot be loaded" in completed.stderr and "Traceback" not in completed.stderr
+    assert not list(private.iterdir()), list(private.iterdir())

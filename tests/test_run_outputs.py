@@ -232,3 +232,24 @@ def test_an_estimate_ending_at_its_clipping_bound_is_reported(tmp_path):
     assert "clipping bound" in completed.stderr
     status = json.loads((tmp_path / "out" / "run.json").read_text())
     assert any("NEKF: T2 ends at its clipping bound" in p for p in status["problems"])
+
+
+@pytest.mark.parametrize("size", ["1M", "3M"], ids=["full while recording", "full while writing the CSV"])
+def test_a_full_disk_is_a_clear_error_and_leaves_no_folder_that_looks_complete(tmp_path, size):
+    """A small file system (tmpfs; the tests run as root, as CI does) for a run of about 4 MiB."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(disk)], capture_output=True)
+    assert mounted.returncode == 0, mounted.stderr
+    try:
+        scenario = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False,
+                                                                                      "formats": ["csv"]}))
+        completed = cosim("run", scenario, "--out", disk / "out")
+        message = completed.stderr.strip()
+        assert completed.returncode == 2 and len(message.splitlines()) == 1, message
+        assert "No space left" in message and "Traceback" not in message
+        status = disk / "out" / "run.json"
+        assert not status.exists() or json.loads(status.read_text())["complete"] is False
+        assert not (disk / "out.lock").exists()
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)

@@ -195,14 +195,15 @@ def test_a_missing_inner_fmu_is_an_error_with_a_message(built, tmp_path):
     assert any("TwoMassDrive.fmu" in line and "not found" in line for line in log), log
 
 
-def test_a_hundred_cycles_leave_no_temporary_files(built, signals):
-    before = set(Path(tempfile.gettempdir()).iterdir())
+def test_a_hundred_cycles_leave_no_temporary_files(built, signals, tmp_path, monkeypatch):
+    private = tmp_path / "tmp"  # this test's own temporary folder: what is left there is the FMUs'
+    private.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
     for _ in range(100):
         system = System(built["python"])
         system.run(signals, 3)
         system.close()
-    left = set(Path(tempfile.gettempdir()).iterdir()) - before
-    assert not left, sorted(map(str, left))[:5]
+    assert not list(private.iterdir()), sorted(map(str, private.iterdir()))[:5]
 
 
 def test_pythonfmu_pitfalls(built, signals, tmp_path):

@@ -41,6 +41,39 @@ class FmuVariable:
     start: float | None
 
 
+_PROBED: dict[tuple, str | None] = {}
+
+
+def probe_binary(path: Path, directory: Path, description) -> None:
+    """Load the FMU's binary in a child process first: a broken one (truncated, built for
+    another system) can crash the loading process with SIGBUS, so ours must not be the
+    first to try. Once per FMU file (name, size, time) and process."""
+    import subprocess
+    import sys
+
+    import fmpy
+
+    identifier = description.coSimulation.modelIdentifier
+    folder = fmpy.platform_tuple if description.fmiVersion.startswith("3") else fmpy.platform
+    binary = directory / "binaries" / folder / (identifier + fmpy.sharedLibraryExtension)
+    if not binary.exists():
+        raise PlantError(f"{path.name}: no binary for this platform (expected binaries/{folder}/{binary.name})")
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _PROBED:
+        completed = subprocess.run([sys.executable, "-S", "-c", "import ctypes, sys; ctypes.CDLL(sys.argv[1])",
+                                    str(binary)], capture_output=True, text=True, timeout=60)
+        if completed.returncode == 0:
+            _PROBED[key] = None
+        else:
+            lines = completed.stderr.strip().splitlines()
+            why = (f"the loader crashed with signal {-completed.returncode}" if completed.returncode < 0
+                   else lines[-1] if lines else f"exit status {completed.returncode}")
+            _PROBED[key] = f"{path.name}: its binary {binary.name} cannot be loaded ({why})"
+    if _PROBED[key]:
+        raise PlantError(_PROBED[key])
+
+
 class FmuRuntime:
     """An instantiated, initialised co-simulation FMU with name-resolved access."""
 
@@ -65,7 +98,12 @@ class FmuRuntime:
         self.instance_name = instance_name
         self._directory = extract(str(self.path))
         self._slave = None
-        self._open()
+        try:
+            probe_binary(self.path, Path(self._directory), self.description)
+            self._open()
+        except BaseException:  # nothing of a failed FMU stays behind
+            shutil.rmtree(self._directory, ignore_errors=True)
+            raise
 
     # -- set-up ----------------------------------------------------------------
 

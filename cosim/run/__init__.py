@@ -53,12 +53,17 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
     stop: Stop | None = None
     try:
         stop = simulation.execute(recorder)
+        data = recorder.close()
     except KeyboardInterrupt:
         stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user")
+        data = recorder.close()
+    except OSError as exc:  # the recording itself cannot be written (a full disk)
+        target = folder.publish()
+        raise ResultsFolderError(f"recording failed near sample {recorder.rows} ({exc.strerror or exc}); "
+                                 f"{target} holds no results") from None
     finally:
         simulation.close()
-    recorded = Recorded(simulation.layout.columns, recorder.close(), stop, clock.perf_counter() - started,
-                        simulation.plant_info)
+    recorded = Recorded(simulation.layout.columns, data, stop, clock.perf_counter() - started, simulation.plant_info)
     draw = scenario.outputs.figures if figures is None else figures
     try:
         result = OutputWriter(folder.staging, scenario, document, estimators, draw).write(recorded)
