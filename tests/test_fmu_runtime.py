@@ -122,14 +122,17 @@ def test_refused_calls_return_error_and_log(fmu):
     with pytest.raises(FMICallException):
         slave.setReal([fmu.vr["w1"]], [1.0])
     assert "w1 cannot be set" in fmu.messages[-1][1]
+    with pytest.raises(FMICallException):  # FMI 2.0: values are read from initialisation mode on
+        slave.getReal([fmu.vr["T2"]])
+    assert "fmi2GetReal is not allowed in mode 'instantiated'" in fmu.messages[-1][1]
+
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
     with pytest.raises(FMICallException):
         slave.getReal([10_000])
     assert "unknown value reference 10000" in fmu.messages[-1][1]
     # refused calls leave the instance usable and unchanged
     assert slave.getReal([fmu.vr["T2"]]) == [T2N]
-
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
     slave.exitInitializationMode()
     with pytest.raises(FMICallException):
         slave.doStep(0.0, -0.005)
@@ -267,3 +270,25 @@ def test_a_truncated_binary_is_a_clear_error_not_a_crash_and_leaves_nothing_behi
     assert completed.returncode == 2, completed.stderr
     assert "cannot be loaded" in completed.stderr and "Traceback" not in completed.stderr
     assert not list(private.iterdir()), list(private.iterdir())
+
+
+
+def test_a_huge_step_and_a_corrupted_state_are_refused(fmu):
+    slave = initialised(fmu)
+    with pytest.raises(FMICallException):
+        slave.doStep(0.0, 1e6)  # 4e9 internal steps: minutes inside one call
+    assert "more than 1e+06 internal steps" in fmu.messages[-1][1]
+    slave.doStep(0.0, 0.005)  # the instance is still usable
+    state = slave.getFMUstate()
+    serialized = bytearray(slave.serializeFMUstate(state))
+    slave.freeFMUstate(state)
+    restored = slave.deSerializeFMUstate(bytes(serialized))
+    slave.setFMUstate(restored)
+    serialized[40] ^= 0x01  # one bit of a value flipped, the header intact
+    with pytest.raises(FMICallException):
+        slave.deSerializeFMUstate(bytes(serialized))
+    assert "corrupted" in fmu.messages[-1][1]
+    slave.terminate()
+    with pytest.raises(FMICallException):
+        slave.terminate()  # only from 'step complete'
+    slave.freeInstance()

@@ -27,6 +27,10 @@ typedef enum {
 } fmu_mode_t;
 
 #define STATE_MAGIC 0x4D4E454Bu /* "MNEK" */
+/* One fmi2DoStep integrates at most this many RK4 steps (250 s at the default 0.25 ms, about
+ * a tenth of a second of work): a mistaken huge step is refused instead of running for
+ * minutes inside one call, where the importer cannot interrupt it. */
+#define MAX_INTERNAL_STEPS 1000000L
 
 typedef struct {
     unsigned int magic;
@@ -303,7 +307,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 fmi2Status fmi2Terminate(fmi2Component component)
 {
     fmu_instance_t *c = (fmu_instance_t *)component;
-    if (!check_mode(c, "fmi2Terminate", MODE_STEP_COMPLETE | MODE_ERROR)) return fmi2Error;
+    if (!check_mode(c, "fmi2Terminate", MODE_STEP_COMPLETE)) return fmi2Error;
     c->s.mode = MODE_TERMINATED;
     return fmi2OK;
 }
@@ -341,9 +345,8 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
 {
     fmu_instance_t *c = (fmu_instance_t *)component;
     size_t i;
-    if (!check_mode(c, "fmi2GetReal",
-                    MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE |
-                        MODE_TERMINATED | MODE_ERROR))
+    /* FMI 2.0: not before initialisation mode, when the values are not yet consistent */
+    if (!check_mode(c, "fmi2GetReal", MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_TERMINATED | MODE_ERROR))
         return fmi2Error;
     if (!valid_references(c, "fmi2GetReal", vr, nvr, N_REALS)) return fmi2Error;
     if (nvr > 0 && value == NULL) FAIL(c, "fmi2GetReal: value array is NULL");
@@ -458,11 +461,26 @@ fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *state)
     return fmi2OK;
 }
 
+/* A serialized state is the snapshot and its FNV-1a checksum: a state corrupted in storage
+ * or in transit is refused, not loaded into the instance. */
+#define STATE_BYTES (sizeof(fmu_snapshot_t) + sizeof(unsigned long long))
+
+static unsigned long long checksum(const fmi2Byte *bytes, size_t n)
+{
+    unsigned long long hash = 1469598103934665603ull;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        hash ^= (unsigned char)bytes[i];
+        hash *= 1099511628211ull;
+    }
+    return hash;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate state, size_t *size)
 {
     (void)state;
     if (component == NULL || size == NULL) return fmi2Error;
-    *size = sizeof(fmu_snapshot_t);
+    *size = STATE_BYTES;
     return fmi2OK;
 }
 
@@ -471,10 +489,14 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate state,
 {
     fmu_instance_t *c = (fmu_instance_t *)component;
     if (c == NULL || state == NULL || serializedState == NULL) return fmi2Error;
-    if (size < sizeof(fmu_snapshot_t))
+    if (size < STATE_BYTES)
         FAIL(c, "fmi2SerializeFMUstate: buffer of %u bytes is smaller than %u", (unsigned)size,
-             (unsigned)sizeof(fmu_snapshot_t));
+             (unsigned)STATE_BYTES);
     memcpy(serializedState, state, sizeof(fmu_snapshot_t));
+    {
+        const unsigned long long sum = checksum(serializedState, sizeof(fmu_snapshot_t));
+        memcpy(serializedState + sizeof(fmu_snapshot_t), &sum, sizeof sum);
+    }
     return fmi2OK;
 }
 
@@ -484,9 +506,15 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte seria
     fmu_instance_t *c = (fmu_instance_t *)component;
     fmu_snapshot_t snapshot;
     if (c == NULL || serializedState == NULL || state == NULL) return fmi2Error;
-    if (size != sizeof(fmu_snapshot_t))
+    if (size != STATE_BYTES)
         FAIL(c, "fmi2DeSerializeFMUstate: %u bytes given, a state of this FMU has %u",
-             (unsigned)size, (unsigned)sizeof(fmu_snapshot_t));
+             (unsigned)size, (unsigned)STATE_BYTES);
+    {
+        unsigned long long sum;
+        memcpy(&sum, serializedState + sizeof(fmu_snapshot_t), sizeof sum);
+        if (sum != checksum(serializedState, sizeof(fmu_snapshot_t)))
+            FAIL(c, "fmi2DeSerializeFMUstate: the state is corrupted (its checksum does not match)");
+    }
     memcpy(&snapshot, serializedState, sizeof snapshot);
     if (snapshot.magic != STATE_MAGIC || snapshot.n_reals != N_REALS)
         FAIL(c, "fmi2DeSerializeFMUstate: not a state of this FMU");
@@ -585,6 +613,9 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoin
         return fmi2OK;
     }
 #endif
+    if (h / c->s.r[VR_INTERNAL_STEP] > MAX_INTERNAL_STEPS)
+        FAIL(c, "fmi2DoStep: a step of %g s is more than %g internal steps of %g s; step at most %g s at a time",
+             h, (double)MAX_INTERNAL_STEPS, c->s.r[VR_INTERNAL_STEP], MAX_INTERNAL_STEPS * c->s.r[VR_INTERNAL_STEP]);
     n = (long)ceil(h / c->s.r[VR_INTERNAL_STEP] - 1e-9);
     if (n < 1) n = 1;
     for (k = 0; k < n; k++) rk4_step(c, currentCommunicationPoint + k * (h / n), h / n);
