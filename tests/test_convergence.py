@@ -40,8 +40,10 @@ def test_accurate_discretisation_converges_within_5_percent(data, discretisation
     t_mnekf = settling_time(mnekf.T2, TRUE_T2)
     record_property("settling_time_s", {"NEKF": t_nekf, "MNEKF": t_mnekf})
     print(f"{discretisation}: within 5 % of T2 for good after {t_nekf:.3f} s (NEKF), {t_mnekf:.3f} s (MNEKF)")
-    assert t_nekf < 1.0 and t_mnekf < 1.0
-    assert abs(nekf.T2[d.time > 6].mean() / TRUE_T2 - 1) < 0.01
+    # measured 0.15 s (NEKF) and 0.13-0.20 s (MNEKF); the README says 0.15 and 0.14 s (zoh)
+    assert t_nekf < 0.3 and t_mnekf < 0.3
+    # the steady bias of each discretisation (see the next test), with a margin of 2-3x
+    assert abs(nekf.T2[d.time > 6].mean() / TRUE_T2 - 1) < {"zoh": 0.002, "substeps": 0.006}[discretisation]
 
 
 def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_property):
@@ -54,9 +56,9 @@ def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_proper
         biases[discretisation] = float(trajectory.T2[d.time > 4].mean() / TRUE_T2 - 1)
     record_property("steady_T2_bias", biases)
     print("steady relative bias of T2:", {k: f"{100 * v:+.2f} %" for k, v in biases.items()})
-    assert abs(biases["euler"]) > 0.05  # far more than "several percent" with this Tc
-    assert abs(biases["zoh"]) < 0.01 and abs(biases["substeps"]) < 0.01
-    assert abs(biases["euler"]) > 10 * abs(biases["zoh"])
+    # measured +39 %, +0.28 % and +0.06 % (the README's figures), asserted with a margin of 2-3x
+    assert 0.30 < biases["euler"] < 0.50  # far more than "several percent" with this Tc
+    assert abs(biases["substeps"]) < 0.006 and abs(biases["zoh"]) < 0.0015
 
 
 def test_posterior_error_source_is_the_better_default(record_property):

@@ -216,7 +216,7 @@ def test_supported_continuous_constructs(tmp_path):
     x = y[:, 1]
     crossing = np.log(2.0)  # x = exp(-t) reaches 0.5 at ln 2, then decays at rate k
     expected = np.where(time < crossing, np.exp(-time), 0.5 * np.exp(-2 * (time - crossing)))
-    assert np.abs(x - expected).max() < 2e-3
+    assert np.abs(x - expected).max() < 1e-4  # measured 3.0e-5: the RK4 step that holds the switch
     assert np.allclose(y[:, 0], np.abs(x) + np.maximum(x, 0.2) - 1.0)
 
 

@@ -1,7 +1,10 @@
 """The NEKF against FilterPy's ExtendedKalmanFilter, sample by sample (acceptance 1).
 
-FilterPy is given the same discrete model and Jacobian (Eq. 9), the same clipping of 1/T2
-into its physical interval and the same data; its own update (Joseph form) and prediction
+FilterPy is given a model written here independently of ours: the transition straight
+from Eq. (5) (Euler, sub-stepped Euler, or scipy's ``expm`` of the model matrix for the
+zero-order hold) and its Jacobian by the complex-step derivative of that transition
+(exact to round-off, no finite-difference error), the same clipping of 1/T2 into its
+physical interval and the same data; its own update (Joseph form) and prediction
 ``F P F^T + Q`` do the Kalman arithmetic. (Our filter also symmetrises P after each
 update; that changes P by round-off only.)
 """
@@ -17,8 +20,43 @@ from synthetic import T2N, simulate
 filterpy = pytest.importorskip("filterpy.kalman")
 
 
+def independent_transition(config: FilterConfig, x: np.ndarray, u: float) -> np.ndarray:
+    """x(k+1) from x(k) and u held over Ts, from Eq. (5) alone; works on complex x."""
+    import scipy.linalg
+
+    T1, Tc, Ts = config.T1, config.Tc, config.Ts
+
+    def euler(x, h):
+        w1, w2, ms, mL, theta = x
+        return np.array([w1 + h * (u - ms) / T1, w2 + h * theta * (ms - mL), ms + h * (w1 - w2) / Tc, mL, theta])
+
+    if config.discretisation == "euler":
+        return euler(x, Ts)
+    if config.discretisation == "substeps":
+        for _ in range(config.substeps):
+            x = euler(x, Ts / config.substeps)
+        return x
+    theta = x[4]
+    M = np.zeros((5, 5), dtype=complex)
+    M[0, 2], M[0, 4] = -1 / T1, 1 / T1
+    M[1, 2], M[1, 3] = theta, -theta
+    M[2, 0], M[2, 1] = 1 / Tc, -1 / Tc
+    z = np.array([x[0], x[1], x[2], x[3], u], dtype=complex)
+    return np.concatenate([(scipy.linalg.expm(M * Ts) @ z)[:3], x[3:]])
+
+
+def independent_jacobian(config: FilterConfig, x: np.ndarray, u: float) -> np.ndarray:
+    """d x(k+1) / d x(k) by the complex step: Im f(x + i h e_j) / h."""
+    h = 1e-30
+    F = np.empty((5, 5))
+    for j in range(5):
+        step = np.array(x, dtype=complex)
+        step[j] += 1j * h
+        F[:, j] = independent_transition(config, step, u).imag / h
+    return F
+
+
 def filterpy_run(config: FilterConfig, x0: np.ndarray, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-    model = config.model
     ekf = filterpy.ExtendedKalmanFilter(dim_x=5, dim_z=1)
     ekf.x = x0.copy()
     ekf.P = np.array(config.P0)
@@ -32,8 +70,8 @@ def filterpy_run(config: FilterConfig, x0: np.ndarray, u: np.ndarray, y: np.ndar
         ekf.x[4] = min(max(ekf.x[4], lo), hi)
         states.append(ekf.x.copy())
         covariances.append(np.diag(ekf.P).copy())
-        x_next, F = model.transition(ekf.x, u[k])
-        ekf.F = F
+        x_next = independent_transition(config, ekf.x, u[k]).real
+        ekf.F = independent_jacobian(config, ekf.x, u[k])
 
         x_next[4] = min(max(x_next[4], lo), hi)
 

@@ -31,8 +31,9 @@ def test_closed_form_equals_expm(T2, t):
     assert np.allclose(dphi[0], ref_dphi, rtol=1e-8, atol=1e-12 * max(1.0, np.abs(ref_dphi).max()))
 
 
-def test_zoh_jacobian_matches_finite_differences():
-    model = FilterConfig(discretisation="zoh").model
+@pytest.mark.parametrize("discretisation", ["euler", "substeps", "zoh"])
+def test_each_discretisations_jacobian_matches_finite_differences(discretisation):
+    model = FilterConfig(discretisation=discretisation).model
     x = np.array([0.3, 0.2, 0.7, 0.4, 1 / 0.5])
     _, F = model.transition(x, 1.2)
     numeric = np.empty((5, 5))
