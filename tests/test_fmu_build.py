@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from conftest import MODELICA, T2N
@@ -257,3 +258,14 @@ def test_the_fmu_binaries_load_into_a_c_program_without_libm(project_root, tmp_p
             libraries.append(str(tmp_path / fmu.stem / member))
     completed = subprocess.run([str(program), *libraries], capture_output=True, text=True)
     assert completed.returncode == 0, completed.stdout
+
+
+def test_model_structure_declares_the_direct_dependencies(drive_fmu):
+    """The torque output follows the reference input directly (the controller is inside):
+    a master must order the FMUs accordingly, and reads it here."""
+    description = read_model_description(str(drive_fmu))
+    outputs = {u.variable.name: {d.name for d in u.dependencies} for u in description.outputs}
+    assert outputs["me"] == {"plant.w1", "plant.w2", "plant.ms", "controller.mI", "wRef"}
+    assert outputs["w1"] == {"plant.w1"}  # a state: no direct feedthrough
+    derivatives = {u.variable.name: {d.name for d in u.dependencies} for u in description.derivatives}
+    assert derivatives["der(plant.w2)"] == {"plant.ms", "mL"}  # Eq. (2): T2 dw2/dt = ms - mL

@@ -104,6 +104,7 @@ def generate_sources(options: BuildOptions) -> dict[str, str]:
         layout=layout,
         experiment=flat.experiment,
         source_file=SOURCE_FILE,
+        dependencies=system.dependencies(),
     )
     files = {
         "sources/model.c": model_c,

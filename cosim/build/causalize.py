@@ -48,6 +48,28 @@ class ExplicitSystem:
     def derivative(self, state: FlatVariable) -> sp.Symbol:
         return self.model.der(state.name)
 
+    def dependencies(self) -> dict[str, list[str]]:
+        """For every output and derivative (by name), the states and inputs its value depends
+        on directly, through the sorted assignments (FMI 2.0 ModelStructure dependencies)."""
+        known = {v.symbol: v.name for v in self.states + self.inputs}
+        direct = dict(self.assignments)
+        memo: dict = {}
+
+        def of(symbol) -> frozenset:
+            if symbol in known:
+                return frozenset([known[symbol]])
+            if symbol not in memo:
+                memo[symbol] = frozenset().union(*(of(s) for s in direct[symbol].free_symbols)) \
+                    if symbol in direct else frozenset()
+            return memo[symbol]
+
+        order = [v.name for v in self.states + self.inputs]
+        result = {v.name: sorted(of(v.symbol), key=order.index) for v in self.outputs}
+        for state in self.states:
+            result[str(self.derivative(state))] = sorted(of(self.derivative(state)), key=order.index)
+            result[state.name] = [state.name]  # a state that is an output is the state itself
+        return result
+
 
 def _numeric(expr: sp.Expr) -> float | None:
     if expr is None:

@@ -35,6 +35,7 @@ def model_description_xml(
     experiment: dict[str, float],
     source_file: str,
     variable_step: bool = True,
+    dependencies: dict[str, list[str]] | None = None,
 ) -> str:
     """The XML text of ``modelDescription.xml``.
 
@@ -123,16 +124,24 @@ def model_description_xml(
 
     structure = ET.SubElement(root, "ModelStructure")
     index = {v.vr: i + 1 for i, v in enumerate(layout)}
+    position = {v.name: i + 1 for i, v in enumerate(layout)}
+
+    def unknown(element, v) -> None:
+        attributes = {"index": str(index[v.vr])}
+        if dependencies is not None and v.name in dependencies:
+            attributes["dependencies"] = " ".join(str(position[n]) for n in dependencies[v.name])
+        ET.SubElement(element, "Unknown", attributes)
+
     outputs = [v for v in layout if v.causality == "output"]
     derivatives = [v for v in layout if v.kind == "derivative"]
     if outputs:
         element = ET.SubElement(structure, "Outputs")
         for v in outputs:
-            ET.SubElement(element, "Unknown", {"index": str(index[v.vr])})
+            unknown(element, v)
     if derivatives:
         element = ET.SubElement(structure, "Derivatives")
         for v in derivatives:
-            ET.SubElement(element, "Unknown", {"index": str(index[v.vr])})
+            unknown(element, v)
     initial = [v for v in layout if v.kind in ("output", "derivative", "calculated")]
     if initial:
         element = ET.SubElement(structure, "InitialUnknowns")

@@ -229,6 +229,8 @@ def generate_sources(settings: EstimatorSettings, identifier: str = "MNEKF") -> 
         description=f"{settings.name}: MNEKF of {settings.n} NEKFs (Wrobel et al., Energies 2026), native kernel",
         generation_tool=_generation_tool(), layout=published, experiment={"Interval": settings.Ts},
         source_file=SOURCE_FILE, variable_step=False,
+        # a sampled estimator: its outputs change in doStep, none follows an input directly
+        dependencies={v.name: [] for v in published if v.kind == "output"},
     )
     files = {
         "sources/model.c": _model_c(settings, published, constants, total, placeholder, identifier),
