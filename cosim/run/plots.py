@@ -112,7 +112,8 @@ def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
     paths = []
     for fmt in formats:
         path = stem.with_suffix(f".{fmt}")
-        fig.savefig(path, dpi=100) if fmt == "png" else fig.savefig(path)
+        # PNG: light compression (the files are twice as large, the encoding several times faster)
+        fig.savefig(path, dpi=100, pil_kwargs={"compress_level": 1}) if fmt == "png" else fig.savefig(path)
         paths.append(path)
     plt.close(fig)
     return paths

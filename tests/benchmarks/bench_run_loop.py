@@ -14,7 +14,6 @@ to disk in chunks, so memory does not grow with the length of the run.
 from __future__ import annotations
 
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile
@@ -87,7 +86,7 @@ def peak_rss_during(function) -> tuple[float, int]:
     def watch():
         while not done.is_set():
             peak[0] = max(peak[0], process.memory_info().rss)
-            time.sleep(0.2)
+            time.sleep(0.02)
 
     watcher = threading.Thread(target=watch, daemon=True)
     watcher.start()
@@ -129,16 +128,27 @@ def main() -> None:
             print(f"long runs (csv + mat, {'with' if figures else 'no'} figures): peak resident memory against "
                   "the simulated length")
             for duration in (args.hours * 360, args.hours * 3600):
+                # each run in a process of its own: a peak is then that run's, not the high-water
+                # mark the allocator kept from the run before
                 folder = tempfile.mkdtemp()
-                overrides = [f"duration={duration:g}", f"outputs.figures={str(figures).lower()}",
-                             "outputs.formats=[csv, mat]"]
-                elapsed, peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
+                completed = subprocess.run([sys.executable, __file__, "--one-run", f"{duration:g}", str(figures),
+                                            folder], check=True, capture_output=True, text=True)
+                elapsed, peak = (float(v) for v in completed.stdout.split())
                 steps = int(round(duration / 0.005)) + 1
                 size = sum(f.stat().st_size for f in Path(folder).glob("timeseries.*"))
                 print(f"  {duration:7g} s = {steps:7d} steps in {elapsed:6.1f} s ({elapsed / steps * 1e6:4.0f} "
                       f"us/step, files {size / 2**20:5.0f} MiB): peak RSS {peak / 2**20:4.0f} MiB")
-        print(f"  max RSS of the process {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
+def one_run(duration: str, figures: str, folder: str) -> None:
+    """One long run in this process; prints its wall time and peak resident memory."""
+    overrides = [f"duration={duration}", f"outputs.figures={figures.lower()}", "outputs.formats=[csv, mat]"]
+    elapsed, peak = peak_rss_during(lambda: run_scenario(SCENARIO, overrides, out=folder))
+    print(elapsed, peak)
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) == 5 and sys.argv[1] == "--one-run":
+        one_run(*sys.argv[2:])
+    else:
+        main()
