@@ -7,7 +7,6 @@ import gc
 import json
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 

@@ -128,7 +128,6 @@ def test_figures_are_png_and_pdf_on_request(tmp_path):
 
 # -- the results folder: owned while written, replaced whole ---------------------------------
 
-import os  # noqa: E402
 import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402

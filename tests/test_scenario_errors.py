@@ -171,7 +171,6 @@ def test_a_name_not_on_the_bus_fails_at_load_with_its_line_and_the_names_there_a
 def bad_inputs(tmp_path):
     """(what, command arguments, text expected in the one-line error) for inputs that once
     ended as an internal error or passed silently."""
-    import numpy as np
 
     good = base_scenario()
     folder = tmp_path / "a_folder.csv"

@@ -53,7 +53,6 @@ def libcosim_run(ssp: Path, steps: int, observe: dict[str, list[str]]) -> dict[s
     each instance read after every step: returns ``{instance: rows}``."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.ERROR)
     execution = CosimExecution.from_ssp_file(str(ssp))

@@ -14,7 +14,6 @@ or components of its own: the plant's inputs are its inputs.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import tempfile

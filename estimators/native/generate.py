@@ -86,7 +86,7 @@ def python_source(phi, dphi) -> str:
     text = lambda e: printer.doprint(e).replace("numpy.", "np.")  # noqa: E731
     replacements, phi_r, dphi_r = _cse(phi, dphi)
     lines = [
-        f'"""Closed-form zero-order hold of the filters\' model: rows ``w1, w2, ms`` of ``expm(M t)``',
+        '"""Closed-form zero-order hold of the filters\' model: rows ``w1, w2, ms`` of ``expm(M t)``',
         "and of its derivative by ``theta = 1/T2``.",
         "",
         f"{HEADER}",
