@@ -128,6 +128,7 @@ def test_figures_are_png_and_pdf_on_request(tmp_path):
 
 # -- the results folder: owned while written, replaced whole ---------------------------------
 
+import os  # noqa: E402
 import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -233,6 +234,8 @@ def test_an_estimate_ending_at_its_clipping_bound_is_reported(tmp_path):
     assert any("NEKF: T2 ends at its clipping bound" in p for p in status["problems"])
 
 
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="mounting the small file system needs root (CI runs as root)")
 @pytest.mark.parametrize("size", ["1M", "3M"], ids=["full while recording", "full while writing the CSV"])
 def test_a_full_disk_is_a_clear_error_and_leaves_no_folder_that_looks_complete(tmp_path, size):
     """A small file system (tmpfs; the tests run as root, as CI does) for a run of about 4 MiB."""
