@@ -291,3 +291,20 @@ def test_a_huge_step_and_a_corrupted_state_are_refused(fmu):
     with pytest.raises(FMICallException):
         slave.terminate()  # only from 'step complete'
     slave.freeInstance()
+
+
+def test_each_fmu_keeps_its_own_log_messages_with_several_open(project_root):
+    """fmpy's logger proxy has one target per process; our runtimes dispatch by environment,
+    so an FMU's refusal is quoted from its own log, not from the last FMU opened."""
+    from cosim.fmi import FmuRuntime, PlantError
+
+    plant = FmuRuntime(project_root / "fmus" / "TwoMassPlant.fmu", "plant")
+    controller = FmuRuntime(project_root / "fmus" / "TwoMassController.fmu", "controller")
+    try:
+        with pytest.raises(PlantError) as info:
+            plant.set(plant.references(["T2"], "parameter"), [-1.0], "setting T2")
+        assert "T2: value -1 is below its minimum" in str(info.value)
+        assert any("T2" in m for m in plant.log) and not any("T2" in m for m in controller.log)
+    finally:
+        plant.close()
+        controller.close()

@@ -14,11 +14,30 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
-# fmpy's logger proxy formats an FMU's variadic log messages in C, but it keeps one target
-# per process: the last instance that registers it receives every FMU's messages. Inside
-# another tool's process (the system FMU) registering it would take the host's messages, so
-# the system FMU turns it off; our own FMUs' messages need no formatting.
+# fmpy's logger proxy formats an FMU's variadic log messages in C, but it keeps one Python
+# target per process. Every FmuRuntime therefore registers the same target, _dispatch, and
+# tells its instances apart by the component environment it passes to the FMU (its own
+# number), so each FMU's messages reach its own log however many are open. Inside another
+# tool's process (the system FMU) registering it would take the host's messages, so the
+# system FMU turns it off; our own FMUs' messages need no formatting.
 LOGGER_PROXY = True
+_LOGS: dict[int, list] = {}  # environment number -> the log of that FmuRuntime
+_DISPATCH = None
+
+
+def _dispatcher():
+    """The one ctypes logger of the process (kept alive here), dispatching by environment."""
+    global _DISPATCH
+    if _DISPATCH is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def dispatch(environment, name, status, category, message):
+            log = _LOGS.get(environment or 0)
+            if log is not None:
+                log.append(message.decode("utf-8", "replace"))
+
+        _DISPATCH = fmi2CallbackLoggerTYPE(dispatch)
+    return _DISPATCH
 
 
 class PlantError(Exception):
@@ -129,16 +148,14 @@ class FmuRuntime:
                     fmi2CallbackAllocateMemoryTYPE,
                     fmi2CallbackFreeMemoryTYPE,
                     fmi2CallbackFunctions,
-                    fmi2CallbackLoggerTYPE,
                 )
                 from fmpy.logging import addLoggerProxy
 
-                def log2(environment, name, status, category, message):
-                    self.log.append(message.decode("utf-8", "replace"))
-
-                self._logger = fmi2CallbackLoggerTYPE(log2)
+                self._environment = id(self)
+                _LOGS[self._environment] = self.log
                 self._callbacks = fmi2CallbackFunctions()
-                self._callbacks.logger = self._logger
+                self._callbacks.logger = _dispatcher()
+                self._callbacks.componentEnvironment = self._environment
                 self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
                 self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
                 if LOGGER_PROXY:
@@ -205,4 +222,5 @@ class FmuRuntime:
             except Exception:
                 pass
             self._slave = None
+        _LOGS.pop(getattr(self, "_environment", None), None)
         shutil.rmtree(self._directory, ignore_errors=True)
