@@ -84,17 +84,20 @@ def test_the_system_fmu_reproduces_cosim_run_bit_for_bit(built, signals):
         assert np.array_equal(got[column].to_numpy(), expected[column].to_numpy(), equal_nan=True), column
 
 
-def test_a_host_step_of_several_samples_gives_the_row_of_the_last(built, signals):
-    expected = pd.read_csv(built["folder"] / "test4" / "timeseries.csv")
-    system = System(built["python"])
-    try:
-        got = system.run(signals, 300, samples_per_step=2)
-    finally:
-        system.close()
-    # inputs held over both samples: the same as test4 only where the signals did not change
-    # within the step, so compare the samples before the first reference change (t < 0.05 s)
-    # and the timing of the rows: row k is the sample 2k + 1
-    assert np.array_equal(got["w1"].to_numpy()[:5], expected["w1"].to_numpy()[1:10:2])
+def test_a_host_step_of_several_samples_gives_the_row_of_the_last(built):
+    """With inputs that do not change, a host step of two samples must give, after its k-th
+    step, the row of sample 2k + 1 of a run stepped one sample at a time."""
+    constant = {name: np.full(400, value) for name, value in zip(EXTERNAL, (1.0, 0.5))}
+    rows = {}
+    for samples in (1, 2):
+        system = System(built["python"])
+        try:
+            rows[samples] = system.run(constant, 200 // samples, samples_per_step=samples)
+        finally:
+            system.close()
+    single, double = rows[1].to_numpy(), rows[2].to_numpy()
+    assert np.ptp(single[:, list(rows[1].columns).index("w1")]) > 0.1  # the drive accelerates: rows differ
+    assert np.array_equal(double, single[1::2][: len(double)], equal_nan=True)
 
 
 def container_reference(path: Path, signals: dict, steps: int) -> np.ndarray:

@@ -8,6 +8,8 @@ lives here, imported once (see :mod:`cosim.export.pythonfmu_support` for why).
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
+
+from .pythonfmu_support import element, entry
 from pythonfmu.default_experiment import DefaultExperiment
 
 FIELDS = ("w1", "w2", "ms", "mL", "T2")
@@ -37,32 +39,21 @@ class EstimatorSlave(Fmi2Slave):
         self.values.update({f"NEKF{i + 1}.T2_initial": v for i, v in enumerate(s["initial_T2"])})
         for name in self.values:
             self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                                        getter=self._getter(name), setter=self._setter(name)), nested=False)
+                                        **entry(self.values, name)), nested=False)
         inputs = ["me", "w1"] + [f"NEKF{i + 1}.reset" for i in range(n)]
         self.values.update({name: 0.0 for name in inputs})
         for name in inputs:
             self.register_variable(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                                        getter=self._getter(name), setter=self._setter(name)), nested=False)
+                                        **entry(self.values, name)), nested=False)
         self.columns = [f"fused.{f}" for f in FIELDS] + [f"NEKF{i + 1}.{f}" for i in range(n) for f in MEMBER_FIELDS]
         self.out = np.zeros(len(self.columns))
         self._initial_outputs()
         for j, name in enumerate(self.columns):
             self.register_variable(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
-                                        initial=Fmi2Initial.exact, getter=self._output(j)), nested=False)
+                                        initial=Fmi2Initial.exact, getter=element(self.out, j)), nested=False)
         self.estimator = None
         self.previous_reset = np.zeros(n)
         self.time = 0.0
-
-    def _getter(self, name):
-        return lambda: self.values[name]
-
-    def _setter(self, name):
-        def set_value(value):
-            self.values[name] = float(value)
-        return set_value
-
-    def _output(self, j):
-        return lambda: float(self.out[j])
 
     def _initial_outputs(self):
         """Before the first sample: states 0, equal weights, the mean of the initial T2 (Eq. 14)."""

@@ -21,6 +21,19 @@ def keep_alive(namespace: dict) -> None:
     _NAMESPACES.append(namespace)
 
 
+def entry(values: dict, key: str) -> dict:
+    """The ``getter`` and ``setter`` of a pythonfmu variable kept in ``values[key]``."""
+    def set_value(value) -> None:
+        values[key] = float(value)
+
+    return {"getter": lambda: values[key], "setter": set_value}
+
+
+def element(array, index: int):
+    """The getter of a pythonfmu output kept in ``array[index]``."""
+    return lambda: float(array[index])
+
+
 def cached_class(name: str, base: type, settings: dict) -> type:
     """The subclass ``name`` of ``base`` with ``SETTINGS = settings``, made on the first call."""
     key = (name, base.__qualname__, repr(sorted(settings.items())))

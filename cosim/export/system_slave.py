@@ -16,6 +16,8 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Re
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
+from .pythonfmu_support import element, entry
+
 
 class SystemSlave(Fmi2Slave):
     """The scenario of ``SETTINGS`` as one Co-Simulation FMU."""
@@ -30,24 +32,12 @@ class SystemSlave(Fmi2Slave):
         self.inputs = {name: float(s["starts"][name]) for name in s["external"]}
         for name in s["external"]:
             self.register_variable(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                                        start=self.inputs[name], getter=self._input_getter(name),
-                                        setter=self._input_setter(name)), nested=False)
+                                        start=self.inputs[name], **entry(self.inputs, name)), nested=False)
         self.out = np.zeros(len(s["outputs"]))
         for j, name in enumerate(s["outputs"]):
             self.register_variable(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
-                                        initial=Fmi2Initial.exact, getter=self._output(j)), nested=False)
+                                        initial=Fmi2Initial.exact, getter=element(self.out, j)), nested=False)
         self.simulation = None
-
-    def _input_getter(self, name):
-        return lambda: self.inputs[name]
-
-    def _input_setter(self, name):
-        def set_value(value):
-            self.inputs[name] = float(value)
-        return set_value
-
-    def _output(self, j):
-        return lambda: float(self.out[j])
 
     def _error(self, message: str) -> None:
         self.log(message, status=Fmi2Status.error, category="logStatusError")

@@ -173,8 +173,7 @@ class OutputWriter:
         data = recorded.data
         if not len(data):
             return []
-        last = next(iter(data.chunks(len(data)))) if len(data) <= 65536 else None
-        row = (last[-1] if last is not None else data.strided(len(data) - 1)[-1])
+        row = data.last_row()
         index = {name: i for i, name in enumerate(recorded.columns)}
         found = []
         for estimator in self.estimators:

@@ -67,6 +67,12 @@ class RawTable:
                 block = np.fromfile(handle, dtype=np.float64, count=size * self.width)
                 yield block.reshape(-1, self.width)
 
+    def last_row(self) -> np.ndarray:
+        """The last recorded row, read on its own."""
+        with open(self.path, "rb") as handle:
+            handle.seek((self.rows - 1) * self.width * 8)
+            return np.fromfile(handle, dtype=np.float64, count=self.width)
+
     def load(self) -> np.ndarray:
         return np.fromfile(self.path, dtype=np.float64, count=self.rows * self.width).reshape(self.rows, self.width)
 
