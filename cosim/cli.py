@@ -84,7 +84,8 @@ def _paper_tests(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
 
     try:
-        run_paper_tests(project_path(args.scenarios), Path(args.out))
+        out = args.out or ("results/paper-tests" if args.variant == "identification" else "results/paper-tests-slow")
+        run_paper_tests(project_path(args.scenarios), Path(out), variant=args.variant)
     except ScenarioError as exc:
         raise UserError(str(exc)) from None
     except RuntimeError as exc:
@@ -271,10 +272,14 @@ def build_parser() -> argparse.ArgumentParser:
         "paper-tests",
         help="run the paper's tests 1-4 and print Table 4",
         description="Run scenarios/test1.yaml ... test4.yaml, print their tables and Table 4 "
-        "(tests 2-4 relative to test 1), draw Figure 4.",
+        "(tests 2-4 relative to test 1), draw Figure 4, write the claims' verdicts.",
     )
     paper.add_argument("--scenarios", default="scenarios", help="folder with test1.yaml ... test4.yaml")
-    paper.add_argument("--out", default="results/paper-tests", help="results folder (default %(default)s)")
+    paper.add_argument("--variant", choices=("identification", "slow"), default="identification",
+                       help="identification: test1.yaml ... (default); slow: paper/test1_slow.yaml ..., the "
+                            "slow filters under which the paper's Table 2 ordering shows")
+    paper.add_argument("--out", default=None, help="results folder (default results/paper-tests, "
+                                                   "results/paper-tests-slow for --variant slow)")
     paper.set_defaults(handler=_paper_tests)
 
     sweep = commands.add_parser(

@@ -12,6 +12,7 @@ from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
 from .mnekf import MNEKF
 from .nekf import NEKF
+from .noise import measurement_noise_variance
 from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting
 from .results import Estimate, Trajectory
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
@@ -35,4 +36,5 @@ __all__ = [
     "Trajectory",
     "TwoMassModel",
     "initial_states",
+    "measurement_noise_variance",
 ]

@@ -60,6 +60,12 @@ def state_vector(name: str, value) -> np.ndarray:
     return array
 
 
+# The defaults for identification, with their reasons in FilterConfig's docstring.
+DEFAULT_Q = (1e-8, 1e-8, 1e-4, 1e-3, 1e-6)
+DEFAULT_P0 = (1.0, 1.0, 1.0, 0.01, 25.0)
+DEFAULT_R = 1e-6
+
+
 @dataclass(frozen=True, eq=False)
 class FilterConfig:
     """Everything an NEKF needs except its initial state.
@@ -68,14 +74,35 @@ class FilterConfig:
         known motor and shaft time constants and the sampling time (s).
     Q, R, P0
         process-noise covariance (5x5 or its diagonal), measurement-noise variance of
-        ``w1`` (pu^2), initial covariance (5x5 or its diagonal). The defaults suit a speed
-        measurement with a noise of 0.002 pu: R = 0.002^2, a small Q on the speeds, more
-        on the shaft and load torques, and 1e-5 on 1/T2, which lets a filter started at
-        0.5 T2N settle within 5 % of T2 = 3 T2N in 0.15 s on the tests' data (zoh).
+        ``w1`` (pu^2), initial covariance (5x5 or its diagonal). The defaults are for
+        identification on an ordinary drive, not for a paper comparison:
+
+        - ``R = 1e-6``, a speed noise of 0.001 pu; give the variance of your measurement
+          (:func:`~estimators.measurement_noise_variance` reads it off the data);
+        - ``Q = diag(1e-8, 1e-8, 1e-4, 1e-3, 1e-6)``: the speed equations are exact given
+          ``me`` (1e-8 only absorbs rounding and discretisation), the shaft torque carries
+          the stiffness and damping the model leaves out (1e-4), the load torque is a random
+          walk of 0.45 pu per sqrt(s) so that a load step is followed within about 0.1 s
+          (1e-3), and 1/T2 a slow drift of 0.014 (1/s) per sqrt(s) (1e-6), enough for a
+          filter to recover from a too-confident first transient and to follow a change;
+        - ``P0 = diag(1, 1, 1, 0.01, 25)``: 1 pu of doubt on the speeds and the shaft
+          torque; 0.1 pu on the load torque, for a run that starts with the drive at rest and
+          unloaded, as identification runs do (the first acceleration carries the product
+          (ms - mL)/T2, and a load torque left free to be anything then takes the place of
+          1/T2; a run that starts under load is followed within about a second through Q);
+          and a standard deviation of 5 1/s on 1/T2, so that from any start in [0.5, 6.5] T2N
+          (1/T2 between 0.76 and 9.9 1/s) the truth is within about two standard deviations.
+
+        With these, on data nobody tuned them for and with repeated brisk speed changes
+        (tests/test_identification.py), T2 is within 2 % half a second after the first
+        speed transient; gentle ramps with light loads are harder (the README's
+        "Identifying your drive" has the table and what causes it).
     discretisation, substeps
-        ``"euler"`` (the paper's Eq. 9, default), ``"substeps"`` (``substeps`` Euler
-        sub-steps per Ts) or ``"zoh"`` (exact zero-order hold); see
-        :mod:`estimators.two_mass_model`.
+        ``"zoh"`` (exact zero-order hold, default: no discretisation error when the torque
+        is held over each sample, as a digital drive holds it), ``"euler"`` (the paper's
+        Eq. 9: against an accurately integrated plant a bias of tens of percent in T2 at
+        Ts = 5 ms, tests/test_convergence.py) or ``"substeps"``
+        (``substeps`` Euler sub-steps per Ts); see :mod:`estimators.two_mass_model`.
     inv_T2_bounds
         the physical interval ``[lo, hi]`` (1/s) of ``1/T2``. After every update and
         every prediction the estimate of ``1/T2`` is clipped into it (estimate
@@ -86,10 +113,10 @@ class FilterConfig:
     T1: float = 0.203
     Tc: float = 0.0026
     Ts: float = 0.005
-    Q: np.ndarray = field(default_factory=lambda: np.diag([1e-6, 1e-6, 1e-4, 1e-3, 1e-5]))
-    R: float = 4e-6
-    P0: np.ndarray = field(default_factory=lambda: np.eye(N_STATES))
-    discretisation: str = "euler"
+    Q: np.ndarray = field(default_factory=lambda: np.diag(DEFAULT_Q))
+    R: float = DEFAULT_R
+    P0: np.ndarray = field(default_factory=lambda: np.diag(DEFAULT_P0))
+    discretisation: str = "zoh"
     substeps: int = 10
     inv_T2_bounds: tuple[float, float] = (0.05, 50.0)
 

@@ -44,8 +44,13 @@ def load(t: float) -> float:
     return 0.0 if t < 0.5 else (0.6 if int((t - 0.5) // 2.0) % 2 == 0 else 0.2)
 
 
-@lru_cache(maxsize=16)
-def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7) -> DriveData:
+PROFILES = {"reversals": (reference, load)}  # completed below: name -> (speed reference, load torque)
+
+
+@lru_cache(maxsize=32)
+def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, profile: str = "reversals") -> DriveData:
+    """The state-controlled drive (pole placement for T2N) on a named reference and load profile."""
+    speed, torque = PROFILES[profile]
     T2d = T2N
     KI = T1 * T2d * TC * omega0**4
     KP = 4 * xi * T1 * T2d * TC * omega0**3
@@ -57,12 +62,12 @@ def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7) 
     integral = 0.0
     out = np.zeros((n, 5))
     for k, t in enumerate(time):
-        error = reference(t) - x[1]
+        error = speed(t) - x[1]
         demand = KP * error + integral - k1 * x[2] - k2 * (x[0] - x[1])
         me = min(max(demand, -3.0), 3.0)
         # back-calculation anti-windup, sampled
         integral += TS * (KI * error + (me - demand) * KI / KP)
-        m_load = load(t)
+        m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
             def rhs(_t, s):
@@ -70,3 +75,73 @@ def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7) 
 
             x = solve_ivp(rhs, (t, t + TS), x, rtol=1e-10, atol=1e-12, method="RK45").y[:, -1]
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2)
+
+
+def trapezoid(t: float) -> float:
+    """A second reference profile: 0 -> 0.8 pu in 0.4 s at 0.2 s, held, -> -0.5 pu at 3 s, back at 5.5 s."""
+    points = ((0.0, 0.0), (0.2, 0.0), (0.6, 0.8), (3.0, 0.8), (3.6, -0.5), (5.5, -0.5), (6.0, 0.8))
+    times, values = zip(*points)
+    return float(np.interp(t, times, values))
+
+
+def on_off_load(t: float) -> float:
+    """A load switched on (0.7 pu) at 1 s, off at 2.5 s, on again (0.4 pu) at 4.5 s."""
+    return 0.7 if 1.0 <= t < 2.5 else (0.4 if t >= 4.5 else 0.0)
+
+
+PROFILES["trapezoid"] = (trapezoid, on_off_load)
+
+
+@lru_cache(maxsize=16)
+def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3) -> tuple[DriveData, np.ndarray]:
+    """The drive under a PI controller on the *measured* motor speed (noise inside the loop),
+    the trapezoid reference and the on/off load; returns the data and the measured w1.
+
+    A bench drive of another design than the project's state controller: a PI speed controller
+    on the motor side, set for the nominal total inertia J = T1 + T2N as a rigid body
+    (J s^2 + KP s + KP/TI, natural frequency 15 rad/s, damping 0.8), the torque held over
+    each sample, the plant integrated by RK45 at rtol 1e-10.
+    """
+    J, omega, xi = T1 + T2N, 15.0, 0.8
+    KP, TI = 2 * xi * omega * J, 2 * xi / omega
+    rng = np.random.default_rng(seed)
+    n = int(round(duration / TS)) + 1
+    time = np.arange(n) * TS
+    x = np.zeros(3)
+    integral = 0.0
+    out = np.zeros((n, 5))
+    measured = np.zeros(n)
+    for k, t in enumerate(time):
+        measured[k] = x[0] + rng.normal(0.0, noise)
+        error = trapezoid(t) - measured[k]
+        demand = KP * (error + integral / TI)
+        me = min(max(demand, -3.0), 3.0)
+        if me == demand:  # integrate only while unsaturated (clamping anti-windup)
+            integral += TS * error
+        m_load = on_off_load(t)
+        out[k] = (me, x[0], x[1], x[2], m_load)
+        if k + 1 < n:
+            def rhs(_t, s):
+                return [(me - s[2]) / T1, (s[2] - m_load) / T2, (s[0] - s[1]) / TC]
+
+            x = solve_ivp(rhs, (t, t + TS), x, rtol=1e-10, atol=1e-12, method="RK45").y[:, -1]
+    return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2), measured
+
+
+def bench_log(T2: float = 3.0 * T2N, duration: float = 8.0, noise: float = 1e-3, seed: int = 21):
+    """A bench-like log for ``scenarios/identify_recording.yaml``: the state-controlled drive
+    on the reversal profile, the true and the measured motor speed, under a bench's column names."""
+    import pandas as pd
+
+    d = simulate(T2, duration)
+    return pd.DataFrame({"t_s": d.time, "torque_ref_pu": d.me, "speed_motor_meas_pu": d.measured_w1(noise, seed),
+                         "speed_motor_pu": d.w1, "speed_load_pu": d.w2, "load_torque_pu": d.mL})
+
+
+if __name__ == "__main__":  # python tests/synthetic.py: regenerate scenarios/data/bench_log.csv
+    from pathlib import Path
+
+    target = Path(__file__).resolve().parents[1] / "scenarios" / "data" / "bench_log.csv"
+    target.parent.mkdir(exist_ok=True)
+    bench_log().to_csv(target, index=False, float_format="%.9g")
+    print(f"wrote {target}")

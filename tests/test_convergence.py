@@ -16,6 +16,7 @@ from estimators import MNEKF, NEKF, FilterConfig
 from synthetic import T2N, simulate
 
 TRUE_T2 = 3 * T2N
+NOISE = 0.002  # the speed noise of the data; the filters' R is its variance
 
 
 def settling_time(T2: np.ndarray, true: float, tolerance: float = 0.05) -> float:
@@ -27,23 +28,23 @@ def settling_time(T2: np.ndarray, true: float, tolerance: float = 0.05) -> float
 @pytest.fixture(scope="module")
 def data():
     d = simulate(TRUE_T2, 12.0)
-    return d, d.measured_w1(0.002, seed=11)
+    return d, d.measured_w1(NOISE, seed=11)
 
 
 @pytest.mark.parametrize("discretisation", ["zoh", "substeps"])
 def test_accurate_discretisation_converges_within_5_percent(data, discretisation, record_property):
     d, y = data
-    config = FilterConfig(discretisation=discretisation)
+    config = FilterConfig(discretisation=discretisation, R=NOISE**2)
     nekf = NEKF(config, 0.5 * T2N).run(d.me, y)
     mnekf = MNEKF(config, np.array([6.5, 0.5]) * T2N).run(d.me, y)
     t_nekf = settling_time(nekf.T2, TRUE_T2)
     t_mnekf = settling_time(mnekf.T2, TRUE_T2)
     record_property("settling_time_s", {"NEKF": t_nekf, "MNEKF": t_mnekf})
     print(f"{discretisation}: within 5 % of T2 for good after {t_nekf:.3f} s (NEKF), {t_mnekf:.3f} s (MNEKF)")
-    # measured 0.15 s (NEKF) and 0.13-0.20 s (MNEKF); the README says 0.15 and 0.14 s (zoh)
+    # measured 0.13 s (NEKF) and 0.125 s (MNEKF) with zoh, 0.11 and 0.135 s with substeps (the README's figures)
     assert t_nekf < 0.3 and t_mnekf < 0.3
-    # the steady bias of each discretisation (see the next test), with a margin of 2-3x
-    assert abs(nekf.T2[d.time > 6].mean() / TRUE_T2 - 1) < {"zoh": 0.002, "substeps": 0.006}[discretisation]
+    # the steady bias of each discretisation (see the next test), measured +0.13 % and +0.51 %, with a margin of 2x
+    assert abs(nekf.T2[d.time > 6].mean() / TRUE_T2 - 1) < {"zoh": 0.003, "substeps": 0.01}[discretisation]
 
 
 def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_property):
@@ -52,13 +53,13 @@ def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_proper
     d, y = data
     biases = {}
     for discretisation in ("euler", "substeps", "zoh"):
-        trajectory = NEKF(FilterConfig(discretisation=discretisation), TRUE_T2).run(d.me, y)
+        trajectory = NEKF(FilterConfig(discretisation=discretisation, R=NOISE**2), TRUE_T2).run(d.me, y)
         biases[discretisation] = float(trajectory.T2[d.time > 4].mean() / TRUE_T2 - 1)
     record_property("steady_T2_bias", biases)
     print("steady relative bias of T2:", {k: f"{100 * v:+.2f} %" for k, v in biases.items()})
-    # measured +39 %, +0.28 % and +0.06 % (the README's figures), asserted with a margin of 2-3x
-    assert 0.30 < biases["euler"] < 0.50  # far more than "several percent" with this Tc
-    assert abs(biases["substeps"]) < 0.006 and abs(biases["zoh"]) < 0.0015
+    # measured +75 %, +0.44 % and +0.08 % (the README's figures), asserted with a margin of about 2x
+    assert 0.50 < biases["euler"] < 1.0  # far more than "several percent" with this Tc
+    assert abs(biases["substeps"]) < 0.01 and abs(biases["zoh"]) < 0.002
 
 
 def test_posterior_error_source_is_the_better_default(record_property):

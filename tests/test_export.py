@@ -140,7 +140,8 @@ def test_stepped_by_fmpy_the_fmu_equals_the_in_process_estimator(exported, test4
 @pytest.mark.parametrize("kind", ["native", "python"])
 def test_cosim_run_with_the_estimator_fmu_reproduces_the_in_process_metrics(exported, tmp_path, kind):
     scenario = yaml.safe_load(TEST4.read_text())
-    scenario["plant"]["fmu"] = str(ROOT / "fmus" / "TwoMassDrive.fmu")
+    for spec in [scenario["plant"], *scenario.get("components", [])]:
+        spec["fmu"] = str((TEST4.parent / spec["fmu"]).resolve())
     scenario["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": str(exported[kind])}]
     scenario["outputs"] = {"formats": ["csv"], "figures": False}
     (tmp_path / "fmu.yaml").write_text(yaml.safe_dump(scenario))
@@ -316,7 +317,8 @@ def test_a_step_of_another_size_is_refused_with_a_message(exported, kind):
 
 def test_an_estimator_that_cannot_be_exported_is_a_clear_error(tmp_path):
     scenario = yaml.safe_load(TEST4.read_text())
-    scenario["plant"]["fmu"] = str(ROOT / "fmus" / "TwoMassDrive.fmu")
+    for spec in [scenario["plant"], *scenario.get("components", [])]:
+        spec["fmu"] = str((TEST4.parent / spec["fmu"]).resolve())
     scenario["estimators"][0]["type"] = "IMM"
     for key in ("gamma", "beta"):
         scenario["estimators"][0].pop(key)
@@ -325,4 +327,4 @@ def test_an_estimator_that_cannot_be_exported_is_a_clear_error(tmp_path):
     completed = cosim("export-estimator", path, "-o", tmp_path / "imm.fmu")
     assert completed.returncode == 2 and "only NEKF and MNEKF" in completed.stderr
     completed = cosim("export-ssp", TEST4, "-o", tmp_path / "t4.ssp")
-    assert completed.returncode == 2 and "of type reversal" in completed.stderr
+    assert completed.returncode == 2 and "load_torque' is of type steps; an SSP has no signal sources" in completed.stderr

@@ -57,7 +57,9 @@ def test_filter_with_smaller_error_gains_weight(data):
     """Started at the true T2, a member makes smaller errors than one started far away
     and its weight grows above 1/2."""
     d, y = data
-    config = FilterConfig(R=4e-6, discretisation="zoh")
+    # settings under which the far member's transient lasts (P0 of 1 on 1/T2: its start is
+    # 4 standard deviations off), so that the weighting has something to show
+    config = FilterConfig(R=4e-6, discretisation="zoh", Q=np.diag([1e-6, 1e-6, 1e-4, 1e-3, 1e-5]), P0=np.eye(5))
     trajectory = MNEKF(config, np.array([3.0, 0.5]) * T2N).run(d.me, y)
     scores, weights = trajectory.scores, trajectory.weights
     # wherever a member's accumulated error is the smaller one, its weight is the larger

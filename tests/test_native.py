@@ -87,7 +87,7 @@ def test_online_native_equals_numpy_states_and_covariances(paper_data):
 @pytest.mark.parametrize("kind", [MMAE, IMM])
 def test_baselines_on_the_native_bank_equal_numpy(paper_data, kind):
     me, w1 = paper_data["test1"]
-    config = FilterConfig(discretisation="zoh")
+    config = FilterConfig(discretisation="zoh", R=0.002**2)  # R: the data's speed noise
     a, b = (kind(config, np.array([6.5, 0.5, 3.5]) * T2N, backend=backend).run(me, w1) for backend in ("native", "numpy"))
     agree(a, b, kind.__name__)
 

@@ -72,6 +72,9 @@ def test_replaying_a_recording_gives_identical_estimates(tmp_path):
         noise={"seed": 0, "std": {}},
         signals={},
     )
+    # the same filters: R as the co-simulation resolved it (R: auto would read it off the recording)
+    for spec, ran in zip(replay["estimators"], original.scenario.estimators):
+        spec["filter"] = {**spec.get("filter", {}), "R": ran.filter.R}
     replayed = run_scenario(write(tmp_path / "replay.yaml", replay), out=tmp_path / "replay")
     for column in ("MNEKF.T2", "MNEKF.w2", "MNEKF.NEKF1.weight", "NEKF.mL"):
         assert np.array_equal(original.columns[column], replayed.columns[column]), column
@@ -209,7 +212,7 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
 
 
 def test_every_shipped_scenarios_resolved_file_runs_from_elsewhere_with_the_same_results(tmp_path):
-    for name in ("test1", "split_drive"):
+    for name in ("test1", "paper/test1_slow", "identify_recording"):
         first = tmp_path / name
         completed = cosim("run", ROOT / "scenarios" / f"{name}.yaml", "--out", first, "--no-figures")
         assert completed.returncode == 0, completed.stderr

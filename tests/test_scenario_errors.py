@@ -87,7 +87,7 @@ def test_invalid_yaml_names_the_line(tmp_path):
 
 def test_missing_required_key_and_missing_file(tmp_path):
     text = "\n".join(line for line in GOOD.splitlines() if not line.startswith("duration"))
-    with pytest.raises(ScenarioError, match=r"duration: required key is missing"):
+    with pytest.raises(ScenarioError, match=r"duration: expected the run's duration in seconds"):
         load_scenario(write(tmp_path / "bad.yaml", text))
     completed = cosim("run", tmp_path / "nothing.yaml")
     assert completed.returncode == 2 and "nothing.yaml: no such file" in completed.stderr
@@ -132,6 +132,8 @@ def test_fmu_failure_midway_keeps_partial_results(tmp_path):
 def test_estimator_divergence_midway_keeps_partial_results(tmp_path):
     spec = base_scenario()
     spec["noise"] = {"seed": 1, "std": {"w1": 1e300}}
+    for estimator in spec["estimators"]:
+        estimator["filter"] = {**estimator.get("filter", {}), "R": 4e-6}  # filters that do not expect it
     path = write(tmp_path / "s.yaml", spec)
     completed = cosim("run", path, "--out", tmp_path / "out")
     assert completed.returncode == 1, completed.stderr
@@ -227,3 +229,19 @@ def test_the_default_scenarios_are_found_from_any_directory(tmp_path):
                       "--workers", "0", "--out", tmp_path / "design", cwd=tmp_path)
     assert completed.returncode == 0, completed.stderr
     assert (tmp_path / "design" / "design.json").exists()
+
+
+def test_mapping_numbers_may_be_arithmetic_and_anything_else_is_a_clear_error(tmp_path):
+    """``scale: 1/151.8`` as a unit conversion is derived (the README's vendor mapping)."""
+    spec = base_scenario()
+    spec["plant"]["outputs"] = {"w1": {"source": "w1", "scale": "1/151.8"}, "w2": "w2", "ms": "ms",
+                                "me": {"source": "me", "scale": "2*(1.5 - 1)", "offset": "-1e-3"}}
+    scenario, _ = load_scenario(write(tmp_path / "ok.yaml", spec))
+    assert scenario.plant.outputs["w1"].scale == 1 / 151.8
+    assert (scenario.plant.outputs["me"].scale, scenario.plant.outputs["me"].offset) == (1.0, -1e-3)
+    for bad in ("1/0", "__import__('os')", "151.8 rad/s"):
+        spec["plant"]["outputs"]["w1"]["scale"] = bad
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(write(tmp_path / "bad.yaml", spec))
+        assert "plant.outputs.w1.scale" in str(info.value) and "arithmetic on numbers" in str(info.value)
+        assert info.value.line is not None

@@ -22,7 +22,7 @@ def initialised(fmu, parameters=None):
 
 
 def test_controller_and_plant_fmus_are_coupled_as_documented(tmp_path):
-    result = run_scenario(ROOT / "scenarios" / "split_drive.yaml", ["duration=3.0"], out=tmp_path / "run",
+    result = run_scenario(ROOT / "scenarios" / "test1.yaml", ["duration=3.0"], out=tmp_path / "run",
                           figures=False)
     plant_fmu = LoggedFMU(ROOT / "fmus" / "TwoMassPlant.fmu")
     controller_fmu = LoggedFMU(ROOT / "fmus" / "TwoMassController.fmu")
@@ -55,9 +55,10 @@ def test_controller_and_plant_fmus_are_coupled_as_documented(tmp_path):
 
 
 def test_split_drive_is_close_to_the_continuous_drive_fmu(tmp_path):
-    """Sampling the controller at 5 ms changes the loop only a little."""
-    split = run_scenario(ROOT / "scenarios" / "split_drive.yaml", ["duration=6.0"], out=tmp_path / "a", figures=False)
-    whole = run_scenario(ROOT / "scenarios" / "test1.yaml", ["duration=6.0", "outputs.figures=false"],
+    """Sampling the controller at 5 ms (test 1: plant and controller FMUs) changes the loop only
+    a little against the controller inside the drive FMU (the slow-filter test 1)."""
+    split = run_scenario(ROOT / "scenarios" / "test1.yaml", ["duration=6.0"], out=tmp_path / "a", figures=False)
+    whole = run_scenario(ROOT / "scenarios" / "paper" / "test1_slow.yaml", ["duration=6.0", "outputs.figures=false"],
                          out=tmp_path / "b")
     for name, tolerance in (("w1", 0.02), ("w2", 0.02), ("ms", 0.1)):
         difference = np.abs(split.columns[name] - whole.columns[name]).max()
@@ -98,7 +99,7 @@ def test_a_vendor_plant_in_SI_units_swaps_in_through_the_mapping(tmp_path):
     package.mkdir()
     (package / "package.mo").write_text(SI_PLANT)
     fmu = build_fmu(BuildOptions(model="Vendor.TwoInertias", roots=(tmp_path,), output=tmp_path / "Vendor.fmu"))
-    spec = yaml.safe_load((ROOT / "scenarios" / "split_drive.yaml").read_text())
+    spec = yaml.safe_load((ROOT / "scenarios" / "test1.yaml").read_text())
     spec["duration"] = 4.0
     spec["plant"] = {
         "fmu": str(fmu),
@@ -114,7 +115,7 @@ def test_a_vendor_plant_in_SI_units_swaps_in_through_the_mapping(tmp_path):
     path = tmp_path / "vendor.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     vendor = run_scenario(path, out=tmp_path / "vendor", figures=False)
-    ours = run_scenario(ROOT / "scenarios" / "split_drive.yaml", ["duration=4.0"], out=tmp_path / "ours", figures=False)
+    ours = run_scenario(ROOT / "scenarios" / "test1.yaml", ["duration=4.0"], out=tmp_path / "ours", figures=False)
     for name in ("w1", "w2", "ms", "me", "MNEKF.T2"):
         assert np.abs(vendor.columns[name] - ours.columns[name]).max() < 1e-6, name
     assert np.all(vendor.columns["T2"] == 2 * 0.203)

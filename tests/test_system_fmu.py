@@ -22,6 +22,8 @@ from scenario_support import cosim
 from test_export import Stepper
 
 TEST4 = ROOT / "scenarios" / "test4.yaml"
+# the container holds one plant FMU and the estimator FMU: test 4 on the one-FMU drive
+ONE_FMU = ROOT / "scenarios" / "paper" / "test4_slow.yaml"
 TS = 0.005
 EXTERNAL = ("speed_reference", "load_torque")
 
@@ -32,10 +34,10 @@ def built(tmp_path_factory):
     out = {"python": folder / "Test4System.fmu", "container": folder / "Test4Container.fmu", "folder": folder}
     completed = cosim("export-system", TEST4, *[a for n in EXTERNAL for a in ("--external", n)], "-o", out["python"])
     assert completed.returncode == 0, completed.stderr
-    completed = cosim("export-system", TEST4, "--kind", "container", "-o", out["container"])
+    completed = cosim("export-system", ONE_FMU, "--kind", "container", "-o", out["container"])
     assert completed.returncode == 0, completed.stderr
-    for name, extra in (("test4", []), ("test4_noise_free", ["--set", "noise.std.w1=0"])):
-        completed = cosim("run", TEST4, "--out", folder / name, "--no-figures", *extra)
+    for name, path, extra in (("test4", TEST4, []), ("one_fmu_noise_free", ONE_FMU, ["--set", "noise.std.w1=0"])):
+        completed = cosim("run", path, "--out", folder / name, "--no-figures", *extra)
         assert completed.returncode == 0, completed.stderr
     return out
 
@@ -151,8 +153,8 @@ def test_the_container_fmu_matches_its_documented_order(built, signals):
     got = np.array(rows)
     reference = container_reference(built["container"], signals, steps)
     assert np.abs(got - reference).max() <= 1e-9 * np.abs(reference).max()
-    # and the plant inside is test4's: its w1 at each t_k is cosim run's
-    expected = pd.read_csv(built["folder"] / "test4_noise_free" / "timeseries.csv")
+    # and the plant inside is the scenario's: its w1 at each t_k is cosim run's
+    expected = pd.read_csv(built["folder"] / "one_fmu_noise_free" / "timeseries.csv")
     assert np.array_equal(np.array(plant_w1), expected["w1"].to_numpy()[:steps])
 
 
@@ -190,12 +192,12 @@ def test_a_missing_inner_fmu_is_an_error_with_a_message(built, tmp_path):
     broken = tmp_path / "Broken.fmu"
     with zipfile.ZipFile(built["python"]) as source, zipfile.ZipFile(broken, "w") as target:
         for item in source.infolist():
-            if not item.filename.endswith("resources/TwoMassDrive.fmu"):
+            if not item.filename.endswith("resources/TwoMassPlant.fmu"):
                 target.writestr(item, source.read(item.filename))
     log: list[str] = []
     with pytest.raises(FMICallException):
         Stepper(broken, "broken", log=log)
-    assert any("TwoMassDrive.fmu" in line and "not found" in line for line in log), log
+    assert any("TwoMassPlant.fmu" in line and "not found" in line for line in log), log
 
 
 def test_a_hundred_cycles_leave_no_temporary_files(built, signals, tmp_path, monkeypatch):

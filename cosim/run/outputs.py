@@ -29,6 +29,7 @@ from . import metrics as metrics_module
 from .loop import Stop
 from .plots import figure3, figure4
 from .recorder import RawTable, write_formats
+from .trust import identification_warnings
 
 IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
 MAX_PLOT_POINTS = 20_000
@@ -140,6 +141,7 @@ class OutputWriter:
         self.document = document
         self.estimators = estimators
         self.figures = figures
+        self.identification: list[str] = []
 
     @property
     def labels(self) -> list[str]:
@@ -149,6 +151,8 @@ class OutputWriter:
         data = recorded.data
         problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
         problems += self._clipped(recorded)
+        self.identification = self._trust(recorded)
+        problems += self.identification
         # The caller gets the columns in memory for runs of moderate size; a long run is read
         # from its files (everything else below works chunk by chunk).
         columns = None
@@ -189,6 +193,17 @@ class OutputWriter:
                         found.append(f"{label}: T2 ends at its clipping bound {bound:g} s (inv_T2_bounds): the "
                                      "estimate is not an identification")
         return found
+
+    def _trust(self, recorded: Recorded) -> list[str]:
+        """The checks of :mod:`cosim.run.trust` on the estimates (every ``every``-th row of a long run)."""
+        data = recorded.data
+        labels = [label for label in self.labels if f"{label}.T2" in recorded.columns]
+        if len(data) < 2 or not labels:
+            return []
+        sample = data.strided(max(1, len(data) // MAX_PLOT_POINTS))
+        index = {name: i for i, name in enumerate(recorded.columns)}
+        T2 = {label: sample[:, index[f"{label}.T2"]] for label in labels}
+        return identification_warnings(sample[:, index["time"]], T2, self.estimators)
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
         metrics = {
@@ -240,5 +255,7 @@ class OutputWriter:
             "columns": recorded.columns,
             "figures": [str(p.relative_to(self.folder)) for p in figure_paths],
             "problems": problems,
+            # the checks of cosim.run.trust: an identification with warnings is not to be trusted
+            "identification": {"trusted": not self.identification, "warnings": self.identification},
         }
         (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")

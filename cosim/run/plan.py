@@ -90,7 +90,12 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
     try:
         truth_slots = np.array([bus.add(name) for name in TRUTH], dtype=int)
         noisy = _noisy_signals(scenario, document, bus)
-        noisy_slots = np.array([bus.slots[name] for name in noisy], dtype=int)
+        sources = {name: bus.slots[name] for name in noisy}
+        if getattr(stage, "measured", None) is not None:
+            # the recorded measurement of w1 is its measured copy (plus noise only if asked for)
+            stage.measured_slot = sources["w1"] = bus.add("recording.w1_measured")
+            noisy = list(sources)
+        noisy_slots = np.array([sources[name] for name in noisy], dtype=int)
         measured_slots = np.arange(len(bus), len(bus) + len(noisy), dtype=int)  # hidden: no name on the bus
         layout = Layout()
         columns = {
@@ -105,7 +110,7 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
     except BaseException:
         stage.close()
         raise
-    noise_std = np.array([scenario.noise.std[n] for n in noisy])
+    noise_std = np.array([scenario.noise.std.get(n, 0.0) for n in noisy])
     return Plan(scenario, signals, signal_slots, stage, bus, truth_slots, noisy_slots, measured_slots, noise_std,
                 layout, columns, bindings)
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..fmi import FmuRuntime, PlantError, Recording
 from ..scenario import Document, Scenario
+from ..scenario.complete import read_recording
 from .bus import Bus
 
 TRUTH = ("w1", "w2", "ms", "mL", "T2", "me")
@@ -170,15 +171,22 @@ class FmuStage:
 
 
 class RecordingStage:
-    """A recording in place of the FMUs: its rows are the truth and go to the bus."""
+    """A recording in place of the FMUs: its rows are the truth and go to the bus.
+
+    A recording with a ``w1_measured`` column writes it, each sample, into ``measured_slot``
+    (set by the plan): the measured copy of ``w1`` the estimators see.
+    """
 
     def __init__(self, recording: Recording, true_T2: float, info: dict):
         self.columns = [recording.columns.get(name) for name in TRUTH]
+        self.measured = recording.columns.get("w1_measured")
+        self.measured_slot = -1
         self.true_T2 = true_T2
         self.info = info
 
     def publish(self, k: int, t: float, values: np.ndarray) -> None:
-        pass
+        if self.measured is not None:
+            values[self.measured_slot] = self.measured[k]
 
     def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
         for i, column in enumerate(self.columns):
@@ -197,15 +205,7 @@ class RecordingStage:
 def recording_stage(scenario: Scenario, document: Document, base: Path) -> RecordingStage:
     plant = scenario.plant
     path = base / plant.recording
-    if not path.is_file():
-        found = "is a folder" if path.is_dir() else "not found"
-        raise document.error(("plant", "recording"), f"expected an existing CSV or MAT file, {path} {found}")
-    try:
-        recording = Recording.read(path, plant.columns)
-    except KeyError as exc:
-        raise document.error(("plant", "columns"), f"expected a column {exc.args[0]!r} in {path.name}") from None
-    except ValueError as exc:
-        raise document.error(("plant", "recording"), str(exc)) from None
+    recording = read_recording(scenario, document)
     times = recording.columns["time"]
     N, Ts = scenario.samples, scenario.step
     if len(times) < 2:
@@ -215,7 +215,7 @@ def recording_stage(scenario: Scenario, document: Document, base: Path) -> Recor
     steps = np.diff(times[:N])
     if len(steps) and np.abs(steps - Ts).max() > 1e-6 * Ts + 1e-12:
         raise document.error(("step",), f"expected the recording's sample time, {np.median(steps):g} s")
-    true_T2 = plant.T2 if plant.T2 is not None else math.nan
+    true_T2 = plant.T2 if plant.T2 is not None else (scenario.truth.T2 if isinstance(scenario.truth.T2, float) else math.nan)
     return RecordingStage(recording, true_T2, {"recording": str(path)})
 
 

@@ -15,6 +15,7 @@ def check_semantics(scenario: Scenario, document: Document) -> None:
     _check_estimators(scenario, document)
     _check_fmus(scenario, document)
     _check_true_T2(scenario, document)
+    _check_recorded_noise(scenario, document)
 
 
 def _check_duration(scenario: Scenario, document: Document) -> None:
@@ -65,3 +66,14 @@ def _check_true_T2(scenario: Scenario, document: Document) -> None:
                 raise document.error(("plant", "events", j, "set", key), f"expected a load time constant > 0, got {value}")
         if event.time > scenario.duration:
             raise document.error(("plant", "events", j, "time"), f"expected a time within the duration {scenario.duration} s")
+
+
+def _check_recorded_noise(scenario: Scenario, document: Document) -> None:
+    """Noise on a recording's measurements is added only when asked: they carry their own."""
+    if scenario.plant.kind != "recording" or scenario.noise.add_to_recording:
+        return
+    for name, std in scenario.noise.std.items():
+        if std > 0:
+            raise document.error(("noise", "std", name),
+                                 "expected no added noise on a recording, whose measurements carry their own; "
+                                 "set noise.add_to_recording: true to add this noise on top of them")

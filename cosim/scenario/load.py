@@ -7,6 +7,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from .checks import check_semantics
+from .complete import complete
 from .locate import scenario_error
 from .schema import DEFAULT_T2N, Scenario
 from .source import Document, ScenarioError, apply_override, load_document
@@ -25,6 +26,7 @@ def validate(document: Document) -> Scenario:
         raise scenario_error(document, exc.errors(include_url=False)) from None
     except (TypeError, OverflowError, RecursionError) as exc:
         raise ScenarioError(document.file, None, None, f"cannot be validated: {exc}") from None
+    scenario = complete(scenario, document)
     check_semantics(scenario, document)
     return scenario
 

@@ -17,7 +17,9 @@ and what was expected; the error locations are derived from this schema
 
 from __future__ import annotations
 
+import ast
 import math
+import operator
 import re
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, Union
@@ -38,6 +40,7 @@ from pydantic import (
 import numpy as np
 
 from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, Reset
+from estimators.config import DEFAULT_P0, DEFAULT_Q
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -160,12 +163,41 @@ Signal = Annotated[
 # -- plant -------------------------------------------------------------------------
 
 
+_OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+              ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def _arithmetic(value):
+    """``1/151.8``, ``3.3*2``: a number written as arithmetic on numbers (+ - * / ** and
+    parentheses, nothing else), so that a unit conversion can be written as it is derived."""
+    if not isinstance(value, str):
+        return _not_a_boolean(value)
+
+    def evaluate(node):
+        if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+            return float(node.value)
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](evaluate(node.left), evaluate(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+            return _OPERATORS[type(node.op)](evaluate(node.operand))
+        raise ValueError
+
+    try:
+        return evaluate(ast.parse(value.strip(), mode="eval").body)
+    except (ValueError, SyntaxError, ZeroDivisionError, OverflowError, TypeError, RecursionError):
+        raise ValueError(f"expected a number or arithmetic on numbers such as 1/151.8, got {value!r}") from None
+
+
+Scalar = Annotated[float, BeforeValidator(_arithmetic), Field(allow_inf_nan=False)]
+
+
 class Mapping(Strict):
-    """A scaled connection: ``target = scale * source + offset`` (units and names)."""
+    """A scaled connection: ``target = scale * source + offset`` (units and names); ``scale``
+    and ``offset`` may be written as arithmetic (``scale: 1/151.8``)."""
 
     source: str
-    scale: Finite = 1.0
-    offset: Finite = 0.0
+    scale: Scalar = 1.0
+    offset: Scalar = 0.0
 
 
 def _mapping(value):
@@ -238,6 +270,16 @@ class FmuComponent(_FmuSpec):
 
 
 class RecordingPlant(Strict):
+    """A recorded measurement replayed in place of the FMUs.
+
+    ``columns`` maps roles to the recording's column names (a role left out is read from the
+    column of its own name): ``time`` (s), ``me`` (the torque held over each sample), ``w1``
+    (the motor speed), ``w1_measured`` (the measured motor speed, when the recording has the
+    true one as well: the estimators see this one, the errors are against ``w1``), and the
+    true ``w2``, ``ms``, ``mL``, ``T2`` where known. ``T2`` is the true load time constant
+    when the recording has no T2 column.
+    """
+
     kind: ClassVar[str] = "recording"
     recording: str
     columns: dict[str, str] = {}
@@ -246,7 +288,7 @@ class RecordingPlant(Strict):
     @field_validator("columns")
     @classmethod
     def _known(cls, value):
-        allowed = {"time", "me", "w1", "w2", "ms", "mL", "T2"}
+        allowed = {"time", "me", "w1", "w1_measured", "w2", "ms", "mL", "T2"}
         unknown = sorted(set(value) - allowed)
         if unknown:
             raise ValueError(f"unknown column role {unknown[0]!r}; expected some of {sorted(allowed)}")
@@ -262,17 +304,27 @@ class RecordingPlant(Strict):
 
 
 class FilterSpec(Strict):
+    """The filters' settings; the defaults are for identification (see :class:`estimators.FilterConfig`).
+
+    ``R: auto`` (the default) is the variance of the noise on the estimator's ``y``: in a
+    co-simulation the declared ``noise.std`` of that signal (its square), on a recording
+    the variance read off the measurement (:func:`estimators.measurement_noise_variance`).
+    """
+
     T1: PositiveFloat = 0.203
     Tc: PositiveFloat = 0.0026
-    Q: list[Finite] | list[list[Finite]] = [1e-6, 1e-6, 1e-4, 1e-3, 1e-5]
-    R: PositiveFloat = 4e-6
-    P0: list[Finite] | list[list[Finite]] = [1.0, 1.0, 1.0, 1.0, 1.0]
-    discretisation: Literal["euler", "substeps", "zoh"] = "euler"
+    Q: list[Finite] | list[list[Finite]] = list(DEFAULT_Q)
+    R: PositiveFloat | Literal["auto"] = "auto"
+    P0: list[Finite] | list[list[Finite]] = list(DEFAULT_P0)
+    discretisation: Literal["euler", "substeps", "zoh"] = "zoh"
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
     inv_T2_bounds: tuple[PositiveFloat, PositiveFloat] = (0.05, 50.0)
 
     def config(self, Ts: float) -> FilterConfig:
-        """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself)."""
+        """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
+        ``R: auto`` has been resolved when the scenario was loaded (:mod:`cosim.scenario.complete`)."""
+        if self.R == "auto":
+            raise ValueError("R: auto is resolved from the run's noise before the filters are built")
         return FilterConfig(
             T1=self.T1,
             Tc=self.Tc,
@@ -411,8 +463,15 @@ Estimator = Annotated[Union[NekfSpec, MnekfSpec, MmaeSpec, ImmSpec, FmuEstimator
 
 
 class NoiseSpec(Strict):
+    """Seeded white measurement noise added to the copies of signals the estimators see.
+
+    A recording's measurements carry their own noise: noise is added to them only with
+    ``add_to_recording: true`` (an explicit choice, e.g. to study a noisier sensor).
+    """
+
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     std: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] = {}
+    add_to_recording: bool = False
 
 
 class TruthSpec(Strict):
@@ -441,8 +500,8 @@ class Connection(Strict):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
     source: str = Field(alias="from")
     target: str = Field(alias="to")
-    scale: Finite = 1.0
-    offset: Finite = 0.0
+    scale: Scalar = 1.0
+    offset: Scalar = 0.0
 
 
 class OutputsSpec(Strict):
@@ -464,7 +523,7 @@ class Scenario(Strict):
     description: str = ""
     T2N: PositiveFloat = DEFAULT_T2N
     step: PositiveFloat = 0.005
-    duration: PositiveFloat
+    duration: PositiveFloat | None = None  # required with an FMU plant; a recording's length if left out
     plant: Annotated[
         Union[Annotated[FmuPlant, Tag(FmuPlant.kind)], Annotated[RecordingPlant, Tag(RecordingPlant.kind)]],
         Discriminator(_plant_kind),

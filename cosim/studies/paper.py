@@ -1,8 +1,10 @@
-"""The paper's tests 1-4 in one command: `cosim paper-tests`.
+"""The paper's tests 1-4 in one command: `cosim paper-tests [--variant slow]`.
 
-Runs ``scenarios/test1.yaml`` ... ``test4.yaml``, prints each run's Table-2-style table,
-then the layout of the paper's Table 4 (the MNEKF's errors in tests 2-4 relative to test
-1), and draws Figure 4 (the four fused T2 transients on one axis).
+Runs ``scenarios/test1.yaml`` ... ``test4.yaml`` (the identification settings), or with
+``--variant slow`` ``scenarios/paper/test1_slow.yaml`` ... (the slow filters under which
+the paper's Table 2 ordering shows), prints each run's Table-2-style table, then the layout
+of the paper's Table 4 (the MNEKF's errors in tests 2-4 relative to test 1), draws Figure 4
+(the four fused T2 transients on one axis) and writes the claims' verdicts.
 """
 
 from __future__ import annotations
@@ -15,6 +17,12 @@ from ..run.metrics import VARIABLES
 from ..run.plots import figure4
 
 TESTS = ("test1", "test2", "test3", "test4")
+VARIANTS = {"identification": "{test}.yaml", "slow": "paper/{test}_slow.yaml"}
+
+
+def scenario_file(scenarios: Path, test: str, variant: str = "identification") -> Path:
+    """The scenario of one of the paper's tests in a variant (see ``VARIANTS``)."""
+    return scenarios / VARIANTS[variant].format(test=test)
 
 
 def table4(absolute: dict[str, dict]) -> tuple[str, dict]:
@@ -56,10 +64,10 @@ def claims(results: dict, estimator: str = "MNEKF") -> list[dict]:
     ]
 
 
-def run_paper_tests(scenarios: Path, out: Path, estimator: str = "MNEKF") -> dict:
+def run_paper_tests(scenarios: Path, out: Path, estimator: str = "MNEKF", variant: str = "identification") -> dict:
     absolute, runs, results = {}, [], {}
     for test in TESTS:
-        result = run_scenario(scenarios / f"{test}.yaml", out=out / test)
+        result = run_scenario(scenario_file(scenarios, test, variant), out=out / test)
         print(f"== {test}")
         print(result.table())
         print(result.summary())

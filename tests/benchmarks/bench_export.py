@@ -120,7 +120,8 @@ def main() -> None:
     rows = [("our master, test4, MNEKF in process (native)", master_us(TEST4, args.repeats))]
     for kind in ("native", "python"):
         data = yaml.safe_load(TEST4.read_text())
-        data["plant"]["fmu"] = str(ROOT / "fmus" / "TwoMassDrive.fmu")
+        for spec in [data["plant"], *data.get("components", [])]:
+            spec["fmu"] = str((TEST4.parent / spec["fmu"]).resolve())
         data["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": str(fmus[kind])}]
         path = folder / f"test4_{kind}.yaml"
         path.write_text(yaml.safe_dump(data))
@@ -133,7 +134,7 @@ def main() -> None:
     rows.append(("ecos, export_step SSP, native estimator FMU",
                  third_party_us(lambda n: interop.ecos_run(0.005, n, observe, ssp=ssps["native"]), steps,
                                 args.repeats)))
-    print(f"median of {args.repeats} repeats after a warm-up; µs per 5 ms macro step (plant FMU + estimator)")
+    print(f"median of {args.repeats} repeats after a warm-up; µs per 5 ms macro step (plant FMUs + estimator)")
     for label, value in rows:
         print(f"  {label:<52} {value:8.1f}")
     print("memory kept per instantiation (1000 instantiate / step / free cycles, library loaded)")

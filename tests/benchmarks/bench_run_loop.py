@@ -2,8 +2,9 @@
 
     python tests/benchmarks/bench_run_loop.py [--hours 1.0]
 
-In one process, on scenarios/test4.yaml (12 s, 2401 steps):
-- bare fmpy loop: setReal(wRef, mL) + getReal(w1, w2, ms, me) + doStep, same FMU and inputs;
+In one process, on scenarios/test4.yaml (12 s, 2401 steps; plant and controller FMUs):
+- bare fmpy loop: the two FMUs by hand in test 4's order (set, get, set again, doStep each),
+  same FMUs and inputs;
 - the master without estimators (signals, noise, recording);
 - the master with test4's MNEKF (three members, closed-form ZOH model).
 Then a long run of ``--hours`` simulated hours (default 1 h = 720 000 steps) of the same
@@ -36,30 +37,45 @@ from cosim.scenario import load_scenario  # noqa: E402
 SCENARIO = ROOT / "scenarios" / "test4.yaml"
 
 
-def bare_loop(times: np.ndarray, w_ref: np.ndarray, m_load: np.ndarray) -> float:
+def _slave(name: str, parameters: dict):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    fmu = ROOT / "fmus" / "TwoMassDrive.fmu"
+    fmu = ROOT / "fmus" / f"{name}.fmu"
     description = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in description.modelVariables}
-    slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu)), modelIdentifier="TwoMassDrive")
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu)), modelIdentifier=name)
     slave.instantiate()
-    slave.setReal([vr["T2"]], [2 * 0.203])
+    if parameters:
+        slave.setReal([vr[k] for k in parameters], list(parameters.values()))
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
-    inputs = [vr["wRef"], vr["mL"]]
-    outputs = [vr["w1"], vr["w2"], vr["ms"], vr["me"]]
+    return slave, vr
+
+
+def bare_loop(times: np.ndarray, w_ref: np.ndarray, m_load: np.ndarray) -> float:
+    """Test 4's two FMUs by hand, in its order: the plant's states of t_k to the controller,
+    whose torque of t_k drives the plant over the step."""
+    plant, pv = _slave("TwoMassPlant", {"T2": 2 * 0.203})
+    controller, cv = _slave("TwoMassController", {})
+    plant_in, plant_out = [pv["me"], pv["mL"]], [pv["w1"], pv["w2"], pv["ms"]]
+    controller_in, controller_out = [cv["wRef"], cv["w1"], cv["w2"], cv["ms"]], [cv["me"]]
+    me = 0.0
     start = time.perf_counter()
     for k, t in enumerate(times):
-        slave.setReal(inputs, [w_ref[k], m_load[k]])
-        slave.getReal(outputs)
+        plant.setReal(plant_in, [me, m_load[k]])
+        w1, w2, ms = plant.getReal(plant_out)
+        controller.setReal(controller_in, [w_ref[k], w1, w2, ms])
+        me = controller.getReal(controller_out)[0]
         if k + 1 < len(times):
-            slave.doStep(t, 0.005)
+            plant.setReal(plant_in[:1], [me])
+            plant.doStep(t, 0.005)
+            controller.doStep(t, 0.005)
     elapsed = time.perf_counter() - start
-    slave.terminate()
-    slave.freeInstance()
+    for slave in (plant, controller):
+        slave.terminate()
+        slave.freeInstance()
     return elapsed
 
 
@@ -113,7 +129,7 @@ def main() -> None:
     full = min(master_loop([], True) for _ in range(3))
     n = len(times)
     print(f"test4, {n} steps, best of 3 runs:")
-    print(f"  bare fmpy loop (set + get + doStep)   {bare:7.3f} s  {bare / n * 1e6:7.1f} us/step")
+    print(f"  bare fmpy loop (2 FMUs: set/get/doStep) {bare:7.3f} s  {bare / n * 1e6:7.1f} us/step")
     print(f"  master, no estimator                  {plain:7.3f} s  {plain / n * 1e6:7.1f} us/step  ratio {plain / bare:5.2f}")
     print(f"  master with the MNEKF (3 members)     {full:7.3f} s  {full / n * 1e6:7.1f} us/step  ratio {full / bare:5.2f}")
     commands = []

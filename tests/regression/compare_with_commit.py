@@ -4,7 +4,7 @@
 
 Checks REV out into a temporary git worktree, runs the same commands there (with that
 tree's code) and here, and compares the result files byte for byte:
-``timeseries.csv`` and ``metrics.json`` of test1-4 and split_drive, and ``sweep.csv`` of
+``timeseries.csv`` and ``metrics.json`` of test1-4, and ``sweep.csv`` of
 the extended study. A refactoring that claims "behaviour unchanged" must pass this
 against the commit before it. Prints one line per file and exits 1 on any difference.
 """
@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = ("test1", "test2", "test3", "test4", "split_drive")
+SCENARIOS = ("test1", "test2", "test3", "test4")
 
 
 def produce(tree: Path, out: Path) -> None:

@@ -1,0 +1,91 @@
+"""What a scenario leaves to the data: settings filled in from the run's own noise and files.
+
+After validation, two kinds of value may still be open:
+
+- ``duration`` left out with a recording: the whole recording, ``(rows - 1) * step``;
+- ``R: auto`` in an estimator's filter: the variance of the noise on its ``y``. In a
+  co-simulation that is the declared ``noise.std`` of that signal squared (a noise-free
+  co-simulation gets ``NOISE_FREE_R``); on a recording it is read off the measured column
+  by :func:`estimators.measurement_noise_variance` over the replayed samples, plus the
+  declared noise when ``noise.add_to_recording`` asks for it on top.
+
+The completed scenario is the one that runs and that ``scenario.resolved.yaml`` shows.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from estimators import measurement_noise_variance
+
+from ..fmi.recording import MissingColumn, Recording
+from .schema import Scenario
+from .source import Document
+
+# R for a co-simulation without measurement noise: (1e-4 pu)^2, the resolution of a good
+# speed measurement. A filter that trusts an exact signal completely (R -> 0) only gains
+# round-off; this keeps its gain finite.
+NOISE_FREE_R = 1e-8
+
+
+def complete(scenario: Scenario, document: Document) -> Scenario:
+    recording = read_recording(scenario, document) if scenario.plant.kind == "recording" else None
+    if scenario.duration is None:
+        if recording is None:
+            raise document.error(("duration",), "expected the run's duration in seconds (a multiple of step); "
+                                                "only a recording may leave it out, to replay all of it")
+        rows = len(recording.columns["time"])
+        scenario = scenario.model_copy(update={"duration": max(rows - 1, 1) * scenario.step})
+    if not any(getattr(getattr(e, "filter", None), "R", None) == "auto" for e in scenario.estimators):
+        return scenario
+    estimators = []
+    for i, spec in enumerate(scenario.estimators):
+        if getattr(getattr(spec, "filter", None), "R", None) == "auto":
+            R = _noise_variance(scenario, document, recording, i, spec.inputs.y)
+            spec = spec.model_copy(update={"filter": spec.filter.model_copy(update={"R": R})})
+        estimators.append(spec)
+    return scenario.model_copy(update={"estimators": estimators})
+
+
+def read_recording(scenario: Scenario, document: Document) -> Recording:
+    """The scenario's recording, read with its column map; a problem is a scenario error at its key."""
+    path = Path(document.file).resolve().parent / scenario.plant.recording
+    if not path.is_file():
+        found = "is a folder" if path.is_dir() else "not found"
+        raise document.error(("plant", "recording"), f"expected an existing CSV or MAT file, {path} {found}")
+    try:
+        return Recording.read(path, recording_columns(scenario))
+    except MissingColumn as exc:
+        raise document.error(("plant", "columns", exc.role) if exc.role in scenario.plant.columns else ("plant", "columns"),
+                             f"{exc} ({path.name})") from None
+    except ValueError as exc:
+        raise document.error(("plant", "recording"), f"{path.name}: {exc}") from None
+    except Exception as exc:  # a file that is no CSV or MAT file at all
+        raise document.error(("plant", "recording"), f"expected a CSV or MAT file, {path.name} cannot be read ({exc})") from None
+
+
+def recording_columns(scenario: Scenario) -> dict[str, str]:
+    """The recording's role -> column map, with ``truth.mL`` as the load torque's column when
+    the file names one (for a recording, the truth is a column of it)."""
+    names = dict(scenario.plant.columns)
+    if "mL" in scenario.truth.model_fields_set and scenario.truth.mL and "mL" not in names:
+        names["mL"] = scenario.truth.mL
+    return names
+
+
+def _noise_variance(scenario: Scenario, document: Document, recording: Recording | None, i: int, y: str) -> float:
+    declared = scenario.noise.std.get(y, 0.0) ** 2
+    if not math.isfinite(declared):
+        raise document.error(("estimators", i, "filter", "R"), f"expected a number: R: auto squares noise.std.{y}, "
+                                                               f"{scenario.noise.std[y]:g}, which has no finite square")
+    if recording is None:
+        return declared if declared > 0 else NOISE_FREE_R
+    role = "w1_measured" if y == "w1" and "w1_measured" in recording.columns else y
+    if role not in recording.columns:
+        raise document.error(("estimators", i, "filter", "R"),
+                             f"expected a number: R: auto reads the noise off the recorded {y!r}, which this "
+                             f"recording does not have")
+    samples = recording.columns[role][: scenario.samples]
+    added = declared if scenario.noise.add_to_recording else 0.0
+    return measurement_noise_variance(samples) + added
