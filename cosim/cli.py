@@ -79,6 +79,17 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.complete else 1
 
 
+def _info(args: argparse.Namespace) -> int:
+    from .fmi import PlantError
+    from .fmi.info import fmu_summary
+
+    try:
+        print(fmu_summary(Path(args.fmu)))
+    except PlantError as exc:
+        raise UserError(str(exc)) from None
+    return 0
+
+
 def _paper_tests(args: argparse.Namespace) -> int:
     from .studies.paper import run_paper_tests
     from .scenario import ScenarioError
@@ -267,6 +278,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="replace --out even when it holds files that are not a results folder")
     run.set_defaults(handler=_run)
+
+    info = commands.add_parser(
+        "info",
+        help="show an FMU's variables, interfaces and platforms",
+        description="Print what an FMU offers for a scenario's mapping: FMI version, interfaces, platforms, "
+        "default experiment, and every variable with its causality, variability, type, unit and start value.",
+    )
+    info.add_argument("fmu", help="FMU file")
+    info.set_defaults(handler=_info)
 
     paper = commands.add_parser(
         "paper-tests",
