@@ -245,3 +245,17 @@ def test_mapping_numbers_may_be_arithmetic_and_anything_else_is_a_clear_error(tm
             load_scenario(write(tmp_path / "bad.yaml", spec))
         assert "plant.outputs.w1.scale" in str(info.value) and "arithmetic on numbers" in str(info.value)
         assert info.value.line is not None
+
+
+def test_a_misspelt_R_and_a_mapping_without_source_name_their_keys(tmp_path):
+    spec = base_scenario()
+    spec["estimators"][0]["filter"]["R"] = "atuo"
+    with pytest.raises(ScenarioError, match=r"estimators\[0\]\.filter\.R: expected a variance > 0 \(pu\^2\) or auto"):
+        load_scenario(write(tmp_path / "r.yaml", spec))
+    spec = base_scenario()
+    spec["plant"]["outputs"] = {"w1": {"scale": 2}}
+    with pytest.raises(ScenarioError, match=r"plant\.outputs\.w1\.source: required key is missing"):
+        load_scenario(write(tmp_path / "m.yaml", spec))
+    spec = base_scenario(connections=[{"to": "plant.T2"}])
+    with pytest.raises(ScenarioError, match=r"connections\[0\]\.from: required key is missing"):
+        load_scenario(write(tmp_path / "c.yaml", spec))

@@ -63,7 +63,8 @@ def locate(document: Document, error: dict) -> tuple:
             path.append(part)
             data = data[part] if isinstance(data, list) and 0 <= part < len(data) else None
         elif isinstance(data, dict):
-            key = part if part in data else _ALIASES.get(part, part)
+            # a field reported by its name whose key in the file is its alias (``from`` of a connection)
+            key = _ALIASES[part] if part not in data and _ALIASES.get(part) in data else part
             deeper = position + 1 < len(loc)
             if part in tags and deeper and not isinstance(data.get(part), (dict, list)):
                 continue  # a union member's name (e.g. the plant kind "fmu"), not a key

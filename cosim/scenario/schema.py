@@ -303,6 +303,15 @@ class RecordingPlant(Strict):
 # -- estimators --------------------------------------------------------------------
 
 
+def _variance_or_auto(value):
+    if isinstance(value, str) and value.strip() != "auto":
+        try:
+            return float(value)
+        except ValueError:
+            raise ValueError(f"expected a variance > 0 (pu^2) or auto, got {value!r}") from None
+    return value
+
+
 class FilterSpec(Strict):
     """The filters' settings; the defaults are for identification (see :class:`estimators.FilterConfig`).
 
@@ -314,7 +323,7 @@ class FilterSpec(Strict):
     T1: PositiveFloat = 0.203
     Tc: PositiveFloat = 0.0026
     Q: list[Finite] | list[list[Finite]] = list(DEFAULT_Q)
-    R: PositiveFloat | Literal["auto"] = "auto"
+    R: Annotated[PositiveFloat | Literal["auto"], BeforeValidator(_variance_or_auto)] = "auto"
     P0: list[Finite] | list[list[Finite]] = list(DEFAULT_P0)
     discretisation: Literal["euler", "substeps", "zoh"] = "zoh"
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
