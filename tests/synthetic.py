@@ -44,6 +44,14 @@ def load(t: float) -> float:
     return 0.0 if t < 0.5 else (0.6 if int((t - 0.5) // 2.0) % 2 == 0 else 0.2)
 
 
+def held_step(x: np.ndarray, me: float, m_load: float, T2: float, t: float) -> np.ndarray:
+    """The plant (Eq. 1-3) from t to t + Ts with both torques held, by RK45 at rtol 1e-10."""
+    def rhs(_t, s):
+        return [(me - s[2]) / T1, (s[2] - m_load) / T2, (s[0] - s[1]) / TC]
+
+    return solve_ivp(rhs, (t, t + TS), x, rtol=1e-10, atol=1e-12, method="RK45").y[:, -1]
+
+
 PROFILES = {"reversals": (reference, load)}  # completed below: name -> (speed reference, load torque)
 
 
@@ -70,10 +78,7 @@ def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, 
         m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
-            def rhs(_t, s):
-                return [(me - s[2]) / T1, (s[2] - m_load) / T2, (s[0] - s[1]) / TC]
-
-            x = solve_ivp(rhs, (t, t + TS), x, rtol=1e-10, atol=1e-12, method="RK45").y[:, -1]
+            x = held_step(x, me, m_load, T2, t)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2)
 
 
@@ -121,10 +126,7 @@ def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3) -> tupl
         m_load = on_off_load(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
-            def rhs(_t, s):
-                return [(me - s[2]) / T1, (s[2] - m_load) / T2, (s[0] - s[1]) / TC]
-
-            x = solve_ivp(rhs, (t, t + TS), x, rtol=1e-10, atol=1e-12, method="RK45").y[:, -1]
+            x = held_step(x, me, m_load, T2, t)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2), measured
 
 

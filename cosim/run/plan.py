@@ -91,7 +91,7 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
         truth_slots = np.array([bus.add(name) for name in TRUTH], dtype=int)
         noisy = _noisy_signals(scenario, document, bus)
         sources = {name: bus.slots[name] for name in noisy}
-        if getattr(stage, "measured", None) is not None:
+        if stage.measured is not None:
             # the recorded measurement of w1 is its measured copy (plus noise only if asked for)
             stage.measured_slot = sources["w1"] = bus.add("recording.w1_measured")
             noisy = list(sources)

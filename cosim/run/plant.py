@@ -119,6 +119,8 @@ class FmuUnit:
 class FmuStage:
     """The scenario's FMUs, stepped in order; tracks the plant's true T2."""
 
+    measured = None  # FMUs give true values: the measured copies come from the noise alone
+
     def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict):
         self.units = units
         # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none

@@ -37,15 +37,20 @@ def complete(scenario: Scenario, document: Document) -> Scenario:
                                                 "only a recording may leave it out, to replay all of it")
         rows = len(recording.columns["time"])
         scenario = scenario.model_copy(update={"duration": max(rows - 1, 1) * scenario.step})
-    if not any(getattr(getattr(e, "filter", None), "R", None) == "auto" for e in scenario.estimators):
+    if not any(_auto_R(e) for e in scenario.estimators):
         return scenario
     estimators = []
     for i, spec in enumerate(scenario.estimators):
-        if getattr(getattr(spec, "filter", None), "R", None) == "auto":
+        if _auto_R(spec):
             R = _noise_variance(scenario, document, recording, i, spec.inputs.y)
             spec = spec.model_copy(update={"filter": spec.filter.model_copy(update={"R": R})})
         estimators.append(spec)
     return scenario.model_copy(update={"estimators": estimators})
+
+
+def _auto_R(spec) -> bool:
+    """An in-process estimator whose R is left to the data (an estimator FMU has no filter spec)."""
+    return getattr(getattr(spec, "filter", None), "R", None) == "auto"
 
 
 def read_recording(scenario: Scenario, document: Document) -> Recording:
