@@ -13,7 +13,7 @@ from .errors import EstimatorConfigError, FilterDivergedError
 from .mnekf import MNEKF
 from .nekf import NEKF
 from .noise import measurement_noise_variance
-from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting
+from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, fused_T2_std
 from .results import Estimate, Trajectory
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
 
@@ -35,6 +35,7 @@ __all__ = [
     "Reset",
     "Trajectory",
     "TwoMassModel",
+    "fused_T2_std",
     "initial_states",
     "measurement_noise_variance",
 ]

@@ -89,6 +89,10 @@ class MultipleModelEstimator(Reporting):
             return self._native.arrays["P"].copy()
         return self._online.bank.P.copy()
 
+    def member_T2_std(self) -> np.ndarray:
+        x, P = self.states, self.covariances
+        return np.sqrt(P[:, INV_T2, INV_T2]) / x[:, INV_T2] ** 2
+
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:
         schedule: dict[int, list[int]] = {}
         for reset in resets:

@@ -74,6 +74,9 @@ class NEKF(Reporting):
     def member_labels(self) -> list[str]:
         return []  # a single filter is its own only member: no member columns
 
+    def member_T2_std(self) -> np.ndarray:
+        return np.array([np.sqrt(self.P[INV_T2, INV_T2]) / self.x[INV_T2] ** 2])
+
     def _clip(self) -> None:
         lo, hi = self.config.inv_T2_bounds
         self.x[INV_T2] = min(max(self.x[INV_T2], lo), hi)

@@ -24,6 +24,22 @@ ESTIMATE_FIELDS = ("w1", "w2", "ms", "mL", "T2")
 MEMBER_FIELDS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
 
 
+def fused_T2_std(member_T2: np.ndarray, member_std: np.ndarray, weights: np.ndarray) -> float:
+    """The standard deviation of the fused T2 (Eq. 14) seen as a mixture of the members.
+
+    With weights ``w_i`` (summing to 1), member estimates ``T2_i`` and their standard
+    deviations ``s_i``, the mixture ``sum_i w_i N(T2_i, s_i^2)`` has the mean
+    ``T2 = sum_i w_i T2_i`` (Eq. 14) and the variance
+    ``sum_i w_i (s_i^2 + (T2_i - T2)^2)``: each member's own doubt plus the members'
+    disagreement. A bank whose members all converged to one value with small covariances
+    has a small one; members that still disagree, or that each say the data left them
+    unsure, give a large one.
+    """
+    member_T2, member_std, weights = (np.asarray(a, dtype=float) for a in (member_T2, member_std, weights))
+    mean = float(weights @ member_T2)
+    return float(np.sqrt(weights @ (member_std**2 + (member_T2 - mean) ** 2)))
+
+
 class Reporting:
     """Mixin of the estimators: ``name`` and ``member_labels`` make the columns."""
 
@@ -58,6 +74,15 @@ class Reporting:
     def step_into(self, u: float, y: float, out: np.ndarray) -> None:
         """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
         self.write_row(self.step(u, y), out)
+
+    def member_T2_std(self) -> np.ndarray | None:
+        """Each member's standard deviation of T2 (s) after the last step, ``(n,)`` (a
+        single NEKF: one value), from its own covariance; ``None`` for an estimator that does
+        not publish its covariance (an estimator FMU).
+
+        By the delta method on the state ``x4 = 1/T2``: ``sigma(T2) = sqrt(P44) / x4**2``.
+        """
+        return None
 
     def close(self) -> None:
         """Release what the estimator holds outside Python's memory (nothing, here)."""

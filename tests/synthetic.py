@@ -94,19 +94,32 @@ def on_off_load(t: float) -> float:
     return 0.7 if 1.0 <= t < 2.5 else (0.4 if t >= 4.5 else 0.0)
 
 
+def staircase(t: float) -> float:
+    """A third reference profile: speed steps of different sizes and signs every 1.2 s from 0.1 s."""
+    steps = ((0.1, 0.6), (1.3, -0.9), (2.5, 0.3), (3.7, 1.0), (4.9, -0.4), (6.1, 0.8), (7.3, -0.6))
+    value = 0.0
+    for start, level in steps:
+        if t >= start:
+            value = level
+    return value
+
+
 PROFILES["trapezoid"] = (trapezoid, on_off_load)
+PROFILES["staircase"] = (staircase, on_off_load)
 
 
-@lru_cache(maxsize=16)
-def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3) -> tuple[DriveData, np.ndarray]:
-    """The drive under a PI controller on the *measured* motor speed (noise inside the loop),
-    the trapezoid reference and the on/off load; returns the data and the measured w1.
+@lru_cache(maxsize=32)
+def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
+                profile: str = "trapezoid") -> tuple[DriveData, np.ndarray]:
+    """The drive under a PI controller on the *measured* motor speed (noise inside the loop)
+    on a named reference and load profile; returns the data and the measured w1.
 
     A bench drive of another design than the project's state controller: a PI speed controller
     on the motor side, set for the nominal total inertia J = T1 + T2N as a rigid body
     (J s^2 + KP s + KP/TI, natural frequency 15 rad/s, damping 0.8), the torque held over
     each sample, the plant integrated by RK45 at rtol 1e-10.
     """
+    speed, torque = PROFILES[profile]
     J, omega, xi = T1 + T2N, 15.0, 0.8
     KP, TI = 2 * xi * omega * J, 2 * xi / omega
     rng = np.random.default_rng(seed)
@@ -118,25 +131,37 @@ def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3) -> tupl
     measured = np.zeros(n)
     for k, t in enumerate(time):
         measured[k] = x[0] + rng.normal(0.0, noise)
-        error = trapezoid(t) - measured[k]
+        error = speed(t) - measured[k]
         demand = KP * (error + integral / TI)
         me = min(max(demand, -3.0), 3.0)
         if me == demand:  # integrate only while unsaturated (clamping anti-windup)
             integral += TS * error
-        m_load = on_off_load(t)
+        m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
             x = held_step(x, me, m_load, T2, t)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2), measured
 
 
-def bench_log(T2: float = 3.0 * T2N, duration: float = 8.0, noise: float = 1e-3, seed: int = 21):
-    """A bench-like log for ``scenarios/identify_recording.yaml``: the state-controlled drive
-    on the reversal profile, the true and the measured motor speed, under a bench's column names."""
+def drive(T2: float, duration: float, noise: float, seed: int, controller: str = "state",
+          profile: str = "reversals") -> tuple[DriveData, np.ndarray]:
+    """The data and the measured w1 of one bench-like run: ``controller`` ``"state"`` (the
+    project's state controller on the true states, the noise added afterwards) or ``"pi"``
+    (:func:`simulate_pi`, the noise inside the loop), on a named profile."""
+    if controller == "pi":
+        return simulate_pi(T2, duration, noise, seed, profile)
+    d = simulate(T2, duration, profile=profile)
+    return d, d.measured_w1(noise, seed)
+
+
+def bench_log(T2: float = 3.0 * T2N, duration: float = 8.0, noise: float = 1e-3, seed: int = 21,
+              controller: str = "state", profile: str = "reversals"):
+    """A bench-like log for ``scenarios/identify_recording.yaml`` (:func:`drive`): the true and
+    the measured motor speed, under a bench's column names."""
     import pandas as pd
 
-    d = simulate(T2, duration)
-    return pd.DataFrame({"t_s": d.time, "torque_ref_pu": d.me, "speed_motor_meas_pu": d.measured_w1(noise, seed),
+    d, measured = drive(T2, duration, noise, seed, controller, profile)
+    return pd.DataFrame({"t_s": d.time, "torque_ref_pu": d.me, "speed_motor_meas_pu": measured,
                          "speed_motor_pu": d.w1, "speed_load_pu": d.w2, "load_torque_pu": d.mL})
 
 

@@ -199,3 +199,31 @@ def test_baselines_share_the_interface_and_keep_their_weights_alive():
         # both identify T2 on these data
         assert abs(run.T2[d.time > 2].mean() / (3 * T2N) - 1) < 0.05, type(estimator).__name__
         assert run.T2[0] == pytest.approx(np.mean(initial), rel=1e-12)
+
+
+def test_the_fused_T2_std_is_that_of_the_members_mixture():
+    """fused_T2_std against a sampled mixture of the members' normal distributions."""
+    from estimators import fused_T2_std
+
+    T2, std, weights = np.array([0.3, 0.41, 0.5]), np.array([0.01, 0.02, 0.05]), np.array([0.2, 0.5, 0.3])
+    rng = np.random.default_rng(4)
+    member = rng.choice(3, size=400_000, p=weights)
+    samples = rng.normal(T2[member], std[member])
+    assert fused_T2_std(T2, std, weights) == pytest.approx(samples.std(), rel=5e-3)
+    assert fused_T2_std(T2[:1], std[:1], [1.0]) == std[0]  # one member: its own
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_member_T2_std_is_the_delta_method_on_the_covariance_of_1_over_T2(backend):
+    d = simulate(2 * T2N, 2.0)
+    y = d.measured_w1(1e-3, 1)
+    bank = MNEKF(FilterConfig(), [6.5 * T2N, 2 * T2N, 0.5 * T2N], backend=backend)
+    single = NEKF(FilterConfig(), 2 * T2N, backend=backend)
+    for estimator, read in ((bank, lambda e: (e.states, e.covariances)), (single, lambda e: (e.x[None], e.P[None]))):
+        for k in range(len(y)):
+            estimator.step(d.me[k], y[k])
+        x, P = read(estimator)
+        expected = np.sqrt(P[:, 4, 4]) / x[:, 4] ** 2
+        assert np.array_equal(estimator.member_T2_std(), expected)
+        # two seconds of brisk reversals: a few percent, not the prior's hundreds
+        assert np.all(expected / (1 / x[:, 4]) < 0.05)

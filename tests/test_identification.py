@@ -28,26 +28,51 @@ TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
 COLUMNS = {"time": "t_s", "me": "torque_ref_pu", "w1": "speed_motor_pu", "w1_measured": "speed_motor_meas_pu",
            "w2": "speed_load_pu", "mL": "load_torque_pu"}
 TRUE_T2 = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.5)  # x T2N
-FIRST_TRANSIENT = 0.05  # s: the reference's first reversal
+# two bench-like drives with brisk speed changes: (controller, profile, first speed transient in s)
+BRISK = {"state controller, reversals": ("state", "reversals", 0.05), "PI on w1, staircase": ("pi", "staircase", 0.1)}
 
 
-def bench_log(path, T2: float, noise: float = 1e-3, seed: int = 5, duration: float = 8.0):
-    synthetic.bench_log(T2, duration, noise, seed).to_csv(path, index=False)
+def bench_log(path, T2: float, noise: float = 1e-3, seed: int = 5, duration: float = 8.0, **drive):
+    synthetic.bench_log(T2, duration, noise, seed, **drive).to_csv(path, index=False)
     return path
 
 
+def replay(tmp_path, T2: float, **drive):
+    log = bench_log(tmp_path / "log.csv", T2, **drive)
+    return run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={T2}"], out=tmp_path / "run", figures=False)
+
+
+@pytest.mark.parametrize("drive", BRISK, ids=list(BRISK))
 @pytest.mark.parametrize("factor", TRUE_T2, ids=[f"T2={f}T2N" for f in TRUE_T2])
-def test_the_template_identifies_T2_on_an_independent_recording(tmp_path, factor):
+def test_the_template_identifies_T2_on_an_independent_recording(tmp_path, factor, drive):
+    controller, profile, first = BRISK[drive]
     T2 = factor * T2N
-    log = bench_log(tmp_path / "log.csv", T2)
-    result = run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={T2}"], out=tmp_path / "run", figures=False)
+    result = replay(tmp_path, T2, controller=controller, profile=profile)
     time, fused = result.columns["time"], result.columns["MNEKF.T2"]
-    error = np.abs(fused[time >= FIRST_TRANSIENT + 0.5] / T2 - 1)
-    # 2 % is the aim; 5 % is asserted where it is not always reached (on this profile the
-    # findings table measures 0.4-2.0 %, the most at the ends of the T2 range)
+    error = np.abs(fused[time >= first + 0.5] / T2 - 1)
+    # 2 % is the aim; 5 % is asserted where it is not always reached (the findings table
+    # measures 0.4-2.9 %, the most at the ends of the T2 range)
     assert error.max() < 0.05
     assert abs(fused[-1] / T2 - 1) < 0.02
     assert not [p for p in result.problems if "trusted" in p], result.problems
+
+
+@pytest.mark.parametrize("controller", ["state", "pi"])
+def test_on_gentle_ramps_an_identification_is_right_or_says_it_is_uncertain(tmp_path, controller):
+    """The trapezoid profile (two gentle ramps, loads switched at constant speed) leaves T2 badly
+    determined at light loads (the findings table: up to +10 % at the end). No run may then be
+    wrong in silence: the reported two standard deviations cover the final error, and a final
+    error above 5 % comes with a warning."""
+    for factor in TRUE_T2:
+        T2 = factor * T2N
+        (tmp_path / f"{factor}").mkdir()
+        result = replay(tmp_path / f"{factor}", T2, controller=controller, profile="trapezoid", seed=3)
+        status = json.loads((tmp_path / f"{factor}" / "run" / "run.json").read_text())
+        final = status["identification"]["T2"]["MNEKF"]
+        assert final["T2"] == pytest.approx(result.columns["MNEKF.T2"][-1], rel=1e-12)
+        assert abs(final["T2"] - T2) <= 2 * final["T2_std"], (factor, final)
+        if abs(final["T2"] / T2 - 1) > 0.05:
+            assert not status["identification"]["trusted"] and status["identification"]["warnings"], factor
 
 
 @pytest.mark.parametrize("std", [1e-4, 1e-3, 1e-2])
@@ -136,4 +161,6 @@ def test_the_trust_warning_is_silent_on_the_identify_scenarios(tmp_path):
         result = run_scenario(ROOT / "scenarios" / f"{name}.yaml", out=tmp_path / name, figures=False)
         assert result.complete and not result.problems, (name, result.problems)
         status = json.loads((tmp_path / name / "run.json").read_text())
-        assert status["identification"] == {"trusted": True, "warnings": []}
+        assert status["identification"]["trusted"] and status["identification"]["warnings"] == []
+        final = status["identification"]["T2"]["MNEKF"]
+        assert abs(final["T2"] / (3 * T2N) - 1) < 0.01 and 0 < 2 * final["T2_std"] < 0.10 * final["T2"]

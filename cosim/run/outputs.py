@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import platform
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
@@ -29,7 +29,7 @@ from . import metrics as metrics_module
 from .loop import Stop
 from .plots import figure3, figure4
 from .recorder import RawTable, write_formats
-from .trust import identification_warnings
+from .trust import Identification, identify
 
 IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
 MAX_PLOT_POINTS = 20_000
@@ -48,6 +48,7 @@ class RunResult:
     wall_time: float
     problems: list[str]
     columns: dict[str, np.ndarray] | None  # None for runs too long to hold in memory
+    identified: list[str] = field(default_factory=list)  # "NAME: T2 = ... s ± ... % (2σ)"
 
     def table(self) -> str:
         if not self.absolute:
@@ -57,8 +58,8 @@ class RunResult:
     def summary(self) -> str:
         state = "complete" if self.complete else f"INCOMPLETE, stopped at sample {self.stop.sample}: {self.stop.message}"
         simulated = max(self.samples - 1, 0) * self.scenario.step
-        return (f"{self.scenario.name}: {self.samples} samples ({simulated:.3f} s simulated) "
-                f"in {self.wall_time:.2f} s, {state}; results in {self.folder}")
+        return "\n".join([*self.identified, f"{self.scenario.name}: {self.samples} samples ({simulated:.3f} s simulated) "
+                                              f"in {self.wall_time:.2f} s, {state}; results in {self.folder}"])
 
 
 @dataclass
@@ -141,7 +142,7 @@ class OutputWriter:
         self.document = document
         self.estimators = estimators
         self.figures = figures
-        self.identification: list[str] = []
+        self.identification = Identification()
 
     @property
     def labels(self) -> list[str]:
@@ -152,7 +153,7 @@ class OutputWriter:
         problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
         problems += self._clipped(recorded)
         self.identification = self._trust(recorded)
-        problems += self.identification
+        problems += self.identification.warnings
         # The caller gets the columns in memory for runs of moderate size; a long run is read
         # from its files (everything else below works chunk by chunk).
         columns = None
@@ -169,7 +170,7 @@ class OutputWriter:
         figure_paths = self._figures(recorded) if self.figures and len(data) else []
         self._status(recorded, complete, figure_paths, problems)
         return RunResult(self.scenario, self.folder, complete, recorded.stop, len(data), absolute, relative, reference,
-                         recorded.wall_time, problems, columns)
+                         recorded.wall_time, problems, columns, self.identification.lines())
 
     def _clipped(self, recorded: Recorded) -> list[str]:
         """An estimate of T2 that ends at its clipping bound did not converge inside the
@@ -194,16 +195,18 @@ class OutputWriter:
                                      "estimate is not an identification")
         return found
 
-    def _trust(self, recorded: Recorded) -> list[str]:
-        """The checks of :mod:`cosim.run.trust` on the estimates (every ``every``-th row of a long run)."""
+    def _trust(self, recorded: Recorded) -> Identification:
+        """The checks of :mod:`cosim.run.trust` on the estimates (every ``every``-th row of a
+        long run, and the last row)."""
         data = recorded.data
         labels = [label for label in self.labels if f"{label}.T2" in recorded.columns]
         if len(data) < 2 or not labels:
-            return []
-        sample = data.strided(max(1, len(data) // MAX_PLOT_POINTS))
+            return Identification()
+        sample = np.vstack([data.strided(max(1, len(data) // MAX_PLOT_POINTS)), data.last_row()[None, :]])
         index = {name: i for i, name in enumerate(recorded.columns)}
         T2 = {label: sample[:, index[f"{label}.T2"]] for label in labels}
-        return identification_warnings(sample[:, index["time"]], T2, self.estimators)
+        weights = {label: sample[-1, index[f"{label}.weight"]] for label in labels if f"{label}.weight" in index}
+        return identify(sample[:, index["time"]], T2, weights, self.estimators)
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
         metrics = {
@@ -256,6 +259,6 @@ class OutputWriter:
             "figures": [str(p.relative_to(self.folder)) for p in figure_paths],
             "problems": problems,
             # the checks of cosim.run.trust: an identification with warnings is not to be trusted
-            "identification": {"trusted": not self.identification, "warnings": self.identification},
+            "identification": self.identification.as_json(),
         }
         (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")

@@ -1,39 +1,79 @@
 """Whether an identification is to be trusted: the checks at the end of a run.
 
 A filter always returns a number; whether it is the load time constant is another matter.
-At the end of a run each estimator's fused T2 is checked for two signs that it is not:
+At the end of a run each estimator's fused T2 is checked for three signs that it is not:
 
 - **not settled**: over the last ``SETTLING_WINDOW`` seconds (at most the last fifth of the
   run) the fused T2 still spans more than ``SETTLED_SPAN`` of its final value;
 - **members disagree**: a member's final T2 differs from the fused one by more than
   ``MEMBER_SPREAD``. Members that all saw the same data and still disagree have not
-  converged, whatever their fusion says.
+  converged, whatever their fusion says;
+- **not determined by the data**: two standard deviations of the fused T2 exceed
+  ``UNCERTAIN`` of its value. The standard deviation is the filters' own: each member's
+  covariance of 1/T2 taken to T2 by the delta method, and the members' spread around the
+  fusion (:func:`estimators.fused_T2_std`). Gentle speed changes with a light load leave it
+  wide, and an estimate off by more than this is then no surprise (the README's
+  "Identifying your drive").
 
 These are statements about the estimates alone, so they hold for recordings without a
-known truth as well. Each finding is a sentence for the run's summary and ``run.json``.
+known truth as well. Each finding is a sentence for the run's summary and ``run.json``; the
+final T2 and its standard deviation go to ``run.json`` too.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
+
+from estimators import fused_T2_std
 
 SETTLING_WINDOW = 2.0  # s
 SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
+UNCERTAIN = 0.10  # 2 sigma / T2 at the end
 
 
-def identification_warnings(time: np.ndarray, T2: dict[str, np.ndarray], estimators) -> list[str]:
-    """The findings for each estimator; ``T2`` maps ``label -> T2 trajectory`` on ``time``."""
-    found = []
+@dataclass
+class Identification:
+    """The end-of-run verdict: ``warnings`` (sentences) and, per estimator, its final
+    ``T2`` (s) with ``T2_std`` (s; None when the estimator publishes no covariance)."""
+
+    warnings: list[str] = field(default_factory=list)
+    estimates: dict[str, dict] = field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        return {"trusted": not self.warnings, "warnings": self.warnings, "T2": self.estimates}
+
+    def lines(self) -> list[str]:
+        """``NAME: T2 = 0.609 s +/- 0.5 % (2 sigma)``, one per estimator, for the summary."""
+        out = []
+        for name, estimate in self.estimates.items():
+            std = estimate["T2_std"]
+            band = "" if std is None else f" ± {200 * std / estimate['T2']:.1f} % (2σ)"
+            out.append(f"{name}: T2 = {estimate['T2']:.4g} s{band}")
+        return out
+
+
+def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, float], estimators) -> Identification:
+    """The checks for each estimator.
+
+    ``T2`` maps ``label -> T2 trajectory`` on ``time`` (the fused and the members'),
+    ``weights`` maps a member's label to its final weight.
+    """
+    result = Identification()
     if len(time) < 2:
-        return found
+        return result
     window = min(SETTLING_WINDOW, 0.2 * (time[-1] - time[0]))
     tail = time >= time[-1] - window
     for estimator in estimators:
         fused = T2.get(estimator.name)
         if fused is None or not np.all(np.isfinite(fused[tail])):
             continue
-        final = fused[-1]
+        final = float(fused[-1])
+        std = _final_std(estimator, T2, weights)
+        result.estimates[estimator.name] = {"T2": final, "T2_std": std}
+        found = result.warnings
         span = (fused[tail].max() - fused[tail].min()) / final
         if span > SETTLED_SPAN:
             found.append(f"{estimator.name}: T2 has not settled, it still moved by {100 * span:.1f} % of its final value "
@@ -44,4 +84,18 @@ def identification_warnings(time: np.ndarray, T2: dict[str, np.ndarray], estimat
         if worst is not None and abs(spread[worst]) > MEMBER_SPREAD:
             found.append(f"{estimator.name}: its members disagree, {worst} ends {100 * spread[worst]:+.0f} % from the "
                          f"fused T2: the identification is not to be trusted")
-    return found
+        if std is not None and 2 * std > UNCERTAIN * final:
+            found.append(f"{estimator.name}: the data determine T2 only to ± {200 * std / final:.0f} % (2σ of the "
+                         "filters' covariance and the members' spread): the identification is not to be trusted; "
+                         "excite the drive with brisker or more speed changes")
+    return result
+
+
+def _final_std(estimator, T2: dict[str, np.ndarray], weights: dict[str, float]) -> float | None:
+    member_std = estimator.member_T2_std()
+    if member_std is None or not np.all(np.isfinite(member_std)):
+        return None
+    members = estimator.member_labels
+    if not members:  # a single NEKF: its own standard deviation
+        return float(member_std[0])
+    return fused_T2_std([T2[m][-1] for m in members], member_std, [weights[m] for m in members])
