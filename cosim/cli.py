@@ -17,6 +17,8 @@ PROJECT_FMUS = (
     ("TwoMassDrive.Drive", "TwoMassDrive"),
     ("TwoMassDrive.Plant", "TwoMassPlant"),
     ("TwoMassDrive.StateController", "TwoMassController"),
+    ("TwoMassDrive.AdaptiveStateController", "AdaptiveController"),
+    ("TwoMassDrive.AdaptiveDrive", "AdaptiveDrive"),
 )
 
 
@@ -101,6 +103,21 @@ def _paper_tests(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     except RuntimeError as exc:
         raise UserError(str(exc)) from None
+    return 0
+
+
+def _adaptive(args: argparse.Namespace) -> int:
+    from .studies.adaptive import run_adaptive, table
+    from .scenario import ScenarioError
+
+    try:
+        summary = run_adaptive(project_path(args.scenario), Path(args.out))
+    except (ScenarioError, RuntimeError) as exc:
+        raise UserError(str(exc)) from None
+    print(f"== Table 8's layout: each run against the ideal run and its estimator's own errors "
+          f"(δ: relative to the {summary['reference']} run)")
+    print(table(summary))
+    print(f"table8.csv, adaptive.json and figure8.png written to {args.out}")
     return 0
 
 
@@ -301,6 +318,18 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", default=None, help="results folder (default results/paper-tests, "
                                                    "results/paper-tests-slow for --variant slow)")
     paper.set_defaults(handler=_paper_tests)
+
+    adaptive = commands.add_parser(
+        "adaptive",
+        help="run the adaptive drive (the paper's Section 6) with its variants",
+        description="Run an adaptive-drive scenario (an estimator feeding a controller FMU) as written and "
+        "as variants: single NEKFs in the loop, the ideal controller (true T2 and states), the fixed one "
+        "(T2 held at T2N); print Table 8's layout, write table8.csv, adaptive.json and figure8.png.",
+    )
+    adaptive.add_argument("scenario", nargs="?", default="scenarios/adaptive.yaml",
+                          help="scenario file (default scenarios/adaptive.yaml)")
+    adaptive.add_argument("--out", default="results/adaptive", help="results folder (default results/adaptive)")
+    adaptive.set_defaults(handler=_adaptive)
 
     sweep = commands.add_parser(
         "sweep",

@@ -91,3 +91,22 @@ def test_plant_fmu_matches_rumoca(tmp_path):
     error = np.abs(result - expected).max(axis=0)
     assert np.all(error <= TOLERANCE), error
     assert np.ptp(expected[:, 2]) > 0.5  # the shaft torque really oscillates
+
+
+def test_adaptive_controller_fmu_matches_rumoca(project_root):
+    """The checked-in adaptive controller with every input stepped, T2Hat beyond both bounds
+    of the design interval and the torque into its limit."""
+    reference = simulate_example("TwoMassDrive.Examples.AdaptiveControllerSteps", 2.0, {})
+    time = reference.index.to_numpy()
+    names = ("wRef", "w1", "w2", "ms", "mL", "T2Hat")
+    fmu = LoggedFMU(project_root / "fmus" / "AdaptiveController.fmu")
+    try:
+        result = run_drive(fmu, time, {n: reference[f"controller.{n}"].to_numpy() for n in names},
+                           ["me", "T2Design", "xI"])
+    finally:
+        fmu.close()
+    expected = reference[["controller.me", "controller.T2Design", "controller.xI"]].to_numpy()
+    error = np.abs(result - expected).max(axis=0)
+    assert np.all(error <= TOLERANCE), error
+    # the test exercises what it says: both bounds and the limit
+    assert set(np.round(expected[:, 1] / T2N, 6)) >= {0.5, 6.5} and np.abs(expected[:, 0]).max() == pytest.approx(3.0)

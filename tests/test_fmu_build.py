@@ -18,6 +18,7 @@ from fmu_support import LoggedFMU, run_drive
 
 pytest.importorskip("rumoca")
 
+from cosim import cli  # noqa: E402
 from cosim.build import BuildOptions, build_fmu  # noqa: E402
 
 
@@ -40,7 +41,7 @@ def cosim(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     )
 
 
-PROJECT_FMUS = ("TwoMassDrive", "TwoMassPlant", "TwoMassController")
+PROJECT_FMUS = tuple(identifier for _, identifier in cli.PROJECT_FMUS)  # what `cosim build-fmu` builds
 
 
 @pytest.mark.parametrize("name", PROJECT_FMUS)

@@ -129,7 +129,7 @@ class SampleStepper:
     def __init__(self, plan: Plan):
         self.plan = plan
         self.stage = plan.stage
-        self.columns = tuple(plan.columns[g] for g in ("signals", "truth", "measured"))
+        self.columns = tuple(plan.columns[g] for g in ("signals", "truth", "outputs", "measured"))
         self.row = np.full(len(plan.layout.columns), np.nan)
         self.values = plan.new_values()
         # each estimator writes into its slice of this one row buffer, bound once
@@ -138,12 +138,13 @@ class SampleStepper:
 
     def sample(self, k: int, t: float, signal_values: np.ndarray, noise: np.ndarray) -> None:
         plan, row, values = self.plan, self.row, self.values
-        signal_columns, truth_columns, measured_columns = self.columns
+        signal_columns, truth_columns, output_columns, measured_columns = self.columns
         row[0] = t
         row[signal_columns] = values[plan.signal_slots] = signal_values
         self.stage.publish(k, t, values)
         self.stage.truth(k, values, row[truth_columns])
         values[plan.truth_slots] = row[truth_columns]
+        row[output_columns] = values[plan.output_slots]
         row[measured_columns] = values[plan.measured_slots] = values[plan.noisy_slots] + noise
         for write, out, u_slot, y_slot, fused in self.estimators:
             write(values[u_slot], values[y_slot])

@@ -50,11 +50,12 @@ class Plan:
     stage: FmuStage | RecordingStage
     bus: Bus
     truth_slots: np.ndarray
+    output_slots: np.ndarray  # FMU outputs published under names of their own (not the truth's)
     noisy_slots: np.ndarray  # the bus slots of the noisy signals
     measured_slots: np.ndarray  # where their measured copies are kept
     noise_std: np.ndarray
     layout: Layout
-    columns: dict  # group name -> slice of the row: signals, truth, measured
+    columns: dict  # group name -> slice of the row: signals, truth, outputs, measured
     estimators: list[EstimatorBinding]
 
     def new_values(self) -> np.ndarray:
@@ -89,6 +90,8 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
         stage = fmu_stage(scenario, document, base, bus, estimates)
     try:
         truth_slots = np.array([bus.add(name) for name in TRUTH], dtype=int)
+        outputs = _own_outputs(scenario)
+        output_slots = np.array([bus.slots[name] for name in outputs], dtype=int)
         noisy = _noisy_signals(scenario, document, bus)
         sources = {name: bus.slots[name] for name in noisy}
         if stage.measured is not None:
@@ -101,6 +104,7 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
         columns = {
             "signals": layout.add(list(signals)),
             "truth": layout.add(list(TRUTH)),
+            "outputs": layout.add(outputs),
             "measured": layout.add([f"{n}_measured" for n in noisy]),
         }
         seen = {**bus.slots, **dict(zip(noisy, measured_slots.tolist()))}
@@ -111,8 +115,17 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
         stage.close()
         raise
     noise_std = np.array([scenario.noise.std.get(n, 0.0) for n in noisy])
-    return Plan(scenario, signals, signal_slots, stage, bus, truth_slots, noisy_slots, measured_slots, noise_std,
-                layout, columns, bindings)
+    return Plan(scenario, signals, signal_slots, stage, bus, truth_slots, output_slots, noisy_slots, measured_slots,
+                noise_std, layout, columns, bindings)
+
+
+def _own_outputs(scenario: Scenario) -> list[str]:
+    """The bus names of FMU outputs beyond the truth's (``w1 w2 ms me``), in the order the
+    scenario lists them: recorded like the truth (e.g. the T2 an adaptive controller uses)."""
+    if scenario.plant.kind == "recording":
+        return []
+    names = [name for unit in (scenario.plant, *scenario.components) for name in unit.outputs]
+    return [name for name in dict.fromkeys(names) if name not in TRUTH]
 
 
 def _noisy_signals(scenario: Scenario, document: Document, bus: Bus) -> list[str]:
