@@ -121,6 +121,31 @@ def _adaptive(args: argparse.Namespace) -> int:
     return 0
 
 
+def _claims(args: argparse.Namespace) -> int:
+    from .scenario import ScenarioError
+    from .studies.claims_search import lines, search
+    from .studies.study import load_study
+    from .studies.sweep import SweepError, run_sweep
+
+    path = project_path(args.study)
+    try:
+        study, _ = load_study(path)
+        if study.report != "claims":
+            raise UserError(f"{path}: report: expected 'claims' (a claims study), got {study.report!r}")
+        result = run_sweep(path, out=args.out, scheduler=args.scheduler, workers=args.workers)
+    except (ScenarioError, SweepError) as exc:
+        raise UserError(str(exc)) from None
+    print(f"{study.name}: {result.total} cases, {result.skipped} already done, {result.executed} run "
+          f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
+    _claims_report(study, path, result)
+    if args.search:
+        print(f"== searching the settings ({args.budget} generations of differential evolution each)")
+        for line in lines(search(path.resolve().parent / study.base, result.folder, budget=args.budget)):
+            print(line)
+        print(f"search.json and the best settings as scenario files written to {result.folder}")
+    return 0 if result.failed == 0 else 1
+
+
 def _count(name: str, minimum: int):
     """An argparse type: a whole number >= ``minimum``, else a one-line error naming ``name``."""
     def parse(text: str) -> int:
@@ -160,7 +185,25 @@ def _sweep(args: argparse.Namespace) -> int:
             state = "holds" if verdict["holds"] else "does not hold"
             print(f"{state}{' (partial)' if partial else ''}: {verdict['claim']} ({verdict['evidence']})")
         print(f"Figure 5 and the error matrices written to {result.folder}")
+    if study.report == "claims" and result.executed + result.skipped > 0:
+        _claims_report(study, args.study, result)
     return 0 if result.failed == 0 else 1
+
+
+def _claims_report(study, study_path, result) -> dict:
+    from .studies.claims import ClaimsError, lines, study_report
+
+    finished = result.skipped + result.executed - result.failed
+    try:
+        summary = study_report(study_path, result.folder)
+    except ClaimsError as exc:
+        raise UserError(f"{study_path}: {exc}") from None
+    if finished < result.total:
+        print(f"PARTIAL: {finished} of {result.total} cases finished; the fractions below cover those only")
+    for line in lines(summary):
+        print(line)
+    print(f"claims_map.json, claims_map.csv and claims_map.png written to {result.folder}")
+    return summary
 
 
 def _design(args: argparse.Namespace) -> int:
@@ -330,6 +373,23 @@ def build_parser() -> argparse.ArgumentParser:
                           help="scenario file (default scenarios/adaptive.yaml)")
     adaptive.add_argument("--out", default="results/adaptive", help="results folder (default results/adaptive)")
     adaptive.set_defaults(handler=_adaptive)
+
+    claims = commands.add_parser(
+        "claims",
+        help="map where the paper's claims hold over the settings it does not state",
+        description="Run a claims study (report: claims) on Dask, print in how many cases each of the "
+        "paper's claims holds, write claims_map.json/.csv/.png, then search for the settings where all "
+        "claims hold at once and for those closest to the paper's numbers.",
+    )
+    claims.add_argument("study", nargs="?", default="scenarios/claims.yaml",
+                        help="claims study file (default scenarios/claims.yaml)")
+    claims.add_argument("--out", help="results folder (default results/<study name>/)")
+    claims.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    claims.add_argument("--workers", type=_count("workers", 0), help="worker processes of the local cluster")
+    claims.add_argument("--no-search", dest="search", action="store_false", help="the map only, no searches")
+    claims.add_argument("--budget", type=_count("budget", 1), default=12,
+                        help="generations of differential evolution per search (default 12)")
+    claims.set_defaults(handler=_claims)
 
     sweep = commands.add_parser(
         "sweep",

@@ -155,7 +155,7 @@ def initial_states(config: FilterConfig, initial_T2) -> np.ndarray:
     if values.size < 1 or not np.all(np.isfinite(values)) or np.any(values <= 0):
         raise EstimatorConfigError("initial_T2", "at least one finite load time constant > 0 (s)", initial_T2)
     lo, hi = config.inv_T2_bounds
-    if np.any(1 / values < lo) or np.any(1 / values > hi):
+    if np.any(values > 1 / lo) or np.any(values < 1 / hi):  # 1/T2 outside [lo, hi], without overflow
         raise EstimatorConfigError(
             "initial_T2", f"values inside the bounds [{1 / hi:g}, {1 / lo:g}] s set by inv_T2_bounds", initial_T2
         )

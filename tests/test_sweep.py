@@ -157,3 +157,23 @@ def test_a_limited_extended_sweep_marks_its_claims_partial(tmp_path):
     assert "PARTIAL: 30 of 125 cases" in completed.stdout
     claims = json.loads((tmp_path / "ext" / "claims.json").read_text())
     assert claims["partial"] is True and claims["cases_finished"] == 30 and claims["cases"] == 125
+
+
+def test_a_plant_failing_on_a_worker_is_rows_with_its_error(tmp_path):
+    """The replay path keeps each trajectory on the worker that simulated it; a plant that
+    fails there (the FMU refuses T2 below its minimum) is a row with the FMU's message, on
+    the cluster as in this process."""
+    base = base_scenario(duration=1.0)
+    base["estimators"] = [{"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "0.5 T2N"]}]
+    write(tmp_path / "base.yaml", base)
+    study = write(tmp_path / "study.yaml", {"name": "refused", "base": "base.yaml",
+                                            "axes": {"plant.parameters.T2": ["1 T2N", 1.0e-9, "3 T2N"]}})
+    with dask_distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None) as cluster:
+        distributed = run_sweep(study, out=tmp_path / "dask", scheduler=cluster.scheduler_address)
+    serial = run_sweep(study, out=tmp_path / "serial", workers=0)
+    for result in (distributed, serial):
+        rows = read(result.csv)
+        assert result.failed == 1 and [r["status"] for r in rows] == ["ok", "error", "ok"]
+        assert rows[1]["error"].startswith("plant: ") and "setting parameters failed" in rows[1]["error"]
+    assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (tmp_path / "serial" / "sweep.csv").read_bytes()

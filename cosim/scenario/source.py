@@ -29,10 +29,13 @@ class ScenarioError(Exception):
         super().__init__(f"{where}: {key + ': ' if key else ''}{message}")
 
 
+EVERY = "*"  # a key part ``[*]``: every item of the list there
+
+
 def format_path(path) -> str:
     text = ""
     for part in path:
-        if isinstance(part, int):
+        if isinstance(part, int) or part == EVERY:
             text += f"[{part}]"
         else:
             text += ("." if text else "") + str(part)
@@ -148,11 +151,12 @@ def load_document(path: Path) -> Document:
     return parse_yaml(text, str(path))
 
 
-_PART = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+_PART = re.compile(r"([^.\[\]]+)|\[(\d+|\*)\]")
 
 
 def parse_key(key: str) -> tuple:
-    """``estimators[0].gamma`` or ``estimators.0.gamma`` -> ``("estimators", 0, "gamma")``."""
+    """``estimators[0].gamma`` or ``estimators.0.gamma`` -> ``("estimators", 0, "gamma")``;
+    ``estimators[*].filter.R`` -> ``("estimators", EVERY, "filter", "R")`` (every estimator)."""
     if not key or key.startswith(".") or key.endswith("."):
         raise ValueError(f"'{key}' is not a key path")
     parts = []
@@ -161,7 +165,10 @@ def parse_key(key: str) -> tuple:
         if match.start() != position and key[position:match.start()] != ".":
             raise ValueError(f"'{key}' is not a key path")
         name, index = match.groups()
-        parts.append(int(index) if index is not None else (int(name) if name.isdigit() else name))
+        if index == EVERY:
+            parts.append(EVERY)
+        else:
+            parts.append(int(index) if index is not None else (int(name) if name.isdigit() else name))
         position = match.end()
     if position != len(key):
         raise ValueError(f"'{key}' is not a key path")
@@ -181,11 +188,35 @@ def apply_override(document: Document, assignment: str) -> None:
 
 
 def set_value(document: Document, key: str, value) -> None:
-    """Set the value at a key path (``estimators[0].gamma``), creating mappings on the way."""
+    """Set the value at a key path (``estimators[0].gamma``), creating mappings on the way;
+    a ``[*]`` sets it in every item of the list there (``estimators[*].filter.R``)."""
     try:
         path = parse_key(key)
     except ValueError as exc:
         raise ScenarioError(document.file, key, None, f"--set: {exc}") from None
+    for concrete in _expand_every(document, path):
+        _set_path(document, concrete, value)
+
+
+def _expand_every(document: Document, path: tuple) -> list[tuple]:
+    """The concrete paths of ``path``, each ``[*]`` replaced by every index of its list."""
+    if EVERY not in path:
+        return [path]
+    at = path.index(EVERY)
+    target = document.data
+    for part in path[:at]:
+        try:
+            target = target[part]
+        except (KeyError, IndexError, TypeError):
+            target = None
+            break
+    if not isinstance(target, list) or not target:
+        raise ScenarioError(document.file, format_path(path[:at]), document.line_of(path[:at]),
+                            "--set: [*] needs a non-empty list here")
+    return [p for i in range(len(target)) for p in _expand_every(document, (*path[:at], i, *path[at + 1:]))]
+
+
+def _set_path(document: Document, path: tuple, value) -> None:
     target = document.data
     for depth, part in enumerate(path[:-1]):
         nxt = path[depth + 1]

@@ -87,17 +87,17 @@ def check_coverage(frame: pd.DataFrame, low: float, high: float, T2N: float) -> 
     """A sweep read with ``--sweep`` must be the design sweep of this interval: true T2 over
     it and, for each n, the members spread over it (Table 5's rule); else its cases answer
     another question."""
-    from .figure5 import SET_AXIS, T2_AXIS, _factor
+    from .figure5 import SET_AXIS, T2_AXIS, T2_factor
 
     ok = frame[frame["status"] == "ok"]
     if ok.empty or T2_AXIS not in ok or SET_AXIS not in ok:
         raise DesignError(f"expected a sweep over {T2_AXIS} and {SET_AXIS} with finished cases")
-    true = ok[T2_AXIS].map(lambda v: _factor(v, T2N))
+    true = ok[T2_AXIS].map(lambda v: T2_factor(v, T2N))
     if true.min() > low + 1e-6 or true.max() < high - 1e-6:
         raise DesignError(f"the sweep's true T2 span [{true.min():g}, {true.max():g}] T2N, not the interval "
                           f"[{low:g}, {high:g}]: run the design without --sweep")
     for sets in ok[SET_AXIS].unique():
-        members = [_factor(v, T2N) for v in json.loads(sets)]
+        members = [T2_factor(v, T2N) for v in json.loads(sets)]
         # (the study writes the sets with 6 significant digits)
         if not np.allclose(members, initial_sets(low, high, len(members)), rtol=1e-5, atol=1e-6):
             raise DesignError(f"the sweep's members {members} (n = {len(members)}) are not spread over "

@@ -27,7 +27,8 @@ T2_AXIS = "plant.parameters.T2"
 SET_AXIS = "estimators[0].initial_T2"
 
 
-def _factor(value, T2N: float) -> float:
+def T2_factor(value, T2N: float) -> float:
+    """A true-T2 axis value ("2 T2N", "2*T2N" or seconds) in multiples of T2N."""
     text = str(value)
     match = re.match(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$", text)
     return float(match.group(1)) if match else float(text) / T2N
@@ -36,7 +37,7 @@ def _factor(value, T2N: float) -> float:
 def matrices(frame: pd.DataFrame, estimator: str = "MNEKF", T2N: float = 0.203):
     ok = frame[frame["status"] == "ok"].copy()
     ok["n"] = ok[SET_AXIS].map(lambda v: len(json.loads(v)))
-    ok["T2_factor"] = ok[T2_AXIS].map(lambda v: _factor(v, T2N))
+    ok["T2_factor"] = ok[T2_AXIS].map(lambda v: T2_factor(v, T2N))
     result = {}
     for variable in VARIABLES:
         table = ok.pivot_table(index="n", columns="T2_factor", values=f"{estimator}.{variable}", aggfunc="mean")

@@ -12,7 +12,8 @@
       - {plant.parameters.T2: 2 T2N, noise.seed: 7}
     outputs: {timeseries: false}
 
-Any scenario key can be an axis (the key syntax of ``cosim run --set``). A range is
+Any scenario key can be an axis (the key syntax of ``cosim run --set``; ``[*]`` sets every
+item of a list: ``estimators[*].filter.R``). A range is
 ``{from, to, count}`` (evenly spaced, both ends included) or ``{from, to, step}``;
 ``unit: T2N`` writes its values as multiples of T2N.
 """
@@ -75,7 +76,7 @@ class Study(_Strict):
     axes: dict[str, RangeAxis | list[Any]] = {}
     cases: list[dict[str, Any]] = []
     outputs: StudyOutputs = StudyOutputs()
-    report: Literal["figure5"] | None = None
+    report: Literal["figure5", "claims"] | None = None
 
     @model_validator(mode="after")
     def _something(self):

@@ -46,8 +46,9 @@ class SweepError(Exception):
 # -- work done in the workers ---------------------------------------------------------
 
 
-def simulate_trajectory(base_file: str, values: dict) -> dict:
-    """The plant trajectory of a case: every recorded column of a run without estimators."""
+def simulate_trajectory(base_file: str, values: dict, keep: list[str] | None = None) -> dict:
+    """The plant trajectory of a case: every recorded column of a run without estimators
+    (those named in ``keep`` only, when given: what the replays read)."""
     from ..run import Simulation
     from ..run.recorder import Recorder
 
@@ -64,7 +65,7 @@ def simulate_trajectory(base_file: str, values: dict) -> dict:
         columns = {name: table[:, i] for i, name in enumerate(simulation.layout.columns)}
     if stop is not None:
         raise RuntimeError(stop.message)
-    return columns
+    return columns if keep is None else {name: columns[name] for name in keep if name in columns}
 
 
 def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict]) -> list[dict]:
@@ -173,6 +174,18 @@ class _Serial:
     def submit(self, function, *args, **_):
         return _Done(function, args)
 
+    def argument(self, future):
+        """What a later task is given for ``future``'s result: here the result itself."""
+        return future.result()
+
+    def failure(self, future) -> BaseException | None:
+        """The exception ``future``'s task raised, or None."""
+        try:
+            future.result()
+        except Exception as exc:
+            return exc
+        return None
+
     def as_completed(self, futures):
         return iter(futures)
 
@@ -181,11 +194,22 @@ class _Serial:
 
 
 class _Done:
+    """A task of :class:`_Serial`, run when its result is first asked for, then kept."""
+
     def __init__(self, function, args):
         self.function, self.args = function, args
+        self._outcome = None
 
     def result(self):
-        return self.function(*self.args)
+        if self._outcome is None:
+            try:
+                self._outcome = (True, self.function(*self.args))
+            except Exception as exc:
+                self._outcome = (False, exc)
+        ok, value = self._outcome
+        if not ok:
+            raise value
+        return value
 
 
 class _Dask:
@@ -196,6 +220,14 @@ class _Dask:
 
     def submit(self, function, *args, **kwargs):
         return self.client.submit(function, *args, **kwargs)
+
+    def argument(self, future):
+        """The future itself: a task given it reads the result where it lies, on a worker,
+        instead of the result travelling to this process and back."""
+        return future
+
+    def failure(self, future) -> BaseException | None:
+        return future.exception() if future.status == "error" else None
 
     def as_completed(self, futures):
         from dask.distributed import as_completed
@@ -213,6 +245,9 @@ class _Dask:
 # finish later. The estimate counts the co-simulated samples at a conservative 20 µs each
 # (test4's master loop with its MNEKF takes 15 µs per sample on this machine).
 SECONDS_PER_SAMPLE = 20e-6
+# A replay costs about 0.25 µs per filter and sample in the native kernel (the README's
+# "replay x64" column), more with the numpy reference: 0.4 µs is the conservative estimate.
+SECONDS_PER_REPLAYED_FILTER_SAMPLE = 0.4e-6
 CLUSTER_START_S = 2.0
 
 
@@ -228,8 +263,10 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
     count = workers or os.cpu_count() or 1
+    # CRITICAL: at shutdown a worker's last heartbeat may find the scheduler gone and log the
+    # closed connection with a traceback; a task's failure still reaches us through its future.
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     return _Dask(Client(cluster, set_as_default=False), cluster), f"Dask LocalCluster, {count} worker processes"
 
 
@@ -274,11 +311,14 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
 
 
 def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
-    """The estimated seconds of co-simulation the pending cases need (replays are cheap)."""
+    """The estimated seconds of work of the pending cases: the co-simulated samples, and on
+    the replay path the distinct trajectories plus every filter's replayed samples."""
     runs = [todo.valid[c.index] for c in pending if c.index in todo.valid]
-    if use_replay:
-        runs = list({trajectory_key(s): s for s in runs}.values())
-    return sum(s.samples for s in runs) * SECONDS_PER_SAMPLE
+    if not use_replay:
+        return sum(s.samples for s in runs) * SECONDS_PER_SAMPLE
+    trajectories = list({trajectory_key(s): s for s in runs}.values())
+    replayed = sum(s.samples * sum(e.members for e in s.estimators) for s in runs)
+    return sum(s.samples for s in trajectories) * SECONDS_PER_SAMPLE + replayed * SECONDS_PER_REPLAYED_FILTER_SAMPLE
 
 
 def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> str:
@@ -287,7 +327,10 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
     groups: dict[str, list[Case]] = {}
     for case in cases:
         groups.setdefault(trajectory_key(todo.valid[case.index]), []).append(case)
-    trajectories = _simulate_groups(pool, base_file, groups, emit)
+    keep = sorted({*metrics_module.VARIABLES,
+                   *(name for c in cases for spec in todo.valid[c.index].estimators
+                     for signal in (spec.inputs.u, spec.inputs.y) for name in (signal, f"{signal}_measured"))})
+    trajectories = _simulate_groups(pool, base_file, groups, emit, keep)
     batches: dict[tuple, list[Case]] = {}
     for key in trajectories:
         for case in groups[key]:
@@ -330,18 +373,21 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
             f"{sum(len(m) for m in batches.values())} estimator runs replayed in {len(submitted)} batched passes")
 
 
-def _simulate_groups(pool, base_file: Path, groups: dict[str, list[Case]], emit) -> dict[str, dict]:
-    """The trajectory of each group; a plant that fails makes its cases rows with the error."""
-    futures = {pool.submit(simulate_trajectory, str(base_file), members[0].values, pure=False): key
+def _simulate_groups(pool, base_file: Path, groups: dict[str, list[Case]], emit, keep: list[str]) -> dict:
+    """The trajectory of each group, as the argument the replays are given (a future on a
+    cluster: the trajectory stays on its worker); a plant that fails makes its cases rows
+    with the error."""
+    futures = {pool.submit(simulate_trajectory, str(base_file), members[0].values, keep, pure=False): key
                for key, members in groups.items()}
-    trajectories: dict[str, dict] = {}
+    trajectories: dict[str, object] = {}
     for future in pool.as_completed(list(futures)):
         key = futures[future]
-        try:
-            trajectories[key] = future.result()
-        except Exception as exc:
+        error = pool.failure(future)
+        if error is None:
+            trajectories[key] = pool.argument(future)
+        else:
             for case in groups[key]:
-                emit(case, "error", "replay", f"plant: {exc}")
+                emit(case, "error", "replay", f"plant: {error}")
     return {key: trajectories[key] for key in groups if key in trajectories}
 
 

@@ -1,6 +1,8 @@
 """Benchmark: `cosim sweep scenarios/extended.yaml` as users run it, and with 1 and 2 workers.
 
-    python tests/benchmarks/bench_sweep.py [--repeats R]
+    python tests/benchmarks/bench_sweep.py [--repeats R] [--study scenarios/claims.yaml]
+
+``--study`` benchmarks another study the same way (the claims map: 4608 cases).
 
 For the default (no ``--workers``: serial when the study is smaller than a cluster's
 start-up) and for 1 and 2 Dask workers: the wall time of the whole command (cluster start
@@ -47,13 +49,16 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--study", default="scenarios/extended.yaml", help="study file (default scenarios/extended.yaml)")
     args = parser.parse_args()
-    study = ROOT / "scenarios" / "extended.yaml"
+    study = (ROOT / args.study).resolve()
+    print(f"{study.relative_to(ROOT)}, medians of {args.repeats}")
     print(f"{'workers':>8} {'command [s]':>12} {'sweep [s]':>10} {'runs':>5} {'runs/s':>7} {'worker peak RSS [MiB]':>22}")
     folder = Path(tempfile.mkdtemp())
     result = run_sweep(study, out=folder / "default", progress=False)
+    where = "(in process)" if result.detail.find("serial") >= 0 else "(local cluster)"
     print(f"{'default':>8} {command_seconds(study, None, args.repeats):12.2f} {result.wall_time:10.2f} "
-          f"{result.executed:>5} {result.executed / result.wall_time:7.1f} {'(in process)':>22}")
+          f"{result.executed:>5} {result.executed / result.wall_time:7.1f} {where:>22}")
     for workers in (1, 2):
         command = command_seconds(study, workers, args.repeats)
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
