@@ -43,7 +43,7 @@ CASES = [
      "Q: [1, 1, 1, 1, -1]", "positive semidefinite"),
     ("reset of a missing filter", "type: MNEKF", "type: MNEKF\n  resets: [{time: 0.5, filters: [3]}]",
      "estimators[0].resets[0].filters", "resets:", "from 1 to 2"),
-    ("unknown FMU variable", "T2: 3 T2N", "T2: 3 T2N\n    J2: 4", "plant.parameters.J2", "J2: 4", "real variable"),
+    ("unknown FMU variable", "T2: 3 T2N", "T2: 3 T2N\n    J2: 4", "plant.parameters.J2", "J2: 4", "TwoMassDrive.fmu has no variable 'J2'"),
     ("unknown signal type", "type: reversal", "type: sawtooth", "signals.speed_reference.type", "type: sawtooth",
      "got 'sawtooth'"),
     ("noise of an unknown signal", "w1: 0.002", "w9: 0.002", "noise.std.w9", "w9: 0.002", "recorded signal"),

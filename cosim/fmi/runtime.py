@@ -1,17 +1,32 @@
 """An FMU stepped through fmpy.
 
 :class:`FmuRuntime` is the one small adapter between the master and fmpy: it opens an
-FMI 2.0 or 3.0 Co-Simulation FMU, resolves every variable name to its value reference
-once, keeps the FMU's log messages, and turns a failed FMI call into a
-:class:`PlantError` that quotes them.
+FMI 2.0 or 3.0 Co-Simulation FMU, resolves every variable name to a handle once, keeps the
+FMU's log messages, and turns a failed FMI call into a :class:`PlantError` that quotes them.
+
+What the bus (one float array) can carry, every variable of a numeric type: FMI 2.0 Real,
+Integer, Boolean, Enumeration; FMI 3.0 Float64, Float32, Int8 ... UInt64, Boolean,
+Enumeration. Integers are rounded to the nearest one when set, Booleans are 1.0 and 0.0 (set:
+true for any non-zero value). An FMI 3.0 array variable is addressed element by element,
+1-based and row-major like Modelica: ``y[2]``, ``A[1,3]``; its size follows the structural
+parameters (set in configuration mode before initialisation, :meth:`FmuRuntime.configure`).
+Strings, Binary and Clocks are not carried.
+
+Stepping an FMI 3.0 FMU: it is instantiated without event mode and without early return
+(FMI 3.0, 4.2: the FMU then handles its events inside ``fmi3DoStep``); an FMU that still
+returns early, or asks to terminate, stops the run with a :class:`PlantError` saying when.
 """
 
 from __future__ import annotations
 
+import difflib
+import math
 import shutil
 from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 
 # fmpy's logger proxy formats an FMU's variadic log messages in C, but it keeps one Python
@@ -53,11 +68,58 @@ class PlantError(Exception):
 
 @dataclass(frozen=True)
 class FmuVariable:
-    name: str
+    """One value the bus can exchange with the FMU: a scalar, or one element of an array."""
+
+    name: str  # "w1", or an element "y[2]"
     vr: int
     causality: str
     variability: str
     start: float | None
+    type: str = "Float64"  # the FMI type (Real, Float64, Float32, Int8 ... UInt64, Integer, Boolean, Enumeration)
+    element: int | None = None  # 0-based row-major position in its array; None for a scalar
+    size: int = 1  # the number of elements of its array
+    handle: int = -1  # what :meth:`FmuRuntime.references` returns for it: the value reference of a
+    # plain scalar (Real / Float64), a number of our own above 2**32 otherwise
+
+
+# getter/setter names by FMI type; the bus value is a float
+_ACCESSORS = {
+    "2": {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"},
+    "3": {"Float64": "Float64", "Float32": "Float32", "Int8": "Int8", "UInt8": "UInt8", "Int16": "Int16",
+          "UInt16": "UInt16", "Int32": "Int32", "UInt32": "UInt32", "Int64": "Int64", "UInt64": "UInt64",
+          "Enumeration": "Int64", "Boolean": "Boolean"},
+}
+_PLAIN = {"Real", "Float64"}
+_SPECIAL_BASE = 2**32  # above every value reference (uint32)
+
+
+def _to_fmu(kind: str, value: float):
+    """A bus value as the FMU's type wants it."""
+    if kind == "Boolean":
+        return bool(value)
+    if kind in ("Float64", "Float32", "Real"):
+        return float(value)
+    return int(round(float(value)))
+
+
+def _element_name(name: str, element: int, shape: tuple[int, ...]) -> str:
+    index, rest = [], element
+    for extent in reversed(shape):
+        index.append(rest % extent + 1)
+        rest //= extent
+    return f"{name}[{','.join(str(i) for i in reversed(index))}]"
+
+
+def _starts(start, size: int) -> list[float | None]:
+    """The start values of a variable's elements (a space-separated list for an array)."""
+    if start in (None, ""):
+        return [None] * size
+    parts = str(start).split()
+    values = []
+    for part in parts:
+        lowered = part.lower()
+        values.append(1.0 if lowered == "true" else 0.0 if lowered == "false" else float(part))
+    return values if len(values) == size else (values * size)[:size] if len(values) == 1 else [None] * size
 
 
 _PROBED: dict[tuple, str | None] = {}
@@ -108,11 +170,12 @@ class FmuRuntime:
             raise PlantError(f"{self.path}: the FMU does not support Co-Simulation")
         self.fmi_version = self.description.fmiVersion
         self.guid = self.description.guid
+        self.structural: dict[str, float] = {}  # structural parameters as configured
         self.variables: dict[str, FmuVariable] = {}
-        for v in self.description.modelVariables:
-            if v.type in ("Real", "Float64"):
-                start = float(v.start) if v.start not in (None, "") else None
-                self.variables[v.name] = FmuVariable(v.name, v.valueReference, v.causality, v.variability, start)
+        self.arrays: dict[str, str] = {}  # an array variable's name -> "Float64[3]" (its elements are variables)
+        self.unmapped: dict[str, str] = {}  # a variable the bus cannot carry -> its type
+        self._special: dict[int, FmuVariable] = {}
+        self._tabulate()
         self.log: list[str] = []
         self.instance_name = instance_name
         self._directory = extract(str(self.path))
@@ -123,6 +186,80 @@ class FmuRuntime:
         except BaseException:  # nothing of a failed FMU stays behind
             shutil.rmtree(self._directory, ignore_errors=True)
             raise
+
+    # -- variables ---------------------------------------------------------------
+
+    def _tabulate(self) -> None:
+        """Every variable the bus can carry, array elements by the current structural parameters."""
+        accessors = _ACCESSORS[self.fmi_version[0]]
+        self.variables, self.arrays, self.unmapped, self._special = {}, {}, {}, {}
+        # the values last set of every array (its start values first): an FMI 3.0 array is set
+        # whole, and getters are not allowed before initialisation
+        self._array_values: dict[int, list[float]] = {}
+        for v in self.description.modelVariables:
+            if v.type not in accessors:
+                self.unmapped[v.name] = v.type
+                continue
+            shape = tuple(self._extent(d) for d in (getattr(v, "dimensions", None) or []))
+            size = int(np.prod(shape)) if shape else 1
+            starts = _starts(v.start, size)
+            if not shape:
+                self._add(FmuVariable(v.name, v.valueReference, v.causality, v.variability, starts[0], v.type))
+                continue
+            self.arrays[v.name] = f"{v.type}[{','.join(str(n) for n in shape)}]"
+            self._array_values[v.valueReference] = [math.nan if x is None else x for x in starts]
+            for element in range(size):
+                self._add(FmuVariable(_element_name(v.name, element, shape), v.valueReference, v.causality,
+                                      v.variability, starts[element], v.type, element, size))
+
+    def _extent(self, dimension) -> int:
+        if dimension.start is not None:
+            return int(dimension.start)
+        variable = dimension.variable
+        return int(self.structural.get(variable.name, variable.start))
+
+    def _add(self, variable: FmuVariable) -> None:
+        plain = variable.type in _PLAIN and variable.element is None
+        handle = variable.vr if plain else _SPECIAL_BASE + len(self._special)
+        variable = FmuVariable(**{**variable.__dict__, "handle": handle})
+        self.variables[variable.name] = variable
+        if not plain:
+            self._special[handle] = variable
+
+    def describe(self, name: str) -> str:
+        """Why ``name`` is not a variable the bus can carry, and what there is instead."""
+        if name in self.arrays:
+            elements = [v.name for v in self.variables.values() if v.name.startswith(name + "[")]
+            return (f"{self.path.name}: {name!r} is an array ({self.arrays[name]}): map its elements, "
+                    f"{elements[0]} ... {elements[-1]}")
+        if name in self.unmapped:
+            return f"{self.path.name}: {name!r} is a {self.unmapped[name]} variable, which the bus (numbers) cannot carry"
+        # arrays listed once, with their size, not element by element
+        names = [v for v in self.variables if "[" not in v] + [f"{a}{self.arrays[a][self.arrays[a].index('['):]}"
+                                                               for a in self.arrays]
+        close = difflib.get_close_matches(name, [n.split("[")[0] for n in names], n=3, cutoff=0.6)
+        hint = f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+        listed = ", ".join(names[:20]) + (f" ... ({len(names)} in all)" if len(names) > 20 else "")
+        return f"{self.path.name} has no variable {name!r}{hint}; it has {listed}"
+
+    def configure(self, parameters: dict[str, float]) -> None:
+        """Set the structural parameters among ``parameters`` (FMI 3.0 configuration mode,
+        before initialisation); the array variables take the sizes they give."""
+        structural = {n: v for n, v in parameters.items()
+                      if n in self.variables and self.variables[n].causality == "structuralParameter"}
+        if not structural:
+            return
+        try:
+            self._slave.enterConfigurationMode()
+            self.set(self.references(structural, "structural parameter"), list(structural.values()),
+                     "setting structural parameters")
+            self._slave.exitConfigurationMode()
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"configuring {self.path.name} failed ({exc})", self.log) from None
+        self.structural.update(structural)
+        self._tabulate()
 
     # -- set-up ----------------------------------------------------------------
 
@@ -139,7 +276,8 @@ class FmuRuntime:
                 def log3(environment, status, category, message):
                     self.log.append(message.decode("utf-8", "replace"))
 
-                self._slave.instantiate(logMessage=log3)
+                # no event mode, no early return: the FMU handles its events inside doStep
+                self._slave.instantiate(logMessage=log3, eventModeUsed=False, earlyReturnAllowed=False)
                 self._get, self._set = self._slave.getFloat64, self._slave.setFloat64
             else:
                 from fmpy import calloc, free
@@ -169,16 +307,17 @@ class FmuRuntime:
             raise PlantError(f"{self.path}: cannot be instantiated ({exc})", self.log) from None
 
     def references(self, names, role: str) -> list[int]:
-        """Value references of ``names``; a name the FMU lacks is a PlantError naming it."""
+        """Handles of ``names`` for :meth:`get` and :meth:`set`; a name the FMU lacks is a
+        PlantError naming it and what there is."""
         refs = []
         for name in names:
             if name not in self.variables:
-                raise PlantError(f"{self.path.name} has no real variable '{name}' ({role})")
-            refs.append(self.variables[name].vr)
+                raise PlantError(f"{self.describe(name)} ({role})")
+            refs.append(self.variables[name].handle)
         return refs
 
     def initialise(self, parameters: dict[str, float], start: dict[str, float], start_time: float = 0.0) -> None:
-        values = {**start, **parameters}
+        values = {n: v for n, v in {**start, **parameters}.items() if n not in self.structural}
         if values:
             self.set(self.references(values, "parameter or start value"), list(values.values()), "setting parameters")
         try:
@@ -195,21 +334,72 @@ class FmuRuntime:
 
     def set(self, refs: list[int], values, what: str = "setting inputs") -> None:
         try:
-            self._set(refs, [float(v) for v in values])
+            if not self._special or self._special.keys().isdisjoint(refs):
+                self._set(refs, [float(v) for v in values])
+            else:
+                self._set_mixed(refs, values)
         except Exception as exc:
             raise PlantError(f"{what} failed ({exc})", self.log) from None
 
     def get(self, refs: list[int]) -> list[float]:
         try:
-            return self._get(refs)
+            if not self._special or self._special.keys().isdisjoint(refs):
+                return self._get(refs)
+            return self._get_mixed(refs)
         except Exception as exc:
             raise PlantError(f"reading outputs failed ({exc})", self.log) from None
 
+    def _accessor(self, kind: str, verb: str):
+        return getattr(self._slave, verb + _ACCESSORS[self.fmi_version[0]][kind])
+
+    def _groups(self, refs) -> dict[tuple[str, int, int], list[tuple[int, int | None]]]:
+        """(type, value reference, size) -> [(position in refs, element)]: one FMI call each."""
+        groups: dict[tuple[str, int, int], list] = {}
+        for position, handle in enumerate(refs):
+            variable = self._special.get(handle)
+            if variable is None:
+                groups.setdefault(("Float64" if self.fmi_version.startswith("3") else "Real", handle, 1), []).append(
+                    (position, None))
+            else:
+                groups.setdefault((variable.type, variable.vr, variable.size), []).append((position, variable.element))
+        return groups
+
+    def _get_mixed(self, refs) -> list[float]:
+        out = [0.0] * len(refs)
+        for (kind, vr, size), places in self._groups(refs).items():
+            values = self._accessor(kind, "get")([vr], size) if size > 1 else self._accessor(kind, "get")([vr])
+            for position, element in places:
+                out[position] = float(values[element or 0])
+        return out
+
+    def _set_mixed(self, refs, values) -> None:
+        values = list(values)
+        for (kind, vr, size), places in self._groups(refs).items():
+            if size > 1:  # an array is set whole: the elements not given keep their last values
+                whole = self._array_values[vr]
+                for position, element in places:
+                    whole[element] = float(values[position])
+                if any(math.isnan(v) for v in whole):
+                    name = next(v.name for v in self.variables.values() if v.vr == vr).split("[")[0]
+                    raise PlantError(f"{self.path.name}: set every element of {name} (its start values do not fit "
+                                     f"its configured size {size})")
+                self._accessor(kind, "set")([vr], [_to_fmu(kind, v) for v in whole])
+            else:
+                self._accessor(kind, "set")([vr], [_to_fmu(kind, values[places[-1][0]])])
+
     def do_step(self, time: float, step: float) -> None:
         try:
-            self._slave.doStep(time, step)
+            returned = self._slave.doStep(time, step)
         except Exception as exc:
             raise PlantError(f"doStep at t = {time:.6g} s failed ({exc})", self.log) from None
+        if self.fmi_version.startswith("3"):  # eventEncountered, terminateSimulation, earlyReturn, lastSuccessfulTime
+            _, terminate, early, last = returned
+            if terminate:
+                raise PlantError(f"{self.path.name} asked to end the simulation in the step from t = {time:.6g} s "
+                                 f"(fmi3DoStep: terminateSimulation, last successful time {last:.6g} s)", self.log)
+            if early:
+                raise PlantError(f"{self.path.name} returned early from the step at t = {time:.6g} s, at "
+                                 f"{last:.6g} s, though instantiated without early return", self.log)
 
     def close(self) -> None:
         if self._slave is not None:

@@ -262,6 +262,11 @@ def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float
     except PlantError as exc:
         raise document.error(key + ("fmu",), str(exc)) from None
     try:
+        runtime.configure(spec.parameters)  # structural parameters first: they size the arrays
+    except PlantError as exc:
+        runtime.close()
+        raise document.error(key + ("parameters",), str(exc)) from None
+    try:
         return _bind_variables(FmuUnit(name=name, runtime=runtime, key=key, spec=spec), path, document, Ts,
                                true_T2_name)
     except BaseException:
@@ -279,11 +284,10 @@ def _bind_variables(unit: FmuUnit, path: Path, document: Document, Ts: float, tr
     for group in ("inputs", "parameters", "start"):
         for variable in getattr(spec, group):
             if variable not in runtime.variables:
-                raise document.error(key + (group, variable), f"expected a real variable of {path.name}")
+                raise document.error(key + (group, variable), runtime.describe(variable))
     for bus_name, mapping in spec.outputs.items():
         if mapping.source not in runtime.variables:
-            raise document.error(key + ("outputs", bus_name),
-                                 f"expected a real variable of {path.name}, got {mapping.source!r}")
+            raise document.error(key + ("outputs", bus_name), runtime.describe(mapping.source))
     for j, event in enumerate(spec.events):
         for variable in event.set:
             if not _settable(runtime, variable):
@@ -298,8 +302,11 @@ def _bind_variables(unit: FmuUnit, path: Path, document: Document, Ts: float, tr
 
 
 def _settable(runtime: FmuRuntime, name: str) -> bool:
+    """Settable during a run: an input, or a tunable parameter (a structural one only in
+    configuration mode, before initialisation)."""
     variable = runtime.variables.get(name)
-    return variable is not None and (variable.variability == "tunable" or variable.causality == "input")
+    return variable is not None and variable.causality != "structuralParameter" and (
+        variable.variability == "tunable" or variable.causality == "input")
 
 
 def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document) -> None:
