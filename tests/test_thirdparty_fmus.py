@@ -127,3 +127,52 @@ def test_structural_parameters_are_set_in_configuration_mode(tmp_path):
     message = str(error.value)
     assert "plant.parameters" in message and "setting structural parameters failed" in message
     assert "Expected nValues >= 2 but was 1" in message and "Configuration Mode" not in message
+
+
+OUTPUTS = {"BouncingBall": {"w1": "h", "w2": "v"}, "VanDerPol": {"w1": "x0", "w2": "x1"}, "Dahlquist": {"w1": "x"},
+           "Stair": {"w1": "counter"}}
+EVERY_FMU = [(folder, fmu) for folder, fmus in (("fmi3", ("BouncingBall", "VanDerPol", "Dahlquist", "Stair")),
+                                                ("fmi2", ("BouncingBall", "VanDerPol", "Dahlquist")),
+                                                ("fmi2-me-only", ("BouncingBall", "VanDerPol", "Dahlquist")))
+             for fmu in fmus]
+
+
+@pytest.mark.parametrize("interface", ["co-simulation", "model-exchange"])
+@pytest.mark.parametrize("folder, fmu", EVERY_FMU, ids=[f"{f}/{m}" for f, m in EVERY_FMU])
+def test_every_reference_fmu_through_each_of_its_interfaces_matches_fmpy(tmp_path, folder, fmu, interface):
+    """Co-Simulation against fmpy's co-simulation; Model Exchange (CVODE, fmpy's default
+    tolerance and largest step) against fmpy's Model Exchange, events included. An ME-only
+    FMU refuses Co-Simulation with a clear error."""
+    path = FMUS / folder / f"{fmu}.fmu"
+    outputs = OUTPUTS[fmu]
+    spec = scenario(tmp_path, path, 0.1, 3.0, inputs={}, outputs=outputs)
+    if folder == "fmi2-me-only" and interface == "co-simulation":
+        with pytest.raises(ScenarioError, match=r"plant\.fmu: .*BouncingBall\.fmu has no Co-Simulation interface \(it has "
+                                                r"Model Exchange: interface: model-exchange or auto\)|no Co-Simulation"):
+            run_scenario(spec, ["plant.interface=co-simulation"], out=tmp_path / "run")
+        return
+    ours = run_scenario(spec, [f"plant.interface={interface}"], out=tmp_path / "run", figures=False)
+    kind = "CoSimulation" if interface == "co-simulation" else "ModelExchange"
+    reference = simulate_fmu(str(path), fmi_type=kind, output_interval=0.1, stop_time=3.0,
+                             output=list(outputs.values()), record_events=False)
+    assert len(reference) == len(ours.columns["time"])
+    for bus, variable in outputs.items():
+        expected = np.asarray(reference[variable], dtype=float)
+        assert np.allclose(ours.columns[bus], expected, rtol=0, atol=1e-12), (variable, np.abs(ours.columns[bus] - expected).max())
+
+
+def test_an_me_only_fmu_steps_with_auto_and_with_forward_euler(tmp_path):
+    path = FMUS / "fmi2-me-only" / "VanDerPol.fmu"
+    spec = scenario(tmp_path, path, 0.1, 2.0, inputs={}, outputs=OUTPUTS["VanDerPol"])
+    auto = run_scenario(spec, out=tmp_path / "auto", figures=False)
+    status = (tmp_path / "auto" / "run.json").read_text()
+    assert auto.complete and '"interface": "model-exchange"' in status
+    euler = run_scenario(spec, ["plant.solver={method: euler, step: 0.001}"], out=tmp_path / "euler", figures=False)
+    # fmpy's Euler takes one step per output interval: ask it for every millisecond
+    reference = simulate_fmu(str(path), fmi_type="ModelExchange", solver="Euler", output_interval=0.001,
+                             stop_time=2.0, output=["x0", "x1"], record_events=False)[::100]
+    assert np.allclose(euler.columns["w1"], reference["x0"], rtol=0, atol=1e-12)
+    # and Euler at 1 ms is not CVODE: the two runs differ, by about what Euler's error is
+    assert 1e-5 < np.abs(euler.columns["w1"] - auto.columns["w1"]).max() < 1e-1
+    with pytest.raises(ScenarioError, match=r"plant\.solver: .*method euler needs its fixed step"):
+        run_scenario(spec, ["plant.solver={method: euler}"], out=tmp_path / "bad")

@@ -1,6 +1,7 @@
 """The plant side of a run: FMUs opened through fmpy, and recordings replayed in their place."""
 
 from .recording import ROLES, Recording
-from .runtime import FmuRuntime, FmuVariable, PlantError
+from .runtime import FmuRuntime, FmuVariable, ModelExchangeRuntime, PlantError, SolverSettings, open_fmu
 
-__all__ = ["FmuRuntime", "FmuVariable", "PlantError", "ROLES", "Recording"]
+__all__ = ["FmuRuntime", "FmuVariable", "ModelExchangeRuntime", "PlantError", "ROLES", "Recording", "SolverSettings",
+           "open_fmu"]

@@ -67,6 +67,19 @@ class PlantError(Exception):
 
 
 @dataclass(frozen=True)
+class SolverSettings:
+    """How a Model Exchange FMU is integrated between communication points: fmpy's
+    ``cvode`` (SUNDIALS CVODE, BDF with variable step; fmpy's defaults: relative tolerance
+    1e-5, a largest step of a fiftieth of the run) or ``euler`` (forward Euler at ``step``)."""
+
+    method: str = "cvode"
+    relative_tolerance: float = 1e-5
+    max_step: float | None = None  # s; None: a fiftieth of the run, as fmpy.simulate_fmu
+    step: float | None = None  # s, the fixed step of euler
+    duration: float = 1.0  # s, the run's length (for max_step's default)
+
+
+@dataclass(frozen=True)
 class FmuVariable:
     """One value the bus can exchange with the FMU: a scalar, or one element of an array."""
 
@@ -125,7 +138,7 @@ def _starts(start, size: int) -> list[float | None]:
 _PROBED: dict[tuple, str | None] = {}
 
 
-def probe_binary(path: Path, directory: Path, description) -> None:
+def probe_binary(path: Path, directory: Path, description, identifier: str) -> None:
     """Load the FMU's binary in a child process first: a broken one (truncated, built for
     another system) can crash the loading process with SIGBUS, so ours must not be the
     first to try. Once per FMU file (name, size, time) and process."""
@@ -134,7 +147,6 @@ def probe_binary(path: Path, directory: Path, description) -> None:
 
     import fmpy
 
-    identifier = description.coSimulation.modelIdentifier
     folder = fmpy.platform_tuple if description.fmiVersion.startswith("3") else fmpy.platform
     binary = directory / "binaries" / folder / (identifier + fmpy.sharedLibraryExtension)
     if not binary.exists():
@@ -155,18 +167,48 @@ def probe_binary(path: Path, directory: Path, description) -> None:
         raise PlantError(_PROBED[key])
 
 
+INTERFACES = ("auto", "co-simulation", "model-exchange")
+
+
+def read_description(path: Path):
+    from fmpy import read_model_description
+
+    try:
+        return read_model_description(str(path))
+    except Exception as exc:  # fmpy raises plain exceptions for broken archives
+        raise PlantError(f"{path}: not a readable FMU ({exc})") from None
+
+
+def open_fmu(path: Path, instance_name: str = "plant", interface: str = "auto", solver=None) -> "FmuRuntime":
+    """The FMU at ``path`` as a runtime: its Co-Simulation interface, or its Model Exchange
+    interface integrated by fmpy's solvers (:class:`ModelExchangeRuntime`). ``auto`` takes
+    Co-Simulation where the FMU has it, else Model Exchange."""
+    path = Path(path)
+    description = read_description(path)
+    has_cs, has_me = description.coSimulation is not None, description.modelExchange is not None
+    if interface == "auto":
+        interface = "co-simulation" if has_cs else "model-exchange"
+    if interface == "co-simulation" and not has_cs:
+        raise PlantError(f"{path.name} has no Co-Simulation interface" + (
+            " (it has Model Exchange: interface: model-exchange or auto)" if has_me else ""))
+    if interface == "model-exchange":
+        if not has_me:
+            raise PlantError(f"{path.name} has no Model Exchange interface")
+        return ModelExchangeRuntime(path, instance_name, solver or SolverSettings(), description)
+    return FmuRuntime(path, instance_name, description)
+
+
 class FmuRuntime:
     """An instantiated, initialised co-simulation FMU with name-resolved access."""
 
-    def __init__(self, path: Path, instance_name: str = "plant"):
-        from fmpy import extract, read_model_description
+    interface = "co-simulation"
+
+    def __init__(self, path: Path, instance_name: str = "plant", description=None):
+        from fmpy import extract
 
         self.path = Path(path)
-        try:
-            self.description = read_model_description(str(self.path))
-        except Exception as exc:  # fmpy raises plain exceptions for broken archives
-            raise PlantError(f"{self.path}: not a readable FMU ({exc})") from None
-        if self.description.coSimulation is None:
+        self.description = description or read_description(self.path)
+        if self.description.coSimulation is None and self.interface == "co-simulation":
             raise PlantError(f"{self.path}: the FMU does not support Co-Simulation")
         self.fmi_version = self.description.fmiVersion
         self.guid = self.description.guid
@@ -181,7 +223,7 @@ class FmuRuntime:
         self._directory = extract(str(self.path))
         self._slave = None
         try:
-            probe_binary(self.path, Path(self._directory), self.description)
+            probe_binary(self.path, Path(self._directory), self.description, self.identifier)
             self._open()
         except BaseException:  # nothing of a failed FMU stays behind
             shutil.rmtree(self._directory, ignore_errors=True)
@@ -263,30 +305,23 @@ class FmuRuntime:
 
     # -- set-up ----------------------------------------------------------------
 
+    @property
+    def identifier(self) -> str:
+        return self.description.coSimulation.modelIdentifier
+
     def _open(self) -> None:
-        identifier = self.description.coSimulation.modelIdentifier
-        common = dict(guid=self.guid, unzipDirectory=self._directory, modelIdentifier=identifier,
+        common = dict(guid=self.guid, unzipDirectory=self._directory, modelIdentifier=self.identifier,
                       instanceName=self.instance_name)
         try:
             if self.fmi_version.startswith("3"):
-                from fmpy.fmi3 import FMU3Slave
-
-                self._slave = FMU3Slave(**common)
-
                 def log3(environment, status, category, message):
                     self.log.append(message.decode("utf-8", "replace"))
 
-                # no event mode, no early return: the FMU handles its events inside doStep
-                self._slave.instantiate(logMessage=log3, eventModeUsed=False, earlyReturnAllowed=False)
+                self._slave = self._instance3(common, log3)
                 self._get, self._set = self._slave.getFloat64, self._slave.setFloat64
             else:
                 from fmpy import calloc, free
-                from fmpy.fmi2 import (
-                    FMU2Slave,
-                    fmi2CallbackAllocateMemoryTYPE,
-                    fmi2CallbackFreeMemoryTYPE,
-                    fmi2CallbackFunctions,
-                )
+                from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions
                 from fmpy.logging import addLoggerProxy
 
                 self._environment = id(self)
@@ -298,13 +333,27 @@ class FmuRuntime:
                 self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
                 if LOGGER_PROXY:
                     addLoggerProxy(byref(self._callbacks))
-                self._slave = FMU2Slave(**common)
-                self._slave.instantiate(callbacks=self._callbacks)
+                self._slave = self._instance2(common)
                 self._get, self._set = self._slave.getReal, self._slave.setReal
         except PlantError:
             raise
         except Exception as exc:
             raise PlantError(f"{self.path}: cannot be instantiated ({exc})", self.log) from None
+
+    def _instance3(self, common: dict, log):
+        from fmpy.fmi3 import FMU3Slave
+
+        slave = FMU3Slave(**common)
+        # no event mode, no early return: the FMU handles its events inside doStep
+        slave.instantiate(logMessage=log, eventModeUsed=False, earlyReturnAllowed=False)
+        return slave
+
+    def _instance2(self, common: dict):
+        from fmpy.fmi2 import FMU2Slave
+
+        slave = FMU2Slave(**common)
+        slave.instantiate(callbacks=self._callbacks)
+        return slave
 
     def references(self, names, role: str) -> list[int]:
         """Handles of ``names`` for :meth:`get` and :meth:`set`; a name the FMU lacks is a
@@ -414,3 +463,149 @@ class FmuRuntime:
             self._slave = None
         _LOGS.pop(getattr(self, "_environment", None), None)
         shutil.rmtree(self._directory, ignore_errors=True)
+
+
+class _HeldInputs:
+    """fmpy's solvers ask an input object for its values between communication points; the
+    master holds every input over its step, so there is nothing to apply and no input event."""
+
+    def apply(self, time, continuous=True, discrete=True, after_event=False):
+        pass
+
+    def nextEvent(self, time):  # noqa: N802 (fmpy's name)
+        return math.inf
+
+
+class ModelExchangeRuntime(FmuRuntime):
+    """A Model Exchange FMU behind the interface of :class:`FmuRuntime`: ``do_step(t, h)``
+    integrates it from t to t + h with fmpy's solver, the inputs held, handling its time
+    events (``nextEventTime``), state events (event indicators, CVODE's root finding) and
+    step events (``completedIntegratorStep``) as fmpy.simulate_fmu does. After inputs that
+    changed, the solver restarts at t (the held inputs jump there); a discrete input is set
+    in event mode."""
+
+    interface = "model-exchange"
+
+    def __init__(self, path: Path, instance_name: str, solver: SolverSettings, description=None):
+        self.solver_settings = solver
+        self._solver = None
+        self._restart = False
+        super().__init__(path, instance_name, description)
+
+    @property
+    def identifier(self) -> str:
+        return self.description.modelExchange.modelIdentifier
+
+    def _instance3(self, common: dict, log):
+        from fmpy.fmi3 import FMU3Model
+
+        model = FMU3Model(**common)
+        model.instantiate(logMessage=log)
+        return model
+
+    def _instance2(self, common: dict):
+        from fmpy.fmi2 import FMU2Model
+
+        model = FMU2Model(**common)
+        model.instantiate(callbacks=self._callbacks)
+        return model
+
+    def initialise(self, parameters, start, start_time: float = 0.0) -> None:
+        super().initialise(parameters, start, start_time)
+        fmu = self._slave
+        try:
+            self._event_iteration()
+            fmu.enterContinuousTimeMode()
+            self._time = start_time
+            self._solver = self._new_solver(start_time)
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"initialisation of {self.path.name} failed ({exc})", self.log) from None
+
+    def _event_iteration(self) -> None:
+        """Update the discrete states until they settle; remember the next time event."""
+        fmu = self._slave
+        update = fmu.updateDiscreteStates if self.fmi_version.startswith("3") else fmu.newDiscreteStates
+        needed, terminate = True, False
+        while needed and not terminate:
+            needed, terminate, _, _, defined, next_time = update()
+        if terminate:
+            raise PlantError(f"{self.path.name} asked to end the simulation at an event", self.log)
+        self._next_event = next_time if defined else math.inf
+
+    def _new_solver(self, time: float):
+        fmu, settings, md = self._slave, self.solver_settings, self.description
+        fmi3 = self.fmi_version.startswith("3")
+        common = dict(nx=md.numberOfContinuousStates, nz=md.numberOfEventIndicators, get_x=fmu.getContinuousStates,
+                      set_x=fmu.setContinuousStates,
+                      get_dx=fmu.getContinuousStateDerivatives if fmi3 else fmu.getDerivatives,
+                      get_z=fmu.getEventIndicators, input=_HeldInputs())
+        if settings.method == "euler":
+            from fmpy.simulation import ForwardEuler
+
+            return ForwardEuler(**common)
+        from fmpy.sundials import CVodeSolver
+
+        max_step = settings.max_step if settings.max_step is not None else settings.duration / 50.0
+        return CVodeSolver(get_nominals=fmu.getNominalsOfContinuousStates, set_time=fmu.setTime, startTime=time,
+                           maxStep=max_step, relativeTolerance=settings.relative_tolerance, **common)
+
+    def _tabulate(self) -> None:
+        super()._tabulate()
+        self._discrete = {v.handle for v in self.variables.values() if v.variability == "discrete"}
+        self._last: dict[int, float] = {}
+
+    def set(self, refs, values, what: str = "setting inputs") -> None:
+        values = [float(v) for v in values]
+        if self._solver is not None:
+            changed = any(self._last.get(r) != v for r, v in zip(refs, values))
+            self._last.update(zip(refs, values))
+            if not changed:
+                return
+            self._restart = True
+        if self._solver is not None and not self._discrete.isdisjoint(refs):  # discrete: in event mode only
+            try:
+                self._slave.enterEventMode()
+                super().set(refs, values, what)
+                self._event_iteration()
+                self._slave.enterContinuousTimeMode()
+            except PlantError:
+                raise
+            except Exception as exc:
+                raise PlantError(f"{what} failed ({exc})", self.log) from None
+        else:
+            super().set(refs, values, what)
+
+    def do_step(self, time: float, step: float) -> None:
+        fmu, end = self._slave, time + step
+        try:
+            if self._restart:
+                self._solver.reset(time)
+                self._restart = False
+            t = time
+            while t < end and not math.isclose(t, end, rel_tol=1e-12, abs_tol=1e-12):
+                target = min(end, self._next_event)
+                if self.solver_settings.method == "euler":
+                    target = min(target, t + self.solver_settings.step)
+                state_event, _, t = self._solver.step(t, target)
+                fmu.setTime(t)
+                time_event = math.isclose(t, self._next_event, rel_tol=1e-12, abs_tol=1e-12)
+                step_event = False
+                if self.description.modelExchange.needsCompletedIntegratorStep:
+                    step_event, terminate = fmu.completedIntegratorStep()
+                    if terminate:
+                        raise PlantError(f"{self.path.name} asked to end the simulation at t = {t:.6g} s", self.log)
+                if state_event or time_event or step_event:
+                    fmu.enterEventMode()
+                    self._event_iteration()
+                    fmu.enterContinuousTimeMode()
+                    self._solver.reset(t)
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"integrating {self.path.name} from t = {time:.6g} s failed ({exc})", self.log) from None
+
+    def close(self) -> None:
+        self._solver = None
+        super().close()

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..fmi import FmuRuntime, PlantError, Recording
+from ..fmi import FmuRuntime, PlantError, Recording, SolverSettings, open_fmu
 from ..scenario import Document, Scenario
 from ..scenario.complete import read_recording
 from .bus import Bus
@@ -233,7 +233,7 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
         for name in order:
             key, spec = specs[name]
             true_T2_name = scenario.truth.T2 if name == plant.instance_name else None
-            units.append(_open(name, key, spec, base, document, scenario.step, true_T2_name))
+            units.append(_open(name, key, spec, base, document, scenario.step, true_T2_name, scenario.duration))
         for unit in units:
             for bus_name in unit.spec.outputs:
                 bus.add(bus_name)
@@ -253,12 +253,15 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
                     _info(plant_unit, units, order))
 
 
-def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float, true_T2_name) -> FmuUnit:
+def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float, true_T2_name,
+          duration: float) -> FmuUnit:
     path = base / spec.fmu
     if not path.exists():
         raise document.error(key + ("fmu",), f"expected an existing FMU file, {path.resolve()} not found")
+    solver = SolverSettings(spec.solver.method, spec.solver.relative_tolerance, spec.solver.max_step, spec.solver.step,
+                            duration)
     try:
-        runtime = FmuRuntime(path, name)
+        runtime = open_fmu(path, name, spec.interface, solver)
     except PlantError as exc:
         raise document.error(key + ("fmu",), str(exc)) from None
     try:
@@ -378,7 +381,9 @@ def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str]) -> dict:
         "fmu": str(main.path),
         "guid": main.guid,
         "fmi_version": main.fmi_version,
+        "interface": main.interface,
         "generation_tool": main.description.generationTool,
-        "components": {u.name: {"fmu": str(u.runtime.path), "guid": u.runtime.guid} for u in units},
+        "components": {u.name: {"fmu": str(u.runtime.path), "guid": u.runtime.guid, "interface": u.runtime.interface}
+                       for u in units},
         "order": order,
     }

@@ -225,10 +225,33 @@ class ParameterEvent(Strict):
 CANONICAL_OUTPUTS = ("w1", "w2", "ms", "me")
 
 
+class SolverSpec(Strict):
+    """How a Model Exchange FMU is integrated between the communication points: fmpy's
+    ``cvode`` (relative tolerance, largest step; default a fiftieth of the run) or ``euler``
+    (forward Euler at a fixed ``step``)."""
+
+    method: Literal["cvode", "euler"] = "cvode"
+    relative_tolerance: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = 1e-5
+    max_step: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    step: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+
+    @model_validator(mode="after")
+    def _euler_step(self):
+        if self.method == "euler" and self.step is None:
+            raise ValueError("method euler needs its fixed step (solver.step, s)")
+        return self
+
+
 class _FmuSpec(Strict):
-    """What every FMU of a scenario has: the file, its values, its bindings to the bus."""
+    """What every FMU of a scenario has: the file, its values, its bindings to the bus.
+
+    ``interface``: ``auto`` (Co-Simulation where the FMU has it, else Model Exchange),
+    ``co-simulation`` or ``model-exchange``; ``solver`` integrates a Model Exchange FMU.
+    """
 
     fmu: str
+    interface: Literal["auto", "co-simulation", "model-exchange"] = "auto"
+    solver: SolverSpec = SolverSpec()
     parameters: dict[str, ParameterValue] = {}
     start: dict[str, Finite] = {}
     inputs: dict[str, Mapping] = {}
