@@ -92,6 +92,23 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    from .run.check import check_scenario
+    from .scenario import ScenarioError
+
+    try:
+        problems = check_scenario(args.scenario, args.set or [])
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    for problem in problems:
+        print(problem)
+    if problems:
+        print(f"{args.scenario}: {len(problems)} problem{'s' if len(problems) > 1 else ''}", file=sys.stderr)
+        return 1
+    print(f"{args.scenario}: every mapping resolves")
+    return 0
+
+
 def _paper_tests(args: argparse.Namespace) -> int:
     from .studies.paper import run_paper_tests
     from .scenario import ScenarioError
@@ -338,6 +355,16 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="replace --out even when it holds files that are not a results folder")
     run.set_defaults(handler=_run)
+
+    check = commands.add_parser(
+        "check",
+        help="resolve a scenario's FMUs and mappings without running it",
+        description="Check every FMU, variable, causality, unit, bus name and connection of a scenario against "
+        "the FMUs' model descriptions, without instantiating anything; list every problem at once.",
+    )
+    check.add_argument("scenario", help="scenario YAML file")
+    check.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
+    check.set_defaults(handler=_check)
 
     info = commands.add_parser(
         "info",

@@ -9,6 +9,7 @@ import pytest
 from conftest import ROOT
 from cosim.run import run_scenario
 from fmu_support import LoggedFMU
+from scenario_support import cosim
 
 
 def initialised(fmu, parameters=None):
@@ -114,6 +115,13 @@ def test_a_vendor_plant_in_SI_units_swaps_in_through_the_mapping(tmp_path):
     spec["truth"] = {"T2": "2 T2N"}
     path = tmp_path / "vendor.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    # cosim check reads the units: the mapping as given resolves; a speed left unscaled and a
+    # torque mapped onto a speed are what it reports
+    assert cosim("check", path).returncode == 0
+    unscaled = cosim("check", path, "--set", "plant.outputs.w1=omegaMotor", "--set", "plant.outputs.w2=tauShaft")
+    assert unscaled.returncode == 1 and len(unscaled.stdout.strip().splitlines()) == 2
+    assert "plant.outputs.w1: unit mismatch: w1 is per unit; 'omegaMotor' of Vendor.fmu is in rad/s: give its scale" in unscaled.stdout
+    assert "plant.outputs.w2: unit mismatch: w2 is a speed (per unit); 'tauShaft' of Vendor.fmu is in N.m, a torque" in unscaled.stdout
     vendor = run_scenario(path, out=tmp_path / "vendor", figures=False)
     ours = run_scenario(ROOT / "scenarios" / "test1.yaml", ["duration=4.0"], out=tmp_path / "ours", figures=False)
     for name in ("w1", "w2", "ms", "me", "MNEKF.T2"):

@@ -19,14 +19,13 @@ returns early, or asks to terminate, stops the run with a :class:`PlantError` sa
 
 from __future__ import annotations
 
-import difflib
 import math
 import shutil
 from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+from .variables import ACCESSORS, FmuVariable, VariableTable, to_fmu
 
 
 # fmpy's logger proxy formats an FMU's variadic log messages in C, but it keeps one Python
@@ -77,62 +76,6 @@ class SolverSettings:
     max_step: float | None = None  # s; None: a fiftieth of the run, as fmpy.simulate_fmu
     step: float | None = None  # s, the fixed step of euler
     duration: float = 1.0  # s, the run's length (for max_step's default)
-
-
-@dataclass(frozen=True)
-class FmuVariable:
-    """One value the bus can exchange with the FMU: a scalar, or one element of an array."""
-
-    name: str  # "w1", or an element "y[2]"
-    vr: int
-    causality: str
-    variability: str
-    start: float | None
-    type: str = "Float64"  # the FMI type (Real, Float64, Float32, Int8 ... UInt64, Integer, Boolean, Enumeration)
-    element: int | None = None  # 0-based row-major position in its array; None for a scalar
-    size: int = 1  # the number of elements of its array
-    handle: int = -1  # what :meth:`FmuRuntime.references` returns for it: the value reference of a
-    # plain scalar (Real / Float64), a number of our own above 2**32 otherwise
-
-
-# getter/setter names by FMI type; the bus value is a float
-_ACCESSORS = {
-    "2": {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"},
-    "3": {"Float64": "Float64", "Float32": "Float32", "Int8": "Int8", "UInt8": "UInt8", "Int16": "Int16",
-          "UInt16": "UInt16", "Int32": "Int32", "UInt32": "UInt32", "Int64": "Int64", "UInt64": "UInt64",
-          "Enumeration": "Int64", "Boolean": "Boolean"},
-}
-_PLAIN = {"Real", "Float64"}
-_SPECIAL_BASE = 2**32  # above every value reference (uint32)
-
-
-def _to_fmu(kind: str, value: float):
-    """A bus value as the FMU's type wants it."""
-    if kind == "Boolean":
-        return bool(value)
-    if kind in ("Float64", "Float32", "Real"):
-        return float(value)
-    return int(round(float(value)))
-
-
-def _element_name(name: str, element: int, shape: tuple[int, ...]) -> str:
-    index, rest = [], element
-    for extent in reversed(shape):
-        index.append(rest % extent + 1)
-        rest //= extent
-    return f"{name}[{','.join(str(i) for i in reversed(index))}]"
-
-
-def _starts(start, size: int) -> list[float | None]:
-    """The start values of a variable's elements (a space-separated list for an array)."""
-    if start in (None, ""):
-        return [None] * size
-    parts = str(start).split()
-    values = []
-    for part in parts:
-        lowered = part.lower()
-        values.append(1.0 if lowered == "true" else 0.0 if lowered == "false" else float(part))
-    return values if len(values) == size else (values * size)[:size] if len(values) == 1 else [None] * size
 
 
 _PROBED: dict[tuple, str | None] = {}
@@ -233,56 +176,14 @@ class FmuRuntime:
 
     def _tabulate(self) -> None:
         """Every variable the bus can carry, array elements by the current structural parameters."""
-        accessors = _ACCESSORS[self.fmi_version[0]]
-        self.variables, self.arrays, self.unmapped, self._special = {}, {}, {}, {}
-        # the values last set of every array (its start values first): an FMI 3.0 array is set
-        # whole, and getters are not allowed before initialisation
-        self._array_values: dict[int, list[float]] = {}
-        for v in self.description.modelVariables:
-            if v.type not in accessors:
-                self.unmapped[v.name] = v.type
-                continue
-            shape = tuple(self._extent(d) for d in (getattr(v, "dimensions", None) or []))
-            size = int(np.prod(shape)) if shape else 1
-            starts = _starts(v.start, size)
-            if not shape:
-                self._add(FmuVariable(v.name, v.valueReference, v.causality, v.variability, starts[0], v.type))
-                continue
-            self.arrays[v.name] = f"{v.type}[{','.join(str(n) for n in shape)}]"
-            self._array_values[v.valueReference] = [math.nan if x is None else x for x in starts]
-            for element in range(size):
-                self._add(FmuVariable(_element_name(v.name, element, shape), v.valueReference, v.causality,
-                                      v.variability, starts[element], v.type, element, size))
-
-    def _extent(self, dimension) -> int:
-        if dimension.start is not None:
-            return int(dimension.start)
-        variable = dimension.variable
-        return int(self.structural.get(variable.name, variable.start))
-
-    def _add(self, variable: FmuVariable) -> None:
-        plain = variable.type in _PLAIN and variable.element is None
-        handle = variable.vr if plain else _SPECIAL_BASE + len(self._special)
-        variable = FmuVariable(**{**variable.__dict__, "handle": handle})
-        self.variables[variable.name] = variable
-        if not plain:
-            self._special[handle] = variable
+        table = VariableTable(self.description, self.structural, self.path.name)
+        self.table = table
+        self.variables, self.arrays, self.unmapped = table.variables, table.arrays, table.unmapped
+        self._special, self._array_values = table.special, table.array_values
 
     def describe(self, name: str) -> str:
         """Why ``name`` is not a variable the bus can carry, and what there is instead."""
-        if name in self.arrays:
-            elements = [v.name for v in self.variables.values() if v.name.startswith(name + "[")]
-            return (f"{self.path.name}: {name!r} is an array ({self.arrays[name]}): map its elements, "
-                    f"{elements[0]} ... {elements[-1]}")
-        if name in self.unmapped:
-            return f"{self.path.name}: {name!r} is a {self.unmapped[name]} variable, which the bus (numbers) cannot carry"
-        # arrays listed once, with their size, not element by element
-        names = [v for v in self.variables if "[" not in v] + [f"{a}{self.arrays[a][self.arrays[a].index('['):]}"
-                                                               for a in self.arrays]
-        close = difflib.get_close_matches(name, [n.split("[")[0] for n in names], n=3, cutoff=0.6)
-        hint = f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
-        listed = ", ".join(names[:20]) + (f" ... ({len(names)} in all)" if len(names) > 20 else "")
-        return f"{self.path.name} has no variable {name!r}{hint}; it has {listed}"
+        return self.table.describe(name)
 
     def configure(self, parameters: dict[str, float]) -> None:
         """Set the structural parameters among ``parameters`` (FMI 3.0 configuration mode,
@@ -399,7 +300,7 @@ class FmuRuntime:
             raise PlantError(f"reading outputs failed ({exc})", self.log) from None
 
     def _accessor(self, kind: str, verb: str):
-        return getattr(self._slave, verb + _ACCESSORS[self.fmi_version[0]][kind])
+        return getattr(self._slave, verb + ACCESSORS[self.fmi_version[0]][kind])
 
     def _groups(self, refs) -> dict[tuple[str, int, int], list[tuple[int, int | None]]]:
         """(type, value reference, size) -> [(position in refs, element)]: one FMI call each."""
@@ -432,9 +333,9 @@ class FmuRuntime:
                     name = next(v.name for v in self.variables.values() if v.vr == vr).split("[")[0]
                     raise PlantError(f"{self.path.name}: set every element of {name} (its start values do not fit "
                                      f"its configured size {size})")
-                self._accessor(kind, "set")([vr], [_to_fmu(kind, v) for v in whole])
+                self._accessor(kind, "set")([vr], [to_fmu(kind, v) for v in whole])
             else:
-                self._accessor(kind, "set")([vr], [_to_fmu(kind, values[places[-1][0]])])
+                self._accessor(kind, "set")([vr], [to_fmu(kind, values[places[-1][0]])])
 
     def do_step(self, time: float, step: float) -> None:
         try:

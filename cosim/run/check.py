@@ -1,0 +1,180 @@
+"""`cosim check SCENARIO`: every name of a scenario resolved against its FMUs, without a run.
+
+The scenario file is validated as `cosim run` would (a schema error is reported as there);
+then, from the model descriptions alone (nothing is instantiated, no binary is loaded), every
+problem is listed at once, one line each with its file:line and what exists instead:
+
+- an FMU file that is missing, lacks the interface asked for (``interface``), or has no
+  binary for this platform;
+- a parameter, start value, input, output or event variable the FMU does not have (with the
+  nearest names), or of the wrong causality (a parameter that is not a parameter, an input
+  that is not an input, an output that is an input, an event on a fixed parameter);
+- an input whose source is not on the bus (the bus's names listed);
+- a unit mismatch: a variable declared in a unit of another quantity than its bus name
+  (a torque onto a speed), or in an SI unit mapped with no scale onto the per-unit bus;
+- a connection from something that is not an estimate, or to something not settable.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from estimators import ESTIMATE_FIELDS
+
+from ..fmi.runtime import PlantError, read_description
+from ..fmi.units import BUS_QUANTITY, NONE, describe, dimensions
+from ..fmi.variables import VariableTable
+from ..scenario import load_scenario
+
+
+def binary_problem(path: Path, description, identifier: str) -> str | None:
+    """Why the FMU cannot run on this platform (no binary there), or None."""
+    import zipfile
+
+    import fmpy
+
+    folder = fmpy.platform_tuple if description.fmiVersion.startswith("3") else fmpy.platform
+    member = f"binaries/{folder}/{identifier}{fmpy.sharedLibraryExtension}"
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    if member in names:
+        return None
+    sources = any(n.startswith("sources/") for n in names)
+    return (f"{path.name} has no binary for this platform ({member})"
+            + ("; it has C sources: `fmpy compile` it first" if sources else ""))
+
+
+class _Checker:
+    def __init__(self, scenario, document):
+        self.scenario, self.document = scenario, document
+        self.base = Path(document.file).resolve().parent
+        self.problems: list[str] = []
+
+    def problem(self, path: tuple, message: str) -> None:
+        self.problems.append(str(self.document.error(path, message)))
+
+    def units(self):
+        plant = self.scenario.plant
+        yield ("plant",), plant.instance_name, plant
+        for i, component in enumerate(self.scenario.components):
+            yield ("components", i), component.name, component
+
+    def run(self) -> list[str]:
+        if self.scenario.plant.kind == "recording":
+            return self.problems  # a recording's columns are checked when it is loaded
+        estimates = {f"{e.name}.{f}" for e in self.scenario.estimators for f in ESTIMATE_FIELDS}
+        tables = {}
+        bus = set(self.scenario.signals) | estimates
+        for key, name, spec in self.units():
+            bus |= set(spec.outputs)
+            table = self.fmu(key, spec)
+            if table is not None:
+                tables[name] = (key, spec, table)
+        for name, (key, spec, table) in tables.items():
+            self.variables(key, spec, table, bus)
+        self.connections(tables, estimates)
+        return self.problems
+
+    def fmu(self, key: tuple, spec) -> VariableTable | None:
+        path = self.base / spec.fmu
+        if not path.exists():
+            self.problem(key + ("fmu",), f"expected an existing FMU file, {path.resolve()} not found")
+            return None
+        try:
+            description = read_description(path)
+        except PlantError as exc:
+            self.problem(key + ("fmu",), str(exc))
+            return None
+        interfaces = {"co-simulation": description.coSimulation, "model-exchange": description.modelExchange}
+        wanted = spec.interface if spec.interface != "auto" else next((i for i, e in interfaces.items() if e), None)
+        if wanted is None or interfaces[wanted] is None:
+            has = [i for i, e in interfaces.items() if e]
+            self.problem(key + ("interface",), f"{path.name} has no {wanted or 'Co-Simulation or Model Exchange'} "
+                         f"interface; it has {', '.join(has) or 'none'} (interface: auto takes what there is)")
+        else:
+            why = binary_problem(path, description, interfaces[wanted].modelIdentifier)
+            if why:
+                self.problem(key + ("fmu",), why)
+        return VariableTable(description, spec.parameters, path.name)
+
+    def variables(self, key: tuple, spec, table: VariableTable, bus: set) -> None:
+        name = table.file_name
+        for group, allowed, what in (("parameters", {"parameter", "structuralParameter"}, "a parameter"),
+                                     ("start", None, None)):
+            for variable in getattr(spec, group):
+                found = table.variables.get(variable)
+                if found is None:
+                    self.problem(key + (group, variable), table.describe(variable))
+                elif allowed and found.causality not in allowed:
+                    self.problem(key + (group, variable),
+                                 f"wrong causality: {variable!r} of {name} is {_causality(found)}, not {what}")
+        for variable, mapping in spec.inputs.items():
+            found = table.variables.get(variable)
+            if found is None:
+                self.problem(key + ("inputs", variable), table.describe(variable))
+            elif found.causality != "input":
+                self.problem(key + ("inputs", variable),
+                             f"wrong causality: {variable!r} of {name} is {_causality(found)}, not an input")
+            if mapping.source not in bus:
+                self.problem(key + ("inputs", variable), f"expected a signal, an FMU output or an estimate, got "
+                             f"{mapping.source!r}; the bus has {', '.join(sorted(bus))}")
+            elif found is not None:
+                self.unit(key + ("inputs", variable), mapping.source, found, mapping, table)
+        for bus_name, mapping in spec.outputs.items():
+            found = table.variables.get(mapping.source)
+            if found is None:
+                self.problem(key + ("outputs", bus_name), table.describe(mapping.source))
+            elif found.causality == "input":
+                self.problem(key + ("outputs", bus_name),
+                             f"wrong causality: {mapping.source!r} of {name} is an input, not an output")
+            else:
+                self.unit(key + ("outputs", bus_name), bus_name, found, mapping, table)
+        for j, event in enumerate(spec.events):
+            for variable in event.set:
+                found = table.variables.get(variable)
+                if found is None:
+                    self.problem(key + ("events", j, "set", variable), table.describe(variable))
+                elif found.causality == "structuralParameter" or not (
+                        found.variability == "tunable" or found.causality == "input"):
+                    self.problem(key + ("events", j, "set", variable),
+                                 f"expected a tunable parameter or input of {name}; {variable!r} is "
+                                 f"{_causality(found)} ({found.variability})")
+
+    def unit(self, path: tuple, bus_name: str, variable, mapping, table) -> None:
+        quantity = BUS_QUANTITY.get(bus_name)
+        dims = dimensions(variable.unit, table.description)
+        if quantity is None or dims is None or dims == NONE:
+            return
+        if dims != quantity:
+            self.problem(path, f"unit mismatch: {bus_name} is {describe(quantity)} (per unit); {variable.name!r} of "
+                         f"{table.file_name} is in {variable.unit}, {describe(dims)}")
+        elif mapping.scale == 1.0 and mapping.offset == 0.0:
+            self.problem(path, f"unit mismatch: {bus_name} is per unit; {variable.name!r} of {table.file_name} is in "
+                         f"{variable.unit}: give its scale (the per-unit base, e.g. scale: 1/151.8 for a rated "
+                         "speed of 151.8 rad/s)")
+
+    def connections(self, tables: dict, estimates: set) -> None:
+        for j, connection in enumerate(self.scenario.connections):
+            if connection.source not in estimates:
+                self.problem(("connections", j, "from"), f"expected an estimate, got {connection.source!r}; the "
+                             f"estimates are {', '.join(sorted(estimates)) or '(none)'}")
+            unit, _, variable = connection.target.partition(".")
+            entry = tables.get(unit)
+            found = entry[2].variables.get(variable) if entry else None
+            if found is None or found.causality == "structuralParameter" or not (
+                    found.variability == "tunable" or found.causality == "input"):
+                self.problem(("connections", j, "to"), f"expected '<FMU>.<tunable parameter or input>', got "
+                             f"{connection.target!r}" + (f"; {entry[2].describe(variable)}" if entry and found is None
+                                                          else ""))
+
+
+def _causality(variable) -> str:
+    causality = variable.causality or "local"
+    return {"input": "an input", "output": "an output", "independent": "the independent variable"}.get(
+        causality, f"a {causality}")
+
+
+def check_scenario(path, overrides=()) -> list[str]:
+    """Every problem of the scenario's FMU bindings, one line each (empty: all resolve)."""
+    scenario, document = load_scenario(path, list(overrides))
+    return _Checker(scenario, document).run()

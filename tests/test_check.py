@@ -1,0 +1,63 @@
+"""`cosim check SCENARIO`: every problem of a scenario's FMU bindings in one pass, nothing run."""
+
+from __future__ import annotations
+
+import zipfile
+
+from conftest import ROOT
+from scenario_support import cosim, write
+
+FMUS = ROOT / "tests" / "data" / "thirdparty-fmus"
+
+
+def without_binaries(source, target):
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(target, "w") as new:
+        for info in old.infolist():
+            if not info.filename.startswith("binaries/"):
+                new.writestr(info, old.read(info.filename))
+    return target
+
+
+def test_every_problem_is_listed_in_one_pass_with_its_line(tmp_path):
+    spec = {
+        "name": "broken", "step": 0.005, "duration": 1.0,
+        "plant": {"fmu": str(ROOT / "fmus" / "TwoMassPlant.fmu"),
+                  "parameters": {"T2": "2 T2N", "J9": 1.0},                      # a missing variable
+                  "inputs": {"me": "me", "mL": "load_torque", "w1": "speed_reference"},  # w1 is an output
+                  "outputs": {"w1": "w1", "w2": "w2", "ms": "ms"}},
+        "components": [
+            {"name": "ball", "fmu": str(FMUS / "fmi2" / "BouncingBall.fmu"), "outputs": {"me": "h"}},  # a length
+            {"name": "vdp", "fmu": str(FMUS / "fmi2-me-only" / "VanDerPol.fmu"), "interface": "co-simulation"},
+            {"name": "dq", "fmu": str(without_binaries(FMUS / "fmi2" / "Dahlquist.fmu", tmp_path / "Dahlquist.fmu"))},
+        ],
+        "signals": {"speed_reference": {"type": "constant", "value": 1.0},
+                    "load_torque": {"type": "constant", "value": 0.0}},
+        "estimators": [{"name": "NEKF", "type": "NEKF", "initial_T2": "2 T2N"}],
+    }
+    path = write(tmp_path / "broken.yaml", spec)
+    completed = cosim("check", path)
+    assert completed.returncode == 1 and "Traceback" not in completed.stderr
+    lines = completed.stdout.strip().splitlines()
+    assert len(lines) == 5, lines
+    text = "\n".join(lines)
+    assert "plant.parameters.J9: TwoMassPlant.fmu has no variable 'J9'" in text and "it has T1, T2" in text
+    assert "plant.inputs.w1: wrong causality: 'w1' of TwoMassPlant.fmu is an output, not an input" in text
+    assert ("components[0].outputs.me: unit mismatch: me is a torque (per unit); 'h' of BouncingBall.fmu is in m, "
+            "of dimension m") in text
+    assert "components[1].interface: VanDerPol.fmu has no co-simulation interface; it has model-exchange" in text
+    assert "components[2].fmu: Dahlquist.fmu has no binary for this platform" in text and "fmpy compile" in text
+    assert all(line.startswith(str(path)) for line in lines)  # each with its file (and line)
+    assert "5 problems" in completed.stderr
+
+
+def test_a_scenario_that_resolves_and_an_SI_speed_without_its_scale(tmp_path):
+    completed = cosim("check", ROOT / "scenarios" / "test4.yaml")
+    assert completed.returncode == 0 and "every mapping resolves" in completed.stdout
+    spec = {"name": "si", "step": 0.1, "duration": 1.0,
+            "plant": {"fmu": str(FMUS / "fmi3" / "BouncingBall.fmu"), "inputs": {}, "outputs": {"w1": "v"}},
+            "truth": {"mL": None, "T2": None}, "estimators": []}
+    completed = cosim("check", write(tmp_path / "si.yaml", spec))
+    # v is in m/s: a speed of another kind than rad/s, but of the dimension 1/s only with rad; m/s is not 1/s
+    assert completed.returncode == 1 and "unit mismatch: w1 is a speed (per unit); 'v' of BouncingBall.fmu is in m/s" in completed.stdout
+    bad = cosim("check", ROOT / "scenarios" / "test4.yaml", "--set", "plant.fmu=nowhere.fmu")
+    assert bad.returncode == 1 and "plant.fmu: expected an existing FMU file" in bad.stdout
