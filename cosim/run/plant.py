@@ -111,6 +111,7 @@ class FmuUnit:
     inputs: Mapped | None = None
     outputs: Mapped | None = None
     refresh: Mapped | None = None  # inputs from FMUs later in the order, set again before doStep
+    external: Mapped | None = None  # inputs from no FMU (signals, estimates): parallel coupling sets them first at t_0
     events: list[Event] = field(default_factory=list)
     links: list[Link] = field(default_factory=list)
     next_event: int = 0
@@ -121,8 +122,10 @@ class FmuStage:
 
     measured = None  # FMUs give true values: the measured copies come from the noise alone
 
-    def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict):
+    def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict,
+                 parallel: bool = False):
         self.units = units
+        self.parallel = parallel
         # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none
         sources = list(truth_slots)
         sources[ML] = mL_slot
@@ -131,7 +134,16 @@ class FmuStage:
         self.info = info
 
     def publish(self, k: int, t: float, values: np.ndarray) -> None:
+        """Events, connections and inputs of t_k to every FMU, and their outputs of t_k to the
+        bus: unit by unit in the order (sequential), or every output first, read on the
+        inputs of the previous step, then every input (parallel)."""
         try:
+            if self.parallel:
+                for unit in self.units:
+                    if k == 0 and unit.external:  # no previous step: the outputs of t_0 see its signals
+                        unit.runtime.set(unit.external.refs, unit.external.from_bus(values))
+                    if unit.outputs:
+                        unit.outputs.to_bus(unit.runtime.get(unit.outputs.refs), values)
             for unit in self.units:
                 runtime = unit.runtime
                 while unit.next_event < len(unit.events) and unit.events[unit.next_event].sample <= k:
@@ -148,7 +160,7 @@ class FmuStage:
                             self.true_T2 = value
                 if unit.inputs:
                     runtime.set(unit.inputs.refs, unit.inputs.from_bus(values))
-                if unit.outputs:
+                if unit.outputs and not self.parallel:
                     unit.outputs.to_bus(runtime.get(unit.outputs.refs), values)
         except PlantError as exc:
             raise PlantFailure(k, t, exc) from None
@@ -237,7 +249,7 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
         for unit in units:
             for bus_name in unit.spec.outputs:
                 bus.add(bus_name)
-        _bind_inputs(units, bus, document)
+        _bind_inputs(units, bus, document, scenario.coupling == "parallel")
         plant_unit = units[order.index(plant.instance_name)]
         _bind_connections(scenario, document, units, plant_unit, bus, estimates)
         for unit in units:
@@ -249,8 +261,9 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
         for unit in units:
             unit.runtime.close()
         raise
-    return FmuStage(units, [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus), _initial_T2(scenario, plant_unit),
-                    _info(plant_unit, units, order))
+    return FmuStage(units, [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus),
+                    _initial_T2(scenario, plant_unit), _info(plant_unit, units, order, scenario.coupling),
+                    scenario.coupling == "parallel")
 
 
 def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float, true_T2_name,
@@ -312,8 +325,9 @@ def _settable(runtime: FmuRuntime, name: str) -> bool:
         variable.variability == "tunable" or variable.causality == "input")
 
 
-def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document) -> None:
-    """Every input's source on the bus; those from an FMU later in the order are refreshed."""
+def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document, parallel: bool) -> None:
+    """Every input's source on the bus; those from an FMU later in the order are refreshed
+    (sequential coupling; in parallel coupling every input is set after every output is read)."""
     position = {}
     for index, unit in enumerate(units):
         unit.outputs.slots = np.array([bus.slots[n] for n in unit.spec.outputs], dtype=int)
@@ -328,7 +342,9 @@ def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document) -> None:
                                      f"the bus has {bus.available()}")
         unit.inputs = Mapped.of(unit.runtime.references(list(unit.spec.inputs), "input"),
                                 [bus.slots[m.source] for m in mappings], mappings)
-        unit.refresh = unit.inputs.subset([j for j, m in enumerate(mappings) if position.get(m.source, -1) > index])
+        unit.refresh = unit.inputs.subset([] if parallel else
+                                          [j for j, m in enumerate(mappings) if position.get(m.source, -1) > index])
+        unit.external = unit.inputs.subset([j for j, m in enumerate(mappings) if m.source not in position])
 
 
 def _bind_connections(scenario, document, units, plant_unit, bus, estimates) -> None:
@@ -375,7 +391,7 @@ def _initial_T2(scenario: Scenario, plant_unit: FmuUnit) -> float:
     return variable.start if variable and variable.start is not None else math.nan
 
 
-def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str]) -> dict:
+def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str], coupling: str) -> dict:
     main = plant_unit.runtime
     return {
         "fmu": str(main.path),
@@ -386,4 +402,5 @@ def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str]) -> dict:
         "components": {u.name: {"fmu": str(u.runtime.path), "guid": u.runtime.guid, "interface": u.runtime.interface}
                        for u in units},
         "order": order,
+        "coupling": coupling,
     }

@@ -565,6 +565,10 @@ class Scenario(Strict):
     noise: NoiseSpec = NoiseSpec()
     components: list[FmuComponent] = []
     order: list[str] | None = None
+    # sequential: the FMUs visited in `order`, each reading what the earlier ones wrote at t_k;
+    # parallel: every FMU's outputs of t_k read first, then every input set (Jacobi, as OSP
+    # libcosim and Vico ecos step)
+    coupling: Literal["sequential", "parallel"] = "sequential"
     estimators: list[Estimator] = Field(default_factory=list)
     connections: list[Connection] = []
     outputs: OutputsSpec = OutputsSpec()
