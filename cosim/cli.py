@@ -19,6 +19,7 @@ PROJECT_FMUS = (
     ("TwoMassDrive.StateController", "TwoMassController"),
     ("TwoMassDrive.AdaptiveStateController", "AdaptiveController"),
     ("TwoMassDrive.AdaptiveDrive", "AdaptiveDrive"),
+    ("SIDrive.TwoInertias", "SITwoInertias"),
 )
 
 

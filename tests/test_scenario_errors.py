@@ -26,7 +26,7 @@ def line_of(text: str, needle: str) -> int:
 
 CASES = [
     # (description, replace this, with this, key in message, needle for the line, expected text)
-    ("unknown key", "duration: 1.0", "duration: 1.0\nspeed: 3", "speed", "speed: 3", "unknown key"),
+    ("unknown key", "duration: 1.0", "duration: 1.0\nvelocity: 3", "velocity", "velocity: 3", "unknown key"),
     ("wrong type", "duration: 1.0", "duration: long", "duration", "duration: long", "valid number"),
     ("Ts <= 0", "step: 0.005", "step: 0", "step", "step: 0", "greater than 0"),
     ("negative step", "step: 0.005", "step: -0.005", "step", "step: -0.005", "greater than 0"),

@@ -55,8 +55,8 @@ def test_fmi3_arrays_map_element_wise_and_match_fmpy(tmp_path):
     assert np.ptp(got[:, 2]) > 0.5  # the stepped input moves y[3]
 
 
-@pytest.mark.parametrize("fmu, outputs", [("BouncingBall", {"w1": "h", "w2": "v"}), ("Stair", {"w1": "counter"}),
-                                          ("VanDerPol", {"w1": "x0", "w2": "x1"})])
+@pytest.mark.parametrize("fmu, outputs", [("BouncingBall", {"h": "h", "v": "v"}), ("Stair", {"counter": "counter"}),
+                                          ("VanDerPol", {"x0": "x0", "x1": "x1"})])
 def test_fmi3_fmus_with_events_match_fmpy(tmp_path, fmu, outputs):
     """BouncingBall (state events), Stair (time events, an Int32 output): the FMU handles its
     events inside doStep (no event mode), as in fmpy's own co-simulation."""
@@ -67,7 +67,7 @@ def test_fmi3_fmus_with_events_match_fmpy(tmp_path, fmu, outputs):
     for bus, variable in outputs.items():
         assert np.array_equal(ours.columns[bus], np.asarray(reference[variable], dtype=float)), variable
     if fmu == "Stair":
-        assert ours.columns["w1"][-1] > ours.columns["w1"][0]  # it counted
+        assert ours.columns["counter"][-1] > ours.columns["counter"][0]  # it counted
 
 
 @pytest.mark.parametrize("version", ["fmi3", "fmi2"])
@@ -129,8 +129,9 @@ def test_structural_parameters_are_set_in_configuration_mode(tmp_path):
     assert "Expected nValues >= 2 but was 1" in message and "Configuration Mode" not in message
 
 
-OUTPUTS = {"BouncingBall": {"w1": "h", "w2": "v"}, "VanDerPol": {"w1": "x0", "w2": "x1"}, "Dahlquist": {"w1": "x"},
-           "Stair": {"w1": "counter"}}
+# the bus names are their own (a speed or torque name of the drive would ask for a speed's or torque's unit)
+OUTPUTS = {"BouncingBall": {"h": "h", "v": "v"}, "VanDerPol": {"x0": "x0", "x1": "x1"}, "Dahlquist": {"x": "x"},
+           "Stair": {"counter": "counter"}}
 EVERY_FMU = [(folder, fmu) for folder, fmus in (("fmi3", ("BouncingBall", "VanDerPol", "Dahlquist", "Stair")),
                                                 ("fmi2", ("BouncingBall", "VanDerPol", "Dahlquist")),
                                                 ("fmi2-me-only", ("BouncingBall", "VanDerPol", "Dahlquist")))
@@ -171,8 +172,8 @@ def test_an_me_only_fmu_steps_with_auto_and_with_forward_euler(tmp_path):
     # fmpy's Euler takes one step per output interval: ask it for every millisecond
     reference = simulate_fmu(str(path), fmi_type="ModelExchange", solver="Euler", output_interval=0.001,
                              stop_time=2.0, output=["x0", "x1"], record_events=False)[::100]
-    assert np.allclose(euler.columns["w1"], reference["x0"], rtol=0, atol=1e-12)
+    assert np.allclose(euler.columns["x0"], reference["x0"], rtol=0, atol=1e-12)
     # and Euler at 1 ms is not CVODE: the two runs differ, by about what Euler's error is
-    assert 1e-5 < np.abs(euler.columns["w1"] - auto.columns["w1"]).max() < 1e-1
+    assert 1e-5 < np.abs(euler.columns["x0"] - auto.columns["x0"]).max() < 1e-1
     with pytest.raises(ScenarioError, match=r"plant\.solver: .*method euler needs its fixed step"):
         run_scenario(spec, ["plant.solver={method: euler}"], out=tmp_path / "bad")

@@ -133,6 +133,28 @@ def write_failed_status(folder: Path, scenario: Scenario, recorded: Recorded, re
         pass  # a full disk: the folder keeps the recording and no run.json claims completeness
 
 
+PLANT_MISMATCH = 0.05  # a filter's T1 or Tc this far from the plant's is said
+
+
+def mechanics_warnings(estimators, plant_info: dict) -> list[str]:
+    """A filter whose T1 or Tc differs from the plant's (``plant.mechanics``) by more than 5 %:
+    its model is not the plant's, and its T2 takes up the difference."""
+    plant = plant_info.get("mechanics") or {}
+    found = []
+    for estimator in estimators:
+        config = getattr(estimator, "config", None)
+        for name in ("T1", "Tc"):
+            truth = plant.get(name)
+            if config is None or truth is None or not np.isfinite(truth):
+                continue
+            ours = getattr(config, name)
+            if abs(ours / truth - 1) > PLANT_MISMATCH:
+                found.append(f"{estimator.name}: the filters' {name} = {ours:.4g} s differs from the plant's "
+                             f"{truth:.4g} s by {100 * (ours / truth - 1):+.0f} %: T2 absorbs the difference; "
+                             f"set filter.{name} (or {name}: plant)")
+    return found
+
+
 class OutputWriter:
     """Writes the results folder of one run: time series, metrics, resolved scenario, figures, run.json."""
 
@@ -154,6 +176,7 @@ class OutputWriter:
         problems += self._clipped(recorded)
         self.identification = self._trust(recorded)
         problems += self.identification.warnings
+        problems += mechanics_warnings(self.estimators, recorded.plant_info)
         # The caller gets the columns in memory for runs of moderate size; a long run is read
         # from its files (everything else below works chunk by chunk).
         columns = None
@@ -206,7 +229,8 @@ class OutputWriter:
         index = {name: i for i, name in enumerate(recorded.columns)}
         T2 = {label: sample[:, index[f"{label}.T2"]] for label in labels}
         weights = {label: sample[-1, index[f"{label}.weight"]] for label in labels if f"{label}.weight" in index}
-        return identify(sample[:, index["time"]], T2, weights, self.estimators)
+        return identify(sample[:, index["time"]], T2, weights, self.estimators).with_inertia(
+            recorded.plant_info.get("base"))
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
         metrics = {

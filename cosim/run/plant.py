@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fmi import FmuRuntime, PlantError, Recording, SolverSettings, open_fmu
+from ..fmi.mechanics import Mechanics, MechanicsError, plant_mechanics, to_per_unit
 from ..scenario import Document, Scenario
 from ..scenario.complete import read_recording
 from .bus import Bus
@@ -244,13 +245,15 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
     try:
         for name in order:
             key, spec = specs[name]
-            true_T2_name = scenario.truth.T2 if name == plant.instance_name else None
-            units.append(_open(name, key, spec, base, document, scenario.step, true_T2_name, scenario.duration))
+            units.append(_open(name, key, spec, base, document, scenario.duration))
+        plant_unit = units[order.index(plant.instance_name)]
+        mechanics, true_T2 = _plant_mechanics(scenario, document, plant_unit)
+        for unit in units:
+            _bind_variables(unit, document, scenario.step, true_T2 if unit is plant_unit else None, plant.base)
         for unit in units:
             for bus_name in unit.spec.outputs:
                 bus.add(bus_name)
-        _bind_inputs(units, bus, document, scenario.coupling == "parallel")
-        plant_unit = units[order.index(plant.instance_name)]
+        _bind_inputs(units, bus, document, scenario.coupling == "parallel", plant.base)
         _bind_connections(scenario, document, units, plant_unit, bus, estimates)
         for unit in units:
             try:
@@ -261,13 +264,35 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
         for unit in units:
             unit.runtime.close()
         raise
+    info = {**_info(plant_unit, units, order, scenario.coupling), "mechanics": mechanics.values,
+            "base": None if plant.base is None else {"speed": plant.base.speed, "torque": plant.base.torque}}
     return FmuStage(units, [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus),
-                    _initial_T2(scenario, plant_unit), _info(plant_unit, units, order, scenario.coupling),
-                    scenario.coupling == "parallel")
+                    _initial_T2(scenario, plant_unit, true_T2), info, scenario.coupling == "parallel")
 
 
-def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float, true_T2_name,
-          duration: float) -> FmuUnit:
+@dataclass(frozen=True)
+class TrueT2:
+    """The plant parameter that is the true T2, and how its value becomes seconds (an inertia
+    in kg·m² through the drive's base, see :mod:`cosim.fmi.mechanics`)."""
+
+    parameter: str | None
+    to_seconds: object  # (value) -> T2 in s
+
+
+def _plant_mechanics(scenario: Scenario, document: Document, plant_unit: FmuUnit) -> tuple[Mechanics, TrueT2]:
+    try:
+        mechanics = plant_mechanics(plant_unit.runtime.table, scenario.plant)
+    except MechanicsError as exc:
+        raise document.error(("plant",) + exc.key, str(exc)) from None
+    name = scenario.truth.T2
+    if isinstance(name, str) and "T2" not in scenario.truth.model_fields_set and "T2" in mechanics.names:
+        name = mechanics.names["T2"]  # the load side's parameter is the truth unless the file says otherwise
+    which = mechanics.which(name) if isinstance(name, str) else None
+    convert = (lambda value, w=which: mechanics.per_unit(w, value)) if which else float
+    return mechanics, TrueT2(name if isinstance(name, str) else None, convert)
+
+
+def _open(name: str, key: tuple, spec, base: Path, document: Document, duration: float) -> FmuUnit:
     path = base / spec.fmu
     if not path.exists():
         raise document.error(key + ("fmu",), f"expected an existing FMU file, {path.resolve()} not found")
@@ -282,21 +307,18 @@ def _open(name: str, key: tuple, spec, base: Path, document: Document, Ts: float
     except PlantError as exc:
         runtime.close()
         raise document.error(key + ("parameters",), str(exc)) from None
-    try:
-        return _bind_variables(FmuUnit(name=name, runtime=runtime, key=key, spec=spec), path, document, Ts,
-                               true_T2_name)
-    except BaseException:
-        runtime.close()
-        raise
+    return FmuUnit(name=name, runtime=runtime, key=key, spec=spec)
 
 
-def _bind_variables(unit: FmuUnit, path: Path, document: Document, Ts: float, true_T2_name) -> FmuUnit:
+def _bind_variables(unit: FmuUnit, document: Document, Ts: float, true_T2: TrueT2 | None, drive_base) -> FmuUnit:
     """Check the spec's variable names against the FMU and resolve them to value references.
 
-    ``true_T2_name`` is the plant's parameter that is the true T2 (None for other FMUs):
-    an event that sets it changes the recorded truth from then on.
+    ``true_T2`` is the plant's parameter that is the true T2 (None for other FMUs): an event
+    that sets it changes the recorded truth from then on. ``drive_base`` converts outputs in
+    physical units to per unit.
     """
     runtime, key, spec = unit.runtime, unit.key, unit.spec
+    path = runtime.path
     for group in ("inputs", "parameters", "start"):
         for variable in getattr(spec, group):
             if variable not in runtime.variables:
@@ -309,12 +331,21 @@ def _bind_variables(unit: FmuUnit, path: Path, document: Document, Ts: float, tr
             if not _settable(runtime, variable):
                 raise document.error(key + ("events", j, "set", variable),
                                      f"expected a tunable parameter or input of {path.name}")
-    unit.outputs = Mapped.of(runtime.references([m.source for m in spec.outputs.values()], "output"), [],
-                             list(spec.outputs.values()))
+    outputs = [_per_unit(document, key + ("outputs", bus_name), mapping, bus_name, runtime.variables[mapping.source],
+                         runtime, drive_base, into_fmu=False) for bus_name, mapping in spec.outputs.items()]
+    unit.outputs = Mapped.of(runtime.references([m.source for m in outputs], "output"), [], outputs)
+    name = true_T2.parameter if true_T2 else None
     unit.events = sorted((Event(int(math.ceil(e.time / Ts - 1e-9)), runtime.references(list(e.set), "event"),
-                                list(e.set.values()), e.set.get(true_T2_name) if true_T2_name else None)
+                                list(e.set.values()), true_T2.to_seconds(e.set[name]) if name in e.set else None)
                           for e in spec.events), key=lambda e: e.sample)
     return unit
+
+
+def _per_unit(document: Document, key: tuple, mapping, bus_name: str, variable, runtime, drive_base, into_fmu: bool):
+    try:
+        return to_per_unit(mapping, bus_name, variable, runtime.table, drive_base, into_fmu)
+    except MechanicsError as exc:
+        raise document.error(key, str(exc)) from None
 
 
 def _settable(runtime: FmuRuntime, name: str) -> bool:
@@ -325,7 +356,7 @@ def _settable(runtime: FmuRuntime, name: str) -> bool:
         variable.variability == "tunable" or variable.causality == "input")
 
 
-def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document, parallel: bool) -> None:
+def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document, parallel: bool, drive_base) -> None:
     """Every input's source on the bus; those from an FMU later in the order are refreshed
     (sequential coupling; in parallel coupling every input is set after every output is read)."""
     position = {}
@@ -340,6 +371,8 @@ def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document, parallel: b
                 raise document.error(unit.key + ("inputs", input_name),
                                      f"expected a signal, an FMU output or an estimate, got {mapping.source!r}; "
                                      f"the bus has {bus.available()}")
+        mappings = [_per_unit(document, unit.key + ("inputs", name), m, m.source, unit.runtime.variables[name],
+                              unit.runtime, drive_base, into_fmu=True) for name, m in unit.spec.inputs.items()]
         unit.inputs = Mapped.of(unit.runtime.references(list(unit.spec.inputs), "input"),
                                 [bus.slots[m.source] for m in mappings], mappings)
         unit.refresh = unit.inputs.subset([] if parallel else
@@ -379,16 +412,16 @@ def _mL_slot(scenario: Scenario, document: Document, bus: Bus) -> int:
     return bus.slots[name]
 
 
-def _initial_T2(scenario: Scenario, plant_unit: FmuUnit) -> float:
-    name = scenario.truth.T2
+def _initial_T2(scenario: Scenario, plant_unit: FmuUnit, true_T2: TrueT2) -> float:
+    if isinstance(scenario.truth.T2, float):
+        return scenario.truth.T2
+    name = true_T2.parameter
     if name is None:
         return math.nan
-    if isinstance(name, float):
-        return name
     if name in scenario.plant.parameters:
-        return scenario.plant.parameters[name]
+        return true_T2.to_seconds(scenario.plant.parameters[name])
     variable = plant_unit.runtime.variables.get(name)
-    return variable.start if variable and variable.start is not None else math.nan
+    return true_T2.to_seconds(variable.start) if variable and variable.start is not None else math.nan
 
 
 def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str], coupling: str) -> dict:

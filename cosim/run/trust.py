@@ -42,6 +42,16 @@ class Identification:
     warnings: list[str] = field(default_factory=list)
     estimates: dict[str, dict] = field(default_factory=dict)
 
+    def with_inertia(self, base: dict | None) -> "Identification":
+        """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²) on a drive
+        with a base (``plant.base``)."""
+        if base:
+            for estimate in self.estimates.values():
+                estimate["J_load_kg_m2"] = estimate["T2"] * base["torque"] / base["speed"]
+                std = estimate["T2_std"]
+                estimate["J_load_std_kg_m2"] = None if std is None else std * base["torque"] / base["speed"]
+        return self
+
     def as_json(self) -> dict:
         return {"trusted": not self.warnings, "warnings": self.warnings, "T2": self.estimates}
 
@@ -51,7 +61,8 @@ class Identification:
         for name, estimate in self.estimates.items():
             std = estimate["T2_std"]
             band = "" if std is None else f" ± {200 * std / estimate['T2']:.1f} % (2σ)"
-            out.append(f"{name}: T2 = {estimate['T2']:.4g} s{band}")
+            inertia = f", load inertia {estimate['J_load_kg_m2']:.4g} kg·m²" if "J_load_kg_m2" in estimate else ""
+            out.append(f"{name}: T2 = {estimate['T2']:.4g} s{band}{inertia}")
         return out
 
 

@@ -30,6 +30,7 @@ NOISE_FREE_R = 1e-8
 
 
 def complete(scenario: Scenario, document: Document) -> Scenario:
+    scenario = _plant_time_constants(scenario, document)
     recording = read_recording(scenario, document) if scenario.plant.kind == "recording" else None
     if scenario.duration is None:
         if recording is None:
@@ -45,6 +46,38 @@ def complete(scenario: Scenario, document: Document) -> Scenario:
             R = _noise_variance(scenario, document, recording, i, spec.inputs.y)
             spec = spec.model_copy(update={"filter": spec.filter.model_copy(update={"R": R})})
         estimators.append(spec)
+    return scenario.model_copy(update={"estimators": estimators})
+
+
+def _plant_time_constants(scenario: Scenario, document: Document) -> Scenario:
+    """``T1: plant`` / ``Tc: plant`` in a filter: the plant's, from ``plant.mechanics``
+    (inertias and stiffness through ``plant.base``; :mod:`cosim.fmi.mechanics`)."""
+    wanted = [(i, k) for i, spec in enumerate(scenario.estimators) for k in ("T1", "Tc")
+              if getattr(getattr(spec, "filter", None), k, None) == "plant"]
+    if not wanted:
+        return scenario
+    from ..fmi.mechanics import MechanicsError, plant_mechanics
+    from ..fmi.runtime import PlantError, read_description
+    from ..fmi.variables import VariableTable
+
+    i, k = wanted[0]
+    if scenario.plant.kind != "fmu":
+        raise document.error(("estimators", i, "filter", k), "expected a time constant in s: 'plant' needs a plant FMU")
+    path = Path(document.file).resolve().parent / scenario.plant.fmu
+    try:
+        table = VariableTable(read_description(path), scenario.plant.parameters, path.name)
+        mechanics = plant_mechanics(table, scenario.plant)
+    except PlantError as exc:
+        raise document.error(("plant", "fmu"), str(exc)) from None
+    except MechanicsError as exc:
+        raise document.error(("plant",) + exc.key, str(exc)) from None
+    estimators = list(scenario.estimators)
+    for i, k in wanted:
+        if not math.isfinite(mechanics.values.get(k, math.nan)):
+            raise document.error(("estimators", i, "filter", k), f"expected a time constant in s: 'plant' needs "
+                                 f"plant.mechanics.{k} (the FMU parameter that is {k})")
+        spec = estimators[i]
+        estimators[i] = spec.model_copy(update={"filter": spec.filter.model_copy(update={k: mechanics.values[k]})})
     return scenario.model_copy(update={"estimators": estimators})
 
 

@@ -198,6 +198,16 @@ class Mapping(Strict):
     source: str
     scale: Scalar = 1.0
     offset: Scalar = 0.0
+    unit: str | None = None  # the FMU variable's unit when its FMU declares none (rad/s, rpm, N.m)
+
+
+class DriveBase(Strict):
+    """The drive's 1 pu: its rated speed (rad/s) and torque (N·m). With it, every mapping of a
+    speed or torque in physical units is converted from the variable's unit, and an inertia
+    or stiffness becomes the per-unit model's time constant."""
+
+    speed: Annotated[float, BeforeValidator(_arithmetic), Field(gt=0, allow_inf_nan=False)]
+    torque: Annotated[float, BeforeValidator(_arithmetic), Field(gt=0, allow_inf_nan=False)]
 
 
 def _mapping(value):
@@ -267,10 +277,19 @@ class _FmuSpec(Strict):
 
 
 class FmuPlant(_FmuSpec):
-    """The plant FMU; by default wired as the project's drive FMU."""
+    """The plant FMU; by default wired as the project's drive FMU.
+
+    ``base``: the drive's 1 pu (:class:`DriveBase`). ``mechanics``: which of the FMU's
+    parameters are the motor side's (``T1``), the load side's (``T2``) and the shaft's
+    (``Tc``): time constants in s, or with ``base`` inertias in kg·m² and a stiffness in
+    N·m/rad. The load side's is then the truth's T2, and filters may take ``T1: plant``,
+    ``Tc: plant``.
+    """
 
     kind: ClassVar[str] = "fmu"
     instance_name: str = "plant"
+    base: DriveBase | None = None
+    mechanics: dict[Literal["T1", "T2", "Tc"], str] = {}
     inputs: dict[str, Mapping] = Field(
         default_factory=lambda: {
             "wRef": Mapping(source="speed_reference"),
@@ -343,8 +362,8 @@ class FilterSpec(Strict):
     the variance read off the measurement (:func:`estimators.measurement_noise_variance`).
     """
 
-    T1: PositiveFloat = 0.203
-    Tc: PositiveFloat = 0.0026
+    T1: PositiveFloat | Literal["plant"] = 0.203  # "plant": the plant's (plant.mechanics)
+    Tc: PositiveFloat | Literal["plant"] = 0.0026
     Q: list[Finite] | list[list[Finite]] = list(DEFAULT_Q)
     R: Annotated[PositiveFloat | Literal["auto"], BeforeValidator(_variance_or_auto)] = "auto"
     P0: list[Finite] | list[list[Finite]] = list(DEFAULT_P0)
@@ -355,8 +374,8 @@ class FilterSpec(Strict):
     def config(self, Ts: float) -> FilterConfig:
         """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
         ``R: auto`` has been resolved when the scenario was loaded (:mod:`cosim.scenario.complete`)."""
-        if self.R == "auto":
-            raise ValueError("R: auto is resolved from the run's noise before the filters are built")
+        if "auto" in (self.R,) or "plant" in (self.T1, self.Tc):
+            raise ValueError("R: auto and T1/Tc: plant are resolved when the scenario is loaded")
         return FilterConfig(
             T1=self.T1,
             Tc=self.Tc,
