@@ -56,7 +56,7 @@ def _build_fmu(args: argparse.Namespace) -> int:
     for model, identifier, output in targets:
         try:
             options = BuildOptions(model=model, roots=roots, output=output, identifier=identifier,
-                                   internal_step=args.internal_step)
+                                   internal_step=args.internal_step, interface=args.interface)
             path = build_fmu(options)
         except ModelError as exc:
             raise UserError(exc.one_line()) from None
@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     build = commands.add_parser(
         "build-fmu",
-        help="build an FMI 2.0 Co-Simulation FMU from a Modelica model",
+        help="build an FMI 2.0 FMU (Co-Simulation, Model Exchange or both) from a Modelica model",
         description=(
             "Flatten a Modelica model with rumoca, generate C with sympy and compile it with "
             "fmpy's build tooling. Without --model: rebuild the project's FMUs in fmus/ from modelica/."
@@ -340,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="step of the FMU's internal RK4 integrator (default %(default)s s)",
     )
+    build.add_argument("--interface", choices=("cs", "me", "both"), default="cs",
+                       help="cs: Co-Simulation (default, the project's FMUs), me: Model Exchange (the importer "
+                            "integrates), both")
     build.set_defaults(handler=_build_fmu)
 
     run = commands.add_parser(

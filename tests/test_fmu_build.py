@@ -270,3 +270,33 @@ def test_model_structure_declares_the_direct_dependencies(drive_fmu):
     assert outputs["w1"] == {"plant.w1"}  # a state: no direct feedthrough
     derivatives = {u.variable.name: {d.name for d in u.dependencies} for u in description.derivatives}
     assert derivatives["der(plant.w2)"] == {"plant.ms", "mL"}  # Eq. (2): T2 dw2/dt = ms - mL
+
+
+@pytest.mark.parametrize("interface", ["me", "both"])
+def test_our_plant_as_model_exchange_gives_test4s_metrics(project_root, tmp_path, interface):
+    """`cosim build-fmu --interface me|both`: the plant integrated by fmpy's CVODE (relative
+    tolerance 1e-8) instead of the FMU's RK4 gives test 4's Eq. (15) errors within 1e-4 of
+    the committed Co-Simulation FMU's; the Co-Simulation half of a "both" FMU is that FMU."""
+    fmu = tmp_path / "TwoMassPlant.fmu"
+    completed = cosim("build-fmu", "--model", "TwoMassDrive.Plant", "--identifier", "TwoMassPlant",
+                      "--interface", interface, "-o", str(fmu), "--modelica-path", str(MODELICA))
+    assert completed.returncode == 0, completed.stderr
+    assert validate_fmu(str(fmu)) == []
+    description = read_model_description(str(fmu))
+    assert description.modelExchange is not None and (description.coSimulation is not None) == (interface == "both")
+    from cosim.run import run_scenario
+
+    scenario = project_root / "scenarios" / "test4.yaml"
+    reference = run_scenario(scenario, out=tmp_path / "cs", figures=False)
+    me = run_scenario(scenario, [f"plant.fmu={fmu}", "plant.interface=model-exchange",
+                                 "plant.solver={relative_tolerance: 1.0e-8, max_step: 0.001}"], out=tmp_path / "me",
+                      figures=False)
+    status = (tmp_path / "me" / "run.json").read_text()
+    assert '"interface": "model-exchange"' in status
+    for variable, value in reference.absolute["MNEKF"].items():
+        assert me.absolute["MNEKF"][variable] == pytest.approx(value, rel=1e-4), variable
+    assert np.abs(me.columns["w1"] - reference.columns["w1"]).max() < 1e-5
+    if interface == "both":
+        cs = run_scenario(scenario, [f"plant.fmu={fmu}", "plant.interface=co-simulation"], out=tmp_path / "cs2",
+                          figures=False)
+        assert np.array_equal(cs.columns["w1"], reference.columns["w1"])

@@ -40,6 +40,9 @@ SOURCE_FILE = "all.c"
 GUID_PLACEHOLDER = "@GUID@"
 
 
+INTERFACES = ("cs", "me", "both")
+
+
 @dataclass(frozen=True)
 class BuildOptions:
     """What to build: the model, where its package lives, and the integrator step.
@@ -55,12 +58,19 @@ class BuildOptions:
     identifier: str | None = None
     internal_step: float = 2.5e-4
     compile: bool = True
+    interface: str = "cs"  # "cs", "me" (Model Exchange) or "both"
 
     def __post_init__(self):
         if not self.model or not all(part.isidentifier() for part in self.model.split(".")):
             raise ModelError(f"model name '{self.model}' is not a Modelica class name")
         if not (self.internal_step > 0):
             raise ModelError(f"internal step must be positive, got {self.internal_step}")
+        if self.interface not in INTERFACES:
+            raise ModelError(f"interface must be one of {', '.join(INTERFACES)}, got {self.interface!r}")
+
+    @property
+    def interfaces(self) -> tuple[str, ...]:
+        return ("me", "cs") if self.interface == "both" else (self.interface,)
 
 
 def _model_file(model: str, roots: tuple[Path, ...]) -> Path:
@@ -105,12 +115,16 @@ def generate_sources(options: BuildOptions) -> dict[str, str]:
         experiment=flat.experiment,
         source_file=SOURCE_FILE,
         dependencies=system.dependencies(),
+        interfaces=options.interfaces,
     )
+    # a Co-Simulation FMU needs no definition (the framework's default); others say what they provide
+    defines = "" if options.interfaces == ("cs",) else "".join(
+        f"#define MODEL_HAS_{i.upper()}\n" for i in options.interfaces)
     files = {
         "sources/model.c": model_c,
         "sources/" + SOURCE_FILE: (
             "/* The FMU's single translation unit: the generated model, then the shared framework. */\n"
-            '#include "model.c"\n#include "fmi2_framework.c"\n'
+            + defines + '#include "model.c"\n#include "fmi2_framework.c"\n'
         ),
         "sources/buildDescription.xml": build_description_xml(identifier, SOURCE_FILE),
     }

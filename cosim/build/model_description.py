@@ -36,6 +36,7 @@ def model_description_xml(
     source_file: str,
     variable_step: bool = True,
     dependencies: dict[str, list[str]] | None = None,
+    interfaces: tuple[str, ...] = ("cs",),
 ) -> str:
     """The XML text of ``modelDescription.xml``.
 
@@ -55,24 +56,25 @@ def model_description_xml(
             "numberOfEventIndicators": "0",
         },
     )
-    cs = ET.SubElement(
-        root,
-        "CoSimulation",
-        {
-            "modelIdentifier": identifier,
-            "needsExecutionTool": "false",
+    common = {"modelIdentifier": identifier, "needsExecutionTool": "false"}
+    capabilities = {"canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "false",
+                    "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+                    "providesDirectionalDerivative": "false"}
+    elements = []
+    if "me" in interfaces:  # the schema's order: ModelExchange before CoSimulation
+        elements.append(ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true",
+                                                              **capabilities}))
+    if "cs" in interfaces:
+        elements.append(ET.SubElement(root, "CoSimulation", {
+            **common,
             "canHandleVariableCommunicationStepSize": "true" if variable_step else "false",
             "canInterpolateInputs": "false",
             "canRunAsynchronuously": "false",
-            "canBeInstantiatedOnlyOncePerProcess": "false",
-            "canNotUseMemoryManagementFunctions": "false",
-            "canGetAndSetFMUstate": "true",
-            "canSerializeFMUstate": "true",
-            "providesDirectionalDerivative": "false",
-        },
-    )
-    files = ET.SubElement(cs, "SourceFiles")
-    ET.SubElement(files, "File", {"name": source_file})
+            **capabilities,
+        }))
+    for element in elements:
+        files = ET.SubElement(element, "SourceFiles")
+        ET.SubElement(files, "File", {"name": source_file})
 
     units = sorted({v.unit for v in layout if v.unit})
     if units:

@@ -23,8 +23,17 @@ typedef enum {
     MODE_INITIALIZATION = 2,
     MODE_STEP_COMPLETE = 4,
     MODE_TERMINATED = 8,
-    MODE_ERROR = 16
+    MODE_ERROR = 16,
+    MODE_EVENT = 32,      /* Model Exchange */
+    MODE_CONTINUOUS = 64  /* Model Exchange: continuous-time mode */
 } fmu_mode_t;
+
+/* A model file built for one interface defines MODEL_HAS_CS and/or MODEL_HAS_ME; without
+   either it is a Co-Simulation FMU, as before the Model Exchange interface existed. */
+#if !defined(MODEL_HAS_CS) && !defined(MODEL_HAS_ME)
+#define MODEL_HAS_CS
+#endif
+#define MODE_RUNNING (MODE_STEP_COMPLETE | MODE_EVENT | MODE_CONTINUOUS)
 
 #define STATE_MAGIC 0x4D4E454Bu /* "MNEK" */
 /* One fmi2DoStep integrates at most this many RK4 steps (250 s at the default 0.25 ms, about
@@ -44,6 +53,7 @@ typedef struct {
 
 typedef struct {
     fmu_snapshot_t s;
+    fmi2Type type;
     int outputs_valid;
     int logging_on;
     unsigned log_categories; /* LOG_* bits enabled by fmi2SetDebugLogging */
@@ -64,6 +74,8 @@ static const char *mode_name(fmu_mode_t mode)
     case MODE_INITIALIZATION: return "initialization";
     case MODE_STEP_COMPLETE: return "step complete";
     case MODE_TERMINATED: return "terminated";
+    case MODE_EVENT: return "event";
+    case MODE_CONTINUOUS: return "continuous time";
     default: return "error";
     }
 }
@@ -227,13 +239,23 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     strcpy(c->instance_name, instanceName);
-    if (fmuType != fmi2CoSimulation) {
-        log_message(c, fmi2Error, "logStatusError",
-                    "fmi2Instantiate: this FMU supports Co-Simulation only");
-        release(c->instance_name);
-        release(c);
-        return NULL;
+    {
+        int supported = 0;
+#ifdef MODEL_HAS_CS
+        supported |= fmuType == fmi2CoSimulation;
+#endif
+#if defined(MODEL_HAS_ME) && !defined(MODEL_DISCRETE)
+        supported |= fmuType == fmi2ModelExchange;
+#endif
+        if (!supported) {
+            log_message(c, fmi2Error, "logStatusError", "fmi2Instantiate: this FMU does not support %s",
+                        fmuType == fmi2CoSimulation ? "Co-Simulation" : "Model Exchange");
+            release(c->instance_name);
+            release(c);
+            return NULL;
+        }
     }
+    c->type = fmuType;
     if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
         log_message(c, fmi2Error, "logStatusError",
                     "fmi2Instantiate: GUID '%s' does not match the FMU's '%s'",
@@ -299,7 +321,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
     }
 #endif
     evaluate(c);
-    c->s.mode = MODE_STEP_COMPLETE;
+    c->s.mode = c->type == fmi2ModelExchange ? MODE_EVENT : MODE_STEP_COMPLETE;
     log_message(c, fmi2OK, "logAll", "initialised at t = %g s", c->s.time);
     return fmi2OK;
 }
@@ -307,7 +329,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 fmi2Status fmi2Terminate(fmi2Component component)
 {
     fmu_instance_t *c = (fmu_instance_t *)component;
-    if (!check_mode(c, "fmi2Terminate", MODE_STEP_COMPLETE)) return fmi2Error;
+    if (!check_mode(c, "fmi2Terminate", MODE_RUNNING)) return fmi2Error;
     c->s.mode = MODE_TERMINATED;
     return fmi2OK;
 }
@@ -346,7 +368,7 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
     fmu_instance_t *c = (fmu_instance_t *)component;
     size_t i;
     /* FMI 2.0: not before initialisation mode, when the values are not yet consistent */
-    if (!check_mode(c, "fmi2GetReal", MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_TERMINATED | MODE_ERROR))
+    if (!check_mode(c, "fmi2GetReal", MODE_INITIALIZATION | MODE_RUNNING | MODE_TERMINATED | MODE_ERROR))
         return fmi2Error;
     if (!valid_references(c, "fmi2GetReal", vr, nvr, N_REALS)) return fmi2Error;
     if (nvr > 0 && value == NULL) FAIL(c, "fmi2GetReal: value array is NULL");
@@ -363,8 +385,10 @@ static int settable(fmu_kind_t kind, fmu_mode_t mode)
 {
     switch (kind) {
     case KIND_TUNABLE_PARAMETER:
+        /* Model Exchange: a tunable parameter changes at an event only */
+        return (mode & (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE | MODE_EVENT)) != 0;
     case KIND_INPUT:
-        return (mode & (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE)) != 0;
+        return (mode & (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_RUNNING)) != 0;
     case KIND_FIXED_PARAMETER:
     case KIND_STATE:
         return (mode & (MODE_INSTANTIATED | MODE_INITIALIZATION)) != 0;
@@ -379,8 +403,7 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
     fmu_instance_t *c = (fmu_instance_t *)component;
     size_t i;
     int parameters_changed = 0;
-    if (!check_mode(c, "fmi2SetReal",
-                    MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP_COMPLETE))
+    if (!check_mode(c, "fmi2SetReal", MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_RUNNING))
         return fmi2Error;
     if (!valid_references(c, "fmi2SetReal", vr, nvr, N_REALS)) return fmi2Error;
     if (nvr > 0 && value == NULL) FAIL(c, "fmi2SetReal: value array is NULL");
@@ -684,4 +707,133 @@ fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s,
     (void)value;
     FAIL((fmu_instance_t *)component, "fmi2GetStringStatus: status kind %d is not provided",
          (int)s);
+}
+
+/* ---------------------------------------------------------------- model exchange
+ *
+ * The importer integrates the states; the model has no events (no event indicators, no
+ * time events, no step events), so an event iteration ends at once.
+ */
+
+fmi2Status fmi2EnterEventMode(fmi2Component component)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    if (!check_mode(c, "fmi2EnterEventMode", MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
+    c->s.mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component component, fmi2EventInfo *info)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    if (!check_mode(c, "fmi2NewDiscreteStates", MODE_EVENT)) return fmi2Error;
+    if (info == NULL) FAIL(c, "fmi2NewDiscreteStates: event info is NULL");
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component component)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    if (!check_mode(c, "fmi2EnterContinuousTimeMode", MODE_EVENT)) return fmi2Error;
+    c->s.mode = MODE_CONTINUOUS;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component component, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!check_mode(c, "fmi2CompletedIntegratorStep", MODE_CONTINUOUS)) return fmi2Error;
+    if (enterEventMode == NULL || terminateSimulation == NULL)
+        FAIL(c, "fmi2CompletedIntegratorStep: a result pointer is NULL");
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component component, fmi2Real time)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    if (!check_mode(c, "fmi2SetTime", MODE_EVENT | MODE_CONTINUOUS)) return fmi2Error;
+    if (!isfinite(time)) FAIL(c, "fmi2SetTime: time is not finite");
+    c->s.time = time;
+    c->outputs_valid = 0;
+    return fmi2OK;
+}
+
+static int state_count(fmu_instance_t *c, const char *function, const void *array, size_t n)
+{
+    if (n != (size_t)N_STATES) {
+        log_message(c, fmi2Error, "logStatusError", "%s: %u values given, the model has %d states", function,
+                    (unsigned int)n, N_STATES);
+        return 0;
+    }
+    if (n > 0 && array == NULL) {
+        log_message(c, fmi2Error, "logStatusError", "%s: the array is NULL", function);
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], size_t nx)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    size_t i;
+    if (!check_mode(c, "fmi2SetContinuousStates", MODE_CONTINUOUS)) return fmi2Error;
+    if (!state_count(c, "fmi2SetContinuousStates", x, nx)) return fmi2Error;
+    for (i = 0; i < nx; i++) {
+        if (!isfinite(x[i])) FAIL(c, "fmi2SetContinuousStates: %s is not finite", VARIABLES[STATE_VRS[i]].name);
+        c->s.r[STATE_VRS[i]] = x[i];
+    }
+    c->outputs_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component component, fmi2Real x[], size_t nx)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    size_t i;
+    if (!check_mode(c, "fmi2GetContinuousStates", MODE_INITIALIZATION | MODE_RUNNING | MODE_TERMINATED))
+        return fmi2Error;
+    if (!state_count(c, "fmi2GetContinuousStates", x, nx)) return fmi2Error;
+    for (i = 0; i < nx; i++) x[i] = c->s.r[STATE_VRS[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], size_t nx)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    size_t i;
+    if (!check_mode(c, "fmi2GetDerivatives", MODE_INITIALIZATION | MODE_RUNNING | MODE_TERMINATED))
+        return fmi2Error;
+    if (!state_count(c, "fmi2GetDerivatives", derivatives, nx)) return fmi2Error;
+    if (!c->outputs_valid) evaluate(c);
+    for (i = 0; i < nx; i++) derivatives[i] = c->s.r[DERIVATIVE_VRS[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component component, fmi2Real eventIndicators[], size_t ni)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    (void)eventIndicators;
+    if (c == NULL) return fmi2Error;
+    if (ni != 0) FAIL(c, "fmi2GetEventIndicators: %u asked for, the model has none", (unsigned int)ni);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component component, fmi2Real x_nominal[], size_t nx)
+{
+    fmu_instance_t *c = (fmu_instance_t *)component;
+    size_t i;
+    if (c == NULL) return fmi2Error;
+    if (!state_count(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) return fmi2Error;
+    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
 }
