@@ -56,7 +56,8 @@ def _build_fmu(args: argparse.Namespace) -> int:
     for model, identifier, output in targets:
         try:
             options = BuildOptions(model=model, roots=roots, output=output, identifier=identifier,
-                                   internal_step=args.internal_step, interface=args.interface)
+                                   internal_step=args.internal_step, interface=args.interface,
+                                   fmi_version=args.fmi_version)
             path = build_fmu(options)
         except ModelError as exc:
             raise UserError(exc.one_line()) from None
@@ -343,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--interface", choices=("cs", "me", "both"), default="cs",
                        help="cs: Co-Simulation (default, the project's FMUs), me: Model Exchange (the importer "
                             "integrates), both")
+    build.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                       help="2 (default, the project's FMUs) or 3: FMI 3.0 Co-Simulation")
     build.set_defaults(handler=_build_fmu)
 
     run = commands.add_parser(

@@ -300,3 +300,42 @@ def test_our_plant_as_model_exchange_gives_test4s_metrics(project_root, tmp_path
         cs = run_scenario(scenario, [f"plant.fmu={fmu}", "plant.interface=co-simulation"], out=tmp_path / "cs2",
                           figures=False)
         assert np.array_equal(cs.columns["w1"], reference.columns["w1"])
+
+
+def test_our_plant_as_fmi3_co_simulation_gives_test4_bit_for_bit(project_root, tmp_path):
+    """`cosim build-fmu --fmi-version 3`: the FMI 3.0 adapter over the same framework. It
+    validates, fmpy simulates it, every FMI 3.0 function it does not provide refuses with a
+    message, and test 4 on it is bit for bit test 4 on the FMI 2.0 FMU."""
+    fmu = tmp_path / "TwoMassPlant.fmu"
+    completed = cosim("build-fmu", "--model", "TwoMassDrive.Plant", "--identifier", "TwoMassPlant",
+                      "--fmi-version", "3", "-o", str(fmu), "--modelica-path", str(MODELICA))
+    assert completed.returncode == 0, completed.stderr
+    assert validate_fmu(str(fmu)) == []
+    description = read_model_description(str(fmu))
+    assert description.fmiVersion == "3.0" and description.coSimulation is not None
+    assert any(v.name == "time" and v.causality == "independent" for v in description.modelVariables)
+    from fmpy import simulate_fmu
+
+    result = simulate_fmu(str(fmu), start_values={"T2": 0.406}, input=np.array(
+        [(0.0, 1.0, 0.0), (1.0, 1.0, 0.0)], dtype=[("time", float), ("me", float), ("mL", float)]),
+        output=["w1", "w2"], stop_time=1.0, output_interval=0.005)
+    assert result["w1"][-1] > 1.0  # a unit torque for 1 s accelerates T1 + T2 = 0.609 s to 1.64 pu
+    from cosim.run import run_scenario
+
+    scenario = project_root / "scenarios" / "test4.yaml"
+    reference = run_scenario(scenario, out=tmp_path / "fmi2", figures=False)
+    fmi3 = run_scenario(scenario, [f"plant.fmu={fmu}"], out=tmp_path / "fmi3", figures=False)
+    assert '"fmi_version": "3.0"' in (tmp_path / "fmi3" / "run.json").read_text()
+    for name in ("w1", "w2", "ms", "me", "MNEKF.T2"):
+        assert np.array_equal(fmi3.columns[name], reference.columns[name]), name
+    # what the FMU does not provide refuses with a message (an FMI 3.0 importer may call it)
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    messages = []
+    slave = FMU3Slave(guid=description.guid, unzipDirectory=extract(str(fmu)), modelIdentifier="TwoMassPlant")
+    slave.instantiate(logMessage=lambda env, status, category, message: messages.append(message.decode()))
+    with pytest.raises(Exception):
+        slave.enterEventMode()
+    assert "fmi3EnterEventMode is not provided by this FMU" in messages
+    slave.freeInstance()

@@ -26,6 +26,7 @@ from .causalize import causalize
 from .codegen import build_layout, generate_model_c
 from .errors import ModelError
 from .flat import load_flat_model
+from .fmi3 import model_description_xml3, refusals_c
 from .model_description import build_description_xml, model_description_xml
 
 FRAMEWORK_DIR = Path(__file__).parent / "c"
@@ -36,6 +37,7 @@ FRAMEWORK_FILES = (
     "fmi2FunctionTypes.h",
     "fmi2TypesPlatform.h",
 )
+FMI3_FILES = ("fmi3_adapter.c", "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 SOURCE_FILE = "all.c"
 GUID_PLACEHOLDER = "@GUID@"
 
@@ -59,6 +61,7 @@ class BuildOptions:
     internal_step: float = 2.5e-4
     compile: bool = True
     interface: str = "cs"  # "cs", "me" (Model Exchange) or "both"
+    fmi_version: int = 2  # 3: FMI 3.0 Co-Simulation (the FMI 2.0 framework under an adapter)
 
     def __post_init__(self):
         if not self.model or not all(part.isidentifier() for part in self.model.split(".")):
@@ -67,6 +70,10 @@ class BuildOptions:
             raise ModelError(f"internal step must be positive, got {self.internal_step}")
         if self.interface not in INTERFACES:
             raise ModelError(f"interface must be one of {', '.join(INTERFACES)}, got {self.interface!r}")
+        if self.fmi_version not in (2, 3):
+            raise ModelError(f"FMI version must be 2 or 3, got {self.fmi_version!r}")
+        if self.fmi_version == 3 and self.interface != "cs":
+            raise ModelError("an FMI 3.0 FMU is built for Co-Simulation only (--interface cs)")
 
     @property
     def interfaces(self) -> tuple[str, ...]:
@@ -120,16 +127,20 @@ def generate_sources(options: BuildOptions) -> dict[str, str]:
     # a Co-Simulation FMU needs no definition (the framework's default); others say what they provide
     defines = "" if options.interfaces == ("cs",) else "".join(
         f"#define MODEL_HAS_{i.upper()}\n" for i in options.interfaces)
+    adapter = '#include "fmi3_adapter.c"\n#include "fmi3_refusals.c"\n' if options.fmi_version == 3 else ""
     files = {
         "sources/model.c": model_c,
         "sources/" + SOURCE_FILE: (
             "/* The FMU's single translation unit: the generated model, then the shared framework. */\n"
-            + defines + '#include "model.c"\n#include "fmi2_framework.c"\n'
+            + defines + '#include "model.c"\n#include "fmi2_framework.c"\n' + adapter
         ),
         "sources/buildDescription.xml": build_description_xml(identifier, SOURCE_FILE),
     }
-    for name in FRAMEWORK_FILES:
+    for name in FRAMEWORK_FILES + (FMI3_FILES if options.fmi_version == 3 else ()):
         files["sources/" + name] = (FRAMEWORK_DIR / name).read_text(encoding="utf-8")
+    if options.fmi_version == 3:
+        files["sources/fmi3_refusals.c"] = refusals_c()
+        description = model_description_xml3(description)
     top = options.model.split(".")[0]
     package_dir = model_file.parent if model_file.name == "package.mo" else None
     if package_dir is not None:
