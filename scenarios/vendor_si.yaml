@@ -5,8 +5,8 @@
 #    Every mapped speed and torque is converted from the FMU's declared unit (no scales here).
 #  - plant.mechanics: which FMU parameters are the motor inertia (T1), the load inertia (T2, the
 #    truth) and the shaft stiffness (Tc); T = J w_N / M_N, Tc = M_N / (c w_N).
-#  - the filters take T1 and Tc from the plant (T1: plant, Tc: plant); the run warns when a
-#    filter's T1 or Tc is more than 5 % from the plant's.
+#  - the controller and the filters take T1 and Tc from the plant (T1: plant, Tc: plant); the run
+#    warns when a filter's T1 or Tc is more than 5 % from the plant's.
 #  - the identified T2 is also reported as the load inertia in kg·m² (summary, run.json).
 # What to change for your own FMU: the file, base, mechanics and the variable names.
 name: vendor_si
@@ -24,6 +24,7 @@ plant:
 components:
   - name: controller
     fmu: ../fmus/TwoMassController.fmu
+    parameters: {T1: plant, Tc: plant}  # designed for the plant's motor and shaft (and for T2N)
     inputs: {wRef: speed_reference, w1: w1, w2: w2, ms: ms}
     outputs: {me: me}
 order: [plant, controller]

@@ -29,6 +29,7 @@ def test_vendor_si_identifies_the_load_inertia_and_equals_the_per_unit_plant(tmp
     # SI model's J1, J2, c gives the same estimates
     T1, Tc = 0.004413 * SPEED / TORQUE, TORQUE / (8.3612 * SPEED)
     per_unit = run_scenario(VENDOR, ["plant.fmu=../fmus/TwoMassPlant.fmu", "plant.base=null", "plant.mechanics={}",
+                                     f"components[0].parameters={{T1: {T1!r}, Tc: {Tc!r}}}",
                                      f"plant.parameters={{T1: {T1!r}, T2: {T2!r}, Tc: {Tc!r}}}",
                                      "plant.inputs={me: me, mL: load_torque}", "plant.outputs={w1: w1, w2: w2, ms: ms}",
                                      f"estimators[0].filter={{T1: {T1!r}, Tc: {Tc!r}}}"],
@@ -55,6 +56,17 @@ def test_unit_mistakes_are_errors_at_their_key(tmp_path):
         run_scenario(VENDOR, ["plant.outputs.w1={source: omegaMotor, scale: 1/151.8}"], out=tmp_path / "b")
     with pytest.raises(ScenarioError, match=r"plant\.outputs\.w1: w1 is per unit; 'omegaMotor' of SITwoInertias\.fmu "
                                             r"is in rad/s: give plant\.base \(rated speed and torque\) or the mapping's scale"):
-        run_scenario(VENDOR, ["plant.base=null", "plant.mechanics={}", "estimators[0].filter={}"], out=tmp_path / "c")
+        run_scenario(VENDOR, ["plant.base=null", "plant.mechanics={}", "estimators[0].filter={}",
+                              "components[0].parameters={}"], out=tmp_path / "c")
     with pytest.raises(ScenarioError, match=r"plant\.mechanics\.T2: SITwoInertias\.fmu has no variable 'J3'"):
         run_scenario(VENDOR, ["plant.mechanics.T2=J3"], out=tmp_path / "d")
+
+
+def test_the_controller_is_designed_for_the_plants_motor_and_shaft(tmp_path):
+    result = run_scenario(VENDOR, ["duration=1.0", "plant.parameters.J1=0.0050", "plant.parameters.c=6.0"],
+                          out=tmp_path / "run", figures=False)
+    controller = result.scenario.components[0].parameters
+    assert controller["T1"] == pytest.approx(0.0050 * SPEED / TORQUE, rel=1e-12)
+    assert controller["Tc"] == pytest.approx(TORQUE / (6.0 * SPEED), rel=1e-12)
+    with pytest.raises(ScenarioError, match=r"components\[0\]\.parameters: omega0: 'plant' stands for the plant's"):
+        run_scenario(VENDOR, ["components[0].parameters.omega0=plant"], out=tmp_path / "bad")

@@ -20,7 +20,7 @@ from pathlib import Path
 from estimators import measurement_noise_variance
 
 from ..fmi.recording import MissingColumn, Recording
-from .schema import Scenario
+from .schema import PLANT_PARAMETERS, Scenario
 from .source import Document
 
 # R for a co-simulation without measurement noise: (1e-4 pu)^2, the resolution of a good
@@ -54,15 +54,18 @@ def _plant_time_constants(scenario: Scenario, document: Document) -> Scenario:
     (inertias and stiffness through ``plant.base``; :mod:`cosim.fmi.mechanics`)."""
     wanted = [(i, k) for i, spec in enumerate(scenario.estimators) for k in ("T1", "Tc")
               if getattr(getattr(spec, "filter", None), k, None) == "plant"]
-    if not wanted:
+    components = [(j, name) for j, c in enumerate(scenario.components) for name, v in c.parameters.items()
+                  if v == "plant"]
+    if not wanted and not components:
         return scenario
     from ..fmi.mechanics import MechanicsError, plant_mechanics
     from ..fmi.runtime import PlantError, read_description
     from ..fmi.variables import VariableTable
 
-    i, k = wanted[0]
+    where = ("estimators", wanted[0][0], "filter", wanted[0][1]) if wanted else \
+        ("components", components[0][0], "parameters", components[0][1])
     if scenario.plant.kind != "fmu":
-        raise document.error(("estimators", i, "filter", k), "expected a time constant in s: 'plant' needs a plant FMU")
+        raise document.error(where, "expected a time constant in s: 'plant' needs a plant FMU")
     path = Path(document.file).resolve().parent / scenario.plant.fmu
     try:
         table = VariableTable(read_description(path), scenario.plant.parameters, path.name)
@@ -78,7 +81,16 @@ def _plant_time_constants(scenario: Scenario, document: Document) -> Scenario:
                                  f"plant.mechanics.{k} (the FMU parameter that is {k})")
         spec = estimators[i]
         estimators[i] = spec.model_copy(update={"filter": spec.filter.model_copy(update={k: mechanics.values[k]})})
-    return scenario.model_copy(update={"estimators": estimators})
+    updated = list(scenario.components)
+    for j, name in components:
+        which = PLANT_PARAMETERS[name]
+        if not math.isfinite(mechanics.values.get(which, math.nan)):
+            raise document.error(("components", j, "parameters", name), f"expected a number: 'plant' needs "
+                                 f"plant.mechanics.{which} (the FMU parameter that is {which})")
+        component = updated[j]
+        updated[j] = component.model_copy(update={"parameters": {**component.parameters,
+                                                                 name: mechanics.values[which]}})
+    return scenario.model_copy(update={"estimators": estimators, "components": updated})
 
 
 def _auto_R(spec) -> bool:

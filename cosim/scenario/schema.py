@@ -227,6 +227,16 @@ def _parameter_field(raw, info: ValidationInfo) -> float:
 ParameterValue = Annotated[float, BeforeValidator(_parameter_field)]
 
 
+def _component_parameter(raw, info: ValidationInfo):
+    return raw if raw == "plant" else _parameter_field(raw, info)
+
+
+# a further FMU's parameter may be "plant": the plant's time constant of that name (T1, T2, Tc;
+# T2Design takes the plant's T2), from plant.mechanics, resolved when the scenario is loaded
+ComponentParameter = Annotated[float | Literal["plant"], BeforeValidator(_component_parameter)]
+PLANT_PARAMETERS = {"T1": "T1", "T2": "T2", "Tc": "Tc", "T2Design": "T2"}
+
+
 class ParameterEvent(Strict):
     time: Annotated[float, Field(ge=0, allow_inf_nan=False)]
     set: dict[str, ParameterValue] = Field(min_length=1)
@@ -309,6 +319,16 @@ class FmuComponent(_FmuSpec):
     """
 
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    parameters: dict[str, ComponentParameter] = {}
+
+    @field_validator("parameters")
+    @classmethod
+    def _plant_names(cls, value):
+        for name, given in value.items():
+            if given == "plant" and name not in PLANT_PARAMETERS:
+                raise ValueError(f"{name}: 'plant' stands for the plant's T1, T2 or Tc (parameters named T1, T2, Tc "
+                                 "or T2Design)")
+        return value
 
 
 class RecordingPlant(Strict):
