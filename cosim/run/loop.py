@@ -130,6 +130,7 @@ class SampleStepper:
         self.plan = plan
         self.stage = plan.stage
         self.columns = tuple(plan.columns[g] for g in ("signals", "truth", "outputs", "measured"))
+        self.own_outputs = len(plan.output_slots) > 0  # most runs record none: skip the copy
         self.row = np.full(len(plan.layout.columns), np.nan)
         self.values = plan.new_values()
         # each estimator writes into its slice of this one row buffer, bound once
@@ -144,7 +145,8 @@ class SampleStepper:
         self.stage.publish(k, t, values)
         self.stage.truth(k, values, row[truth_columns])
         values[plan.truth_slots] = row[truth_columns]
-        row[output_columns] = values[plan.output_slots]
+        if self.own_outputs:
+            row[output_columns] = values[plan.output_slots]
         row[measured_columns] = values[plan.measured_slots] = values[plan.noisy_slots] + noise
         for write, out, u_slot, y_slot, fused in self.estimators:
             write(values[u_slot], values[y_slot])
