@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .units import BUS_QUANTITY, NONE, describe, per_unit_factor, read_unit, time_constant
+from .units import BUS_QUANTITY, NONE, TIME, describe, per_unit_factor, read_unit, time_constant
 from .variables import VariableTable
 
 WHICH = ("T1", "T2", "Tc")
@@ -62,7 +62,7 @@ def plant_mechanics(table: VariableTable, spec) -> Mechanics:
         dims = NONE if read is None else read[0]
         value = spec.parameters.get(name, variable.start)
         mechanics.names[which], mechanics.units[which] = name, dims
-        if dims not in (NONE,) and not (dims == (0, 0, 1, 0, 0, 0, 0)) and spec.base is None:
+        if dims not in (NONE, TIME) and spec.base is None:
             raise MechanicsError(("base",), f"{which} is {name!r} of {table.file_name}, {describe(dims)} in "
                                  f"{variable.unit}: give plant.base (the rated speed in rad/s and torque in N·m) to "
                                  "convert it")

@@ -25,7 +25,7 @@ from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
 
-from .variables import ACCESSORS, FmuVariable, VariableTable, to_fmu
+from .variables import ACCESSORS, VariableTable, to_fmu
 
 
 # fmpy's logger proxy formats an FMU's variadic log messages in C, but it keeps one Python
@@ -110,9 +110,6 @@ def probe_binary(path: Path, directory: Path, description, identifier: str) -> N
         raise PlantError(_PROBED[key])
 
 
-INTERFACES = ("auto", "co-simulation", "model-exchange")
-
-
 def read_description(path: Path):
     from fmpy import read_model_description
 
@@ -156,11 +153,7 @@ class FmuRuntime:
         self.fmi_version = self.description.fmiVersion
         self.guid = self.description.guid
         self.structural: dict[str, float] = {}  # structural parameters as configured
-        self.variables: dict[str, FmuVariable] = {}
-        self.arrays: dict[str, str] = {}  # an array variable's name -> "Float64[3]" (its elements are variables)
-        self.unmapped: dict[str, str] = {}  # a variable the bus cannot carry -> its type
-        self._special: dict[int, FmuVariable] = {}
-        self._tabulate()
+        self._tabulate()  # variables, arrays, unmapped: see VariableTable
         self.log: list[str] = []
         self.instance_name = instance_name
         self._directory = extract(str(self.path))

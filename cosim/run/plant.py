@@ -19,6 +19,7 @@ references only.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -276,7 +277,7 @@ class TrueT2:
     in kg·m² through the drive's base, see :mod:`cosim.fmi.mechanics`)."""
 
     parameter: str | None
-    to_seconds: object  # (value) -> T2 in s
+    to_seconds: Callable[[float], float]  # the parameter's value -> T2 in s
 
 
 def _plant_mechanics(scenario: Scenario, document: Document, plant_unit: FmuUnit) -> tuple[Mechanics, TrueT2]:
