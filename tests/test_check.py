@@ -42,8 +42,7 @@ def test_every_problem_is_listed_in_one_pass_with_its_line(tmp_path):
     text = "\n".join(lines)
     assert "plant.parameters.J9: TwoMassPlant.fmu has no variable 'J9'" in text and "it has T1, T2" in text
     assert "plant.inputs.w1: wrong causality: 'w1' of TwoMassPlant.fmu is an output, not an input" in text
-    assert ("components[0].outputs.me: unit mismatch: me is a torque (per unit); 'h' of BouncingBall.fmu is in m, "
-            "of dimension m") in text
+    assert "components[0].outputs.me: unit mismatch: me is a torque; 'h' of BouncingBall.fmu is in m, of dimension m" in text
     assert "components[1].interface: VanDerPol.fmu has no co-simulation interface; it has model-exchange" in text
     assert "components[2].fmu: Dahlquist.fmu has no binary for this platform" in text and "fmpy compile" in text
     assert all(line.startswith(str(path)) for line in lines)  # each with its file (and line)
@@ -58,6 +57,8 @@ def test_a_scenario_that_resolves_and_an_SI_speed_without_its_scale(tmp_path):
             "truth": {"mL": None, "T2": None}, "estimators": []}
     completed = cosim("check", write(tmp_path / "si.yaml", spec))
     # v is in m/s: a speed of another kind than rad/s, but of the dimension 1/s only with rad; m/s is not 1/s
-    assert completed.returncode == 1 and "unit mismatch: w1 is a speed (per unit); 'v' of BouncingBall.fmu is in m/s" in completed.stdout
+    assert completed.returncode == 1 and "unit mismatch: w1 is a speed; 'v' of BouncingBall.fmu is in m/s" in completed.stdout
+    # with the drive's base the run converts what the FMU declares: nothing for check to report
+    assert cosim("check", ROOT / "scenarios" / "vendor_si.yaml").returncode == 0
     bad = cosim("check", ROOT / "scenarios" / "test4.yaml", "--set", "plant.fmu=nowhere.fmu")
     assert bad.returncode == 1 and "plant.fmu: expected an existing FMU file" in bad.stdout

@@ -120,8 +120,8 @@ def test_a_vendor_plant_in_SI_units_swaps_in_through_the_mapping(tmp_path):
     assert cosim("check", path).returncode == 0
     unscaled = cosim("check", path, "--set", "plant.outputs.w1=omegaMotor", "--set", "plant.outputs.w2=tauShaft")
     assert unscaled.returncode == 1 and len(unscaled.stdout.strip().splitlines()) == 2
-    assert "plant.outputs.w1: unit mismatch: w1 is per unit; 'omegaMotor' of Vendor.fmu is in rad/s: give its scale" in unscaled.stdout
-    assert "plant.outputs.w2: unit mismatch: w2 is a speed (per unit); 'tauShaft' of Vendor.fmu is in N.m, a torque" in unscaled.stdout
+    assert "plant.outputs.w1: w1 is per unit; 'omegaMotor' of Vendor.fmu is in rad/s: give plant.base" in unscaled.stdout
+    assert "plant.outputs.w2: unit mismatch: w2 is a speed; 'tauShaft' of Vendor.fmu is in N.m, a torque" in unscaled.stdout
     vendor = run_scenario(path, out=tmp_path / "vendor", figures=False)
     ours = run_scenario(ROOT / "scenarios" / "test1.yaml", ["duration=4.0"], out=tmp_path / "ours", figures=False)
     for name in ("w1", "w2", "ms", "me", "MNEKF.T2"):

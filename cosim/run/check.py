@@ -22,7 +22,7 @@ from pathlib import Path
 from estimators import ESTIMATE_FIELDS
 
 from ..fmi.runtime import PlantError, read_description
-from ..fmi.units import BUS_QUANTITY, NONE, describe, dimensions
+from ..fmi.mechanics import MechanicsError, plant_mechanics, to_per_unit
 from ..fmi.variables import VariableTable
 from ..scenario import load_scenario
 
@@ -48,6 +48,7 @@ class _Checker:
     def __init__(self, scenario, document):
         self.scenario, self.document = scenario, document
         self.base = Path(document.file).resolve().parent
+        self.base_of_drive = getattr(scenario.plant, "base", None)  # plant.base (an FMU plant's)
         self.problems: list[str] = []
 
     def problem(self, path: tuple, message: str) -> None:
@@ -72,6 +73,12 @@ class _Checker:
                 tables[name] = (key, spec, table)
         for name, (key, spec, table) in tables.items():
             self.variables(key, spec, table, bus)
+        plant = tables.get(self.scenario.plant.instance_name)
+        if plant is not None:
+            try:
+                plant_mechanics(plant[2], self.scenario.plant)
+            except MechanicsError as exc:
+                self.problem(("plant",) + exc.key, str(exc))
         self.connections(tables, estimates)
         return self.problems
 
@@ -141,17 +148,12 @@ class _Checker:
                                  f"{_causality(found)} ({found.variability})")
 
     def unit(self, path: tuple, bus_name: str, variable, mapping, table) -> None:
-        quantity = BUS_QUANTITY.get(bus_name)
-        dims = dimensions(variable.unit, table.description)
-        if quantity is None or dims is None or dims == NONE:
-            return
-        if dims != quantity:
-            self.problem(path, f"unit mismatch: {bus_name} is {describe(quantity)} (per unit); {variable.name!r} of "
-                         f"{table.file_name} is in {variable.unit}, {describe(dims)}")
-        elif mapping.scale == 1.0 and mapping.offset == 0.0:
-            self.problem(path, f"unit mismatch: {bus_name} is per unit; {variable.name!r} of {table.file_name} is in "
-                         f"{variable.unit}: give its scale (the per-unit base, e.g. scale: 1/151.8 for a rated "
-                         "speed of 151.8 rad/s)")
+        """The conversion `cosim run` makes (:func:`cosim.fmi.mechanics.to_per_unit`), its
+        refusal a problem."""
+        try:
+            to_per_unit(mapping, bus_name, variable, table, self.base_of_drive, into_fmu=False)
+        except MechanicsError as exc:
+            self.problem(path, str(exc))
 
     def connections(self, tables: dict, estimates: set) -> None:
         for j, connection in enumerate(self.scenario.connections):
