@@ -42,12 +42,6 @@ def read_unit(unit: str | None, description) -> tuple[tuple[int, ...], float] | 
     return SPELLED.get(unit.strip())
 
 
-def dimensions(unit: str | None, description) -> tuple[int, ...] | None:
-    """The base-unit exponents of ``unit`` (None: no unit declared, or one we cannot read)."""
-    read = read_unit(unit, description)
-    return None if read is None else read[0]
-
-
 def per_unit_factor(quantity: tuple[int, ...], unit_factor: float, base) -> float:
     """What a value of a variable in SI-convertible units is multiplied by to be per unit:
     ``factor_to_SI / (rated speed or rated torque)``."""
