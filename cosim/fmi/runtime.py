@@ -173,6 +173,7 @@ class FmuRuntime:
         self.table = table
         self.variables, self.arrays, self.unmapped = table.variables, table.arrays, table.unmapped
         self._special, self._array_values = table.special, table.array_values
+        self._group_cache: dict[tuple, dict] = {}  # handles change with the table
 
     def describe(self, name: str) -> str:
         """Why ``name`` is not a variable the bus can carry, and what there is instead."""
@@ -296,7 +297,12 @@ class FmuRuntime:
         return getattr(self._slave, verb + ACCESSORS[self.fmi_version[0]][kind])
 
     def _groups(self, refs) -> dict[tuple[str, int, int], list[tuple[int, int | None]]]:
-        """(type, value reference, size) -> [(position in refs, element)]: one FMI call each."""
+        """(type, value reference, size) -> [(position in refs, element)]: one FMI call each;
+        worked out once per list of handles (a run sets and reads the same lists every step)."""
+        key = tuple(refs)
+        cached = self._group_cache.get(key)
+        if cached is not None:
+            return cached
         groups: dict[tuple[str, int, int], list] = {}
         for position, handle in enumerate(refs):
             variable = self._special.get(handle)
@@ -305,6 +311,7 @@ class FmuRuntime:
                     (position, None))
             else:
                 groups.setdefault((variable.type, variable.vr, variable.size), []).append((position, variable.element))
+        self._group_cache[key] = groups
         return groups
 
     def _get_mixed(self, refs) -> list[float]:

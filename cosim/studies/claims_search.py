@@ -30,7 +30,7 @@ from ..run.metrics import VARIABLES
 from ..scenario import load_document
 from .claims import TESTS, holds, margins
 from .study import Case, case_scenario
-from .sweep import replay_estimator, simulate_trajectory
+from .sweep import replay_estimator, replayed_columns, simulate_trajectory
 
 
 @dataclass(frozen=True)
@@ -88,8 +88,7 @@ class Evaluator:
     def errors(self, values: dict) -> dict[str, dict[str, float]]:
         scenario, _ = case_scenario(self.base, Case(0, values, ""))
         specs = [spec for spec in scenario.estimators if spec.name in TESTS]
-        keep = sorted({*VARIABLES, *(n for s in specs for sig in (s.inputs.u, s.inputs.y) for n in (sig, f"{sig}_measured"))})
-        trajectory = simulate_trajectory(str(self.base_file), values, keep)
+        trajectory = simulate_trajectory(str(self.base_file), values, replayed_columns(specs))
         errors = {}
         for spec in specs:
             spec_json = json.dumps(spec.model_dump(mode="json", by_alias=True), sort_keys=True)
@@ -150,10 +149,8 @@ def search(base_file: Path, out: Path, budget: int = 12, seed: int = 1, popsize:
 def _write_scenario(base, values: dict, path: Path, what: str) -> Path:
     """The base scenario with the settings found, paths absolute, as a file that runs."""
     from ..run.outputs import resolved_scenario
-    from .study import case_document
 
-    document = case_document(base, Case(0, values, ""))
-    scenario, _ = case_scenario(base, Case(0, values, ""))
+    scenario, document = case_scenario(base, Case(0, values, ""))
     data = resolved_scenario(scenario, document)
     data["name"] = f"claims_best_{what}"
     data["description"] = f"The settings found by the claims search ({what}); a paper comparison, not for identification"

@@ -91,6 +91,13 @@ def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, tra
     return out
 
 
+def replayed_columns(specs) -> list[str]:
+    """The trajectory columns replays of these estimator specs read: their inputs (and the
+    noisy copies they see) and the truth they are scored against (Eq. 15)."""
+    return sorted({*metrics_module.VARIABLES, *(name for spec in specs for signal in (spec.inputs.u, spec.inputs.y)
+                                                for name in (signal, f"{signal}_measured"))})
+
+
 def _seen(trajectory: dict, name: str) -> np.ndarray:
     """What an estimator sees of a signal: its noisy copy when the scenario adds noise."""
     return trajectory.get(f"{name}_measured", trajectory[name])
@@ -327,9 +334,7 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
     groups: dict[str, list[Case]] = {}
     for case in cases:
         groups.setdefault(trajectory_key(todo.valid[case.index]), []).append(case)
-    keep = sorted({*metrics_module.VARIABLES,
-                   *(name for c in cases for spec in todo.valid[c.index].estimators
-                     for signal in (spec.inputs.u, spec.inputs.y) for name in (signal, f"{signal}_measured"))})
+    keep = replayed_columns(spec for c in cases for spec in todo.valid[c.index].estimators)
     trajectories = _simulate_groups(pool, base_file, groups, emit, keep)
     batches: dict[tuple, list[Case]] = {}
     for key in trajectories:
