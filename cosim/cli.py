@@ -7,6 +7,7 @@ exit status 2; a Python traceback reaching the user is a bug.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -77,8 +78,7 @@ def _run(args: argparse.Namespace) -> int:
     except (ScenarioError, ResultsFolderError) as exc:
         raise UserError(str(exc)) from None
     print(result.table())
-    for problem in result.problems:
-        print(f"warning: {problem}", file=sys.stderr)
+    result.warn()
     print(result.summary())
     return 0 if result.complete else 1
 
@@ -233,8 +233,10 @@ def _design(args: argparse.Namespace) -> int:
     low, high = args.interval
     if not 0 < low < high:
         raise UserError(f"--interval: expected 0 < LOW < HIGH (multiples of T2N), got {low} {high}")
-    if args.max_error <= 0:
-        raise UserError(f"--max-error: expected a positive T2 error, got {args.max_error}")
+    if not 0 < args.max_error < math.inf:  # written so that NaN is refused too
+        raise UserError(f"--max-error: expected a positive, finite T2 error, got {args.max_error}")
+    if args.grid < 2:
+        raise UserError(f"--grid: expected at least 2 true T2 values (both ends of --interval), got {args.grid}")
     sweep_csv = Path(args.sweep) if args.sweep else None
     if sweep_csv is not None and not sweep_csv.exists():
         raise UserError(f"--sweep: {sweep_csv} not found")
@@ -263,6 +265,11 @@ def _exporting(args: argparse.Namespace, export) -> int:
     from .export import ExportError
     from .scenario import ScenarioError, load_scenario
 
+    suffix = ".ssp" if args.command == "export-ssp" else ".fmu"
+    output = Path(args.output)
+    if not args.output.strip() or output.suffix.lower() != suffix or output.is_dir():
+        raise UserError(f"-o {args.output!r}: expected the {suffix} file to write (a name ending in {suffix}"
+                        f"{', not a folder' if output.is_dir() else ''})")
     try:
         scenario, document = load_scenario(args.scenario)
         path = export(scenario, document)
@@ -318,10 +325,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     build = commands.add_parser(
         "build-fmu",
-        help="build an FMI 2.0 FMU (Co-Simulation, Model Exchange or both) from a Modelica model",
+        help="build an FMU from a Modelica model: FMI 2.0 (Co-Simulation, Model Exchange or both) "
+             "or FMI 3.0 Co-Simulation",
         description=(
             "Flatten a Modelica model with rumoca, generate C with sympy and compile it with "
-            "fmpy's build tooling. Without --model: rebuild the project's FMUs in fmus/ from modelica/."
+            "fmpy's build tooling: FMI 2.0 Co-Simulation by default, --interface me|both for Model Exchange, "
+            "--fmi-version 3 for FMI 3.0 Co-Simulation. Without --model: rebuild the project's FMUs in "
+            "fmus/ from modelica/."
         ),
     )
     build.add_argument("--model", help="Modelica class (default: all project FMUs)")
@@ -453,7 +463,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--sweep", help="read this sweep.csv instead of running the sweep")
     plan.add_argument("--base", default="scenarios/test1.yaml", help="base scenario (default %(default)s)")
     plan.add_argument("--search-up-to", type=int, default=6, help="largest n to try (default %(default)s)")
-    plan.add_argument("--grid", type=int, default=25, help="true T2 values over the interval (default %(default)s)")
+    plan.add_argument("--grid", type=int, default=25,
+                      help="true T2 values over the interval, at least 2 (default %(default)s)")
     plan.add_argument("--workers", type=_count("workers", 0), help="local Dask workers (default: cores; 0: serial)")
     plan.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     plan.add_argument("--out", default="results/design", help="output folder (default %(default)s)")

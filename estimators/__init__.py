@@ -1,4 +1,5 @@
-"""NEKF, MNEKF and baseline multiple-model estimators for the two-mass drive (pure numpy).
+"""NEKF, MNEKF and baseline multiple-model estimators for the two-mass drive (numpy, and the
+native C kernel of :mod:`estimators.native`).
 
 Symbols follow Wróbel, Śleszycki and Majdański, *Multi-Layer Nonlinear Extended Kalman
 Filters for Two-Mass Drive System Parameters Identification*, Energies 2026, 19, 28:
@@ -6,7 +7,7 @@ state ``[w1, w2, ms, mL, 1/T2]``, input ``me``, measurement ``w1``, per unit.
 """
 
 from .bank import FilterBank
-from .base import MultipleModelEstimator, Reset
+from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
@@ -38,4 +39,5 @@ __all__ = [
     "fused_T2_std",
     "initial_states",
     "measurement_noise_variance",
+    "sample_at",
 ]

@@ -9,6 +9,7 @@ state.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,9 +23,18 @@ from .results import Estimate, Trajectory
 from .two_mass_model import INV_T2, N_STATES
 
 
+def sample_at(time: float, Ts: float) -> int:
+    """The first sample ``k`` with ``k * Ts >= time``: where a reset, or a plant event, at
+    ``time`` takes effect. A time within 1e-9 of a sample is that sample (``3.0 / 0.005``
+    is 600 however it rounds); off the grid it is the next one, never the one before, so a
+    reset never comes a sample before the change it answers."""
+    return int(math.ceil(time / Ts - 1e-9))
+
+
 @dataclass(frozen=True)
 class Reset:
-    """Reset the listed members (1-based, ``NEKF1`` is 1) at ``time`` (s)."""
+    """Reset the listed members (1-based, ``NEKF1`` is 1) at ``time`` (s): at the first
+    sample at or after it (:func:`sample_at`)."""
 
     time: float
     filters: tuple[int, ...]
@@ -103,7 +113,7 @@ class MultipleModelEstimator(Reporting):
             filters = list(reset.filters)
             if not filters or any(not isinstance(f, (int, np.integer)) or not 1 <= f <= self.n for f in filters):
                 raise EstimatorConfigError("resets.filters", f"filter numbers between 1 and {self.n}", reset.filters)
-            sample = int(round(reset.time / self.config.Ts))
+            sample = sample_at(reset.time, self.config.Ts)
             schedule.setdefault(sample, []).extend(f - 1 for f in filters)
         return {k: np.array(sorted(set(v))) for k, v in schedule.items()}
 

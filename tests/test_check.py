@@ -62,3 +62,45 @@ def test_a_scenario_that_resolves_and_an_SI_speed_without_its_scale(tmp_path):
     assert cosim("check", ROOT / "scenarios" / "vendor_si.yaml").returncode == 0
     bad = cosim("check", ROOT / "scenarios" / "test4.yaml", "--set", "plant.fmu=nowhere.fmu")
     assert bad.returncode == 1 and "plant.fmu: expected an existing FMU file" in bad.stdout
+
+
+def rewritten(source, target, change):
+    """A copy of the FMU ``source`` with ``change(name, data) -> data`` applied to each member."""
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(target, "w") as new:
+        for info in old.infolist():
+            new.writestr(info, change(info.filename, old.read(info.filename)))
+    return target
+
+
+def broken_plants(tmp_path):
+    """TwoMassPlant.fmu broken as a vendor's download or a mistaken rebuild breaks it."""
+    import re
+
+    source = ROOT / "fmus" / "TwoMassPlant.fmu"
+    binary = "binaries/linux64/TwoMassPlant.so"
+    foreign = open("/bin/true", "rb").read() if __import__("os").path.exists("/bin/true") else b"\x7fELF"
+    return {
+        "garbage binary": rewritten(source, tmp_path / "garbage.fmu",
+                                    lambda n, d: b"not a shared library at all" if n == binary else d),
+        "truncated binary": rewritten(source, tmp_path / "truncated.fmu", lambda n, d: d[:4096] if n == binary else d),
+        "foreign binary": rewritten(source, tmp_path / "foreign.fmu", lambda n, d: foreign if n == binary else d),
+        "wrong GUID": rewritten(source, tmp_path / "guid.fmu", lambda n, d: re.sub(
+            rb'guid="[^"]*"', b'guid="{00000000-0000-0000-0000-000000000000}"', d) if n == "modelDescription.xml" else d),
+        "bad value reference": rewritten(source, tmp_path / "vr.fmu", lambda n, d: re.sub(
+            rb'(name="w1"[^>]*valueReference=")\d+"', rb'\g<1>987654"', re.sub(
+                rb'(valueReference=")\d+("[^>]*name="w1")', rb'\g<1>987654\2', d)) if n == "modelDescription.xml" else d),
+    }
+
+
+def test_check_refuses_what_the_run_refuses_before_its_first_step(tmp_path):
+    """A binary that does not load, a GUID the binary refuses, a value reference it does not
+    know: `cosim check` reports each at the key where `cosim run` stops, one line, exit 1."""
+    for what, fmu in broken_plants(tmp_path).items():
+        text = (ROOT / "scenarios" / "test1.yaml").read_text().replace("../fmus/", f"{ROOT}/fmus/")
+        path = write(tmp_path / f"{fmu.stem}.yaml", text.replace(f"{ROOT}/fmus/TwoMassPlant.fmu", str(fmu)))
+        run = cosim("run", path, "--out", tmp_path / f"out_{fmu.stem}", "--no-figures")
+        assert run.returncode == 2 and "Traceback" not in run.stderr, (what, run.stderr)
+        check = cosim("check", path)
+        assert check.returncode == 1 and "Traceback" not in check.stderr + check.stdout, (what, check.stdout)
+        run_line = run.stderr.strip().splitlines()[-1].removeprefix("cosim run: error: ")
+        assert check.stdout.strip().splitlines() == [run_line], what

@@ -339,3 +339,32 @@ def test_our_plant_as_fmi3_co_simulation_gives_test4_bit_for_bit(project_root, t
         slave.enterEventMode()
     assert "fmi3EnterEventMode is not provided by this FMU" in messages
     slave.freeInstance()
+
+
+@pytest.mark.parametrize("name", PROJECT_FMUS)
+def test_a_communication_point_that_is_not_the_fmus_time_is_refused(project_root, name, tmp_path):
+    """NaN, a point ahead and a point behind the FMU's time: fmi2Error with a message; the
+    FMU's own time is accepted (every project FMU: the one framework)."""
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = project_root / "fmus" / f"{name}.fmu"
+    description = read_model_description(str(path))
+    step = description.defaultExperiment.stepSize if description.defaultExperiment else None
+    step = float(step or 0.005)
+    fmu = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path), str(tmp_path / "fmu")),
+                    modelIdentifier=description.coSimulation.modelIdentifier, instanceName="probe")
+    fmu.instantiate(loggingOn=True)
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, step)
+        for point in (float("nan"), 5.0, 0.0):
+            with pytest.raises(FMICallException):
+                fmu.doStep(point, step)
+        fmu.doStep(step, step)  # the FMU's own time still steps
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()

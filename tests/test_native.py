@@ -2,7 +2,9 @@
 
 Agreement is measured per array as ``max |native - numpy| / max |numpy|`` (a relative
 error on the array's scale: states pass through zero, where an element-wise relative
-error means nothing) and must stay at or below 1e-12.
+error means nothing), against a bound derived from the computation itself
+(:mod:`numerics`: the reference's response to one-ulp perturbations of its inputs, times
+the roundings of one step), so that it holds on any CPU, BLAS and compiler flags.
 """
 
 from __future__ import annotations
@@ -19,9 +21,9 @@ import pytest
 import estimators.native as native
 from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, FilterDivergedError, Reset
 from conftest import ROOT, T2N
+from numerics import assert_agree, derived_bounds, scale_error
 
 FIELDS = ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")
-TOLERANCE = 1e-12
 
 
 def test_the_extension_is_built():
@@ -40,14 +42,13 @@ def paper_data():
     return data
 
 
-def scale_error(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
-
-
-def agree(native_run, numpy_run, what: str) -> None:
-    for field in FIELDS:
-        error = scale_error(getattr(native_run, field), getattr(numpy_run, field))
-        assert error <= TOLERANCE, f"{what}: {field} differs by {error:.2e}"
+def agree(make, me, w1, what: str):
+    """``make(backend)`` run on (me, w1) natively and in numpy agree within the derived
+    bounds; returns the numpy run."""
+    reference = make("numpy").run(me, w1)
+    bounds = derived_bounds(lambda u, y: make("numpy").run(u, y), (me, w1), FIELDS)
+    assert_agree(make("native").run(me, w1), reference, bounds, what)
+    return reference
 
 
 @pytest.mark.parametrize("discretisation", ["euler", "substeps", "zoh"])
@@ -63,9 +64,8 @@ def test_native_equals_numpy_on_the_papers_data_with_resets_and_clipping(paper_d
     }
     for test, (me, w1) in paper_data.items():
         for label, (config, initial) in settings.items():
-            a = MNEKF(config, initial, resets=resets, backend="native").run(me, w1)
-            b = MNEKF(config, initial, resets=resets, backend="numpy").run(me, w1)
-            agree(a, b, f"{test}, {label}")
+            b = agree(lambda backend: MNEKF(config, initial, resets=resets, backend=backend), me, w1,
+                      f"{test}, {label}")
             if label == "clipped":  # the bound was really hit
                 assert np.any(b.members[..., 4] == config.inv_T2_bounds[1])
 
@@ -73,31 +73,39 @@ def test_native_equals_numpy_on_the_papers_data_with_resets_and_clipping(paper_d
 def test_online_native_equals_numpy_states_and_covariances(paper_data):
     me, w1 = paper_data["test4"]
     config = FilterConfig(discretisation="zoh", R=0.1, Q=[1e-8, 1e-8, 1e-4, 1e-5, 1e-8], P0=[1, 1, 1, 1, 0.003])
-    pair = [MNEKF(config, np.array([6.5, 0.5, 3.5]) * T2N, resets=(Reset(3.0, (1,)),), backend=b)
-            for b in ("native", "numpy")]
+
+    def make(backend):
+        return MNEKF(config, np.array([6.5, 0.5, 3.5]) * T2N, resets=(Reset(3.0, (1,)),), backend=backend)
+
+    # the bounds of the whole run hold at every sample of it (the errors of a field are
+    # measured on the whole run's scale)
+    bounds = derived_bounds(lambda u, y: make("numpy").run(u, y), (me, w1), FIELDS)
+    whole = make("numpy").run(me, w1)
+    pair = [make(b) for b in ("native", "numpy")]
     for k in range(len(me)):
         a, b = (estimator.step(me[k], w1[k]) for estimator in pair)
         if k % 600 == 0:
             for field in FIELDS:
-                assert scale_error(np.asarray(getattr(a, field)), np.asarray(getattr(b, field))) <= TOLERANCE, field
-    assert scale_error(pair[0].states, pair[1].states) <= TOLERANCE
-    assert scale_error(pair[0].covariances, pair[1].covariances) <= TOLERANCE
+                scale = max(np.abs(getattr(whole, field)).max(), 1e-300)
+                error = np.abs(np.asarray(getattr(a, field)) - np.asarray(getattr(b, field))).max() / scale
+                assert error <= bounds[field], (k, field, error, bounds[field])
+    assert scale_error(pair[0].states, pair[1].states) <= max(bounds["members"], bounds["x"])
+    assert scale_error(np.diagonal(pair[0].covariances, axis1=-2, axis2=-1),
+                       np.diagonal(pair[1].covariances, axis1=-2, axis2=-1)) <= bounds["P_diag"]
 
 
 @pytest.mark.parametrize("kind", [MMAE, IMM])
 def test_baselines_on_the_native_bank_equal_numpy(paper_data, kind):
     me, w1 = paper_data["test1"]
     config = FilterConfig(discretisation="zoh", R=0.002**2)  # R: the data's speed noise
-    a, b = (kind(config, np.array([6.5, 0.5, 3.5]) * T2N, backend=backend).run(me, w1) for backend in ("native", "numpy"))
-    agree(a, b, kind.__name__)
+    agree(lambda backend: kind(config, np.array([6.5, 0.5, 3.5]) * T2N, backend=backend), me, w1, kind.__name__)
 
 
 def test_single_nekf_native_equals_numpy(paper_data):
     me, w1 = paper_data["test2"]
     for discretisation in ("euler", "substeps", "zoh"):
         config = FilterConfig(discretisation=discretisation)
-        a, b = (NEKF(config, 0.5 * T2N, backend=backend).run(me, w1) for backend in ("native", "numpy"))
-        agree(a, b, f"NEKF {discretisation}")
+        agree(lambda backend: NEKF(config, 0.5 * T2N, backend=backend), me, w1, f"NEKF {discretisation}")
 
 
 @pytest.mark.parametrize("estimator", [

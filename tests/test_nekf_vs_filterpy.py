@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from estimators import NEKF, FilterConfig, MNEKF
+from numerics import derived_bounds, scale_error
 from synthetic import T2N, simulate
 
 filterpy = pytest.importorskip("filterpy.kalman")
@@ -110,13 +111,16 @@ def test_bank_of_one_equals_nekf_and_bank_equals_separate_filters(backend):
     initial = [6.5 * T2N, 0.5 * T2N, 3.5 * T2N, 1.7 * T2N]
     single = NEKF(config, initial[0], backend=backend).run(data.me, y)
     bank_of_one = MNEKF(config, initial[:1], backend=backend).run(data.me, y)
-    assert np.abs(bank_of_one.members[:, 0] - single.x).max() <= 1e-12
-    assert np.abs(bank_of_one.x - single.x).max() <= 1e-12
     bank = MNEKF(config, initial, backend=backend).run(data.me, y)
     for i, T2 in enumerate(initial):
-        separate = NEKF(config, T2, backend=backend).run(data.me, y)
-        assert np.abs(bank.members[:, i] - separate.x).max() <= 1e-12
-        assert np.abs(bank.P_diag[:, i] - separate.P_diag[:, 0]).max() <= 1e-12
+        # batched and plain arithmetic round differently: bounds from the filter's conditioning
+        bound = derived_bounds(lambda u, z: NEKF(config, T2, backend=backend).run(u, z), (data.me, y), ("x", "P_diag"))
+        separate = single if i == 0 else NEKF(config, T2, backend=backend).run(data.me, y)
+        if i == 0:
+            assert scale_error(bank_of_one.members[:, 0], single.x) <= bound["x"]
+            assert scale_error(bank_of_one.x, single.x) <= bound["x"]
+        assert scale_error(bank.members[:, i], separate.x) <= bound["x"]
+        assert scale_error(bank.P_diag[:, i], separate.P_diag[:, 0]) <= bound["P_diag"]
 
 
 @BACKENDS
@@ -129,8 +133,9 @@ def test_replay_batched_over_runs_equals_runs_one_by_one(backend):
     batched = estimator.run(u, y)
     for r in range(2):
         alone = estimator.run(u[:, r], y[:, r])
-        assert np.abs(batched.T2[:, r] - alone.T2).max() <= 1e-12
-        assert np.abs(batched.weights[:, r] - alone.weights).max() <= 1e-12
+        bound = derived_bounds(estimator.run, (u[:, r], y[:, r]), ("T2", "weights"))
+        assert scale_error(batched.T2[:, r], alone.T2) <= bound["T2"]
+        assert scale_error(batched.weights[:, r], alone.weights) <= bound["weights"]
 
 
 @BACKENDS

@@ -180,20 +180,64 @@ def test_a_rerun_replaces_the_whole_result_set(tmp_path):
                                                      "scenario.resolved.yaml", "timeseries.csv"]
 
 
-def test_a_folder_that_is_not_a_results_folder_is_left_alone_without_force(tmp_path):
+def test_a_folder_that_is_not_a_results_folder_is_never_replaced_not_even_with_force(tmp_path):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "thesis.tex").write_text("precious")
     scenario = write(tmp_path / "s.yaml", base_scenario())
-    completed = cosim("run", scenario, "--out", out)
-    assert completed.returncode == 2 and "not a results folder" in completed.stderr
-    assert (out / "thesis.tex").read_text() == "precious"
-    assert cosim("run", scenario, "--out", out, "--force").returncode == 0
-    assert not (out / "thesis.tex").exists() and (out / "run.json").exists()
+    for force in ((), ("--force",)):
+        completed = cosim("run", scenario, "--out", out, *force)
+        assert completed.returncode == 2 and "not a results folder" in completed.stderr, completed.stderr
+        assert sorted(p.name for p in out.iterdir()) == ["thesis.tex"]
+        assert (out / "thesis.tex").read_text() == "precious"
     a_file = tmp_path / "a_file"
     a_file.write_text("")
     completed = cosim("run", scenario, "--out", a_file)
     assert completed.returncode == 2 and "it is a file" in completed.stderr
+
+
+def test_force_never_removes_the_scenario_being_run_or_its_neighbours(tmp_path):
+    folder = tmp_path / "scx"
+    folder.mkdir()
+    scenario = write(folder / "base.yaml", base_scenario())
+    (folder / "notes.txt").write_text("mine")
+    completed = cosim("run", scenario, "--out", folder, "--force")
+    assert completed.returncode == 2 and "which this run reads" in completed.stderr, completed.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["base.yaml", "notes.txt"]
+    # the same once the folder is a results folder of ours as well
+    assert cosim("run", scenario, "--out", tmp_path / "elsewhere").returncode == 0
+    (tmp_path / "elsewhere" / "run.json").rename(folder / "run.json")
+    completed = cosim("run", scenario, "--out", folder, "--force")
+    assert completed.returncode == 2 and "which this run reads" in completed.stderr, completed.stderr
+    assert (folder / "base.yaml").exists() and (folder / "notes.txt").read_text() == "mine"
+
+
+def test_a_users_file_in_a_results_folder_is_kept_with_force_and_refused_without(tmp_path):
+    scenario = write(tmp_path / "s.yaml", base_scenario())
+    out = tmp_path / "out"
+    assert cosim("run", scenario, "--out", out).returncode == 0
+    (out / "my_plot.py").write_text("print('mine')")
+    completed = cosim("run", scenario, "--out", out)
+    assert completed.returncode == 2 and "my_plot.py" in completed.stderr and "--force" in completed.stderr
+    completed = cosim("run", scenario, "--out", out, "--force")
+    assert completed.returncode == 0, completed.stderr
+    assert (out / "my_plot.py").read_text() == "print('mine')" and json.loads((out / "run.json").read_text())["complete"]
+
+
+def test_the_staging_folders_of_killed_runs_are_removed_and_live_ones_kept(tmp_path):
+    scenario = write(tmp_path / "s.yaml", base_scenario())
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    for kind in ("writing", "previous"):
+        leftover = tmp_path / f".out.{kind}-{dead.pid}"
+        leftover.mkdir()
+        (leftover / ".timeseries.raw").write_bytes(b"\0" * 1024)
+    alive = tmp_path / f".out.writing-{os.getppid()}"  # a live process (not ours to remove)
+    alive.mkdir()
+    other = tmp_path / f".other.writing-{dead.pid}"  # a staging folder of another target
+    other.mkdir()
+    assert cosim("run", scenario, "--out", tmp_path / "out").returncode == 0
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == sorted([alive.name, other.name])
 
 
 def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
@@ -256,5 +300,33 @@ def test_a_full_disk_is_a_clear_error_and_leaves_no_folder_that_looks_complete(t
         status = disk / "out" / "run.json"
         assert not status.exists() or json.loads(status.read_text())["complete"] is False
         assert not (disk / "out.lock").exists()
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="mounting the small file system needs root (CI runs as root)")
+@pytest.mark.parametrize("size", ["1M", "3M"], ids=["full while recording", "full while writing the CSV"])
+def test_a_full_disk_leaves_the_complete_earlier_result_untouched(tmp_path, size):
+    """A complete earlier result in the target stays byte for byte; this run's data go beside it."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(disk)], capture_output=True)
+    assert mounted.returncode == 0, mounted.stderr
+    try:
+        small = write(tmp_path / "small.yaml", base_scenario(duration=0.5))
+        assert cosim("run", small, "--out", disk / "out").returncode == 0
+        before = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
+        big = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
+        completed = cosim("run", big, "--out", disk / "out")
+        assert completed.returncode == 2 and "No space left" in completed.stderr, completed.stderr
+        assert "earlier results" in completed.stderr and "Traceback" not in completed.stderr
+        after = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
+        assert after == before
+        aside = disk / "out.incomplete"
+        assert aside.is_dir() and not (aside / "timeseries.csv").exists() and not (aside / "metrics.json").exists()
+        status = aside / "run.json"
+        assert not status.exists() or json.loads(status.read_text())["complete"] is False
+        assert not (disk / "out.lock").exists() and not list(disk.glob(".out.*"))
     finally:
         subprocess.run(["umount", str(disk)], check=True)

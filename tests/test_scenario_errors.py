@@ -32,7 +32,7 @@ CASES = [
     ("negative step", "step: 0.005", "step: -0.005", "step", "step: -0.005", "greater than 0"),
     ("duration not a multiple", "duration: 1.0", "duration: 1.0023", "duration", "duration: 1.0023", "multiple of step"),
     ("T2 <= 0", "T2: 3 T2N", "T2: -1 T2N", "plant.parameters.T2", "T2: -1 T2N", "time constant > 0"),
-    ("T2 zero seconds", "T2: 3 T2N", "T2: 0", "plant.parameters.T2", "T2: 0", "> 0"),
+    ("T2 zero seconds", "T2: 3 T2N", "T2: 0", "plant.parameters.T2", "T2: 0", "a load time constant from 0.000203 to 203 s"),
     ("missing FMU", "fmu: ", "fmu: /nonexistent/", "plant.fmu", "fmu: /nonexistent/", "existing FMU file"),
     ("bad initial T2", "- 6.5 T2N", "- fast", "estimators[0].initial_T2", "initial_T2", "time constant"),
     ("unknown estimator type", "type: MNEKF", "type: UKF", "estimators[0].type", "type: UKF", "expected one of 'NEKF', 'MNEKF'"),
@@ -111,6 +111,8 @@ def test_fmu_failure_midway_keeps_partial_results(tmp_path):
     up to then is on disk, marked incomplete."""
     spec = base_scenario(duration=2.0, estimators=[])
     spec["signals"]["load_torque"] = {"type": "ramp", "slope": 1e306, "start": 0.5}
+    # limits out of the way: the FMU's own refusal is the subject here (the limits have theirs)
+    spec["plant"]["limits"] = {name: 1e308 for name in ("w1", "w2", "ms", "me")}
     path = write(tmp_path / "s.yaml", spec)
     completed = cosim("run", path, "--out", tmp_path / "out")
     assert completed.returncode == 1
@@ -131,7 +133,7 @@ def test_fmu_failure_midway_keeps_partial_results(tmp_path):
 
 def test_estimator_divergence_midway_keeps_partial_results(tmp_path):
     spec = base_scenario()
-    spec["noise"] = {"seed": 1, "std": {"w1": 1e300}}
+    spec["noise"] = {"seed": 1, "std": {"w1": 1e6}}  # the largest noise a scenario may declare
     for estimator in spec["estimators"]:
         estimator["filter"] = {**estimator.get("filter", {}), "R": 4e-6}  # filters that do not expect it
     path = write(tmp_path / "s.yaml", spec)
@@ -211,6 +213,65 @@ def bad_inputs(tmp_path):
     cases.append(("build-fmu to an unwritable path", ["build-fmu", "--model", "TwoMassDrive.Plant", "--modelica-path",
                                                       ROOT / "modelica", "-o", "/proc/no/plant.fmu"],
                   "cannot be written"))
+    cases += newcomer_cases(tmp_path, good, study)
+    return cases
+
+
+def newcomer_cases(tmp_path, good: dict, study):
+    """The bad inputs a newcomer met that ended as internal errors, passed silently or were
+    said misleadingly (issue: a newcomer's machine)."""
+    cases = []
+
+    def scenario(name: str, **changes):
+        spec = yaml.safe_load(yaml.safe_dump(good))
+        for key, value in changes.items():
+            target = spec
+            *parents, last = key.split(".")
+            for parent in parents:
+                target = target.setdefault(parent, {})
+            target[last] = value
+        return write(tmp_path / f"{name}.yaml", spec)
+
+    cases.append(("noise of 1e300", ["run", scenario("noise", **{"noise.std": {"w1": 1.0e300}})],
+                  "noise.std.w1: Input should be less than or equal to 1000000"))
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("name: deep\nnested: " + "[" * 5000 + "]" * 5000 + "\n")
+    cases.append(("YAML nested 5000 levels", ["run", deep], "nested too deeply"))
+    rows = {"header only": "time,me,w1\n", "one row": "time,me,w1\n0,0,0\n",
+            "time going back": "time,me,w1\n0,0,0\n0.005,0,0\n0.0,0,0\n0.01,0,0\n"}
+    for what, text in rows.items():
+        log = tmp_path / f"{what.replace(' ', '_')}.csv"
+        log.write_text(text)
+        spec = dict(good, plant={"recording": str(log)}, noise={})
+        spec.pop("duration")
+        expected = "expected increasing times, row 3" if "back" in what else "expected at least two samples"
+        cases.append((f"a recording: {what}, estimators with R: auto",
+                      ["run", write(tmp_path / f"rec_{len(cases)}.yaml", spec)], expected))
+    cases.append(("an output as a parameter", ["run", scenario("output", **{"plant.parameters.w1": 3})],
+                  "plant.parameters.w1: wrong causality: 'w1' of TwoMassDrive.fmu is an output, not a parameter"))
+    cases.append(("a truth that names nothing", ["run", scenario("truth", **{"truth.T2": "T9"})],
+                  "truth.T2: expected a number of seconds or a parameter of the plant"))
+    cases.append(("T2 of 1e300 s", ["run", scenario("heavy", **{"plant.parameters.T2": 1e300})],
+                  "plant.parameters.T2: expected a load time constant from"))
+    cases.append(("a step of 1e300 s", ["run", scenario("step", step=1e300)], "step: Input should be less than or "
+                                                                              "equal to 1"))
+    fmu = ["export-estimator", ROOT / "scenarios" / "test4.yaml", "-o"]
+    cases.append(("export-estimator -o ''", [*fmu, ""], "expected the .fmu file to write"))
+    folder = tmp_path / "DIR"
+    folder.mkdir()
+    cases.append(("export-system -o DIR", ["export-system", ROOT / "scenarios" / "test4.yaml", "-o", folder],
+                  "not a folder"))
+    design = ["design", "--interval", "1", "5", "--workers", "0", "--out", tmp_path / "design"]
+    cases.append(("design --max-error nan", [*design, "--max-error", "nan"], "expected a positive, finite T2 error"))
+    cases.append(("design --grid 1", [*design, "--max-error", "1", "--grid", "1"], "expected at least 2 true T2 values"))
+    other = tmp_path / "other_sweep"
+    other.mkdir()
+    (other / "sweep.csv").write_text("case,case_id,status,path,error\n")
+    (other / "sweep.json").write_text('{"study": "another", "base": "/elsewhere/base.yaml"}\n')
+    cases.append(("design on another study's sweep", [*design, "--max-error", "1", "--sweep", other / "sweep.csv"],
+                  "the sweep was run on /elsewhere/base.yaml"))
+    cases.append(("a scheduler address that is none", ["sweep", study, "--out", tmp_path / "sw2", "--scheduler",
+                                                       "notaurl"], "expected a Dask scheduler address"))
     return cases
 
 

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import csv
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 import yaml
@@ -161,13 +165,13 @@ def test_a_limited_extended_sweep_marks_its_claims_partial(tmp_path):
 
 def test_a_plant_failing_on_a_worker_is_rows_with_its_error(tmp_path):
     """The replay path keeps each trajectory on the worker that simulated it; a plant that
-    fails there (the FMU refuses T2 below its minimum) is a row with the FMU's message, on
-    the cluster as in this process."""
+    fails there (the FMU refuses a shaft time constant below its minimum) is a row with the
+    FMU's message, on the cluster as in this process."""
     base = base_scenario(duration=1.0)
     base["estimators"] = [{"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "0.5 T2N"]}]
     write(tmp_path / "base.yaml", base)
     study = write(tmp_path / "study.yaml", {"name": "refused", "base": "base.yaml",
-                                            "axes": {"plant.parameters.T2": ["1 T2N", 1.0e-9, "3 T2N"]}})
+                                            "axes": {"plant.parameters.Tc": [0.0026, 1.0e-9, 0.003]}})
     with dask_distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                        dashboard_address=None) as cluster:
         distributed = run_sweep(study, out=tmp_path / "dask", scheduler=cluster.scheduler_address)
@@ -177,3 +181,55 @@ def test_a_plant_failing_on_a_worker_is_rows_with_its_error(tmp_path):
         assert result.failed == 1 and [r["status"] for r in rows] == ["ok", "error", "ok"]
         assert rows[1]["error"].startswith("plant: ") and "setting parameters failed" in rows[1]["error"]
     assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (tmp_path / "serial" / "sweep.csv").read_bytes()
+
+
+def test_malformed_rows_of_the_ledger_are_dropped_kept_aside_and_run_again(tmp_path, study):
+    full = run_sweep(study, out=tmp_path / "full", workers=0)
+    text = full.csv.read_text()
+    first_row = text.splitlines()[1]
+    for what, extra in (("garbage", "\x00garbage,,,\n"), ("an extra field", first_row + ",extra\n")):
+        out = tmp_path / what.replace(" ", "_")
+        out.mkdir()
+        edited = text.replace(first_row + "\n", "") + extra  # the first case's good row replaced by a bad one
+        (out / "sweep.csv").write_text(edited)
+        resumed = run_sweep(study, out=out, workers=0)
+        assert "1 malformed rows of sweep.csv dropped" in resumed.detail, (what, resumed.detail)
+        assert (out / "sweep.csv.previous-1").read_text() == edited  # nothing is lost
+        failed = sum(r["status"] != "ok" for r in read(full.csv))  # failed cases always run again
+        assert resumed.executed == 1 + failed and resumed.skipped == len(text.splitlines()) - 2 - failed
+        assert (out / "sweep.csv").read_bytes() == full.csv.read_bytes()
+
+
+def test_a_request_for_more_workers_than_the_machine_holds_is_capped_with_a_warning():
+    import os
+
+    from cosim.studies.sweep import MEMORY_PER_WORKER, WORKERS_PER_CORE, worker_count
+
+    with pytest.warns(UserWarning, match=r"--workers 100000: capped at \d+"):
+        count = worker_count(100_000)
+    assert 1 <= count <= WORKERS_PER_CORE * os.cpu_count()
+    available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    assert count <= max(1, available // MEMORY_PER_WORKER)
+    assert worker_count(None) == os.cpu_count() and worker_count(1) == 1
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_stops_a_serial_sweep_on_the_cosimulation_path(tmp_path, signum):
+    """Not one case marked failed and the rest run on: the sweep stops, the finished cases
+    stay in the ledger, a rerun continues."""
+    base = base_scenario(duration=120.0)
+    write(tmp_path / "base.yaml", base)
+    study = write(tmp_path / "study.yaml", {"name": "long", "base": "base.yaml", "outputs": {"timeseries": True},
+                                            "axes": {"noise.seed": [1, 2, 3]}})
+    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out", str(tmp_path / "out"),
+                                "--workers", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not list((tmp_path / "out").glob("case00000.lock")) and time.monotonic() < deadline:
+        time.sleep(0.1)  # the first case has started writing its run
+    time.sleep(0.5)
+    process.send_signal(signum)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130 and "interrupted" in stderr, (process.returncode, stderr)
+    rows = read(tmp_path / "out" / "sweep.csv")
+    assert not [r for r in rows if r["status"] != "ok"], rows  # the interrupted case is no failure
+    assert len(rows) < 3

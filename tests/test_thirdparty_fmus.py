@@ -148,8 +148,8 @@ def test_every_reference_fmu_through_each_of_its_interfaces_matches_fmpy(tmp_pat
     outputs = OUTPUTS[fmu]
     spec = scenario(tmp_path, path, 0.1, 3.0, inputs={}, outputs=outputs)
     if folder == "fmi2-me-only" and interface == "co-simulation":
-        with pytest.raises(ScenarioError, match=r"plant\.fmu: .*BouncingBall\.fmu has no Co-Simulation interface \(it has "
-                                                r"Model Exchange: interface: model-exchange or auto\)|no Co-Simulation"):
+        with pytest.raises(ScenarioError, match=rf"plant\.interface: {fmu}\.fmu has no co-simulation interface; "
+                                                r"it has model-exchange \(interface: auto takes what there is\)"):
             run_scenario(spec, ["plant.interface=co-simulation"], out=tmp_path / "run")
         return
     ours = run_scenario(spec, [f"plant.interface={interface}"], out=tmp_path / "run", figures=False)

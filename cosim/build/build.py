@@ -178,13 +178,19 @@ def _captured_output(log_path: Path):
             os.close(saved[1])
 
 
-def compile_binary(unzipdir: Path) -> None:
+def compile_binary(unzipdir: Path, extra_flags: str = "") -> None:
     """Compile ``sources/`` into ``binaries/<platform>/`` with fmpy's CMake tooling."""
     from fmpy.build import build_platform_binary
 
     # The binary needs libm (ceil, pow, fmin, fmax ...): linked, so that it loads into any
-    # host process, not only into one that has libm already (a C master, say).
-    options = {} if os.name == "nt" else {"CMAKE_C_STANDARD_LIBRARIES": "-lm"}
+    # host process, not only into one that has libm already (a C master, say). No
+    # contraction into fused multiply-adds (GCC contracts by default where the target has
+    # FMA, aarch64 say): an FMU built here rounds as the checked-in one, and the estimator
+    # FMU as the in-process kernel.
+    options = {} if os.name == "nt" else {
+        "CMAKE_C_STANDARD_LIBRARIES": "-lm",
+        "CMAKE_C_FLAGS": " ".join(["-ffp-contract=off", extra_flags]).strip(),
+    }
     with tempfile.TemporaryDirectory() as build_dir:
         log_path = Path(build_dir).parent / (Path(build_dir).name + ".log")
         try:
@@ -208,7 +214,7 @@ def write_zip(directory: Path, output: Path) -> None:
     temporary.replace(output)
 
 
-def package_fmu(files: dict[str, str], output: Path, compile: bool = True) -> Path:
+def package_fmu(files: dict[str, str], output: Path, compile: bool = True, extra_flags: str = "") -> Path:
     """Write ``files`` (path in the zip -> text), compile ``sources/`` and zip the FMU."""
     with tempfile.TemporaryDirectory() as work:
         unzipdir = Path(work) / "fmu"
@@ -217,7 +223,7 @@ def package_fmu(files: dict[str, str], output: Path, compile: bool = True) -> Pa
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text, encoding="utf-8")
         if compile:
-            compile_binary(unzipdir)
+            compile_binary(unzipdir, extra_flags)
         write_zip(unzipdir, Path(output))
     return Path(output)
 

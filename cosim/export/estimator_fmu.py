@@ -27,6 +27,7 @@ MNEKF, which computes the same estimate.
 from __future__ import annotations
 
 import hashlib
+import os
 import uuid
 from dataclasses import dataclass
 from importlib import metadata
@@ -255,4 +256,7 @@ def generate_sources(settings: EstimatorSettings, identifier: str = "MNEKF") -> 
 
 def build_native(settings: EstimatorSettings, output: Path, identifier: str = "MNEKF") -> Path:
     """Generate, compile and zip the native estimator FMU."""
-    return package_fmu(generate_sources(settings, identifier), Path(output))
+    # the kernel's own flags (MNEKF_CFLAGS, see estimators/native/build.py): the FMU rounds as
+    # the in-process estimator does, whatever the build
+    return package_fmu(generate_sources(settings, identifier), Path(output),
+                       extra_flags=os.environ.get("MNEKF_CFLAGS", ""))

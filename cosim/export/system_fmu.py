@@ -105,6 +105,6 @@ def export_system(scenario, document, external: list[str], output: Path, identif
         script = work / f"mnekf_system_{digest}.py"
         script.write_text(TEMPLATE.format(name=scenario.name, identifier=identifier, settings=text))
         output.parent.mkdir(parents=True, exist_ok=True)
-        FmuBuilder.build_FMU(script, dest=output, project_files=[work / "scenario.yaml", *files],
-                             canHandleVariableCommunicationStepSize=True, needsExecutionTool=True)
-    return output
+        written = FmuBuilder.build_FMU(script, dest=output, project_files=[work / "scenario.yaml", *files],
+                                       canHandleVariableCommunicationStepSize=True, needsExecutionTool=True)
+    return Path(written)  # pythonfmu's own choice of name when output is a folder

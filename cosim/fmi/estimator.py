@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from estimators import ESTIMATE_FIELDS, MEMBER_FIELDS, Estimate, EstimatorConfigError, FilterDivergedError, Reporting
-from estimators import Trajectory
+from estimators import Trajectory, sample_at
 
 from .runtime import FmuRuntime, PlantError
 
@@ -70,7 +70,7 @@ class FmuEstimator(Reporting):
         self._outputs = self.runtime.references(fused + members, "output")
         self._schedule = {}
         for reset in self.resets:
-            self._schedule.setdefault(int(round(reset.time / self.Ts)), set()).update(f - 1 for f in reset.filters)
+            self._schedule.setdefault(sample_at(reset.time, self.Ts), set()).update(f - 1 for f in reset.filters)
         self._sample = 0
         self._resetting = False
 

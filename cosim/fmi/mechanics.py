@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .units import BUS_QUANTITY, NONE, TIME, describe, per_unit_factor, read_unit, time_constant
+from .units import (BUS_QUANTITY, MAPPING_UNITS, MECHANICS_UNITS, NONE, TIME, describe, per_unit_factor,
+                    read_unit, time_constant)
 from .variables import VariableTable
 
 WHICH = ("T1", "T2", "Tc")
@@ -49,28 +50,60 @@ class Mechanics:
 
 def plant_mechanics(table: VariableTable, spec) -> Mechanics:
     """The plant's :class:`Mechanics` from ``spec.mechanics`` (or, left out, its parameters
-    named T1, T2, Tc), their values the scenario's parameters or the FMU's start values."""
-    names = dict(spec.mechanics) or {w: w for w in WHICH if w in table.variables
-                                     and table.variables[w].causality == "parameter"}
+    named T1, T2, Tc), their values the scenario's parameters or the FMU's start values.
+
+    Each parameter's unit is the FMU's declared one or the entry's ``unit:``. Where neither
+    says it — given ``plant.mechanics`` or ``plant.base``, a vendor's FMU — that is an error
+    at the entry: an inertia read as seconds is a controller designed for the wrong drive.
+    Parameters found by their names T1, T2, Tc on a plant without a base are the per-unit
+    model's own time constants, in s.
+    """
+    vendor = bool(spec.mechanics) or spec.base is not None
+    entries = {w: (p.source, p.unit) for w, p in spec.mechanics.items()} or {
+        w: (w, None) for w in WHICH if w in table.variables and table.variables[w].causality == "parameter"}
     mechanics = Mechanics(base=spec.base)
-    for which, name in names.items():
+    for which, (name, given_unit) in entries.items():
         key = ("mechanics", which) if spec.mechanics else ("parameters",)
         variable = table.variables.get(name)
         if variable is None:
             raise MechanicsError(key, table.describe(name))
-        read = read_unit(variable.unit, table.description)
-        dims = NONE if read is None else read[0]
+        dims = _mechanics_dimension(which, name, variable, given_unit, table, key, vendor)
         value = spec.parameters.get(name, variable.start)
         mechanics.names[which], mechanics.units[which] = name, dims
         if dims not in (NONE, TIME) and spec.base is None:
-            raise MechanicsError(("base",), f"{which} is {name!r} of {table.file_name}, {describe(dims)} in "
-                                 f"{variable.unit}: give plant.base (the rated speed in rad/s and torque in N·m) to "
-                                 "convert it")
+            raise MechanicsError(("base",), f"{which} is {name!r} of {table.file_name}, {describe(dims)}: give "
+                                 "plant.base (the rated speed in rad/s and torque in N·m) to convert it")
         try:
             mechanics.values[which] = math.nan if value is None else mechanics.per_unit(which, float(value))
         except ValueError as exc:
             raise MechanicsError(key, f"{name!r} of {table.file_name}: {exc}") from None
     return mechanics
+
+
+def _mechanics_dimension(which: str, name: str, variable, given: str | None, table: VariableTable, key: tuple,
+                         vendor: bool) -> tuple:
+    """The dimension of a mechanics parameter: its declared unit, else its entry's ``unit``."""
+    declared = variable.unit
+    forms = MECHANICS_UNITS[which]
+    if given is not None:
+        if declared is not None and declared != given:
+            raise MechanicsError(key, f"{name!r} of {table.file_name} is declared in {declared}, not {given}: leave "
+                                 "the entry's unit out")
+        read = read_unit(given, table.description)
+        if read is None:
+            raise MechanicsError(key + ("unit",), f"unit {given!r}: expected {forms}")
+        return read[0]
+    if declared is None:
+        if vendor:
+            raise MechanicsError(key, f"{name!r} of {table.file_name} declares no unit, so it is not known whether "
+                                 f"it is an inertia, a stiffness or a time: write {{source: {name}, unit: ...}} "
+                                 f"with unit {forms}")
+        return TIME  # the per-unit model's own parameter, named T1, T2 or Tc
+    read = read_unit(declared, table.description)
+    if read is None:
+        raise MechanicsError(key, f"{name!r} of {table.file_name} is declared in {declared!r}, a unit not known "
+                             f"here: write {{source: {name}, unit: ...}} with unit {forms}")
+    return read[0]
 
 
 def to_per_unit(mapping, bus_name: str, variable, table: VariableTable, base, into_fmu: bool):
@@ -86,7 +119,13 @@ def to_per_unit(mapping, bus_name: str, variable, table: VariableTable, base, in
         unit = mapping.unit
     read = read_unit(unit, table.description)
     if mapping.unit is not None and read is None:
-        raise MechanicsError((), f"unit {mapping.unit!r}: expected one of rad/s, 1/s, rpm, N.m (or 1 for per unit)")
+        raise MechanicsError((), f"unit {mapping.unit!r}: expected {MAPPING_UNITS}")
+    if quantity is not None and base is not None and read is None:
+        # with a base every speed and torque is converted from its unit: one nobody states
+        # would be taken as per unit, off by the rated speed or torque
+        what = "declares no unit" if variable.unit is None else f"is declared in {variable.unit!r}, a unit not known here"
+        raise MechanicsError((), f"{bus_name} <- {variable.name!r} of {table.file_name}, which {what}: write "
+                             f"{{source: {variable.name}, unit: ...}} with unit {MAPPING_UNITS}")
     if quantity is None or read is None or read[0] == NONE:
         return mapping
     dims, factor = read

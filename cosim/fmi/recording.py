@@ -51,11 +51,20 @@ class Recording:
         lengths = {len(v) for v in columns.values()}
         if len(lengths) != 1:
             raise ValueError("the columns have different lengths")
+        rows = lengths.pop()
+        if rows < 2:
+            raise ValueError(f"expected at least two samples (rows of data), the file has {rows}")
         for role, values in columns.items():
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:  # a gap or an overflow in a log: said where, not replayed as a number
                 raise ValueError(f"column {names.get(role, role)!r} has a value that is not a finite number "
                                  f"(row {bad[0] + 1} of the data, {values[bad[0]]!r})")
+        back = np.flatnonzero(np.diff(columns["time"]) <= 0)
+        if back.size:
+            k = back[0]
+            raise ValueError(f"column {names.get('time', 'time')!r}: expected increasing times, row {k + 2} of the "
+                             f"data ({float(columns['time'][k + 1])!r} s) does not come after row {k + 1} "
+                             f"({float(columns['time'][k])!r} s)")
         return cls(columns)
 
 

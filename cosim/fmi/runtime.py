@@ -60,9 +60,13 @@ class PlantError(Exception):
     def __init__(self, message: str, log: list[str] | None = None):
         self.log = list(log or [])
         text = message
-        if self.log:
-            text += "; FMU log: " + " | ".join(self.log[-5:])
+        if self.log:  # one line: an FMU's message may span several (a Python traceback)
+            text += "; FMU log: " + " | ".join(" ".join(m.split()) for m in self.log[-5:])
         super().__init__(text)
+
+
+class InterfaceError(PlantError):
+    """The FMU has not the interface asked for (``interface:``)."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +109,8 @@ def probe_binary(path: Path, directory: Path, description, identifier: str) -> N
             lines = completed.stderr.strip().splitlines()
             why = (f"the loader crashed with signal {-completed.returncode}" if completed.returncode < 0
                    else lines[-1] if lines else f"exit status {completed.returncode}")
+            # the FMU's own path of the binary, not the temporary folder it was unpacked into
+            why = why.replace(str(binary), f"binaries/{folder}/{binary.name}")
             _PROBED[key] = f"{path.name}: its binary {binary.name} cannot be loaded ({why})"
     if _PROBED[key]:
         raise PlantError(_PROBED[key])
@@ -119,23 +125,47 @@ def read_description(path: Path):
         raise PlantError(f"{path}: not a readable FMU ({exc})") from None
 
 
+def instantiate2(fmu, callbacks) -> None:
+    """``fmi2Instantiate`` with logging off (an FMU may log every call with it on); when the
+    FMU refuses, once more with logging on, so that it says why (a PythonFMU's import
+    error, a license check) and its messages reach the error."""
+    try:
+        fmu.instantiate(callbacks=callbacks)
+    except Exception:
+        fmu.instantiate(callbacks=callbacks, loggingOn=True)
+
+
 def open_fmu(path: Path, instance_name: str = "plant", interface: str = "auto", solver=None) -> "FmuRuntime":
     """The FMU at ``path`` as a runtime: its Co-Simulation interface, or its Model Exchange
     interface integrated by fmpy's solvers (:class:`ModelExchangeRuntime`). ``auto`` takes
     Co-Simulation where the FMU has it, else Model Exchange."""
     path = Path(path)
     description = read_description(path)
-    has_cs, has_me = description.coSimulation is not None, description.modelExchange is not None
-    if interface == "auto":
-        interface = "co-simulation" if has_cs else "model-exchange"
-    if interface == "co-simulation" and not has_cs:
-        raise PlantError(f"{path.name} has no Co-Simulation interface" + (
-            " (it has Model Exchange: interface: model-exchange or auto)" if has_me else ""))
-    if interface == "model-exchange":
-        if not has_me:
-            raise PlantError(f"{path.name} has no Model Exchange interface")
+    problem = interface_problem(description, interface, path.name)
+    if problem:
+        raise InterfaceError(problem)
+    if chosen_interface(description, interface) == "model-exchange":
         return ModelExchangeRuntime(path, instance_name, solver or SolverSettings(), description)
     return FmuRuntime(path, instance_name, description)
+
+
+def chosen_interface(description, interface: str) -> str:
+    """``interface`` with ``auto`` made Co-Simulation where the FMU has it, else Model Exchange."""
+    if interface != "auto":
+        return interface
+    return "co-simulation" if description.coSimulation is not None else "model-exchange"
+
+
+def interface_problem(description, interface: str, file_name: str) -> str | None:
+    """Why the FMU cannot be opened through ``interface`` (None when it can); the one sentence
+    of both ``cosim check`` and ``cosim run``."""
+    has = {"co-simulation": description.coSimulation is not None, "model-exchange": description.modelExchange is not None}
+    wanted = chosen_interface(description, interface)
+    if has[wanted]:
+        return None
+    others = [name for name, present in has.items() if present]
+    return (f"{file_name} has no {wanted} interface; it has {', '.join(others) or 'none'}"
+            + (" (interface: auto takes what there is)" if others else ""))
 
 
 class FmuRuntime:
@@ -247,7 +277,7 @@ class FmuRuntime:
         from fmpy.fmi2 import FMU2Slave
 
         slave = FMU2Slave(**common)
-        slave.instantiate(callbacks=self._callbacks)
+        instantiate2(slave, self._callbacks)
         return slave
 
     def references(self, names, role: str) -> list[int]:
@@ -408,7 +438,7 @@ class ModelExchangeRuntime(FmuRuntime):
         from fmpy.fmi2 import FMU2Model
 
         model = FMU2Model(**common)
-        model.instantiate(callbacks=self._callbacks)
+        instantiate2(model, self._callbacks)
         return model
 
     def initialise(self, parameters, start, start_time: float = 0.0) -> None:

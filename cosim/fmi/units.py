@@ -23,9 +23,15 @@ QUANTITIES = {SPEED: "a speed", TORQUE: "a torque", INERTIA: "an inertia", TIME:
 # (dimension, factor to SI) of the common spellings, for FMUs that name a unit without defining it
 SPELLED = {"rad/s": (SPEED, 1.0), "1/s": (SPEED, 1.0), "rpm": (SPEED, 2 * 3.141592653589793 / 60),
            "r/min": (SPEED, 2 * 3.141592653589793 / 60), "N.m": (TORQUE, 1.0), "N*m": (TORQUE, 1.0), "Nm": (TORQUE, 1.0),
-           "N·m": (TORQUE, 1.0), "N.m/rad": (TORQUE, 1.0), "Nm/rad": (TORQUE, 1.0), "kg.m2": (INERTIA, 1.0),
-           "kg.m^2": (INERTIA, 1.0), "kg·m²": (INERTIA, 1.0), "kgm2": (INERTIA, 1.0), "s": (TIME, 1.0),
+           "N·m": (TORQUE, 1.0), "N.m/rad": (TORQUE, 1.0), "Nm/rad": (TORQUE, 1.0), "N*m/rad": (TORQUE, 1.0),
+           "N m/rad": (TORQUE, 1.0), "N·m/rad": (TORQUE, 1.0), "kg.m2": (INERTIA, 1.0), "kg.m^2": (INERTIA, 1.0),
+           "kg*m^2": (INERTIA, 1.0), "kg*m2": (INERTIA, 1.0), "kg m2": (INERTIA, 1.0), "kg m^2": (INERTIA, 1.0),
+           "kg·m²": (INERTIA, 1.0), "kgm2": (INERTIA, 1.0), "s": (TIME, 1.0),
            "1": (NONE, 1.0), "": (NONE, 1.0), "pu": (NONE, 1.0), "p.u.": (NONE, 1.0)}
+# what a `unit:` may say, by what it gives a unit to (README: the table of unit forms)
+MAPPING_UNITS = "rad/s, 1/s, rpm (speeds), N.m (torques) or 1 (per unit)"
+MECHANICS_UNITS = {"T1": "kg.m2 (an inertia) or s (a time constant)", "T2": "kg.m2 (an inertia) or s (a time constant)",
+                   "Tc": "N.m/rad (a torsional stiffness) or s (a time constant)"}
 # what each bus name of the drive is
 BUS_QUANTITY = {"w1": SPEED, "w2": SPEED, "speed_reference": SPEED, "ms": TORQUE, "me": TORQUE, "mL": TORQUE,
                 "load_torque": TORQUE}

@@ -31,6 +31,24 @@ class FmuVariable:
     unit: str | None = None  # the declared unit (its own or its declared type's)
 
 
+PARAMETER_CAUSALITIES = frozenset({"parameter", "structuralParameter"})
+
+
+def causality_words(variable: FmuVariable) -> str:
+    """``an output``, ``a parameter``, ``a local`` ...: a variable's causality in a sentence."""
+    causality = variable.causality or "local"
+    return {"input": "an input", "output": "an output", "independent": "the independent variable"}.get(
+        causality, f"a {causality}")
+
+
+def parameter_problem(name: str, variable: FmuVariable, file_name: str) -> str | None:
+    """Why ``variable`` cannot be given under ``parameters`` (None when it can): the key sets
+    parameters, not outputs or inputs (an input's value before the run is ``start``)."""
+    if variable.causality in PARAMETER_CAUSALITIES:
+        return None
+    return f"wrong causality: {name!r} of {file_name} is {causality_words(variable)}, not a parameter"
+
+
 # getter/setter names by FMI type; the bus value is a float
 ACCESSORS = {
     "2": {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"},

@@ -14,7 +14,7 @@ from ..scenario import Document, Scenario, load_scenario
 from .estimators import build_estimators, close_estimators
 from .loop import Simulation, Stop
 from .folder import ResultsFolder, ResultsFolderError
-from .outputs import OutputWriter, Recorded, RunResult, write_failed_status
+from .outputs import OutputWriter, Recorded, RunResult, files_read, write_failed_status
 from .recorder import Recorder, remove
 
 
@@ -38,7 +38,7 @@ def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, 
     """Run a loaded scenario into its results folder (see :mod:`cosim.run.folder`)."""
     estimators = build_estimators(scenario, document)
     try:
-        with ResultsFolder(results_folder(scenario, document, out), force) as folder:
+        with ResultsFolder(results_folder(scenario, document, out), force, files_read(scenario, document)) as folder:
             simulation = Simulation(scenario, document, estimators, progress=progress)
             return _run(scenario, document, simulation, estimators, folder, figures)
     finally:
@@ -55,12 +55,16 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
         stop = simulation.execute(recorder)
         data = recorder.close()
     except KeyboardInterrupt:
-        stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user")
+        stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user", interrupted=True)
         data = recorder.close()
     except OSError as exc:  # the recording itself cannot be written (a full disk)
-        target = folder.publish()
-        raise ResultsFolderError(f"recording failed near sample {recorder.rows} ({exc.strerror or exc}); "
-                                 f"{target} holds no results") from None
+        recorder.abandon()
+        recorded = Recorded(simulation.layout.columns, None, None, clock.perf_counter() - started, {})
+        reason = f"recording failed near sample {recorder.rows} ({exc.strerror or exc})"
+        write_failed_status(folder.staging, scenario, recorded, reason, recorder.rows)
+        target = folder.publish_incomplete()
+        kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
+        raise ResultsFolderError(f"{reason}; {target} holds no results{kept}") from None
     finally:
         simulation.close()
     recorded = Recorded(simulation.layout.columns, data, stop, clock.perf_counter() - started, simulation.plant_info)
@@ -70,9 +74,11 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
     except (OSError, KeyboardInterrupt) as exc:
         # the recording stays (its raw file), and run.json says what happened
         reason = "interrupted while writing" if isinstance(exc, KeyboardInterrupt) else f"writing failed: {exc}"
-        write_failed_status(folder.staging, scenario, recorded, reason)
-        target = folder.publish()
-        raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}") from None
+        write_failed_status(folder.staging, scenario, recorded, reason, len(data))
+        target = folder.publish_incomplete()
+        kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
+        raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}{kept}") \
+            from None
     remove(raw)  # only once every output exists
     return dataclasses.replace(result, folder=folder.publish())
 

@@ -21,10 +21,10 @@ from pathlib import Path
 
 from estimators import ESTIMATE_FIELDS
 
-from ..fmi.runtime import PlantError, read_description
+from ..fmi.runtime import PlantError, chosen_interface, interface_problem, read_description
 from ..fmi.mechanics import MechanicsError, plant_mechanics, to_per_unit
-from ..fmi.variables import VariableTable
-from ..scenario import load_scenario
+from ..fmi.variables import VariableTable, causality_words, parameter_problem
+from ..scenario import ScenarioError, load_scenario
 
 
 def binary_problem(path: Path, description, identifier: str) -> str | None:
@@ -93,35 +93,32 @@ class _Checker:
             self.problem(key + ("fmu",), str(exc))
             return None
         interfaces = {"co-simulation": description.coSimulation, "model-exchange": description.modelExchange}
-        wanted = spec.interface if spec.interface != "auto" else next((i for i, e in interfaces.items() if e), None)
-        if wanted is None or interfaces[wanted] is None:
-            has = [i for i, e in interfaces.items() if e]
-            self.problem(key + ("interface",), f"{path.name} has no {wanted or 'Co-Simulation or Model Exchange'} "
-                         f"interface; it has {', '.join(has) or 'none'} (interface: auto takes what there is)")
+        problem = interface_problem(description, spec.interface, path.name)
+        if problem:
+            self.problem(key + ("interface",), problem)
         else:
-            why = binary_problem(path, description, interfaces[wanted].modelIdentifier)
+            why = binary_problem(path, description, interfaces[chosen_interface(description, spec.interface)]
+                                 .modelIdentifier)
             if why:
                 self.problem(key + ("fmu",), why)
         return VariableTable(description, spec.parameters, path.name)
 
     def variables(self, key: tuple, spec, table: VariableTable, bus: set) -> None:
         name = table.file_name
-        for group, allowed, what in (("parameters", {"parameter", "structuralParameter"}, "a parameter"),
-                                     ("start", None, None)):
+        for group in ("parameters", "start"):
             for variable in getattr(spec, group):
                 found = table.variables.get(variable)
                 if found is None:
                     self.problem(key + (group, variable), table.describe(variable))
-                elif allowed and found.causality not in allowed:
-                    self.problem(key + (group, variable),
-                                 f"wrong causality: {variable!r} of {name} is {_causality(found)}, not {what}")
+                elif group == "parameters" and parameter_problem(variable, found, name):
+                    self.problem(key + (group, variable), parameter_problem(variable, found, name))
         for variable, mapping in spec.inputs.items():
             found = table.variables.get(variable)
             if found is None:
                 self.problem(key + ("inputs", variable), table.describe(variable))
             elif found.causality != "input":
                 self.problem(key + ("inputs", variable),
-                             f"wrong causality: {variable!r} of {name} is {_causality(found)}, not an input")
+                             f"wrong causality: {variable!r} of {name} is {causality_words(found)}, not an input")
             if mapping.source not in bus:
                 self.problem(key + ("inputs", variable), f"expected a signal, an FMU output or an estimate, got "
                              f"{mapping.source!r}; the bus has {', '.join(sorted(bus))}")
@@ -145,7 +142,7 @@ class _Checker:
                         found.variability == "tunable" or found.causality == "input"):
                     self.problem(key + ("events", j, "set", variable),
                                  f"expected a tunable parameter or input of {name}; {variable!r} is "
-                                 f"{_causality(found)} ({found.variability})")
+                                 f"{causality_words(found)} ({found.variability})")
 
     def unit(self, path: tuple, bus_name: str, variable, mapping, table) -> None:
         """The conversion `cosim run` makes (:func:`cosim.fmi.mechanics.to_per_unit`), its
@@ -170,13 +167,28 @@ class _Checker:
                                                           else ""))
 
 
-def _causality(variable) -> str:
-    causality = variable.causality or "local"
-    return {"input": "an input", "output": "an output", "independent": "the independent variable"}.get(
-        causality, f"a {causality}")
-
-
 def check_scenario(path, overrides=()) -> list[str]:
-    """Every problem of the scenario's FMU bindings, one line each (empty: all resolve)."""
+    """Every problem of the scenario's FMU bindings, one line each (empty: all resolve).
+
+    First every name against the model descriptions, all problems at once; when those
+    resolve, the plan the run builds (:func:`cosim.run.plan.build_plan`): the FMUs
+    instantiated and initialised, their binaries loaded, GUIDs and value references used,
+    every bus name resolved, the estimators built — so a refusal the run would meet before
+    its first step is met here, at the same key, instead.
+    """
+    from .estimators import build_estimators, close_estimators
+    from .plan import build_plan
+
     scenario, document = load_scenario(path, list(overrides))
-    return _Checker(scenario, document).run()
+    problems = _Checker(scenario, document).run()
+    if problems:
+        return problems
+    estimators = []
+    try:
+        estimators = build_estimators(scenario, document)
+        build_plan(scenario, document, estimators).close()
+    except ScenarioError as exc:
+        return [str(exc)]
+    finally:
+        close_estimators(estimators)
+    return []

@@ -45,6 +45,7 @@ class Stop:
     sample: int
     time: float
     message: str
+    interrupted: bool = False  # by the user (Ctrl-C, SIGTERM), not by the run itself
 
 
 class Simulation:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import platform
+import shutil
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -54,6 +55,13 @@ class RunResult:
         if not self.absolute:
             return "(no estimators)"
         return metrics_module.table(self.absolute, self.relative)
+
+    def warn(self, stream=None) -> None:
+        """Each problem of the run as a ``warning:`` line on ``stream`` (stderr)."""
+        import sys
+
+        for problem in self.problems:
+            print(f"warning: {problem}", file=stream or sys.stderr)
 
     def summary(self) -> str:
         state = "complete" if self.complete else f"INCOMPLETE, stopped at sample {self.stop.sample}: {self.stop.message}"
@@ -115,22 +123,41 @@ def reference_label(estimators) -> str | None:
     return estimators[0].name if estimators else None
 
 
-def write_failed_status(folder: Path, scenario: Scenario, recorded: Recorded, reason: str) -> None:
-    """A run.json for a run whose outputs could not all be written: incomplete, and why."""
+def files_read(scenario: Scenario, document: Document) -> list[Path]:
+    """Every file a run reads (its scenario, FMUs, recordings, CSV signals): a results
+    folder holding one of them is never replaced (:mod:`cosim.run.folder`)."""
+    data = resolved_scenario(scenario, document)
+    paths = [Path(document.file).resolve()]
+    paths += [Path(data["plant"][key]) for key in ("fmu", "recording") if data["plant"].get(key)]
+    paths += [Path(c["fmu"]) for c in data.get("components", []) if c.get("fmu")]
+    paths += [Path(e["fmu"]) for e in data.get("estimators", []) if e.get("type") == "FMU" and e.get("fmu")]
+    paths += [Path(s["file"]) for s in data["signals"].values() if s.get("type") == "csv"]
+    return paths
+
+
+def write_failed_status(folder: Path, scenario: Scenario, recorded: Recorded, reason: str, rows: int) -> None:
+    """A run whose outputs could not all be written: the partial outputs go (a truncated CSV
+    or a 0-byte metrics.json looks like a result), the raw recording stays, and a run.json
+    says incomplete and why, written whole or not at all."""
+    for path in folder.iterdir():
+        if path.name != ".timeseries.raw":
+            shutil.rmtree(path, ignore_errors=True) if path.is_dir() else path.unlink(missing_ok=True)
     status = {
         "scenario": scenario.name,
         "complete": False,
-        "stopped": {"sample": len(recorded.data), "time": len(recorded.data) * scenario.step, "message": reason},
-        "samples_recorded": len(recorded.data),
+        "stopped": {"sample": rows, "time": rows * scenario.step, "message": reason},
+        "samples_recorded": rows,
         "samples_planned": scenario.samples,
         "recording": ".timeseries.raw (float64, row-major, the columns below)",
         "columns": recorded.columns,
         "versions": versions(),
     }
+    temporary = folder / ".run.json.part"
     try:
-        (folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")
+        temporary.write_text(json.dumps(status, indent=2) + "\n")
+        temporary.replace(folder / "run.json")
     except OSError:
-        pass  # a full disk: the folder keeps the recording and no run.json claims completeness
+        temporary.unlink(missing_ok=True)  # a full disk: no run.json claims anything
 
 
 PLANT_MISMATCH = 0.05  # a filter's T1 or Tc this far from the plant's is said
@@ -229,8 +256,9 @@ class OutputWriter:
         index = {name: i for i, name in enumerate(recorded.columns)}
         T2 = {label: sample[:, index[f"{label}.T2"]] for label in labels}
         weights = {label: sample[-1, index[f"{label}.weight"]] for label in labels if f"{label}.weight" in index}
+        truth = float(sample[-1, index["T2"]]) if "T2" in index else None
         return identify(sample[:, index["time"]], T2, weights, self.estimators).with_inertia(
-            recorded.plant_info.get("base"))
+            recorded.plant_info.get("base")).with_truth(truth)
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
         metrics = {

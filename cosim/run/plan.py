@@ -89,6 +89,7 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
     else:
         stage = fmu_stage(scenario, document, base, bus, estimates)
     try:
+        written = set(bus.slots) | stage.truth_names()  # what something writes before the truth's slots exist
         truth_slots = np.array([bus.add(name) for name in TRUTH], dtype=int)
         outputs = _own_outputs(scenario)
         output_slots = np.array([bus.slots[name] for name in outputs], dtype=int)
@@ -108,7 +109,8 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
             "measured": layout.add([f"{n}_measured" for n in noisy]),
         }
         seen = {**bus.slots, **dict(zip(noisy, measured_slots.tolist()))}
-        bindings = [EstimatorBinding(estimator, *_input_slots(spec, i, document, bus, seen), layout.add(estimator.columns),
+        bindings = [EstimatorBinding(estimator, *_input_slots(spec, i, document, bus, seen, written),
+                                     layout.add(estimator.columns),
                                      fused[estimator.name])
                     for i, (spec, estimator) in enumerate(zip(scenario.estimators, estimators))]
     except BaseException:
@@ -136,8 +138,10 @@ def _noisy_signals(scenario: Scenario, document: Document, bus: Bus) -> list[str
     return [name for name, std in scenario.noise.std.items() if std > 0]
 
 
-def _input_slots(spec, i: int, document: Document, bus: Bus, seen: dict[str, int]) -> tuple[int, int]:
-    """The slots of an estimator's ``u`` and ``y``: a noisy signal is seen as its measured copy."""
+def _input_slots(spec, i: int, document: Document, bus: Bus, seen: dict[str, int], written: set[str]) -> tuple[int, int]:
+    """The slots of an estimator's ``u`` and ``y``: a noisy signal is seen as its measured
+    copy. A truth name nothing writes (``me`` with no FMU output or column mapped to it) is
+    an error here, not an estimator fed NaN."""
     slots = []
     for key in ("u", "y"):
         source = getattr(spec.inputs, key)
@@ -145,6 +149,10 @@ def _input_slots(spec, i: int, document: Document, bus: Bus, seen: dict[str, int
             raise document.error(("estimators", i, "inputs", key),
                                  f"expected a signal, an FMU output or a true value, got {source!r}; "
                                  f"the bus has {_plain_names(bus)}")
+        if source not in written:
+            raise document.error(("estimators", i, "inputs", key),
+                                 f"nothing writes {source!r}: no signal, FMU output or recorded column is mapped "
+                                 f"to it; the values written are {', '.join(sorted(n for n in written if '.' not in n))}")
         slots.append(seen[source])
     return slots[0], slots[1]
 

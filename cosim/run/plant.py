@@ -20,14 +20,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from operator import le
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from estimators import sample_at
+
 from ..fmi import FmuRuntime, PlantError, Recording, SolverSettings, open_fmu
+from ..fmi.runtime import InterfaceError
 from ..fmi.mechanics import Mechanics, MechanicsError, plant_mechanics, to_per_unit
+from ..fmi.variables import parameter_problem
 from ..scenario import Document, Scenario
+from ..scenario.schema import DEFAULT_OUTPUT_LIMIT
 from ..scenario.complete import read_recording
 from .bus import Bus
 
@@ -99,7 +105,7 @@ class Link:
     scale: float
     offset: float
     label: str
-    sets_true_T2: bool
+    true_T2: Callable[[float], float] | None  # the FMU value written -> the true T2 (s), for the plant's T2 parameter
 
 
 @dataclass
@@ -125,7 +131,7 @@ class FmuStage:
     measured = None  # FMUs give true values: the measured copies come from the noise alone
 
     def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict,
-                 parallel: bool = False):
+                 parallel: bool = False, bus: Bus | None = None):
         self.units = units
         self.parallel = parallel
         # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none
@@ -134,6 +140,24 @@ class FmuStage:
         self.truth_sources = np.array(sources, dtype=int)
         self.true_T2 = true_T2
         self.info = info
+        # every FMU output on the bus, and how large it may grow (limits): a diverged FMU stops
+        # the run at the sample it diverged, not as a complete run of astronomic numbers
+        watched = [(bus.slots[name], unit.spec.limits.get(name, DEFAULT_OUTPUT_LIMIT), f"{unit.name}.{m.source}", name)
+                   for unit in units for name, m in unit.spec.outputs.items()] if bus is not None else []
+        self.watch = np.array([w[0] for w in watched], dtype=int)
+        self.bounds = [float(w[1]) for w in watched]
+        self.watched = [w[2:] for w in watched]
+
+    def _check_outputs(self, k: int, t: float, values: np.ndarray) -> None:
+        # Python floats: on a handful of outputs a third of what the numpy expression costs
+        current = values[self.watch].tolist()
+        if all(map(le, map(abs, current), self.bounds)):  # NaN compares False
+            return
+        i = next(i for i, (x, bound) in enumerate(zip(current, self.bounds)) if not abs(x) <= bound)
+        variable, bus_name = self.watched[i]
+        state = "not finite" if not math.isfinite(current[i]) else f"beyond its limit ±{self.bounds[i]:g}"
+        raise PlantFailure(k, t, PlantError(f"{variable} (bus {bus_name}) = {current[i]:.6g} is {state}: the FMU "
+                                            f"diverged (the limit is limits.{bus_name} of the FMU's spec)"))
 
     def publish(self, k: int, t: float, values: np.ndarray) -> None:
         """Events, connections and inputs of t_k to every FMU, and their outputs of t_k to the
@@ -158,18 +182,23 @@ class FmuStage:
                     for link in unit.links:
                         value = link.scale * values[link.slot] + link.offset
                         runtime.set([link.ref], [value], f"connection {link.label}")
-                        if link.sets_true_T2:
-                            self.true_T2 = value
+                        if link.true_T2 is not None:
+                            self.true_T2 = link.true_T2(value)
                 if unit.inputs:
                     runtime.set(unit.inputs.refs, unit.inputs.from_bus(values))
                 if unit.outputs and not self.parallel:
                     unit.outputs.to_bus(runtime.get(unit.outputs.refs), values)
         except PlantError as exc:
             raise PlantFailure(k, t, exc) from None
+        self._check_outputs(k, t, values)
 
     def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
         out[:] = values[self.truth_sources]
         out[T2] = self.true_T2
+
+    def truth_names(self) -> set[str]:
+        """The truth's names this stage writes itself (the FMUs' outputs are on the bus)."""
+        return {"T2"}
 
     def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
         for unit in self.units:
@@ -207,6 +236,10 @@ class RecordingStage:
     def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
         for i, column in enumerate(self.columns):
             out[i] = column[k] if column is not None else (self.true_T2 if i == T2 else math.nan)
+
+    def truth_names(self) -> set[str]:
+        """The truth's names this recording writes: its columns, and T2."""
+        return {name for name, column in zip(TRUTH, self.columns) if column is not None} | {"T2"}
 
     def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
         pass
@@ -255,12 +288,13 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
             for bus_name in unit.spec.outputs:
                 bus.add(bus_name)
         _bind_inputs(units, bus, document, scenario.coupling == "parallel", plant.base)
-        _bind_connections(scenario, document, units, plant_unit, bus, estimates)
+        _bind_connections(scenario, document, units, plant_unit, bus, estimates, true_T2)
         for unit in units:
             try:
                 unit.runtime.initialise(unit.spec.parameters, unit.spec.start)
             except PlantError as exc:
                 raise document.error(unit.key, str(exc)) from None
+            _probe_outputs(unit, document)
     except BaseException:
         for unit in units:
             unit.runtime.close()
@@ -268,7 +302,18 @@ def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, esti
     info = {**_info(plant_unit, units, order, scenario.coupling), "mechanics": mechanics.values,
             "base": None if plant.base is None else {"speed": plant.base.speed, "torque": plant.base.torque}}
     return FmuStage(units, [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus),
-                    _initial_T2(scenario, plant_unit, true_T2), info, scenario.coupling == "parallel")
+                    _initial_T2(scenario, plant_unit, true_T2), info, scenario.coupling == "parallel", bus)
+
+
+def _probe_outputs(unit: FmuUnit, document: Document) -> None:
+    """Read each mapped output once after initialisation: a value reference the binary does
+    not know (a model description that does not belong to it) is said at its key, before
+    the first step (and by ``cosim check``, which builds this plan too)."""
+    for bus_name, mapping in unit.spec.outputs.items():
+        try:
+            unit.runtime.get(unit.runtime.references([mapping.source], "output"))
+        except PlantError as exc:
+            raise document.error(unit.key + ("outputs", bus_name), str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -288,6 +333,9 @@ def _plant_mechanics(scenario: Scenario, document: Document, plant_unit: FmuUnit
     name = scenario.truth.T2
     if isinstance(name, str) and "T2" not in scenario.truth.model_fields_set and "T2" in mechanics.names:
         name = mechanics.names["T2"]  # the load side's parameter is the truth unless the file says otherwise
+    if isinstance(name, str) and "T2" in scenario.truth.model_fields_set and name not in plant_unit.runtime.variables:
+        raise document.error(("truth", "T2"), f"expected a number of seconds or a parameter of the plant: "
+                                              f"{plant_unit.runtime.describe(name)}")
     which = mechanics.which(name) if isinstance(name, str) else None
     convert = (lambda value, w=which: mechanics.per_unit(w, value)) if which else float
     return mechanics, TrueT2(name if isinstance(name, str) else None, convert)
@@ -302,7 +350,14 @@ def _open(name: str, key: tuple, spec, base: Path, document: Document, duration:
     try:
         runtime = open_fmu(path, name, spec.interface, solver)
     except PlantError as exc:
-        raise document.error(key + ("fmu",), str(exc)) from None
+        where = "interface" if isinstance(exc, InterfaceError) else "fmu"
+        raise document.error(key + (where,), str(exc)) from None
+    for variable in spec.parameters:
+        found = runtime.variables.get(variable)
+        problem = runtime.describe(variable) if found is None else parameter_problem(variable, found, path.name)
+        if problem:
+            runtime.close()
+            raise document.error(key + ("parameters", variable), problem)
     try:
         runtime.configure(spec.parameters)  # structural parameters first: they size the arrays
     except PlantError as exc:
@@ -336,7 +391,7 @@ def _bind_variables(unit: FmuUnit, document: Document, Ts: float, true_T2: TrueT
                          runtime, drive_base, into_fmu=False) for bus_name, mapping in spec.outputs.items()]
     unit.outputs = Mapped.of(runtime.references([m.source for m in outputs], "output"), [], outputs)
     name = true_T2.parameter if true_T2 else None
-    unit.events = sorted((Event(int(math.ceil(e.time / Ts - 1e-9)), runtime.references(list(e.set), "event"),
+    unit.events = sorted((Event(sample_at(e.time, Ts), runtime.references(list(e.set), "event"),
                                 list(e.set.values()), true_T2.to_seconds(e.set[name]) if name in e.set else None)
                           for e in spec.events), key=lambda e: e.sample)
     return unit
@@ -381,7 +436,9 @@ def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document, parallel: b
         unit.external = unit.inputs.subset([j for j, m in enumerate(mappings) if m.source not in position])
 
 
-def _bind_connections(scenario, document, units, plant_unit, bus, estimates) -> None:
+def _bind_connections(scenario, document, units, plant_unit, bus, estimates, true_T2: "TrueT2") -> None:
+    """Each connection as a :class:`Link`; one into the plant's true-T2 parameter (the one
+    resolved with its unit, :func:`_plant_mechanics`) moves the recorded truth, in s."""
     for j, connection in enumerate(scenario.connections):
         if connection.source not in estimates:
             raise document.error(("connections", j, "from"),
@@ -394,10 +451,10 @@ def _bind_connections(scenario, document, units, plant_unit, bus, estimates) -> 
                                  f"expected '<FMU>.<tunable parameter or input>', got {connection.target!r}")
         if target[1] in unit.spec.inputs:
             raise document.error(("connections", j, "to"), f"{connection.target} is already fed by {unit.key[0]}.inputs")
-        sets_T2 = unit is plant_unit and target[1] == scenario.truth.T2
+        sets_T2 = unit is plant_unit and target[1] == true_T2.parameter
         unit.links.append(Link(bus.slots[connection.source], unit.runtime.references([target[1]], "connection")[0],
                                connection.scale, connection.offset, f"{connection.source} -> {connection.target}",
-                               sets_T2))
+                               true_T2.to_seconds if sets_T2 else None))
 
 
 def _mL_slot(scenario: Scenario, document: Document, bus: Bus) -> int:

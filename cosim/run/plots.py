@@ -49,25 +49,75 @@ def _stride(n: int) -> int:
     return max(1, n // MAX_POINTS)
 
 
-def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float,
-            formats=FORMATS) -> list[Path]:
-    """Five panels: reference, the estimator and each of its members."""
-    plt = pyplot()
+SETTLING_FRACTION = 0.05  # the first 5 % of a run (at least 0.5 s) is the filters' start-up transient
+SETTLING_MIN_S = 0.5
+MARGIN = 0.15  # of the settled span, above and below
+
+
+def settled_limits(time: np.ndarray, curves: list[np.ndarray], truth: np.ndarray | None = None) -> tuple[float, float] | None:
+    """y-limits that show what the curves settle to: the range of every curve after the
+    start-up transient (and of the truth, all of it), with a margin.
+
+    A filter started far from the truth swings through tens of T2N in its first 0.1 s;
+    limits taken from all the data would show the convergence, the point of the figure, as a
+    flat line at the bottom. None when nothing is finite after the transient.
+    """
+    time = np.asarray(time, dtype=float)
+    if not len(time):
+        return None
+    start = time[0] + max(SETTLING_MIN_S, SETTLING_FRACTION * (time[-1] - time[0]))
+    settled = time >= start if np.any(time >= start) else np.ones_like(time, dtype=bool)
+    values = [np.asarray(c, dtype=float)[settled] for c in curves]
+    if truth is not None:
+        values.append(np.asarray(truth, dtype=float))
+    finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.array([])
+    if not finite.size:
+        return None
+    low, high = float(finite.min()), float(finite.max())
+    span = high - low
+    # a curve that has settled exactly still gets an axis of ± 5 % of its level
+    pad = max(MARGIN * span, 0.05 * max(abs(low), abs(high)), 1e-12)
+    return low - pad, high + pad
+
+
+def show_settled(ax, time: np.ndarray, curves: list[np.ndarray], truth: np.ndarray | None = None) -> None:
+    """Set :func:`settled_limits` on ``ax`` and say in its corner what the transient leaves off."""
+    limits = settled_limits(time, curves, truth)
+    if limits is None:
+        return
+    ax.set_ylim(*limits)
+    everything = np.concatenate([np.asarray(c, dtype=float) for c in curves]) if curves else np.array([])
+    everything = everything[np.isfinite(everything)]
+    if everything.size and (everything.max() > limits[1] or everything.min() < limits[0]):
+        ax.text(0.01, 0.97, f"start-up off the axis: {everything.min():.3g} … {everything.max():.3g}",
+                transform=ax.transAxes, fontsize=7, va="top", color="0.35")
+
+
+def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float):
+    """Five panels: reference, the estimator and each of its members (a matplotlib Figure)."""
+    from matplotlib.figure import Figure
+
     time = columns["time"]
     step = _stride(len(time))
-    fig, axes = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
+    fig = Figure(figsize=(8, 11))
+    axes = fig.subplots(5, 1, sharex=True)
     for ax, (variable, label) in zip(axes, PANELS):
         scale = 1 / T2N if variable == "T2" else 1.0
+        curves = []
         for i, member in enumerate(members):
             key = f"{member}.{variable}"
             if key in columns:
-                ax.plot(time[::step], columns[key][::step] * scale, lw=0.8, alpha=0.8, color=member_color(i),
+                curves.append(columns[key][::step] * scale)
+                ax.plot(time[::step], curves[-1], lw=0.8, alpha=0.8, color=member_color(i),
                         label=member.split(".")[-1])
         if f"{estimator}.{variable}" in columns:
-            ax.plot(time[::step], columns[f"{estimator}.{variable}"][::step] * scale, lw=1.2, color=FUSED_COLOR,
-                    label=estimator)
+            curves.append(columns[f"{estimator}.{variable}"][::step] * scale)
+            ax.plot(time[::step], curves[-1], lw=1.2, color=FUSED_COLOR, label=estimator)
+        truth = None
         if variable in columns and not np.all(np.isnan(columns[variable])):
-            ax.plot(time[::step], columns[variable][::step] * scale, lw=1.0, color="k", ls="--", label="reference")
+            truth = columns[variable][::step] * scale
+            ax.plot(time[::step], truth, lw=1.0, color="k", ls="--", label="true" if variable == "T2" else "reference")
+        show_settled(ax, time[::step], curves, truth)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
@@ -75,39 +125,65 @@ def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, mem
     fig.suptitle(f"{estimator}: estimates against the reference")
     # fixed margins: tight_layout would draw the figure twice, which is most of its cost
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.05, top=0.95, hspace=0.12)
-    return save_figure(fig, path_stem, formats)
+    return fig
 
 
-def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
-            T2N: float, title: str = "Identification of the load time constant", formats=FORMATS,
-            fused: str | None = None) -> list[Path]:
-    """T2/T2N of several runs (label, time, T2 in s) on one axis; ``fused`` names the label
-    drawn in the fused estimate's red (members in their Figure 3 colours)."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float,
+            formats=FORMATS) -> list[Path]:
+    """:func:`draw_figure3` written as ``path_stem.png`` (and ``.pdf``)."""
+    return save_figure(draw_figure3(columns, estimator, members, T2N), path_stem, formats)
+
+
+def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
+                 T2N: float, title: str = "Identification of the load time constant", fused: str | None = None):
+    """T2/T2N of several runs (label, time, T2 in s) on one axis, limits from the settled
+    part; ``fused`` names the label drawn in the fused estimate's red (members in their
+    Figure 3 colours)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.subplots()
+    curves, times = [], []
     for label, time, T2 in runs:
         step = _stride(len(time))
-        ax.plot(time[::step], T2[::step] / T2N, lw=1.1, label=label, color=label_color(label, fused))
+        curves.append(T2[::step] / T2N)
+        times.append(time[::step])
+        ax.plot(times[-1], curves[-1], lw=1.1, label=label, color=label_color(label, fused))
+    truth = None
     if T2_true is not None:
         time, T2 = T2_true
         step = _stride(len(time))
-        ax.plot(time[::step], T2[::step] / T2N, color="k", ls="--", lw=1.0, label="reference")
+        truth = T2[::step] / T2N
+        ax.plot(time[::step], truth, color="k", ls="--", lw=1.0, label="true T2")
+    if runs and all(len(t) == len(times[0]) and np.array_equal(t, times[0]) for t in times):
+        show_settled(ax, times[0], curves, truth)
+    elif runs:  # runs of other lengths: the settled part of each
+        limits = [settled_limits(t, [c], truth) for t, c in zip(times, curves)]
+        limits = [lim for lim in limits if lim is not None]
+        if limits:
+            ax.set_ylim(min(lo for lo, _ in limits), max(hi for _, hi in limits))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("T2 / T2N [-]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.subplots_adjust(left=0.09, right=0.97, bottom=0.12, top=0.92)
-    return save_figure(fig, path_stem, formats)
+    return fig
+
+
+def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
+            T2N: float, title: str = "Identification of the load time constant", formats=FORMATS,
+            fused: str | None = None) -> list[Path]:
+    """:func:`draw_figure4` written as ``path_stem.png`` (and ``.pdf``)."""
+    return save_figure(draw_figure4(runs, T2_true, T2N, title, fused), path_stem, formats)
 
 
 def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
     """Write ``fig`` as ``stem.png`` (and ``stem.pdf`` when asked); returns the paths.
 
     PNG alone by default: a vector PDF costs as much again to write and is asked for by
-    ``outputs.figure_formats: [png, pdf]``.
+    ``outputs.figure_formats: [png, pdf]``. A figure made with pyplot is closed after.
     """
-    plt = pyplot()
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for fmt in formats:
@@ -115,5 +191,8 @@ def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
         # PNG: light compression (the files are twice as large, the encoding several times faster)
         fig.savefig(path, dpi=100, pil_kwargs={"compress_level": 1}) if fmt == "png" else fig.savefig(path)
         paths.append(path)
-    plt.close(fig)
+    if "matplotlib.pyplot" in __import__("sys").modules:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return paths

@@ -43,6 +43,13 @@ class Recorder:
             self._filled = 0
         self._file.flush()
 
+    def abandon(self) -> None:
+        """Close after a failed write (a full disk): what reached the file stays, nothing more is tried."""
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
     def close(self) -> "RawTable":
         """Flush and return the recording for reading back."""
         self.flush()

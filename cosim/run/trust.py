@@ -52,17 +52,29 @@ class Identification:
                 estimate["J_load_std_kg_m2"] = None if std is None else std * base["torque"] / base["speed"]
         return self
 
+    def with_truth(self, true_T2: float | None) -> "Identification":
+        """Each estimate's error against the true T2 at the end, where the scenario knows it
+        (a simulated plant, or a recording with a truth): ``true_T2`` (s), ``error_percent``."""
+        if true_T2 is not None and np.isfinite(true_T2) and true_T2 > 0:
+            for estimate in self.estimates.values():
+                estimate["true_T2"] = float(true_T2)
+                estimate["error_percent"] = 100 * (estimate["T2"] / true_T2 - 1)
+        return self
+
     def as_json(self) -> dict:
         return {"trusted": not self.warnings, "warnings": self.warnings, "T2": self.estimates}
 
     def lines(self) -> list[str]:
-        """``NAME: T2 = 0.609 s +/- 0.5 % (2 sigma)``, one per estimator, for the summary."""
+        """``NAME: T2 = 0.6090 s ± 0.5 % (2σ); true 0.609 s: +0.0 %``, one per estimator, for
+        the summary (four significant digits, trailing zeros kept)."""
         out = []
         for name, estimate in self.estimates.items():
             std = estimate["T2_std"]
             band = "" if std is None else f" ± {200 * std / estimate['T2']:.1f} % (2σ)"
-            inertia = f", load inertia {estimate['J_load_kg_m2']:.4g} kg·m²" if "J_load_kg_m2" in estimate else ""
-            out.append(f"{name}: T2 = {estimate['T2']:.4g} s{band}{inertia}")
+            inertia = f", load inertia {estimate['J_load_kg_m2']:#.4g} kg·m²" if "J_load_kg_m2" in estimate else ""
+            truth = (f"; true {estimate['true_T2']:.4g} s: {estimate['error_percent']:+.1f} %"
+                     if "true_T2" in estimate else "")
+            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}")
         return out
 
 

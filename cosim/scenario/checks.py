@@ -54,16 +54,31 @@ def _check_fmus(scenario: Scenario, document: Document) -> None:
         raise document.error(("order",), f"expected each of {names} exactly once, got {scenario.order}")
 
 
+# A load time constant beyond 1000 T2N (or below T2N / 1000) is no drive's: a load inertia a
+# thousand times the rated one. The filters' interval (inv_T2_bounds) is far narrower.
+T2_RANGE_T2N = (1e-3, 1e3)
+
+
+def _time_constant_problem(value: float, T2N: float) -> str | None:
+    low, high = (bound * T2N for bound in T2_RANGE_T2N)
+    if not low <= value <= high:
+        return (f"expected a load time constant from {low:g} to {high:g} s ({T2_RANGE_T2N[0]:g} to "
+                f"{T2_RANGE_T2N[1]:g} T2N), got {value:g}")
+    return None
+
+
 def _check_true_T2(scenario: Scenario, document: Document) -> None:
     plant, name = scenario.plant, scenario.truth.T2
-    if plant.kind != "fmu" or not name:
-        return
-    if name in plant.parameters and plant.parameters[name] <= 0:
-        raise document.error(("plant", "parameters", name), f"expected a load time constant > 0, got {plant.parameters[name]}")
+    if isinstance(name, float) and _time_constant_problem(name, scenario.T2N):
+        raise document.error(("truth", "T2"), _time_constant_problem(name, scenario.T2N))
+    if plant.kind != "fmu" or not isinstance(name, str) or plant.mechanics:
+        return  # with plant.mechanics the parameter is an inertia, converted when the FMU is opened
+    if name in plant.parameters and _time_constant_problem(plant.parameters[name], scenario.T2N):
+        raise document.error(("plant", "parameters", name), _time_constant_problem(plant.parameters[name], scenario.T2N))
     for j, event in enumerate(plant.events):
         for key, value in event.set.items():
-            if key == name and value <= 0:
-                raise document.error(("plant", "events", j, "set", key), f"expected a load time constant > 0, got {value}")
+            if key == name and _time_constant_problem(value, scenario.T2N):
+                raise document.error(("plant", "events", j, "set", key), _time_constant_problem(value, scenario.T2N))
         if event.time > scenario.duration:
             raise document.error(("plant", "events", j, "time"), f"expected a time within the duration {scenario.duration} s")
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from estimators import measurement_noise_variance
+from estimators import EstimatorConfigError, measurement_noise_variance
 
 from ..fmi.recording import MissingColumn, Recording
 from .schema import PLANT_PARAMETERS, Scenario
@@ -138,4 +138,8 @@ def _noise_variance(scenario: Scenario, document: Document, recording: Recording
                              f"recording does not have")
     samples = recording.columns[role][: scenario.samples]
     added = declared if scenario.noise.add_to_recording else 0.0
-    return measurement_noise_variance(samples) + added
+    try:
+        return measurement_noise_variance(samples) + added
+    except EstimatorConfigError as exc:  # too short a recording to read its noise off
+        raise document.error(("estimators", i, "filter", "R"), f"R: auto cannot be used: {exc}; give R "
+                                                               "as a number") from None

@@ -210,8 +210,20 @@ class DriveBase(Strict):
     torque: Annotated[float, BeforeValidator(_arithmetic), Field(gt=0, allow_inf_nan=False)]
 
 
+DEFAULT_OUTPUT_LIMIT = 1000.0  # |output| on the bus beyond which an FMU has diverged (see _FmuSpec)
+
+
 def _mapping(value):
     return {"source": value} if isinstance(value, str) else value
+
+
+class MechanicsParameter(Strict):
+    """The FMU parameter that is T1, T2 or Tc, and its unit when the FMU declares none:
+    ``kg.m2`` (an inertia; also ``kg*m^2``, ``kg m2``), ``N.m/rad`` (a torsional stiffness),
+    ``s`` (a time constant). Written as the bare name when the FMU declares the unit."""
+
+    source: str
+    unit: str | None = None
 
 
 def _parameter_field(raw, info: ValidationInfo) -> float:
@@ -267,6 +279,11 @@ class _FmuSpec(Strict):
 
     ``interface``: ``auto`` (Co-Simulation where the FMU has it, else Model Exchange),
     ``co-simulation`` or ``model-exchange``; ``solver`` integrates a Model Exchange FMU.
+    ``limits``: the largest magnitude each output may reach on the bus (by bus name, after
+    its conversion to per unit); an output that is not finite or beyond its limit stops
+    the run as diverged, with the time, the variable and the value. Unlisted outputs:
+    ``DEFAULT_OUTPUT_LIMIT`` (1000; a drive at a thousand times its rated speed or torque
+    has broken, or its FMU's integrator has).
     """
 
     fmu: str
@@ -277,6 +294,7 @@ class _FmuSpec(Strict):
     inputs: dict[str, Mapping] = {}
     outputs: dict[str, Mapping] = {}
     events: list[ParameterEvent] = []
+    limits: dict[str, PositiveFloat] = {}
 
     @field_validator("inputs", "outputs", mode="before")
     @classmethod
@@ -293,13 +311,14 @@ class FmuPlant(_FmuSpec):
     parameters are the motor side's (``T1``), the load side's (``T2``) and the shaft's
     (``Tc``): time constants in s, or with ``base`` inertias in kg·m² and a stiffness in
     N·m/rad. The load side's is then the truth's T2, and filters may take ``T1: plant``,
-    ``Tc: plant``.
+    ``Tc: plant``. An entry is the parameter's name, or ``{source: NAME, unit: UNIT}`` for an
+    FMU that declares no unit (:class:`MechanicsParameter`).
     """
 
     kind: ClassVar[str] = "fmu"
     instance_name: str = "plant"
     base: DriveBase | None = None
-    mechanics: dict[Literal["T1", "T2", "Tc"], str] = {}
+    mechanics: dict[Literal["T1", "T2", "Tc"], MechanicsParameter] = {}
     inputs: dict[str, Mapping] = Field(
         default_factory=lambda: {
             "wRef": Mapping(source="speed_reference"),
@@ -309,6 +328,13 @@ class FmuPlant(_FmuSpec):
     outputs: dict[str, Mapping] = Field(
         default_factory=lambda: {name: Mapping(source=name) for name in CANONICAL_OUTPUTS}
     )
+
+    @field_validator("mechanics", mode="before")
+    @classmethod
+    def _bare_names(cls, value):
+        if isinstance(value, dict):
+            return {k: _mapping(v) for k, v in value.items()}
+        return value
 
 
 class FmuComponent(_FmuSpec):
@@ -541,7 +567,9 @@ class NoiseSpec(Strict):
     """
 
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
-    std: dict[str, Annotated[float, Field(ge=0, allow_inf_nan=False)]] = {}
+    # at most 10^6 (in the bus's units, per unit after plant.base): far above any sensor, and
+    # its square (R: auto) stays a finite double
+    std: dict[str, Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]] = {}
     add_to_recording: bool = False
 
 
@@ -593,7 +621,8 @@ class Scenario(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
     description: str = ""
     T2N: PositiveFloat = DEFAULT_T2N
-    step: PositiveFloat = 0.005
+    # at most 1 s: the shaft's resonance of a two-mass drive lies at tens of Hz (the paper's Ts is 5 ms)
+    step: Annotated[PositiveFloat, Field(le=1.0)] = 0.005
     duration: PositiveFloat | None = None  # required with an FMU plant; a recording's length if left out
     plant: Annotated[
         Union[Annotated[FmuPlant, Tag(FmuPlant.kind)], Annotated[RecordingPlant, Tag(RecordingPlant.kind)]],

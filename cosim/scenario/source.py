@@ -121,6 +121,8 @@ class _Builder(yaml.constructor.SafeConstructor):
 def parse_yaml(text: str, file: str) -> Document:
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except RecursionError:
+        raise ScenarioError(file, None, None, "not valid YAML for a scenario: nested too deeply") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
@@ -133,7 +135,9 @@ def parse_yaml(text: str, file: str) -> Document:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         raise ScenarioError(file, None, mark.line + 1 if mark else None, f"not valid YAML: {exc}") from None
-    except (ValueError, TypeError, OverflowError, RecursionError) as exc:
+    except RecursionError:
+        raise ScenarioError(file, None, None, "not valid YAML for a scenario: nested too deeply") from None
+    except (ValueError, TypeError, OverflowError) as exc:
         raise ScenarioError(file, None, None, f"not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ScenarioError(file, None, node.start_mark.line + 1,

@@ -48,6 +48,7 @@ class Variant:
     what: str
     overrides: tuple[str, ...]
     estimator: str | None  # the estimator in the loop (None: the ideal run)
+    T2_feeds_loop: bool = True  # False: the estimator's T2 is identified but the controller is not given it
 
 
 def _flow(value) -> str:
@@ -107,7 +108,7 @@ def variants(scenario, document) -> list[Variant]:
                          *rewire(name, truth)), None))
     runs.append(Variant("fixed", "the controller's T2 held at T2N, the estimator's states fed to it",
                         (f"signals.nominal_T2={_flow({'type': 'constant', 'value': scenario.T2N})}",
-                         *rewire(name, {"T2": "nominal_T2"})), name))
+                         *rewire(name, {"T2": "nominal_T2"})), name, T2_feeds_loop=False))
     return runs
 
 
@@ -134,6 +135,7 @@ def run_adaptive(path: Path, out: Path) -> dict:
             raise RuntimeError(f"variant {variant.name}: {error}") from None
         if not result.complete:
             raise RuntimeError(f"variant {variant.name} stopped early: {result.stop.message}")
+        result.warn()
         print(f"{variant.name}: {variant.what}: {result.summary().splitlines()[-1]}")
         results[variant.name] = result
     summary = _summary(scenario, plan, results)
@@ -151,7 +153,7 @@ def _summary(scenario, plan: list[Variant], results: dict) -> dict:
     rows = {}
     for variant in plan:
         columns = results[variant.name].columns
-        row = {"what": variant.what}
+        row = {"what": variant.what, "T2_feeds_loop": variant.T2_feeds_loop and variant.estimator is not None}
         for v in ("w1", "w2"):
             row[f"tracking_{v}"] = float(np.mean(np.abs(columns[v] - ideal[v])))
         if variant.estimator is not None:
@@ -191,6 +193,8 @@ def table(summary: dict) -> str:
             cells += (f"{percent:9.2f}" if percent is not None else f"{'-':>9}")
         times = row.get("identified_after_s")
         when = "" if times is None else ", ".join("never" if t is None else f"{t:.3f} s" for t in times)
+        if times is not None and not row.get("T2_feeds_loop", True):
+            when += " (identified, not used by the loop)"
         lines.append(f"{name:<8}{cells}   {when}")
     return "\n".join(lines)
 

@@ -29,6 +29,7 @@ import yaml
 from ..run.metrics import VARIABLES
 from ..scenario import load_document
 from .claims import TESTS, holds, margins
+from .ledger import Progress
 from .study import Case, case_scenario
 from .sweep import replay_estimator, replayed_columns, simulate_trajectory
 
@@ -127,8 +128,13 @@ def search(base_file: Path, out: Path, budget: int = 12, seed: int = 1, popsize:
     results = {}
     for name, objective in (("all_claims", evaluator.claims_objective), ("paper_numbers", evaluator.paper_distance)):
         start = evaluator.evaluations
+        progress = Progress(budget, f"search {name}", None, unit="generations")
+
+        def generation(intermediate_result) -> None:
+            progress.advance()
+
         found = differential_evolution(objective, bounds, seed=seed, maxiter=budget, popsize=popsize, tol=0, polish=False,
-                                       init="sobol", updating="immediate")
+                                       init="sobol", updating="immediate", callback=generation)
         values = evaluator.values(found.x)
         errors = evaluator.errors(values)
         margin = margins(errors)

@@ -83,6 +83,20 @@ class DesignError(Exception):
     """The request cannot be answered from the cases given; the message says why."""
 
 
+def check_origin(sweep_csv: Path, base: Path) -> None:
+    """A sweep read with ``--sweep`` must have been run on the design's base scenario (its
+    ``sweep.json`` says on which): the cases of another base answer for other filters."""
+    try:
+        origin = json.loads((sweep_csv.parent / "sweep.json").read_text())
+    except (OSError, ValueError):
+        raise DesignError(f"--sweep {sweep_csv}: no sweep.json of cosim beside it, so it is not known on which "
+                          "base scenario it was run; give the folder of a cosim sweep") from None
+    ran_on = origin.get("base") if isinstance(origin, dict) else None
+    if ran_on is None or Path(ran_on).resolve() != Path(base).resolve():
+        raise DesignError(f"--sweep {sweep_csv}: the sweep was run on {ran_on or 'an unknown base'}, not on --base "
+                          f"{Path(base).resolve()} (study {origin.get('study') if isinstance(origin, dict) else '?'!r})")
+
+
 def check_coverage(frame: pd.DataFrame, low: float, high: float, T2N: float) -> None:
     """A sweep read with ``--sweep`` must be the design sweep of this interval: true T2 over
     it and, for each n, the members spread over it (Table 5's rule); else its cases answer
@@ -188,6 +202,8 @@ def design(request: DesignRequest) -> dict:
     if sweep_csv is None:
         study = write_study(r.out, r.base, r.low, r.high, r.search_up_to, r.grid)
         sweep_csv = run_sweep(study, out=r.out, workers=r.workers, scheduler=r.scheduler).csv
+    else:
+        check_origin(sweep_csv, r.base)
     try:
         frame = pd.read_csv(sweep_csv)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

@@ -92,6 +92,7 @@ def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test", forma
     axes[0].set_title("(a) T2 error over n and true T2")
     mid = (T2 >= 2.0) & (T2 <= 5.0)
     axes[1].plot(ns, values[:, mid].mean(axis=1), "o-")
+    axes[1].set_xticks(ns)  # n is a whole number
     axes[1].set_xlabel("number of internal filters n")
     axes[1].set_ylabel("mean ΔT2 over 2-5 T2N [-]")
     axes[1].set_title("(b) T2 error over n, mid range")

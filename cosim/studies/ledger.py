@@ -38,19 +38,45 @@ def finished_cases(csv_path: Path, columns: list[str]) -> tuple[dict[str, dict],
     with open(csv_path, newline="") as handle:
         old_header = next(csv.reader(handle), None)
     if old_header != columns:
-        n = 1
-        while csv_path.with_name(f"{csv_path.name}.previous-{n}").exists():
-            n += 1
-        aside = csv_path.with_name(f"{csv_path.name}.previous-{n}")
-        csv_path.rename(aside)
+        aside = _aside(csv_path)
         return {}, f"{csv_path.name} had other columns (another study?): kept aside as {aside.name}"
-    text = csv_path.read_text()
+    text = csv_path.read_text(errors="replace")
     note = ""
     if text and not text.endswith("\n"):  # killed in the middle of a row
         csv_path.write_text(text[: text.rfind("\n") + 1])
         note = f"the last row of {csv_path.name} was cut short: dropped, its case runs again"
-    with open(csv_path, newline="") as handle:
-        return {r["case_id"]: r for r in csv.DictReader(handle) if r.get("status") == "ok"}, note
+    with open(csv_path, newline="", errors="replace") as handle:
+        rows = list(csv.reader(handle))[1:]
+    good = [row for row in rows if _well_formed(row, columns)]
+    if len(good) < len(rows):  # edited by hand, or another program wrote into it
+        aside = _aside(csv_path, copy=True)
+        with open(csv_path, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(columns)
+            writer.writerows(good)
+        note = "; ".join(filter(None, [note, f"{len(rows) - len(good)} malformed rows of {csv_path.name} dropped "
+                                             f"(the file as it was is kept as {aside.name}); a case they stood for runs again"]))
+    return {r["case_id"]: r for r in (dict(zip(columns, row)) for row in good) if r["status"] == "ok"}, note
+
+
+def _well_formed(row: list[str], columns: list[str]) -> bool:
+    """A row this ledger could have written: one field per column, a case number, a status."""
+    if len(row) != len(columns):
+        return False
+    record = dict(zip(columns, row))
+    return record["case"].isdigit() and record["status"] in ("ok", "error")
+
+
+def _aside(csv_path: Path, copy: bool = False) -> Path:
+    """``sweep.csv.previous-N`` (the first N free): the ledger moved (or copied) there, never deleted."""
+    import shutil
+
+    n = 1
+    while csv_path.with_name(f"{csv_path.name}.previous-{n}").exists():
+        n += 1
+    aside = csv_path.with_name(f"{csv_path.name}.previous-{n}")
+    shutil.copyfile(csv_path, aside) if copy else csv_path.rename(aside)
+    return aside
 
 
 class Ledger:
@@ -105,20 +131,38 @@ class Ledger:
 
 
 class Progress:
-    """``name: done/total runs, ... s left`` on stderr, when enabled."""
+    """``name: done/total runs, ... s left`` on stderr.
 
-    def __init__(self, total: int, name: str, enabled: bool):
-        self.total, self.name, self.enabled = total, name, enabled
+    ``enabled``: True keeps one line up to date (a terminal); None does that on a terminal
+    and otherwise writes a full line every ``LINE_EVERY_S`` (a log file, CI, a pipe: a
+    sweep of minutes is never silent); False writes nothing.
+    """
+
+    LINE_EVERY_S = 5.0
+
+    def __init__(self, total: int, name: str, enabled: bool | None, unit: str = "runs"):
+        self.total, self.name, self.unit = total, name, unit
+        self.terminal = sys.stderr.isatty() if enabled is None else enabled
+        self.lines = enabled is None and not self.terminal
         self.done = 0
         self.started = clock.perf_counter()
+        self._last_line = -math.inf
+        if self.lines and total:
+            self._last_line = self.started
+            sys.stderr.write(f"{name}: {total} {unit} to go\n")
+            sys.stderr.flush()
 
     def advance(self, count: int = 1) -> None:
         self.done += count
-        if not self.enabled:
+        if not (self.terminal or self.lines):
             return
-        elapsed = clock.perf_counter() - self.started
+        now = clock.perf_counter()
+        elapsed = now - self.started
         left = elapsed / self.done * (self.total - self.done) if self.done else math.nan
-        sys.stderr.write(f"\r{self.name}: {self.done}/{self.total} runs, {left:6.1f} s left ")
-        if self.done >= self.total:
-            sys.stderr.write("\n")
+        text = f"{self.name}: {self.done}/{self.total} {self.unit}, {left:6.1f} s left"
+        if self.terminal:
+            sys.stderr.write(f"\r{text} " + ("\n" if self.done >= self.total else ""))
+        elif now - self._last_line >= self.LINE_EVERY_S or self.done >= self.total:
+            self._last_line = now
+            sys.stderr.write(f"{text}\n")
         sys.stderr.flush()

@@ -70,6 +70,7 @@ def run_paper_tests(scenarios: Path, out: Path, estimator: str = "MNEKF", varian
         result = run_scenario(scenario_file(scenarios, test, variant), out=out / test)
         print(f"== {test}")
         print(result.table())
+        result.warn()
         print(result.summary())
         if not result.complete:
             raise RuntimeError(f"{test} stopped early: {result.stop.message}")

@@ -111,7 +111,30 @@ def load_study(path: str | Path) -> tuple[Study, Document]:
     base = Path(document.file).resolve().parent / study.base
     if not base.exists():
         raise document.error(("base",), f"expected an existing scenario file, {base} not found")
+    _refuse_duplicates(study, document)
     return study, document
+
+
+def _canonical(value) -> str:
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _refuse_duplicates(study: Study, document: Document) -> None:
+    """A value given twice on an axis, or a case given twice, would be one case counted as
+    two (one row in sweep.csv for two runs announced): an error at its key."""
+    for key, axis in study.axes.items():
+        values = axis.values() if isinstance(axis, RangeAxis) else list(axis)
+        seen = set()
+        for value in values:
+            if _canonical(value) in seen:
+                raise document.error(("axes", key), f"the value {value!r} is given twice; each value once")
+            seen.add(_canonical(value))
+    product = {case.case_id for case in expand(study.model_copy(update={"cases": []}))} if study.axes else set()
+    for i, case in enumerate(expand(study.model_copy(update={"axes": {}}))):
+        if case.case_id in product:
+            raise document.error(("cases", i), "this case is given twice (it is also a case of the axes, "
+                                 "or an earlier item of cases); each case once")
+        product.add(case.case_id)
 
 
 def expand(study: Study) -> list[Case]:

@@ -24,7 +24,6 @@ import json
 import logging
 import math
 import os
-import sys
 import tempfile
 import time as clock
 from dataclasses import dataclass
@@ -113,6 +112,8 @@ def cosimulate_case(base_file: str, values: dict, timeseries: str | None) -> dic
         if not timeseries:
             scenario = scenario.model_copy(update={"outputs": scenario.outputs.model_copy(update={"formats": [], "figures": False})})
         result = run_loaded(scenario, document, out=out, progress=False, figures=None if timeseries else False)
+    if result.stop is not None and result.stop.interrupted:
+        raise KeyboardInterrupt  # Ctrl-C or SIGTERM stops the sweep, not only this case
     if not result.complete:
         raise RuntimeError(result.stop.message)
     return result.absolute
@@ -265,16 +266,60 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
+        _check_address(scheduler)
         try:
             return _Dask(Client(scheduler, set_as_default=False, timeout="10s")), f"Dask scheduler {scheduler}"
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
-    count = workers or os.cpu_count() or 1
+    count = worker_count(workers)
     # CRITICAL: at shutdown a worker's last heartbeat may find the scheduler gone and log the
     # closed connection with a traceback; a task's failure still reaches us through its future.
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.CRITICAL)
     return _Dask(Client(cluster, set_as_default=False), cluster), f"Dask LocalCluster, {count} worker processes"
+
+
+# A worker process of the local cluster holds the interpreter, numpy, fmpy, Dask and a
+# case's FMU and arrays: a peak of 180 MiB on the extended sweep (README, "Benchmarks");
+# 256 MiB each keeps room for the scheduler and the machine's own work.
+MEMORY_PER_WORKER = 256 * 2**20
+WORKERS_PER_CORE = 4  # a case is CPU-bound: more processes than this per core only wait
+
+
+def worker_count(requested: int | None) -> int:
+    """The local cluster's worker processes: one per core by default; a request above what
+    the machine can hold (its cores, its available memory) is capped, with a warning."""
+    import warnings
+
+    cores = os.cpu_count() or 1
+    if not requested:
+        return cores
+    try:
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on every platform
+        available = MEMORY_PER_WORKER * WORKERS_PER_CORE * cores
+    limit = max(1, min(WORKERS_PER_CORE * cores, available // MEMORY_PER_WORKER))
+    if requested > limit:
+        warnings.warn(f"--workers {requested}: capped at {limit} (this machine has {cores} cores and "
+                      f"{available / 2**30:.1f} GiB available, about {MEMORY_PER_WORKER >> 20} MiB per worker)",
+                      stacklevel=2)
+        return limit
+    return requested
+
+
+def _check_address(scheduler: str) -> None:
+    """A scheduler address Dask can parse (``tcp://host:port`` or ``host:port``), said at once:
+    a Client given a bad one fails only after its timeout, with a traceback at exit."""
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+
+    try:
+        protocol, location = parse_address(scheduler)
+        if protocol in ("tcp", "tls"):
+            parse_host_port(location)
+    except (ValueError, TypeError) as exc:
+        raise SweepError(f"--scheduler {scheduler}: expected a Dask scheduler address such as "
+                         f"tcp://127.0.0.1:8786 ({exc})") from None
 
 
 def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: str | None = None,
@@ -290,11 +335,16 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     if limit is not None:
         pending = pending[:limit]
     use_replay = todo.open_loop and not study.outputs.timeseries
-    show = sys.stderr.isatty() if progress is None else progress
     started = clock.perf_counter()
-    ledger = Ledger(csv_path, columns, Progress(len(pending), study.name, show))
     pool, where = (None, "") if not pending else _pool(scheduler, workers, _work_seconds(todo, pending, use_replay))
     detail = ""
+    try:
+        # progress None: on a terminal one line kept up to date, else a line every few seconds
+        ledger = Ledger(csv_path, columns, Progress(len(pending), study.name, progress))
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
     try:
         for case in [c for c in pending if c.index in todo.errors]:
             ledger.emit(case, "error", "-", todo.errors[case.index])
@@ -312,7 +362,7 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     result = SweepResult(folder, csv_path, len(todo.cases), len(done), len(pending), ledger.failed, path, wall,
                          "; ".join(filter(None, [ledger_note, where, detail])))
     (folder / "sweep.json").write_text(json.dumps({
-        "study": study.name, "cases": len(todo.cases), "executed": len(pending), "already_done": len(done),
+        "study": study.name, "base": str(base_file), "cases": len(todo.cases), "executed": len(pending), "already_done": len(done),
         "failed": ledger.failed, "path": path, "how": result.detail, "wall_time_s": wall}, indent=2) + "\n")
     return result
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 from pathlib import Path
 
 from cffi import FFI
@@ -17,8 +18,10 @@ from cffi import FFI
 HERE = Path(__file__).resolve().parent
 # -O3 vectorises the small matrix loops (GCC keeps the order of floating-point sums
 # without -ffast-math); no contraction into fused multiply-adds, so the kernel rounds
-# like its numpy reference.
-COMPILE_ARGS = ["-O3", "-std=c99", "-ffp-contract=off"]
+# like its numpy reference. MNEKF_CFLAGS adds flags after these (CI's second pass builds
+# with contraction, -ffp-contract=fast -mfma, to show that no test depends on the rounding
+# of one build); the estimator FMU takes the same flags (cosim.export.estimator_fmu).
+COMPILE_ARGS = ["-O3", "-std=c99", "-ffp-contract=off", *shlex.split(os.environ.get("MNEKF_CFLAGS", ""))]
 
 
 def declarations() -> str:

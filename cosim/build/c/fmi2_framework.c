@@ -613,7 +613,8 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoin
     if (!(h > 0.0) || !isfinite(h))
         FAIL(c, "fmi2DoStep: communication step size %g must be positive and finite", h);
     tolerance = 1e-9 * (fabs(c->s.time) > 1.0 ? fabs(c->s.time) : 1.0);
-    if (fabs(currentCommunicationPoint - c->s.time) > tolerance)
+    /* written as "not within" so that a NaN communication point is refused too */
+    if (!(fabs(currentCommunicationPoint - c->s.time) <= tolerance))
         FAIL(c, "fmi2DoStep: communication point %.17g differs from the FMU time %.17g",
              currentCommunicationPoint, c->s.time);
     if (c->s.stop_time_defined && currentCommunicationPoint + h > c->s.stop_time + tolerance)

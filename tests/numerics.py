@@ -1,0 +1,76 @@
+"""Comparison bounds between two implementations, derived from the computation.
+
+Two correct implementations of one recursion (numpy and the C kernel, ours and FilterPy,
+an in-process estimator and the same kernel compiled into an FMU) differ by their
+rounding: each step of each commits relative errors of order ``u = 2**-53`` in every
+quantity, and the recursion carries them on. How far is a property of the recursion,
+not of a CPU, so it is measured on the reference itself:
+
+1. **Its conditioning.** The reference is rerun with every input sample moved by one unit
+   in the last place (random sign, seeded); ``s_f``, the largest change of field ``f`` on
+   its own scale, is how the recursion amplifies a one-ulp error entering each step. A
+   likelihood bank's weights amplify most (exponentials of summed log-likelihoods).
+2. **What the inputs do not excite.** A covariance hardly depends on the data, so a
+   perturbed input does not move it; its rounding errors still add up, at most like a
+   random walk over the ``N`` steps: ``u * sqrt(N)``.
+3. **The roundings of one step.** One filter step of the 5-state model chains about 50
+   roundings that can reach one entry (the transition, ``F P F^T``, the gain, the Joseph
+   update: products of 5-term sums, each ``5u``) — so each implementation's error per
+   step is at most ``ROUNDINGS_PER_STEP = 64`` times the one-ulp perturbation of 1.
+
+The bound of field ``f`` is ``ROUNDINGS_PER_STEP * max(s_f, u * sqrt(N))`` on the field's
+own scale. It holds for any order of the sums, any SIMD width, with or without fused
+multiply-adds, because each of those changes the error of a step, not how the recursion
+carries it; CI runs the suite a second time with numpy's SIMD kernels and OpenBLAS's
+core type changed and the C compiled with contraction into FMAs (``.ci/run``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Iterable
+
+import numpy as np
+
+UNIT_ROUNDOFF = np.finfo(float).eps / 2
+ROUNDINGS_PER_STEP = 64
+
+
+def scale_error(a, b) -> float:
+    """``max |a - b| / max |b|``: the difference on the array's own scale (states pass
+    through zero, where an element-wise relative error means nothing)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+def ulp_perturbed(values: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``values`` each moved by one unit in the last place, up or down at random."""
+    values = np.asarray(values, dtype=float)
+    return np.where(rng.random(values.shape) < 0.5, np.nextafter(values, -np.inf), np.nextafter(values, np.inf))
+
+
+def derived_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], fields: Iterable[str],
+                   seed: int = 0, repeats: int = 2) -> dict[str, float]:
+    """The bound of each field of ``run(*inputs)`` (see the module's docstring).
+
+    ``run`` is the reference implementation; it returns an object with the fields as
+    attributes. ``repeats`` perturbed runs (seeded) give the conditioning.
+    """
+    fields = tuple(fields)
+    reference = run(*inputs)
+    rng = np.random.default_rng(seed)
+    sensitivity = dict.fromkeys(fields, 0.0)
+    for _ in range(repeats):
+        perturbed = run(*(ulp_perturbed(x, rng) for x in inputs))
+        for field in fields:
+            sensitivity[field] = max(sensitivity[field],
+                                     scale_error(getattr(perturbed, field), getattr(reference, field)))
+    steps = len(np.asarray(inputs[0]))
+    walk = UNIT_ROUNDOFF * np.sqrt(steps)
+    return {field: ROUNDINGS_PER_STEP * max(sensitivity[field], walk) for field in fields}
+
+
+def assert_agree(got, expected, bounds: dict[str, float], what: str) -> None:
+    """Every field of ``got`` within its bound of ``expected`` (on the field's scale)."""
+    for field, bound in bounds.items():
+        error = scale_error(getattr(got, field), getattr(expected, field))
+        assert error <= bound, f"{what}: {field} differs by {error:.2e} (bound {bound:.2e} from the computation)"

@@ -1,0 +1,53 @@
+"""Figures 3 and 4 show what the estimates settle to, not the start-up transient."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from cosim.run import run_scenario
+from cosim.run.plots import SETTLING_MIN_S, draw_figure3, draw_figure4
+
+
+@pytest.fixture(scope="module")
+def test4(tmp_path_factory):
+    """Test 4: members started at 6.5, 0.5 and 3.5 T2N swing up to ~100 T2N in the first 0.1 s."""
+    return run_scenario(ROOT / "scenarios" / "test4.yaml", out=tmp_path_factory.mktemp("t4") / "out", figures=False)
+
+
+def visible(ax, time: np.ndarray, curve: np.ndarray) -> float:
+    """The part of the axis height the settled curve spans (after the transient); 0 when it
+    leaves the axis."""
+    low, high = ax.get_ylim()
+    settled = curve[time >= time[0] + SETTLING_MIN_S]
+    if settled.min() < low or settled.max() > high:
+        return 0.0
+    return float((settled.max() - settled.min()) / (high - low))
+
+
+def test_figure4_shows_the_convergence_and_the_truth(test4):
+    columns, T2N = test4.columns, test4.scenario.T2N
+    assert np.nanmax(columns["MNEKF.NEKF3.T2"]) / T2N > 20  # the transient the old axis was stretched by
+    labels = ["MNEKF", "MNEKF.NEKF1", "MNEKF.NEKF2", "MNEKF.NEKF3"]
+    fig = draw_figure4([(label, columns["time"], columns[f"{label}.T2"]) for label in labels],
+                       (columns["time"], columns["T2"]), T2N, fused="MNEKF")
+    ax = fig.axes[0]
+    low, high = ax.get_ylim()
+    assert low < 2.0 < high  # the truth, 2 T2N, on the axis
+    assert any(line.get_label() == "true T2" for line in ax.get_lines())
+    # the settled curves fill a visible part of the axis: with limits from all the data the
+    # fused curve's settling (1.83 .. 2.05 T2N) was 0.2 % of a 0 .. 100 axis
+    assert visible(ax, columns["time"], columns["MNEKF.T2"] / T2N) > 0.2
+    spans = [visible(ax, columns["time"], columns[f"{label}.T2"] / T2N) for label in labels]
+    assert min(spans) > 0 and max(spans) > 0.5
+
+
+def test_figure3s_panels_show_the_settled_estimates(test4):
+    columns, T2N = test4.columns, test4.scenario.T2N
+    fig = draw_figure3(columns, "MNEKF", ["MNEKF.NEKF1", "MNEKF.NEKF2", "MNEKF.NEKF3"], T2N)
+    axes = fig.axes[:5]
+    time = columns["time"]
+    assert visible(axes[4], time, columns["MNEKF.T2"] / T2N) > 0.2  # the T2 panel
+    for ax, variable in zip(axes[:4], ("w1", "w2", "ms", "mL")):
+        assert visible(ax, time, columns[variable]) > 0.5, variable
