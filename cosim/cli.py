@@ -39,7 +39,7 @@ def project_path(relative: str) -> Path:
 
 
 def _build_fmu(args: argparse.Namespace) -> int:
-    from .build import BuildOptions, ModelError, build_fmu
+    from .compiler import BuildOptions, ModelError, build_fmu
 
     roots = tuple(Path(p) for p in args.modelica_path)
     for root in roots:
@@ -261,7 +261,7 @@ def _design(args: argparse.Namespace) -> int:
 
 def _exporting(args: argparse.Namespace, export) -> int:
     """Run ``export(scenario, document)`` with its errors as one line each."""
-    from .build import ModelError
+    from .compiler import ModelError
     from .export import ExportError
     from .scenario import ScenarioError, load_scenario
 
@@ -311,18 +311,8 @@ def _export_ssp(args: argparse.Namespace) -> int:
                                                                   Path(args.output)))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every sub-command.
-
-    Long, but only declarations: one block per sub-command, read top to bottom like
-    the ``--help`` it prints.
-    """
-    parser = argparse.ArgumentParser(
-        prog="cosim",
-        description="Co-simulation of two-mass drive FMUs with NEKF/MNEKF estimators.",
-    )
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_build_fmu(commands) -> None:
+    """``cosim build-fmu``."""
     build = commands.add_parser(
         "build-fmu",
         help="build an FMU from a Modelica model: FMI 2.0 (Co-Simulation, Model Exchange or both) "
@@ -358,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="2 (default, the project's FMUs) or 3: FMI 3.0 Co-Simulation")
     build.set_defaults(handler=_build_fmu)
 
+
+def _add_run(commands) -> None:
+    """``cosim run``."""
     run = commands.add_parser(
         "run",
         help="run a scenario file",
@@ -373,6 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="replace --out even when it holds files that are not a results folder")
     run.set_defaults(handler=_run)
 
+
+def _add_check(commands) -> None:
+    """``cosim check``."""
     check = commands.add_parser(
         "check",
         help="resolve a scenario's FMUs and mappings without running it",
@@ -383,6 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     check.set_defaults(handler=_check)
 
+
+def _add_info(commands) -> None:
+    """``cosim info``."""
     info = commands.add_parser(
         "info",
         help="show an FMU's variables, interfaces and platforms",
@@ -392,6 +391,9 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("fmu", help="FMU file")
     info.set_defaults(handler=_info)
 
+
+def _add_paper_tests(commands) -> None:
+    """``cosim paper-tests``."""
     paper = commands.add_parser(
         "paper-tests",
         help="run the paper's tests 1-4 and print Table 4",
@@ -406,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "results/paper-tests-slow for --variant slow)")
     paper.set_defaults(handler=_paper_tests)
 
+
+def _add_adaptive(commands) -> None:
+    """``cosim adaptive``."""
     adaptive = commands.add_parser(
         "adaptive",
         help="run the adaptive drive (the paper's Section 6) with its variants",
@@ -418,6 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     adaptive.add_argument("--out", default="results/adaptive", help="results folder (default results/adaptive)")
     adaptive.set_defaults(handler=_adaptive)
 
+
+def _add_claims(commands) -> None:
+    """``cosim claims``."""
     claims = commands.add_parser(
         "claims",
         help="map where the paper's claims hold over the settings it does not state",
@@ -435,6 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="generations of differential evolution per search (default 12)")
     claims.set_defaults(handler=_claims)
 
+
+def _add_sweep(commands) -> None:
+    """``cosim sweep``."""
     sweep = commands.add_parser(
         "sweep",
         help="run a study (a base scenario and axes) on Dask",
@@ -449,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--limit", type=_count("limit", 1), help="run at most this many of the missing cases, then stop")
     sweep.set_defaults(handler=_sweep)
 
+
+def _add_design(commands) -> None:
+    """``cosim design``."""
     plan = commands.add_parser(
         "design",
         help="recommend the number of internal filters and their initial T2",
@@ -470,6 +484,9 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--out", default="results/design", help="output folder (default %(default)s)")
     plan.set_defaults(handler=_design)
 
+
+def _add_export_estimator(commands) -> None:
+    """``cosim export-estimator``."""
     export = commands.add_parser(
         "export-estimator",
         help="write a scenario's estimator as an FMI 2.0 Co-Simulation FMU",
@@ -482,6 +499,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("-o", "--output", required=True, help="FMU file to write")
     export.set_defaults(handler=_export_estimator)
 
+
+def _add_export_ssp(commands) -> None:
+    """``cosim export-ssp``."""
     ssp = commands.add_parser(
         "export-ssp",
         help="write a scenario's FMUs and its estimator FMU as an SSP 1.0 system",
@@ -494,6 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("-o", "--output", required=True, help="SSP file to write")
     ssp.set_defaults(handler=_export_ssp)
 
+
+def _add_export_system(commands) -> None:
+    """``cosim export-system``."""
     system = commands.add_parser(
         "export-system",
         help="write the whole co-simulation (FMUs, signals, noise, estimators) as one FMU",
@@ -509,8 +532,17 @@ def build_parser() -> argparse.ArgumentParser:
     system.add_argument("-o", "--output", required=True, help="FMU file to write")
     system.set_defaults(handler=_export_system)
 
-    return parser
 
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command, assembled from one small function each."""
+    parser = argparse.ArgumentParser(
+        prog="cosim",
+        description="Co-simulation of two-mass drive FMUs with NEKF/MNEKF estimators.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_add_build_fmu, _add_run, _add_check, _add_info, _add_paper_tests, _add_adaptive, _add_claims, _add_sweep, _add_design, _add_export_estimator, _add_export_ssp, _add_export_system):
+        add(commands)
+    return parser
 
 def _terminated(signum, frame) -> None:
     raise KeyboardInterrupt

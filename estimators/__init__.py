@@ -11,7 +11,7 @@ from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
-from .mnekf import MNEKF
+from .mnekf import MNEKF, SecondLayer
 from .nekf import NEKF
 from .noise import measurement_noise_variance
 from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, fused_T2_std
@@ -34,6 +34,7 @@ __all__ = [
     "NEKF",
     "Reporting",
     "Reset",
+    "SecondLayer",
     "Trajectory",
     "TwoMassModel",
     "fused_T2_std",

@@ -41,7 +41,11 @@ class Reset:
 
 
 @dataclass
-class _RunState:
+class RunState:
+    """What the hooks of a multiple-model estimator work on during one (batched) run: the
+    bank of ``runs * n`` filters, each run's second-layer scores, and whatever a subclass
+    keeps between samples (``extra``, e.g. the IMM's mixing)."""
+
     bank: FilterBank
     runs: int
     scores: np.ndarray  # (runs, n)
@@ -122,11 +126,11 @@ class MultipleModelEstimator(Reporting):
     def _initial_scores(self, runs: int) -> np.ndarray:
         raise NotImplementedError
 
-    def _weigh(self, state: _RunState, y: np.ndarray) -> np.ndarray:
+    def _weigh(self, state: RunState, y: np.ndarray) -> np.ndarray:
         """Update ``state.scores`` after the measurement update; return weights ``(runs, n)``."""
         raise NotImplementedError
 
-    def _before_predict(self, state: _RunState, weights: np.ndarray) -> None:
+    def _before_predict(self, state: RunState, weights: np.ndarray) -> None:
         """Called between the measurement update and the prediction (IMM mixing)."""
 
     def _native_engine(self):
@@ -136,7 +140,7 @@ class MultipleModelEstimator(Reporting):
 
     # -- stepping --------------------------------------------------------------
 
-    def _start(self, runs: int) -> _RunState:
+    def _start(self, runs: int) -> RunState:
         if runs == 1:
             names = self.member_names
         else:
@@ -146,9 +150,9 @@ class MultipleModelEstimator(Reporting):
         else:
             Bank = FilterBank
         bank = Bank(self.config, np.tile(self.initial_states, (runs, 1)), names)
-        return _RunState(bank=bank, runs=runs, scores=self._initial_scores(runs))
+        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs))
 
-    def _advance(self, state: _RunState, sample: int, u: np.ndarray, y: np.ndarray):
+    def _advance(self, state: RunState, sample: int, u: np.ndarray, y: np.ndarray):
         bank, runs, n = state.bank, state.runs, self.n
         due = self.resets.get(sample)
         if due is not None:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import MultipleModelEstimator, Reset, _RunState
+from .base import MultipleModelEstimator, Reset, RunState
 from .config import FilterConfig
 from .errors import EstimatorConfigError
 
@@ -67,7 +67,7 @@ class MMAE(MultipleModelEstimator):
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.full((runs, self.n), -np.log(self.n))
 
-    def _weigh(self, state: _RunState, y: np.ndarray) -> np.ndarray:
+    def _weigh(self, state: RunState, y: np.ndarray) -> np.ndarray:
         bank = state.bank
         shape = (state.runs, self.n)
         log_w = state.scores + _log_likelihood(bank.innovation, bank.innovation_variance).reshape(shape)
@@ -106,7 +106,7 @@ class IMM(MultipleModelEstimator):
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.full((runs, self.n), 1.0 / self.n)
 
-    def _weigh(self, state: _RunState, y: np.ndarray) -> np.ndarray:
+    def _weigh(self, state: RunState, y: np.ndarray) -> np.ndarray:
         bank = state.bank
         shape = (state.runs, self.n)
         predicted = state.scores @ self.transition  # c_j = sum_i Pi[i, j] mu_i
@@ -119,7 +119,7 @@ class IMM(MultipleModelEstimator):
         state.scores = mu
         return mu
 
-    def _before_predict(self, state: _RunState, weights: np.ndarray) -> None:
+    def _before_predict(self, state: RunState, weights: np.ndarray) -> None:
         bank, runs, n = state.bank, state.runs, self.n
         c = weights @ self.transition  # (runs, n)
         mixing = self.transition[None, :, :] * weights[:, :, None] / np.maximum(c[:, None, :], 1e-300)

@@ -38,9 +38,11 @@ mean T2 error (by about 2 %); "prior" wins for T2 above 4 T2N.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .base import MultipleModelEstimator, Reset, _RunState
+from .base import MultipleModelEstimator, Reset, RunState
 from .config import FilterConfig, positive
 from .errors import EstimatorConfigError
 
@@ -64,6 +66,31 @@ def weights_from_errors(scores: np.ndarray, floor: float) -> np.ndarray:
     return inverse / inverse.sum(axis=-1, keepdims=True)
 
 
+@dataclass(frozen=True)
+class SecondLayer:
+    """The MNEKF's second layer (Eq. 11-12), validated on construction.
+
+    gamma, beta
+        learning (> 0) and forgetting (>= 0, 1/s) coefficients of Eq. (11).
+    error_source
+        ``"prior"`` or ``"posterior"``, see the module docstring.
+    error_floor
+        the positive constant added to Delta_n before inverting it (Eq. 12).
+    """
+
+    gamma: float = 1e5
+    beta: float = 10.0
+    error_source: str = "posterior"
+    error_floor: float = 1e-12
+
+    def __post_init__(self):
+        object.__setattr__(self, "gamma", positive("gamma", self.gamma))
+        object.__setattr__(self, "beta", positive("beta", self.beta, allow_zero=True))
+        if self.error_source not in ("prior", "posterior"):
+            raise EstimatorConfigError("error_source", "'prior' or 'posterior'", self.error_source)
+        object.__setattr__(self, "error_floor", positive("error_floor", self.error_floor))
+
+
 class MNEKF(MultipleModelEstimator):
     """Multi-layer NEKF with ``len(initial_T2)`` members.
 
@@ -74,12 +101,8 @@ class MNEKF(MultipleModelEstimator):
     initial_T2
         initial load time constant of each member (s); the member's initial state is
         ``[0, 0, 0, 0, 1/T2_n]``.
-    gamma, beta
-        learning (> 0) and forgetting (>= 0, 1/s) coefficients of Eq. (11).
-    error_source
-        ``"prior"`` or ``"posterior"``, see the module docstring.
-    error_floor
-        the positive constant added to Delta_n before inverting it.
+    layer
+        the second layer's coefficients (:class:`SecondLayer`).
     resets
         :class:`Reset` entries: members put back to their initial 1/T2 and P0 at a time.
     backend
@@ -94,23 +117,25 @@ class MNEKF(MultipleModelEstimator):
         config: FilterConfig,
         initial_T2,
         *,
-        gamma: float = 1e5,
-        beta: float = 10.0,
-        error_source: str = "posterior",
-        error_floor: float = 1e-12,
+        layer: SecondLayer = SecondLayer(),
         resets: tuple[Reset, ...] = (),
         name: str = "MNEKF",
         backend: str = "auto",
     ):
-        self.gamma = positive("gamma", gamma)
-        self.beta = positive("beta", beta, allow_zero=True)
-        if error_source not in ("prior", "posterior"):
-            raise EstimatorConfigError("error_source", "'prior' or 'posterior'", error_source)
-        self.error_source = error_source
-        self.error_floor = positive("error_floor", error_floor)
+        if not isinstance(layer, SecondLayer):
+            raise EstimatorConfigError("layer", "a SecondLayer(gamma, beta, error_source, error_floor)", layer)
+        self.layer = layer
         Ts = config.Ts if isinstance(config, FilterConfig) else 1.0
-        self._decay, self._gain = leaky_integral_coefficients(self.gamma, self.beta, Ts)
+        self._decay, self._gain = leaky_integral_coefficients(layer.gamma, layer.beta, Ts)
         super().__init__(config, initial_T2, name=name, resets=resets, backend=backend)
+
+    @property
+    def error_source(self) -> str:
+        return self.layer.error_source
+
+    @property
+    def error_floor(self) -> float:
+        return self.layer.error_floor
 
     def _native_engine(self):
         from .native.mnekf import NativeMNEKF
@@ -120,7 +145,7 @@ class MNEKF(MultipleModelEstimator):
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.zeros((runs, self.n))
 
-    def _weigh(self, state: _RunState, y: np.ndarray) -> np.ndarray:
+    def _weigh(self, state: RunState, y: np.ndarray) -> np.ndarray:
         bank = state.bank
         if self.error_source == "prior":
             error = bank.innovation.reshape(state.runs, self.n)

@@ -32,7 +32,7 @@ MAD_TO_STD = 1.4826  # 1 / Phi^-1(3/4): the median absolute deviation of N(0, 1)
 
 
 def measurement_noise_variance(y, floor: float = 1e-12) -> float:
-    """Variance of the white noise on ``y`` (at least ``floor``) from its third differences."""
+    """Variance of the white noise on ``y`` (at least ``floor``) from its fifth differences."""
     values = np.asarray(y, dtype=float).reshape(-1)
     if values.size < 8 or not np.all(np.isfinite(values)):
         raise EstimatorConfigError("y", "at least 8 finite samples to estimate the noise variance from", values.size)

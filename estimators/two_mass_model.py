@@ -61,19 +61,10 @@ class TwoMassModel:
         dx[..., MS] = (x[..., W1] - x[..., W2]) / self.Tc
         return dx
 
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """``J = df/dx`` of the continuous model; ``I + Ts*J`` is Eq. (9)."""
-        J = np.zeros(x.shape + (N_STATES,))
-        J[..., W1, MS] = -1.0 / self.T1
-        J[..., W2, MS] = x[..., INV_T2]
-        J[..., W2, ML] = -x[..., INV_T2]
-        J[..., W2, INV_T2] = x[..., MS] - x[..., ML]
-        J[..., MS, W1] = 1.0 / self.Tc
-        J[..., MS, W2] = -1.0 / self.Tc
-        return J
-
     def jacobian_template(self, batch: tuple[int, ...], h: float) -> np.ndarray:
-        """``I + h*J`` with the entries that do not depend on the state filled in."""
+        """``I + h*J`` (Eq. 9 for ``h = Ts``) with the entries that do not depend on the state
+        filled in; ``J = df/dx`` of Eq. (5) has, besides them, ``dw2'/dms = 1/T2``,
+        ``dw2'/dmL = -1/T2`` and ``dw2'/d(1/T2) = ms - mL`` (set by :meth:`transition`)."""
         F = np.zeros(batch + (N_STATES, N_STATES))
         idx = np.arange(N_STATES)
         F[..., idx, idx] = 1.0

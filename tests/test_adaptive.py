@@ -140,7 +140,12 @@ def study(tmp_path_factory):
 
 def test_cosim_adaptive_writes_table8_and_figure8(study):
     summary, out = study
-    assert (out / "figure8.png").stat().st_size > 10_000
+    from matplotlib.image import imread
+
+    image = imread(out / "figure8.png")[..., :3]  # five panels drawn: each fifth of the height has ink
+    assert image.shape[0] > 500
+    for band in np.array_split(image[int(0.04 * image.shape[0]):], 5):
+        assert (band.min(axis=2) < 0.5).mean() > 0.01
     assert json.loads((out / "adaptive.json").read_text()) == json.loads(json.dumps(summary))
     assert set(summary["runs"]) == {"MNEKF", "NEKF1", "NEKF2", "NEKF3", "ideal", "fixed"}
     for name in ("MNEKF", "NEKF1", "NEKF2", "NEKF3", "ideal", "fixed"):
@@ -154,19 +159,22 @@ def test_the_MNEKF_loop_identifies_and_tracks_better_than_a_single_NEKF(study):
     summary, _ = study
     runs = summary["runs"]
     mnekf, single, fixed = runs["MNEKF"], runs["NEKF2"], runs["fixed"]
-    # the paper: T2 identified about 0.1 s after the onset of the first transient
+    # the paper: T2 identified about 0.1 s after the onset of the first transient (README:
+    # measured 0.075 s; seeded, so at most a couple of samples later on another machine)
     after_first, after_change = mnekf["identified_after_s"]
-    assert after_first is not None and after_first <= 0.15
+    assert after_first is not None and after_first <= 0.085
     # and again after the known change (NEKF1, NEKF3 reset), before the run ends; the single
     # NEKF started like NEKF2 (never reset) is not within 5 % by then
     assert after_change is not None and single["identified_after_s"][1] is None
     # the loop's speeds stay closer to the ideal loop's with the MNEKF than with the single NEKF
-    assert mnekf["tracking_w1"] < single["tracking_w1"] and mnekf["tracking_w2"] < single["tracking_w2"]
+    # (README: w1 by 1.7 %, w2 by 41 %)
+    assert single["tracking_w1"] / mnekf["tracking_w1"] > 1.01
+    assert single["tracking_w2"] / mnekf["tracking_w2"] > 1.3
     # close to the ideal: the load speed within 1 % of rated speed on average
     assert mnekf["tracking_w2"] < 0.01
     # and the adaptation does real work: the fixed nominal controller (true T2 2 and 4 T2N) is
-    # at least twice as far from the ideal
-    assert fixed["tracking_w1"] > 2 * mnekf["tracking_w1"] and fixed["tracking_w2"] > 2 * mnekf["tracking_w2"]
+    # 3.8 and 8.4 times as far from the ideal (README), asserted with 10 % off
+    assert fixed["tracking_w1"] > 3.4 * mnekf["tracking_w1"] and fixed["tracking_w2"] > 7.5 * mnekf["tracking_w2"]
 
 
 @pytest.mark.parametrize("before, after", [(0.5, 2.0), (1.0, 6.5), (6.5, 0.5)])

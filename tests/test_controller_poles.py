@@ -67,8 +67,8 @@ def test_fmu_linearisation_matches_target(drive_fmu, design):
 
 def test_symbolic_linearisation_of_flat_equations_matches_target():
     pytest.importorskip("rumoca")
-    from cosim.build.causalize import causalize
-    from cosim.build.flat import load_flat_model
+    from cosim.compiler.causalize import causalize
+    from cosim.compiler.flat import load_flat_model
 
     flat = load_flat_model(MODELICA / "TwoMassDrive" / "package.mo", "TwoMassDrive.Drive", [MODELICA])
     system = causalize(flat)

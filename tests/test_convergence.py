@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators import MNEKF, NEKF, FilterConfig
+from estimators import MNEKF, NEKF, FilterConfig, SecondLayer
 from synthetic import T2N, simulate
 
 TRUE_T2 = 3 * T2N
@@ -41,8 +41,9 @@ def test_accurate_discretisation_converges_within_5_percent(data, discretisation
     t_mnekf = settling_time(mnekf.T2, TRUE_T2)
     record_property("settling_time_s", {"NEKF": t_nekf, "MNEKF": t_mnekf})
     print(f"{discretisation}: within 5 % of T2 for good after {t_nekf:.3f} s (NEKF), {t_mnekf:.3f} s (MNEKF)")
-    # measured 0.13 s (NEKF) and 0.125 s (MNEKF) with zoh, 0.11 and 0.135 s with substeps (the README's figures)
-    assert t_nekf < 0.3 and t_mnekf < 0.3
+    # measured 0.13 s (NEKF) and 0.125 s (MNEKF) with zoh, 0.11 and 0.135 s with substeps (the README's
+    # "from 0.13 s on"); seeded data, so only rounding moves them: at most 4 samples (20 ms) later
+    assert t_nekf <= 0.15 and t_mnekf <= 0.155
     # the steady bias of each discretisation (see the next test), measured +0.13 % and +0.51 %, with a margin of 2x
     assert abs(nekf.T2[d.time > 6].mean() / TRUE_T2 - 1) < {"zoh": 0.003, "substeps": 0.01}[discretisation]
 
@@ -72,10 +73,11 @@ def test_posterior_error_source_is_the_better_default(record_property):
         y = np.stack([d.measured_w1(0.002, seed=s) for s in range(3)], axis=1)
         for initial in ([6.5, 0.5], [6.5, 3.5, 0.5], [6.5, 4.5, 2.5, 0.5]):
             for source in errors:
-                run = MNEKF(config, np.array(initial) * T2N, error_source=source).run(u, y)
+                run = MNEKF(config, np.array(initial) * T2N, layer=SecondLayer(error_source=source)).run(u, y)
                 errors[source].append(np.abs(run.T2 - factor * T2N).mean(axis=0) / T2N)
     prior, posterior = (float(np.mean(errors[s])) for s in ("prior", "posterior"))
     record_property("mean_dT2_over_T2N", {"prior": prior, "posterior": posterior})
     print(f"mean dT2/T2N: prior {prior:.4f}, posterior {posterior:.4f}")
     assert MNEKF(config, [T2N]).error_source == "posterior"
-    assert posterior < prior
+    # the README: posterior about 2 % smaller (measured 2.6 %: 0.0682 against 0.0700 T2N)
+    assert 0.96 <= posterior / prior <= 0.99

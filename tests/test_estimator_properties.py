@@ -17,6 +17,7 @@ from estimators import (
     FilterConfig,
     FilterDivergedError,
     Reset,
+    SecondLayer,
     initial_states,
 )
 from synthetic import T2N, simulate
@@ -119,7 +120,7 @@ def test_any_filter_argument_is_accepted_or_rejected_with_the_documented_error(a
 )
 def test_any_mnekf_argument_is_accepted_or_rejected_with_the_documented_error(gamma, beta, initial):
     try:
-        estimator = MNEKF(FilterConfig(), initial, gamma=gamma, beta=beta)
+        estimator = MNEKF(FilterConfig(), initial, layer=SecondLayer(gamma=gamma, beta=beta))
     except EstimatorConfigError as error:
         assert error.argument in ("gamma", "beta", "initial_T2")
         return
@@ -140,9 +141,16 @@ def test_any_mnekf_argument_is_accepted_or_rejected_with_the_documented_error(ga
     ],
 )
 def test_invalid_mnekf_arguments(kwargs, argument):
+    layer = {k: v for k, v in kwargs.items() if k in ("gamma", "beta", "error_source", "error_floor")}
     with pytest.raises(EstimatorConfigError) as info:
-        MNEKF(FilterConfig(), [T2N, 2 * T2N], **kwargs)
+        if layer:
+            SecondLayer(**layer)
+        else:
+            MNEKF(FilterConfig(), [T2N, 2 * T2N], **kwargs)
     assert info.value.argument == argument
+    with pytest.raises(EstimatorConfigError) as info:
+        MNEKF(FilterConfig(), [T2N], layer={"gamma": 1.0})  # the layer is a SecondLayer
+    assert info.value.argument == "layer"
 
 
 def test_invalid_initial_T2_and_baseline_arguments():
@@ -223,7 +231,13 @@ def test_member_T2_std_is_the_delta_method_on_the_covariance_of_1_over_T2(backen
         for k in range(len(y)):
             estimator.step(d.me[k], y[k])
         x, P = read(estimator)
-        expected = np.sqrt(P[:, 4, 4]) / x[:, 4] ** 2
-        assert np.array_equal(estimator.member_T2_std(), expected)
+        std = estimator.member_T2_std()
+        # against the spread of T2 = 1/theta for theta ~ N(x[4], P[4, 4]), sampled: the delta
+        # method is exact to first order in the relative spread (here a few percent, so the
+        # second order is below 0.1 %); 400 000 samples put the sampled std within 0.3 %
+        rng = np.random.default_rng(7)
+        for i in range(len(x)):
+            samples = 1.0 / rng.normal(x[i, 4], np.sqrt(P[i, 4, 4]), 400_000)
+            assert std[i] == pytest.approx(samples.std(), rel=0.006), i
         # two seconds of brisk reversals: a few percent, not the prior's hundreds
-        assert np.all(expected / (1 / x[:, 4]) < 0.05)
+        assert np.all(std / (1 / x[:, 4]) < 0.05)

@@ -64,7 +64,7 @@ def test_drive_fmu_matches_rumoca(drive_fmu, factor):
 
 def test_plant_fmu_matches_rumoca(tmp_path):
     """The exporter on the open-loop Plant alone, its undamped shaft oscillation included."""
-    from cosim.build import BuildOptions, build_fmu
+    from cosim.compiler import BuildOptions, build_fmu
 
     fmu_path = build_fmu(
         BuildOptions(

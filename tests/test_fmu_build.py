@@ -19,7 +19,7 @@ from fmu_support import LoggedFMU, run_drive
 pytest.importorskip("rumoca")
 
 from cosim import cli  # noqa: E402
-from cosim.build import BuildOptions, build_fmu  # noqa: E402
+from cosim.compiler import BuildOptions, build_fmu  # noqa: E402
 
 
 def reversal_run(path: Path, parameters=None) -> np.ndarray:

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators import MNEKF, FilterConfig, Reset
+from estimators import MNEKF, NEKF, FilterConfig, Reset, SecondLayer
 from estimators.mnekf import accumulate_errors, leaky_integral_coefficients, weights_from_errors
+from numerics import derived_bounds, scale_error
 from synthetic import T2N, simulate
 
 CONFIG = FilterConfig(R=4e-6)
@@ -44,6 +45,30 @@ def test_weights_positive_and_normalised_at_every_step(data):
     assert np.allclose(trajectory.T2, (trajectory.weights / trajectory.members[:, :, 4]).sum(axis=1))
     # the fused state's fifth entry is 1/T2 of the fused T2 (Eq. 14 fuses T2, not 1/T2)
     assert np.array_equal(trajectory.x[:, 4], 1.0 / trajectory.T2)
+
+
+def test_the_fusion_is_eq_11_to_14_on_members_run_as_separate_filters(data):
+    """Three single NEKFs run on their own, their errors weighed by Eq. (11)-(13) and fused by
+    Eq. (14) here, by hand: the MNEKF's weights and fused T2 (bounds from the computation)."""
+    d, y = data
+    initial = np.array([6.5, 0.5, 3.5]) * T2N
+    members = [NEKF(CONFIG, T2, backend="numpy").run(d.me, y) for T2 in initial]
+    layer = SecondLayer()
+    decay, gain = leaky_integral_coefficients(layer.gamma, layer.beta, CONFIG.Ts)
+    scores, weights = np.zeros(len(initial)), []
+    for k in range(len(y)):
+        errors = np.array([y[k] - member.x[k, 0] for member in members])  # the posterior error (the default)
+        scores = decay * scores + gain * np.abs(errors)
+        inverse = 1.0 / (scores + layer.error_floor)
+        weights.append(inverse / inverse.sum())
+    weights = np.array(weights)
+    T2 = (weights * np.stack([member.T2 for member in members], axis=1)).sum(axis=1)
+    fused = MNEKF(CONFIG, initial, backend="numpy").run(d.me, y)
+    bounds = derived_bounds(lambda u, z: MNEKF(CONFIG, initial, backend="numpy").run(u, z), (d.me, y),
+                            ("weights", "T2"))
+    assert scale_error(fused.weights, weights) <= bounds["weights"]
+    assert scale_error(fused.T2, T2) <= bounds["T2"]
+    assert not np.allclose(weights, 1 / 3, atol=1e-3)  # the members were told apart at some samples
 
 
 def test_equal_filters_keep_equal_weights(data):
@@ -133,7 +158,7 @@ def test_reset_puts_members_back_to_their_initial_parameter(data):
 
 def test_prior_and_posterior_error_sources_differ_in_the_second_layer_only(data):
     d, y = data
-    prior = MNEKF(CONFIG, np.array([6.5, 0.5]) * T2N, error_source="prior").run(d.me, y)
-    posterior = MNEKF(CONFIG, np.array([6.5, 0.5]) * T2N, error_source="posterior").run(d.me, y)
+    prior = MNEKF(CONFIG, np.array([6.5, 0.5]) * T2N, layer=SecondLayer(error_source="prior")).run(d.me, y)
+    posterior = MNEKF(CONFIG, np.array([6.5, 0.5]) * T2N, layer=SecondLayer(error_source="posterior")).run(d.me, y)
     assert np.array_equal(prior.members, posterior.members)  # the first layer is the same
     assert np.abs(prior.weights - posterior.weights).max() > 0.05

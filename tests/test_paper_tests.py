@@ -53,9 +53,11 @@ def test_the_claims_table_is_the_committed_one(variant):
 def test_the_identification_settings_identify_and_the_slow_ones_are_flagged(variant):
     name, runs = variant
     if name == "identification":
-        test4 = runs["test4"].columns
-        late = test4["time"] >= 3.0
-        assert np.abs(test4["MNEKF.T2"][late] / test4["T2"][late] - 1).max() < 0.05
+        # the README: within 3.7 % from 3 s to the end in every test, test 4 within 3.2 % from 2 s
+        for test, start, bound in (*((t, 3.0, 0.04) for t in TESTS), ("test4", 2.0, 0.035)):
+            columns = runs[test].columns
+            late = columns["time"] >= start
+            assert np.abs(columns["MNEKF.T2"][late] / columns["T2"][late] - 1).max() < bound, (test, start)
         for test in TESTS:
             assert not [p for p in runs[test].problems if "trusted" in p], (test, runs[test].problems)
     else:

@@ -281,52 +281,52 @@ def test_an_estimate_ending_at_its_clipping_bound_is_reported(tmp_path):
     assert any("NEKF: T2 ends at its clipping bound" in p for p in status["problems"])
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
-                    reason="mounting the small file system needs root (CI runs as root)")
-@pytest.mark.parametrize("size", ["1M", "3M"], ids=["full while recording", "full while writing the CSV"])
-def test_a_full_disk_is_a_clear_error_and_leaves_no_folder_that_looks_complete(tmp_path, size):
-    """A small file system (tmpfs; the tests run as root, as CI does) for a run of about 4 MiB."""
+ROOT_ONLY = pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                               reason="mounting the small file system needs root (CI runs as root)")
+FULL_WHEN = pytest.mark.parametrize("size", ["1M", "3M"], ids=["full while recording", "full while writing the CSV"])
+
+
+@pytest.fixture
+def small_disk(tmp_path, size):
+    """A tmpfs of ``size`` (the tests run as root, as CI does) for a run of about 4 MiB."""
     disk = tmp_path / "disk"
     disk.mkdir()
     mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(disk)], capture_output=True)
     assert mounted.returncode == 0, mounted.stderr
-    try:
-        scenario = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False,
-                                                                                      "formats": ["csv"]}))
-        completed = cosim("run", scenario, "--out", disk / "out")
-        message = completed.stderr.strip()
-        assert completed.returncode == 2 and len(message.splitlines()) == 1, message
-        assert "No space left" in message and "Traceback" not in message
-        status = disk / "out" / "run.json"
-        assert not status.exists() or json.loads(status.read_text())["complete"] is False
-        assert not (disk / "out.lock").exists()
-    finally:
-        subprocess.run(["umount", str(disk)], check=True)
+    yield disk
+    subprocess.run(["umount", str(disk)], check=True)
 
 
-@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
-                    reason="mounting the small file system needs root (CI runs as root)")
-@pytest.mark.parametrize("size", ["1M", "3M"], ids=["full while recording", "full while writing the CSV"])
-def test_a_full_disk_leaves_the_complete_earlier_result_untouched(tmp_path, size):
+@ROOT_ONLY
+@FULL_WHEN
+def test_a_full_disk_is_a_clear_error_and_leaves_no_folder_that_looks_complete(tmp_path, small_disk):
+    disk = small_disk
+    scenario = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
+    completed = cosim("run", scenario, "--out", disk / "out")
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1, message
+    assert "No space left" in message and "Traceback" not in message
+    status = disk / "out" / "run.json"
+    assert not status.exists() or json.loads(status.read_text())["complete"] is False
+    assert not (disk / "out.lock").exists()
+
+
+@ROOT_ONLY
+@FULL_WHEN
+def test_a_full_disk_leaves_the_complete_earlier_result_untouched(tmp_path, small_disk):
     """A complete earlier result in the target stays byte for byte; this run's data go beside it."""
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(disk)], capture_output=True)
-    assert mounted.returncode == 0, mounted.stderr
-    try:
-        small = write(tmp_path / "small.yaml", base_scenario(duration=0.5))
-        assert cosim("run", small, "--out", disk / "out").returncode == 0
-        before = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
-        big = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
-        completed = cosim("run", big, "--out", disk / "out")
-        assert completed.returncode == 2 and "No space left" in completed.stderr, completed.stderr
-        assert "earlier results" in completed.stderr and "Traceback" not in completed.stderr
-        after = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
-        assert after == before
-        aside = disk / "out.incomplete"
-        assert aside.is_dir() and not (aside / "timeseries.csv").exists() and not (aside / "metrics.json").exists()
-        status = aside / "run.json"
-        assert not status.exists() or json.loads(status.read_text())["complete"] is False
-        assert not (disk / "out.lock").exists() and not list(disk.glob(".out.*"))
-    finally:
-        subprocess.run(["umount", str(disk)], check=True)
+    disk = small_disk
+    small = write(tmp_path / "small.yaml", base_scenario(duration=0.5))
+    assert cosim("run", small, "--out", disk / "out").returncode == 0
+    before = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
+    big = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
+    completed = cosim("run", big, "--out", disk / "out")
+    assert completed.returncode == 2 and "No space left" in completed.stderr, completed.stderr
+    assert "earlier results" in completed.stderr and "Traceback" not in completed.stderr
+    after = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
+    assert after == before
+    aside = disk / "out.incomplete"
+    assert aside.is_dir() and not (aside / "timeseries.csv").exists() and not (aside / "metrics.json").exists()
+    status = aside / "run.json"
+    assert not status.exists() or json.loads(status.read_text())["complete"] is False
+    assert not (disk / "out.lock").exists() and not list(disk.glob(".out.*"))

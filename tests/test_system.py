@@ -92,7 +92,7 @@ def test_a_vendor_plant_in_SI_units_swaps_in_through_the_mapping(tmp_path):
     names and units (pu = SI / base), and the run reproduces the per-unit one."""
     import yaml
 
-    from cosim.build import BuildOptions, build_fmu
+    from cosim.compiler import BuildOptions, build_fmu
 
     omega_n, torque_n = 151.8, 3.3  # rad/s and N.m of the base
     T1, T2, Tc = 0.203, 2 * 0.203, 0.0026

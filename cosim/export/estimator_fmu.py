@@ -1,7 +1,7 @@
 """The scenario's estimator as an FMI 2.0 Co-Simulation FMU with no Python at run time.
 
 The FMU is the project's native kernel (``estimators/native/kernel.c``) compiled with the
-plant exporter's shared FMI framework (``cosim/build/c/``) as a discrete-time model
+plant exporter's shared FMI framework (``cosim/compiler/c/``) as a discrete-time model
 (``cosim/export/c/estimator.c``): the same C as the in-process native estimator, so both
 give the same numbers.
 
@@ -37,9 +37,9 @@ import numpy as np
 
 import estimators.native as native
 
-from ..build.build import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
-from ..build.codegen import ScalarVariable, c_double
-from ..build.model_description import build_description_xml, model_description_xml
+from ..compiler.build import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
+from ..compiler.codegen import ScalarVariable, c_double
+from ..compiler.model_description import FmuDescription, build_description_xml, model_description_xml
 
 NATIVE_DIR = Path(native.__file__).resolve().parent  # the kernel's C sources, installed with the package
 ESTIMATOR_C = Path(__file__).resolve().parent / "c" / "estimator.c"
@@ -225,14 +225,14 @@ def generate_sources(settings: EstimatorSettings, identifier: str = "MNEKF") -> 
         raise ExportError(f"model identifier {identifier!r} is not a C identifier")
     published, constants, total = variables(settings)
     placeholder = "@GUID@"
-    description = model_description_xml(
+    description = model_description_xml(FmuDescription(
         model_name=f"{identifier}Estimator", identifier=identifier, guid=placeholder,
         description=f"{settings.name}: MNEKF of {settings.n} NEKFs (Wrobel et al., Energies 2026), native kernel",
         generation_tool=_generation_tool(), layout=published, experiment={"Interval": settings.Ts},
         source_file=SOURCE_FILE, variable_step=False,
         # a sampled estimator: its outputs change in doStep, none follows an input directly
         dependencies={v.name: [] for v in published if v.kind == "output"},
-    )
+    ))
     files = {
         "sources/model.c": _model_c(settings, published, constants, total, placeholder, identifier),
         "sources/estimator.c": ESTIMATOR_C.read_text(encoding="utf-8"),

@@ -77,7 +77,7 @@ class EstimatorSlave(Fmi2Slave):
             raise ValueError(message) from None
 
     def _build(self):
-        from estimators import MNEKF, FilterConfig
+        from estimators import MNEKF, FilterConfig, SecondLayer
 
         v = self.values
         config = FilterConfig(T1=v["T1"], Tc=v["Tc"], Ts=v["Ts"], R=v["R"],
@@ -85,9 +85,9 @@ class EstimatorSlave(Fmi2Slave):
                               discretisation=CODES[int(v["discretisation"])], substeps=int(v["substeps"]),
                               inv_T2_bounds=(1.0 / v["T2_max"], 1.0 / v["T2_min"]))
         initial = [v[f"NEKF{i + 1}.T2_initial"] for i in range(self.n)]
-        self.estimator = MNEKF(config, initial, gamma=v["gamma"], beta=v["beta"],
-                               error_source="posterior" if v["posterior"] > 0.5 else "prior",
-                               error_floor=v["error_floor"], name=self.SETTINGS["name"])
+        layer = SecondLayer(gamma=v["gamma"], beta=v["beta"],
+                            error_source="posterior" if v["posterior"] > 0.5 else "prior", error_floor=v["error_floor"])
+        self.estimator = MNEKF(config, initial, layer=layer, name=self.SETTINGS["name"])
         self.write = self.estimator.row_writer(self.out)
         self._initial_outputs()
 

@@ -48,9 +48,9 @@ class SystemSlave(Fmi2Slave):
         from cosim.run.loop import SampleStepper
         from cosim.scenario import ScenarioError, load_scenario
 
-        from cosim.fmi import runtime
+        from cosim.fmi import fmu_logging
 
-        runtime.LOGGER_PROXY = False  # the host's logger must keep its own messages (see there)
+        fmu_logging.LOGGER_PROXY = False  # the host's logger must keep its own messages (see there)
         path = Path(self.resources) / self.SETTINGS["scenario"]
         try:
             scenario, document = load_scenario(path)

@@ -12,30 +12,24 @@ Both stages have one interface for the loop (:mod:`cosim.run.loop`):
     set again the inputs whose source is an FMU later in the order, then step every FMU
     from ``t`` to ``t + Ts`` (a recording has nothing to advance).
 
-Every name was resolved when the stage was built: the loop sees slots and value
-references only.
+Every name was resolved when the stage was built (:mod:`cosim.run.fmu_binding`): the loop
+sees slots and value references only.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from operator import le
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from estimators import sample_at
-
-from ..fmi import FmuRuntime, PlantError, Recording, SolverSettings, open_fmu
-from ..fmi.runtime import InterfaceError
-from ..fmi.mechanics import Mechanics, MechanicsError, plant_mechanics, to_per_unit
-from ..fmi.variables import parameter_problem
+from ..fmi import PlantError, Recording
 from ..scenario import Document, Scenario
-from ..scenario.schema import DEFAULT_OUTPUT_LIMIT
 from ..scenario.complete import read_recording
+from ..scenario.schema import DEFAULT_OUTPUT_LIMIT
 from .bus import Bus
+from .fmu_binding import FmuBinding, bind_fmus
 
 TRUTH = ("w1", "w2", "ms", "mL", "T2", "me")
 ML, T2 = TRUTH.index("mL"), TRUTH.index("T2")
@@ -49,90 +43,15 @@ class PlantFailure(Exception):
         super().__init__(f"the plant failed at sample {sample} (t = {time:.6g} s): {error}")
 
 
-@dataclass
-class Mapped:
-    """Scaled values between bus slots and FMU variables: ``target = scale * source + offset``."""
-
-    refs: list[int]
-    slots: np.ndarray
-    scale: np.ndarray
-    offset: np.ndarray
-    plain: bool = field(init=False)  # every scale 1 and offset 0: values pass unchanged
-
-    def __post_init__(self):
-        self.plain = bool(np.all(self.scale == 1.0) and np.all(self.offset == 0.0))
-
-    @classmethod
-    def of(cls, refs, slots, mappings) -> "Mapped":
-        return cls(list(refs), np.array(slots, dtype=int), np.array([m.scale for m in mappings], dtype=float),
-                   np.array([m.offset for m in mappings], dtype=float))
-
-    def __bool__(self) -> bool:
-        return bool(self.refs)
-
-    def from_bus(self, values: np.ndarray):
-        """The FMU-side values of the mapped bus slots."""
-        if self.plain:
-            return values[self.slots]
-        return values[self.slots] * self.scale + self.offset
-
-    def to_bus(self, read, values: np.ndarray) -> None:
-        """Write FMU-side values ``read`` into their bus slots."""
-        if self.plain:
-            values[self.slots] = read
-        else:
-            values[self.slots] = np.asarray(read) * self.scale + self.offset
-
-    def subset(self, positions: list[int]) -> "Mapped":
-        return Mapped([self.refs[i] for i in positions], self.slots[positions], self.scale[positions],
-                      self.offset[positions])
-
-
-@dataclass
-class Event:
-    sample: int
-    refs: list[int]
-    values: list[float]
-    true_T2: float | None  # the plant's true T2 from this event on, if it sets it
-
-
-@dataclass
-class Link:
-    """A connection: an estimate written to an FMU variable one step later."""
-
-    slot: int
-    ref: int
-    scale: float
-    offset: float
-    label: str
-    true_T2: Callable[[float], float] | None  # the FMU value written -> the true T2 (s), for the plant's T2 parameter
-
-
-@dataclass
-class FmuUnit:
-    """One FMU of the system with its bindings to the bus."""
-
-    name: str
-    runtime: FmuRuntime
-    key: tuple  # where it sits in the scenario: ("plant",) or ("components", i)
-    spec: object
-    inputs: Mapped | None = None
-    outputs: Mapped | None = None
-    refresh: Mapped | None = None  # inputs from FMUs later in the order, set again before doStep
-    external: Mapped | None = None  # inputs from no FMU (signals, estimates): parallel coupling sets them first at t_0
-    events: list[Event] = field(default_factory=list)
-    links: list[Link] = field(default_factory=list)
-    next_event: int = 0
-
-
 class FmuStage:
     """The scenario's FMUs, stepped in order; tracks the plant's true T2."""
 
     measured = None  # FMUs give true values: the measured copies come from the noise alone
 
-    def __init__(self, units: list[FmuUnit], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict,
+    def __init__(self, units: list[FmuBinding], truth_slots: list[int], mL_slot: int, true_T2: float, info: dict,
                  parallel: bool = False, bus: Bus | None = None):
         self.units = units
+        self.next_event = [0] * len(units)  # per FMU, the first of its events not yet applied
         self.parallel = parallel
         # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none
         sources = list(truth_slots)
@@ -170,14 +89,14 @@ class FmuStage:
                         unit.runtime.set(unit.external.refs, unit.external.from_bus(values))
                     if unit.outputs:
                         unit.outputs.to_bus(unit.runtime.get(unit.outputs.refs), values)
-            for unit in self.units:
+            for i, unit in enumerate(self.units):
                 runtime = unit.runtime
-                while unit.next_event < len(unit.events) and unit.events[unit.next_event].sample <= k:
-                    event = unit.events[unit.next_event]
+                while self.next_event[i] < len(unit.events) and unit.events[self.next_event[i]].sample <= k:
+                    event = unit.events[self.next_event[i]]
                     runtime.set(event.refs, event.values, f"event at t = {t:g} s")
                     if event.true_T2 is not None:
                         self.true_T2 = event.true_T2
-                    unit.next_event += 1
+                    self.next_event[i] += 1
                 if k > 0:
                     for link in unit.links:
                         value = link.scale * values[link.slot] + link.offset
@@ -269,192 +188,14 @@ def recording_stage(scenario: Scenario, document: Document, base: Path) -> Recor
 
 
 def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, estimates: set[str]) -> FmuStage:
-    """Open, bind and initialise the FMUs; every name is checked against the FMU and the bus."""
+    """The scenario's FMUs bound (:func:`cosim.run.fmu_binding.bind_fmus`), as a stage."""
     plant = scenario.plant
-    specs = {plant.instance_name: (("plant",), plant)}
-    for i, component in enumerate(scenario.components):
-        specs[component.name] = (("components", i), component)
-    order = scenario.order or list(specs)
-    units: list[FmuUnit] = []
-    try:
-        for name in order:
-            key, spec = specs[name]
-            units.append(_open(name, key, spec, base, document, scenario.duration))
-        plant_unit = units[order.index(plant.instance_name)]
-        mechanics, true_T2 = _plant_mechanics(scenario, document, plant_unit)
-        for unit in units:
-            _bind_variables(unit, document, scenario.step, true_T2 if unit is plant_unit else None, plant.base)
-        for unit in units:
-            for bus_name in unit.spec.outputs:
-                bus.add(bus_name)
-        _bind_inputs(units, bus, document, scenario.coupling == "parallel", plant.base)
-        _bind_connections(scenario, document, units, plant_unit, bus, estimates, true_T2)
-        for unit in units:
-            try:
-                unit.runtime.initialise(unit.spec.parameters, unit.spec.start)
-            except PlantError as exc:
-                raise document.error(unit.key, str(exc)) from None
-            _probe_outputs(unit, document)
-    except BaseException:
-        for unit in units:
-            unit.runtime.close()
-        raise
-    info = {**_info(plant_unit, units, order, scenario.coupling), "mechanics": mechanics.values,
+    bound = bind_fmus(scenario, document, base, bus, estimates)
+    order = [unit.name for unit in bound.units]
+    info = {**_info(bound.plant, list(bound.units), order, scenario.coupling), "mechanics": bound.mechanics.values,
             "base": None if plant.base is None else {"speed": plant.base.speed, "torque": plant.base.torque}}
-    return FmuStage(units, [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus),
-                    _initial_T2(scenario, plant_unit, true_T2), info, scenario.coupling == "parallel", bus)
-
-
-def _probe_outputs(unit: FmuUnit, document: Document) -> None:
-    """Read each mapped output once after initialisation: a value reference the binary does
-    not know (a model description that does not belong to it) is said at its key, before
-    the first step (and by ``cosim check``, which builds this plan too)."""
-    for bus_name, mapping in unit.spec.outputs.items():
-        try:
-            unit.runtime.get(unit.runtime.references([mapping.source], "output"))
-        except PlantError as exc:
-            raise document.error(unit.key + ("outputs", bus_name), str(exc)) from None
-
-
-@dataclass(frozen=True)
-class TrueT2:
-    """The plant parameter that is the true T2, and how its value becomes seconds (an inertia
-    in kg·m² through the drive's base, see :mod:`cosim.fmi.mechanics`)."""
-
-    parameter: str | None
-    to_seconds: Callable[[float], float]  # the parameter's value -> T2 in s
-
-
-def _plant_mechanics(scenario: Scenario, document: Document, plant_unit: FmuUnit) -> tuple[Mechanics, TrueT2]:
-    try:
-        mechanics = plant_mechanics(plant_unit.runtime.table, scenario.plant)
-    except MechanicsError as exc:
-        raise document.error(("plant",) + exc.key, str(exc)) from None
-    name = scenario.truth.T2
-    if isinstance(name, str) and "T2" not in scenario.truth.model_fields_set and "T2" in mechanics.names:
-        name = mechanics.names["T2"]  # the load side's parameter is the truth unless the file says otherwise
-    if isinstance(name, str) and "T2" in scenario.truth.model_fields_set and name not in plant_unit.runtime.variables:
-        raise document.error(("truth", "T2"), f"expected a number of seconds or a parameter of the plant: "
-                                              f"{plant_unit.runtime.describe(name)}")
-    which = mechanics.which(name) if isinstance(name, str) else None
-    convert = (lambda value, w=which: mechanics.per_unit(w, value)) if which else float
-    return mechanics, TrueT2(name if isinstance(name, str) else None, convert)
-
-
-def _open(name: str, key: tuple, spec, base: Path, document: Document, duration: float) -> FmuUnit:
-    path = base / spec.fmu
-    if not path.exists():
-        raise document.error(key + ("fmu",), f"expected an existing FMU file, {path.resolve()} not found")
-    solver = SolverSettings(spec.solver.method, spec.solver.relative_tolerance, spec.solver.max_step, spec.solver.step,
-                            duration)
-    try:
-        runtime = open_fmu(path, name, spec.interface, solver)
-    except PlantError as exc:
-        where = "interface" if isinstance(exc, InterfaceError) else "fmu"
-        raise document.error(key + (where,), str(exc)) from None
-    for variable in spec.parameters:
-        found = runtime.variables.get(variable)
-        problem = runtime.describe(variable) if found is None else parameter_problem(variable, found, path.name)
-        if problem:
-            runtime.close()
-            raise document.error(key + ("parameters", variable), problem)
-    try:
-        runtime.configure(spec.parameters)  # structural parameters first: they size the arrays
-    except PlantError as exc:
-        runtime.close()
-        raise document.error(key + ("parameters",), str(exc)) from None
-    return FmuUnit(name=name, runtime=runtime, key=key, spec=spec)
-
-
-def _bind_variables(unit: FmuUnit, document: Document, Ts: float, true_T2: TrueT2 | None, drive_base) -> FmuUnit:
-    """Check the spec's variable names against the FMU and resolve them to value references.
-
-    ``true_T2`` is the plant's parameter that is the true T2 (None for other FMUs): an event
-    that sets it changes the recorded truth from then on. ``drive_base`` converts outputs in
-    physical units to per unit.
-    """
-    runtime, key, spec = unit.runtime, unit.key, unit.spec
-    path = runtime.path
-    for group in ("inputs", "parameters", "start"):
-        for variable in getattr(spec, group):
-            if variable not in runtime.variables:
-                raise document.error(key + (group, variable), runtime.describe(variable))
-    for bus_name, mapping in spec.outputs.items():
-        if mapping.source not in runtime.variables:
-            raise document.error(key + ("outputs", bus_name), runtime.describe(mapping.source))
-    for j, event in enumerate(spec.events):
-        for variable in event.set:
-            if not _settable(runtime, variable):
-                raise document.error(key + ("events", j, "set", variable),
-                                     f"expected a tunable parameter or input of {path.name}")
-    outputs = [_per_unit(document, key + ("outputs", bus_name), mapping, bus_name, runtime.variables[mapping.source],
-                         runtime, drive_base, into_fmu=False) for bus_name, mapping in spec.outputs.items()]
-    unit.outputs = Mapped.of(runtime.references([m.source for m in outputs], "output"), [], outputs)
-    name = true_T2.parameter if true_T2 else None
-    unit.events = sorted((Event(sample_at(e.time, Ts), runtime.references(list(e.set), "event"),
-                                list(e.set.values()), true_T2.to_seconds(e.set[name]) if name in e.set else None)
-                          for e in spec.events), key=lambda e: e.sample)
-    return unit
-
-
-def _per_unit(document: Document, key: tuple, mapping, bus_name: str, variable, runtime, drive_base, into_fmu: bool):
-    try:
-        return to_per_unit(mapping, bus_name, variable, runtime.table, drive_base, into_fmu)
-    except MechanicsError as exc:
-        raise document.error(key, str(exc)) from None
-
-
-def _settable(runtime: FmuRuntime, name: str) -> bool:
-    """Settable during a run: an input, or a tunable parameter (a structural one only in
-    configuration mode, before initialisation)."""
-    variable = runtime.variables.get(name)
-    return variable is not None and variable.causality != "structuralParameter" and (
-        variable.variability == "tunable" or variable.causality == "input")
-
-
-def _bind_inputs(units: list[FmuUnit], bus: Bus, document: Document, parallel: bool, drive_base) -> None:
-    """Every input's source on the bus; those from an FMU later in the order are refreshed
-    (sequential coupling; in parallel coupling every input is set after every output is read)."""
-    position = {}
-    for index, unit in enumerate(units):
-        unit.outputs.slots = np.array([bus.slots[n] for n in unit.spec.outputs], dtype=int)
-        for name in unit.spec.outputs:
-            position.setdefault(name, index)
-    for index, unit in enumerate(units):
-        mappings = list(unit.spec.inputs.values())
-        for input_name, mapping in unit.spec.inputs.items():
-            if mapping.source not in bus:
-                raise document.error(unit.key + ("inputs", input_name),
-                                     f"expected a signal, an FMU output or an estimate, got {mapping.source!r}; "
-                                     f"the bus has {bus.available()}")
-        mappings = [_per_unit(document, unit.key + ("inputs", name), m, m.source, unit.runtime.variables[name],
-                              unit.runtime, drive_base, into_fmu=True) for name, m in unit.spec.inputs.items()]
-        unit.inputs = Mapped.of(unit.runtime.references(list(unit.spec.inputs), "input"),
-                                [bus.slots[m.source] for m in mappings], mappings)
-        unit.refresh = unit.inputs.subset([] if parallel else
-                                          [j for j, m in enumerate(mappings) if position.get(m.source, -1) > index])
-        unit.external = unit.inputs.subset([j for j, m in enumerate(mappings) if m.source not in position])
-
-
-def _bind_connections(scenario, document, units, plant_unit, bus, estimates, true_T2: "TrueT2") -> None:
-    """Each connection as a :class:`Link`; one into the plant's true-T2 parameter (the one
-    resolved with its unit, :func:`_plant_mechanics`) moves the recorded truth, in s."""
-    for j, connection in enumerate(scenario.connections):
-        if connection.source not in estimates:
-            raise document.error(("connections", j, "from"),
-                                 f"expected an estimate '<estimator>.<w1|w2|ms|mL|T2>', got {connection.source!r}; "
-                                 f"the estimates are {', '.join(sorted(estimates)) or '(none)'}")
-        target = connection.target.split(".", 1)
-        unit = next((u for u in units if len(target) == 2 and u.name == target[0]), None)
-        if unit is None or not _settable(unit.runtime, target[1]):
-            raise document.error(("connections", j, "to"),
-                                 f"expected '<FMU>.<tunable parameter or input>', got {connection.target!r}")
-        if target[1] in unit.spec.inputs:
-            raise document.error(("connections", j, "to"), f"{connection.target} is already fed by {unit.key[0]}.inputs")
-        sets_T2 = unit is plant_unit and target[1] == true_T2.parameter
-        unit.links.append(Link(bus.slots[connection.source], unit.runtime.references([target[1]], "connection")[0],
-                               connection.scale, connection.offset, f"{connection.source} -> {connection.target}",
-                               true_T2.to_seconds if sets_T2 else None))
+    return FmuStage(list(bound.units), [bus.slots.get(name, -1) for name in TRUTH], _mL_slot(scenario, document, bus),
+                    bound.initial_T2, info, scenario.coupling == "parallel", bus)
 
 
 def _mL_slot(scenario: Scenario, document: Document, bus: Bus) -> int:
@@ -470,19 +211,7 @@ def _mL_slot(scenario: Scenario, document: Document, bus: Bus) -> int:
     return bus.slots[name]
 
 
-def _initial_T2(scenario: Scenario, plant_unit: FmuUnit, true_T2: TrueT2) -> float:
-    if isinstance(scenario.truth.T2, float):
-        return scenario.truth.T2
-    name = true_T2.parameter
-    if name is None:
-        return math.nan
-    if name in scenario.plant.parameters:
-        return true_T2.to_seconds(scenario.plant.parameters[name])
-    variable = plant_unit.runtime.variables.get(name)
-    return true_T2.to_seconds(variable.start) if variable and variable.start is not None else math.nan
-
-
-def _info(plant_unit: FmuUnit, units: list[FmuUnit], order: list[str], coupling: str) -> dict:
+def _info(plant_unit: FmuBinding, units: list[FmuBinding], order: list[str], coupling: str) -> dict:
     main = plant_unit.runtime
     return {
         "fmu": str(main.path),

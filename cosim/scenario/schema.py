@@ -39,7 +39,7 @@ from pydantic import (
 
 import numpy as np
 
-from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, Reset
+from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, Reset, SecondLayer
 from estimators.config import DEFAULT_P0, DEFAULT_Q
 
 DEFAULT_T2N = 0.203
@@ -506,8 +506,9 @@ class MnekfSpec(_BankSpec):
     error_floor: PositiveFloat = 1e-12
 
     def build(self, Ts: float, base: Path | None = None) -> MNEKF:
-        return MNEKF(self.filter.config(Ts), self.initial_T2, gamma=self.gamma, beta=self.beta,
-                     error_source=self.error_source, error_floor=self.error_floor, resets=self.schedule(),
+        layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
+                            error_floor=self.error_floor)
+        return MNEKF(self.filter.config(Ts), self.initial_T2, layer=layer, resets=self.schedule(),
                      name=self.name, backend=self.backend)
 
 

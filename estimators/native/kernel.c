@@ -200,16 +200,15 @@ void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const 
 static void weigh_and_record(const mnekf_layer *l, int n, int r, const double *x, const double *P,
                              double *scores, const double *innovation, double y, const mnekf_record *out)
 {
-    double inverse[n];
+    double *weights = out->weights + r * n; /* first the inverse errors, then normalised */
     double total = 0.0;
     for (int i = 0; i < n; i++) {
         const double error = l->posterior ? y - x[5 * i + W1] : innovation[i];
         scores[i] = l->decay * scores[i] + l->gain * fabs(error);
-        inverse[i] = 1.0 / (scores[i] + l->floor);
-        total += inverse[i];
+        weights[i] = 1.0 / (scores[i] + l->floor);
+        total += weights[i];
     }
-    double *weights = out->weights + r * n;
-    for (int i = 0; i < n; i++) weights[i] = inverse[i] / total;
+    for (int i = 0; i < n; i++) weights[i] /= total;
     double *fused = out->x + 5 * r;
     double T2 = 0.0;
     for (int j = 0; j < 5; j++) {
@@ -234,7 +233,9 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
                int *failed)
 {
     const int m = runs * n;
-    if (reset) mnekf_bank_reset(f, m, x, P, theta0, reset);
+    if (reset) /* the members' mask, the same for every run */
+        for (int r = 0; r < runs; r++)
+            mnekf_bank_reset(f, n, x + 5 * n * r, P + 25 * n * r, theta0 + n * r, reset);
     for (int i = 0; i < m; i++)
         update_one(f, x + 5 * i, P + 25 * i, y[i / n], innovation + i, S + i);
     for (int r = 0; r < runs; r++)
@@ -277,7 +278,6 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
               const mnekf_record *out, int *status, int *failed)
 {
     const int m = runs * n;
-    unsigned char mask[m];
     int next_reset = 0;
     mnekf_record at = *out;
     *status = MNEKF_OK;
@@ -285,10 +285,7 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
     for (int k = 0; k < N; k++) {
         const unsigned char *reset = NULL;
         while (next_reset < n_resets && reset_samples[next_reset] < k) next_reset++;
-        if (next_reset < n_resets && reset_samples[next_reset] == k) {
-            for (int i = 0; i < m; i++) mask[i] = reset_masks[n * next_reset + i % n];
-            reset = mask;
-        }
+        if (next_reset < n_resets && reset_samples[next_reset] == k) reset = reset_masks + n * next_reset;
         *status = mnekf_step(f, l, runs, n, x, P, scores, innovation, S, theta0, reset, u + k * runs,
                              y + k * runs, &at, failed);
         if (*status != MNEKF_OK) return k;

@@ -46,8 +46,8 @@ int mnekf_bank_check(int m, const double *x, const double *P, int *reason);
 void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *theta0,
                       const unsigned char *mask);
 
-/* One MNEKF sample for runs x n members (filters flat, run-major): reset (mask of m
- * filters, or NULL), update with y (one per run), weights, record, prediction with u
+/* One MNEKF sample for runs x n members (filters flat, run-major): reset (a mask of the n
+ * members, the same for every run, or NULL), update with y (one per run), weights, record, prediction with u
  * (one per run), check. Returns MNEKF_OK or the reason of a divergence, with the flat
  * index of the filter in *failed. */
 int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, double *x, double *P,

@@ -4,8 +4,8 @@
 
 Checks REV out into a temporary git worktree, runs the same commands there (with that
 tree's code) and here, and compares the result files byte for byte:
-``timeseries.csv`` and ``metrics.json`` of test1-4, and ``sweep.csv`` of
-the extended study. A refactoring that claims "behaviour unchanged" must pass this
+``timeseries.csv`` and ``metrics.json`` of test1-4, the adaptive drive and the vendor's SI
+plant, and ``sweep.csv`` of the extended study. A refactoring that claims "behaviour unchanged" must pass this
 against the commit before it. Prints one line per file and exits 1 on any difference.
 """
 
@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = ("test1", "test2", "test3", "test4")
+SCENARIOS = ("test1", "test2", "test3", "test4", "adaptive", "vendor_si")
 
 
 def produce(tree: Path, out: Path) -> None:

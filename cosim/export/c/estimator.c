@@ -11,9 +11,22 @@
  * (available one sampling period later, as on a digital drive where the estimator
  * computes during the period). A reset input rising above 0.5 puts its member back to its
  * initial T2 and P0 at that sample. */
+#include <math.h>
 #include <stdio.h>
+#include <string.h>
 
+/* The kernel's functions are this FMU's own: hidden, so that only the fmi2* functions are
+ * exported (two estimator FMUs loaded into one process with RTLD_GLOBAL would otherwise
+ * interpose each other's mnekf_* symbols). Compilers without the pragma export nothing but
+ * what is marked for export (MSVC) or ignore it. The C library's headers come first: their
+ * declarations must keep the default visibility. */
+#if defined(__GNUC__) || defined(__clang__)
+#pragma GCC visibility push(hidden)
+#endif
 #include "kernel.c"
+#if defined(__GNUC__) || defined(__clang__)
+#pragma GCC visibility pop
+#endif
 
 #define N N_MEMBERS
 

@@ -22,6 +22,8 @@
 #ifndef MNEKF_FMI2_FRAMEWORK_H
 #define MNEKF_FMI2_FRAMEWORK_H
 
+#include <math.h> /* the generated equations call pow, fmin, fmax ... */
+
 typedef enum {
     KIND_TUNABLE_PARAMETER,
     KIND_FIXED_PARAMETER,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 
 from .codegen import ScalarVariable, c_double
 
@@ -24,58 +25,71 @@ def _indent(element: ET.Element) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(element, encoding="unicode") + "\n"
 
 
-def model_description_xml(
-    *,
-    model_name: str,
-    identifier: str,
-    guid: str,
-    description: str,
-    generation_tool: str,
-    layout: list[ScalarVariable],
-    experiment: dict[str, float],
-    source_file: str,
-    variable_step: bool = True,
-    dependencies: dict[str, list[str]] | None = None,
-    interfaces: tuple[str, ...] = ("cs",),
-) -> str:
-    """The XML text of ``modelDescription.xml``.
+@dataclass(frozen=True)
+class FmuDescription:
+    """What ``modelDescription.xml`` says of one FMU: who it is (names, GUID, the tool), what
+    it holds (its variables, default experiment, output dependencies) and how it is built
+    (the source file, its interfaces, whether its step size may vary)."""
 
-    Its keyword-only arguments are the attributes of the one document written, and its
-    body follows the document's element order (model attributes, co-simulation, log
-    categories, experiment, variables, model structure), hence its length.
-    """
+    model_name: str
+    identifier: str
+    guid: str
+    description: str
+    generation_tool: str
+    layout: list[ScalarVariable]
+    experiment: dict[str, float]
+    source_file: str
+    variable_step: bool = True
+    dependencies: dict[str, list[str]] | None = None
+    interfaces: tuple[str, ...] = ("cs",)
+
+
+def model_description_xml(fmu: FmuDescription) -> str:
+    """The XML text of ``modelDescription.xml``: its elements in the schema's order."""
     root = ET.Element(
         "fmiModelDescription",
         {
             "fmiVersion": "2.0",
-            "modelName": model_name,
-            "guid": guid,
-            "description": description,
-            "generationTool": generation_tool,
+            "modelName": fmu.model_name,
+            "guid": fmu.guid,
+            "description": fmu.description,
+            "generationTool": fmu.generation_tool,
             "variableNamingConvention": "structured",
             "numberOfEventIndicators": "0",
         },
     )
-    common = {"modelIdentifier": identifier, "needsExecutionTool": "false"}
+    _interfaces(root, fmu)
+    _unit_definitions(root, fmu.layout)
+    _log_categories(root)
+    _default_experiment(root, fmu.experiment)
+    _model_variables(root, fmu.layout)
+    _model_structure(root, fmu.layout, fmu.dependencies)
+    return _indent(root)
+
+
+def _interfaces(root: ET.Element, fmu: FmuDescription) -> None:
+    common = {"modelIdentifier": fmu.identifier, "needsExecutionTool": "false"}
     capabilities = {"canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "false",
                     "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
                     "providesDirectionalDerivative": "false"}
     elements = []
-    if "me" in interfaces:  # the schema's order: ModelExchange before CoSimulation
+    if "me" in fmu.interfaces:  # the schema's order: ModelExchange before CoSimulation
         elements.append(ET.SubElement(root, "ModelExchange", {**common, "completedIntegratorStepNotNeeded": "true",
                                                               **capabilities}))
-    if "cs" in interfaces:
+    if "cs" in fmu.interfaces:
         elements.append(ET.SubElement(root, "CoSimulation", {
             **common,
-            "canHandleVariableCommunicationStepSize": "true" if variable_step else "false",
+            "canHandleVariableCommunicationStepSize": "true" if fmu.variable_step else "false",
             "canInterpolateInputs": "false",
             "canRunAsynchronuously": "false",
             **capabilities,
         }))
     for element in elements:
         files = ET.SubElement(element, "SourceFiles")
-        ET.SubElement(files, "File", {"name": source_file})
+        ET.SubElement(files, "File", {"name": fmu.source_file})
 
+
+def _unit_definitions(root: ET.Element, layout: list[ScalarVariable]) -> None:
     units = sorted({v.unit for v in layout if v.unit})
     if units:
         definitions = ET.SubElement(root, "UnitDefinitions")
@@ -84,6 +98,8 @@ def model_description_xml(
             if unit in _BASE_UNITS:
                 ET.SubElement(element, "BaseUnit", _BASE_UNITS[unit])
 
+
+def _log_categories(root: ET.Element) -> None:
     categories = ET.SubElement(root, "LogCategories")
     for name, text in (
         ("logStatusError", "Refused calls and failed steps (always logged)"),
@@ -92,12 +108,16 @@ def model_description_xml(
     ):
         ET.SubElement(categories, "Category", {"name": name, "description": text})
 
+
+def _default_experiment(root: ET.Element, experiment: dict[str, float]) -> None:
     default = {"startTime": c_double(experiment.get("StartTime", 0.0))}
     if "StopTime" in experiment:
         default["stopTime"] = c_double(experiment["StopTime"])
     default["stepSize"] = c_double(experiment.get("Interval", 0.005))
     ET.SubElement(root, "DefaultExperiment", default)
 
+
+def _model_variables(root: ET.Element, layout: list[ScalarVariable]) -> None:
     variables = ET.SubElement(root, "ModelVariables")
     for v in layout:
         attributes = {
@@ -124,6 +144,10 @@ def model_description_xml(
             real["derivative"] = str(v.state_index)
         ET.SubElement(element, "Real", real)
 
+
+def _model_structure(root: ET.Element, layout: list[ScalarVariable], dependencies: dict[str, list[str]] | None) -> None:
+    """Outputs and derivatives with the (1-based) indices of what they depend on directly,
+    and the initial unknowns."""
     structure = ET.SubElement(root, "ModelStructure")
     index = {v.vr: i + 1 for i, v in enumerate(layout)}
     position = {v.name: i + 1 for i, v in enumerate(layout)}
@@ -134,22 +158,17 @@ def model_description_xml(
             attributes["dependencies"] = " ".join(str(position[n]) for n in dependencies[v.name])
         ET.SubElement(element, "Unknown", attributes)
 
-    outputs = [v for v in layout if v.causality == "output"]
-    derivatives = [v for v in layout if v.kind == "derivative"]
-    if outputs:
-        element = ET.SubElement(structure, "Outputs")
-        for v in outputs:
-            unknown(element, v)
-    if derivatives:
-        element = ET.SubElement(structure, "Derivatives")
-        for v in derivatives:
-            unknown(element, v)
+    for tag, members in (("Outputs", [v for v in layout if v.causality == "output"]),
+                         ("Derivatives", [v for v in layout if v.kind == "derivative"])):
+        if members:
+            element = ET.SubElement(structure, tag)
+            for v in members:
+                unknown(element, v)
     initial = [v for v in layout if v.kind in ("output", "derivative", "calculated")]
     if initial:
         element = ET.SubElement(structure, "InitialUnknowns")
         for v in sorted(initial, key=lambda v: index[v.vr]):
             ET.SubElement(element, "Unknown", {"index": str(index[v.vr])})
-    return _indent(root)
 
 
 def build_description_xml(identifier: str, source_file: str) -> str:

@@ -35,14 +35,17 @@ static void fmi3_log_bridge(fmi2ComponentEnvironment environment, fmi2String nam
     w->log(w->environment, (fmi3Status)status, category, text);
 }
 
-static void fmi3_refuse(fmi3Instance instance, const char *function)
+static void fmi3_log_error(fmi3Instance instance, const char *text)
 {
     fmi3_instance_t *w = (fmi3_instance_t *)instance;
-    if (w != NULL && w->log != NULL) {
-        char text[256];
-        snprintf(text, sizeof text, "%s is not provided by this FMU", function);
-        w->log(w->environment, fmi3Error, "logStatusError", text);
-    }
+    if (w != NULL && w->log != NULL) w->log(w->environment, fmi3Error, "logStatusError", text);
+}
+
+static void fmi3_refuse(fmi3Instance instance, const char *function)
+{
+    char text[256];
+    snprintf(text, sizeof text, "%s is not provided by this FMU", function);
+    fmi3_log_error(instance, text);
 }
 
 #define INNER(instance) (((fmi3_instance_t *)(instance))->inner)
@@ -127,16 +130,25 @@ fmi3Status fmi3Reset(fmi3Instance instance)
     return (fmi3Status)fmi2Reset(INNER(instance));
 }
 
-static int scalar_values(fmi3Instance instance, const char *function, size_t nValueReferences, size_t nValues)
+/* The arrays of a get or set call: one value per value reference (every variable is a
+   scalar) and, when there are any, neither array NULL. */
+static int scalar_values(fmi3Instance instance, const char *function, const fmi3ValueReference valueReferences[],
+                         size_t nValueReferences, const void *values, size_t nValues)
 {
-    if (nValues == nValueReferences) return 1;
-    {
-        char text[160];
+    char text[160];
+    if (nValues != nValueReferences) {
         snprintf(text, sizeof text, "%s: %u values for %u scalar variables", function, (unsigned int)nValues,
                  (unsigned int)nValueReferences);
-        fmi3_refuse(instance, text);
+        fmi3_log_error(instance, text);
+        return 0;
     }
-    return 0;
+    if (nValueReferences > 0 && (valueReferences == NULL || values == NULL)) {
+        snprintf(text, sizeof text, "%s: the %s array is NULL", function,
+                 valueReferences == NULL ? "valueReferences" : "values");
+        fmi3_log_error(instance, text);
+        return 0;
+    }
+    return 1;
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -145,7 +157,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     fmu_instance_t *c;
     size_t i;
     if (instance == NULL) return fmi3Error;
-    if (!scalar_values(instance, "fmi3GetFloat64", nValueReferences, nValues)) return fmi3Error;
+    if (!scalar_values(instance, "fmi3GetFloat64", valueReferences, nValueReferences, values, nValues))
+        return fmi3Error;
     c = (fmu_instance_t *)INNER(instance);
     for (i = 0; i < nValueReferences; i++) {
         fmi2Status status;
@@ -163,7 +176,8 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
     if (instance == NULL) return fmi3Error;
-    if (!scalar_values(instance, "fmi3SetFloat64", nValueReferences, nValues)) return fmi3Error;
+    if (!scalar_values(instance, "fmi3SetFloat64", valueReferences, nValueReferences, values, nValues))
+        return fmi3Error;
     return (fmi3Status)fmi2SetReal(INNER(instance), valueReferences, nValueReferences, values);
 }
 

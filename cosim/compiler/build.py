@@ -27,7 +27,7 @@ from .codegen import build_layout, generate_model_c
 from .errors import ModelError
 from .flat import load_flat_model
 from .fmi3 import model_description_xml3, refusals_c
-from .model_description import build_description_xml, model_description_xml
+from .model_description import FmuDescription, build_description_xml, model_description_xml
 
 FRAMEWORK_DIR = Path(__file__).parent / "c"
 FRAMEWORK_FILES = (
@@ -101,18 +101,37 @@ def _generation_tool() -> str:
     return f"mnekf-cosim {version('mnekf-cosim')} (rumoca {version('rumoca')}, sympy {version('sympy')})"
 
 
+def _refuse_switching_for_model_exchange(system, model: str) -> None:
+    """A Model Exchange FMU is integrated by the importer's solver, which must be told where
+    the right-hand side switches (event indicators, FMI 2.0 section 3.1). This exporter
+    generates none, so a model whose equations switch (min/max of a limiter, abs, if) is not
+    exported for Model Exchange: its solver would step across the corners unseen. The
+    Co-Simulation FMU integrates them itself with its fixed RK4 step."""
+    import sympy as sp
+
+    switching = (sp.Min, sp.Max, sp.Piecewise, sp.Abs, sp.sign, sp.Heaviside, sp.floor, sp.ceiling)
+    for symbol, expression in system.assignments:
+        found = sorted({type(e).__name__.lower() for e in sp.preorder_traversal(expression) if isinstance(e, switching)})
+        if found:
+            raise ModelError(f"{model}: {symbol} switches ({', '.join(found)}); a Model Exchange FMU needs event "
+                             "indicators there, which this exporter does not generate: build it for Co-Simulation "
+                             "(--interface cs)")
+
+
 def generate_sources(options: BuildOptions) -> dict[str, str]:
     """All text files of the FMU (path inside the zip -> content), binaries excluded."""
     model_file = _model_file(options.model, options.roots)
     flat = load_flat_model(model_file, options.model, list(options.roots))
     system = causalize(flat)
+    if "me" in options.interfaces:
+        _refuse_switching_for_model_exchange(system, options.model)
     layout = build_layout(system, options.internal_step)
     identifier = options.identifier or options.model.split(".")[0]
     if not identifier.isidentifier():
         raise ModelError(f"model identifier '{identifier}' is not a C identifier")
 
     model_c = generate_model_c(system, layout, GUID_PLACEHOLDER, identifier)
-    description = model_description_xml(
+    description = model_description_xml(FmuDescription(
         model_name=options.model,
         identifier=identifier,
         guid=GUID_PLACEHOLDER,
@@ -123,7 +142,7 @@ def generate_sources(options: BuildOptions) -> dict[str, str]:
         source_file=SOURCE_FILE,
         dependencies=system.dependencies(),
         interfaces=options.interfaces,
-    )
+    ))
     # a Co-Simulation FMU needs no definition (the framework's default); others say what they provide
     defines = "" if options.interfaces == ("cs",) else "".join(
         f"#define MODEL_HAS_{i.upper()}\n" for i in options.interfaces)

@@ -1,0 +1,258 @@
+"""A Co-Simulation FMU stepped through fmpy.
+
+:class:`FmuRuntime` is the one small adapter between the master and fmpy: it opens an
+FMI 2.0 or 3.0 Co-Simulation FMU, resolves every variable name to a handle once, keeps the
+FMU's log messages, and turns a failed FMI call into a :class:`PlantError` that quotes them.
+
+What the bus (one float array) can carry, every variable of a numeric type: FMI 2.0 Real,
+Integer, Boolean, Enumeration; FMI 3.0 Float64, Float32, Int8 ... UInt64, Boolean,
+Enumeration. Integers are rounded to the nearest one when set, Booleans are 1.0 and 0.0 (set:
+true for any non-zero value). An FMI 3.0 array variable is addressed element by element,
+1-based and row-major like Modelica: ``y[2]``, ``A[1,3]``; its size follows the structural
+parameters (set in configuration mode before initialisation, :meth:`FmuRuntime.configure`).
+Strings, Binary and Clocks are not carried.
+
+Stepping an FMI 3.0 FMU: it is instantiated without event mode and without early return
+(FMI 3.0, 4.2: the FMU then handles its events inside ``fmi3DoStep``); an FMU that still
+returns early, or asks to terminate, stops the run with a :class:`PlantError` saying when.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from ctypes import byref
+from pathlib import Path
+
+from . import fmu_logging
+from .fmu_file import PlantError, probe_binary, read_description
+from .fmu_logging import LOGS, dispatcher, instantiate2
+from .variables import ACCESSORS, VariableTable, to_fmu
+
+
+class FmuRuntime:
+    """An instantiated, initialised co-simulation FMU with name-resolved access."""
+
+    interface = "co-simulation"
+
+    def __init__(self, path: Path, instance_name: str = "plant", description=None):
+        from fmpy import extract
+
+        self.path = Path(path)
+        self.description = description or read_description(self.path)
+        if self.description.coSimulation is None and self.interface == "co-simulation":
+            raise PlantError(f"{self.path}: the FMU does not support Co-Simulation")
+        self.fmi_version = self.description.fmiVersion
+        self.guid = self.description.guid
+        self.structural: dict[str, float] = {}  # structural parameters as configured
+        self._tabulate()  # variables, arrays, unmapped: see VariableTable
+        self.log: list[str] = []
+        self.instance_name = instance_name
+        self._directory = extract(str(self.path))
+        self._slave = None
+        try:
+            probe_binary(self.path, Path(self._directory), self.description, self.identifier)
+            self._open()
+        except BaseException:  # nothing of a failed FMU stays behind
+            shutil.rmtree(self._directory, ignore_errors=True)
+            raise
+
+    # -- variables ---------------------------------------------------------------
+
+    def _tabulate(self) -> None:
+        """Every variable the bus can carry, array elements by the current structural parameters."""
+        table = VariableTable(self.description, self.structural, self.path.name)
+        self.table = table
+        self.variables, self.arrays, self.unmapped = table.variables, table.arrays, table.unmapped
+        self._special, self._array_values = table.special, table.array_values
+        self._group_cache: dict[tuple, dict] = {}  # handles change with the table
+
+    def describe(self, name: str) -> str:
+        """Why ``name`` is not a variable the bus can carry, and what there is instead."""
+        return self.table.describe(name)
+
+    def configure(self, parameters: dict[str, float]) -> None:
+        """Set the structural parameters among ``parameters`` (FMI 3.0 configuration mode,
+        before initialisation); the array variables take the sizes they give."""
+        structural = {n: v for n, v in parameters.items()
+                      if n in self.variables and self.variables[n].causality == "structuralParameter"}
+        if not structural:
+            return
+        try:
+            self._slave.enterConfigurationMode()
+            self.set(self.references(structural, "structural parameter"), list(structural.values()),
+                     "setting structural parameters")
+            self._slave.exitConfigurationMode()
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"configuring {self.path.name} failed ({exc})", self.log) from None
+        self.structural.update(structural)
+        self._tabulate()
+
+    # -- set-up ----------------------------------------------------------------
+
+    @property
+    def identifier(self) -> str:
+        return self.description.coSimulation.modelIdentifier
+
+    def _open(self) -> None:
+        common = dict(guid=self.guid, unzipDirectory=self._directory, modelIdentifier=self.identifier,
+                      instanceName=self.instance_name)
+        try:
+            if self.fmi_version.startswith("3"):
+                def log3(environment, status, category, message):
+                    self.log.append(message.decode("utf-8", "replace"))
+
+                self._slave = self._instance3(common, log3)
+                self._get, self._set = self._slave.getFloat64, self._slave.setFloat64
+            else:
+                from fmpy import calloc, free
+                from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions
+                from fmpy.logging import addLoggerProxy
+
+                self._environment = id(self)
+                LOGS[self._environment] = self.log
+                self._callbacks = fmi2CallbackFunctions()
+                self._callbacks.logger = dispatcher()
+                self._callbacks.componentEnvironment = self._environment
+                self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                if fmu_logging.LOGGER_PROXY:
+                    addLoggerProxy(byref(self._callbacks))
+                self._slave = self._instance2(common)
+                self._get, self._set = self._slave.getReal, self._slave.setReal
+        except PlantError:
+            raise
+        except Exception as exc:
+            raise PlantError(f"{self.path}: cannot be instantiated ({exc})", self.log) from None
+
+    def _instance3(self, common: dict, log):
+        from fmpy.fmi3 import FMU3Slave
+
+        slave = FMU3Slave(**common)
+        # no event mode, no early return: the FMU handles its events inside doStep
+        slave.instantiate(logMessage=log, eventModeUsed=False, earlyReturnAllowed=False)
+        return slave
+
+    def _instance2(self, common: dict):
+        from fmpy.fmi2 import FMU2Slave
+
+        slave = FMU2Slave(**common)
+        instantiate2(slave, self._callbacks)
+        return slave
+
+    def references(self, names, role: str) -> list[int]:
+        """Handles of ``names`` for :meth:`get` and :meth:`set`; a name the FMU lacks is a
+        PlantError naming it and what there is."""
+        refs = []
+        for name in names:
+            if name not in self.variables:
+                raise PlantError(f"{self.describe(name)} ({role})")
+            refs.append(self.variables[name].handle)
+        return refs
+
+    def initialise(self, parameters: dict[str, float], start: dict[str, float], start_time: float = 0.0) -> None:
+        values = {n: v for n, v in {**start, **parameters}.items() if n not in self.structural}
+        if values:
+            self.set(self.references(values, "parameter or start value"), list(values.values()), "setting parameters")
+        try:
+            if self.fmi_version.startswith("3"):
+                self._slave.enterInitializationMode(startTime=start_time)
+            else:
+                self._slave.setupExperiment(startTime=start_time)
+                self._slave.enterInitializationMode()
+            self._slave.exitInitializationMode()
+        except Exception as exc:
+            raise PlantError(f"initialisation of {self.path.name} failed ({exc})", self.log) from None
+
+    # -- stepping ---------------------------------------------------------------
+
+    def set(self, refs: list[int], values, what: str = "setting inputs") -> None:
+        try:
+            if not self._special or self._special.keys().isdisjoint(refs):
+                self._set(refs, [float(v) for v in values])
+            else:
+                self._set_mixed(refs, values)
+        except Exception as exc:
+            raise PlantError(f"{what} failed ({exc})", self.log) from None
+
+    def get(self, refs: list[int]) -> list[float]:
+        try:
+            if not self._special or self._special.keys().isdisjoint(refs):
+                return self._get(refs)
+            return self._get_mixed(refs)
+        except Exception as exc:
+            raise PlantError(f"reading outputs failed ({exc})", self.log) from None
+
+    def _accessor(self, kind: str, verb: str):
+        return getattr(self._slave, verb + ACCESSORS[self.fmi_version[0]][kind])
+
+    def _groups(self, refs) -> dict[tuple[str, int, int], list[tuple[int, int | None]]]:
+        """(type, value reference, size) -> [(position in refs, element)]: one FMI call each;
+        worked out once per list of handles (a run sets and reads the same lists every step)."""
+        key = tuple(refs)
+        cached = self._group_cache.get(key)
+        if cached is not None:
+            return cached
+        groups: dict[tuple[str, int, int], list] = {}
+        for position, handle in enumerate(refs):
+            variable = self._special.get(handle)
+            if variable is None:
+                groups.setdefault(("Float64" if self.fmi_version.startswith("3") else "Real", handle, 1), []).append(
+                    (position, None))
+            else:
+                groups.setdefault((variable.type, variable.vr, variable.size), []).append((position, variable.element))
+        self._group_cache[key] = groups
+        return groups
+
+    def _get_mixed(self, refs) -> list[float]:
+        out = [0.0] * len(refs)
+        for (kind, vr, size), places in self._groups(refs).items():
+            values = self._accessor(kind, "get")([vr], size) if size > 1 else self._accessor(kind, "get")([vr])
+            for position, element in places:
+                out[position] = float(values[element or 0])
+        return out
+
+    def _set_mixed(self, refs, values) -> None:
+        values = list(values)
+        for (kind, vr, size), places in self._groups(refs).items():
+            if size > 1:  # an array is set whole: the elements not given keep their last values
+                whole = self._array_values[vr]
+                for position, element in places:
+                    whole[element] = float(values[position])
+                if any(math.isnan(v) for v in whole):
+                    name = next(v.name for v in self.variables.values() if v.vr == vr).split("[")[0]
+                    raise PlantError(f"{self.path.name}: set every element of {name} (its start values do not fit "
+                                     f"its configured size {size})")
+                self._accessor(kind, "set")([vr], [to_fmu(kind, v) for v in whole])
+            else:
+                self._accessor(kind, "set")([vr], [to_fmu(kind, values[places[-1][0]])])
+
+    def do_step(self, time: float, step: float) -> None:
+        try:
+            returned = self._slave.doStep(time, step)
+        except Exception as exc:
+            raise PlantError(f"doStep at t = {time:.6g} s failed ({exc})", self.log) from None
+        if self.fmi_version.startswith("3"):  # eventEncountered, terminateSimulation, earlyReturn, lastSuccessfulTime
+            _, terminate, early, last = returned
+            if terminate:
+                raise PlantError(f"{self.path.name} asked to end the simulation in the step from t = {time:.6g} s "
+                                 f"(fmi3DoStep: terminateSimulation, last successful time {last:.6g} s)", self.log)
+            if early:
+                raise PlantError(f"{self.path.name} returned early from the step at t = {time:.6g} s, at "
+                                 f"{last:.6g} s, though instantiated without early return", self.log)
+
+    def close(self) -> None:
+        if self._slave is not None:
+            try:
+                self._slave.terminate()
+            except Exception:
+                pass  # an FMU in its error state may refuse; freeing it is still right
+            try:
+                self._slave.freeInstance()
+            except Exception:
+                pass
+            self._slave = None
+        LOGS.pop(getattr(self, "_environment", None), None)
+        shutil.rmtree(self._directory, ignore_errors=True)
