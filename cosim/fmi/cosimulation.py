@@ -185,6 +185,11 @@ class FmuRuntime:
         except Exception as exc:
             raise PlantError(f"reading outputs failed ({exc})", self.log) from None
 
+    def port(self, refs: list[int], what: str) -> "Port":
+        """A fixed list of handles to set or read every step (:class:`Port`)."""
+        plain = type(self) is FmuRuntime and refs and (not self._special or self._special.keys().isdisjoint(refs))
+        return Port(self, refs, what) if plain else SlowPort(self, refs, what)
+
     def _accessor(self, kind: str, verb: str):
         return getattr(self._slave, verb + ACCESSORS[self.fmi_version[0]][kind])
 
@@ -230,6 +235,15 @@ class FmuRuntime:
                 self._accessor(kind, "set")([vr], [to_fmu(kind, values[places[-1][0]])])
 
     def do_step(self, time: float, step: float) -> None:
+        if self.fmi_version.startswith("2") and type(self) is FmuRuntime:
+            # fmpy's own fmi2DoStep of the library, called without fmpy's per-call wrapper
+            status = self._slave.dll.fmi2DoStep(self._slave.component, time, step, 1)
+            if status > 1:  # above fmi2Warning
+                from fmpy.fmi1 import FMICallException
+
+                raise PlantError(f"doStep at t = {time:.6g} s failed "
+                                 f"({FMICallException(function='fmi2DoStep', status=status)})", self.log)
+            return
         try:
             returned = self._slave.doStep(time, step)
         except Exception as exc:
@@ -256,3 +270,74 @@ class FmuRuntime:
             self._slave = None
         LOGS.pop(getattr(self, "_environment", None), None)
         shutil.rmtree(self._directory, ignore_errors=True)
+
+
+class Port:
+    """Real (FMI 3.0: Float64) variables of a Co-Simulation FMU, set or read with one FMI call
+    and no allocation: the value references and a value buffer are ctypes arrays built once
+    (fmpy's ``setReal``/``getReal`` build both, and a Python list, on every call), and
+    ``values`` is that buffer seen as a numpy array: fill it, then :meth:`send`; or
+    :meth:`read` into it. The call is fmpy's own function of the FMU's library, with the
+    argument types fmpy gave it; a refused call is a :class:`PlantError` quoting the FMU's
+    log, as through the runtime's :meth:`~FmuRuntime.set` and :meth:`~FmuRuntime.get`.
+    """
+
+    def __init__(self, runtime: FmuRuntime, refs: list[int], what: str):
+        from ctypes import c_double, c_size_t, c_uint32
+
+        import numpy as np
+
+        self.runtime, self.what = runtime, what
+        n = len(refs)
+        vr, buffer, count = (c_uint32 * n)(*refs), (c_double * n)(), c_size_t(n)
+        self.values = np.ctypeslib.as_array(buffer)
+        slave = runtime._slave
+        fmi3 = runtime.fmi_version.startswith("3")
+        self._names = ("fmi3SetFloat64", "fmi3GetFloat64") if fmi3 else ("fmi2SetReal", "fmi2GetReal")
+        self._set, self._get = (getattr(slave.dll, name) for name in self._names)
+        # the arguments never change: the buffer is passed by address (FMI 3.0 adds nValues)
+        self._args = (slave.component, vr, count, buffer) + ((count,) if fmi3 else ())
+
+    def send(self) -> None:
+        """Set the variables to :attr:`values`."""
+        status = self._set(*self._args)
+        if status > 1:  # above fmi2Warning / fmi3Warning
+            self._refused(self._names[0], status, self.what)
+
+    def write(self, values) -> None:
+        """Set the variables to ``values`` (anything numpy takes as their number of floats)."""
+        self.values[:] = values
+        self.send()
+
+    def read(self):
+        """The variables' current values (the buffer: copy it to keep it past the next read)."""
+        status = self._get(*self._args)
+        if status > 1:
+            self._refused(self._names[1], status, "reading outputs")
+        return self.values
+
+    def _refused(self, function: str, status: int, what: str) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        raise PlantError(f"{what} failed ({FMICallException(function=function, status=status)})", self.runtime.log)
+
+
+class SlowPort:
+    """:class:`Port`'s interface over the runtime's own :meth:`FmuRuntime.set` and
+    :meth:`FmuRuntime.get`: for variables of other types, arrays, and Model Exchange FMUs
+    (whose ``set`` skips inputs that did not change)."""
+
+    def __init__(self, runtime: FmuRuntime, refs: list[int], what: str):
+        import numpy as np
+
+        self.runtime, self.refs, self.what = runtime, list(refs), what
+        self.values = np.zeros(len(self.refs))
+
+    def send(self) -> None:
+        self.runtime.set(self.refs, self.values, self.what)
+
+    def write(self, values) -> None:
+        self.runtime.set(self.refs, values, self.what)
+
+    def read(self):
+        return self.runtime.get(self.refs)

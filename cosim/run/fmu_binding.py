@@ -56,6 +56,13 @@ class Mapped:
             return values[self.slots]
         return values[self.slots] * self.scale + self.offset
 
+    def into(self, values: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`from_bus` written into ``out`` (a port's buffer), without a new array."""
+        np.take(values, self.slots, out=out)
+        if not self.plain:
+            out *= self.scale
+            out += self.offset
+
     def to_bus(self, read, values: np.ndarray) -> None:
         """Write FMU-side values ``read`` into their bus slots."""
         if self.plain:

@@ -52,6 +52,11 @@ class FmuStage:
                  parallel: bool = False, bus: Bus | None = None):
         self.units = units
         self.next_event = [0] * len(units)  # per FMU, the first of its events not yet applied
+        # per FMU, its inputs, outputs, refreshed and external inputs as ports: one FMI call
+        # each per step on arrays prepared once (cosim.fmi.cosimulation.Port)
+        self.ports = [tuple(unit.runtime.port(mapped.refs, what) if mapped else None for mapped, what in (
+            (unit.inputs, "setting inputs"), (unit.outputs, "reading outputs"), (unit.refresh, "setting inputs"),
+            (unit.external, "setting inputs"))) for unit in units]
         self.parallel = parallel
         # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none
         sources = list(truth_slots)
@@ -84,13 +89,14 @@ class FmuStage:
         inputs of the previous step, then every input (parallel)."""
         try:
             if self.parallel:
-                for unit in self.units:
-                    if k == 0 and unit.external:  # no previous step: the outputs of t_0 see its signals
-                        unit.runtime.set(unit.external.refs, unit.external.from_bus(values))
-                    if unit.outputs:
-                        unit.outputs.to_bus(unit.runtime.get(unit.outputs.refs), values)
+                for unit, (_, outputs, _, external) in zip(self.units, self.ports):
+                    if k == 0 and external:  # no previous step: the outputs of t_0 see its signals
+                        external.write(unit.external.from_bus(values))
+                    if outputs:
+                        unit.outputs.to_bus(outputs.read(), values)
             for i, unit in enumerate(self.units):
                 runtime = unit.runtime
+                inputs, outputs, _, _ = self.ports[i]
                 while self.next_event[i] < len(unit.events) and unit.events[self.next_event[i]].sample <= k:
                     event = unit.events[self.next_event[i]]
                     runtime.set(event.refs, event.values, f"event at t = {t:g} s")
@@ -103,10 +109,11 @@ class FmuStage:
                         runtime.set([link.ref], [value], f"connection {link.label}")
                         if link.true_T2 is not None:
                             self.true_T2 = link.true_T2(value)
-                if unit.inputs:
-                    runtime.set(unit.inputs.refs, unit.inputs.from_bus(values))
-                if unit.outputs and not self.parallel:
-                    unit.outputs.to_bus(runtime.get(unit.outputs.refs), values)
+                if inputs:
+                    unit.inputs.into(values, inputs.values)
+                    inputs.send()
+                if outputs and not self.parallel:
+                    unit.outputs.to_bus(outputs.read(), values)
         except PlantError as exc:
             raise PlantFailure(k, t, exc) from None
         self._check_outputs(k, t, values)
@@ -120,10 +127,11 @@ class FmuStage:
         return {"T2"}
 
     def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
-        for unit in self.units:
+        for unit, (_, _, refresh, _) in zip(self.units, self.ports):
             try:
-                if unit.refresh:
-                    unit.runtime.set(unit.refresh.refs, unit.refresh.from_bus(values))
+                if refresh:
+                    unit.refresh.into(values, refresh.values)
+                    refresh.send()
                 unit.runtime.do_step(t, Ts)
             except PlantError as exc:
                 raise PlantFailure(k + 1, t + Ts, exc) from None
