@@ -133,13 +133,20 @@ def mat_name(column: str) -> str:
     return name[:63]
 
 
-def write_mat(path: Path, columns: list[str], data: RawTable, per_pass: int = 1) -> None:
+MAT_PASS_BYTES = 64 * 2**20  # the columns gathered in one pass over the recording
+
+
+def write_mat(path: Path, columns: list[str], data: RawTable, per_pass: int | None = None) -> None:
     """MAT v5, one variable per column, plus ``column_names``.
 
-    A MAT variable is written whole, so each column is gathered from the recording on
-    its own pass (8 bytes per sample in memory, 5.8 MB for an hour at 5 ms).
+    A MAT variable is written whole, so the columns are gathered from the recording, as many
+    per pass as fit in ``MAT_PASS_BYTES`` (64 MiB: eleven columns of an hour at 5 ms, 5.8 MB
+    each): an hour of test 4 is read three times instead of once per column.
     """
     from scipy.io.matlab._mio5 import MatFile5Writer
+
+    if per_pass is None:
+        per_pass = max(1, MAT_PASS_BYTES // max(8 * len(data), 1))
 
     names, seen = [], set()
     for i, column in enumerate(columns):
