@@ -107,6 +107,9 @@ class MultipleModelEstimator(Reporting):
         x, P = self.states, self.covariances
         return np.sqrt(P[:, INV_T2, INV_T2]) / x[:, INV_T2] ** 2
 
+    def information_left(self) -> np.ndarray:
+        return self.covariances[:, INV_T2, INV_T2] / self.config.P0[INV_T2, INV_T2]
+
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:
         schedule: dict[int, list[int]] = {}
         for reset in resets:

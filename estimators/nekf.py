@@ -77,6 +77,9 @@ class NEKF(Reporting):
     def member_T2_std(self) -> np.ndarray:
         return np.array([np.sqrt(self.P[INV_T2, INV_T2]) / self.x[INV_T2] ** 2])
 
+    def information_left(self) -> np.ndarray:
+        return np.array([self.P[INV_T2, INV_T2] / self.config.P0[INV_T2, INV_T2]])
+
     def _clip(self) -> None:
         lo, hi = self.config.inv_T2_bounds
         self.x[INV_T2] = min(max(self.x[INV_T2], lo), hi)

@@ -84,6 +84,17 @@ class Reporting:
         """
         return None
 
+    def information_left(self) -> np.ndarray | None:
+        """Each member's variance of ``1/T2`` after the last step as a fraction of its
+        initial variance ``P0[4, 4]``, ``(n,)``; ``None`` for an estimator that does not
+        publish its covariance.
+
+        The data have determined T2 only where this fell far below 1: a filter that saw no
+        speed change under torque keeps its prior (plus the random walk ``Q[4, 4]`` t), and
+        then reports its initial guess, whatever its fused point estimate looks like.
+        """
+        return None
+
     def close(self) -> None:
         """Release what the estimator holds outside Python's memory (nothing, here)."""
 

@@ -164,3 +164,22 @@ def test_the_trust_warning_is_silent_on_the_identify_scenarios(tmp_path):
         assert status["identification"]["trusted"] and status["identification"]["warnings"] == []
         final = status["identification"]["T2"]["MNEKF"]
         assert abs(final["T2"] / (3 * T2N) - 1) < 0.01 and 0 < 2 * final["T2_std"] < 0.10 * final["T2"]
+
+
+@pytest.mark.parametrize("estimator", [
+    {"name": "NEKF", "type": "NEKF", "initial_T2": "1 T2N"},
+    {"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "2 T2N", "0.5 T2N"]},
+], ids=["NEKF", "MNEKF"])
+def test_a_run_without_excitation_is_never_trusted(tmp_path, estimator):
+    """The drive at rest, no torque: the filters keep their prior on 1/T2, and the run says
+    that the data did not determine T2 (whatever the point estimate and its band look like)."""
+    from scenario_support import base_scenario, write
+
+    spec = base_scenario(duration=4.0)
+    spec["signals"] = {"speed_reference": {"type": "constant", "value": 0.0},
+                       "load_torque": {"type": "constant", "value": 0.0}}
+    spec["estimators"] = [estimator]
+    result = run_scenario(write(tmp_path / "rest.yaml", spec), out=tmp_path / "out", figures=False)
+    status = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert status["identification"]["trusted"] is False
+    assert any(f"{estimator['name']}: the data did not determine T2" in p for p in result.problems), result.problems

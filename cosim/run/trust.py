@@ -1,13 +1,17 @@
 """Whether an identification is to be trusted: the checks at the end of a run.
 
 A filter always returns a number; whether it is the load time constant is another matter.
-At the end of a run each estimator's fused T2 is checked for three signs that it is not:
+At the end of a run each estimator's fused T2 is checked for four signs that it is not:
 
 - **not settled**: over the last ``SETTLING_WINDOW`` seconds (at most the last fifth of the
   run) the fused T2 still spans more than ``SETTLED_SPAN`` of its final value;
 - **members disagree**: a member's final T2 differs from the fused one by more than
   ``MEMBER_SPREAD``. Members that all saw the same data and still disagree have not
   converged, whatever their fusion says;
+- **no information in the data**: no member's variance of 1/T2 fell below ``DETERMINED``
+  of its prior P0 (:meth:`estimators.Reporting.information_left`): a run without speed
+  changes under torque leaves every filter at its prior, and a fused estimate that looks
+  precise (the members' spread is small when they all keep their start) is a guess;
 - **not determined by the data**: two standard deviations of the fused T2 exceed
   ``UNCERTAIN`` of its value. The standard deviation is the filters' own: each member's
   covariance of 1/T2 taken to T2 by the delta method, and the members' spread around the
@@ -32,6 +36,10 @@ SETTLING_WINDOW = 2.0  # s
 SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
 UNCERTAIN = 0.10  # 2 sigma / T2 at the end
+# the variance of 1/T2 at the end below this fraction of its P0 in at least one member: the
+# data said something (a tenth of the variance is a third of the prior's standard deviation);
+# brisk speed changes bring it to 1e-4 of P0 and less (the default P0: 25 1/s^2)
+DETERMINED = 0.1
 
 
 @dataclass
@@ -107,6 +115,11 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         if worst is not None and abs(spread[worst]) > MEMBER_SPREAD:
             found.append(f"{estimator.name}: its members disagree, {worst} ends {100 * spread[worst]:+.0f} % from the "
                          f"fused T2: the identification is not to be trusted")
+        left = estimator.information_left()
+        if left is not None and np.all(np.isfinite(left)) and left.min() > DETERMINED:
+            found.append(f"{estimator.name}: the data did not determine T2: the variance of 1/T2 is still "
+                         f"{100 * left.min():.0f} % of its prior (P0) at the end, so T2 is the initial guess, "
+                         "not an identification; excite the drive with speed changes under torque")
         if std is not None and 2 * std > UNCERTAIN * final:
             found.append(f"{estimator.name}: the data determine T2 only to ± {200 * std / final:.0f} % (2σ of the "
                          "filters' covariance and the members' spread): the identification is not to be trusted; "
