@@ -61,9 +61,7 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
         recorder.abandon()
         recorded = Recorded(simulation.layout.columns, None, None, clock.perf_counter() - started, {})
         reason = f"recording failed near sample {recorder.rows} ({exc.strerror or exc})"
-        write_failed_status(folder.staging, scenario, recorded, reason, recorder.rows)
-        target = folder.publish_incomplete()
-        kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
+        target, kept = _keep_failed(folder, scenario, recorded, reason, recorder.rows)
         raise ResultsFolderError(f"{reason}; {target} holds no results{kept}") from None
     finally:
         simulation.close()
@@ -74,13 +72,20 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
     except (OSError, KeyboardInterrupt) as exc:
         # the recording stays (its raw file), and run.json says what happened
         reason = "interrupted while writing" if isinstance(exc, KeyboardInterrupt) else f"writing failed: {exc}"
-        write_failed_status(folder.staging, scenario, recorded, reason, len(data))
-        target = folder.publish_incomplete()
-        kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
+        target, kept = _keep_failed(folder, scenario, recorded, reason, len(data))
         raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}{kept}") \
             from None
     remove(raw)  # only once every output exists
     return dataclasses.replace(result, folder=folder.publish())
+
+
+def _keep_failed(folder: ResultsFolder, scenario, recorded: Recorded, reason: str, rows: int) -> tuple[Path, str]:
+    """A run whose outputs could not be written: its status written, its folder put where it
+    hides no complete earlier result; returns that folder and what the message adds."""
+    write_failed_status(folder.staging, scenario, recorded, reason, rows)
+    target = folder.publish_incomplete()
+    kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
+    return target, kept
 
 
 __all__ = ["ResultsFolderError", "RunResult", "Simulation", "Stop", "results_folder", "run_loaded", "run_scenario"]

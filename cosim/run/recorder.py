@@ -133,15 +133,18 @@ def mat_name(column: str) -> str:
     return name[:63]
 
 
-MAT_PASS_BYTES = 64 * 2**20  # the columns gathered in one pass over the recording
+# The columns gathered in one pass over the recording: 8 MiB keeps the memory of a long run
+# flat (an hour at 5 ms is 5.8 MB a column, so one a pass; 64 MiB put 100 MiB on its peak,
+# bench_run_loop.py) while a run of minutes is read in a few passes instead of one per column.
+MAT_PASS_BYTES = 8 * 2**20
 
 
 def write_mat(path: Path, columns: list[str], data: RawTable, per_pass: int | None = None) -> None:
     """MAT v5, one variable per column, plus ``column_names``.
 
     A MAT variable is written whole, so the columns are gathered from the recording, as many
-    per pass as fit in ``MAT_PASS_BYTES`` (64 MiB: eleven columns of an hour at 5 ms, 5.8 MB
-    each): an hour of test 4 is read three times instead of once per column.
+    per pass as fit in ``MAT_PASS_BYTES`` (six minutes at 5 ms: 0.58 MB a column, thirteen a
+    pass; an hour: one).
     """
     from scipy.io.matlab._mio5 import MatFile5Writer
 
