@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .bank import FilterBank
+from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
@@ -80,6 +81,8 @@ class MultipleModelEstimator(Reporting):
         self._native = self._native_engine() if self.backend == "native" else None
         self._online = self._start(1) if self._native is None else None
         self._sample = 0
+        self._last: Estimate | None = None  # the numpy path's last online estimate
+        self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets)
 
     @property
     def member_names(self) -> list[str]:
@@ -103,12 +106,23 @@ class MultipleModelEstimator(Reporting):
             return self._native.arrays["P"].copy()
         return self._online.bank.P.copy()
 
+    def _posterior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The members' ``x(k|k)`` and ``diag P(k|k)`` at the last online sample, ``(n, 5)``
+        each (before the first sample: the initial states and P0)."""
+        last = self._native.last_estimate() if self._native is not None else self._last
+        if last is None:
+            return self.initial_states, np.tile(np.diag(self.config.P0), (self.n, 1))
+        return last.members, last.P_diag
+
     def member_T2_std(self) -> np.ndarray:
-        x, P = self.states, self.covariances
-        return np.sqrt(P[:, INV_T2, INV_T2]) / x[:, INV_T2] ** 2
+        x, P_diag = self._posterior()
+        return np.sqrt(P_diag[:, INV_T2]) / x[:, INV_T2] ** 2
 
     def information_left(self) -> np.ndarray:
-        return self.covariances[:, INV_T2, INV_T2] / self.config.P0[INV_T2, INV_T2]
+        return self._posterior()[1][:, INV_T2] / self.config.P0[INV_T2, INV_T2]
+
+    def innovation_test(self):
+        return self.innovation_monitor.result()
 
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:
         schedule: dict[int, list[int]] = {}
@@ -187,9 +201,12 @@ class MultipleModelEstimator(Reporting):
         """
         if self._native is not None:
             return self._native.step(u, y)
-        record = self._advance(self._online, self._sample, np.array([u], float), np.array([y], float))
+        state = self._online
+        record = self._advance(state, self._sample, np.array([u], float), np.array([y], float))
+        self.innovation_monitor.add(state.bank.innovation, state.bank.innovation_variance)
         self._sample += 1
-        return Estimate(*(part[0] for part in record))
+        self._last = Estimate(*(part[0] for part in record))
+        return self._last
 
     def reset(self, filters) -> None:
         """Reset members (1-based numbers) of the online estimator to their initial 1/T2 and P0."""
@@ -200,6 +217,7 @@ class MultipleModelEstimator(Reporting):
             self._native.reset(np.array(filters, dtype=int) - 1)
         else:
             self._online.bank.reset(np.array(filters, dtype=int) - 1)
+        self.innovation_monitor.restart()
 
     def row_writer(self, out: np.ndarray):
         if self._native is not None:

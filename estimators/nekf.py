@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import FilterConfig, initial_states, state_vector
+from .consistency import monitor_for
 from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
 from .reporting import Reporting
@@ -65,6 +66,10 @@ class NEKF(Reporting):
         self.x = self.initial_state.copy()
         self.P = np.array(self.config.P0)
         self.sample = 0
+        self.innovation_variance = 1.0  # S of the last update
+        self.innovation_monitor = monitor_for(1, self.config.Ts)
+        self._posterior_var = self.P[INV_T2, INV_T2]
+        self._posterior_x = self.x[INV_T2]
 
     @property
     def member_names(self) -> list[str]:
@@ -75,10 +80,13 @@ class NEKF(Reporting):
         return []  # a single filter is its own only member: no member columns
 
     def member_T2_std(self) -> np.ndarray:
-        return np.array([np.sqrt(self.P[INV_T2, INV_T2]) / self.x[INV_T2] ** 2])
+        return np.array([np.sqrt(self._posterior_var) / self._posterior_x ** 2])
 
     def information_left(self) -> np.ndarray:
-        return np.array([self.P[INV_T2, INV_T2] / self.config.P0[INV_T2, INV_T2]])
+        return np.array([self._posterior_var / self.config.P0[INV_T2, INV_T2]])
+
+    def innovation_test(self):
+        return self.innovation_monitor.result()
 
     def _clip(self) -> None:
         lo, hi = self.config.inv_T2_bounds
@@ -86,9 +94,12 @@ class NEKF(Reporting):
 
     def update(self, y: float) -> float:
         if self._native is not None:
-            return self._native.update(self.x, self.P, y)
+            innovation = self._native.update(self.x, self.P, y)
+            self.innovation_variance = self._native.innovation_variance
+            return innovation
         C, P, R = self.C, self.P, self.config.R
         S = (C @ P @ C.T)[0, 0] + R
+        self.innovation_variance = float(S)
         K = P @ C.T / S
         innovation = float(y - (C @ self.x)[0])
         self.x = self.x + K[:, 0] * innovation
@@ -110,6 +121,8 @@ class NEKF(Reporting):
     def step(self, u: float, y: float) -> Estimate:
         """Update with ``y = w1(k)``, then predict with ``u = me(k)``; returns x(k|k)."""
         innovation = self.update(y)
+        self.innovation_monitor.add(innovation, self.innovation_variance)
+        self._posterior_var, self._posterior_x = self.P[INV_T2, INV_T2], self.x[INV_T2]
         estimate = Estimate(
             x=self.x.copy(),
             T2=1.0 / self.x[INV_T2],
@@ -148,7 +161,8 @@ class NEKF(Reporting):
         if u.ndim == 2:
             runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
             return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in _FIELDS))
-        saved = (self.x, self.P, self.sample)
+        saved = (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
+                 self._posterior_x)
         self._restart()
         estimates = []
         try:
@@ -158,7 +172,8 @@ class NEKF(Reporting):
             error.partial = _stack(estimates)
             raise
         finally:
-            self.x, self.P, self.sample = saved
+            (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
+             self._posterior_x) = saved
         return _stack(estimates)
 
 

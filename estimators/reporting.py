@@ -24,20 +24,25 @@ ESTIMATE_FIELDS = ("w1", "w2", "ms", "mL", "T2")
 MEMBER_FIELDS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
 
 
-def fused_T2_std(member_T2: np.ndarray, member_std: np.ndarray, weights: np.ndarray) -> float:
-    """The standard deviation of the fused T2 (Eq. 14) seen as a mixture of the members.
+def fused_T2_std(member_std: np.ndarray, weights: np.ndarray) -> float:
+    """The standard deviation of the fused T2 of Eq. (14), ``T2_M = sum_i a_i T2_i``.
 
-    With weights ``w_i`` (summing to 1), member estimates ``T2_i`` and their standard
-    deviations ``s_i``, the mixture ``sum_i w_i N(T2_i, s_i^2)`` has the mean
-    ``T2 = sum_i w_i T2_i`` (Eq. 14) and the variance
-    ``sum_i w_i (s_i^2 + (T2_i - T2)^2)``: each member's own doubt plus the members'
-    disagreement. A bank whose members all converged to one value with small covariances
-    has a small one; members that still disagree, or that each say the data left them
-    unsure, give a large one.
+    With the weights ``a_i`` taken as given (they sum to 1) and member errors
+    ``d_i = T2_i - T2`` of standard deviations ``s_i`` (each member's own, by the delta
+    method on its posterior covariance of 1/T2), ``var(sum_i a_i d_i) =
+    sum_ij a_i a_j rho_ij s_i s_j`` with correlations ``|rho_ij| <= 1``, so that
+    (Cauchy-Schwarz)
+
+        std(T2_M) <= sum_i a_i s_i,
+
+    with equality when the members' errors are fully correlated. Members that saw the same
+    data and converged to one value are (their errors come from the same noise and the same
+    load changes), so the bound is the figure, not a worst case. Their disagreement is not a
+    variance of the fused estimate but a sign that they have not converged: the trust check
+    "members disagree" says so instead of widening the band.
     """
-    member_T2, member_std, weights = (np.asarray(a, dtype=float) for a in (member_T2, member_std, weights))
-    mean = float(weights @ member_T2)
-    return float(np.sqrt(weights @ (member_std**2 + (member_T2 - mean) ** 2)))
+    member_std, weights = (np.asarray(a, dtype=float) for a in (member_std, weights))
+    return float(weights @ member_std)
 
 
 class Reporting:
@@ -76,12 +81,19 @@ class Reporting:
         self.write_row(self.step(u, y), out)
 
     def member_T2_std(self) -> np.ndarray | None:
-        """Each member's standard deviation of T2 (s) after the last step, ``(n,)`` (a
-        single NEKF: one value), from its own covariance; ``None`` for an estimator that does
-        not publish its covariance (an estimator FMU).
+        """Each member's standard deviation of T2 (s) at the last sample, ``(n,)`` (a single
+        NEKF: one value), from its own posterior covariance ``P(k|k)``, the one that goes with
+        the estimate ``x(k|k)`` reported; ``None`` for an estimator that does not publish its
+        covariance (an estimator FMU).
 
         By the delta method on the state ``x4 = 1/T2``: ``sigma(T2) = sqrt(P44) / x4**2``.
         """
+        return None
+
+    def innovation_test(self):
+        """The :class:`~estimators.consistency.InnovationTest` of the online run so far (the
+        second half of it), or ``None``: too short a run, or an estimator that does not
+        publish its innovation variances (an estimator FMU)."""
         return None
 
     def information_left(self) -> np.ndarray | None:

@@ -44,10 +44,10 @@ def load(t: float) -> float:
     return 0.0 if t < 0.5 else (0.6 if int((t - 0.5) // 2.0) % 2 == 0 else 0.2)
 
 
-def held_step(x: np.ndarray, me: float, m_load: float, T2: float, t: float) -> np.ndarray:
+def held_step(x: np.ndarray, me: float, m_load: float, T2: float, t: float, Tc: float = TC) -> np.ndarray:
     """The plant (Eq. 1-3) from t to t + Ts with both torques held, by RK45 at rtol 1e-10."""
     def rhs(_t, s):
-        return [(me - s[2]) / T1, (s[2] - m_load) / T2, (s[0] - s[1]) / TC]
+        return [(me - s[2]) / T1, (s[2] - m_load) / T2, (s[0] - s[1]) / Tc]
 
     return solve_ivp(rhs, (t, t + TS), x, rtol=1e-10, atol=1e-12, method="RK45").y[:, -1]
 
@@ -56,8 +56,10 @@ PROFILES = {"reversals": (reference, load)}  # completed below: name -> (speed r
 
 
 @lru_cache(maxsize=32)
-def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, profile: str = "reversals") -> DriveData:
-    """The state-controlled drive (pole placement for T2N) on a named reference and load profile."""
+def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, profile: str = "reversals",
+             Tc: float = TC) -> DriveData:
+    """The state-controlled drive (pole placement for T2N and the nominal Tc) on a named
+    reference and load profile; ``Tc`` the plant's true shaft time constant."""
     speed, torque = PROFILES[profile]
     T2d = T2N
     KI = T1 * T2d * TC * omega0**4
@@ -78,7 +80,7 @@ def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, 
         m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
-            x = held_step(x, me, m_load, T2, t)
+            x = held_step(x, me, m_load, T2, t, Tc)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2)
 
 
@@ -110,14 +112,14 @@ PROFILES["staircase"] = (staircase, on_off_load)
 
 @lru_cache(maxsize=32)
 def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
-                profile: str = "trapezoid") -> tuple[DriveData, np.ndarray]:
+                profile: str = "trapezoid", Tc: float = TC) -> tuple[DriveData, np.ndarray]:
     """The drive under a PI controller on the *measured* motor speed (noise inside the loop)
     on a named reference and load profile; returns the data and the measured w1.
 
     A bench drive of another design than the project's state controller: a PI speed controller
     on the motor side, set for the nominal total inertia J = T1 + T2N as a rigid body
     (J s^2 + KP s + KP/TI, natural frequency 15 rad/s, damping 0.8), the torque held over
-    each sample, the plant integrated by RK45 at rtol 1e-10.
+    each sample, the plant (shaft time constant ``Tc``) integrated by RK45 at rtol 1e-10.
     """
     speed, torque = PROFILES[profile]
     J, omega, xi = T1 + T2N, 15.0, 0.8
@@ -139,28 +141,29 @@ def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
         m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
-            x = held_step(x, me, m_load, T2, t)
+            x = held_step(x, me, m_load, T2, t, Tc)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2), measured
 
 
 def drive(T2: float, duration: float, noise: float, seed: int, controller: str = "state",
-          profile: str = "reversals") -> tuple[DriveData, np.ndarray]:
+          profile: str = "reversals", Tc: float = TC) -> tuple[DriveData, np.ndarray]:
     """The data and the measured w1 of one bench-like run: ``controller`` ``"state"`` (the
     project's state controller on the true states, the noise added afterwards) or ``"pi"``
-    (:func:`simulate_pi`, the noise inside the loop), on a named profile."""
+    (:func:`simulate_pi`, the noise inside the loop), on a named profile, with the true
+    shaft time constant ``Tc``."""
     if controller == "pi":
-        return simulate_pi(T2, duration, noise, seed, profile)
-    d = simulate(T2, duration, profile=profile)
+        return simulate_pi(T2, duration, noise, seed, profile, Tc)
+    d = simulate(T2, duration, profile=profile, Tc=Tc)
     return d, d.measured_w1(noise, seed)
 
 
 def bench_log(T2: float = 3.0 * T2N, duration: float = 8.0, noise: float = 1e-3, seed: int = 21,
-              controller: str = "state", profile: str = "reversals"):
+              controller: str = "state", profile: str = "reversals", Tc: float = TC):
     """A bench-like log for ``scenarios/identify_recording.yaml`` (:func:`drive`): the true and
     the measured motor speed, under a bench's column names."""
     import pandas as pd
 
-    d, measured = drive(T2, duration, noise, seed, controller, profile)
+    d, measured = drive(T2, duration, noise, seed, controller, profile, Tc)
     return pd.DataFrame({"t_s": d.time, "torque_ref_pu": d.me, "speed_motor_meas_pu": measured,
                          "speed_motor_pu": d.w1, "speed_load_pu": d.w2, "load_torque_pu": d.mL})
 

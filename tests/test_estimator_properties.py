@@ -209,16 +209,22 @@ def test_baselines_share_the_interface_and_keep_their_weights_alive():
         assert run.T2[0] == pytest.approx(np.mean(initial), rel=1e-12)
 
 
-def test_the_fused_T2_std_is_that_of_the_members_mixture():
-    """fused_T2_std against a sampled mixture of the members' normal distributions."""
+def test_the_fused_T2_std_is_that_of_the_weighted_sum_of_correlated_members():
+    """fused_T2_std against sampled member errors: the standard deviation of sum_i a_i T2_i
+    when the members' errors are fully correlated (members that saw the same data), and an
+    upper bound on it when they are less so."""
     from estimators import fused_T2_std
 
-    T2, std, weights = np.array([0.3, 0.41, 0.5]), np.array([0.01, 0.02, 0.05]), np.array([0.2, 0.5, 0.3])
+    std, weights = np.array([0.01, 0.02, 0.05]), np.array([0.2, 0.5, 0.3])
     rng = np.random.default_rng(4)
-    member = rng.choice(3, size=400_000, p=weights)
-    samples = rng.normal(T2[member], std[member])
-    assert fused_T2_std(T2, std, weights) == pytest.approx(samples.std(), rel=5e-3)
-    assert fused_T2_std(T2[:1], std[:1], [1.0]) == std[0]  # one member: its own
+    common = rng.normal(size=400_000)
+    fused = weights @ (std[:, None] * common[None, :])
+    # the sampled standard deviation of 4e5 samples is within 0.5 % (4.5 of its own deviations)
+    assert fused_T2_std(std, weights) == pytest.approx(fused.std(), rel=5e-3)
+    correlation = np.full((3, 3), 0.5) + 0.5 * np.eye(3)
+    errors = rng.multivariate_normal(np.zeros(3), correlation * np.outer(std, std), size=400_000)
+    assert (errors @ weights).std() < fused_T2_std(std, weights)
+    assert fused_T2_std(std[:1], [1.0]) == std[0]  # one member: its own
 
 
 @pytest.mark.parametrize("backend", ["numpy", "native"])

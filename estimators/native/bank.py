@@ -75,6 +75,11 @@ class NativeSingle:
                               self._p_innovation, self._p_S)
         return float(self._innovation[0])
 
+    @property
+    def innovation_variance(self) -> float:
+        """``S = C P C^T + R`` of the last update."""
+        return float(self._S[0])
+
     def predict(self, x: np.ndarray, P: np.ndarray, u: float) -> None:
         self._value[0] = u
         lib.mnekf_bank_predict(self._struct, 1, buffer("x", x, (5,)), buffer("P", P, (5, 5)), self._p_value)

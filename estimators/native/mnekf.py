@@ -69,7 +69,12 @@ class NativeMNEKF:
         status = lib.mnekf_online_step(self.online, u, y)
         if status:
             self._diverged(status)
+        self.estimator.innovation_monitor.add(self.arrays["innovation"], self.arrays["S"])
         return Estimate.from_block(self._block.copy(), self.n)
+
+    def last_estimate(self) -> Estimate | None:
+        """The estimate of the last online sample (a copy), or None before the first."""
+        return Estimate.from_block(self._block.copy(), self.n) if self.online.sample else None
 
     def reset(self, indices) -> None:
         mask = np.zeros(self.n, dtype=np.uint8)
@@ -82,12 +87,14 @@ class NativeMNEKF:
         p_out = buffer("out", out, (len(self.estimator.columns),))
         online, record, n = self.online, ffi.addressof(self.online, "record"), self.n
         step, columns = lib.mnekf_online_step, lib.mnekf_columns
+        monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
 
         def write(u: float, y: float) -> None:
             status = step(online, u, y)
             if status:
                 self._diverged(status)
             columns(n, record, p_out)
+            monitor(innovation, S)
 
         return write
 

@@ -1,6 +1,6 @@
 """How well the default filter settings identify T2 on recordings nobody tuned them for.
 
-    python tests/findings/identification.py      # prints the README's table (about 20 s)
+    python tests/findings/identification.py      # prints the README's two tables (about 40 s)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -18,24 +18,43 @@ measurement by ``estimators.measurement_noise_variance``):
 
 Each cell: the largest |T2 / T2_true - 1| from 0.5 s after the first speed transient to the
 end, the final error, and the final two standard deviations the run reports
-(``estimators.fused_T2_std``: the members' covariances and their spread); a cell whose
-two standard deviations exceed the run's limit (``cosim.run.trust.UNCERTAIN``, 10 %) is
-marked "warned": the run says the data do not determine T2. A finding, not a test:
-tests/test_identification.py asserts what must hold.
+(``estimators.fused_T2_std``: the members' posterior covariances combined for the fused
+estimate); a cell whose two standard deviations exceed the run's limit
+(``cosim.run.trust.UNCERTAIN``, 10 %) is marked "warned": the run says the data do not
+determine T2.
+
+The second table: a shaft that is not the filters' (true Tc 0.6-1.6x the assumed 0.0026 s,
+true T2 1, 2.5 and 4 T2N, the two brisk drives), replayed through the template itself
+(``cosim.run.run_scenario``). Each cell: the final error of T2, the band the run reports and
+the verdict of the innovation test (``fits`` / ``NOT``: the run says the model does not fit
+and does not trust the identification).
+
+The last line: how the band compares with the errors where the model fits, over 96 seeded
+runs (true T2 drawn from 0.7-5 T2N, the two brisk drives alternating, 6 s each): the share
+of runs whose final error lies inside the reported 2 sigma, and the median ratio of the
+band to the RMS final error.
+
+Findings, not tests: tests/test_identification.py and tests/test_innovation_test.py assert
+what must hold.
 """
 
 from __future__ import annotations
 
+import json
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cosim.run import run_scenario  # noqa: E402
 from cosim.run.trust import UNCERTAIN  # noqa: E402
 from estimators import MNEKF, FilterConfig, fused_T2_std, measurement_noise_variance  # noqa: E402
-from synthetic import T2N, drive  # noqa: E402
+from synthetic import T2N, TC, bench_log, drive  # noqa: E402
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "scenarios" / "identify_recording.yaml"
 
 TRUE_T2 = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.5)
 INITIAL_T2 = (6.5, 2.0, 0.5)
@@ -55,8 +74,42 @@ def case(profile: str, factor: float) -> tuple[float, float, float]:
     r = MNEKF(FilterConfig(R=measurement_noise_variance(y)), [x * T2N for x in INITIAL_T2]).run(d.me, y)
     error = r.T2 / (factor * T2N) - 1
     x4 = r.members[-1, :, 4]
-    std = fused_T2_std(1 / x4, np.sqrt(r.P_diag[-1, :, 4]) / x4**2, r.weights[-1])
+    std = fused_T2_std(np.sqrt(r.P_diag[-1, :, 4]) / x4**2, r.weights[-1])
     return float(np.abs(error[d.time >= first + 0.5]).max()), float(error[-1]), 2 * std / r.T2[-1]
+
+
+WRONG_SHAFT_T2 = (1.0, 2.5, 4.0)
+TC_FACTORS = (0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.6)
+
+
+def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: float) -> str:
+    """One cell of the second table: the template's run on a shaft of ``Tc_factor`` x TC."""
+    T2 = T2_factor * T2N
+    with tempfile.TemporaryDirectory() as folder:
+        log = Path(folder) / "log.csv"
+        bench_log(T2, DURATION, NOISE, 5, controller=controller, profile=profile, Tc=Tc_factor * TC).to_csv(log, index=False)
+        run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={T2}"], out=Path(folder) / "run", figures=False)
+        identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
+    estimate = identification["T2"]["MNEKF"]
+    verdict = "fits" if identification["innovations"]["estimators"]["MNEKF"]["consistent"] else "NOT"
+    return f"{estimate['error_percent']:+.1f} % ± {200 * estimate['T2_std'] / estimate['T2']:.1f} % {verdict}"
+
+
+def band_calibration(runs: int = 96) -> tuple[float, float]:
+    """(share of final errors inside 2 sigma, 2 sigma / RMS final error) over seeded runs."""
+    rng = np.random.default_rng(2026)
+    drives = [(c, r) for c, r, _ in PROFILES.values() if r != "trapezoid"]
+    errors, bands = [], []
+    for i in range(runs):
+        T2 = rng.uniform(0.7, 5.0) * T2N
+        controller, reference = drives[i % 2]
+        d, y = drive(T2, 6.0, NOISE, 100 + i, controller, reference)
+        r = MNEKF(FilterConfig(R=measurement_noise_variance(y)), [x * T2N for x in INITIAL_T2]).run(d.me, y)
+        x4 = r.members[-1, :, 4]
+        errors.append(r.T2[-1] / T2 - 1)
+        bands.append(2 * fused_T2_std(np.sqrt(r.P_diag[-1, :, 4]) / x4**2, r.weights[-1]) / r.T2[-1])
+    errors, bands = np.array(errors), np.array(bands)
+    return float(np.mean(np.abs(errors) <= bands)), float(np.median(bands) / np.sqrt(np.mean(errors**2)))
 
 
 def main() -> None:
@@ -66,6 +119,20 @@ def main() -> None:
         cells = [case(profile, factor) for factor in TRUE_T2]
         print(f"| {profile}: max / final / 2σ | " + " | ".join(
             f"{100 * a:.1f} / {100 * b:+.1f} / {100 * c:.0f} %{' warned' if c > UNCERTAIN else ''}" for a, b, c in cells) + " |")
+    print()
+    drives = [(name, controller, reference) for name, (controller, reference, _) in PROFILES.items()
+              if reference != "trapezoid"]
+    print("| true Tc / assumed | " + " | ".join(f"{name}, T2 = {f:g} T2N" for name, _, _ in drives
+                                              for f in WRONG_SHAFT_T2) + " |")
+    print("|---|" + "---|" * (len(drives) * len(WRONG_SHAFT_T2)))
+    for Tc_factor in TC_FACTORS:
+        cells = [wrong_shaft(controller, reference, f, Tc_factor) for _, controller, reference in drives
+                 for f in WRONG_SHAFT_T2]
+        print(f"| {Tc_factor:g} | " + " | ".join(cells) + " |")
+    print()
+    inside, ratio = band_calibration()
+    print(f"Where the model fits (96 seeded brisk runs): the 2σ band holds the final error in {100 * inside:.0f} % "
+          f"of the runs and is {ratio:.1f}x the RMS final error.")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,148 @@
+"""Whether a filter's innovations are those its model predicts: the innovation test.
+
+When the model fits the drive (Eq. 1-3 with the filter's T1 and Tc, a held torque, the
+measurement noise R), the innovation of the update (Eq. 10's measurement step)
+
+    nu(k) = y(k) - w1(k|k-1),    S(k) = C P(k|k-1) C^T + R
+
+is zero-mean white noise of variance S(k). A model that does not fit (a wrong Tc or T1, a
+torque signal that is not the torque, a unit or a sign wrong) leaves a deterministic part in
+nu that the filter cannot remove: the normalised innovations ``e = nu / sqrt(S)`` become
+larger than one on average and run in the same sign over several samples. Two statistics
+over the second half of a run (after the filters have converged; after a reset, the second
+half of the span since the last one, as a reset restarts the convergence) say so:
+
+- **windowed NIS**: over each window of ``W`` samples, ``sum e^2`` is chi-squared with
+  ``W`` degrees of freedom when the model fits; its mean ``NIS_w = sum e^2 / W`` is
+  compared with the upper ``1 - alpha / J`` quantile of ``chi2(W) / W`` for ``J`` windows
+  (Bonferroni: ``alpha`` is the chance that any window of a fitting run exceeds it);
+- **lag-one correlation** ``rho = sum e(k) e(k-1) / sum e(k)^2`` over the same ``N``
+  samples, about ``N(0, 1/N)`` for white innovations; compared with ``z(1 - alpha) / sqrt(N)``.
+
+Both tests are one-sided. Filters set for robustness (the defaults: a process noise on the
+shaft torque that the plant does not have) predict innovations a little larger than they
+are and slightly negatively correlated (NIS about 0.8, rho about -0.1 on the tests' drives);
+that is caution, not misfit. A Tc 30 % off gives NIS above 2 and rho above +0.4 (measured
+in ``tests/test_innovation_test.py``).
+
+Everything here works on streams: :class:`InnovationMonitor` keeps the sums of finished
+windows, a few numbers per window, so an hour's run costs kilobytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numpy as np
+
+ALPHA = 1e-3  # the chance that a fitting run fails the test (each of the two)
+WINDOW = 1.0  # s: long enough for a chi-squared bound near its mean, short enough to localise
+
+
+def chi2_mean_quantile(p: float, dof: int) -> float:
+    """The ``p`` quantile of ``chi2(dof) / dof`` by Wilson and Hilferty's cube-root
+    approximation: for dof >= 50 and p from 0.999 to 1 - 1e-7 it lies above the exact
+    quantile by at most 0.5 % (0.1 % at 200 degrees of freedom), a bound a little on the safe
+    side, without importing scipy.stats into the estimators."""
+    z = NormalDist().inv_cdf(p)
+    a = 2.0 / (9.0 * dof)
+    return (1.0 - a + z * np.sqrt(a)) ** 3
+
+
+@dataclass(frozen=True)
+class InnovationTest:
+    """The figures of the test for each of ``n`` members, over the second half of a run.
+
+    ``nis_worst`` the largest windowed mean NIS, ``nis_bound`` its limit; ``nis_mean`` the
+    mean NIS of the span; ``correlation`` the lag-one correlation, ``correlation_bound`` its
+    limit; ``windows`` and ``samples`` the span tested; ``consistent`` per member: both below
+    their limits.
+    """
+
+    nis_worst: np.ndarray
+    nis_mean: np.ndarray
+    nis_bound: float
+    correlation: np.ndarray
+    correlation_bound: float
+    windows: int
+    samples: int
+    window_s: float
+
+    @property
+    def consistent(self) -> np.ndarray:
+        return (self.nis_worst <= self.nis_bound) & (self.correlation <= self.correlation_bound)
+
+    def figures(self, member: int) -> dict:
+        """One member's figures, for ``run.json``."""
+        return {"consistent": bool(self.consistent[member]), "nis_worst_window": float(self.nis_worst[member]),
+                "nis_bound": float(self.nis_bound), "nis_mean": float(self.nis_mean[member]),
+                "lag1_correlation": float(self.correlation[member]),
+                "correlation_bound": float(self.correlation_bound), "windows": self.windows,
+                "window_s": self.window_s, "samples": self.samples}
+
+
+class InnovationMonitor:
+    """Collects ``(nu, S)`` of ``n`` filters sample by sample, in windows of ``window``
+    samples; :meth:`result` tests the second half of the finished windows since the last
+    restart (``restarts``: the samples of the scheduled resets; :meth:`restart` for one made
+    online)."""
+
+    def __init__(self, n: int, window: int, Ts: float, restarts=()):
+        self.n, self.window, self.Ts = n, int(window), Ts
+        self.restarts = sorted(int(k) for k in restarts)
+        self.samples = 0
+        self._nu = np.empty((self.window, n))
+        self._S = np.empty((self.window, n))
+        self._filled = 0
+        self._previous = np.zeros(n)  # the last normalised innovation of the window before
+        self._sums: list[np.ndarray] = []  # per finished window: sum e^2, sum e(k) e(k-1)
+
+    def add(self, innovation, S) -> None:
+        """One sample's innovations and their variances (one value per filter)."""
+        self._nu[self._filled] = innovation
+        self._S[self._filled] = S
+        self._filled += 1
+        self.samples += 1
+        if self._filled == self.window:
+            self._close_window()
+
+    def restart(self) -> None:
+        """The filters were reset before the next sample: test only what follows."""
+        self.restarts.append(self.samples)
+
+    def _close_window(self) -> None:
+        e = self._nu / np.sqrt(self._S)
+        lagged = np.vstack([self._previous[None, :], e[:-1]]) if self._sums else e[:-1]
+        current = e if self._sums else e[1:]
+        self._sums.append(np.stack([(e * e).sum(axis=0), (current * lagged).sum(axis=0)]))
+        self._previous = e[-1].copy()
+        self._filled = 0
+
+    def result(self) -> InnovationTest | None:
+        """The test over the second half of the finished windows since the last restart;
+        ``None`` before two such windows."""
+        last = max((k for k in self.restarts if k < self.samples), default=0)
+        since = self._sums[-(-last // self.window):]  # the windows that start at or after it (ceil)
+        if len(since) < 2:
+            return None
+        tested = np.array(since[len(since) // 2:])  # (J, 2, n)
+        J, W = tested.shape[0], self.window
+        squares = tested[:, 0, :]
+        samples = J * W
+        nis = squares / W
+        return InnovationTest(
+            nis_worst=nis.max(axis=0),
+            nis_mean=squares.sum(axis=0) / samples,
+            nis_bound=chi2_mean_quantile(1.0 - ALPHA / J, W),
+            correlation=tested[:, 1, :].sum(axis=0) / squares.sum(axis=0),
+            correlation_bound=NormalDist().inv_cdf(1.0 - ALPHA) / np.sqrt(samples),
+            windows=J,
+            samples=samples,
+            window_s=W * self.Ts,
+        )
+
+
+def monitor_for(n: int, Ts: float, restarts=()) -> InnovationMonitor:
+    """A monitor with windows of :data:`WINDOW` seconds (at least 50 samples)."""
+    return InnovationMonitor(n, max(50, int(round(WINDOW / Ts))), Ts, restarts)

@@ -1,0 +1,142 @@
+"""The innovation test: a run whose filters' model does not fit the drive is never trusted.
+
+The statistics against independent references (scipy's chi-squared quantiles, seeded white
+and correlated sequences), then the test on recordings from the independent simulator of
+``synthetic.py`` whose shaft is not the filters' (true Tc 0.6-1.6x the assumed 0.0026 s),
+replayed through the untouched template ``scenarios/identify_recording.yaml``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.stats
+
+from conftest import ROOT
+from cosim.run import run_scenario
+from estimators import MNEKF, NEKF, FilterConfig
+from estimators.consistency import ALPHA, InnovationMonitor, chi2_mean_quantile
+import synthetic
+from synthetic import T2N, TC
+
+TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
+BRISK = {"state controller, reversals": ("state", "reversals"), "PI on w1, staircase": ("pi", "staircase")}
+
+
+@pytest.mark.parametrize("dof", [50, 200, 1000])
+@pytest.mark.parametrize("p", [0.999, 0.99999, 1 - 1e-7])
+def test_the_chi_squared_bound_is_scipys_quantile(dof, p):
+    # Wilson-Hilferty's approximation, as documented: at most 0.5 % above the exact quantile
+    exact = scipy.stats.chi2.ppf(p, dof) / dof
+    assert exact <= chi2_mean_quantile(p, dof) <= 1.005 * exact
+
+
+def monitor_of(e: np.ndarray, S: float = 2.5e-6) -> InnovationMonitor:
+    """A monitor fed the innovations ``sqrt(S) * e`` with the variance ``S`` (one filter)."""
+    monitor = InnovationMonitor(1, 200, 0.005)
+    for value in e:
+        monitor.add(np.array([np.sqrt(S) * value]), np.array([S]))
+    return monitor
+
+
+def test_white_innovations_of_the_predicted_variance_pass_at_the_stated_rate():
+    """800 seeded white Gaussian runs of 8 s: each of the two one-sided tests rejects with
+    probability ALPHA = 1e-3, so more than 5 rejections (the 0.9999 quantile of a binomial of
+    mean 1.6) would mean a wrong bound."""
+    runs, samples = 800, 1600
+    rejected = sum(not monitor_of(np.random.default_rng(seed).normal(size=samples)).result().consistent[0]
+                   for seed in range(runs))
+    assert rejected <= scipy.stats.binom.ppf(0.9999, runs, 2 * ALPHA)
+
+
+def test_larger_or_correlated_innovations_fail():
+    rng = np.random.default_rng(1)
+    white = rng.normal(size=1600)
+    assert not monitor_of(1.5 * white).result().consistent[0]  # variance 2.25x the predicted one
+    ar = np.empty_like(white)  # AR(1) with rho 0.3, scaled to the predicted variance
+    ar[0] = white[0]
+    for k in range(1, len(white)):
+        ar[k] = 0.3 * ar[k - 1] + np.sqrt(1 - 0.09) * white[k]
+    test = monitor_of(ar).result()
+    assert test.correlation[0] == pytest.approx(0.3, abs=4 / np.sqrt(test.samples))
+    assert not test.consistent[0] and test.nis_worst[0] <= test.nis_bound  # the correlation alone says it
+
+
+def test_the_span_tested_is_the_second_half_since_the_last_restart():
+    monitor = InnovationMonitor(1, 200, 0.005, restarts=[600])
+    rng = np.random.default_rng(2)
+    e = rng.normal(size=1600)
+    e[:800] *= 3  # a misfit before, and just after, the restart at sample 600 (window 3)
+    for value in e:
+        monitor.add(np.array([value]), np.array([1.0]))
+    test = monitor.result()
+    assert test.windows == 3 and test.samples == 600  # windows 3-7 since the restart, the last three tested
+    assert test.consistent[0]
+    assert InnovationMonitor(1, 200, 0.005).result() is None  # no window yet: no test
+
+
+def recording(tmp_path, T2: float, Tc: float, controller: str, profile: str, seed: int = 5):
+    log = tmp_path / "log.csv"
+    synthetic.bench_log(T2, 8.0, 1e-3, seed, controller=controller, profile=profile, Tc=Tc).to_csv(log, index=False)
+    result = run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={T2}"], out=tmp_path / "run", figures=False)
+    return result, json.loads((tmp_path / "run" / "run.json").read_text())["identification"]
+
+
+@pytest.mark.parametrize("drive", BRISK, ids=list(BRISK))
+@pytest.mark.parametrize("T2_factor", [1.0, 2.5, 4.0], ids=lambda f: f"T2={f}T2N")
+@pytest.mark.parametrize("Tc_factor", [0.6, 0.8, 1.2, 1.6], ids=lambda f: f"Tc={f}x")
+def test_a_wrong_shaft_is_said_and_never_trusted(tmp_path, drive, T2_factor, Tc_factor):
+    """The filters assume Tc = 0.0026 s; the drive's shaft is 20-60 % softer or stiffer. T2
+    then ends 28-760 % off (the README's table) with a small covariance: the run must say
+    the model does not fit."""
+    result, identification = recording(tmp_path, T2_factor * T2N, Tc_factor * TC, *BRISK[drive])
+    innovations = identification["innovations"]
+    assert innovations["consistent"] is False
+    assert innovations["estimators"]["MNEKF"]["consistent"] is False
+    assert identification["trusted"] is False
+    said = [w for w in identification["warnings"] if "model does not fit" in w]
+    assert len(said) == 1 and "check the filter's T1 and Tc" in said[0]
+    assert said[0] in result.problems
+    assert result.identified[0].endswith("the model does NOT fit the data (innovation test)")
+
+
+@pytest.mark.parametrize("drive", BRISK, ids=list(BRISK))
+@pytest.mark.parametrize("T2_factor", [0.5, 1.0, 2.5, 4.0, 6.5], ids=lambda f: f"T2={f}T2N")
+def test_the_right_shaft_passes(tmp_path, drive, T2_factor):
+    result, identification = recording(tmp_path, T2_factor * T2N, TC, *BRISK[drive])
+    figures = identification["innovations"]["estimators"]["MNEKF"]
+    assert identification["innovations"]["consistent"] is True and figures["consistent"] is True
+    assert figures["windows"] == 4 and figures["samples"] == 800  # windows 4-7 of 8 s
+    assert result.identified[0].endswith("the model fits the data (innovation test)")
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"])
+def test_every_estimator_and_backend_tests_the_same_innovations(backend):
+    """The online NEKF and MNEKF on either backend feed the monitor the innovations and
+    variances of their own updates: the figures agree with those computed here from the
+    numpy NEKF's steps."""
+    d, y = synthetic.drive(2 * T2N, 6.0, 1e-3, 4, "state", "reversals", Tc=0.8 * TC)
+    config = FilterConfig(R=1e-6)
+    reference = NEKF(config, 2 * T2N, backend="numpy")
+    nu, S = [], []
+    for k in range(len(y)):
+        nu.append(y[k] - reference.x[0])
+        S.append(reference.P[0, 0] + config.R)
+        reference.step(d.me[k], y[k])
+    e = np.array(nu) / np.sqrt(S)
+    tested = e[600:1200]  # windows 3-5 of 6 s, the second half of the six finished ones
+    expected_nis = tested.reshape(3, 200).__pow__(2).mean(axis=1).max()
+    for estimator in (NEKF(config, 2 * T2N, backend=backend), MNEKF(config, [2 * T2N, 2 * T2N], name="M",
+                                                                   backend=backend)):
+        out = np.empty(len(estimator.columns))
+        write = estimator.row_writer(out)
+        for k in range(len(y)):
+            write(d.me[k], y[k])
+        test = estimator.innovation_test()
+        # numpy and C differ by roundings of the same arithmetic: a few ulps of the 1 pu
+        # speeds, which an innovation of 1e-3 pu carries as about 1e-12 of itself; 1e-9 leaves
+        # three orders of magnitude for their accumulation over the 1200 samples
+        assert test.nis_worst == pytest.approx(expected_nis, rel=1e-9)
+        assert test.windows == 3 and not test.consistent.any()
