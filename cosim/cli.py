@@ -28,19 +28,45 @@ class UserError(Exception):
     """An error caused by the user's input, reported as one line without a traceback."""
 
 
+def scenario_path(name: str) -> Path:
+    """A scenario argument: a file, or a shipped scenario's name; else a one-line error."""
+    from .shipped import not_found
+
+    path = project_path(name)
+    if not path.is_file():
+        raise UserError(not_found(name))
+    return path
+
+
 def project_path(relative: str) -> Path:
-    """``relative`` from the working directory, or else from the project (its scenarios),
-    so that a default such as ``scenarios/test1.yaml`` works from any directory."""
+    """``relative`` from the working directory, or else from the shipped templates (a clone's
+    root or the installed package, :mod:`cosim.shipped`), so that a default such as
+    ``scenarios/test1.yaml`` works from any directory, and a bare name (``test4``) names a
+    shipped scenario."""
+    from .shipped import find_scenario, shipped_root
+
     path = Path(relative)
     if path.exists():
         return path
-    project = Path(__file__).resolve().parents[1] / relative
-    return project if project.exists() else path
+    shipped = shipped_root() / relative
+    return shipped if shipped.exists() else find_scenario(relative)
 
 
 def _build_fmu(args: argparse.Namespace) -> int:
-    from .compiler import BuildOptions, ModelError, build_fmu
+    import importlib.util
 
+    from .compiler import BuildOptions, ModelError, build_fmu
+    from .compiler.build import missing_build_tools
+
+    # said before any work: an installed wheel has neither the modelica extra nor, maybe, a compiler
+    absent = [name for name in ("rumoca", "sympy") if importlib.util.find_spec(name) is None]
+    if absent:
+        raise UserError(f"rebuilding FMUs needs the modelica extra ({', '.join(absent)} not installed): "
+                        "pip install 'mnekf-cosim[modelica]'; the prebuilt FMUs need nothing")
+    missing = missing_build_tools()
+    if missing:
+        raise UserError(f"rebuilding FMUs needs CMake and a C compiler; not on PATH: {' and '.join(missing)} "
+                        "(Debian: apt-get install cmake gcc); the prebuilt FMUs need neither")
     roots = tuple(Path(p) for p in args.modelica_path)
     for root in roots:
         if not root.is_dir():
@@ -73,7 +99,7 @@ def _run(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
 
     try:
-        result = run_scenario(args.scenario, args.set or [], out=args.out, figures=False if args.no_figures else None,
+        result = run_scenario(scenario_path(args.scenario), args.set or [], out=args.out, figures=False if args.no_figures else None,
                               force=args.force)
     except (ScenarioError, ResultsFolderError) as exc:
         raise UserError(str(exc)) from None
@@ -99,7 +125,7 @@ def _check(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
 
     try:
-        problems = check_scenario(args.scenario, args.set or [])
+        problems = check_scenario(scenario_path(args.scenario), args.set or [])
     except ScenarioError as exc:
         raise UserError(str(exc)) from None
     for problem in problems:
@@ -186,8 +212,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from .scenario import ScenarioError
 
     try:
-        study, _ = load_study(args.study)
-        result = run_sweep(args.study, out=args.out, scheduler=args.scheduler, workers=args.workers, limit=args.limit)
+        study, _ = load_study(project_path(args.study))
+        result = run_sweep(project_path(args.study), out=args.out, scheduler=args.scheduler, workers=args.workers, limit=args.limit)
     except (ScenarioError, SweepError) as exc:
         raise UserError(str(exc)) from None
     print(f"{study.name}: {result.total} cases, {result.skipped} already done, {result.executed} run "
@@ -271,7 +297,7 @@ def _exporting(args: argparse.Namespace, export) -> int:
         raise UserError(f"-o {args.output!r}: expected the {suffix} file to write (a name ending in {suffix}"
                         f"{', not a folder' if output.is_dir() else ''})")
     try:
-        scenario, document = load_scenario(args.scenario)
+        scenario, document = load_scenario(scenario_path(args.scenario))
         path = export(scenario, document)
     except (ScenarioError, ExportError) as exc:
         raise UserError(str(exc)) from None
@@ -309,6 +335,35 @@ def _export_ssp(args: argparse.Namespace) -> int:
 
     return _exporting(args, lambda scenario, document: export_ssp(scenario, document, args.estimator, args.kind,
                                                                   Path(args.output)))
+
+
+def _init(args: argparse.Namespace) -> int:
+    from .shipped import TEMPLATES, InitError, init_folder
+
+    try:
+        written = init_folder(Path(args.folder), args.template)
+    except InitError as exc:
+        raise UserError(str(exc)) from None
+    scenarios = [p for p in written if p.suffix == ".yaml"]
+    print(f"wrote {len(written)} files into {args.folder}: {TEMPLATES[args.template].purpose}")
+    for path in scenarios:
+        print(f"    cosim run {path}")
+    return 0
+
+
+def _add_init(commands) -> None:
+    from .shipped import TEMPLATES
+
+    init = commands.add_parser(
+        "init",
+        help="write a working folder from a shipped template",
+        description="Copy a scenario template with the FMUs or the bench log it needs, and a README of what to "
+        "change, into a new folder (no file there is replaced). Templates: "
+        + "; ".join(f"{name}: {t.purpose}" for name, t in TEMPLATES.items()) + ".",
+    )
+    init.add_argument("folder", help="the folder to write (created; it may exist but not hold the files)")
+    init.add_argument("--template", default="identify", choices=list(TEMPLATES), help="default %(default)s")
+    init.set_defaults(handler=_init)
 
 
 def _add_build_fmu(commands) -> None:
@@ -357,7 +412,7 @@ def _add_run(commands) -> None:
         description="Co-simulate a scenario: plant FMU (or recording), signals, noise, estimators; "
         "write timeseries, metrics and figures, print the Table-2-style table.",
     )
-    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("scenario", help="scenario YAML file, or a shipped template's name (test4, identify, ...)")
     run.add_argument("--out", help="results folder (default results/<scenario name>/)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario key, e.g. --set estimators[0].gamma=2e5 (repeatable)")
@@ -375,7 +430,7 @@ def _add_check(commands) -> None:
         description="Check every FMU, variable, causality, unit, bus name and connection of a scenario against "
         "the FMUs' model descriptions, without instantiating anything; list every problem at once.",
     )
-    check.add_argument("scenario", help="scenario YAML file")
+    check.add_argument("scenario", help="scenario YAML file, or a shipped template's name")
     check.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     check.set_defaults(handler=_check)
 
@@ -540,7 +595,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Co-simulation of two-mass drive FMUs with NEKF/MNEKF estimators.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_build_fmu, _add_run, _add_check, _add_info, _add_paper_tests, _add_adaptive, _add_claims, _add_sweep, _add_design, _add_export_estimator, _add_export_ssp, _add_export_system):
+    for add in (_add_init, _add_build_fmu, _add_run, _add_check, _add_info, _add_paper_tests, _add_adaptive, _add_claims, _add_sweep, _add_design, _add_export_estimator, _add_export_ssp, _add_export_system):
         add(commands)
     return parser
 

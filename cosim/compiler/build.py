@@ -197,9 +197,24 @@ def _captured_output(log_path: Path):
             os.close(saved[1])
 
 
+def missing_build_tools() -> list[str]:
+    """What compiling an FMU needs and this machine's PATH lacks: CMake, a C compiler."""
+    missing = [] if shutil.which("cmake") else ["cmake"]
+    compilers = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    if os.name != "nt" and not any(shutil.which(c) for c in compilers):
+        missing.append("a C compiler (" + ", ".join(compilers) + ")")
+    return missing
+
+
 def compile_binary(unzipdir: Path, extra_flags: str = "") -> None:
     """Compile ``sources/`` into ``binaries/<platform>/`` with fmpy's CMake tooling."""
     from fmpy.build import build_platform_binary
+
+    missing = missing_build_tools()
+    if missing:
+        raise ModelError(f"compiling an FMU needs CMake and a C compiler; not on PATH: {' and '.join(missing)} "
+                         "(Debian: apt-get install cmake gcc). The prebuilt FMUs in fmus/ and the estimator FMU "
+                         "of --kind python need neither")
 
     # The binary needs libm (ceil, pow, fmin, fmax ...): linked, so that it loads into any
     # host process, not only into one that has libm already (a C master, say). No

@@ -1,0 +1,61 @@
+"""`cosim init`: a working folder from a shipped template that runs at once, from the clone.
+
+(.ci/check_wheel.py does the same from an installed wheel on a machine without a compiler.)
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+from cosim.run import run_scenario
+from cosim.shipped import TEMPLATES, InitError, find_scenario, init_folder, shipped_scenarios
+
+
+@pytest.mark.parametrize("template", TEMPLATES)
+def test_a_template_folder_runs_and_gives_the_clones_numbers(tmp_path, template):
+    written = init_folder(tmp_path / "work", template)
+    assert (tmp_path / "work" / "README.md") in written
+    readme = (tmp_path / "work" / "README.md").read_text()
+    for name in TEMPLATES[template].scenarios:
+        assert f"cosim run {name}" in readme
+        ours = run_scenario(tmp_path / "work" / name, out=tmp_path / "ours", figures=False, force=True)
+        clone = run_scenario(ROOT / "scenarios" / name, out=tmp_path / "clone", figures=False, force=True)
+        assert ours.complete and clone.complete
+        for result in ("metrics.json", "timeseries.csv"):
+            assert (tmp_path / "ours" / result).read_bytes() == (tmp_path / "clone" / result).read_bytes(), name
+
+
+def test_init_never_replaces_a_file(tmp_path):
+    folder = tmp_path / "work"
+    folder.mkdir()
+    (folder / "identify.yaml").write_text("mine\n")
+    with pytest.raises(InitError, match=r"would replace .*identify\.yaml"):
+        init_folder(folder, "identify")
+    assert (folder / "identify.yaml").read_text() == "mine\n"
+    assert not (folder / "fmus").exists()  # nothing written when anything would be replaced
+    with pytest.raises(InitError, match=r"--template: expected one of identify, identify_recording"):
+        init_folder(tmp_path / "other", "identfy")
+
+
+def test_the_command_line_writes_a_folder_and_finds_templates_by_name(tmp_path):
+    def cosim(*args):
+        return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], capture_output=True, text=True,
+                              cwd=tmp_path)
+
+    made = cosim("init", "mine", "--template", "identify_recording")
+    assert made.returncode == 0, made.stderr
+    assert "cosim run mine/identify_recording.yaml" in made.stdout
+    again = cosim("init", "mine", "--template", "identify_recording")
+    assert again.returncode == 2 and again.stderr.count("\n") == 1 and "would replace" in again.stderr
+    by_name = cosim("run", "test4", "--out", "t4", "--no-figures")
+    assert by_name.returncode == 0, by_name.stderr
+    assert (tmp_path / "t4" / "metrics.json").is_file()
+    assert find_scenario("test4") == ROOT / "scenarios" / "test4.yaml"
+    assert find_scenario("paper/test1_slow") == ROOT / "scenarios" / "paper" / "test1_slow.yaml"
+    assert "identify_recording" in shipped_scenarios()
+    unknown = cosim("run", "tset4")
+    assert unknown.returncode == 2 and "tset4" in unknown.stderr
