@@ -2,7 +2,7 @@
 
     python .ci/check_wheel.py        (from a clone whose environment has the project installed)
 
-Builds the platform wheel and the sdist, installs the wheel into a fresh virtual environment,
+Builds the platform wheel and the sdist (which must build the same wheel), installs the wheel into a fresh virtual environment,
 and there, with a PATH that holds no C compiler (only the environment's own ``bin``: CMake
 is there, as fmpy's PyPI dependency ``cmake``, but nothing to compile with), writes a working folder with ``cosim init`` for every template and runs each of its
 scenarios. Every run's ``metrics.json`` and ``timeseries.csv`` must equal, byte for byte, those
@@ -18,6 +18,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,7 +45,17 @@ def main() -> int:
         run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", work / "dist", ROOT])
         run([sys.executable, "-m", "build", "--sdist", "-o", work / "dist", ROOT])
         wheel = next((work / "dist").glob("*.whl"))
-        print(f"built {wheel.name} and {next((work / 'dist').glob('*.tar.gz')).name}")
+        sdist = next((work / "dist").glob("*.tar.gz"))
+        print(f"built {wheel.name} and {sdist.name}")
+        # the sdist builds the same wheel: the kernel compiled, every template and FMU inside
+        run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", work / "from_sdist", sdist])
+        ours, theirs = (sorted(zipfile.ZipFile(w).namelist()) for w in (wheel, next((work / "from_sdist").glob("*.whl"))))
+        if ours != theirs:
+            sys.exit(f"the sdist's wheel differs in its files: {sorted(set(ours) ^ set(theirs))}")
+        for needed in ("estimators/native/_kernel.abi3.so", "cosim/shipped/fmus/TwoMassPlant.fmu",
+                       "cosim/shipped/scenarios/identify_recording.yaml", "cosim/shipped/scenarios/data/bench_log.csv"):
+            if needed not in ours:
+                sys.exit(f"the wheel lacks {needed}")
         run([sys.executable, "-m", "pip", "install", "-q", "auditwheel"])
         shown = run([sys.executable, "-m", "auditwheel", "show", wheel]).stdout
         if "manylinux" not in shown:

@@ -95,7 +95,7 @@ class FilterConfig:
 
         With these, on data nobody tuned them for and with repeated brisk speed changes
         (tests/test_identification.py), T2 is within 2 % half a second after the first
-        speed transient; gentle ramps with light loads are harder (the README's
+        speed transient; gentle ramps with light loads are harder (the documentation's
         "Identifying your drive" has the table and what causes it).
     discretisation, substeps
         ``"zoh"`` (exact zero-order hold, default: no discretisation error when the torque

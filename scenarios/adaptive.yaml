@@ -10,7 +10,7 @@
 #    P0 = 1; at the change NEKF1 and NEKF3 are reset to their initial values, NEKF2 runs on.
 #    Q, R and the discretisation are the identification defaults (the paper gives none).
 # `cosim adaptive` runs this with its variants (a single NEKF in the loop, the ideal and the
-# fixed controller); see the README, "The adaptive drive".
+# fixed controller); see the documentation, "The adaptive drive".
 name: adaptive
 description: "Adaptive speed control with the MNEKF in the loop (paper Section 6, Figure 8)"
 T2N: 0.203

@@ -1,6 +1,6 @@
 # Paper test 1 (Table 1): MNEKF with two internal NEKFs started at the ends of the T2 interval.
 # The paper does not state the true T2, Q, R, P0, the reference profile or the controller.
-# Our choices (the same in tests 1-4; see the README, "The paper's tests 1-4"):
+# Our choices (the same in tests 1-4; see the documentation, "The paper's tests 1-4"):
 #  - plant: fmus/TwoMassPlant.fmu with the state controller fmus/TwoMassController.fmu
 #    sampled every 5 ms (the torque held over each sample, as a digital drive holds it),
 #    true T2 = 2 T2N, controller designed for T2N;

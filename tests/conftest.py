@@ -32,7 +32,7 @@ def pytest_unconfigure(config):
     state after a C++ static destructor freed it (valgrind: an invalid read inside a freed
     block, at exit); after many instantiations in one process this intermittently aborts
     the process at exit with "corrupted double-linked list", after every test has passed
-    and reported. It is pythonfmu's, at exit only; the README says so. Python's own
+    and reported. It is pythonfmu's, at exit only; the documentation says so. Python's own
     shutdown has run by now; only the C exit handlers are skipped.
     """
     if "pythonfmu" in sys.modules:

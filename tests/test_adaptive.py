@@ -159,7 +159,7 @@ def test_the_MNEKF_loop_identifies_and_tracks_better_than_a_single_NEKF(study):
     summary, _ = study
     runs = summary["runs"]
     mnekf, single, fixed = runs["MNEKF"], runs["NEKF2"], runs["fixed"]
-    # the paper: T2 identified about 0.1 s after the onset of the first transient (README:
+    # the paper: T2 identified about 0.1 s after the onset of the first transient (docs:
     # measured 0.075 s; seeded, so at most a couple of samples later on another machine)
     after_first, after_change = mnekf["identified_after_s"]
     assert after_first is not None and after_first <= 0.085
@@ -167,13 +167,13 @@ def test_the_MNEKF_loop_identifies_and_tracks_better_than_a_single_NEKF(study):
     # NEKF started like NEKF2 (never reset) is not within 5 % by then
     assert after_change is not None and single["identified_after_s"][1] is None
     # the loop's speeds stay closer to the ideal loop's with the MNEKF than with the single NEKF
-    # (README: w1 by 1.7 %, w2 by 41 %)
+    # (docs: w1 by 1.7 %, w2 by 41 %)
     assert single["tracking_w1"] / mnekf["tracking_w1"] > 1.01
     assert single["tracking_w2"] / mnekf["tracking_w2"] > 1.3
     # close to the ideal: the load speed within 1 % of rated speed on average
     assert mnekf["tracking_w2"] < 0.01
     # and the adaptation does real work: the fixed nominal controller (true T2 2 and 4 T2N) is
-    # 3.8 and 8.4 times as far from the ideal (README), asserted with 10 % off
+    # 3.8 and 8.4 times as far from the ideal (docs), asserted with 10 % off
     assert fixed["tracking_w1"] > 3.4 * mnekf["tracking_w1"] and fixed["tracking_w2"] > 7.5 * mnekf["tracking_w2"]
 
 

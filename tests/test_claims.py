@@ -55,6 +55,17 @@ def test_the_72_case_grid_gives_the_issue_s_table(grid):
     assert not any(key.startswith("figure5") for key in summary)  # the T2 axis does not span [0.5, 6.5]
 
 
+def test_the_claims_study_writes_its_page(grid):
+    import html
+
+    from cosim.studies.claims import lines
+
+    _, summary, out = grid
+    page = (out / "report.html").read_text()
+    assert all(html.escape(line) in page for line in lines(summary))
+    assert page.count('src="data:image/png;base64,') == (1 if (out / "claims_map.png").is_file() else 0) == 1
+
+
 @pytest.mark.parametrize("case", [0, 13, 29, 40, 58, 71])
 def test_six_cases_of_the_grid_are_reproduced_by_a_full_run(grid, tmp_path, case):
     """A case's verdicts from the sweep's replay equal those of `cosim run` on the same settings."""

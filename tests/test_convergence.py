@@ -41,7 +41,7 @@ def test_accurate_discretisation_converges_within_5_percent(data, discretisation
     t_mnekf = settling_time(mnekf.T2, TRUE_T2)
     record_property("settling_time_s", {"NEKF": t_nekf, "MNEKF": t_mnekf})
     print(f"{discretisation}: within 5 % of T2 for good after {t_nekf:.3f} s (NEKF), {t_mnekf:.3f} s (MNEKF)")
-    # measured 0.13 s (NEKF) and 0.125 s (MNEKF) with zoh, 0.11 and 0.135 s with substeps (the README's
+    # measured 0.13 s (NEKF) and 0.125 s (MNEKF) with zoh, 0.11 and 0.135 s with substeps (the documentation's
     # "from 0.13 s on"); seeded data, so only rounding moves them: at most 4 samples (20 ms) later
     assert t_nekf <= 0.15 and t_mnekf <= 0.155
     # the steady bias of each discretisation (see the next test), measured +0.13 % and +0.51 %, with a margin of 2x
@@ -58,7 +58,7 @@ def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_proper
         biases[discretisation] = float(trajectory.T2[d.time > 4].mean() / TRUE_T2 - 1)
     record_property("steady_T2_bias", biases)
     print("steady relative bias of T2:", {k: f"{100 * v:+.2f} %" for k, v in biases.items()})
-    # measured +75 %, +0.44 % and +0.08 % (the README's figures), asserted with a margin of about 2x
+    # measured +75 %, +0.44 % and +0.08 % (the documentation's figures), asserted with a margin of about 2x
     assert 0.50 < biases["euler"] < 1.0  # far more than "several percent" with this Tc
     assert abs(biases["substeps"]) < 0.01 and abs(biases["zoh"]) < 0.002
 
@@ -79,5 +79,5 @@ def test_posterior_error_source_is_the_better_default(record_property):
     record_property("mean_dT2_over_T2N", {"prior": prior, "posterior": posterior})
     print(f"mean dT2/T2N: prior {prior:.4f}, posterior {posterior:.4f}")
     assert MNEKF(config, [T2N]).error_source == "posterior"
-    # the README: posterior about 2 % smaller (measured 2.6 %: 0.0682 against 0.0700 T2N)
+    # the documentation: posterior about 2 % smaller (measured 2.6 %: 0.0682 against 0.0700 T2N)
     assert 0.96 <= posterior / prior <= 0.99

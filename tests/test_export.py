@@ -279,7 +279,7 @@ def test_a_thousand_cycles_of_the_python_fmu_release_every_estimator(exported):
     (0.7.0) keeps about 2.6 KiB per instantiation in the process (its findClass keeps a list
     and strings, and adds the resources folder to sys.path, at every instantiation; its
     own one-variable example keeps 7.8 KiB): measured by tests/benchmarks/bench_export.py
-    and reported in the README, not asserted here."""
+    and reported in the documentation, not asserted here."""
     from cosim.export.python_slave import EstimatorSlave
     from estimators.native.mnekf import NativeMNEKF
 

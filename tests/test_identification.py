@@ -4,7 +4,7 @@ The recordings are made here by an independent simulator (``synthetic.py``: scip
 rtol 1e-10, the torque held over each sample, not our FMU) and replayed through the shipped
 template ``scenarios/identify_recording.yaml`` with no change but the file's name: the
 default filter settings, ``R: auto``. Where the defaults do not reach what is claimed, the
-table of ``tests/findings/identification.py`` says so (the README's "Identifying your drive").
+table of ``tests/findings/identification.py`` says so (the documentation's "Identifying your drive").
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """What a newcomer reads: the summary, the warnings, the help and the progress say what the
-README says they say."""
+documentation says they say."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def test_a_recording_without_truth_has_no_error_in_its_summary(tmp_path):
 
 
 def test_the_slow_paper_variant_prints_its_warnings(tmp_path):
-    """The README: every run of the slow variant ends with the warning not to trust it."""
+    """The documentation: every run of the slow variant ends with the warning not to trust it."""
     completed = cosim("paper-tests", "--variant", "slow", "--out", tmp_path / "slow")
     assert completed.returncode == 0, completed.stderr
     warned = {m for m in re.findall(r"^warning: (MNEKF): ", completed.stderr, flags=re.M)}

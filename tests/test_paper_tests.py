@@ -3,9 +3,9 @@
 What must hold is asserted: the runs complete, the fused T2 starts where Eq. (14) puts it,
 and every claim of the paper gets a computed verdict. Whether a claim holds under our
 settings is a finding, not a test: ``cosim paper-tests`` writes the verdicts to
-``claims.json``, and ``tests/data/paper_claims.json`` is that table as the README reports
+``claims.json``, and ``tests/data/paper_claims.json`` is that table as the documentation reports
 it (``paper_claims_slow.json`` for the slow-filter variant). The last test regenerates them, so
-a change that alters a verdict or its evidence is noticed, and the table and the README are
+a change that alters a verdict or its evidence is noticed, and the table and the documentation are
 regenerated with it (``cosim paper-tests [--variant slow]`` then copy its claims.json there).
 The identification variant must also identify: test 4's fused T2 within 5 % of the truth from
 3 s on (the main job, ``cosim run scenarios/test4.yaml``), and none of its runs is flagged as
@@ -53,7 +53,7 @@ def test_the_claims_table_is_the_committed_one(variant):
 def test_the_identification_settings_identify_and_the_slow_ones_are_flagged(variant):
     name, runs = variant
     if name == "identification":
-        # the README: within 3.7 % from 3 s to the end in every test, test 4 within 3.2 % from 2 s
+        # the documentation: within 3.7 % from 3 s to the end in every test, test 4 within 3.2 % from 2 s
         for test, start, bound in (*((t, 3.0, 0.04) for t in TESTS), ("test4", 2.0, 0.035)):
             columns = runs[test].columns
             late = columns["time"] >= start

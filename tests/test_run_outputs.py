@@ -176,7 +176,7 @@ def test_a_rerun_replaces_the_whole_result_set(tmp_path):
     csv_only = base_scenario(outputs={"figures": False, "formats": ["csv"]})
     completed = cosim("run", write(tmp_path / "b.yaml", csv_only), "--out", out)
     assert completed.returncode == 0, completed.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.csv", "metrics.json", "run.json",
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.csv", "metrics.json", "report.html", "run.json",
                                                      "scenario.resolved.yaml", "timeseries.csv"]
 
 

@@ -293,7 +293,7 @@ def test_the_default_scenarios_are_found_from_any_directory(tmp_path):
 
 
 def test_mapping_numbers_may_be_arithmetic_and_anything_else_is_a_clear_error(tmp_path):
-    """``scale: 1/151.8`` as a unit conversion is derived (the README's vendor mapping)."""
+    """``scale: 1/151.8`` as a unit conversion is derived (the documentation's vendor mapping)."""
     spec = base_scenario()
     spec["plant"]["outputs"] = {"w1": {"source": "w1", "scale": "1/151.8"}, "w2": "w2", "ms": "ms",
                                 "me": {"source": "me", "scale": "2*(1.5 - 1)", "offset": "-1e-3"}}

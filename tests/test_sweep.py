@@ -154,6 +154,7 @@ def test_bad_worker_and_limit_counts_are_one_line_errors(tmp_path, study):
 
 def test_a_limited_extended_sweep_marks_its_claims_partial(tmp_path):
     from conftest import ROOT
+    import html
     import json
 
     completed = cosim("sweep", ROOT / "scenarios" / "extended.yaml", "--out", tmp_path / "ext", "--limit", "30",
@@ -161,6 +162,10 @@ def test_a_limited_extended_sweep_marks_its_claims_partial(tmp_path):
     assert "PARTIAL: 30 of 125 cases" in completed.stdout
     claims = json.loads((tmp_path / "ext" / "claims.json").read_text())
     assert claims["partial"] is True and claims["cases_finished"] == 30 and claims["cases"] == 125
+    page = (tmp_path / "ext" / "report.html").read_text()  # the study's page says the same
+    assert "PARTIAL: 30 of 125 cases finished" in page
+    assert all(html.escape(claim["claim"]) in page for claim in claims["claims"])
+    assert page.count('src="data:image/png;base64,') == 1  # Figure 5, embedded
 
 
 def test_a_plant_failing_on_a_worker_is_rows_with_its_error(tmp_path):

@@ -3,7 +3,7 @@
 with the same steps.
 
 fmpy's co-simulation loop reads an FMU's outputs before it sets the inputs of the same
-instant, our master after (the inputs of t_k, then the outputs of t_k, see the README's
+instant, our master after (the inputs of t_k, then the outputs of t_k, see the documentation's
 stepping order); for an output that depends directly on an input the two differ at the
 instants where the input changes, so those comparisons use FMUs or settings without
 direct feedthrough, and the feedthrough is checked on its own.

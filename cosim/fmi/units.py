@@ -28,7 +28,7 @@ SPELLED = {"rad/s": (SPEED, 1.0), "1/s": (SPEED, 1.0), "rpm": (SPEED, 2 * 3.1415
            "kg*m^2": (INERTIA, 1.0), "kg*m2": (INERTIA, 1.0), "kg m2": (INERTIA, 1.0), "kg m^2": (INERTIA, 1.0),
            "kg·m²": (INERTIA, 1.0), "kgm2": (INERTIA, 1.0), "s": (TIME, 1.0),
            "1": (NONE, 1.0), "": (NONE, 1.0), "pu": (NONE, 1.0), "p.u.": (NONE, 1.0)}
-# what a `unit:` may say, by what it gives a unit to (README: the table of unit forms)
+# what a `unit:` may say, by what it gives a unit to (docs: the table of unit forms)
 MAPPING_UNITS = "rad/s, 1/s, rpm (speeds), N.m (torques) or 1 (per unit)"
 MECHANICS_UNITS = {"T1": "kg.m2 (an inertia) or s (a time constant)", "T2": "kg.m2 (an inertia) or s (a time constant)",
                    "Tc": "N.m/rad (a torsional stiffness) or s (a time constant)"}

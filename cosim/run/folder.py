@@ -36,7 +36,7 @@ class ResultsFolderError(Exception):
 # What the output writer puts into a results folder (cosim.run.outputs); anything else is
 # the user's.
 OURS = frozenset({"run.json", "metrics.json", "metrics.csv", "scenario.resolved.yaml", "timeseries.csv",
-                  "timeseries.mat", "timeseries.parquet", ".timeseries.raw", "figures"})
+                  "timeseries.mat", "timeseries.parquet", ".timeseries.raw", "figures", "report.html"})
 LEFTOVER = re.compile(r"^\.(?P<name>.+)\.(?:writing|previous)-(?P<pid>\d+)$")
 
 

@@ -25,14 +25,13 @@ later: it acts on [t_k+1, t_k+2].
 
 from __future__ import annotations
 
-import sys
-import time as clock
 from dataclasses import dataclass
 
 import numpy as np
 
 from estimators import FilterDivergedError
 
+from ..progress import Progress
 from ..scenario import Document, Scenario
 from .plan import Plan, build_plan
 from .plant import PlantFailure
@@ -53,7 +52,7 @@ class Simulation:
 
     def __init__(self, scenario: Scenario, document: Document, estimators: list, progress: bool | None = None):
         self.scenario = scenario
-        self.progress = sys.stderr.isatty() if progress is None else progress
+        self.progress = progress  # see cosim.progress: None is a bar on a terminal, lines elsewhere
         self.plan: Plan = build_plan(scenario, document, estimators)
         self.layout = self.plan.layout
         self.plant_info = self.plan.plant_info
@@ -77,7 +76,7 @@ class Simulation:
         plan, N, Ts = self.plan, self.scenario.samples, self.scenario.step
         rng = np.random.default_rng(self.scenario.noise.seed)
         stepper = SampleStepper(plan)
-        progress = _Progress(self.scenario.name, N, self.progress)
+        progress = Progress(N, self.scenario.name, self.progress, unit="samples", announce=False)
         for c0 in range(0, N, chunk):
             times = np.arange(c0, min(c0 + chunk, N)) * Ts
             signal_values = np.array([source.values(times) for source in plan.signals.values()]).reshape(-1, len(times))
@@ -88,34 +87,11 @@ class Simulation:
                 recorder.append(stepper.row)
                 if k + 1 < N:
                     stepper.advance(k, t, Ts)
-            progress.report(min(c0 + chunk, N))
-        progress.finish()
+            progress.update_to(min(c0 + chunk, N))
+        progress.close()
 
     def close(self) -> None:
         self.plan.close()
-
-
-class _Progress:
-    """A one-line progress report on stderr, at most twice a second."""
-
-    def __init__(self, name: str, total: int, enabled: bool):
-        self.name, self.total, self.enabled = name, total, enabled
-        self.started = self.last = clock.perf_counter()
-
-    def report(self, done: int) -> None:
-        if not self.enabled:
-            return
-        now = clock.perf_counter()
-        if now - self.last > 0.5 or done >= self.total:
-            self.last = now
-            rate = done / max(now - self.started, 1e-9)
-            sys.stderr.write(f"\r{self.name}: {done}/{self.total} samples, {100 * done / self.total:5.1f} %, "
-                             f"{(self.total - done) / rate:6.1f} s left ")
-            sys.stderr.flush()
-
-    def finish(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
 
 
 class SampleStepper:

@@ -8,6 +8,7 @@ Layout of ``OUT`` (default ``results/<scenario name>/``), stable for users' scri
     run.json                           complete or not, where and why it stopped, versions,
                                        the FMU's GUID, wall time
     figures/figure3*.png, figures/figure4.png (and .pdf with outputs.figure_formats: [png, pdf])
+    report.html                        the summary, warnings, metrics and figures in one page
 
 A run that stops early (an FMU error, a diverged estimator, Ctrl-C) writes everything it
 recorded up to that sample and says so in run.json and in its summary.
@@ -30,6 +31,7 @@ from . import metrics as metrics_module
 from .loop import Stop
 from .plots import figure3, figure4
 from .recorder import RawTable, write_formats
+from .report import write_report
 from .trust import Identification, identify
 
 IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
@@ -214,11 +216,13 @@ class OutputWriter:
         reference = reference_label(self.estimators)
         relative = metrics_module.relative_errors(absolute, reference) if absolute else {}
         complete = recorded.stop is None
-        self._metrics(absolute, relative, reference, len(data), complete)
-        with open(self.folder / "scenario.resolved.yaml", "w") as handle:
-            yaml.safe_dump(resolved_scenario(self.scenario, self.document), handle, sort_keys=False)
+        metrics = self._metrics(absolute, relative, reference, len(data), complete)
+        resolved = yaml.safe_dump(resolved_scenario(self.scenario, self.document), sort_keys=False)
+        (self.folder / "scenario.resolved.yaml").write_text(resolved)
         figure_paths = self._figures(recorded) if self.figures and len(data) else []
-        self._status(recorded, complete, figure_paths, problems)
+        status = self._status(recorded, complete, figure_paths, problems)
+        write_report(self.folder, status, metrics, self.identification.lines(), resolved, figure_paths)
+        (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")  # last: the run's seal
         return RunResult(self.scenario, self.folder, complete, recorded.stop, len(data), absolute, relative, reference,
                          recorded.wall_time, problems, columns, self.identification.lines())
 
@@ -260,7 +264,7 @@ class OutputWriter:
         return identify(sample[:, index["time"]], T2, weights, self.estimators).with_inertia(
             recorded.plant_info.get("base")).with_truth(truth)
 
-    def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> None:
+    def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> dict:
         metrics = {
             "absolute": absolute,
             "relative": relative,
@@ -276,6 +280,7 @@ class OutputWriter:
                 for label, errors in table.items():
                     handle.write(f"{label},{kind}," + ",".join("" if errors[v] is None else repr(errors[v])
                                                                 for v in metrics_module.VARIABLES) + "\n")
+        return metrics
 
     def _figures(self, recorded: Recorded) -> list[Path]:
         folder, scenario, data = self.folder / "figures", self.scenario, recorded.data
@@ -293,7 +298,7 @@ class OutputWriter:
                          fused=self.estimators[0].name if self.estimators else None)
         return paths
 
-    def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> None:
+    def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> dict:
         scenario, stop = self.scenario, recorded.stop
         status = {
             "scenario": scenario.name,
@@ -313,4 +318,4 @@ class OutputWriter:
             # the checks of cosim.run.trust: an identification with warnings is not to be trusted
             "identification": self.identification.as_json(),
         }
-        (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")
+        return status

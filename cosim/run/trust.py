@@ -23,7 +23,7 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   ``UNCERTAIN`` of its value. The standard deviation is the filters' own: each member's
   posterior covariance of 1/T2 taken to T2 by the delta method, combined for the fused
   estimate (:func:`estimators.fused_T2_std`). Gentle speed changes with a light load leave it
-  wide, and an estimate off by more than this is then no surprise (the README's
+  wide, and an estimate off by more than this is then no surprise (the documentation's
   "Identifying your drive").
 
 These are statements about the estimates alone, so they hold for recordings without a

@@ -1,6 +1,6 @@
 """The scenario schema: one YAML document describing a whole run, as pydantic models.
 
-Top-level keys (all documented in the README's "Scenario files" section):
+Top-level keys (all documented in the documentation's "Scenario files" section):
 
 ``name``, ``description``, ``T2N`` (s), ``step`` (Ts, s), ``duration`` (s, a multiple of
 ``step``), ``plant`` (an FMU or a recording), ``signals``, ``truth``, ``noise``,
@@ -70,7 +70,7 @@ def _T2N(info: ValidationInfo) -> float:
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False, use_attribute_docstrings=True)
 
 
 def _not_a_boolean(value):
@@ -90,7 +90,9 @@ TimeConstant = Annotated[Any, Field(description="seconds or 'x T2N'")]
 
 class ConstantSignal(Strict):
     type: Literal["constant"]
+    """`constant`: one value for the whole run."""
     value: Finite
+    """The value (per unit)."""
 
 
 def _increasing_times(points):
@@ -102,34 +104,50 @@ def _increasing_times(points):
 
 class StepsSignal(Strict):
     type: Literal["steps"]
+    """`steps`: a value held from each listed time on."""
     steps: Annotated[
         list[tuple[Annotated[float, Field(ge=0, allow_inf_nan=False)], Finite]],
         Field(min_length=1),
         AfterValidator(_increasing_times),
     ]
+    """`[[t, v], ...]`: from time t (s) on, the value v; times increasing."""
     initial: Finite = 0.0
+    """The value before the first step."""
 
 
 class TableSignal(Strict):
     type: Literal["table"]
+    """`table`: piecewise linear between points."""
     points: Annotated[list[tuple[Finite, Finite]], Field(min_length=1), AfterValidator(_increasing_times)]
+    """`[[t, v], ...]`, times increasing; held constant outside them."""
 
 
 class RampSignal(Strict):
     type: Literal["ramp"]
+    """`ramp`: a straight line between two times."""
     slope: Finite
+    """Slope (per unit per second)."""
     start: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    """Time the ramp starts (s)."""
     stop: Annotated[float, Field(gt=0)] = math.inf
+    """Time the ramp stops and its value is held (s)."""
     offset: Finite = 0.0
+    """Value before the start."""
 
 
 class ReversalSignal(Strict):
     type: Literal["reversal"]
+    """`reversal`: speed reversals +amplitude / -amplitude."""
     amplitude: Finite
+    """The reversal's level (per unit)."""
     period: PositiveFloat
+    """Time between two reversals (s)."""
     start: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    """Time of the first change (s)."""
     ramp_time: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    """Time each change takes, as a ramp (s); 0 for steps."""
     cycles: PositiveFloat | None = None
+    """Number of half periods, then the signal holds (default: the whole run)."""
 
     @model_validator(mode="after")
     def _ramp_fits(self):
@@ -140,10 +158,15 @@ class ReversalSignal(Strict):
 
 class CsvSignal(Strict):
     type: Literal["csv"]
+    """`csv`: a column of a CSV file."""
     file: str
+    """The CSV file, relative to the scenario file (a header row)."""
     time_column: str = "time"
+    """Its column of times (s)."""
     value_column: str
+    """Its column of values."""
     interpolation: Literal["linear", "previous"] = "linear"
+    """`linear` between the file's times, or `previous` (held)."""
 
 
 class ExternalSignal(Strict):
@@ -151,7 +174,9 @@ class ExternalSignal(Strict):
     ``cosim run`` holds it at ``start``."""
 
     type: Literal["external"]
+    """`external`: an input of the system FMU (`cosim export-system`), set by its importer."""
     start: Finite = 0.0
+    """Its value before the importer sets it."""
 
 
 Signal = Annotated[
@@ -196,9 +221,13 @@ class Mapping(Strict):
     and ``offset`` may be written as arithmetic (``scale: 1/151.8``)."""
 
     source: str
+    """The FMU variable (an input's source: a bus name) this maps."""
     scale: Scalar = 1.0
+    """Factor from the FMU's value to the bus (per unit); arithmetic allowed (`1/151.8`)."""
     offset: Scalar = 0.0
+    """Added after the scale."""
     unit: str | None = None  # the FMU variable's unit when its FMU declares none (rad/s, rpm, N.m)
+    """The FMU variable's unit when its FMU declares none (`rad/s`, `rpm`, `N.m`), with `plant.base`."""
 
 
 class DriveBase(Strict):
@@ -207,7 +236,9 @@ class DriveBase(Strict):
     or stiffness becomes the per-unit model's time constant."""
 
     speed: Annotated[float, BeforeValidator(_arithmetic), Field(gt=0, allow_inf_nan=False)]
+    """The rated speed, 1 pu of speed, in rad/s."""
     torque: Annotated[float, BeforeValidator(_arithmetic), Field(gt=0, allow_inf_nan=False)]
+    """The rated torque, 1 pu of torque, in N·m."""
 
 
 DEFAULT_OUTPUT_LIMIT = 1000.0  # |output| on the bus beyond which an FMU has diverged (see _FmuSpec)
@@ -223,7 +254,9 @@ class MechanicsParameter(Strict):
     ``s`` (a time constant). Written as the bare name when the FMU declares the unit."""
 
     source: str
+    """The FMU parameter."""
     unit: str | None = None
+    """Its unit when the FMU declares none (`kg.m2`, `N.m/rad`, `s`)."""
 
 
 def _parameter_field(raw, info: ValidationInfo) -> float:
@@ -251,7 +284,9 @@ PLANT_PARAMETERS = {"T1": "T1", "T2": "T2", "Tc": "Tc", "T2Design": "T2"}
 
 class ParameterEvent(Strict):
     time: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+    """When the parameters change (s)."""
     set: dict[str, ParameterValue] = Field(min_length=1)
+    """FMU parameter -> new value (time constants may be `x T2N`)."""
 
 
 CANONICAL_OUTPUTS = ("w1", "w2", "ms", "me")
@@ -263,9 +298,13 @@ class SolverSpec(Strict):
     (forward Euler at a fixed ``step``)."""
 
     method: Literal["cvode", "euler"] = "cvode"
+    """`cvode` (fmpy's CVODE) or `euler` for a Model Exchange FMU."""
     relative_tolerance: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] = 1e-5
+    """CVODE's relative tolerance."""
     max_step: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    """CVODE's largest step (s); default a fiftieth of the run."""
     step: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    """The Euler step (s), a divisor of `step`."""
 
     @model_validator(mode="after")
     def _euler_step(self):
@@ -287,14 +326,23 @@ class _FmuSpec(Strict):
     """
 
     fmu: str
+    """An FMI 2.0 or 3.0 FMU file, relative to the scenario file."""
     interface: Literal["auto", "co-simulation", "model-exchange"] = "auto"
+    """`auto` (Co-Simulation where the FMU has it, else Model Exchange), `co-simulation` or `model-exchange`."""
     solver: SolverSpec = SolverSpec()
+    """How a Model Exchange FMU is integrated."""
     parameters: dict[str, ParameterValue] = {}
+    """Parameter values by FMU variable name (array elements `A[1,2]`)."""
     start: dict[str, Finite] = {}
+    """Start values by FMU variable name."""
     inputs: dict[str, Mapping] = {}
+    """FMU input <- bus name, or `{source, scale, offset, unit}`."""
     outputs: dict[str, Mapping] = {}
+    """Bus name <- FMU output, or `{source, scale, offset, unit}`."""
     events: list[ParameterEvent] = []
+    """`[{time, set: {PARAMETER: value}}]`: tunable parameters changed during the run."""
     limits: dict[str, PositiveFloat] = {}
+    """Largest magnitude of an output on the bus, by bus name (default 1000): beyond it the run stops as diverged."""
 
     @field_validator("inputs", "outputs", mode="before")
     @classmethod
@@ -317,17 +365,22 @@ class FmuPlant(_FmuSpec):
 
     kind: ClassVar[str] = "fmu"
     instance_name: str = "plant"
+    """The FMU instance's name (its log messages carry it)."""
     base: DriveBase | None = None
+    """The drive's 1 pu `{speed: rad/s, torque: N.m}`: mapped speeds and torques are converted from their units."""
     mechanics: dict[Literal["T1", "T2", "Tc"], MechanicsParameter] = {}
+    """`{T1, T2, Tc}`: the FMU parameters of motor inertia, load inertia (the true T2) and shaft, as time constants or, with `base`, inertias and a stiffness."""
     inputs: dict[str, Mapping] = Field(
         default_factory=lambda: {
             "wRef": Mapping(source="speed_reference"),
             "mL": Mapping(source="load_torque"),
         }
     )
+    """FMU input <- bus name (`wRef: speed_reference`), or `{source, scale, offset, unit}`."""
     outputs: dict[str, Mapping] = Field(
         default_factory=lambda: {name: Mapping(source=name) for name in CANONICAL_OUTPUTS}
     )
+    """Our signal (`w1`, `w2`, `ms`, `me`) <- FMU output, or `{source, scale, offset, unit}`."""
 
     @field_validator("mechanics", mode="before")
     @classmethod
@@ -345,7 +398,9 @@ class FmuComponent(_FmuSpec):
     """
 
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    """The component's name on the bus (a controller, say)."""
     parameters: dict[str, ComponentParameter] = {}
+    """Parameter values; `T1: plant`, `Tc: plant` take the plant's."""
 
     @field_validator("parameters")
     @classmethod
@@ -370,8 +425,11 @@ class RecordingPlant(Strict):
 
     kind: ClassVar[str] = "recording"
     recording: str
+    """A CSV or MAT file replayed in place of an FMU, relative to the scenario file."""
     columns: dict[str, str] = {}
+    """Role (`time`, `me`, `w1`, `w1_measured`, `w2`, `ms`, `mL`, `T2`) -> column name."""
     T2: TimeConstant | None = None
+    """The true T2 (s or `x T2N`) where known, for the errors only."""
 
     @field_validator("columns")
     @classmethod
@@ -409,13 +467,21 @@ class FilterSpec(Strict):
     """
 
     T1: PositiveFloat | Literal["plant"] = 0.203  # "plant": the plant's (plant.mechanics)
+    """The motor's time constant the filters assume (s), or `plant`."""
     Tc: PositiveFloat | Literal["plant"] = 0.0026
+    """The shaft's time constant the filters assume (s), or `plant`."""
     Q: list[Finite] | list[list[Finite]] = list(DEFAULT_Q)
+    """Process noise: 5 variances or a 5x5 matrix (see `estimators.FilterConfig`)."""
     R: Annotated[PositiveFloat | Literal["auto"], BeforeValidator(_variance_or_auto)] = "auto"
+    """Variance of the speed measurement (pu²), or `auto`: from the declared noise or read off the recording."""
     P0: list[Finite] | list[list[Finite]] = list(DEFAULT_P0)
+    """Initial covariance: 5 variances or a 5x5 matrix."""
     discretisation: Literal["euler", "substeps", "zoh"] = "zoh"
+    """`zoh` (exact zero-order hold), `euler` (the paper's Eq. 9) or `substeps`."""
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
+    """Euler sub-steps per sample with `discretisation: substeps`."""
     inv_T2_bounds: tuple[PositiveFloat, PositiveFloat] = (0.05, 50.0)
+    """`[lo, hi]` (1/s): 1/T2 is kept inside after every update and prediction."""
 
     def config(self, Ts: float) -> FilterConfig:
         """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
@@ -437,20 +503,28 @@ class FilterSpec(Strict):
 
 class EstimatorInputs(Strict):
     u: str = "me"
+    """The bus signal the estimator takes as the torque `me`."""
     y: str = "w1"
+    """The bus signal the estimator takes as the measured motor speed `w1`."""
 
 
 class ResetSpec(Strict):
     time: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+    """When the members are reset (s): at the first sample at or after it."""
     filters: list[Annotated[int, Field(ge=1)]] = Field(min_length=1)
+    """The members reset (1-based: `NEKF1` is 1)."""
 
 
 class _EstimatorBase(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    """The estimator's name: its columns are `NAME.w1` ... `NAME.T2`."""
     filter: FilterSpec = FilterSpec()
+    """The filters' settings; left out, the identification defaults."""
     inputs: EstimatorInputs = EstimatorInputs()
+    """Which bus signals it reads."""
     # the native kernel when it is built (auto), required (native), or the numpy reference
     backend: Literal["auto", "native", "numpy"] = "auto"
+    """`auto` (the native kernel when built), `native` or `numpy`."""
 
     @property
     def members(self) -> int:
@@ -474,7 +548,9 @@ def _time_constants(values, info: ValidationInfo) -> list[float]:
 
 class NekfSpec(_EstimatorBase):
     type: Literal["NEKF"]
+    """`NEKF`: one extended Kalman filter."""
     initial_T2: TimeConstant
+    """Its initial T2 (s or `x T2N`)."""
 
     @field_validator("initial_T2")
     @classmethod
@@ -487,7 +563,9 @@ class NekfSpec(_EstimatorBase):
 
 class _BankSpec(_EstimatorBase):
     initial_T2: list[Any] = Field(min_length=1)
+    """The members' initial T2, one per member (s or `x T2N`)."""
     resets: list[ResetSpec] = []
+    """`[{time, filters}]`: members reset to their initial T2 and P0 at a known change."""
 
     @field_validator("initial_T2")
     @classmethod
@@ -500,10 +578,15 @@ class _BankSpec(_EstimatorBase):
 
 class MnekfSpec(_BankSpec):
     type: Literal["MNEKF"]
+    """`MNEKF`: the multi-layer filter (paper Section 4)."""
     gamma: PositiveFloat = 1e5
+    """Learning coefficient of Eq. (11)."""
     beta: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 10.0
+    """Forgetting coefficient of Eq. (11) (1/s)."""
     error_source: Literal["prior", "posterior"] = "posterior"
+    """`posterior` (y - w1(k|k)) or `prior` (the innovation) as Eq. (11)'s error."""
     error_floor: PositiveFloat = 1e-12
+    """Added to the accumulated error before it is inverted (Eq. 12)."""
 
     def build(self, Ts: float, base: Path | None = None) -> MNEKF:
         layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
@@ -514,7 +597,9 @@ class MnekfSpec(_BankSpec):
 
 class MmaeSpec(_BankSpec):
     type: Literal["MMAE"]
+    """`MMAE`: the multiple-model adaptive estimator (a baseline)."""
     weight_floor: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-3
+    """Smallest weight a member keeps."""
 
     def build(self, Ts: float, base: Path | None = None) -> MMAE:
         return MMAE(self.filter.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
@@ -523,7 +608,9 @@ class MmaeSpec(_BankSpec):
 
 class ImmSpec(_BankSpec):
     type: Literal["IMM"]
+    """`IMM`: the interacting multiple model (a baseline)."""
     transition: Annotated[float, Field(gt=0, le=1)] | list[list[Finite]] = 0.98
+    """Probability per sample of switching to another member."""
 
     def build(self, Ts: float, base: Path | None = None) -> IMM:
         return IMM(self.filter.config(Ts), self.initial_T2, transition=self.transition,
@@ -536,11 +623,17 @@ class FmuEstimatorSpec(Strict):
     recorded and scored like an estimator's (``NAME``, ``NAME.NEKFi``)."""
 
     type: Literal["FMU"]
+    """`FMU`: an estimator FMU (ours from `cosim export-estimator`, or another's)."""
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
+    """The estimator's name: its columns are `NAME.w1` ... `NAME.T2`."""
     fmu: str
+    """The estimator FMU, relative to the scenario file."""
     inputs: EstimatorInputs = EstimatorInputs()
+    """Which bus signals it reads."""
     parameters: dict[str, Finite] = {}
+    """Its parameters by name."""
     resets: list[ResetSpec] = []
+    """`[{time, filters}]`: members reset through its `NEKFi.reset` inputs."""
 
     @property
     def members(self) -> None:
@@ -568,10 +661,13 @@ class NoiseSpec(Strict):
     """
 
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    """Seed of the measurement noise (runs are reproducible)."""
     # at most 10^6 (in the bus's units, per unit after plant.base): far above any sensor, and
     # its square (R: auto) stays a finite double
     std: dict[str, Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]] = {}
+    """Standard deviation per signal (`w1: 0.002`), added to what the estimators see."""
     add_to_recording: bool = False
+    """Also add it to a recording's own measurement (to study a noisier sensor)."""
 
 
 class TruthSpec(Strict):
@@ -583,7 +679,9 @@ class TruthSpec(Strict):
     """
 
     mL: str | None = "load_torque"
+    """Where the true load torque comes from: a signal (default `load_torque`) or a recording's column."""
     T2: str | float | None = "T2"
+    """Where the true T2 comes from: a plant parameter (default `T2`), a value, or null for none."""
 
     @field_validator("T2")
     @classmethod
@@ -595,21 +693,30 @@ class TruthSpec(Strict):
 
 class Connection(Strict):
     """``from`` an estimator output (``NAME.T2``, ``NAME.w2`` ...) ``to`` a plant input or
-    tunable parameter (``plant.NAME``); applied one step later (see the README)."""
+    tunable parameter (``plant.NAME``); applied one step later (see the documentation)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
     source: str = Field(alias="from")
+    """`from:` an estimate (`MNEKF.T2`) or a bus signal."""
     target: str = Field(alias="to")
+    """`to:` an FMU input or tunable parameter (`controller.T2Hat`)."""
     scale: Scalar = 1.0
+    """Factor applied on the way."""
     offset: Scalar = 0.0
+    """Added after the scale."""
 
 
 class OutputsSpec(Strict):
     folder: str | None = None
+    """Results folder, relative to the scenario file (default `results/<name>/`)."""
     formats: list[Literal["csv", "mat", "parquet"]] = ["csv", "mat"]
+    """Time-series files: `csv`, `mat`, `parquet`."""
     figures: bool = True
+    """Draw Figures 3 and 4."""
     figure_formats: list[Literal["png", "pdf"]] = Field(default=["png"], min_length=1)
+    """`png`, and `pdf` too if listed."""
     chunk: Annotated[int, Field(ge=1, le=10_000_000)] = 8192
+    """Rows recorded per chunk written to disk."""
 
 
 def _plant_kind(value) -> str | None:
@@ -620,27 +727,42 @@ def _plant_kind(value) -> str | None:
 
 class Scenario(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
+    """The run's name (the default results folder)."""
     description: str = ""
+    """One line on what the run is."""
     T2N: PositiveFloat = DEFAULT_T2N
+    """Nominal load time constant (s); time constants may be written `3 T2N`."""
     # at most 1 s: the shaft's resonance of a two-mass drive lies at tens of Hz (the paper's Ts is 5 ms)
     step: Annotated[PositiveFloat, Field(le=1.0)] = 0.005
+    """The communication step Ts (s)."""
     duration: PositiveFloat | None = None  # required with an FMU plant; a recording's length if left out
+    """Run length (s), a multiple of `step`; with a recording, left out: all of it."""
     plant: Annotated[
         Union[Annotated[FmuPlant, Tag(FmuPlant.kind)], Annotated[RecordingPlant, Tag(RecordingPlant.kind)]],
         Discriminator(_plant_kind),
     ]
+    """The plant: an FMU (`fmu:`) or a recording (`recording:`)."""
     signals: dict[str, Signal] = {}
+    """Named sources on the bus: constant, steps, table, ramp, reversal, csv, external."""
     truth: TruthSpec = TruthSpec()
+    """Where the reference load torque and T2 come from."""
     noise: NoiseSpec = NoiseSpec()
+    """Measurement noise added to what the estimators see."""
     components: list[FmuComponent] = []
+    """Further FMUs on the bus (a controller, say)."""
     order: list[str] | None = None
+    """The order the FMUs are visited each step (default: the plant, then the components)."""
     # sequential: the FMUs visited in `order`, each reading what the earlier ones wrote at t_k;
     # parallel: every FMU's outputs of t_k read first, then every input set (Jacobi, as OSP
     # libcosim and Vico ecos step)
     coupling: Literal["sequential", "parallel"] = "sequential"
+    """`sequential` (each FMU reads what earlier ones wrote at t_k) or `parallel` (Jacobi, as libcosim and ecos)."""
     estimators: list[Estimator] = Field(default_factory=list)
+    """The estimators, each stepped with `u(t_k)` and `y(t_k)`."""
     connections: list[Connection] = []
+    """`[{from, to, scale, offset}]`: estimates fed to FMU inputs or tunable parameters."""
     outputs: OutputsSpec = OutputsSpec()
+    """What the results folder gets."""
 
     @property
     def samples(self) -> int:

@@ -215,7 +215,23 @@ def report(folder: Path, study, base_document, formats=("png",)) -> dict:
     (folder / "claims_map.json").write_text(json.dumps({"cases": int(len(cases)), "claims": summary}, indent=2) + "\n")
     if len(cases):
         claims_figure(folder / "claims_map", cases, summary, formats)
+    _write_page(folder, len(cases), summary)
     return summary
+
+
+def _write_page(folder: Path, cases: int, summary: dict) -> None:
+    """``report.html`` of the claims study: each claim's share of cases and the map."""
+    import html
+
+    from ..run.report import embedded_figure, html_page
+
+    body = [f"<h1>{html.escape(folder.name)}: the paper's claims over {cases} cases</h1><ul>",
+            *[f"<li>{html.escape(line)}</li>" for line in lines(summary)], "</ul>"]
+    if (folder / "claims_map.png").is_file():
+        body.append(embedded_figure(folder / "claims_map.png"))
+    body.append("<p>Every case with its verdicts and margins: <code>claims_map.csv</code>; the fractions: "
+                "<code>claims_map.json</code>.</p>")
+    (folder / "report.html").write_text(html_page(f"{folder.name}: claims report", body), encoding="utf-8")
 
 
 def study_report(study_path: Path, folder: Path) -> dict:

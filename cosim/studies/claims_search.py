@@ -29,7 +29,7 @@ import yaml
 from ..run.metrics import VARIABLES
 from ..scenario import load_document
 from .claims import TESTS, holds, margins
-from .ledger import Progress
+from ..progress import Progress
 from .study import Case, case_scenario
 from .sweep import replay_estimator, replayed_columns, simulate_trajectory
 

@@ -123,4 +123,27 @@ def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203, formats=(
     summary = {"partial": bool(cases and finished < total), "cases_finished": finished, "cases": total,
                "claims": verdicts}
     (folder / "claims.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _write_page(folder, estimator, tables, verdicts, summary)
     return {"tables": tables, "claims": verdicts}
+
+
+def _write_page(folder: Path, estimator: str, tables: dict, verdicts: list[dict], summary: dict) -> None:
+    """``report.html`` of the sweep: the claims with their evidence, Figure 5, the matrices."""
+    import html
+
+    from ..run.report import embedded_figure, frame_table, html_page
+
+    body = [f"<h1>{html.escape(folder.name)}: {html.escape(estimator)} over n and the true T2</h1>"]
+    if summary["partial"]:
+        body.append(f"<p><strong>PARTIAL: {summary['cases_finished']} of {summary['cases']} cases finished; the "
+                    "verdicts cover those only.</strong></p>")
+    body += ["<h2>The paper's Figure-5 claims here</h2><ul>",
+             *[f"<li><strong>{'holds' if v['holds'] else 'does not hold'}</strong>: {html.escape(v['claim'])} "
+               f"({html.escape(v['evidence'])})</li>" for v in verdicts], "</ul>"]
+    if (folder / "figure5.png").is_file():
+        body.append(embedded_figure(folder / "figure5.png"))
+    for variable in sorted(tables, key=lambda v: v != "T2"):  # T2 first: what the figure shows
+        table = tables[variable]
+        body += [f"<h2>Mean absolute error of {html.escape(variable)} (rows n, columns true T2 / T2N)</h2>",
+                 frame_table(table)]
+    (folder / "report.html").write_text(html_page(f"{folder.name}: sweep report", body), encoding="utf-8")

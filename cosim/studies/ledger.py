@@ -9,11 +9,9 @@ from __future__ import annotations
 
 import csv
 import json
-import math
-import sys
-import time as clock
 from pathlib import Path
 
+from ..progress import Progress
 from ..run import metrics as metrics_module
 from .study import Case, Study
 
@@ -82,7 +80,7 @@ def _aside(csv_path: Path, copy: bool = False) -> Path:
 class Ledger:
     """Appends one row per finished case to ``sweep.csv`` and counts the failures."""
 
-    def __init__(self, csv_path: Path, columns: list[str], progress: "Progress"):
+    def __init__(self, csv_path: Path, columns: list[str], progress: Progress):
         self.csv_path, self.columns, self.progress = csv_path, columns, progress
         self.failed = 0
         new_file = not csv_path.exists()
@@ -128,41 +126,3 @@ class Ledger:
             writer.writeheader()
             writer.writerows(ordered)
         temporary.replace(self.csv_path)
-
-
-class Progress:
-    """``name: done/total runs, ... s left`` on stderr.
-
-    ``enabled``: True keeps one line up to date (a terminal); None does that on a terminal
-    and otherwise writes a full line every ``LINE_EVERY_S`` (a log file, CI, a pipe: a
-    sweep of minutes is never silent); False writes nothing.
-    """
-
-    LINE_EVERY_S = 5.0
-
-    def __init__(self, total: int, name: str, enabled: bool | None, unit: str = "runs"):
-        self.total, self.name, self.unit = total, name, unit
-        self.terminal = sys.stderr.isatty() if enabled is None else enabled
-        self.lines = enabled is None and not self.terminal
-        self.done = 0
-        self.started = clock.perf_counter()
-        self._last_line = -math.inf
-        if self.lines and total:
-            self._last_line = self.started
-            sys.stderr.write(f"{name}: {total} {unit} to go\n")
-            sys.stderr.flush()
-
-    def advance(self, count: int = 1) -> None:
-        self.done += count
-        if not (self.terminal or self.lines):
-            return
-        now = clock.perf_counter()
-        elapsed = now - self.started
-        left = elapsed / self.done * (self.total - self.done) if self.done else math.nan
-        text = f"{self.name}: {self.done}/{self.total} {self.unit}, {left:6.1f} s left"
-        if self.terminal:
-            sys.stderr.write(f"\r{text} " + ("\n" if self.done >= self.total else ""))
-        elif now - self._last_line >= self.LINE_EVERY_S or self.done >= self.total:
-            self._last_line = now
-            sys.stderr.write(f"{text}\n")
-        sys.stderr.flush()

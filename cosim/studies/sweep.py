@@ -34,7 +34,8 @@ import numpy as np
 from ..run import metrics as metrics_module
 from ..run.estimators import build_estimators, close_estimators
 from ..scenario import Document, ScenarioError, load_document
-from .ledger import Ledger, Progress, finished_cases, header
+from ..progress import Progress
+from .ledger import Ledger, finished_cases, header
 from .study import Case, Study, case_scenario, expand, load_study
 
 
@@ -253,7 +254,7 @@ class _Dask:
 # finish later. The estimate counts the co-simulated samples at a conservative 20 µs each
 # (test4's master loop with its MNEKF takes 15 µs per sample on this machine).
 SECONDS_PER_SAMPLE = 20e-6
-# A replay costs about 0.25 µs per filter and sample in the native kernel (the README's
+# A replay costs about 0.25 µs per filter and sample in the native kernel (the documentation's
 # "replay x64" column), more with the numpy reference: 0.4 µs is the conservative estimate.
 SECONDS_PER_REPLAYED_FILTER_SAMPLE = 0.4e-6
 CLUSTER_START_S = 2.0
@@ -280,7 +281,7 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
 
 
 # A worker process of the local cluster holds the interpreter, numpy, fmpy, Dask and a
-# case's FMU and arrays: a peak of 180 MiB on the extended sweep (README, "Benchmarks");
+# case's FMU and arrays: a peak of 180 MiB on the extended sweep (docs, "Benchmarks");
 # 256 MiB each keeps room for the scheduler and the machine's own work.
 MEMORY_PER_WORKER = 256 * 2**20
 WORKERS_PER_CORE = 4  # a case is CPU-bound: more processes than this per core only wait

@@ -1,6 +1,6 @@
 """Where the adaptive drive identifies T2, and where the paper's reset scheme falls short.
 
-    python tests/findings/adaptive.py      # prints the README's table (about 15 s)
+    python tests/findings/adaptive.py      # prints the documentation's table (about 15 s)
 
 ``scenarios/adaptive.yaml`` (Table 7's MNEKF in the loop, NEKF1 and NEKF3 reset at the known
 change at 3 s, NEKF2 running on) with the true T2 before and after the change varied. Each

@@ -1,6 +1,6 @@
 """How well the default filter settings identify T2 on recordings nobody tuned them for.
 
-    python tests/findings/identification.py      # prints the README's two tables (about 40 s)
+    python tests/findings/identification.py      # prints the documentation's two tables (about 40 s)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed

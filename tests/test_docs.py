@@ -1,0 +1,40 @@
+"""The documentation site: built strictly, its scenario-key reference complete."""
+
+from __future__ import annotations
+
+import inspect
+import subprocess
+import sys
+
+from pydantic import BaseModel
+
+from conftest import ROOT
+import cosim.scenario.schema as schema
+
+
+def schema_models():
+    return [m for m in vars(schema).values()
+            if inspect.isclass(m) and issubclass(m, BaseModel) and m.__module__ == schema.__name__]
+
+
+def test_every_scenario_key_has_a_description():
+    """The reference page is generated from these: a key without one would be a blank cell."""
+    missing = [f"{m.__name__}.{name}" for m in schema_models() for name, f in m.model_fields.items()
+               if not (f.description and f.description.strip())]
+    assert not missing, f"give these schema fields an attribute docstring: {missing}"
+
+
+def test_the_site_builds_strictly_with_every_key_and_command(tmp_path):
+    completed = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", tmp_path / "site"],
+                               cwd=ROOT, capture_output=True, text=True, env={"NO_MKDOCS_2_WARNING": "1",
+                                                                              "PATH": "/usr/bin:/bin"})
+    assert completed.returncode == 0, completed.stderr
+    keys = (tmp_path / "site" / "reference" / "scenario-keys" / "index.html").read_text()
+    for model in schema_models():
+        for name, field in model.model_fields.items():
+            assert f"<code>{field.alias or name}</code>" in keys, (model.__name__, name)
+    cli = (tmp_path / "site" / "reference" / "cli" / "index.html").read_text()
+    for command in ("init", "run", "check", "sweep", "claims", "export-estimator", "build-fmu"):
+        assert f"cosim {command}" in cli
+    api = (tmp_path / "site" / "reference" / "api" / "index.html").read_text()
+    assert "InnovationMonitor" in api and "fused_T2_std" in api
