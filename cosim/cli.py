@@ -55,8 +55,7 @@ def project_path(relative: str) -> Path:
 def _build_fmu(args: argparse.Namespace) -> int:
     import importlib.util
 
-    from .compiler import BuildOptions, ModelError, build_fmu
-    from .compiler.build import missing_build_tools
+    from .compiler.packaging import missing_build_tools
 
     # said before any work: an installed wheel has neither the modelica extra nor, maybe, a compiler
     absent = [name for name in ("rumoca", "sympy") if importlib.util.find_spec(name) is None]
@@ -67,6 +66,8 @@ def _build_fmu(args: argparse.Namespace) -> int:
     if missing:
         raise UserError(f"rebuilding FMUs needs CMake and a C compiler; not on PATH: {' and '.join(missing)} "
                         "(Debian: apt-get install cmake gcc); the prebuilt FMUs need neither")
+    from .compiler import BuildOptions, ModelError, build_fmu
+
     roots = tuple(Path(p) for p in args.modelica_path)
     for root in roots:
         if not root.is_dir():

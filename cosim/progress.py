@@ -10,8 +10,6 @@ from __future__ import annotations
 import sys
 import time as clock
 
-from tqdm import tqdm
-
 LINE_EVERY_S = 5.0
 
 
@@ -27,8 +25,12 @@ class Progress:
         self.lines = enabled is None and not terminal
         self.done = 0
         self.started = self._last_line = clock.perf_counter()
-        self.bar = tqdm(total=total, desc=name, unit=f" {unit}", file=sys.stderr, mininterval=0.5,
-                        dynamic_ncols=True) if terminal else None
+        self.bar = None
+        if terminal:  # tqdm imported here: a run into a log never needs it
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=name, unit=f" {unit}", file=sys.stderr, mininterval=0.5,
+                            dynamic_ncols=True)
         if self.lines and total and announce:
             self._write(f"{name}: {total} {unit} to go")
 

@@ -112,6 +112,28 @@ def test_the_right_shaft_passes(tmp_path, drive, T2_factor):
     assert result.identified[0].endswith("the model fits the data (innovation test)")
 
 
+def test_no_false_alarm_on_the_right_shaft_over_profiles_noise_and_loads(tmp_path):
+    """54 recordings whose model fits (both controllers, all three profiles, gentle ones too,
+    speed noise 1e-4 to 1e-2 pu, T2 0.5, 2 and 6.5 T2N): the test passes on every one. (Measured
+    margins: worst NIS 0.78 of its bound, worst correlation -0.01 against +0.11.)"""
+    failed = []
+    for controller in ("state", "pi"):
+        for profile in ("reversals", "staircase", "trapezoid"):
+            for noise in (1e-4, 1e-3, 1e-2):
+                for factor in (0.5, 2.0, 6.5):
+                    folder = tmp_path / f"{controller}-{profile}-{noise}-{factor}"
+                    folder.mkdir()
+                    log = folder / "log.csv"
+                    synthetic.bench_log(factor * T2N, 8.0, noise, 11, controller=controller,
+                                        profile=profile).to_csv(log, index=False)
+                    run_scenario(TEMPLATE, [f"plant.recording={log}"], out=folder / "run", figures=False)
+                    identification = json.loads((folder / "run" / "run.json").read_text())["identification"]
+                    if not identification["innovations"]["consistent"]:
+                        failed.append((controller, profile, noise, factor,
+                                       identification["innovations"]["estimators"]["MNEKF"]))
+    assert not failed
+
+
 @pytest.mark.parametrize("backend", ["numpy", "native"])
 def test_every_estimator_and_backend_tests_the_same_innovations(backend):
     """The online NEKF and MNEKF on either backend feed the monitor the innovations and

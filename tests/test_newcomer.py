@@ -77,3 +77,24 @@ def test_duplicate_axis_values_and_cases_are_errors_at_their_key(tmp_path):
         study = write(tmp_path / f"{name}.yaml", {"name": name, "base": "base.yaml", **spec})
         completed = cosim("sweep", study, "--out", tmp_path / name, "--workers", "0")
         assert completed.returncode == 2 and key in completed.stderr, completed.stderr
+
+
+def test_without_the_modelica_extra_the_estimator_still_exports_and_build_fmu_says_what_it_needs(tmp_path):
+    """An installation without rumoca and sympy (the wheel without its modelica extra)."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    def without_extra(*args):
+        code = ("import sys; sys.modules['sympy'] = None; sys.modules['rumoca'] = None; "
+                "from cosim.cli import main; sys.exit(main(sys.argv[1:]))")
+        return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True,
+                              cwd=tmp_path)
+
+    exported = without_extra("export-estimator", ROOT / "scenarios" / "identify.yaml", "--output", tmp_path / "e.fmu")
+    assert exported.returncode == 0 and (tmp_path / "e.fmu").is_file(), exported.stderr
+    build = without_extra("build-fmu", "--model", "TwoMassDrive.Plant", "--modelica-path", ROOT / "modelica",
+                          "--output", tmp_path / "p.fmu")
+    assert build.returncode == 2 and build.stderr.count("\n") == 1, build.stderr
+    assert "modelica extra" in build.stderr and "pip install" in build.stderr

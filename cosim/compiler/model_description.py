@@ -5,7 +5,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
-from .codegen import ScalarVariable, c_double
+from .variables import ScalarVariable, c_double
 
 # Base-unit exponents of the units the per-unit drive models use; others are
 # declared without a BaseUnit (allowed by FMI 2.0).

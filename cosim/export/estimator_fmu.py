@@ -37,8 +37,8 @@ import numpy as np
 
 import estimators.native as native
 
-from ..compiler.build import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
-from ..compiler.codegen import ScalarVariable, c_double
+from ..compiler.packaging import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
+from ..compiler.variables import ScalarVariable, c_double
 from ..compiler.model_description import FmuDescription, build_description_xml, model_description_xml
 
 NATIVE_DIR = Path(native.__file__).resolve().parent  # the kernel's C sources, installed with the package

@@ -23,7 +23,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from ..compiler.codegen import c_double
+from ..compiler.variables import c_double
 from .estimator_fmu import ExportError
 
 NS = {

@@ -136,5 +136,8 @@ def _readme(template: str, spec: Template) -> str:
         "",
         *[f"    {line}" if line else "" for line in header],
         "",
+        "Other templates: `cosim init FOLDER --template NAME`, NAME one of "
+        + ", ".join(f"`{name}` ({t.purpose})" for name, t in TEMPLATES.items()) + ".",
+        "",
     ]
     return "\n".join(lines)
