@@ -67,7 +67,7 @@ def _default(field) -> str:
 
 
 def scenario_keys() -> str:
-    from cosim.scenario.schema import Scenario
+    from cosim.scenario.schema import Scenario, key_descriptions
 
     lines = ["# Scenario keys", "",
              "Generated from the schema (`cosim/scenario/schema.py`) at every build of this site; each",
@@ -82,9 +82,10 @@ def scenario_keys() -> str:
         title = model.__name__.lstrip("_")
         lines += [f"## {title}", "", f"At: {where}.", "",
                   "| key | type | default | description |", "|---|---|---|---|"]
+        descriptions = key_descriptions(model)
         for name, field in model.model_fields.items():
             key = field.alias or name
-            description = (field.description or "").replace("|", "\\|").replace("\n", " ")
+            description = (descriptions.get(name) or field.description or "").replace("|", "\\|").replace("\n", " ")
             lines.append(f"| `{key}` | {_type_text(field.annotation)} | {_default(field)} | {description} |")
             for inner in _models(field.annotation):
                 queue.append((inner, f"`{key}` of {title}"))

@@ -78,11 +78,14 @@ class MultipleModelEstimator(Reporting):
         self.n = self.initial_states.shape[0]
         self.resets = self._validate_resets(resets)
         self.backend = resolve_backend(backend)
+        self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets)
         self._native = self._native_engine() if self.backend == "native" else None
         self._online = self._start(1) if self._native is None else None
         self._sample = 0
         self._last: Estimate | None = None  # the numpy path's last online estimate
-        self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets)
+        if self._native is not None:
+            # the kernel's step bound on the instance: a sample costs one Python call, not two
+            self.step = self._native.step
 
     @property
     def member_names(self) -> list[str]:

@@ -19,8 +19,8 @@ def schema_models():
 
 def test_every_scenario_key_has_a_description():
     """The reference page is generated from these: a key without one would be a blank cell."""
-    missing = [f"{m.__name__}.{name}" for m in schema_models() for name, f in m.model_fields.items()
-               if not (f.description and f.description.strip())]
+    missing = [f"{m.__name__}.{name}" for m in schema_models() for name in m.model_fields
+               if not schema.key_descriptions(m).get(name, "").strip()]
     assert not missing, f"give these schema fields an attribute docstring: {missing}"
 
 

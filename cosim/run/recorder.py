@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .textformat import csv_rows
+
 
 class Recorder:
     """Append rows of ``len(columns)`` floats; ``rows`` counts what has been recorded."""
@@ -103,16 +105,13 @@ class RawTable:
 
 
 def write_csv(path: Path, columns: list[str], data: RawTable) -> None:
-    """Every value with 17 significant digits (round-trip exact); a NaN is an empty field.
-
-    Formatted by Python's own ``%`` over small blocks: numpy's savetxt into a StringIO kept
-    growing the process's memory over a long run (hundreds of MiB for an hour).
-    """
-    with open(path, "w", newline="") as handle:
-        handle.write(",".join(columns) + "\n")
-        for block in data.chunks(2048):
-            lines = [",".join(["%.17g" % value for value in row]) for row in block.tolist()]
-            handle.write(("\n".join(lines) + "\n").replace("nan", ""))
+    """Every value with 17 significant digits (``%.17g``, round-trip exact); a NaN is an
+    empty field. Formatted block by block (:func:`cosim.run.textformat.csv_rows`, in C
+    when built), so the memory stays flat however long the run."""
+    with open(path, "wb") as handle:
+        handle.write((",".join(columns) + "\n").encode("utf-8"))
+        for block in data.chunks(8192):
+            handle.write(csv_rows(block))
 
 
 def write_parquet(path: Path, columns: list[str], data: RawTable) -> None:

@@ -70,7 +70,10 @@ def _T2N(info: ValidationInfo) -> float:
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False, use_attribute_docstrings=True)
+    # The attribute docstrings are the keys' documentation (:func:`key_descriptions`), read
+    # when the documentation is built: pydantic's use_attribute_docstrings would parse this
+    # module's source at every import, a tenth of what loading a scenario costs.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False, allow_inf_nan=False)
 
 
 def _not_a_boolean(value):
@@ -767,3 +770,23 @@ class Scenario(Strict):
     @property
     def samples(self) -> int:
         return int(round(self.duration / self.step)) + 1
+
+
+def key_descriptions(model: type[BaseModel]) -> dict[str, str]:
+    """The attribute docstring of every field of ``model`` (the string literal right after
+    its annotation, in its class or a base class), by field name; what the documentation's
+    scenario-key reference shows."""
+    import inspect
+    import textwrap
+
+    found: dict[str, str] = {}
+    for cls in reversed(model.__mro__):
+        if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or cls.__module__ != __name__:
+            continue
+        body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+        for statement, following in zip(body, body[1:]):
+            if (isinstance(statement, ast.AnnAssign) and isinstance(statement.target, ast.Name)
+                    and isinstance(following, ast.Expr) and isinstance(following.value, ast.Constant)
+                    and isinstance(following.value.value, str)):
+                found[statement.target.id] = inspect.cleandoc(following.value.value)
+    return {name: found[name] for name in model.model_fields if name in found}

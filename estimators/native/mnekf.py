@@ -58,19 +58,29 @@ class NativeMNEKF:
         online.reset_samples, online.reset_masks = self._schedule()
         self.online = online
         self._block = self.record.block
+        self.step = self._stepper()
 
     def _diverged(self, status: int):
         sample = self.online.sample
         raise FilterDivergedError(self.estimator.member_names[self.online.failed], sample,
                                   sample * self.estimator.config.Ts, REASONS[status])
 
-    def step(self, u: float, y: float) -> Estimate:
-        """One sample (resets due included); the estimate after its measurement update."""
-        status = lib.mnekf_online_step(self.online, u, y)
-        if status:
-            self._diverged(status)
-        self.estimator.innovation_monitor.add(self.arrays["innovation"], self.arrays["S"])
-        return Estimate.from_block(self._block.copy(), self.n)
+    def _stepper(self):
+        """``step(u, y)``: one sample (resets due included), the estimate after its
+        measurement update. Everything it touches is bound once: per sample, the C call,
+        the innovations to the monitor and the estimate's copy, nothing looked up."""
+        online, advance, block, n = self.online, lib.mnekf_online_step, self._block, self.n
+        monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
+        estimate, diverged = Estimate.from_block, self._diverged
+
+        def step(u: float, y: float) -> Estimate:
+            status = advance(online, u, y)
+            if status:
+                diverged(status)
+            monitor(innovation, S)
+            return estimate(block.copy(), n)
+
+        return step
 
     def last_estimate(self) -> Estimate | None:
         """The estimate of the last online sample (a copy), or None before the first."""

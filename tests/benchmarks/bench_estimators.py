@@ -110,6 +110,29 @@ def c_limits() -> dict:
     return {(d, int(n)): float(us) for d, n, us in (line.split() for line in text.splitlines())}
 
 
+def online_step_us(config: FilterConfig, initial, u, y, backend: str, repeats: int) -> float:
+    """µs per ``MNEKF.step`` through the public API (a fresh estimator each repeat)."""
+    def online():
+        estimator = MNEKF(config, initial, backend=backend)
+        for k in range(len(u)):
+            estimator.step(u[k], y[k])
+
+    return median_time(online, len(u), repeats) * 1e6
+
+
+def initial_T2(n: int) -> np.ndarray:
+    return np.linspace(6.5, 0.5, n) * T2N if n > 1 else np.array([0.5 * T2N])
+
+
+def step_figures(samples: int = 2000, repeats: int = 5, sizes=(1, 3, 6)) -> dict:
+    """``{n: (public API µs, C loop µs)}`` of the closed-form ZOH MNEKF the scenarios use."""
+    data = simulate(3 * T2N, samples * 0.005)
+    u, y = data.me[:samples], data.measured_w1(0.002, seed=1)[:samples]
+    limits, config = c_limits(), FilterConfig()
+    return {n: (online_step_us(config, initial_T2(n), u, y, "native", repeats), limits.get(("zoh", n), float("nan")))
+            for n in sizes}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2000)
@@ -126,14 +149,9 @@ def main() -> None:
     for discretisation in ("zoh", "euler"):
         config = FilterConfig(discretisation=discretisation)
         for n in SIZES:
-            initial = np.linspace(6.5, 0.5, n) * T2N if n > 1 else np.array([0.5 * T2N])
-            steps = {}
-            for backend in ("native", "numpy"):
-                def online(backend=backend):
-                    estimator = MNEKF(config, initial, backend=backend)
-                    for k in range(len(u)):
-                        estimator.step(u[k], y[k])
-                steps[backend] = median_time(online, len(u), args.repeats) * 1e6
+            initial = initial_T2(n)
+            steps = {backend: online_step_us(config, initial, u, y, backend, args.repeats)
+                     for backend in ("native", "numpy")}
             theirs = filterpy_time(config, initial, u, y, args.repeats) * 1e6
             replay_estimator = MNEKF(config, initial, backend="native")
             replay = median_time(lambda: replay_estimator.run(U, Y), 500 * runs, args.repeats) * 1e6

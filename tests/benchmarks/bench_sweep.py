@@ -1,8 +1,14 @@
 """Benchmark: `cosim sweep scenarios/extended.yaml` as users run it, and with 1 and 2 workers.
 
     python tests/benchmarks/bench_sweep.py [--repeats R] [--study scenarios/claims.yaml]
+    python tests/benchmarks/bench_sweep.py --cpu scenarios/claims.yaml     # CPU-seconds per case
 
-``--study`` benchmarks another study the same way (the claims map: 4608 cases).
+``--study`` benchmarks another study the same way (the claims map: 4608 cases). ``--cpu``
+runs a study once with ``--workers 2`` and prints the CPU-seconds (user + system of the
+command, its scheduler and its workers) per case.
+
+The whole command, each time into a fresh folder, is also given as a ratio to the floor
+``python -c "import numpy, fmpy"`` started the same way (:mod:`reference`).
 
 For the default (no ``--workers``: serial when the study is smaller than a cluster's
 start-up) and for 1 and 2 Dask workers: the wall time of the whole command (cluster start
@@ -15,14 +21,17 @@ from __future__ import annotations
 import argparse
 import resource
 import shutil
-import subprocess
+import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reference import cosim, floor_seconds, timed  # noqa: E402
 
 
 def worker_peak_kib() -> int:
@@ -30,16 +39,28 @@ def worker_peak_kib() -> int:
 
 
 def command_seconds(study: Path, workers: int | None, repeats: int) -> float:
+    """Median wall seconds of the whole command, each run into a fresh folder (after a warm-up)."""
     times = []
-    for _ in range(repeats):
+    for _ in range(repeats + 1):
         folder = Path(tempfile.mkdtemp())
-        extra = [] if workers is None else ["--workers", str(workers)]
-        start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out", str(folder), *extra],
-                       check=True, capture_output=True, cwd=ROOT)
-        times.append(time.perf_counter() - start)
+        extra = [] if workers is None else ["--workers", workers]
+        times.append(timed(cosim("sweep", study, "--out", folder, *extra))[0])
         shutil.rmtree(folder, ignore_errors=True)
-    return sorted(times)[len(times) // 2]
+    return statistics.median(times[1:])
+
+
+def sweep_figures(study: Path = ROOT / "scenarios" / "extended.yaml", repeats: int = 3) -> dict:
+    """The whole command as users run it and the floor, medians of ``repeats``."""
+    return {"floor": floor_seconds(repeats), "command": command_seconds(study, None, repeats)}
+
+
+def cpu_per_case(study: Path, workers: int = 2) -> dict:
+    """CPU-seconds per case of one run of the study on ``workers`` Dask workers."""
+    folder = Path(tempfile.mkdtemp())
+    wall, cpu = timed(cosim("sweep", study, "--out", folder, "--workers", workers))
+    cases = len(pd.read_csv(folder / "sweep.csv"))
+    shutil.rmtree(folder, ignore_errors=True)
+    return {"cases": cases, "wall": wall, "cpu": cpu, "cpu_per_case": cpu / cases}
 
 
 def main() -> None:
@@ -50,15 +71,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--study", default="scenarios/extended.yaml", help="study file (default scenarios/extended.yaml)")
+    parser.add_argument("--cpu", metavar="STUDY", help="only the CPU-seconds per case of STUDY on 2 workers")
     args = parser.parse_args()
+    if args.cpu:
+        figures = cpu_per_case((ROOT / args.cpu).resolve())
+        print(f"{args.cpu}, --workers 2: {figures['cases']} cases in {figures['wall']:.1f} s wall, "
+              f"{figures['cpu']:.1f} CPU-s, {figures['cpu_per_case']:.4f} CPU-s per case")
+        return
     study = (ROOT / args.study).resolve()
+    floor = floor_seconds(args.repeats)
+    print(f"floor `python -c \"import numpy, fmpy\"`: {floor:.2f} s (median of {args.repeats})")
     print(f"{study.relative_to(ROOT)}, medians of {args.repeats}")
     print(f"{'workers':>8} {'command [s]':>12} {'sweep [s]':>10} {'runs':>5} {'runs/s':>7} {'worker peak RSS [MiB]':>22}")
     folder = Path(tempfile.mkdtemp())
     result = run_sweep(study, out=folder / "default", progress=False)
     where = "(in process)" if result.detail.find("serial") >= 0 else "(local cluster)"
-    print(f"{'default':>8} {command_seconds(study, None, args.repeats):12.2f} {result.wall_time:10.2f} "
-          f"{result.executed:>5} {result.executed / result.wall_time:7.1f} {where:>22}")
+    command = command_seconds(study, None, args.repeats)
+    print(f"{'default':>8} {command:12.2f} {result.wall_time:10.2f} "
+          f"{result.executed:>5} {result.executed / result.wall_time:7.1f} {where:>22}   "
+          f"command / floor {command / floor:.1f}")
     for workers in (1, 2):
         command = command_seconds(study, workers, args.repeats)
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
