@@ -52,7 +52,7 @@ def main() -> int:
         ours, theirs = (sorted(zipfile.ZipFile(w).namelist()) for w in (wheel, next((work / "from_sdist").glob("*.whl"))))
         if ours != theirs:
             sys.exit(f"the sdist's wheel differs in its files: {sorted(set(ours) ^ set(theirs))}")
-        for needed in ("estimators/native/_kernel.abi3.so", "cosim/shipped/fmus/TwoMassPlant.fmu",
+        for needed in ("estimators/native/_kernel.abi3.so", "cosim/run/textformat/_rows.abi3.so", "cosim/shipped/fmus/TwoMassPlant.fmu",
                        "cosim/shipped/scenarios/identify_recording.yaml", "cosim/shipped/scenarios/data/bench_log.csv"):
             if needed not in ours:
                 sys.exit(f"the wheel lacks {needed}")

@@ -58,6 +58,18 @@ def test_the_native_kernel_compiles_as_strict_c99(tmp_path):
 
 
 @needs_cc
+@pytest.mark.parametrize("int128", [True, False], ids=["with __int128", "without (MSVC's case)"])
+def test_the_csv_formatter_compiles_as_strict_c99(tmp_path, int128):
+    for name in ("rows.c", "rows.h"):
+        shutil.copy(ROOT / "cosim" / "run" / "textformat" / name, tmp_path / name)
+    source = tmp_path / "rows.c"
+    if not int128:  # the fallback branch: every value through snprintf
+        source.write_text(source.read_text().replace("#if defined(__SIZEOF_INT128__)", "#if 0"))
+    completed = compile_strict(source, tmp_path)
+    assert completed.returncode == 0, completed.stderr
+
+
+@needs_cc
 @pytest.mark.parametrize("which", ["TwoMassDrive", "TwoMassPlant", "TwoMassController", "AdaptiveController",
                                    "AdaptiveDrive", "SITwoInertias", "estimator", "fmi3", "me"])
 def test_every_fmus_sources_compile_as_strict_c99(tmp_path, exported, which):

@@ -234,15 +234,33 @@ class FmuRuntime:
             else:
                 self._accessor(kind, "set")([vr], [to_fmu(kind, values[places[-1][0]])])
 
+    def stepper(self):
+        """:meth:`do_step` as a function ``(time, step)`` with what it calls bound once: for
+        an FMI 2.0 Co-Simulation FMU, fmpy's own ``fmi2DoStep`` of the library on the
+        instance, without fmpy's per-call wrapper (the loop calls it every sample)."""
+        if not (self.fmi_version.startswith("2") and type(self) is FmuRuntime):
+            return self.do_step
+        call, component = self._slave.dll.fmi2DoStep, self._slave.component
+
+        def step_fmi2(time: float, step: float) -> None:
+            status = call(component, time, step, 1)
+            if status > 1:  # above fmi2Warning
+                self._step_refused(time, status)
+
+        return step_fmi2
+
+    def _step_refused(self, time: float, status: int) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        raise PlantError(f"doStep at t = {time:.6g} s failed "
+                         f"({FMICallException(function='fmi2DoStep', status=status)})", self.log)
+
     def do_step(self, time: float, step: float) -> None:
         if self.fmi_version.startswith("2") and type(self) is FmuRuntime:
             # fmpy's own fmi2DoStep of the library, called without fmpy's per-call wrapper
             status = self._slave.dll.fmi2DoStep(self._slave.component, time, step, 1)
             if status > 1:  # above fmi2Warning
-                from fmpy.fmi1 import FMICallException
-
-                raise PlantError(f"doStep at t = {time:.6g} s failed "
-                                 f"({FMICallException(function='fmi2DoStep', status=status)})", self.log)
+                self._step_refused(time, status)
             return
         try:
             returned = self._slave.doStep(time, step)

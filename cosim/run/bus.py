@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 
 class Bus:
     """Names of the bus and their slots; the values live in the run's array."""
@@ -46,3 +48,16 @@ class Layout:
         start = len(self.columns)
         self.columns.extend(names)
         return slice(start, len(self.columns))
+
+
+def as_slice(indices) -> slice | np.ndarray:
+    """``indices`` as a slice where they are consecutive and ascending, else as an index
+    array: a copy through a slice costs about a third of one through an index array, and
+    the loop copies between the bus and the row several times a sample."""
+    array = np.asarray(indices, dtype=int).reshape(-1)
+    if not array.size:
+        return slice(0, 0)
+    first = int(array[0])
+    if first >= 0 and np.array_equal(array, np.arange(first, first + array.size)):
+        return slice(first, first + array.size)
+    return array

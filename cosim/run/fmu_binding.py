@@ -26,7 +26,7 @@ from ..fmi.mechanics import Mechanics, MechanicsError, plant_mechanics, to_per_u
 from ..fmi.runtime import InterfaceError
 from ..fmi.variables import parameter_problem
 from ..scenario import Document, Scenario
-from .bus import Bus
+from .bus import Bus, as_slice
 
 
 @dataclass
@@ -38,9 +38,11 @@ class Mapped:
     scale: np.ndarray
     offset: np.ndarray
     plain: bool = field(init=False)  # every scale 1 and offset 0: values pass unchanged
+    where: slice | np.ndarray = field(init=False)  # the slots as a slice where they are consecutive
 
     def __post_init__(self):
         self.plain = bool(np.all(self.scale == 1.0) and np.all(self.offset == 0.0))
+        self.where = as_slice(self.slots)
 
     @classmethod
     def of(cls, refs, slots, mappings) -> "Mapped":
@@ -58,7 +60,10 @@ class Mapped:
 
     def into(self, values: np.ndarray, out: np.ndarray) -> None:
         """:meth:`from_bus` written into ``out`` (a port's buffer), without a new array."""
-        np.take(values, self.slots, out=out)
+        if isinstance(self.where, slice):
+            out[:] = values[self.where]
+        else:
+            values.take(self.where, out=out)
         if not self.plain:
             out *= self.scale
             out += self.offset
@@ -66,9 +71,9 @@ class Mapped:
     def to_bus(self, read, values: np.ndarray) -> None:
         """Write FMU-side values ``read`` into their bus slots."""
         if self.plain:
-            values[self.slots] = read
+            values[self.where] = read
         else:
-            values[self.slots] = np.asarray(read) * self.scale + self.offset
+            values[self.where] = np.asarray(read) * self.scale + self.offset
 
     def subset(self, positions: list[int]) -> "Mapped":
         return Mapped([self.refs[i] for i in positions], self.slots[positions], self.scale[positions],

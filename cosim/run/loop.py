@@ -33,6 +33,7 @@ from estimators import FilterDivergedError
 
 from ..progress import Progress
 from ..scenario import Document, Scenario
+from .bus import as_slice
 from .plan import Plan, build_plan
 from .plant import PlantFailure
 
@@ -110,21 +111,26 @@ class SampleStepper:
         self.own_outputs = len(plan.output_slots) > 0  # most runs record none: skip the copy
         self.row = np.full(len(plan.layout.columns), np.nan)
         self.values = plan.new_values()
+        # the bus's slots as slices where they are consecutive (most are): cheaper copies
+        self.slots = tuple(as_slice(s) for s in (plan.signal_slots, plan.truth_slots, plan.output_slots,
+                                                  plan.measured_slots, plan.noisy_slots))
+        self.truth_row = self.row[self.columns[1]]  # a view: the stage writes the truth into the row
         # each estimator writes into its slice of this one row buffer, bound once
         self.estimators = [(b.estimator.row_writer(self.row[b.row]), self.row[b.row], b.u_slot, b.y_slot, b.fused)
                            for b in plan.estimators]
 
     def sample(self, k: int, t: float, signal_values: np.ndarray, noise: np.ndarray) -> None:
-        plan, row, values = self.plan, self.row, self.values
-        signal_columns, truth_columns, output_columns, measured_columns = self.columns
+        row, values, truth = self.row, self.values, self.truth_row
+        signal_columns, _, output_columns, measured_columns = self.columns
+        signal_slots, truth_slots, output_slots, measured_slots, noisy_slots = self.slots
         row[0] = t
-        row[signal_columns] = values[plan.signal_slots] = signal_values
+        row[signal_columns] = values[signal_slots] = signal_values
         self.stage.publish(k, t, values)
-        self.stage.truth(k, values, row[truth_columns])
-        values[plan.truth_slots] = row[truth_columns]
+        self.stage.truth(k, values, truth)
+        values[truth_slots] = truth
         if self.own_outputs:
-            row[output_columns] = values[plan.output_slots]
-        row[measured_columns] = values[plan.measured_slots] = values[plan.noisy_slots] + noise
+            row[output_columns] = values[output_slots]
+        row[measured_columns] = values[measured_slots] = values[noisy_slots] + noise
         for write, out, u_slot, y_slot, fused in self.estimators:
             write(values[u_slot], values[y_slot])
             values[fused] = out[:5]

@@ -28,7 +28,7 @@ from ..fmi import PlantError, Recording
 from ..scenario import Document, Scenario
 from ..scenario.complete import read_recording
 from ..scenario.schema import DEFAULT_OUTPUT_LIMIT
-from .bus import Bus
+from .bus import Bus, as_slice
 from .fmu_binding import FmuBinding, bind_fmus
 
 TRUTH = ("w1", "w2", "ms", "mL", "T2", "me")
@@ -57,6 +57,7 @@ class FmuStage:
         self.ports = [tuple(unit.runtime.port(mapped.refs, what) if mapped else None for mapped, what in (
             (unit.inputs, "setting inputs"), (unit.outputs, "reading outputs"), (unit.refresh, "setting inputs"),
             (unit.external, "setting inputs"))) for unit in units]
+        self.steppers = [unit.runtime.stepper() for unit in units]  # doStep with its call bound once
         self.parallel = parallel
         # the bus slot each TRUTH value is read from; -1 (the bus's NaN slot) where there is none
         sources = list(truth_slots)
@@ -68,7 +69,7 @@ class FmuStage:
         # the run at the sample it diverged, not as a complete run of astronomic numbers
         watched = [(bus.slots[name], unit.spec.limits.get(name, DEFAULT_OUTPUT_LIMIT), f"{unit.name}.{m.source}", name)
                    for unit in units for name, m in unit.spec.outputs.items()] if bus is not None else []
-        self.watch = np.array([w[0] for w in watched], dtype=int)
+        self.watch = as_slice([w[0] for w in watched])
         self.bounds = [float(w[1]) for w in watched]
         self.watched = [w[2:] for w in watched]
 
@@ -95,20 +96,11 @@ class FmuStage:
                     if outputs:
                         unit.outputs.to_bus(outputs.read(), values)
             for i, unit in enumerate(self.units):
-                runtime = unit.runtime
                 inputs, outputs, _, _ = self.ports[i]
-                while self.next_event[i] < len(unit.events) and unit.events[self.next_event[i]].sample <= k:
-                    event = unit.events[self.next_event[i]]
-                    runtime.set(event.refs, event.values, f"event at t = {t:g} s")
-                    if event.true_T2 is not None:
-                        self.true_T2 = event.true_T2
-                    self.next_event[i] += 1
-                if k > 0:
-                    for link in unit.links:
-                        value = link.scale * values[link.slot] + link.offset
-                        runtime.set([link.ref], [value], f"connection {link.label}")
-                        if link.true_T2 is not None:
-                            self.true_T2 = link.true_T2(value)
+                if unit.events:
+                    self._apply_events(i, k, t)
+                if unit.links and k > 0:
+                    self._apply_links(unit, values)
                 if inputs:
                     unit.inputs.into(values, inputs.values)
                     inputs.send()
@@ -117,6 +109,24 @@ class FmuStage:
         except PlantError as exc:
             raise PlantFailure(k, t, exc) from None
         self._check_outputs(k, t, values)
+
+    def _apply_events(self, i: int, k: int, t: float) -> None:
+        """The parameter events of FMU ``i`` due at sample ``k`` (they are in sample order)."""
+        unit = self.units[i]
+        while self.next_event[i] < len(unit.events) and unit.events[self.next_event[i]].sample <= k:
+            event = unit.events[self.next_event[i]]
+            unit.runtime.set(event.refs, event.values, f"event at t = {t:g} s")
+            if event.true_T2 is not None:
+                self.true_T2 = event.true_T2
+            self.next_event[i] += 1
+
+    def _apply_links(self, unit: FmuBinding, values: np.ndarray) -> None:
+        """The connections into ``unit``: the estimates of the previous sample, scaled."""
+        for link in unit.links:
+            value = link.scale * values[link.slot] + link.offset
+            unit.runtime.set([link.ref], [value], f"connection {link.label}")
+            if link.true_T2 is not None:
+                self.true_T2 = link.true_T2(value)
 
     def truth(self, k: int, values: np.ndarray, out: np.ndarray) -> None:
         out[:] = values[self.truth_sources]
@@ -127,14 +137,14 @@ class FmuStage:
         return {"T2"}
 
     def advance(self, k: int, t: float, Ts: float, values: np.ndarray) -> None:
-        for unit, (_, _, refresh, _) in zip(self.units, self.ports):
-            try:
+        try:
+            for unit, (_, _, refresh, _), step in zip(self.units, self.ports, self.steppers):
                 if refresh:
                     unit.refresh.into(values, refresh.values)
                     refresh.send()
-                unit.runtime.do_step(t, Ts)
-            except PlantError as exc:
-                raise PlantFailure(k + 1, t + Ts, exc) from None
+                step(t, Ts)
+        except PlantError as exc:
+            raise PlantFailure(k + 1, t + Ts, exc) from None
 
     def close(self) -> None:
         for unit in self.units:

@@ -7,7 +7,8 @@
    done here exactly in 128-bit integers: x = m 2^-k with m < 2^53, so x 10^s (s = 16 - E
    <= 22) is the integer N = m 10^s (< 2^127) over 2^k, and the 17 digits are N / 2^k
    rounded to nearest, ties to even, from the remainder. Every other value (subnormal,
-   tiny, huge) goes to snprintf, which rounds the same way. */
+   tiny, huge) goes to snprintf, which rounds the same way, and so does every value where
+   the compiler has no 128-bit integers (MSVC). */
 #include "rows.h"
 
 #include <math.h>
@@ -15,14 +16,19 @@
 #include <stdio.h>
 #include <string.h>
 
-typedef unsigned __int128 u128;
+#if defined(__SIZEOF_INT128__)
+__extension__ typedef unsigned __int128 u128; /* GCC and Clang on 64-bit targets */
 
 static const uint64_t TEN16 = 10000000000000000ULL, TEN17 = 100000000000000000ULL;
 
-static u128 TENS[23]; /* 10^0 ... 10^22, filled by csv_format_rows */
-static const char PAIRS[] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
-                            "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
-                            "8081828384858687888990919293949596979899";
+#define TEN19 ((u128)10000000000000000000ULL)
+static const u128 TENS[23] = { /* 10^0 ... 10^22 */
+    1ULL, 10ULL, 100ULL, 1000ULL,
+    10000ULL, 100000ULL, 1000000ULL, 10000000ULL,
+    100000000ULL, 1000000000ULL, 10000000000ULL, 100000000000ULL,
+    1000000000000ULL, 10000000000000ULL, 100000000000000ULL, 1000000000000000ULL,
+    10000000000000000ULL, 100000000000000000ULL, 1000000000000000000ULL, 10000000000000000000ULL,
+    TEN19 * 10, TEN19 * 100, TEN19 * 1000};
 
 /* The 17 digits of |x| and its decimal exponent E; 0 when x is outside the exact range. */
 static int seventeen_digits(double x, uint64_t *digits, int *exponent) {
@@ -48,6 +54,17 @@ static int seventeen_digits(double x, uint64_t *digits, int *exponent) {
     }
     return 0;
 }
+
+#else
+static int seventeen_digits(double x, uint64_t *digits, int *exponent) {
+    (void)x; (void)digits; (void)exponent;
+    return 0;
+}
+#endif
+
+static const char PAIRS[] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                            "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                            "8081828384858687888990919293949596979899";
 
 static char *format_value(double x, char *p) {
     if (isnan(x)) return p;
@@ -87,8 +104,6 @@ static char *format_value(double x, char *p) {
 
 size_t csv_format_rows(const double *values, size_t rows, size_t cols, char *out) {
     char *p = out;
-    TENS[0] = 1;
-    for (int s = 1; s < 23; s++) TENS[s] = TENS[s - 1] * 10;
     for (size_t i = 0; i < rows; i++) {
         for (size_t j = 0; j < cols; j++) {
             if (j) *p++ = ',';
