@@ -96,14 +96,23 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .run import ResultsFolderError, run_scenario
-    from .scenario import ScenarioError
+    from .run.figures import FigureProcess
 
+    # started before the run's own imports: the second process imports matplotlib while
+    # this one loads the scenario and steps the FMUs (ended unused if no figures are drawn)
+    figures = FigureProcess().start() if not args.no_figures and FigureProcess.worthwhile() else None
     try:
-        result = run_scenario(scenario_path(args.scenario), args.set or [], out=args.out, figures=False if args.no_figures else None,
-                              force=args.force)
-    except (ScenarioError, ResultsFolderError) as exc:
-        raise UserError(str(exc)) from None
+        from .run import ResultsFolderError, run_scenario
+        from .scenario import ScenarioError
+
+        try:
+            result = run_scenario(scenario_path(args.scenario), args.set or [], out=args.out,
+                                  figures=False if args.no_figures else None, force=args.force, figure_process=figures)
+        except (ScenarioError, ResultsFolderError) as exc:
+            raise UserError(str(exc)) from None
+    finally:
+        if figures is not None:
+            figures.cancel()
     print(result.table())
     result.warn()
     print(result.summary())

@@ -117,16 +117,17 @@ class Reporting:
         return lambda u, y: self.step_into(u, y, out)
 
     def trajectory_columns(self, trajectory: Trajectory, run: int | None = None) -> dict[str, np.ndarray]:
-        """The estimated columns of a replay (of run ``run`` of a batched one): name -> array."""
+        """The estimated columns of a replay (of run ``run`` of a batched one): name -> array,
+        ``(N,)``; of a batched replay with ``run=None``, ``(N, R)``: every run at once."""
         pick = (lambda a: a) if run is None else (lambda a: a[:, run])
         x, T2, members = pick(trajectory.x), pick(trajectory.T2), pick(trajectory.members)
-        out = {f"{self.name}.{f}": x[:, i] for i, f in enumerate(ESTIMATE_FIELDS[:4])}
+        out = {f"{self.name}.{f}": x[..., i] for i, f in enumerate(ESTIMATE_FIELDS[:4])}
         out[f"{self.name}.T2"] = T2
         weights, scores = pick(trajectory.weights), pick(trajectory.scores)
         for m, label in enumerate(self.member_labels):
             for i, f in enumerate(ESTIMATE_FIELDS[:4]):
-                out[f"{label}.{f}"] = members[:, m, i]
-            out[f"{label}.T2"] = 1.0 / members[:, m, INV_T2]
-            out[f"{label}.weight"] = weights[:, m]
-            out[f"{label}.score"] = scores[:, m]
+                out[f"{label}.{f}"] = members[..., m, i]
+            out[f"{label}.T2"] = 1.0 / members[..., m, INV_T2]
+            out[f"{label}.weight"] = weights[..., m]
+            out[f"{label}.score"] = scores[..., m]
         return out

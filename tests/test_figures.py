@@ -51,3 +51,44 @@ def test_figure3s_panels_show_the_settled_estimates(test4):
     assert visible(axes[4], time, columns["MNEKF.T2"] / T2N) > 0.2  # the T2 panel
     for ax, variable in zip(axes[:4], ("w1", "w2", "ms", "mL")):
         assert visible(ax, time, columns[variable]) > 0.5, variable
+
+
+def test_the_command_draws_in_a_second_process_the_same_figures_as_a_run_in_process(tmp_path):
+    """`cosim run` draws in a second process (started at once, matplotlib imported while the
+    FMUs step); the files are those of a run drawing in its own process, byte for byte."""
+    import subprocess
+    import sys
+
+    overrides = ["duration=2.0"]
+    run_scenario(ROOT / "scenarios" / "test4.yaml", overrides, out=tmp_path / "here")
+    completed = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(ROOT / "scenarios" / "test4.yaml"),
+                                "--set", *overrides, "--out", str(tmp_path / "there")], capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
+    here, there = (sorted((tmp_path / side / "figures").iterdir()) for side in ("here", "there"))
+    assert [p.name for p in here] == [p.name for p in there] == ["figure3.png", "figure4.png"]
+    for a, b in zip(here, there):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_figures_that_cannot_be_drawn_are_a_warning_of_a_run_that_keeps_its_results(tmp_path):
+    """matplotlib hidden from the figure process: the time series and metrics are written, the
+    run says in one line that its figures are missing and why."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    hidden = tmp_path / "hide" / "matplotlib"
+    hidden.mkdir(parents=True)
+    (hidden / "__init__.py").write_text("raise ImportError('matplotlib hidden by the test')\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path / "hide"), str(ROOT)]))
+    completed = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(ROOT / "scenarios" / "test4.yaml"),
+                                "--set", "duration=1.0", "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                               env=env, cwd=tmp_path)
+    assert completed.returncode == 0, completed.stderr
+    assert "warning: the figures could not be drawn: " in completed.stderr
+    assert "matplotlib hidden by the test" in completed.stderr
+    status = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert status["complete"] and status["figures"] == []
+    assert any("figures could not be drawn" in p for p in status["problems"])
+    assert (tmp_path / "out" / "timeseries.csv").exists() and (tmp_path / "out" / "metrics.json").exists()

@@ -30,6 +30,10 @@ from .fmu_logging import LOGS, dispatcher, instantiate2
 from .variables import ACCESSORS, VariableTable, to_fmu
 
 
+def _needed_to_run(name: str) -> bool:
+    return not name.startswith(("sources/", "documentation/"))
+
+
 class FmuRuntime:
     """An instantiated, initialised co-simulation FMU with name-resolved access."""
 
@@ -48,7 +52,8 @@ class FmuRuntime:
         self._tabulate()  # variables, arrays, unmapped: see VariableTable
         self.log: list[str] = []
         self.instance_name = instance_name
-        self._directory = extract(str(self.path))
+        # what runs: the binaries, the resources and the description, not the C sources
+        self._directory = extract(str(self.path), include=_needed_to_run)
         self._slave = None
         try:
             probe_binary(self.path, Path(self._directory), self.description, self.identifier)

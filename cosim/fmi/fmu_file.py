@@ -55,11 +55,22 @@ def probe_binary(path: Path, directory: Path, description, identifier: str) -> N
         raise PlantError(_PROBED[key])
 
 
+_DESCRIPTIONS: dict[tuple, object] = {}
+
+
 def read_description(path: Path):
+    """fmpy's model description of the FMU file, parsed once per file (name, size, time) and
+    process: a sweep opens the same FMU for every trajectory. Treat it as read-only."""
     from fmpy import read_model_description
 
     try:
-        return read_model_description(str(path))
+        stat = Path(path).stat()
+        key = (str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
+        if key not in _DESCRIPTIONS:
+            if len(_DESCRIPTIONS) > 64:  # a process that reads many FMUs keeps the recent ones
+                _DESCRIPTIONS.clear()
+            _DESCRIPTIONS[key] = read_model_description(str(path))
+        return _DESCRIPTIONS[key]
     except Exception as exc:  # fmpy raises plain exceptions for broken archives
         raise PlantError(f"{path}: not a readable FMU ({exc})") from None
 

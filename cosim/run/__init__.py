@@ -2,90 +2,29 @@
 
 ``run_scenario(path)`` loads a scenario, builds its estimators and its plan, steps it
 and writes the results folder (:mod:`cosim.run.outputs`).
+
+The names below load on first use: importing a module of this package (the figure
+process imports :mod:`cosim.run.plots`) does not import the scenario schema and the
+whole run with it.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import time as clock
-from pathlib import Path
+import importlib
 
-from ..scenario import Document, Scenario, load_scenario
-from .estimators import build_estimators, close_estimators
-from .loop import Simulation, Stop
-from .folder import ResultsFolder, ResultsFolderError
-from .outputs import OutputWriter, Recorded, RunResult, files_read, write_failed_status
-from .recorder import Recorder, remove
+_WHERE = {
+    "run_scenario": "runner", "run_loaded": "runner", "results_folder": "runner",
+    "Simulation": "loop", "Stop": "loop", "RunResult": "outputs", "ResultsFolderError": "folder",
+}
+
+__all__ = sorted(_WHERE)
 
 
-def run_scenario(path: str | Path, overrides=(), out: str | Path | None = None, progress: bool | None = None,
-                 figures: bool | None = None, force: bool = False) -> RunResult:
-    scenario, document = load_scenario(path, list(overrides))
-    return run_loaded(scenario, document, out=out, progress=progress, figures=figures, force=force)
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def results_folder(scenario: Scenario, document: Document, out=None) -> Path:
-    """``--out`` as given, else the scenario's ``outputs.folder`` (relative to its file), else results/<name>."""
-    if out is not None:
-        return Path(out)
-    if scenario.outputs.folder:
-        return Path(document.file).resolve().parent / scenario.outputs.folder
-    return Path("results") / scenario.name
-
-
-def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, figures=None,
-               force: bool = False) -> RunResult:
-    """Run a loaded scenario into its results folder (see :mod:`cosim.run.folder`)."""
-    estimators = build_estimators(scenario, document)
-    try:
-        with ResultsFolder(results_folder(scenario, document, out), force, files_read(scenario, document)) as folder:
-            simulation = Simulation(scenario, document, estimators, progress=progress)
-            return _run(scenario, document, simulation, estimators, folder, figures)
-    finally:
-        close_estimators(estimators)
-
-
-def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figures) -> RunResult:
-    """Step, record and write into the staging folder; publish it whatever happened."""
-    raw = folder.staging / ".timeseries.raw"
-    recorder = Recorder(raw, simulation.layout.columns, scenario.outputs.chunk)
-    started = clock.perf_counter()
-    stop: Stop | None = None
-    try:
-        stop = simulation.execute(recorder)
-        data = recorder.close()
-    except KeyboardInterrupt:
-        stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user", interrupted=True)
-        data = recorder.close()
-    except OSError as exc:  # the recording itself cannot be written (a full disk)
-        recorder.abandon()
-        recorded = Recorded(simulation.layout.columns, None, None, clock.perf_counter() - started, {})
-        reason = f"recording failed near sample {recorder.rows} ({exc.strerror or exc})"
-        target, kept = _keep_failed(folder, scenario, recorded, reason, recorder.rows)
-        raise ResultsFolderError(f"{reason}; {target} holds no results{kept}") from None
-    finally:
-        simulation.close()
-    recorded = Recorded(simulation.layout.columns, data, stop, clock.perf_counter() - started, simulation.plant_info)
-    draw = scenario.outputs.figures if figures is None else figures
-    try:
-        result = OutputWriter(folder.staging, scenario, document, estimators, draw).write(recorded)
-    except (OSError, KeyboardInterrupt) as exc:
-        # the recording stays (its raw file), and run.json says what happened
-        reason = "interrupted while writing" if isinstance(exc, KeyboardInterrupt) else f"writing failed: {exc}"
-        target, kept = _keep_failed(folder, scenario, recorded, reason, len(data))
-        raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}{kept}") \
-            from None
-    remove(raw)  # only once every output exists
-    return dataclasses.replace(result, folder=folder.publish())
-
-
-def _keep_failed(folder: ResultsFolder, scenario, recorded: Recorded, reason: str, rows: int) -> tuple[Path, str]:
-    """A run whose outputs could not be written: its status written, its folder put where it
-    hides no complete earlier result; returns that folder and what the message adds."""
-    write_failed_status(folder.staging, scenario, recorded, reason, rows)
-    target = folder.publish_incomplete()
-    kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
-    return target, kept
-
-
-__all__ = ["ResultsFolderError", "RunResult", "Simulation", "Stop", "results_folder", "run_loaded", "run_scenario"]
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_WHERE])

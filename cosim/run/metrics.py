@@ -22,23 +22,65 @@ CHUNK = 65536  # rows per partial sum; the same in memory and when streaming fro
 
 def mean_absolute_errors(columns: dict[str, np.ndarray], labels: list[str], T2N: float) -> dict:
     """``{label: {variable: Delta or None}}`` from columns in memory (``w1`` ... truth,
-    ``LABEL.w1`` ... estimates); the same arithmetic as :func:`streamed_mean_absolute_errors`."""
-    names = [n for n in columns]
+    ``LABEL.w1`` ... estimates); the same arithmetic as :func:`streamed_mean_absolute_errors`
+    (each sum over at most ``CHUNK`` rows at a time, on the column differences), without
+    stacking the columns into a table first: a sweep scores tens of thousands of runs."""
     rows = len(next(iter(columns.values()))) if columns else 0
+    if rows > CHUNK:
+        return streamed_mean_absolute_errors(_Table(columns, rows), labels, T2N)
+    result = {}
+    seen = {v: v in columns and bool(np.any(~np.isnan(np.asarray(columns[v], dtype=float)))) for v in VARIABLES}
+    for label in labels:
+        result[label] = {}
+        for v in VARIABLES:
+            estimate = columns.get(f"{label}.{v}")
+            if estimate is None or not seen[v] or rows == 0:
+                result[label][v] = None
+                continue
+            difference = np.asarray(columns[v], dtype=float) - np.asarray(estimate, dtype=float)
+            result[label][v] = float(np.sum(np.abs(difference))) / rows * (1.0 / T2N if v == "T2" else 1.0)
+    return result
 
-    class _InMemory:
-        def __init__(self):
-            self.columns = names
 
-        def __len__(self):
-            return rows
+def batch_mean_absolute_errors(truth: dict[str, np.ndarray], estimates: dict[str, np.ndarray], labels: list[str],
+                               T2N: float) -> list[dict]:
+    """Eq. (15) of ``R`` runs at once: ``truth[v]`` is ``(R, N)``, ``estimates["LABEL.v"]``
+    ``(N, R)`` (a batched replay's columns); one :func:`mean_absolute_errors` result per run,
+    the same numbers: each run's differences laid out contiguously and summed along the run
+    (numpy's pairwise sum over the same ``N`` values in the same order)."""
+    runs, rows = next(iter(truth.values())).shape if truth else (0, 0)
+    if rows > CHUNK:  # the single-run path sums such runs chunk by chunk
+        return [mean_absolute_errors({**{v: t[r] for v, t in truth.items()},
+                                      **{n: e[:, r] for n, e in estimates.items()}}, labels, T2N) for r in range(runs)]
+    seen = {v: np.any(~np.isnan(t), axis=1) for v, t in truth.items()}
+    results = [{label: {} for label in labels} for _ in range(runs)]
+    for label in labels:
+        for v in VARIABLES:
+            estimate = estimates.get(f"{label}.{v}")
+            if estimate is None or v not in truth or rows == 0:
+                for result in results:
+                    result[label][v] = None
+                continue
+            sums = np.abs(np.subtract(truth[v], estimate.T, order="C")).sum(axis=1)
+            scale = 1.0 / T2N if v == "T2" else 1.0
+            for r, result in enumerate(results):
+                result[label][v] = float(sums[r]) / rows * scale if seen[v][r] else None
+    return results
 
-        def chunks(self, size):
-            stacked = np.stack([np.asarray(columns[n], dtype=float) for n in names], axis=1)
-            for start in range(0, rows, size):
-                yield stacked[start:start + size]
 
-    return streamed_mean_absolute_errors(_InMemory(), labels, T2N)
+class _Table:
+    """Columns in memory as the chunks :func:`streamed_mean_absolute_errors` reads."""
+
+    def __init__(self, columns: dict[str, np.ndarray], rows: int):
+        self.data, self.columns, self.rows = columns, list(columns), rows
+
+    def __len__(self) -> int:
+        return self.rows
+
+    def chunks(self, size):
+        stacked = np.stack([np.asarray(self.data[n], dtype=float) for n in self.columns], axis=1)
+        for start in range(0, self.rows, size):
+            yield stacked[start:start + size]
 
 
 def streamed_mean_absolute_errors(data, labels: list[str], T2N: float) -> dict:

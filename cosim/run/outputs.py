@@ -29,13 +29,12 @@ import yaml
 from ..scenario import Document, Scenario
 from . import metrics as metrics_module
 from .loop import Stop
-from .plots import figure3, figure4
+from .figures import MAX_PLOT_POINTS, FigureError, FigureJob, FigureProcess, draw
 from .recorder import RawTable, write_formats
 from .report import write_report
 from .trust import Identification, identify
 
 IN_MEMORY_VALUES = 5_000_000  # RunResult.columns is filled up to this many recorded values
-MAX_PLOT_POINTS = 20_000
 
 
 @dataclass
@@ -187,12 +186,14 @@ def mechanics_warnings(estimators, plant_info: dict) -> list[str]:
 class OutputWriter:
     """Writes the results folder of one run: time series, metrics, resolved scenario, figures, run.json."""
 
-    def __init__(self, folder: Path, scenario: Scenario, document: Document, estimators: list, figures: bool):
+    def __init__(self, folder: Path, scenario: Scenario, document: Document, estimators: list, figures: bool,
+                 figure_process: FigureProcess | None = None):
         self.folder = folder
         self.scenario = scenario
         self.document = document
         self.estimators = estimators
         self.figures = figures
+        self.figure_process = figure_process  # started by the caller: draws while the files are written
         self.identification = Identification()
 
     @property
@@ -200,6 +201,20 @@ class OutputWriter:
         return [label for estimator in self.estimators for label in estimator.labels]
 
     def write(self, recorded: Recorded) -> RunResult:
+        drawing = self.figures and len(recorded.data) > 0
+        job = self._figure_job(recorded) if drawing else None
+        process, self.figure_process = self.figure_process, None
+        if process is not None and job is not None:
+            process.submit(job)
+        elif process is not None:
+            process.cancel()
+        try:
+            return self._write(recorded, job, process)
+        finally:
+            if process is not None:
+                process.cancel()  # a failed write leaves no process behind
+
+    def _write(self, recorded: Recorded, job: FigureJob | None, process: FigureProcess | None) -> RunResult:
         data = recorded.data
         problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
         problems += self._clipped(recorded)
@@ -219,7 +234,12 @@ class OutputWriter:
         metrics = self._metrics(absolute, relative, reference, len(data), complete)
         resolved = yaml.safe_dump(resolved_scenario(self.scenario, self.document), sort_keys=False)
         (self.folder / "scenario.resolved.yaml").write_text(resolved)
-        figure_paths = self._figures(recorded) if self.figures and len(data) else []
+        figure_paths = []
+        if job is not None:
+            try:
+                figure_paths = process.result() if process is not None else draw(job)
+            except FigureError as exc:  # the time series and metrics stand; the run says what is missing
+                problems.append(str(exc))
         status = self._status(recorded, complete, figure_paths, problems)
         write_report(self.folder, status, metrics, self.identification.lines(), resolved, figure_paths)
         (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")  # last: the run's seal
@@ -282,21 +302,12 @@ class OutputWriter:
                                                                 for v in metrics_module.VARIABLES) + "\n")
         return metrics
 
-    def _figures(self, recorded: Recorded) -> list[Path]:
-        folder, scenario, data = self.folder / "figures", self.scenario, recorded.data
-        every = max(1, len(data) // MAX_PLOT_POINTS)
-        sample = data.strided(every)
-        plotted = {name: sample[:, i] for i, name in enumerate(recorded.columns)}
-        paths, formats = [], scenario.outputs.figure_formats
-        for estimator in self.estimators:
-            suffix = "" if estimator is self.estimators[0] else f"_{estimator.name}"
-            paths += figure3(folder / f"figure3{suffix}", plotted, estimator.name, estimator.member_labels, scenario.T2N,
-                             formats)
-        runs = [(label, plotted["time"], plotted[f"{label}.T2"]) for label in self.labels if f"{label}.T2" in plotted]
-        paths += figure4(folder / "figure4", runs, (plotted["time"], plotted["T2"]), scenario.T2N,
-                         title=f"{scenario.name}: identification of T2", formats=formats,
-                         fused=self.estimators[0].name if self.estimators else None)
-        return paths
+    def _figure_job(self, recorded: Recorded) -> FigureJob:
+        scenario = self.scenario
+        return FigureJob(folder=str(self.folder), raw=str(recorded.data.path), rows=len(recorded.data),
+                         columns=recorded.columns, scenario=scenario.name, T2N=scenario.T2N,
+                         formats=list(scenario.outputs.figure_formats),
+                         estimators=[(e.name, list(e.member_labels)) for e in self.estimators], labels=self.labels)
 
     def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> dict:
         scenario, stop = self.scenario, recorded.stop

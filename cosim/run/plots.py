@@ -35,14 +35,13 @@ def label_color(label: str, fused: str | None = None) -> str | None:
     return None
 
 
-def pyplot():
-    """matplotlib.pyplot on the non-interactive Agg backend (figures are files, never windows)."""
-    import matplotlib
+def subplots(figsize: tuple[float, float], *args, **kwargs):
+    """``(figure, axes)`` like pyplot's ``subplots``, on a bare matplotlib Figure: no pyplot
+    state, no interactive backend, and half the import (figures are files, never windows)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kwargs)
 
 
 def _stride(n: int) -> int:
@@ -182,7 +181,7 @@ def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
     """Write ``fig`` as ``stem.png`` (and ``stem.pdf`` when asked); returns the paths.
 
     PNG alone by default: a vector PDF costs as much again to write and is asked for by
-    ``outputs.figure_formats: [png, pdf]``. A figure made with pyplot is closed after.
+    ``outputs.figure_formats: [png, pdf]``.
     """
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -191,8 +190,4 @@ def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
         # PNG: light compression (the files are twice as large, the encoding several times faster)
         fig.savefig(path, dpi=100, pil_kwargs={"compress_level": 1}) if fmt == "png" else fig.savefig(path)
         paths.append(path)
-    if "matplotlib.pyplot" in __import__("sys").modules:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
     return paths

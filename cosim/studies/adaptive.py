@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from ..run import run_scenario
-from ..run.plots import pyplot, save_figure
+from ..run.plots import save_figure, subplots
 from ..scenario import ScenarioError, load_scenario
 
 WITHIN = 0.05  # identified: |T2 / T2_true - 1| <= 5 %
@@ -220,9 +220,8 @@ def _figure8(stem: Path, scenario, plan: list[Variant], results: dict) -> list[P
     shown = [(plan[0].name, results[plan[0].name], plan[0].estimator, "C3"),
              (f"NEKF{kept}", results[f"NEKF{kept}"], f"NEKF{kept}", "C0")]
     ideal = results["ideal"].columns
-    plt = pyplot()
     panels = (("w1", "ω1 [pu]"), ("w2", "ω2 [pu]"), ("ms", "ms [pu]"), ("me", "me [pu]"), ("T2", "T2/T2N [-]"))
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 11), sharex=True)
+    fig, axes = subplots((8, 11), len(panels), 1, sharex=True)
     for ax, (variable, label) in zip(axes, panels):
         if variable == "T2":
             ax.plot(ideal["time"], ideal["T2"] / scenario.T2N, color="0.4", lw=1.0, label="true T2")

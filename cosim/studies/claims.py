@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from ..run.metrics import VARIABLES
-from ..run.plots import pyplot, save_figure
+from ..run.plots import save_figure, subplots
 from .figure5 import T2_factor, claims as figure5_claims
 
 TESTS = ("test1", "test2", "test3", "test4")
@@ -171,8 +171,7 @@ def summarise(cases: pd.DataFrame, settings: pd.DataFrame | None, axes: list[str
 def claims_figure(stem: Path, cases: pd.DataFrame, summary: dict, formats=("png",)) -> list[Path]:
     """For each per-case claim a map of the fraction where it holds over its two most
     telling axes (the other axes marginalised)."""
-    plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(11, 9), squeeze=False)
+    fig, axes = subplots((11, 9), 2, 2, squeeze=False)
     for ax, claim in zip(axes.flat, CASE_CLAIMS):
         pair = summary[claim]["telling_axes"]
         if len(pair) < 2:

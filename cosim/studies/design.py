@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from ..run.plots import pyplot, save_figure
+from ..run.plots import save_figure, subplots
 from .figure5 import matrices
 
 
@@ -151,8 +151,7 @@ def table(options: list[Option]) -> str:
 
 
 def figure(stem: Path, options: list[Option], choice: Option | None, max_error: float) -> list[Path]:
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = subplots((7, 4.5))
     ns = [o.n for o in options]
     ax.plot(ns, [o.mean_error for o in options], "o-", label="mean ΔT2 over the interval")
     ax.plot(ns, [o.worst_error for o in options], "s--", label="worst ΔT2")

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from ..run.metrics import VARIABLES
-from ..run.plots import pyplot, save_figure
+from ..run.plots import save_figure, subplots
 
 T2_AXIS = "plant.parameters.T2"
 SET_AXIS = "estimators[0].initial_T2"
@@ -80,11 +80,10 @@ def claims(error: pd.DataFrame) -> list[dict]:
 
 
 def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test", formats=("png",)) -> list[Path]:
-    plt = pyplot()
     ns = np.array(error.index)
     T2 = np.array(error.columns, dtype=float)
     values = error.to_numpy()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig, axes = subplots((15, 4.5), 1, 3)
     image = axes[0].pcolormesh(T2, ns, values, shading="nearest", cmap="viridis")
     fig.colorbar(image, ax=axes[0], label="ΔT2 [-]")
     axes[0].set_xlabel("true T2 / T2N")

@@ -151,11 +151,22 @@ def expand(study: Study) -> list[Case]:
 
 def case_document(base: Document, case: Case) -> Document:
     """The base scenario with the case's values set (as ``--set`` would)."""
-    document = Document(data=copy.deepcopy(base.data), file=base.file, lines=dict(base.lines),
-                        override_origin="the study")
+    document = Document(data=_copy(base.data), file=base.file, lines=dict(base.lines), override_origin="the study")
     for key, value in case.values.items():
-        set_value(document, key, copy.deepcopy(value))
+        set_value(document, key, _copy(value))
     return document
+
+
+def _copy(value):
+    """A deep copy of YAML data (mappings, lists, scalars): what ``copy.deepcopy`` makes,
+    several times faster (a study of thousands of cases copies its base for every one)."""
+    if isinstance(value, dict):
+        return {key: _copy(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_copy(item) for item in value]
+    if isinstance(value, (str, int, float, bool, type(None))):
+        return value
+    return copy.deepcopy(value)  # anything else YAML or a study may hold
 
 
 def case_scenario(base: Document, case: Case) -> tuple[Scenario, Document]:

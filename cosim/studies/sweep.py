@@ -20,6 +20,7 @@ case order.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -45,6 +46,23 @@ class SweepError(Exception):
 
 # -- work done in the workers ---------------------------------------------------------
 
+_BASES: dict[tuple, Document] = {}
+
+
+def base_document(base_file: str) -> Document:
+    """The study's base scenario, parsed once per process (a worker runs many cases of
+    it); read again when the file changes. Cases copy it (:func:`case_document`)."""
+    path = Path(base_file)
+    try:
+        stat = path.stat()
+    except OSError:
+        return load_document(path)  # its own error: file, what is wrong
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+    if key not in _BASES:
+        _BASES.clear()
+        _BASES[key] = load_document(path)
+    return _BASES[key]
+
 
 def simulate_trajectory(base_file: str, values: dict, keep: list[str] | None = None) -> dict:
     """The plant trajectory of a case: every recorded column of a run without estimators
@@ -52,7 +70,7 @@ def simulate_trajectory(base_file: str, values: dict, keep: list[str] | None = N
     from ..run import Simulation
     from ..run.recorder import Recorder
 
-    scenario, document = case_scenario(load_document(Path(base_file)), Case(0, values, ""))
+    scenario, document = case_scenario(base_document(base_file), Case(0, values, ""))
     scenario = scenario.model_copy(update={"estimators": []})
     simulation = Simulation(scenario, document, [], progress=False)
     with tempfile.TemporaryDirectory() as folder:
@@ -68,13 +86,19 @@ def simulate_trajectory(base_file: str, values: dict, keep: list[str] | None = N
     return columns if keep is None else {name: columns[name] for name in keep if name in columns}
 
 
-def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict]) -> list[dict]:
-    """One estimator configuration replayed on ``R`` trajectories at once; Eq. (15) per run."""
+@functools.cache
+def _estimator_adapter():
+    """The validator of one estimator spec, built once per process (a worker replays many)."""
     from pydantic import TypeAdapter
 
     from ..scenario.schema import Estimator
 
-    spec = TypeAdapter(Estimator).validate_python(json.loads(spec_json), context={"T2N": T2N})
+    return TypeAdapter(Estimator)
+
+
+def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict]) -> list[dict]:
+    """One estimator configuration replayed on ``R`` trajectories at once; Eq. (15) per run."""
+    spec = _estimator_adapter().validate_python(json.loads(spec_json), context={"T2N": T2N})
     estimator = spec.build(step, Path(base_dir))
     u = np.stack([_seen(t, spec.inputs.u) for t in trajectories], axis=1)
     y = np.stack([_seen(t, spec.inputs.y) for t in trajectories], axis=1)
@@ -83,12 +107,8 @@ def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, tra
             result = estimator.run(u, y)
     finally:
         estimator.close()
-    out = []
-    for r, trajectory in enumerate(trajectories):
-        columns = {v: trajectory[v] for v in metrics_module.VARIABLES}
-        columns.update(estimator.trajectory_columns(result, r))
-        out.append(metrics_module.mean_absolute_errors(columns, estimator.labels, T2N))
-    return out
+    truth = {v: np.stack([np.asarray(t[v], dtype=float) for t in trajectories]) for v in metrics_module.VARIABLES}
+    return metrics_module.batch_mean_absolute_errors(truth, estimator.trajectory_columns(result), estimator.labels, T2N)
 
 
 def replayed_columns(specs) -> list[str]:
@@ -107,7 +127,7 @@ def cosimulate_case(base_file: str, values: dict, timeseries: str | None) -> dic
     """A full co-simulation of one case; returns Eq. (15) for every label."""
     from ..run import run_loaded
 
-    scenario, document = case_scenario(load_document(Path(base_file)), Case(0, values, ""))
+    scenario, document = case_scenario(base_document(base_file), Case(0, values, ""))
     with tempfile.TemporaryDirectory() as folder:
         out = Path(timeseries) if timeseries else Path(folder)
         if not timeseries:
@@ -138,19 +158,22 @@ def plan(study: Study, document: Document) -> tuple[Path, Plan]:
     cases = expand(study)
     valid, errors, labels = {}, {}, []
     open_loop = True
+    built: dict[tuple, list[str]] = {}  # the labels of estimators built once: cases share their settings
     for case in cases:
         try:
             scenario, case_doc = case_scenario(base, case)
-            estimators = build_estimators(scenario, case_doc)
-            close_estimators(estimators)
+            key = (scenario.step, scenario.T2N, tuple(spec.model_dump_json() for spec in scenario.estimators))
+            if key not in built:  # built to check them (each checks its own settings), then closed
+                estimators = build_estimators(scenario, case_doc)
+                close_estimators(estimators)
+                built[key] = [label for estimator in estimators for label in estimator.labels]
         except ScenarioError as exc:
             errors[case.index] = str(exc)
             continue
         valid[case.index] = scenario
         if scenario.connections:
             open_loop = False
-        for estimator in estimators:
-            labels += [label for label in estimator.labels if label not in labels]
+        labels += [label for label in built[key] if label not in labels]
     return base_file, Plan(cases, valid, errors, labels, open_loop)
 
 
@@ -272,11 +295,21 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
             return _Dask(Client(scheduler, set_as_default=False, timeout="10s")), f"Dask scheduler {scheduler}"
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
+    import dask
+
     count = worker_count(workers)
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_ set, which fixes glibc's mmap
+    # threshold at 128 KiB: every replay's trajectory arrays (tens of MB) were then mapped,
+    # faulted in and unmapped again task after task, 22 of the claims map's 98 worker
+    # CPU-seconds (tests/benchmarks/bench_sweep.py --cpu). Without it glibc keeps the freed
+    # blocks for the next task; the workers stay at a few hundred MiB.
+    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+               if k != "MALLOC_TRIM_THRESHOLD_"}
     # CRITICAL: at shutdown a worker's last heartbeat may find the scheduler gone and log the
     # closed connection with a traceback; a task's failure still reaches us through its future.
-    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.CRITICAL)
     return _Dask(Client(cluster, set_as_default=False), cluster), f"Dask LocalCluster, {count} worker processes"
 
 

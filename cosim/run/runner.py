@@ -1,0 +1,92 @@
+"""``run_scenario(path)``: load a scenario, build its estimators and its plan, step it and
+write the results folder (:mod:`cosim.run.outputs`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time as clock
+from pathlib import Path
+
+from ..scenario import Document, Scenario, load_scenario
+from .estimators import build_estimators, close_estimators
+from .figures import FigureProcess
+from .loop import Simulation, Stop
+from .folder import ResultsFolder, ResultsFolderError
+from .outputs import OutputWriter, Recorded, RunResult, files_read, write_failed_status
+from .recorder import Recorder, remove
+
+
+def run_scenario(path: str | Path, overrides=(), out: str | Path | None = None, progress: bool | None = None,
+                 figures: bool | None = None, force: bool = False,
+                 figure_process: FigureProcess | None = None) -> RunResult:
+    """Load and run a scenario. ``figure_process``: a :class:`~cosim.run.figures.FigureProcess`
+    started by the caller (the command line starts one at once), to draw the figures in
+    while the files are written; without one they are drawn in this process."""
+    scenario, document = load_scenario(path, list(overrides))
+    return run_loaded(scenario, document, out=out, progress=progress, figures=figures, force=force,
+                      figure_process=figure_process)
+
+
+def results_folder(scenario: Scenario, document: Document, out=None) -> Path:
+    """``--out`` as given, else the scenario's ``outputs.folder`` (relative to its file), else results/<name>."""
+    if out is not None:
+        return Path(out)
+    if scenario.outputs.folder:
+        return Path(document.file).resolve().parent / scenario.outputs.folder
+    return Path("results") / scenario.name
+
+
+def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, figures=None,
+               force: bool = False, figure_process: FigureProcess | None = None) -> RunResult:
+    """Run a loaded scenario into its results folder (see :mod:`cosim.run.folder`)."""
+    estimators = build_estimators(scenario, document)
+    try:
+        with ResultsFolder(results_folder(scenario, document, out), force, files_read(scenario, document)) as folder:
+            simulation = Simulation(scenario, document, estimators, progress=progress)
+            return _run(scenario, document, simulation, estimators, folder, figures, figure_process)
+    finally:
+        close_estimators(estimators)
+
+
+def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figures,
+         figure_process: FigureProcess | None = None) -> RunResult:
+    """Step, record and write into the staging folder; publish it whatever happened."""
+    raw = folder.staging / ".timeseries.raw"
+    recorder = Recorder(raw, simulation.layout.columns, scenario.outputs.chunk)
+    started = clock.perf_counter()
+    stop: Stop | None = None
+    try:
+        stop = simulation.execute(recorder)
+        data = recorder.close()
+    except KeyboardInterrupt:
+        stop = Stop(recorder.rows, recorder.rows * scenario.step, "interrupted by the user", interrupted=True)
+        data = recorder.close()
+    except OSError as exc:  # the recording itself cannot be written (a full disk)
+        recorder.abandon()
+        recorded = Recorded(simulation.layout.columns, None, None, clock.perf_counter() - started, {})
+        reason = f"recording failed near sample {recorder.rows} ({exc.strerror or exc})"
+        target, kept = _keep_failed(folder, scenario, recorded, reason, recorder.rows)
+        raise ResultsFolderError(f"{reason}; {target} holds no results{kept}") from None
+    finally:
+        simulation.close()
+    recorded = Recorded(simulation.layout.columns, data, stop, clock.perf_counter() - started, simulation.plant_info)
+    draw = scenario.outputs.figures if figures is None else figures
+    try:
+        result = OutputWriter(folder.staging, scenario, document, estimators, draw, figure_process).write(recorded)
+    except (OSError, KeyboardInterrupt) as exc:
+        # the recording stays (its raw file), and run.json says what happened
+        reason = "interrupted while writing" if isinstance(exc, KeyboardInterrupt) else f"writing failed: {exc}"
+        target, kept = _keep_failed(folder, scenario, recorded, reason, len(data))
+        raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}{kept}") \
+            from None
+    remove(raw)  # only once every output exists
+    return dataclasses.replace(result, folder=folder.publish())
+
+
+def _keep_failed(folder: ResultsFolder, scenario, recorded: Recorded, reason: str, rows: int) -> tuple[Path, str]:
+    """A run whose outputs could not be written: its status written, its folder put where it
+    hides no complete earlier result; returns that folder and what the message adds."""
+    write_failed_status(folder.staging, scenario, recorded, reason, rows)
+    target = folder.publish_incomplete()
+    kept = "" if target == folder.target else f"; the complete earlier results in {folder.target} are kept"
+    return target, kept
