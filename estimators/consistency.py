@@ -143,6 +143,11 @@ class InnovationMonitor:
         )
 
 
+MAX_WINDOW_SAMPLES = 100_000  # a window's buffers are allocated at once: 1.6 MB a filter at most
+
+
 def monitor_for(n: int, Ts: float, restarts=()) -> InnovationMonitor:
-    """A monitor with windows of :data:`WINDOW` seconds (at least 50 samples)."""
-    return InnovationMonitor(n, max(50, int(round(WINDOW / Ts))), Ts, restarts)
+    """A monitor with windows of :data:`WINDOW` seconds (at least 50 samples, at most
+    :data:`MAX_WINDOW_SAMPLES`: a sample time of microseconds would otherwise ask for
+    windows no memory holds)."""
+    return InnovationMonitor(n, int(max(50, round(min(WINDOW / Ts, MAX_WINDOW_SAMPLES)))), Ts, restarts)

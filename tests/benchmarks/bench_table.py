@@ -44,6 +44,10 @@ def main() -> None:
     parser.add_argument("--claims", action="store_true", help="also the claims map's CPU-seconds per case")
     args = parser.parse_args()
     rows = []
+    # first, on a machine not yet warmed by the studies; 15 repeats: a step is a few µs
+    for n, (api, limit) in bench_estimators.step_figures(repeats=15).items():
+        rows.append((f"`MNEKF.step`, n = {n}, public API / the kernel looped in C", f"{api:.2f} µs / {limit:.2f} µs",
+                     api / limit, "≤ 2.5"))
     loop = bench_run_loop.loop_figures()
     rows.append(("test4 loop with the MNEKF / bare fmpy loop (best of 3)", f"{loop['mnekf']:.1f} µs / "
                  f"{loop['bare']:.1f} µs per step", loop["mnekf"] / loop["bare"], "≤ 1.0"))
@@ -62,9 +66,6 @@ def main() -> None:
         claims = bench_sweep.cpu_per_case(ROOT / "scenarios" / "claims.yaml")
         rows.append((f"claims map, CPU-s per case ({claims['cases']} cases, --workers 2)",
                      f"{claims['cpu_per_case']:.4f} CPU-s", None, "≤ 0.016"))
-    for n, (api, limit) in bench_estimators.step_figures().items():
-        rows.append((f"`MNEKF.step`, n = {n}, public API / the kernel looped in C", f"{api:.2f} µs / {limit:.2f} µs",
-                     api / limit, "≤ 2.5"))
     print(f"Measured on {machine()}.\n")
     print("| figure | measured | ratio | target |\n|---|---|---|---|")
     for figure, measured, ratio, target in rows:
