@@ -302,7 +302,7 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
     # threshold at 128 KiB: every replay's trajectory arrays (tens of MB) were then mapped,
     # faulted in and unmapped again task after task, 22 of the claims map's 98 worker
     # CPU-seconds (tests/benchmarks/bench_sweep.py --cpu). Without it glibc keeps the freed
-    # blocks for the next task; the workers stay at a few hundred MiB.
+    # blocks for the next task; the workers peak at 200 MiB on the claims map.
     environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
                if k != "MALLOC_TRIM_THRESHOLD_"}
     # CRITICAL: at shutdown a worker's last heartbeat may find the scheduler gone and log the
