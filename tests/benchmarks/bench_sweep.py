@@ -4,8 +4,9 @@
     python tests/benchmarks/bench_sweep.py --cpu scenarios/claims.yaml     # CPU-seconds per case
 
 ``--study`` benchmarks another study the same way (the claims map: 4608 cases). ``--cpu``
-runs a study once with ``--workers 2`` and prints the CPU-seconds (user + system of the
-command, its scheduler and its workers) per case.
+runs a study once with ``--workers 2`` and once on an external scheduler (a cluster of two
+workers started by the script, ``--scheduler``) and prints the CPU-seconds (user + system of
+the command, its scheduler and its workers) per case.
 
 The whole command, each time into a fresh folder, is also given as a ratio to the floor
 ``python -c "import numpy, fmpy"`` started the same way (:mod:`reference`).
@@ -27,6 +28,7 @@ import tempfile
 from pathlib import Path
 
 import pandas as pd
+import psutil
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
@@ -63,6 +65,29 @@ def cpu_per_case(study: Path, workers: int = 2) -> dict:
     return {"cases": cases, "wall": wall, "cpu": cpu, "cpu_per_case": cpu / cases}
 
 
+def _cpu_seconds() -> float:
+    times = psutil.Process().cpu_times()
+    return times.user + times.system
+
+
+def cpu_per_case_external(study: Path, workers: int = 2) -> dict:
+    """The same on an external scheduler (``--scheduler``): a cluster with Dask's own worker
+    settings started here; CPU of the command, the scheduler (this process) and the workers."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    folder = Path(tempfile.mkdtemp())
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+        before_workers, before_here = sum(client.run(_cpu_seconds).values()), _cpu_seconds()
+        wall, command = timed(cosim("sweep", study, "--out", folder, "--scheduler", cluster.scheduler_address))
+        spent = sum(client.run(_cpu_seconds).values()) - before_workers + _cpu_seconds() - before_here
+    cases = len(pd.read_csv(folder / "sweep.csv"))
+    shutil.rmtree(folder, ignore_errors=True)
+    return {"cases": cases, "wall": wall, "cpu": command + spent, "cpu_per_case": (command + spent) / cases}
+
+
 def main() -> None:
     from dask.distributed import Client, LocalCluster
 
@@ -74,9 +99,11 @@ def main() -> None:
     parser.add_argument("--cpu", metavar="STUDY", help="only the CPU-seconds per case of STUDY on 2 workers")
     args = parser.parse_args()
     if args.cpu:
-        figures = cpu_per_case((ROOT / args.cpu).resolve())
-        print(f"{args.cpu}, --workers 2: {figures['cases']} cases in {figures['wall']:.1f} s wall, "
-              f"{figures['cpu']:.1f} CPU-s, {figures['cpu_per_case']:.4f} CPU-s per case")
+        for how, measure in (("--workers 2", cpu_per_case), ("--scheduler (2 workers started here)",
+                                                              cpu_per_case_external)):
+            figures = measure((ROOT / args.cpu).resolve())
+            print(f"{args.cpu}, {how}: {figures['cases']} cases in {figures['wall']:.1f} s wall, "
+                  f"{figures['cpu']:.1f} CPU-s, {figures['cpu_per_case']:.4f} CPU-s per case")
         return
     study = (ROOT / args.study).resolve()
     floor = floor_seconds(args.repeats)
