@@ -100,7 +100,7 @@ def _run(args: argparse.Namespace) -> int:
 
     # started before the run's own imports: the second process imports matplotlib while
     # this one loads the scenario and steps the FMUs (ended unused if no figures are drawn)
-    figures = FigureProcess().start() if not args.no_figures and FigureProcess.worthwhile() else None
+    figures = None if args.no_figures else FigureProcess.started()
     try:
         from .run import ResultsFolderError, run_scenario
         from .scenario import ScenarioError

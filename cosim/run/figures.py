@@ -71,22 +71,29 @@ class FigureError(RuntimeError):
 class FigureProcess:
     """A second interpreter that imports matplotlib at once and draws one job when given it.
 
-    ``start()`` early, ``submit(job)`` when the recording is complete, ``result()`` for the
-    files; ``cancel()`` ends it unused (a run that failed).
+    :meth:`started` early, ``submit(job)`` when the recording is complete, ``result()`` for
+    the files; ``cancel()`` ends it unused (a run that failed).
     """
 
-    def __init__(self):
-        self._process: subprocess.Popen | None = None
+    def __init__(self, process: subprocess.Popen):
+        self._process = process
 
     @staticmethod
     def worthwhile() -> bool:
         """A second process pays where there is a second core to run it on."""
         return (os.cpu_count() or 1) > 1
 
-    def start(self) -> "FigureProcess":
-        self._process = subprocess.Popen([sys.executable, "-m", "cosim.run.figures"], stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        return self
+    @classmethod
+    def started(cls) -> "FigureProcess | None":
+        """A started process where a second core would run it, else None (the run draws in
+        its own process, as it does when the interpreter cannot be started)."""
+        if not cls.worthwhile():
+            return None
+        try:
+            return cls(subprocess.Popen([sys.executable, "-m", "cosim.run.figures"], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        except OSError:
+            return None
 
     def submit(self, job: FigureJob) -> None:
         try:
@@ -97,14 +104,17 @@ class FigureProcess:
 
     def result(self) -> list[Path]:
         out, err = self._process.communicate()
-        reply = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
+        try:  # its last line; anything a library printed before is not ours to read
+            reply = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
+        except ValueError:
+            reply = {}
         if self._process.returncode or "paths" not in reply:
             why = reply.get("error") or (err.strip().splitlines() or [f"exit status {self._process.returncode}"])[-1]
             raise FigureError(f"the figures could not be drawn: {why}")
         return [Path(p) for p in reply["paths"]]
 
     def cancel(self) -> None:
-        if self._process is not None and self._process.poll() is None:
+        if self._process.poll() is None:
             self._process.kill()
             self._process.communicate()
 
