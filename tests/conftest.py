@@ -9,6 +9,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def hiding(module: str) -> str:
+    """Python source that makes ``import module`` fail in the interpreter that runs it: the
+    prelude of a script run as an install without that compiled extension."""
+    return f"""
+import importlib.abc, sys
+class Hide(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == {module!r}:
+            raise ImportError("hidden by the test")
+sys.meta_path.insert(0, Hide())
+"""
 FMU = ROOT / "fmus" / "TwoMassDrive.fmu"
 MODELICA = ROOT / "modelica"
 T2N = 0.203

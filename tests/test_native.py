@@ -20,7 +20,7 @@ import pytest
 
 import estimators.native as native
 from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, FilterDivergedError, Reset
-from conftest import ROOT, T2N
+from conftest import ROOT, T2N, hiding
 from numerics import assert_agree, derived_bounds, scale_error
 
 FIELDS = ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")
@@ -187,14 +187,7 @@ def test_wrong_arrays_are_errors_never_memory_corruption():
         MNEKF(FilterConfig(), [T2N], backend="fortran")
 
 
-HIDE_KERNEL = """
-import importlib.abc, sys, warnings
-class Hide(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name == "estimators.native._kernel":
-            raise ImportError("hidden by the test")
-sys.meta_path.insert(0, Hide())
-"""
+HIDE_KERNEL = hiding("estimators.native._kernel")
 
 
 def test_without_the_extension_auto_falls_back_to_numpy_once_and_native_is_refused(tmp_path):

@@ -16,6 +16,7 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import ROOT, hiding
 from cosim.run import textformat
 
 
@@ -53,18 +54,8 @@ def test_rows_columns_and_missing_values():
 
 def test_without_the_extension_the_same_bytes_are_written(tmp_path):
     """The fallback of an install without a C compiler: a run's timeseries.csv is the same file."""
-    hide = """
-import importlib.abc, sys
-class Hide(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name == "cosim.run.textformat._rows":
-            raise ImportError("hidden by the test")
-sys.meta_path.insert(0, Hide())
-from cosim.run import run_scenario, textformat
-assert not textformat.available()
-"""
-    from conftest import ROOT
-
+    hide = hiding("cosim.run.textformat._rows") + "from cosim.run import run_scenario, textformat\n" \
+        "assert not textformat.available()\n"
     for name, prefix in (("native", "from cosim.run import run_scenario\n"), ("python", hide)):
         code = prefix + (f"run_scenario({str(ROOT / 'scenarios' / 'test1.yaml')!r}, ['duration=1.0', "
                          f"'outputs.figures=false', 'outputs.formats=[csv]'], out={str(tmp_path / name)!r})")
