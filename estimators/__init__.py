@@ -3,7 +3,8 @@ native C kernel of :mod:`estimators.native`).
 
 Symbols follow Wróbel, Śleszycki and Majdański, *Multi-Layer Nonlinear Extended Kalman
 Filters for Two-Mass Drive System Parameters Identification*, Energies 2026, 19, 28:
-state ``[w1, w2, ms, mL, 1/T2]``, input ``me``, measurement ``w1``, per unit.
+state ``[w1, w2, ms, mL, 1/T2]``, input ``me``, measurement ``w1``, per unit; with the
+shaft identified too (``FilterConfig(identify=("T2", "Tc"))``) ``[w1, w2, ms, mL, 1/T2, psi]``.
 """
 
 from .bank import FilterBank
@@ -14,7 +15,7 @@ from .errors import EstimatorConfigError, FilterDivergedError
 from .mnekf import MNEKF, SecondLayer
 from .nekf import NEKF
 from .noise import measurement_noise_variance
-from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, fused_T2_std
+from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, estimate_fields, fused_T2_std, member_fields
 from .results import Estimate, Trajectory
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
 
@@ -37,8 +38,10 @@ __all__ = [
     "SecondLayer",
     "Trajectory",
     "TwoMassModel",
+    "estimate_fields",
     "fused_T2_std",
     "initial_states",
     "measurement_noise_variance",
+    "member_fields",
     "sample_at",
 ]

@@ -2,7 +2,8 @@
 
 The first layer of the MNEKF (and of the baselines) is ``n`` extended Kalman filters
 that share the model, ``Q``, ``R`` and ``P0`` and differ in their initial state. The
-bank holds their states as an ``(n, 5)`` array and their covariances as ``(n, 5, 5)``
+bank holds their states as an ``(n, s)`` array and their covariances as ``(n, s, s)``
+(``s`` = 5, or 6 with the shaft identified)
 and advances them with batched numpy operations, never a Python loop over filters.
 
 Per sample ``k`` (measurement ``y = w1(k)``, input ``u = me(k)`` held until ``k+1``):
@@ -28,11 +29,11 @@ import numpy as np
 
 from .config import FilterConfig
 from .errors import FilterDivergedError
-from .two_mass_model import INV_T2, N_STATES, W1
+from .two_mass_model import INV_T2, PSI, W1
 
 
 class FilterBank:
-    """``n`` NEKFs with shared settings, states ``(n, 5)``, covariances ``(n, 5, 5)``.
+    """``n`` NEKFs with shared settings, states ``(n, s)``, covariances ``(n, s, s)``.
 
     ``names`` label the filters in divergence errors (default ``NEKF1`` ... ``NEKFn``).
     """
@@ -41,8 +42,9 @@ class FilterBank:
         if not isinstance(config, FilterConfig):
             raise TypeError("config must be a FilterConfig")
         states = np.array(initial_states, dtype=float)
-        if states.ndim != 2 or states.shape[1] != N_STATES or states.shape[0] < 1:
-            raise ValueError(f"initial_states: expected an (n, 5) array with n >= 1, got shape {states.shape}")
+        if states.ndim != 2 or states.shape[1] != config.states or states.shape[0] < 1:
+            raise ValueError(f"initial_states: expected an (n, {config.states}) array with n >= 1, "
+                             f"got shape {states.shape}")
         self.config = config
         self.model = config.model
         self.n = states.shape[0]
@@ -51,13 +53,14 @@ class FilterBank:
             raise ValueError(f"names: expected {self.n} names, got {len(self.names)}")
         self.initial_states = states.copy()
         self.x = states.copy()
-        self.P = np.broadcast_to(config.P0, (self.n, N_STATES, N_STATES)).copy()
+        self.P = np.broadcast_to(config.P0, (self.n, config.states, config.states)).copy()
         self._R = float(config.R)
         self._Q = np.array(config.Q)
         self._F = (
             self.model.jacobian_template((self.n,), config.Ts) if config.discretisation == "euler" else None
         )
         self._lo, self._hi = (float(v) for v in config.inv_T2_bounds)
+        self._psi_bounds = config.psi_bounds if config.joint else None
         self.innovation = np.zeros(self.n)
         self.innovation_variance = np.ones(self.n)
 
@@ -99,11 +102,16 @@ class FilterBank:
         theta = self.x[:, INV_T2]
         np.maximum(theta, self._lo, out=theta)
         np.minimum(theta, self._hi, out=theta)
+        if self._psi_bounds is not None:
+            psi = self.x[:, PSI]
+            np.maximum(psi, self._psi_bounds[0], out=psi)
+            np.minimum(psi, self._psi_bounds[1], out=psi)
 
     def reset(self, indices) -> None:
-        """Put the selected filters' ``1/T2`` back to its initial value and ``P`` to ``P0``."""
+        """Put the selected filters' identified parameters (``1/T2``, and psi with the shaft
+        identified) back to their initial values and ``P`` to ``P0``."""
         indices = np.asarray(indices, dtype=int)
-        self.x[indices, INV_T2] = self.initial_states[indices, INV_T2]
+        self.x[indices, INV_T2:] = self.initial_states[indices, INV_T2:]
         self.P[indices] = self.config.P0
 
     def check(self, sample: int) -> None:

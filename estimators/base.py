@@ -19,9 +19,9 @@ from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
-from .reporting import Reporting
+from .reporting import Reporting, shaft_std
 from .results import Estimate, Trajectory
-from .two_mass_model import INV_T2, N_STATES
+from .two_mass_model import INV_T2, PSI
 
 
 def sample_at(time: float, Ts: float) -> int:
@@ -54,7 +54,8 @@ class RunState:
 
 
 class MultipleModelEstimator(Reporting):
-    """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2``.
+    """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2`` (and, with the
+    shaft identified, their initial ``Tc``: ``initial_Tc``, one per member).
 
     Subclasses define :meth:`_initial_scores` and :meth:`_weigh` (and may override
     :meth:`_before_predict`), and may step wholly in the native kernel
@@ -67,14 +68,15 @@ class MultipleModelEstimator(Reporting):
 
     kind = "multiple-model"
 
-    def __init__(self, config: FilterConfig, initial_T2, *, name: str, resets=(), backend: str = "auto"):
+    def __init__(self, config: FilterConfig, initial_T2, *, name: str, resets=(), backend: str = "auto",
+                 initial_Tc=None):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
         if not isinstance(name, str) or not name:
             raise EstimatorConfigError("name", "a non-empty string", name)
         self.config = config
         self.name = name
-        self.initial_states = initial_states(config, initial_T2)
+        self.initial_states = initial_states(config, initial_T2, initial_Tc)
         self.n = self.initial_states.shape[0]
         self.resets = self._validate_resets(resets)
         self.backend = resolve_backend(backend)
@@ -97,20 +99,20 @@ class MultipleModelEstimator(Reporting):
 
     @property
     def states(self) -> np.ndarray:
-        """The online members' states ``(n, 5)`` (x(k+1|k) after the last step), a copy."""
+        """The online members' states ``(n, s)`` (x(k+1|k) after the last step), a copy."""
         if self._native is not None:
             return self._native.arrays["x"].copy()
         return self._online.bank.x.copy()
 
     @property
     def covariances(self) -> np.ndarray:
-        """The online members' covariances ``(n, 5, 5)`` (P(k+1|k)), a copy."""
+        """The online members' covariances ``(n, s, s)`` (P(k+1|k)), a copy."""
         if self._native is not None:
             return self._native.arrays["P"].copy()
         return self._online.bank.P.copy()
 
     def _posterior(self) -> tuple[np.ndarray, np.ndarray]:
-        """The members' ``x(k|k)`` and ``diag P(k|k)`` at the last online sample, ``(n, 5)``
+        """The members' ``x(k|k)`` and ``diag P(k|k)`` at the last online sample, ``(n, s)``
         each (before the first sample: the initial states and P0)."""
         last = self._native.last_estimate() if self._native is not None else self._last
         if last is None:
@@ -120,6 +122,18 @@ class MultipleModelEstimator(Reporting):
     def member_T2_std(self) -> np.ndarray:
         x, P_diag = self._posterior()
         return np.sqrt(P_diag[:, INV_T2]) / x[:, INV_T2] ** 2
+
+    def member_Tc_std(self) -> np.ndarray | None:
+        if not self.config.joint:
+            return None
+        x = self._posterior()[0]
+        started = (self._native.online.sample if self._native is not None else self._sample) > 0
+        parameters = slice(INV_T2, None)
+        if started:
+            block = self.covariances[:, parameters, parameters] - self.config.Q[parameters, parameters]
+        else:
+            block = np.broadcast_to(self.config.P0[parameters, parameters], (self.n, 2, 2))
+        return shaft_std(self.config.T1, x[:, parameters], block)
 
     def information_left(self) -> np.ndarray:
         return self._posterior()[1][:, INV_T2] / self.config.P0[INV_T2, INV_T2]
@@ -179,15 +193,20 @@ class MultipleModelEstimator(Reporting):
             bank.reset((np.arange(runs)[:, None] * n + due[None, :]).reshape(-1))
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
         weights = self._weigh(state, y)
-        members = bank.x.reshape(runs, n, N_STATES).copy()  # the prediction may work in place (native bank)
+        states = self.config.states
+        members = bank.x.reshape(runs, n, states).copy()  # the prediction may work in place (native bank)
         fused = (weights[:, None, :] @ members)[:, 0, :]
         T2 = (weights / members[..., INV_T2]).sum(axis=1)  # Eq. (14) applied to T2
         fused[:, INV_T2] = 1.0 / T2  # so that the fused state is [w1, w2, ms, mL, 1/T2_M]
+        if self.config.joint:  # and psi of the fused Tc, Eq. (14) applied to Tc
+            inv_T1 = 1.0 / self.config.T1
+            Tc = (weights * ((inv_T1 + members[..., INV_T2]) / members[..., PSI])).sum(axis=1)
+            fused[:, PSI] = (inv_T1 + fused[:, INV_T2]) / Tc
         record = (
             fused,
             T2,
             members,
-            np.diagonal(bank.P, axis1=1, axis2=2).reshape(runs, n, N_STATES).copy(),
+            np.diagonal(bank.P, axis1=1, axis2=2).reshape(runs, n, states).copy(),
             weights,
             state.scores,
             bank.innovation.reshape(runs, n),
@@ -212,7 +231,8 @@ class MultipleModelEstimator(Reporting):
         return self._last
 
     def reset(self, filters) -> None:
-        """Reset members (1-based numbers) of the online estimator to their initial 1/T2 and P0."""
+        """Reset members (1-based numbers) of the online estimator to their initial 1/T2 (and
+        psi) and P0."""
         filters = list(filters)
         if any(not isinstance(f, (int, np.integer)) or not 1 <= f <= self.n for f in filters):
             raise EstimatorConfigError("filters", f"filter numbers between 1 and {self.n}", filters)
@@ -238,12 +258,12 @@ class MultipleModelEstimator(Reporting):
         if self._native is not None:
             return self._native_run(u, y, single)
         state = self._start(runs)
-        n = self.n
+        n, states = self.n, self.config.states
         out = Trajectory(
-            x=np.empty((N, runs, N_STATES)),
+            x=np.empty((N, runs, states)),
             T2=np.empty((N, runs)),
-            members=np.empty((N, runs, n, N_STATES)),
-            P_diag=np.empty((N, runs, n, N_STATES)),
+            members=np.empty((N, runs, n, states)),
+            P_diag=np.empty((N, runs, n, states)),
             weights=np.empty((N, runs, n)),
             scores=np.empty((N, runs, n)),
             innovations=np.empty((N, runs, n)),

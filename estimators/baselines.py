@@ -53,6 +53,7 @@ class MMAE(MultipleModelEstimator):
         resets: tuple[Reset, ...] = (),
         name: str = "MMAE",
         backend: str = "auto",
+        initial_Tc=None,
     ):
         n = np.size(initial_T2)
         try:
@@ -62,7 +63,7 @@ class MMAE(MultipleModelEstimator):
         if not (0 <= floor < 1.0 / max(n, 1)):
             raise EstimatorConfigError("weight_floor", f"a number in [0, 1/n) = [0, {1 / max(n, 1):g})", weight_floor)
         self.weight_floor = floor
-        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc)
 
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.full((runs, self.n), -np.log(self.n))
@@ -98,10 +99,11 @@ class IMM(MultipleModelEstimator):
         resets: tuple[Reset, ...] = (),
         name: str = "IMM",
         backend: str = "auto",
+        initial_Tc=None,
     ):
         n = int(np.size(initial_T2))
         self.transition = _transition_matrix(transition, n)
-        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc)
 
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.full((runs, self.n), 1.0 / self.n)

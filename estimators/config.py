@@ -7,7 +7,7 @@ failing later inside numpy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,17 +25,21 @@ def positive(name: str, value, *, allow_zero: bool = False) -> float:
     return number
 
 
-def covariance(name: str, value, *, definite: bool) -> np.ndarray:
-    """A 5x5 symmetric positive (semi)definite matrix, or 5 variances for a diagonal one."""
+def covariance(name: str, value, *, definite: bool, states: int = N_STATES) -> np.ndarray:
+    """A ``states x states`` symmetric positive (semi)definite matrix, or ``states``
+    variances for a diagonal one."""
     kind = "positive definite" if definite else "positive semidefinite"
-    expected = f"a symmetric {kind} 5x5 matrix or 5 {'positive' if definite else 'non-negative'} variances"
+    expected = (f"a symmetric {kind} {states}x{states} matrix or {states} "
+                f"{'positive' if definite else 'non-negative'} variances")
+    if states > N_STATES:
+        expected += " (identify: [T2, Tc] adds the shaft's resonance psi to the state)"
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise EstimatorConfigError(name, expected, value) from None
-    if array.shape == (N_STATES,):
+    if array.shape == (states,):
         array = np.diag(array)
-    if array.shape != (N_STATES, N_STATES) or not np.all(np.isfinite(array)):
+    if array.shape != (states, states) or not np.all(np.isfinite(array)):
         raise EstimatorConfigError(name, expected, value)
     if not np.array_equal(array, array.T):
         if not np.allclose(array, array.T, rtol=1e-12, atol=0):
@@ -50,13 +54,15 @@ def covariance(name: str, value, *, definite: bool) -> np.ndarray:
     return array
 
 
-def state_vector(name: str, value) -> np.ndarray:
+def state_vector(name: str, value, states: int = N_STATES) -> np.ndarray:
+    names = "[w1, w2, ms, mL, 1/T2" + (", psi]" if states > N_STATES else "]")
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise EstimatorConfigError(name, "5 numbers [w1, w2, ms, mL, 1/T2]", value) from None
-    if array.shape != (N_STATES,) or not np.all(np.isfinite(array)) or array[4] <= 0:
-        raise EstimatorConfigError(name, "5 finite numbers [w1, w2, ms, mL, 1/T2] with 1/T2 > 0", value)
+        raise EstimatorConfigError(name, f"{states} numbers {names}", value) from None
+    if array.shape != (states,) or not np.all(np.isfinite(array)) or np.any(array[4:] <= 0):
+        raise EstimatorConfigError(name, f"{states} finite numbers {names} with 1/T2{' and psi' * (states > 5)} > 0",
+                                   value)
     return array
 
 
@@ -64,6 +70,10 @@ def state_vector(name: str, value) -> np.ndarray:
 DEFAULT_Q = (1e-8, 1e-8, 1e-4, 1e-3, 1e-6)
 DEFAULT_P0 = (1.0, 1.0, 1.0, 0.01, 25.0)
 DEFAULT_R = 1e-6
+# with the shaft identified (identify: [T2, Tc]): the state gains psi, the squared resonance
+DEFAULT_Q_JOINT = (1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2)
+DEFAULT_P0_JOINT = (1.0, 1.0, 1.0, 0.01, 25.0, 2e6)
+IDENTIFIABLE = (("T2",), ("T2", "Tc"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,6 +107,19 @@ class FilterConfig:
         (tests/test_identification.py), T2 is within 2 % half a second after the first
         speed transient; gentle ramps with light loads are harder (the documentation's
         "Identifying your drive" has the table and what causes it).
+
+        With ``identify=("T2", "Tc")`` the state has a sixth entry ``psi`` (the squared
+        shaft resonance, :mod:`estimators.two_mass_model`) and the defaults are
+        ``Q = diag(1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
+        2e6)``: the shaft torque's process noise drops to 1e-6, since the stiffness is now
+        part of what is estimated and a noise of 1e-4 lets the filter explain the shaft's
+        oscillation by noise instead (a shaft 40 % stiffer than assumed then ends 1.8 %
+        off in Tc instead of 0.4 %); psi starts from the assumed Tc with a standard
+        deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft
+        0.6-1.6x the assumed one is within about two standard deviations; its random walk
+        (1e-2, 0.1 rad^2/s^2 per sqrt(s)) keeps it open without letting it drift.
+        The values were chosen on ``tests/synthetic.py``'s drives (prototype, 8 s runs);
+        the documentation's "Identifying your drive" has the measured table.
     discretisation, substeps
         ``"zoh"`` (exact zero-order hold, default: no discretisation error when the torque
         is held over each sample, as a digital drive holds it), ``"euler"`` (the paper's
@@ -108,25 +131,48 @@ class FilterConfig:
         every prediction the estimate of ``1/T2`` is clipped into it (estimate
         projection; the covariance is left as it is), so that a transient of the filter
         cannot produce a negative or absurd inertia. Default: T2 between 0.02 s and 20 s.
+    identify
+        ``("T2",)`` (default: T1 and Tc known) or ``("T2", "Tc")``: the shaft's time
+        constant is identified as well, starting from ``Tc`` (needs ``discretisation="zoh"``).
+    Tc_bounds
+        ``[lo, hi]`` (s) of the shaft's time constant with ``identify=("T2", "Tc")``: psi
+        is clipped into ``[(1/T1 + 1/T2_max)/hi, (1/T1 + 1/T2_min)/lo]``, the resonances
+        those bounds allow with any T2 inside its own. Default 0.1 ms to 0.1 s.
     """
 
     T1: float = 0.203
     Tc: float = 0.0026
     Ts: float = 0.005
-    Q: np.ndarray = field(default_factory=lambda: np.diag(DEFAULT_Q))
+    Q: np.ndarray | None = None  # None: the defaults above, for what is identified
     R: float = DEFAULT_R
-    P0: np.ndarray = field(default_factory=lambda: np.diag(DEFAULT_P0))
+    P0: np.ndarray | None = None
     discretisation: str = "zoh"
     substeps: int = 10
     inv_T2_bounds: tuple[float, float] = (0.05, 50.0)
+    identify: tuple[str, ...] = ("T2",)
+    Tc_bounds: tuple[float, float] = (1e-4, 0.1)
 
     def __post_init__(self):
         set_ = object.__setattr__
         for name in ("T1", "Tc", "Ts"):
             set_(self, name, positive(name, getattr(self, name)))
+        try:
+            identify = tuple(self.identify)
+        except TypeError:
+            identify = None
+        if identify not in IDENTIFIABLE or isinstance(self.identify, str):
+            raise EstimatorConfigError("identify", "[T2] or [T2, Tc]", self.identify)
+        set_(self, "identify", identify)
+        joint = self.joint
+        if joint and self.discretisation != "zoh":
+            raise EstimatorConfigError("discretisation", "zoh with identify [T2, Tc] (the joint model is the "
+                                       "exact zero-order hold only)", self.discretisation)
+        states = self.states
         set_(self, "R", positive("R", self.R))
-        set_(self, "Q", covariance("Q", self.Q, definite=False))
-        set_(self, "P0", covariance("P0", self.P0, definite=True))
+        set_(self, "Q", covariance("Q", np.diag(DEFAULT_Q_JOINT if joint else DEFAULT_Q) if self.Q is None else self.Q,
+                                   definite=False, states=states))
+        set_(self, "P0", covariance("P0", np.diag(DEFAULT_P0_JOINT if joint else DEFAULT_P0) if self.P0 is None
+                                    else self.P0, definite=True, states=states))
         if self.discretisation not in DISCRETISATIONS:
             raise EstimatorConfigError("discretisation", f"one of {', '.join(DISCRETISATIONS)}", self.discretisation)
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
@@ -138,16 +184,44 @@ class FilterConfig:
         if not (0 < lo < hi < np.inf):
             raise EstimatorConfigError("inv_T2_bounds", "two numbers [lo, hi] with 0 < lo < hi", self.inv_T2_bounds)
         set_(self, "inv_T2_bounds", (lo, hi))
+        try:
+            Tc_lo, Tc_hi = (float(v) for v in self.Tc_bounds)
+        except (TypeError, ValueError):
+            raise EstimatorConfigError("Tc_bounds", "two times [lo, hi] (s) with 0 < lo < hi", self.Tc_bounds) from None
+        if not (0 < Tc_lo < Tc_hi < np.inf):
+            raise EstimatorConfigError("Tc_bounds", "two times [lo, hi] (s) with 0 < lo < hi", self.Tc_bounds)
+        if joint and not Tc_lo <= self.Tc <= Tc_hi:
+            raise EstimatorConfigError("Tc", f"a time inside Tc_bounds [{Tc_lo:g}, {Tc_hi:g}] s", self.Tc)
+        set_(self, "Tc_bounds", (Tc_lo, Tc_hi))
         set_(self, "Q", _readonly(self.Q))
         set_(self, "P0", _readonly(self.P0))
 
     @property
+    def joint(self) -> bool:
+        """Whether the shaft (Tc) is identified with T2."""
+        return "Tc" in self.identify
+
+    @property
+    def states(self) -> int:
+        """The length of the filters' state: 5, or 6 with the shaft identified."""
+        return N_STATES + int(self.joint)
+
+    @property
+    def psi_bounds(self) -> tuple[float, float]:
+        """The interval psi is clipped into (rad^2/s^2), from ``Tc_bounds`` and ``inv_T2_bounds``."""
+        lo, hi = self.inv_T2_bounds
+        Tc_lo, Tc_hi = self.Tc_bounds
+        return (1.0 / self.T1 + lo) / Tc_hi, (1.0 / self.T1 + hi) / Tc_lo
+
+    @property
     def model(self) -> TwoMassModel:
-        return TwoMassModel(self.T1, self.Tc, self.Ts, self.discretisation, int(self.substeps))
+        return TwoMassModel(self.T1, self.Tc, self.Ts, self.discretisation, int(self.substeps), self.joint)
 
 
-def initial_states(config: FilterConfig, initial_T2) -> np.ndarray:
-    """Initial states ``[0, 0, 0, 0, 1/T2_i]`` of a bank, one row per initial T2 (s)."""
+def initial_states(config: FilterConfig, initial_T2, initial_Tc=None) -> np.ndarray:
+    """Initial states ``[0, 0, 0, 0, 1/T2_i]`` of a bank, one row per initial T2 (s); with the
+    shaft identified ``[0, 0, 0, 0, 1/T2_i, psi_i]``, ``psi_i = (1/T1 + 1/T2_i)/Tc_i`` from
+    ``initial_Tc`` (one per member, or None: the configuration's ``Tc`` for every member)."""
     try:
         values = np.array(initial_T2, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -159,9 +233,27 @@ def initial_states(config: FilterConfig, initial_T2) -> np.ndarray:
         raise EstimatorConfigError(
             "initial_T2", f"values inside the bounds [{1 / hi:g}, {1 / lo:g}] s set by inv_T2_bounds", initial_T2
         )
-    states = np.zeros((values.size, N_STATES))
+    states = np.zeros((values.size, config.states))
     states[:, 4] = 1.0 / values
+    if initial_Tc is not None and not config.joint:
+        raise EstimatorConfigError("initial_Tc", "no initial Tc unless identify is [T2, Tc]", initial_Tc)
+    if config.joint:
+        states[:, 5] = (1.0 / config.T1 + states[:, 4]) / _initial_Tc(config, initial_Tc, values.size)
     return states
+
+
+def _initial_Tc(config: FilterConfig, initial_Tc, members: int) -> np.ndarray:
+    if initial_Tc is None:
+        return np.full(members, config.Tc)
+    expected = f"{members} shaft time constants (s), one per member, inside Tc_bounds {list(config.Tc_bounds)}"
+    try:
+        values = np.array(initial_Tc, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise EstimatorConfigError("initial_Tc", expected, initial_Tc) from None
+    lo, hi = config.Tc_bounds
+    if values.size != members or not np.all((values >= lo) & (values <= hi)):
+        raise EstimatorConfigError("initial_Tc", expected, initial_Tc)
+    return values
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:

@@ -105,6 +105,9 @@ class MNEKF(MultipleModelEstimator):
         the second layer's coefficients (:class:`SecondLayer`).
     resets
         :class:`Reset` entries: members put back to their initial 1/T2 and P0 at a time.
+    initial_Tc
+        with ``config.identify == ("T2", "Tc")``: each member's initial shaft time constant
+        (s); None, every member starts at ``config.Tc``.
     backend
         ``"auto"``, ``"native"`` or ``"numpy"``: the kernel in C steps the whole estimator
         (both layers) in one call per sample, the numpy code is the reference.
@@ -121,13 +124,14 @@ class MNEKF(MultipleModelEstimator):
         resets: tuple[Reset, ...] = (),
         name: str = "MNEKF",
         backend: str = "auto",
+        initial_Tc=None,
     ):
         if not isinstance(layer, SecondLayer):
             raise EstimatorConfigError("layer", "a SecondLayer(gamma, beta, error_source, error_floor)", layer)
         self.layer = layer
         Ts = config.Ts if isinstance(config, FilterConfig) else 1.0
         self._decay, self._gain = leaky_integral_coefficients(layer.gamma, layer.beta, Ts)
-        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc)
 
     @property
     def error_source(self) -> str:

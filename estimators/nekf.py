@@ -13,7 +13,9 @@ State ``x = [w1, w2, ms, mL, 1/T2]``, input ``u = me``, measurement ``y = w1`` (
 2. prediction with ``u(k)``: ``x(k+1|k) = f_d(x(k|k), u(k))`` and, with the Jacobian
    ``F_E(k)`` of Eq. (8)-(9) at ``x(k|k)``, ``P(k+1|k) = F_E P(k|k) F_E^T + Q`` (Eq. 10).
 
-``1/T2`` is clipped into ``config.inv_T2_bounds`` after each of the two.
+``1/T2`` is clipped into ``config.inv_T2_bounds`` after each of the two. With the shaft
+identified (``config.identify == ("T2", "Tc")``) the state has a sixth entry, psi (see
+:mod:`estimators.two_mass_model`), clipped into ``config.psi_bounds``, and ``C`` a sixth 0.
 
 With ``backend="native"`` (or ``"auto"`` when the kernel is built) the update, the
 prediction and the check run in C on the same ``x`` and ``P``; the matrices below are the
@@ -28,18 +30,19 @@ from .config import FilterConfig, initial_states, state_vector
 from .consistency import monitor_for
 from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
-from .reporting import Reporting
+from .reporting import Reporting, shaft_std
 from .results import Estimate, Trajectory
-from .two_mass_model import INV_T2, N_STATES
+from .two_mass_model import INV_T2, PSI
 
 
 class NEKF(Reporting):
-    """One NEKF started at ``initial_T2`` (s), or at a full ``initial_state``."""
+    """One NEKF started at ``initial_T2`` (s), or at a full ``initial_state``; with the shaft
+    identified, at ``initial_Tc`` (s; None: ``config.Tc``)."""
 
     kind = "NEKF"
 
     def __init__(self, config: FilterConfig, initial_T2: float | None = None, *, initial_state=None, name: str = "NEKF",
-                 backend: str = "auto"):
+                 backend: str = "auto", initial_Tc: float | None = None):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
         if (initial_T2 is None) == (initial_state is None):
@@ -48,10 +51,10 @@ class NEKF(Reporting):
         self.model = config.model
         self.name = name
         if initial_state is not None:
-            self.initial_state = state_vector("initial_state", initial_state)
+            self.initial_state = state_vector("initial_state", initial_state, config.states)
         else:
-            self.initial_state = initial_states(config, [initial_T2])[0]
-        self.C = np.zeros((1, N_STATES))
+            self.initial_state = initial_states(config, [initial_T2], None if initial_Tc is None else [initial_Tc])[0]
+        self.C = np.zeros((1, config.states))
         self.C[0, 0] = 1.0
         self.backend = resolve_backend(backend)
         if self.backend == "native":
@@ -70,6 +73,7 @@ class NEKF(Reporting):
         self.innovation_monitor = monitor_for(1, self.config.Ts)
         self._posterior_var = self.P[INV_T2, INV_T2]
         self._posterior_x = self.x[INV_T2]
+        self._posterior_parameters = (self.x[INV_T2:].copy(), self.P[INV_T2:, INV_T2:].copy())
 
     @property
     def member_names(self) -> list[str]:
@@ -82,6 +86,12 @@ class NEKF(Reporting):
     def member_T2_std(self) -> np.ndarray:
         return np.array([np.sqrt(self._posterior_var) / self._posterior_x ** 2])
 
+    def member_Tc_std(self) -> np.ndarray | None:
+        if not self.config.joint:
+            return None
+        parameters, block = self._posterior_parameters
+        return shaft_std(self.config.T1, parameters[None], block[None])
+
     def information_left(self) -> np.ndarray:
         return np.array([self._posterior_var / self.config.P0[INV_T2, INV_T2]])
 
@@ -91,6 +101,9 @@ class NEKF(Reporting):
     def _clip(self) -> None:
         lo, hi = self.config.inv_T2_bounds
         self.x[INV_T2] = min(max(self.x[INV_T2], lo), hi)
+        if self.config.joint:
+            lo, hi = self.config.psi_bounds
+            self.x[PSI] = min(max(self.x[PSI], lo), hi)
 
     def update(self, y: float) -> float:
         if self._native is not None:
@@ -103,7 +116,7 @@ class NEKF(Reporting):
         K = P @ C.T / S
         innovation = float(y - (C @ self.x)[0])
         self.x = self.x + K[:, 0] * innovation
-        I_KC = np.eye(N_STATES) - K @ C
+        I_KC = np.eye(self.config.states) - K @ C
         P = I_KC @ P @ I_KC.T + R * (K @ K.T)
         self.P = 0.5 * (P + P.T)
         self._clip()
@@ -123,6 +136,8 @@ class NEKF(Reporting):
         innovation = self.update(y)
         self.innovation_monitor.add(innovation, self.innovation_variance)
         self._posterior_var, self._posterior_x = self.P[INV_T2, INV_T2], self.x[INV_T2]
+        if self.config.joint:
+            self._posterior_parameters = (self.x[INV_T2:].copy(), self.P[INV_T2:, INV_T2:].copy())
         estimate = Estimate(
             x=self.x.copy(),
             T2=1.0 / self.x[INV_T2],
@@ -162,7 +177,7 @@ class NEKF(Reporting):
             runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
             return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in _FIELDS))
         saved = (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
-                 self._posterior_x)
+                 self._posterior_x, self._posterior_parameters)
         self._restart()
         estimates = []
         try:
@@ -173,7 +188,7 @@ class NEKF(Reporting):
             raise
         finally:
             (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
-             self._posterior_x) = saved
+             self._posterior_x, self._posterior_parameters) = saved
         return _stack(estimates)
 
 

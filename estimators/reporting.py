@@ -10,7 +10,9 @@ NEKF has no member columns: it is its own only member)::
     NAME.NEKFi.w1 ... NAME.NEKFi.T2  NAME.NEKFi.weight  NAME.NEKFi.score   (each member)
 
 Every ``T2`` column is a load time constant in seconds: the fused one is Eq. (14)
-applied to T2, a member's is ``1/x[4]`` of that member.
+applied to T2, a member's is ``1/x[4]`` of that member. With the shaft identified
+(``identify: [T2, Tc]``) a ``Tc`` column (s) follows every ``T2`` column: a member's is
+``(1/T1 + x[4])/x[5]``, the fused one Eq. (14) applied to Tc.
 """
 
 from __future__ import annotations
@@ -18,10 +20,21 @@ from __future__ import annotations
 import numpy as np
 
 from .results import Estimate, Trajectory
-from .two_mass_model import INV_T2
+from .two_mass_model import INV_T2, PSI
 
 ESTIMATE_FIELDS = ("w1", "w2", "ms", "mL", "T2")
 MEMBER_FIELDS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
+
+
+def estimate_fields(joint: bool) -> tuple[str, ...]:
+    """The fused estimate's fields: :data:`ESTIMATE_FIELDS`, with ``Tc`` after ``T2`` when the
+    shaft is identified."""
+    return ESTIMATE_FIELDS + ("Tc",) if joint else ESTIMATE_FIELDS
+
+
+def member_fields(joint: bool) -> tuple[str, ...]:
+    """A member's fields: :data:`MEMBER_FIELDS`, with ``Tc`` after ``T2`` when the shaft is identified."""
+    return MEMBER_FIELDS[:5] + ("Tc",) + MEMBER_FIELDS[5:] if joint else MEMBER_FIELDS
 
 
 def fused_T2_std(member_std: np.ndarray, weights: np.ndarray) -> float:
@@ -40,15 +53,42 @@ def fused_T2_std(member_std: np.ndarray, weights: np.ndarray) -> float:
     load changes), so the bound is the figure, not a worst case. Their disagreement is not a
     variance of the fused estimate but a sign that they have not converged: the trust check
     "members disagree" says so instead of widening the band.
+
+    The same bound holds for any parameter fused by Eq. (14), the shaft's Tc of a joint
+    identification with each member's :func:`shaft_std`.
     """
     member_std, weights = (np.asarray(a, dtype=float) for a in (member_std, weights))
     return float(weights @ member_std)
 
 
+def shaft_std(T1: float, parameters: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """Each member's standard deviation of ``Tc = (1/T1 + theta)/psi`` (s) by the delta method
+    on the posterior covariance ``block`` ``(n, 2, 2)`` of ``parameters = [theta, psi]``
+    ``(n, 2)`` (``theta = 1/T2``): ``var(Tc) = g C g^T`` with ``g = [1/psi, -(1/T1 + theta)/psi^2]``.
+
+    A multiple-model estimator passes ``P(k+1|k) - Q`` there: the rows of the transition's
+    Jacobian for those two states are unit rows (random walks), so the prediction adds
+    exactly ``Q`` to the posterior ``P(k|k)`` in that block."""
+    theta, psi = parameters[:, 0], parameters[:, 1]
+    g = np.stack([1.0 / psi, -(1.0 / T1 + theta) / psi**2], axis=-1)
+    return np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", g, block, g), 0.0))
+
+
 class Reporting:
-    """Mixin of the estimators: ``name`` and ``member_labels`` make the columns."""
+    """Mixin of the estimators: ``name`` and ``member_labels`` make the columns (and
+    ``config.joint``: whether a Tc column follows every T2 column)."""
 
     name: str
+
+    @property
+    def joint(self) -> bool:
+        """Whether the estimator identifies the shaft (Tc) as well as T2."""
+        return self.config.joint
+
+    @property
+    def assumed_T1(self) -> float:
+        """The motor time constant of the filters' model (s): ``Tc = (1/T1 + x[4])/x[5]``."""
+        return self.config.T1
 
     @property
     def member_labels(self) -> list[str]:
@@ -62,19 +102,28 @@ class Reporting:
 
     @property
     def columns(self) -> list[str]:
-        fused = [f"{self.name}.{f}" for f in ESTIMATE_FIELDS]
-        return fused + [f"{m}.{f}" for m in self.member_labels for f in MEMBER_FIELDS]
+        joint = self.joint
+        fused = [f"{self.name}.{f}" for f in estimate_fields(joint)]
+        return fused + [f"{m}.{f}" for m in self.member_labels for f in member_fields(joint)]
 
     def write_row(self, estimate: Estimate, out: np.ndarray) -> None:
-        """Write ``estimate`` into ``out``, a float view of ``len(self.columns)`` values."""
+        """Write ``estimate`` into ``out``, a float view of ``len(self.columns)`` values (the
+        arithmetic of the kernel's ``mnekf_columns``)."""
+        joint = self.joint
         out[0:4] = estimate.x[:4]
         out[4] = estimate.T2
+        if joint:
+            out[5] = (1.0 / self.assumed_T1 + estimate.x[INV_T2]) / estimate.x[PSI]
+        fused, width = len(estimate_fields(joint)), len(member_fields(joint))
         for m in range(len(self.member_labels)):
-            start = 5 + m * len(MEMBER_FIELDS)
-            out[start:start + 4] = estimate.members[m, :4]
-            out[start + 4] = 1.0 / estimate.members[m, INV_T2]
-            out[start + 5] = estimate.weights[m]
-            out[start + 6] = estimate.scores[m]
+            start = fused + m * width
+            member = estimate.members[m]
+            out[start:start + 4] = member[:4]
+            out[start + 4] = 1.0 / member[INV_T2]
+            if joint:
+                out[start + 5] = (1.0 / self.assumed_T1 + member[INV_T2]) / member[PSI]
+            out[start + 5 + joint] = estimate.weights[m]
+            out[start + 6 + joint] = estimate.scores[m]
 
     def step_into(self, u: float, y: float, out: np.ndarray) -> None:
         """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
@@ -88,6 +137,12 @@ class Reporting:
 
         By the delta method on the state ``x4 = 1/T2``: ``sigma(T2) = sqrt(P44) / x4**2``.
         """
+        return None
+
+    def member_Tc_std(self) -> np.ndarray | None:
+        """Each member's standard deviation of Tc (s) at the last sample, ``(n,)``, from its
+        posterior covariance of ``[1/T2, psi]`` (:func:`shaft_std`); ``None`` unless the
+        estimator identifies the shaft and publishes its covariance."""
         return None
 
     def innovation_test(self):
@@ -121,13 +176,18 @@ class Reporting:
         ``(N,)``; of a batched replay with ``run=None``, ``(N, R)``: every run at once."""
         pick = (lambda a: a) if run is None else (lambda a: a[:, run])
         x, T2, members = pick(trajectory.x), pick(trajectory.T2), pick(trajectory.members)
+        joint = self.joint
         out = {f"{self.name}.{f}": x[..., i] for i, f in enumerate(ESTIMATE_FIELDS[:4])}
         out[f"{self.name}.T2"] = T2
+        if joint:
+            out[f"{self.name}.Tc"] = (1.0 / self.assumed_T1 + x[..., INV_T2]) / x[..., PSI]
         weights, scores = pick(trajectory.weights), pick(trajectory.scores)
         for m, label in enumerate(self.member_labels):
             for i, f in enumerate(ESTIMATE_FIELDS[:4]):
                 out[f"{label}.{f}"] = members[..., m, i]
             out[f"{label}.T2"] = 1.0 / members[..., m, INV_T2]
+            if joint:
+                out[f"{label}.Tc"] = (1.0 / self.assumed_T1 + members[..., m, INV_T2]) / members[..., m, PSI]
             out[f"{label}.weight"] = weights[..., m]
             out[f"{label}.score"] = scores[..., m]
         return out

@@ -18,23 +18,29 @@ class _MemberT2:
         return 1.0 / self.members[..., INV_T2]
 
 
-def block_size(n: int) -> int:
-    """Values of one sample's estimate of ``n`` members in one block (see :func:`split_block`)."""
-    return 6 + 13 * n
+def block_size(n: int, states: int = 5) -> int:
+    """Values of one sample's estimate of ``n`` members of ``states`` states in one block
+    (see :func:`split_block`)."""
+    return states + 1 + (2 * states + 3) * n
 
 
-def split_block(block: np.ndarray, n: int) -> tuple:
-    """The parts of an estimate kept in one block: ``x`` (5), ``T2`` (1), ``members`` and
-    ``P_diag`` (n x 5 each), ``weights``, ``scores`` and ``innovations`` (n each)."""
-    return (block[0:5], float(block[5]), block[6:6 + 5 * n].reshape(n, 5), block[6 + 5 * n:6 + 10 * n].reshape(n, 5),
-            block[6 + 10 * n:6 + 11 * n], block[6 + 11 * n:6 + 12 * n], block[6 + 12 * n:6 + 13 * n])
+def split_block(block: np.ndarray, n: int, states: int = 5) -> tuple:
+    """The parts of an estimate kept in one block: ``x`` (s), ``T2`` (1), ``members`` and
+    ``P_diag`` (n x s each), ``weights``, ``scores`` and ``innovations`` (n each), for
+    ``s = states``."""
+    s = states
+    m = s + 1  # where the members start
+    return (block[0:s], float(block[s]), block[m:m + s * n].reshape(n, s), block[m + s * n:m + 2 * s * n].reshape(n, s),
+            block[m + 2 * s * n:m + (2 * s + 1) * n], block[m + (2 * s + 1) * n:m + (2 * s + 2) * n],
+            block[m + (2 * s + 2) * n:m + (2 * s + 3) * n])
 
 
 class Estimate(_MemberT2):
     """The estimate after the measurement of one sample.
 
     x
-        fused state ``[w1, w2, ms, mL, 1/T2]`` (for one filter, its state). For a
+        fused state ``[w1, w2, ms, mL, 1/T2]`` (for one filter, its state; with the shaft
+        identified a sixth entry, psi of the fused T2 and Tc). For a
         multiple-model estimator the first four entries are Eq. (14), the weighted sum of
         the members' states, and the fifth is ``1/T2`` of the fused ``T2`` below, so
         that ``x[4] == 1/T2`` holds for every estimator (it is *not* the weighted sum of
@@ -43,7 +49,8 @@ class Estimate(_MemberT2):
         fused load time constant (s). For a multiple-model estimator this is the weighted
         sum of the members' T2 (Eq. 14 applied to T2, not to 1/T2).
     members, P_diag
-        every member filter's state and covariance diagonal, ``(n, 5)``.
+        every member filter's state and covariance diagonal, ``(n, 5)`` (``(n, 6)`` with
+        the shaft identified).
     weights
         the members' weights, ``(n,)``, positive and summing to 1.
     scores
@@ -57,20 +64,20 @@ class Estimate(_MemberT2):
     into these parts only when one is read: building an estimate costs next to nothing.
     """
 
-    __slots__ = ("_parts", "_block", "_n")
+    __slots__ = ("_parts", "_block", "_n", "_states")
 
     def __init__(self, x, T2, members, P_diag, weights, scores, innovations):
         self._parts = (x, T2, members, P_diag, weights, scores, innovations)
 
     @classmethod
-    def from_block(cls, block: np.ndarray, n: int) -> "Estimate":
+    def from_block(cls, block: np.ndarray, n: int, states: int = 5) -> "Estimate":
         estimate = cls.__new__(cls)
-        estimate._parts, estimate._block, estimate._n = None, block, n
+        estimate._parts, estimate._block, estimate._n, estimate._states = None, block, n, states
         return estimate
 
     def _part(self, index: int):
         if self._parts is None:
-            self._parts = split_block(self._block, self._n)
+            self._parts = split_block(self._block, self._n, self._states)
         return self._parts[index]
 
     x = property(lambda self: self._part(0))
@@ -87,9 +94,9 @@ class Trajectory(_MemberT2):
     """The estimates of a whole replay, the sample axis first.
 
     Shapes for ``N`` samples, ``n`` members and, when the replay was batched over ``R``
-    runs, an extra run axis after the sample axis: ``x`` ``(N[, R], 5)``, ``T2``
-    ``(N[, R])``, ``members`` and ``P_diag`` ``(N[, R], n, 5)``, ``weights``, ``scores``
-    and ``innovations`` ``(N[, R], n)``.
+    runs, an extra run axis after the sample axis: ``x`` ``(N[, R], s)``, ``T2``
+    ``(N[, R])``, ``members`` and ``P_diag`` ``(N[, R], n, s)``, ``weights``, ``scores``
+    and ``innovations`` ``(N[, R], n)``, for ``s`` = 5 states (6 with the shaft identified).
     """
 
     x: np.ndarray

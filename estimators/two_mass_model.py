@@ -15,6 +15,16 @@ Extended state (Eq. 4): ``x = [w1, w2, ms, mL, 1/T2]``, input ``u = me``, output
 Every function works on a batch: ``x`` has shape ``(..., 5)``, ``u`` broadcasts against
 ``x[..., 0]``; the Jacobians have shape ``(..., 5, 5)``.
 
+With the shaft identified as well (``joint``, ``identify: [T2, Tc]``) the state gains a
+sixth entry, ``psi = (1/T1 + 1/T2)/Tc``: the square of the shaft's resonance
+``w_r = sqrt((1/T1 + 1/T2)/Tc)`` (rad/s), a random walk like 1/T2, and ``Tc`` is
+``(1/T1 + 1/T2)/psi``. The resonance rather than ``1/Tc`` because it is what the data show
+directly (the oscillation of w1 after every torque step), whatever T2: with ``1/Tc`` as the
+state its estimate and that of 1/T2 are strongly correlated through the product
+``(1/T1 + 1/T2)/Tc``, and on the tests' bench logs with a shaft 40 % stiffer than assumed
+the filter ended 5 % off in T2 where the resonance gave 1 % (prototyped with scipy's expm
+on ``tests/synthetic.py``'s drives). Joint identification uses the exact zero-order hold.
+
 Three discretisations of the step ``x(k) -> x(k+1)`` over ``Ts`` with ``u`` held:
 
 ``euler`` (the paper's, Eq. 8-9)
@@ -36,22 +46,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .zoh_closed_form import zoh_blocks
+from .zoh_closed_form import zoh_blocks, zoh_blocks_joint
 
-W1, W2, MS, ML, INV_T2 = range(5)
-N_STATES = 5
+W1, W2, MS, ML, INV_T2, PSI = range(6)
+N_STATES = 5  # the state identifying T2; N_STATES + 1 with the shaft (``TwoMassModel.states``)
 DISCRETISATIONS = ("euler", "substeps", "zoh")
 
 
 @dataclass(frozen=True)
 class TwoMassModel:
-    """The known parameters of the filters' model (per unit, seconds)."""
+    """The known parameters of the filters' model (per unit, seconds); ``joint``: the
+    shaft is identified too (the state carries ``psi``, ``Tc`` is only its initial value)."""
 
     T1: float
     Tc: float
     Ts: float
     discretisation: str = "euler"
     substeps: int = 10
+    joint: bool = False
+
+    @property
+    def states(self) -> int:
+        """The length of the state: 5, or 6 with the shaft identified."""
+        return N_STATES + int(self.joint)
+
+    def shaft_time_constant(self, x: np.ndarray) -> np.ndarray:
+        """``Tc = (1/T1 + 1/T2)/psi`` of states ``(..., 6)``."""
+        return (1.0 / self.T1 + x[..., INV_T2]) / x[..., PSI]
 
     def derivative(self, x: np.ndarray, u) -> np.ndarray:
         """Right-hand side ``f(x, u)`` of the continuous extended model (Eq. 5)."""
@@ -111,15 +132,20 @@ class TwoMassModel:
     def _zoh(self, x, u):
         batch = x.shape[:-1]
         theta = x[..., INV_T2]
-        phi, dphi = zoh_blocks(theta, self.T1, self.Tc, self.Ts)
+        if self.joint:
+            phi, dphi, dpsi = zoh_blocks_joint(theta, x[..., PSI], self.T1, self.Ts)
+        else:
+            phi, dphi = zoh_blocks(theta, self.T1, self.Tc, self.Ts)
         z = np.empty(batch + (5,))
         z[..., :4] = x[..., :4]
         z[..., 4] = u
         new = x.copy()
         new[..., :3] = np.einsum("...ij,...j->...i", phi, z)
-        F = np.zeros(batch + (N_STATES, N_STATES))
+        F = np.zeros(batch + (self.states, self.states))
         F[..., :3, :4] = phi[..., :, :4]
         F[..., :3, INV_T2] = np.einsum("...ij,...j->...i", dphi, z)
-        F[..., ML, ML] = 1.0
-        F[..., INV_T2, INV_T2] = 1.0
+        if self.joint:
+            F[..., :3, PSI] = np.einsum("...ij,...j->...i", dpsi, z)
+        for i in range(ML, self.states):
+            F[..., i, i] = 1.0
         return new, F

@@ -97,7 +97,7 @@ def test_a_wrong_shaft_is_said_and_never_trusted(tmp_path, drive, T2_factor, Tc_
     assert innovations["estimators"]["MNEKF"]["consistent"] is False
     assert identification["trusted"] is False
     said = [w for w in identification["warnings"] if "model does not fit" in w]
-    assert len(said) == 1 and "check the filter's T1 and Tc" in said[0]
+    assert len(said) == 1 and "identify: [T2, Tc]" in said[0] and "T1 and Tc" in said[0]
     assert said[0] in result.problems
     assert result.identified[0].endswith("the model does NOT fit the data (innovation test)")
 

@@ -12,13 +12,15 @@ parameters (fixed, the scenario's values as start values)
     ``error_floor``, ``posterior`` (1: Eq. 11's error from the updated estimate, 0: the
     innovation), ``discretisation`` (0 euler, 1 substeps, 2 zoh), ``substeps``,
     ``T2_min``, ``T2_max`` (the clipping interval of T2), ``Q[1..5]``, ``P0[1..5]``
-    (diagonals), ``NEKFi.T2_initial``;
+    (diagonals), ``NEKFi.T2_initial``; with the shaft identified (``identify: [T2, Tc]``,
+    fixed at export) ``Q[6]``, ``P0[6]`` (of psi, the squared resonance), ``Tc_min``,
+    ``Tc_max`` and ``NEKFi.Tc_initial``, and ``Tc`` is the assumed value of no member;
 inputs
     ``me``, ``w1`` (per unit; the sample at the start of the step), ``NEKFi.reset`` (a
     rising edge above 0.5 resets member i);
 outputs (after each step: the estimate of the sample the step started with)
     ``fused.w1 .. fused.T2``, and per member ``NEKFi.w1 .. NEKFi.T2``, ``NEKFi.weight``,
-    ``NEKFi.score``.
+    ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2.
 
 The number of members is fixed at export. A single NEKF is exported as a one-member
 MNEKF, which computes the same estimate.
@@ -36,6 +38,8 @@ from pathlib import Path
 import numpy as np
 
 import estimators.native as native
+from estimators import estimate_fields, member_fields
+from estimators.results import block_size
 
 from ..compiler.packaging import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
 from ..compiler.variables import ScalarVariable, c_double
@@ -46,7 +50,6 @@ ESTIMATOR_C = Path(__file__).resolve().parent / "c" / "estimator.c"
 KERNEL_FILES = ("kernel.c", "kernel.h", "zoh_closed_form.h")
 SOURCE_FILE = "all.c"
 DISCRETISATION_CODES = {"euler": 0, "substeps": 1, "zoh": 2}
-MEMBER_OUTPUTS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
 
 
 class ExportError(Exception):
@@ -83,18 +86,24 @@ class EstimatorSettings:
     Q: tuple[float, ...]
     P0: tuple[float, ...]
     initial_T2: tuple[float, ...]
+    joint: bool = False
+    Tc_bounds: tuple[float, float] = (1e-4, 0.1)
+    initial_Tc: tuple[float, ...] = ()
 
     @classmethod
     def from_spec(cls, spec, Ts: float) -> "EstimatorSettings":
         if spec.type not in ("MNEKF", "NEKF"):
             raise ExportError(f"estimator {spec.name!r} is an {spec.type}: only NEKF and MNEKF estimators "
                               "are exported (the MMAE and IMM second layers exist in numpy only)")
-        config = spec.filter.config(Ts)
+        config = spec.config(Ts)
         for name, matrix in (("Q", config.Q), ("P0", config.P0)):
             if np.any(matrix != np.diag(np.diag(matrix))):
                 raise ExportError(f"estimator {spec.name!r}: filter.{name} must be diagonal to be exported")
         mnekf = spec.type == "MNEKF"
         lo, hi = config.inv_T2_bounds
+        initial_T2 = tuple(spec.initial_T2) if mnekf else (float(spec.initial_T2),)
+        initial_Tc = config.Tc if spec.initial_Tc is None else spec.initial_Tc  # one for all, or one per member
+        initial_Tc = tuple(float(v) for v in np.broadcast_to(np.asarray(initial_Tc, dtype=float), len(initial_T2)))
         return cls(
             name=spec.name, Ts=Ts, T1=config.T1, Tc=config.Tc, R=config.R,
             gamma=spec.gamma if mnekf else 1e5, beta=spec.beta if mnekf else 10.0,
@@ -102,12 +111,17 @@ class EstimatorSettings:
             posterior=(spec.error_source == "posterior") if mnekf else True,
             discretisation=config.discretisation, substeps=int(config.substeps), T2_bounds=(1 / hi, 1 / lo),
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
-            initial_T2=tuple(spec.initial_T2) if mnekf else (float(spec.initial_T2),),
+            initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
+            initial_Tc=initial_Tc if config.joint else (),
         )
 
     @property
     def n(self) -> int:
         return len(self.initial_T2)
+
+    @property
+    def states(self) -> int:
+        return 6 if self.joint else 5
 
 
 def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dict[str, int], int]:
@@ -139,7 +153,11 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
     add("T2_min", "fixed", s.T2_bounds[0], "s", "the estimates of T2 are clipped into [T2_min, T2_max]", 0.0,
         "VR_T2_MIN")
     add("T2_max", "fixed", s.T2_bounds[1], "s", "", 0.0, "VR_T2_MAX")
-    states = ("w1", "w2", "ms", "mL", "1/T2")
+    if s.joint:
+        add("Tc_min", "fixed", s.Tc_bounds[0], "s", "the shaft's time constant is kept inside [Tc_min, Tc_max] "
+            "(through its resonance psi)", 0.0, "VR_TC_MIN")
+        add("Tc_max", "fixed", s.Tc_bounds[1], "s", "", 0.0, "VR_TC_MAX")
+    states = ("w1", "w2", "ms", "mL", "1/T2", "psi = (1/T1 + 1/T2)/Tc")
     for i, value in enumerate(s.Q):
         add(f"Q[{i + 1}]", "fixed", value, None, f"process noise variance of {states[i]}", 0.0,
             "VR_Q" if i == 0 else None)
@@ -149,21 +167,25 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
     for i, value in enumerate(s.initial_T2):
         add(f"NEKF{i + 1}.T2_initial", "fixed", value, "s", f"initial load time constant of member {i + 1}", 0.0,
             "VR_T2_INITIAL" if i == 0 else None)
+    for i, value in enumerate(s.initial_Tc):
+        add(f"NEKF{i + 1}.Tc_initial", "fixed", value, "s", f"initial shaft time constant of member {i + 1}", 0.0,
+            "VR_TC_INITIAL" if i == 0 else None)
     add("me", "input", 0.0, "1", "electromagnetic torque of the sample (pu)", constant="VR_ME")
     add("w1", "input", 0.0, "1", "measured motor speed of the sample (pu)", constant="VR_W1")
     for i in range(s.n):
         add(f"NEKF{i + 1}.reset", "input", 0.0, "1", f"a rising edge above 0.5 resets member {i + 1}",
             constant="VR_RESET" if i == 0 else None)
-    for field, unit in zip(("w1", "w2", "ms", "mL", "T2"), ("1", "1", "1", "1", "s")):
-        add(f"fused.{field}", "output", None, unit, f"fused estimate of {field} (Eq. 14)",
-            constant="VR_OUTPUTS" if field == "w1" else None)
+    for field in estimate_fields(s.joint):
+        add(f"fused.{field}", "output", None, "s" if field in ("T2", "Tc") else "1",
+            f"fused estimate of {field} (Eq. 14)", constant="VR_OUTPUTS" if field == "w1" else None)
     for i in range(s.n):
-        for field in MEMBER_OUTPUTS:
-            add(f"NEKF{i + 1}.{field}", "output", None, "s" if field == "T2" else "1", f"member {i + 1}: {field}")
-    n = s.n
+        for field in member_fields(s.joint):
+            add(f"NEKF{i + 1}.{field}", "output", None, "s" if field in ("T2", "Tc") else "1",
+                f"member {i + 1}: {field}")
+    n, states = s.n, s.states
     internal = len(out)
-    sizes = (("VR_X", 5 * n), ("VR_P", 25 * n), ("VR_SCORES", n), ("VR_INNOVATION", n), ("VR_S", n),
-             ("VR_THETA0", n), ("VR_BLOCK", 6 + 13 * n), ("VR_RESET_PREVIOUS", n))
+    sizes = (("VR_X", states * n), ("VR_P", states * states * n), ("VR_SCORES", n), ("VR_INNOVATION", n),
+             ("VR_S", n), ("VR_X0", states * n), ("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n))
     constants["VR_INTERNAL"] = internal
     position = internal
     for name, size in sizes:
@@ -187,6 +209,7 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         f'#define MODEL_GUID "{guid}"',
         "#define MODEL_DISCRETE 1",
         f"#define N_MEMBERS {settings.n}",
+        f"#define N_X {settings.states} /* the filters' states: 6 with the shaft identified */",
         f"#define N_REALS {total}",
         "#define N_STATES 0",
     ]
@@ -227,7 +250,8 @@ def generate_sources(settings: EstimatorSettings, identifier: str = "MNEKF") -> 
     placeholder = "@GUID@"
     description = model_description_xml(FmuDescription(
         model_name=f"{identifier}Estimator", identifier=identifier, guid=placeholder,
-        description=f"{settings.name}: MNEKF of {settings.n} NEKFs (Wrobel et al., Energies 2026), native kernel",
+        description=f"{settings.name}: MNEKF of {settings.n} NEKFs (Wrobel et al., Energies 2026), native kernel"
+                    + (", T2 and the shaft's Tc identified" if settings.joint else ""),
         generation_tool=_generation_tool(), layout=published, experiment={"Interval": settings.Ts},
         source_file=SOURCE_FILE, variable_step=False,
         # a sampled estimator: its outputs change in doStep, none follows an input directly

@@ -44,6 +44,9 @@ def slave_source(settings: EstimatorSettings, identifier: str) -> tuple[str, str
 
 def build_python(settings: EstimatorSettings, output: Path, identifier: str = "MNEKF") -> Path:
     """Write the Python-driven estimator FMU (needs pythonfmu: ``pip install -e ".[export]"``)."""
+    if settings.joint:
+        raise ExportError(f"estimator {settings.name!r} identifies the shaft (identify: [T2, Tc]): the Python-driven "
+                          "FMU identifies T2 only; export the native one (--kind native)")
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:

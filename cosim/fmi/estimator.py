@@ -4,7 +4,8 @@
 writer, ``step`` and ``run``), so the master records and scores it like any estimator.
 It expects the variables of ``cosim export-estimator``'s FMUs (native or Python-driven):
 inputs ``me``, ``w1`` and ``NEKFi.reset``, a parameter ``Ts``, outputs ``fused.w1 ..
-fused.T2`` and ``NEKFi.w1 .. NEKFi.T2, NEKFi.weight, NEKFi.score``. One ``doStep`` of
+fused.T2`` and ``NEKFi.w1 .. NEKFi.T2, NEKFi.weight, NEKFi.score`` (with ``fused.Tc`` and
+``NEKFi.Tc`` after the T2s when it identifies the shaft, and then a parameter ``T1``). One ``doStep`` of
 ``Ts`` is one sample: the inputs set before it are the sample, the outputs after it are
 that sample's estimate.
 """
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators import ESTIMATE_FIELDS, MEMBER_FIELDS, Estimate, EstimatorConfigError, FilterDivergedError, Reporting
+from estimators import Estimate, EstimatorConfigError, FilterDivergedError, Reporting, estimate_fields, member_fields
 from estimators import Trajectory, sample_at
 
 from .runtime import FmuRuntime, PlantError
@@ -47,9 +48,12 @@ class FmuEstimator(Reporting):
         self.n = 0
         while f"NEKF{self.n + 1}.T2" in variables:
             self.n += 1
-        fused = [f"fused.{f}" for f in ESTIMATE_FIELDS]
-        members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in MEMBER_FIELDS]
+        self._joint = "fused.Tc" in variables
+        fused = [f"fused.{f}" for f in estimate_fields(self._joint)]
+        members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in member_fields(self._joint)]
         wanted = ["me", "w1", "Ts", *fused, *members, *(f"NEKF{i + 1}.reset" for i in range(self.n))]
+        if self._joint:
+            wanted.append("T1")
         missing = [v for v in wanted if v not in variables]
         if missing or self.n == 0:
             raise EstimatorConfigError("fmu", f"an estimator FMU with the variables of cosim export-estimator; "
@@ -68,6 +72,7 @@ class FmuEstimator(Reporting):
         self._inputs = self.runtime.references(["me", "w1"], "input")
         self._reset_refs = self.runtime.references([f"NEKF{i + 1}.reset" for i in range(self.n)], "input")
         self._outputs = self.runtime.references(fused + members, "output")
+        self._T1 = float(self.runtime.get(self.runtime.references(["T1"], "parameter"))[0]) if self._joint else None
         self._schedule = {}
         for reset in self.resets:
             self._schedule.setdefault(sample_at(reset.time, self.Ts), set()).update(f - 1 for f in reset.filters)
@@ -77,6 +82,14 @@ class FmuEstimator(Reporting):
     @property
     def member_labels(self) -> list[str]:
         return [f"{self.name}.NEKF{i + 1}" for i in range(self.n)]
+
+    @property
+    def joint(self) -> bool:
+        return self._joint
+
+    @property
+    def assumed_T1(self) -> float:
+        return self._T1
 
     # -- stepping ---------------------------------------------------------------
 
@@ -106,11 +119,17 @@ class FmuEstimator(Reporting):
 
     def step(self, u: float, y: float) -> Estimate:
         values = np.asarray(self._advance(u, y))
-        fused, members = values[:5], values[5:].reshape(self.n, len(MEMBER_FIELDS))
-        states = np.column_stack([members[:, :4], 1.0 / members[:, 4]])
+        joint = int(self._joint)
+        fused, members = values[:5 + joint], values[5 + joint:].reshape(self.n, 7 + joint)
+
+        def state(columns):  # the columns' T2 (and Tc) as the state's 1/T2 (and psi)
+            theta = 1.0 / columns[..., 4:5]
+            parts = [columns[..., :4], theta] + ([(1.0 / self._T1 + theta) / columns[..., 5:6]] if joint else [])
+            return np.concatenate(parts, axis=-1)
+
         nan = np.full(self.n, math.nan)
-        return Estimate(np.append(fused[:4], 1.0 / fused[4]), float(fused[4]), states, np.full((self.n, 5), math.nan),
-                        members[:, 5].copy(), members[:, 6].copy(), nan)
+        return Estimate(state(fused), float(fused[4]), state(members), np.full((self.n, 5 + joint), math.nan),
+                        members[:, 5 + joint].copy(), members[:, 6 + joint].copy(), nan)
 
     def run(self, u, y) -> Trajectory:
         """Replay ``(N,)`` arrays (or ``(N, R)``, run after run) on a fresh instance of the FMU."""

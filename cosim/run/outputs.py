@@ -173,8 +173,8 @@ def mechanics_warnings(estimators, plant_info: dict) -> list[str]:
         config = getattr(estimator, "config", None)
         for name in ("T1", "Tc"):
             truth = plant.get(name)
-            if config is None or truth is None or not np.isfinite(truth):
-                continue
+            if config is None or truth is None or not np.isfinite(truth) or (name == "Tc" and config.joint):
+                continue  # an identified Tc is compared with the plant's as an estimate
             ours = getattr(config, name)
             if abs(ours / truth - 1) > PLANT_MISMATCH:
                 found.append(f"{estimator.name}: the filters' {name} = {ours:.4g} s differs from the plant's "
@@ -281,8 +281,9 @@ class OutputWriter:
         T2 = {label: sample[:, index[f"{label}.T2"]] for label in labels}
         weights = {label: sample[-1, index[f"{label}.weight"]] for label in labels if f"{label}.weight" in index}
         truth = float(sample[-1, index["T2"]]) if "T2" in index else None
-        return identify(sample[:, index["time"]], T2, weights, self.estimators).with_inertia(
-            recorded.plant_info.get("base")).with_truth(truth)
+        Tc = {e.name: float(sample[-1, index[f"{e.name}.Tc"]]) for e in self.estimators if f"{e.name}.Tc" in index}
+        return identify(sample[:, index["time"]], T2, weights, self.estimators, Tc).with_inertia(
+            recorded.plant_info.get("base")).with_truth(truth, (recorded.plant_info.get("mechanics") or {}).get("Tc"))
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> dict:
         metrics = {

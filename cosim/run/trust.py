@@ -28,7 +28,10 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
 
 These are statements about the estimates alone, so they hold for recordings without a
 known truth as well. Each finding is a sentence for the run's summary and ``run.json``; the
-final T2 and its standard deviation go to ``run.json`` too.
+final T2 and its standard deviation go to ``run.json`` too, and for an estimator that
+identifies the shaft (``identify: [T2, Tc]``) its final Tc with its standard deviation (each
+member's by the delta method on its posterior covariance of ``[1/T2, psi]``, combined for
+the fused Tc as for T2). A Tc whose band exceeds ``UNCERTAIN`` is a finding like T2's.
 """
 
 from __future__ import annotations
@@ -48,6 +51,15 @@ UNCERTAIN = 0.10  # 2 sigma / T2 at the end
 # brisk speed changes bring it to 1e-4 of P0 and less (the default P0: 25 1/s^2)
 DETERMINED = 0.1
 
+# The band where the shaft is identified too. Over 600 seeded runs of the calibration study
+# (tests/findings/band_calibration.py: true T2 0.7-5 T2N, true Tc 0.6-1.6x the assumed, both
+# brisk drives, 6 s) the filters' own 2 sigma held 96 % of the final errors of T2 and 92 % of
+# those of Tc among the trusted runs (549 of 600). The band reported is theirs widened by
+# these factors, the smallest that hold 96 % there (0.99 and 1.14), rounded up; a band is only
+# ever widened. Identifying T2 alone, the filters' band holds every final error and is 8x the
+# RMS error: conservative, and left so (the documentation's "Identifying your drive" says why).
+BAND_WIDENING = {"T2": 1.0, "Tc": 1.15}
+
 
 @dataclass
 class Identification:
@@ -58,31 +70,43 @@ class Identification:
     warnings: list[str] = field(default_factory=list)
     estimates: dict[str, dict] = field(default_factory=dict)
     innovations: dict[str, dict] = field(default_factory=dict)
+    shaft: dict[str, dict] = field(default_factory=dict)  # Tc of the estimators that identify it
 
     def with_inertia(self, base: dict | None) -> "Identification":
-        """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²) on a drive
-        with a base (``plant.base``)."""
+        """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²), and an
+        identified Tc as the shaft stiffness ``c = M_N / (Tc w_N)`` (N·m/rad), on a drive with
+        a base (``plant.base``)."""
         if base:
+            scale = base["torque"] / base["speed"]
             for estimate in self.estimates.values():
-                estimate["J_load_kg_m2"] = estimate["T2"] * base["torque"] / base["speed"]
+                estimate["J_load_kg_m2"] = estimate["T2"] * scale
                 std = estimate["T2_std"]
-                estimate["J_load_std_kg_m2"] = None if std is None else std * base["torque"] / base["speed"]
+                estimate["J_load_std_kg_m2"] = None if std is None else std * scale
+            for estimate in self.shaft.values():
+                estimate["stiffness_N_m_per_rad"] = scale / estimate["Tc"]
+                std = estimate["Tc_std"]  # the delta method: dc/dTc = -c/Tc
+                estimate["stiffness_std_N_m_per_rad"] = None if std is None else scale * std / estimate["Tc"] ** 2
         return self
 
-    def with_truth(self, true_T2: float | None) -> "Identification":
-        """Each estimate's error against the true T2 at the end, where the scenario knows it
-        (a simulated plant, or a recording with a truth): ``true_T2`` (s), ``error_percent``."""
-        if true_T2 is not None and np.isfinite(true_T2) and true_T2 > 0:
-            for estimate in self.estimates.values():
-                estimate["true_T2"] = float(true_T2)
-                estimate["error_percent"] = 100 * (estimate["T2"] / true_T2 - 1)
+    def with_truth(self, true_T2: float | None, true_Tc: float | None = None) -> "Identification":
+        """Each estimate's error against the true T2 (and an identified Tc against the true
+        Tc) at the end, where the scenario knows it (a simulated plant, or a recording with a
+        truth): ``true_T2`` (s), ``error_percent``."""
+        for estimates, key, truth in ((self.estimates, "T2", true_T2), (self.shaft, "Tc", true_Tc)):
+            if truth is not None and np.isfinite(truth) and truth > 0:
+                for estimate in estimates.values():
+                    estimate[f"true_{key}"] = float(truth)
+                    estimate["error_percent"] = 100 * (estimate[key] / truth - 1)
         return self
 
     def as_json(self) -> dict:
         tested = [figures["consistent"] for figures in self.innovations.values()]
         innovations = {"consistent": all(tested) if tested else None, "estimators": self.innovations}
-        return {"trusted": not self.warnings, "warnings": self.warnings, "T2": self.estimates,
-                "innovations": innovations}
+        out = {"trusted": not self.warnings, "warnings": self.warnings, "T2": self.estimates,
+               "innovations": innovations}
+        if self.shaft:
+            out["Tc"] = self.shaft
+        return out
 
     def lines(self) -> list[str]:
         """``NAME: T2 = 0.6090 s ± 0.5 % (2σ); true 0.609 s: +0.0 %``, one per estimator, for
@@ -97,15 +121,31 @@ class Identification:
             test = self.innovations.get(name)
             fit = ("" if test is None else "; the model fits the data (innovation test)" if test["consistent"]
                    else "; the model does NOT fit the data (innovation test)")
-            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{fit}")
+            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{self._shaft_text(name)}{fit}")
         return out
 
+    def _shaft_text(self, name: str) -> str:
+        """``; Tc = 0.002600 s ± 0.8 % (2σ), stiffness ... N·m/rad; true ...`` for an estimator
+        that identifies the shaft, else empty."""
+        estimate = self.shaft.get(name)
+        if estimate is None:
+            return ""
+        std = estimate["Tc_std"]
+        band = "" if std is None else f" ± {200 * std / estimate['Tc']:.1f} % (2σ)"
+        stiffness = (f", shaft stiffness {estimate['stiffness_N_m_per_rad']:#.4g} N·m/rad"
+                     if "stiffness_N_m_per_rad" in estimate else "")
+        truth = (f"; true {estimate['true_Tc']:.4g} s: {estimate['error_percent']:+.1f} %"
+                 if "true_Tc" in estimate else "")
+        return f"; Tc = {estimate['Tc']:#.4g} s{band}{stiffness}{truth}"
 
-def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, float], estimators) -> Identification:
+
+def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, float], estimators,
+             Tc: dict[str, float] | None = None) -> Identification:
     """The checks for each estimator.
 
     ``T2`` maps ``label -> T2 trajectory`` on ``time`` (the fused and the members'),
-    ``weights`` maps a member's label to its final weight.
+    ``weights`` maps a member's label to its final weight, ``Tc`` an estimator's name to its
+    final fused Tc (s) where it identifies the shaft.
     """
     result = Identification()
     if len(time) < 2:
@@ -140,7 +180,18 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
             found.append(f"{estimator.name}: the data determine T2 only to ± {200 * std / final:.0f} % (2σ of the "
                          "filters' covariances): the identification is not to be trusted; "
                          "excite the drive with brisker or more speed changes")
+        if Tc and estimator.name in Tc:
+            _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
     return result
+
+
+def _shaft_check(estimator, Tc: float, weights: dict[str, float], result: Identification) -> None:
+    std = band_std("Tc", True, estimator.member_Tc_std(), [weights[m] for m in estimator.member_labels] or [1.0])
+    result.shaft[estimator.name] = {"Tc": Tc, "Tc_std": std}
+    if std is not None and 2 * std > UNCERTAIN * Tc:
+        result.warnings.append(f"{estimator.name}: the data determine the shaft's Tc only to ± {200 * std / Tc:.0f} % "
+                               "(2σ of the filters' covariances): not to be trusted; torque steps that make the "
+                               "shaft ring (brisk speed changes, load steps) determine it")
 
 
 def _leading_member(estimator, weights: dict[str, float]) -> int:
@@ -172,15 +223,24 @@ def _innovation_check(estimator, weights: dict[str, float], result: Identificati
     result.warnings.append(
         f"{estimator.name}: the filters' model does not fit the data: the innovations of {label} are "
         f"{' and '.join(found)} over the second half of the run, so T2 is the value that best excuses a wrong model "
-        "(or one that changed during the run), not to be trusted; check the filter's T1 and Tc against the drive, "
-        "R against the speed noise, and the torque signal's unit, sign and delay")
+        "(or one that changed during the run), not to be trusted; "
+        + ("check the filter's T1 against the drive, " if estimator.joint else
+           "identify the shaft too (identify: [T2, Tc]) or check the filter's T1 and Tc against the drive, ")
+        + "R against the speed noise, and the torque signal's unit, sign and delay")
+
+
+def band_std(parameter: str, joint: bool, member_std, weights) -> float | None:
+    """The standard deviation reported for the fused ``parameter`` (``"T2"`` or ``"Tc"``, s):
+    the members' own (``member_std``, by the delta method on their posterior covariances)
+    combined for Eq. (14)'s weighted sum with ``weights`` (:func:`estimators.fused_T2_std`;
+    a single NEKF: its own), times :data:`BAND_WIDENING` where the shaft is identified."""
+    if member_std is None or not np.all(np.isfinite(member_std)):
+        return None
+    member_std = np.asarray(member_std, dtype=float)
+    std = float(member_std[0]) if len(member_std) == 1 else fused_T2_std(member_std, weights)
+    return std * BAND_WIDENING[parameter] if joint else std
 
 
 def _final_std(estimator, weights: dict[str, float]) -> float | None:
-    member_std = estimator.member_T2_std()
-    if member_std is None or not np.all(np.isfinite(member_std)):
-        return None
     members = estimator.member_labels
-    if not members:  # a single NEKF: its own standard deviation
-        return float(member_std[0])
-    return fused_T2_std(member_std, [weights[m] for m in members])
+    return band_std("T2", estimator.joint, estimator.member_T2_std(), [weights[m] for m in members] or [1.0])

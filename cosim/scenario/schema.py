@@ -40,7 +40,6 @@ from pydantic import (
 import numpy as np
 
 from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, Reset, SecondLayer
-from estimators.config import DEFAULT_P0, DEFAULT_Q
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -473,34 +472,40 @@ class FilterSpec(Strict):
     """The motor's time constant the filters assume (s), or `plant`."""
     Tc: PositiveFloat | Literal["plant"] = 0.0026
     """The shaft's time constant the filters assume (s), or `plant`."""
-    Q: list[Finite] | list[list[Finite]] = list(DEFAULT_Q)
-    """Process noise: 5 variances or a 5x5 matrix (see `estimators.FilterConfig`)."""
+    Q: list[Finite] | list[list[Finite]] | None = None
+    """Process noise: 5 variances or a 5x5 matrix (6 with `identify: [T2, Tc]`); left out, the defaults of
+    `estimators.FilterConfig` for what is identified."""
     R: Annotated[PositiveFloat | Literal["auto"], BeforeValidator(_variance_or_auto)] = "auto"
     """Variance of the speed measurement (pu²), or `auto`: from the declared noise or read off the recording."""
-    P0: list[Finite] | list[list[Finite]] = list(DEFAULT_P0)
-    """Initial covariance: 5 variances or a 5x5 matrix."""
+    P0: list[Finite] | list[list[Finite]] | None = None
+    """Initial covariance: 5 variances or a 5x5 matrix (6 with `identify: [T2, Tc]`); left out, the defaults."""
     discretisation: Literal["euler", "substeps", "zoh"] = "zoh"
     """`zoh` (exact zero-order hold), `euler` (the paper's Eq. 9) or `substeps`."""
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
     """Euler sub-steps per sample with `discretisation: substeps`."""
     inv_T2_bounds: tuple[PositiveFloat, PositiveFloat] = (0.05, 50.0)
     """`[lo, hi]` (1/s): 1/T2 is kept inside after every update and prediction."""
+    Tc_bounds: tuple[PositiveFloat, PositiveFloat] = (1e-4, 0.1)
+    """`[lo, hi]` (s): with `identify: [T2, Tc]`, the shaft's time constant the filters may reach."""
 
-    def config(self, Ts: float) -> FilterConfig:
+    def config(self, Ts: float, identify=("T2",)) -> FilterConfig:
         """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
-        ``R: auto`` has been resolved when the scenario was loaded (:mod:`cosim.scenario.complete`)."""
+        ``R: auto`` has been resolved when the scenario was loaded (:mod:`cosim.scenario.complete`).
+        Q and P0 left out are the defaults for what is identified (``identify``)."""
         if "auto" in (self.R,) or "plant" in (self.T1, self.Tc):
             raise ValueError("R: auto and T1/Tc: plant are resolved when the scenario is loaded")
         return FilterConfig(
             T1=self.T1,
             Tc=self.Tc,
             Ts=Ts,
-            Q=np.array(self.Q, dtype=float),
+            Q=None if self.Q is None else np.array(self.Q, dtype=float),
             R=self.R,
-            P0=np.array(self.P0, dtype=float),
+            P0=None if self.P0 is None else np.array(self.P0, dtype=float),
             discretisation=self.discretisation,
             substeps=self.substeps,
             inv_T2_bounds=tuple(self.inv_T2_bounds),
+            identify=tuple(identify),
+            Tc_bounds=tuple(self.Tc_bounds),
         )
 
 
@@ -518,6 +523,12 @@ class ResetSpec(Strict):
     """The members reset (1-based: `NEKF1` is 1)."""
 
 
+def _identifiable(value: list[str]) -> list[str]:
+    if value not in (["T2"], ["T2", "Tc"]):
+        raise ValueError(f"expected [T2] or [T2, Tc], got {value}")
+    return value
+
+
 class _EstimatorBase(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
     """The estimator's name: its columns are `NAME.w1` ... `NAME.T2`."""
@@ -528,6 +539,12 @@ class _EstimatorBase(Strict):
     # the native kernel when it is built (auto), required (native), or the numpy reference
     backend: Literal["auto", "native", "numpy"] = "auto"
     """`auto` (the native kernel when built), `native` or `numpy`."""
+    identify: Annotated[list[Literal["T2", "Tc"]], AfterValidator(_identifiable)] = ["T2"]
+    """`[T2]` (T1 and Tc known) or `[T2, Tc]`: the shaft's time constant is identified too (Tc columns, its band)."""
+
+    def config(self, Ts: float) -> FilterConfig:
+        """The filters' settings with what this estimator identifies."""
+        return self.filter.config(Ts, self.identify)
 
     @property
     def members(self) -> int:
@@ -554,6 +571,8 @@ class NekfSpec(_EstimatorBase):
     """`NEKF`: one extended Kalman filter."""
     initial_T2: TimeConstant
     """Its initial T2 (s or `x T2N`)."""
+    initial_Tc: PositiveFloat | None = None
+    """With `identify: [T2, Tc]`, its initial Tc (s); left out, `filter.Tc`."""
 
     @field_validator("initial_T2")
     @classmethod
@@ -561,7 +580,8 @@ class NekfSpec(_EstimatorBase):
         return resolve_time_constant(value, _T2N(info))
 
     def build(self, Ts: float, base: Path | None = None) -> NEKF:
-        return NEKF(self.filter.config(Ts), self.initial_T2, name=self.name, backend=self.backend)
+        return NEKF(self.config(Ts), self.initial_T2, name=self.name, backend=self.backend,
+                    initial_Tc=self.initial_Tc)
 
 
 class _BankSpec(_EstimatorBase):
@@ -569,6 +589,8 @@ class _BankSpec(_EstimatorBase):
     """The members' initial T2, one per member (s or `x T2N`)."""
     resets: list[ResetSpec] = []
     """`[{time, filters}]`: members reset to their initial T2 and P0 at a known change."""
+    initial_Tc: list[PositiveFloat] | None = None
+    """With `identify: [T2, Tc]`, the members' initial Tc (s), one per member; left out, `filter.Tc` for all."""
 
     @field_validator("initial_T2")
     @classmethod
@@ -594,8 +616,8 @@ class MnekfSpec(_BankSpec):
     def build(self, Ts: float, base: Path | None = None) -> MNEKF:
         layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
                             error_floor=self.error_floor)
-        return MNEKF(self.filter.config(Ts), self.initial_T2, layer=layer, resets=self.schedule(),
-                     name=self.name, backend=self.backend)
+        return MNEKF(self.config(Ts), self.initial_T2, layer=layer, resets=self.schedule(),
+                     name=self.name, backend=self.backend, initial_Tc=self.initial_Tc)
 
 
 class MmaeSpec(_BankSpec):
@@ -605,8 +627,8 @@ class MmaeSpec(_BankSpec):
     """Smallest weight a member keeps."""
 
     def build(self, Ts: float, base: Path | None = None) -> MMAE:
-        return MMAE(self.filter.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
-                    resets=self.schedule(), name=self.name, backend=self.backend)
+        return MMAE(self.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
+                    resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc)
 
 
 class ImmSpec(_BankSpec):
@@ -616,8 +638,8 @@ class ImmSpec(_BankSpec):
     """Probability per sample of switching to another member."""
 
     def build(self, Ts: float, base: Path | None = None) -> IMM:
-        return IMM(self.filter.config(Ts), self.initial_T2, transition=self.transition,
-                   resets=self.schedule(), name=self.name, backend=self.backend)
+        return IMM(self.config(Ts), self.initial_T2, transition=self.transition,
+                   resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc)
 
 
 class FmuEstimatorSpec(Strict):

@@ -25,7 +25,8 @@ class NativeFilterBank(FilterBank):
     def _buffers(self):
         self.x = np.ascontiguousarray(self.x, dtype=float)
         self.P = np.ascontiguousarray(self.P, dtype=float)
-        return buffer("x", self.x, (self.n, 5)), buffer("P", self.P, (self.n, 5, 5))
+        s = self.config.states
+        return buffer("x", self.x, (self.n, s)), buffer("P", self.P, (self.n, s, s))
 
     def update(self, y) -> None:
         x, P = self._buffers()
@@ -45,22 +46,23 @@ class NativeFilterBank(FilterBank):
         x, P = self._buffers()
         mask = np.zeros(self.n, dtype=np.uint8)
         mask[np.asarray(indices, dtype=int)] = 1
-        theta0 = np.ascontiguousarray(self.initial_states[:, 4])
-        lib.mnekf_bank_reset(self._struct, self.n, x, P, buffer("theta0", theta0, (self.n,), writable=False),
+        x0 = np.ascontiguousarray(self.initial_states)
+        lib.mnekf_bank_reset(self._struct, self.n, x, P, buffer("x0", x0, x0.shape, writable=False),
                              ffi.cast("unsigned char *", ffi.from_buffer(mask)))
 
     def check(self, sample: int) -> None:
         x, P = self._buffers()
-        failed = lib.mnekf_bank_check(self.n, x, P, self._reason)
+        failed = lib.mnekf_bank_check(self._struct, self.n, x, P, self._reason)
         if failed >= 0:
             raise FilterDivergedError(self.names[failed], sample, sample * self.config.Ts, REASONS[self._reason[0]])
 
 
 class NativeSingle:
-    """One NEKF's update, prediction and check in C, in place on its ``x (5,)`` and ``P (5, 5)``."""
+    """One NEKF's update, prediction and check in C, in place on its ``x (s,)`` and ``P (s, s)``."""
 
     def __init__(self, config):
         self._struct = filter_struct(config)
+        self._s = config.states
         self._reason = ffi.new("int *")
         self._value = np.zeros(1)
         self._innovation = np.zeros(1)
@@ -71,7 +73,8 @@ class NativeSingle:
 
     def update(self, x: np.ndarray, P: np.ndarray, y: float) -> float:
         self._value[0] = y
-        lib.mnekf_bank_update(self._struct, 1, buffer("x", x, (5,)), buffer("P", P, (5, 5)), self._p_value,
+        s = self._s
+        lib.mnekf_bank_update(self._struct, 1, buffer("x", x, (s,)), buffer("P", P, (s, s)), self._p_value,
                               self._p_innovation, self._p_S)
         return float(self._innovation[0])
 
@@ -82,10 +85,12 @@ class NativeSingle:
 
     def predict(self, x: np.ndarray, P: np.ndarray, u: float) -> None:
         self._value[0] = u
-        lib.mnekf_bank_predict(self._struct, 1, buffer("x", x, (5,)), buffer("P", P, (5, 5)), self._p_value)
+        s = self._s
+        lib.mnekf_bank_predict(self._struct, 1, buffer("x", x, (s,)), buffer("P", P, (s, s)), self._p_value)
 
     def check(self, x: np.ndarray, P: np.ndarray) -> str | None:
         """Why the filter diverged, or None."""
-        failed = lib.mnekf_bank_check(1, buffer("x", x, (5,), writable=False), buffer("P", P, (5, 5), writable=False),
-                                      self._reason)
+        s = self._s
+        failed = lib.mnekf_bank_check(self._struct, 1, buffer("x", x, (s,), writable=False),
+                                      buffer("P", P, (s, s), writable=False), self._reason)
         return REASONS[self._reason[0]] if failed >= 0 else None

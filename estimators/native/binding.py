@@ -32,12 +32,14 @@ def buffer(name: str, array: np.ndarray, shape: tuple, writable: bool = True):
 def filter_struct(config: FilterConfig):
     """The kernel's ``mnekf_filter`` for a :class:`FilterConfig`."""
     f = ffi.new("mnekf_filter *")
+    f.states = config.states
     f.T1, f.Tc, f.Ts, f.R = config.T1, config.Tc, config.Ts, config.R
     for i, value in enumerate(np.asarray(config.Q, dtype=float).reshape(-1)):
         f.Q[i] = value
     for i, value in enumerate(np.asarray(config.P0, dtype=float).reshape(-1)):
         f.P0[i] = value
     f.lo, f.hi = config.inv_T2_bounds
+    f.psi_lo, f.psi_hi = config.psi_bounds
     f.discretisation = DISCRETISATION_CODES[config.discretisation]
     f.substeps = int(config.substeps)
     return f
@@ -51,18 +53,20 @@ def layer_struct(decay: float, gain: float, floor: float, posterior: bool):
 
 
 class Record:
-    """The buffers of one sample's estimates for ``runs x n`` members, and their ``mnekf_record``.
+    """The buffers of one sample's estimates for ``runs x n`` members of ``s`` states, and
+    their ``mnekf_record``.
 
-    ``block`` holds, per run: x (5), T2 (1), members (5 n), P_diag (5 n), weights (n),
+    ``block`` holds, per run: x (s), T2 (1), members (s n), P_diag (s n), weights (n),
     scores (n), innovations (n) -- in separate arrays when ``arrays`` are given (a
     replay's trajectories), else in one block (an online step).
     """
 
-    def __init__(self, runs: int, n: int, arrays: dict | None = None):
-        shapes = {"x": (runs, 5), "T2": (runs,), "members": (runs, n, 5), "P_diag": (runs, n, 5),
+    def __init__(self, runs: int, n: int, states: int, arrays: dict | None = None):
+        s = states
+        shapes = {"x": (runs, s), "T2": (runs,), "members": (runs, n, s), "P_diag": (runs, n, s),
                   "weights": (runs, n), "scores": (runs, n), "innovations": (runs, n)}
         if arrays is None:
-            self.block = np.zeros(block_size(n))
+            self.block = np.zeros(block_size(n, s))
             arrays, start = {}, 0
             for name, shape in shapes.items():
                 size = int(np.prod(shape))

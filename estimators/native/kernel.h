@@ -1,23 +1,27 @@
 /* The native core of the estimators: a bank of NEKFs and the MNEKF's second layer.
  *
  * The same algorithm as the numpy reference (estimators/bank.py, estimators/mnekf.py,
- * estimators/two_mass_model.py), on arrays the caller owns: states x (m, 5), covariances
- * P (m, 5, 5), row-major float64, m filters. No allocation, no I/O, no global state.
- * State [w1, w2, ms, mL, 1/T2], input me, measurement w1, per unit (Eq. 4). */
+ * estimators/two_mass_model.py), on arrays the caller owns: states x (m, s), covariances
+ * P (m, s, s), row-major float64, m filters of s states. No allocation, no I/O, no global
+ * state. State [w1, w2, ms, mL, 1/T2] (s = 5, Eq. 4), or with the shaft identified too
+ * [w1, w2, ms, mL, 1/T2, psi] (s = 6, psi = (1/T1 + 1/T2)/Tc the squared shaft resonance);
+ * input me, measurement w1, per unit. */
 #ifndef MNEKF_KERNEL_H
 #define MNEKF_KERNEL_H
 
-#define MNEKF_STATES 5
+#define MNEKF_MAX_STATES 6
 
 enum { MNEKF_EULER = 0, MNEKF_SUBSTEPS = 1, MNEKF_ZOH = 2 };
 enum { MNEKF_OK = 0, MNEKF_NOT_FINITE = 1, MNEKF_NOT_POSITIVE_DEFINITE = 2 };
 
 typedef struct {
-    double T1, Tc, Ts;   /* known time constants and the sampling time (s) */
+    int states;          /* 5 (T2 identified) or 6 (T2 and the shaft; MNEKF_ZOH only) */
+    double T1, Tc, Ts;   /* known time constants and the sampling time (s); Tc unused with 6 states */
     double R;            /* variance of the w1 measurement */
-    double Q[25];        /* process noise covariance */
-    double P0[25];       /* initial covariance, also the covariance after a reset */
+    double Q[36];        /* process noise covariance, states x states row-major */
+    double P0[36];       /* initial covariance, also the covariance after a reset */
     double lo, hi;       /* 1/T2 is clipped into [lo, hi] after every update and prediction */
+    double psi_lo, psi_hi; /* and psi into [psi_lo, psi_hi] (6 states) */
     int discretisation;  /* MNEKF_EULER (Eq. 9), MNEKF_SUBSTEPS or MNEKF_ZOH */
     int substeps;
 } mnekf_filter;
@@ -28,8 +32,8 @@ typedef struct {
     int posterior;       /* the error is y - w1(k|k) (1) or the innovation y - w1(k|k-1) (0) */
 } mnekf_layer;
 
-/* Where one sample's estimates go, for runs x n members (row-major, run first):
- * x (runs, 5), T2 (runs), members and P_diag (runs, n, 5), weights, scores and
+/* Where one sample's estimates go, for runs x n members of s states (row-major, run
+ * first): x (runs, s), T2 (runs), members and P_diag (runs, n, s), weights, scores and
  * innovations (runs, n). */
 typedef struct {
     double *x, *T2, *members, *P_diag, *weights, *scores, *innovations;
@@ -41,9 +45,10 @@ void mnekf_bank_update(const mnekf_filter *f, int m, double *x, double *P, const
 void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u);
 /* The first filter whose state or covariance is not finite, or whose covariance is not
  * positive definite (Cholesky), or -1; *reason says which. */
-int mnekf_bank_check(int m, const double *x, const double *P, int *reason);
-/* 1/T2 of the filters with mask[i] != 0 back to theta0[i], their P back to P0. */
-void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *theta0,
+int mnekf_bank_check(const mnekf_filter *f, int m, const double *x, const double *P, int *reason);
+/* The identified parameters (1/T2, and psi) of the filters with mask[i] != 0 back to
+ * their initial states x0 (m, s), their P back to P0. */
+void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *x0,
                       const unsigned char *mask);
 
 /* One MNEKF sample for runs x n members (filters flat, run-major): reset (a mask of the n
@@ -51,7 +56,7 @@ void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const 
  * (one per run), check. Returns MNEKF_OK or the reason of a divergence, with the flat
  * index of the filter in *failed. */
 int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, double *x, double *P,
-               double *scores, double *innovation, double *S, const double *theta0,
+               double *scores, double *innovation, double *S, const double *x0,
                const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
                int *failed);
 
@@ -60,7 +65,7 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
  * step. Returns the number of samples done (N, or the failing sample) and the reason in
  * *status. */
 int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int N, double *x, double *P,
-              double *scores, double *innovation, double *S, const double *theta0, int n_resets,
+              double *scores, double *innovation, double *S, const double *x0, int n_resets,
               const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
               const mnekf_record *out, int *status, int *failed);
 
@@ -72,7 +77,7 @@ typedef struct {
     const mnekf_layer *layer;
     int n;
     double *x, *P, *scores, *innovation, *S;
-    const double *theta0;               /* initial 1/T2 of each member, for resets */
+    const double *x0;                   /* initial state of each member, for resets */
     mnekf_record record;                /* the estimate of the last sample */
     int n_resets;                       /* resets at reset_samples[i] of the members with */
     const int *reset_samples;           /* reset_masks[n i + j] != 0; samples ascending */
@@ -87,8 +92,8 @@ typedef struct {
 int mnekf_online_step(mnekf_online *s, double u, double y);
 
 /* One sample's record (runs = 1) in the column layout of the estimators' reports
- * (estimators/reporting.py): fused w1 w2 ms mL T2, then per member w1 w2 ms mL T2
- * weight score (a member's T2 is 1/x[4]). */
-void mnekf_columns(int n, const mnekf_record *record, double *out);
+ * (estimators/reporting.py): fused w1 w2 ms mL T2 [Tc], then per member w1 w2 ms mL T2
+ * [Tc] weight score (a member's T2 is 1/x[4], its Tc (1/T1 + x[4])/x[5]; Tc with 6 states). */
+void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, double *out);
 
 #endif

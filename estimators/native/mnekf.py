@@ -18,7 +18,7 @@ class NativeMNEKF:
         self.filter = filter_struct(estimator.config)
         self.layer = layer_struct(estimator._decay, estimator._gain, estimator.error_floor,
                                   estimator.error_source == "posterior")
-        self.theta0 = np.ascontiguousarray(estimator.initial_states[:, 4])
+        self.states = estimator.config.states
         samples = sorted(estimator.resets)
         self.reset_samples = np.array(samples, dtype=np.int32)
         self.reset_masks = np.zeros((len(samples), self.n), dtype=np.uint8)
@@ -30,13 +30,14 @@ class NativeMNEKF:
 
     def _state(self, runs: int) -> dict:
         """Fresh state buffers for ``runs`` runs of the bank."""
+        s = self.states
         return {
             "x": np.tile(self.estimator.initial_states, (runs, 1)),
-            "P": np.broadcast_to(self.estimator.config.P0, (runs * self.n, 5, 5)).copy(),
+            "P": np.broadcast_to(self.estimator.config.P0, (runs * self.n, s, s)).copy(),
             "scores": np.zeros(runs * self.n),
             "innovation": np.zeros(runs * self.n),
             "S": np.zeros(runs * self.n),
-            "theta0": np.tile(self.theta0, runs),
+            "x0": np.tile(self.estimator.initial_states, (runs, 1)),
         }
 
     def _schedule(self):
@@ -48,7 +49,7 @@ class NativeMNEKF:
     def restart(self) -> None:
         """The online estimator at sample 0 (its buffers are owned here, its struct points at them)."""
         self.arrays = self._state(1)
-        self.record = Record(1, self.n)
+        self.record = Record(1, self.n, self.states)
         online = ffi.new("mnekf_online *")
         online.filter, online.layer, online.n = self.filter, self.layer, self.n
         for name, array in self.arrays.items():
@@ -71,31 +72,31 @@ class NativeMNEKF:
         the innovations to the monitor and the estimate's copy, nothing looked up."""
         online, advance, block, n = self.online, lib.mnekf_online_step, self._block, self.n
         monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
-        estimate, diverged = Estimate.from_block, self._diverged
+        estimate, diverged, states = Estimate.from_block, self._diverged, self.states
 
         def step(u: float, y: float) -> Estimate:
             status = advance(online, u, y)
             if status:
                 diverged(status)
             monitor(innovation, S)
-            return estimate(block.copy(), n)
+            return estimate(block.copy(), n, states)
 
         return step
 
     def last_estimate(self) -> Estimate | None:
         """The estimate of the last online sample (a copy), or None before the first."""
-        return Estimate.from_block(self._block.copy(), self.n) if self.online.sample else None
+        return Estimate.from_block(self._block.copy(), self.n, self.states) if self.online.sample else None
 
     def reset(self, indices) -> None:
         mask = np.zeros(self.n, dtype=np.uint8)
         mask[indices] = 1
-        lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.theta0,
+        lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.x0,
                              ffi.cast("unsigned char *", ffi.from_buffer(mask)))
 
     def row_writer(self, out: np.ndarray):
         """A function ``(u, y)`` that steps and writes the columns of the estimate into ``out``."""
         p_out = buffer("out", out, (len(self.estimator.columns),))
-        online, record, n = self.online, ffi.addressof(self.online, "record"), self.n
+        online, record, n, settings = self.online, ffi.addressof(self.online, "record"), self.n, self.filter
         step, columns = lib.mnekf_online_step, lib.mnekf_columns
         monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
 
@@ -103,7 +104,7 @@ class NativeMNEKF:
             status = step(online, u, y)
             if status:
                 self._diverged(status)
-            columns(n, record, p_out)
+            columns(settings, n, record, p_out)
             monitor(innovation, S)
 
         return write
@@ -114,19 +115,19 @@ class NativeMNEKF:
         """Replay ``(N, R)`` arrays; returns the trajectory, the samples done, the status
         and the flat index of a failed filter."""
         N, runs = y.shape
-        n = self.n
-        out = Trajectory(x=np.empty((N, runs, 5)), T2=np.empty((N, runs)), members=np.empty((N, runs, n, 5)),
-                         P_diag=np.empty((N, runs, n, 5)), weights=np.empty((N, runs, n)),
+        n, s = self.n, self.states
+        out = Trajectory(x=np.empty((N, runs, s)), T2=np.empty((N, runs)), members=np.empty((N, runs, n, s)),
+                         P_diag=np.empty((N, runs, n, s)), weights=np.empty((N, runs, n)),
                          scores=np.empty((N, runs, n)), innovations=np.empty((N, runs, n)))
-        record = Record(runs, n, arrays={f: getattr(out, f) for f in
-                                         ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")})
+        record = Record(runs, n, s, arrays={f: getattr(out, f) for f in
+                                            ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")})
         arrays = self._state(runs)
         p = {name: buffer(name, a, a.shape) for name, a in arrays.items()}
         u = np.ascontiguousarray(u, dtype=float)
         y = np.ascontiguousarray(y, dtype=float)
         samples, masks = self._schedule()
         done = lib.mnekf_run(self.filter, self.layer, runs, n, N, p["x"], p["P"], p["scores"], p["innovation"],
-                             p["S"], p["theta0"], len(self.reset_samples), samples, masks,
+                             p["S"], p["x0"], len(self.reset_samples), samples, masks,
                              buffer("u", u, (N, runs), writable=False), buffer("y", y, (N, runs), writable=False),
                              record.struct, self.status, self.failed)
         return out, done, self.status[0], self.failed[0]

@@ -12,7 +12,9 @@ n = 1, 3, 6, 12 members, microseconds per sample (median of R repeats after a wa
 - n FilterPy ``ExtendedKalmanFilter`` objects in a Python loop, given hand-written
   transitions and Jacobians (Eq. 9 for euler; the closed-form ZOH of one filter for zoh):
   FilterPy's best case; and the speed-up of the native step over them;
-- the replay ``MNEKF.run`` batched over 64 runs (µs per run-sample), native.
+- the replay ``MNEKF.run`` batched over 64 runs (µs per run-sample), native;
+- the joint identification (``identify: [T2, Tc]``, six states, zoh) against the T2-only
+  step, both through the public API, native, and their ratio.
 """
 
 from __future__ import annotations
@@ -110,6 +112,13 @@ def c_limits() -> dict:
     return {(d, int(n)): float(us) for d, n, us in (line.split() for line in text.splitlines())}
 
 
+def joint_figures(u, y, repeats: int, sizes=(1, 3, 6)) -> dict:
+    """``{n: (T2-only µs, joint µs)}`` per ``MNEKF.step`` through the public API, native, zoh."""
+    alone, joint = FilterConfig(), FilterConfig(identify=("T2", "Tc"))
+    return {n: (online_step_us(alone, initial_T2(n), u, y, "native", repeats),
+                online_step_us(joint, initial_T2(n), u, y, "native", repeats)) for n in sizes}
+
+
 def online_step_us(config: FilterConfig, initial, u, y, backend: str, repeats: int) -> float:
     """µs per ``MNEKF.step`` through the public API (a fresh estimator each repeat)."""
     def online():
@@ -124,10 +133,15 @@ def initial_T2(n: int) -> np.ndarray:
     return np.linspace(6.5, 0.5, n) * T2N if n > 1 else np.array([0.5 * T2N])
 
 
+def step_data(samples: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """The torque and the measured speed every step benchmark replays."""
+    data = simulate(3 * T2N, samples * 0.005)
+    return data.me[:samples], data.measured_w1(0.002, seed=1)[:samples]
+
+
 def step_figures(samples: int = 2000, repeats: int = 5, sizes=(1, 3, 6)) -> dict:
     """``{n: (public API µs, C loop µs)}`` of the closed-form ZOH MNEKF the scenarios use."""
-    data = simulate(3 * T2N, samples * 0.005)
-    u, y = data.me[:samples], data.measured_w1(0.002, seed=1)[:samples]
+    u, y = step_data(samples)
     limits, config = c_limits(), FilterConfig()
     return {n: (online_step_us(config, initial_T2(n), u, y, "native", repeats), limits.get(("zoh", n), float("nan")))
             for n in sizes}
@@ -138,8 +152,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    data = simulate(3 * T2N, args.samples * 0.005)
-    u, y = data.me[: args.samples], data.measured_w1(0.002, seed=1)[: args.samples]
+    u, y = step_data(args.samples)
     runs = 64
     U, Y = np.tile(u[:500, None], (1, runs)), np.tile(y[:500, None], (1, runs))
     limits = c_limits()
@@ -158,6 +171,10 @@ def main() -> None:
             limit = limits.get((discretisation, n), float("nan"))
             print(f"{discretisation:>5} {n:>3} {steps['native']:8.2f} {steps['numpy']:8.1f} {limit:8.2f} "
                   f"{steps['native'] / limit:8.2f}x {theirs:9.1f} {theirs / steps['native']:15.0f}x {replay:11.3f}")
+    print("\njoint identification (identify: [T2, Tc]), MNEKF.step through the API, native, zoh, µs per sample")
+    print(f"{'n':>3} {'T2 only':>8} {'T2, Tc':>8} {'ratio':>6}")
+    for n, (alone, joint) in joint_figures(u, y, args.repeats).items():
+        print(f"{n:>3} {alone:8.2f} {joint:8.2f} {joint / alone:6.2f}")
 
 
 if __name__ == "__main__":

@@ -33,24 +33,24 @@ static int compare(const void *a, const void *b)
 
 static double run(int discretisation, int n)
 {
-    mnekf_filter f = {.T1 = 0.203, .Tc = 0.0026, .Ts = 0.005, .R = 4e-6, .lo = 0.05, .hi = 50.0,
+    mnekf_filter f = {.states = 5, .T1 = 0.203, .Tc = 0.0026, .Ts = 0.005, .R = 4e-6, .lo = 0.05, .hi = 50.0,
                       .discretisation = discretisation, .substeps = 10};
     const double q[5] = {1e-6, 1e-6, 1e-4, 1e-3, 1e-5};
     for (int i = 0; i < 5; i++) { f.Q[6 * i] = q[i]; f.P0[6 * i] = 1.0; }
     mnekf_layer l = {.decay = exp(-10.0 * 0.005), .gain = 1e5 * (1 - exp(-10.0 * 0.005)) / 10.0, .floor = 1e-12,
                      .posterior = 1};
     double *x = calloc(5 * n, sizeof *x), *P = calloc(25 * n, sizeof *P), *scores = calloc(n, sizeof *scores);
-    double *innovation = calloc(n, sizeof *innovation), *S = calloc(n, sizeof *S), *theta0 = calloc(n, sizeof *theta0);
+    double *innovation = calloc(n, sizeof *innovation), *S = calloc(n, sizeof *S), *x0 = calloc(5 * n, sizeof *x0);
     double *block = calloc(6 + 13 * n, sizeof *block);
     mnekf_record record = {block, block + 5, block + 6, block + 6 + 5 * n, block + 6 + 10 * n, block + 6 + 11 * n,
                            block + 6 + 12 * n};
     double samples[REPEATS];
     for (int repeat = -1; repeat < REPEATS; repeat++) { /* repeat -1 is the warm-up */
         for (int i = 0; i < n; i++) {
-            theta0[i] = 1.0 / (0.1 + 1.2 * i / (n > 1 ? n - 1 : 1));
+            x0[5 * i + 4] = 1.0 / (0.1 + 1.2 * i / (n > 1 ? n - 1 : 1));
             memset(x + 5 * i, 0, 5 * sizeof *x);
-            x[5 * i + 4] = theta0[i];
-            memcpy(P + 25 * i, f.P0, sizeof f.P0);
+            x[5 * i + 4] = x0[5 * i + 4];
+            memcpy(P + 25 * i, f.P0, 25 * sizeof *P);
             scores[i] = 0.0;
         }
         double speed = 0.0;
@@ -59,7 +59,7 @@ static double run(int discretisation, int n)
             const double u = ((k / 200) % 2) ? -1.0 : 1.0;
             speed += 0.005 * (u - 0.5 * speed);
             int failed;
-            if (mnekf_step(&f, &l, 1, n, x, P, scores, innovation, S, theta0, NULL, &u, &speed, &record, &failed)) {
+            if (mnekf_step(&f, &l, 1, n, x, P, scores, innovation, S, x0, NULL, &u, &speed, &record, &failed)) {
                 fprintf(stderr, "diverged at %d\n", k);
                 exit(1);
             }
@@ -67,7 +67,7 @@ static double run(int discretisation, int n)
         if (repeat >= 0) samples[repeat] = (now() - start) / STEPS * 1e6;
     }
     qsort(samples, REPEATS, sizeof *samples, compare);
-    free(x); free(P); free(scores); free(innovation); free(S); free(theta0); free(block);
+    free(x); free(P); free(scores); free(innovation); free(S); free(x0); free(block);
     return samples[REPEATS / 2];
 }
 

@@ -48,6 +48,10 @@ def main() -> None:
     for n, (api, limit) in bench_estimators.step_figures(repeats=15).items():
         rows.append((f"`MNEKF.step`, n = {n}, public API / the kernel looped in C", f"{api:.2f} µs / {limit:.2f} µs",
                      api / limit, "≤ 2.5"))
+    u, y = bench_estimators.step_data()
+    for n, (alone, joint) in bench_estimators.joint_figures(u, y, repeats=15).items():
+        rows.append((f"`MNEKF.step` with `identify: [T2, Tc]`, n = {n} / the T2-only step",
+                     f"{joint:.2f} µs / {alone:.2f} µs", joint / alone, "≤ 2"))
     loop = bench_run_loop.loop_figures()
     rows.append(("test4 loop with the MNEKF / bare fmpy loop (best of 3)", f"{loop['mnekf']:.1f} µs / "
                  f"{loop['bare']:.1f} µs per step", loop["mnekf"] / loop["bare"], "≤ 1.0"))

@@ -1,6 +1,6 @@
 """How well the default filter settings identify T2 on recordings nobody tuned them for.
 
-    python tests/findings/identification.py      # prints the documentation's two tables (about 40 s)
+    python tests/findings/identification.py      # prints the documentation's three tables (about 3 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -28,6 +28,10 @@ true T2 1, 2.5 and 4 T2N, the two brisk drives), replayed through the template i
 (``cosim.run.run_scenario``). Each cell: the final error of T2, the band the run reports and
 the verdict of the innovation test (``fits`` / ``NOT``: the run says the model does not fit
 and does not trust the identification).
+
+The third table: the same recordings replayed with ``identify: [T2, Tc]`` (the template
+with ``--set "estimators[0].identify=[T2, Tc]"``): each cell the final errors of T2 and of
+Tc, the largest errors of both from 4 s to the end, and the innovation test's verdict.
 
 The last line: how the band compares with the errors where the model fits, over 96 seeded
 runs (true T2 drawn from 0.7-5 T2N, the two brisk drives alternating, 6 s each): the share
@@ -82,17 +86,25 @@ WRONG_SHAFT_T2 = (1.0, 2.5, 4.0)
 TC_FACTORS = (0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.6)
 
 
-def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: float) -> str:
-    """One cell of the second table: the template's run on a shaft of ``Tc_factor`` x TC."""
-    T2 = T2_factor * T2N
+def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: float, joint: bool = False) -> str:
+    """One cell of the second (or, ``joint``, the third) table: the template's run on a shaft
+    of ``Tc_factor`` x TC."""
+    T2, Tc = T2_factor * T2N, Tc_factor * TC
     with tempfile.TemporaryDirectory() as folder:
         log = Path(folder) / "log.csv"
-        bench_log(T2, DURATION, NOISE, 5, controller=controller, profile=profile, Tc=Tc_factor * TC).to_csv(log, index=False)
-        run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={T2}"], out=Path(folder) / "run", figures=False)
+        bench_log(T2, DURATION, NOISE, 5, controller=controller, profile=profile, Tc=Tc).to_csv(log, index=False)
+        changes = [f"plant.recording={log}", f"plant.T2={T2}"] + (["estimators[0].identify=[T2, Tc]"] if joint else [])
+        result = run_scenario(TEMPLATE, changes, out=Path(folder) / "run", figures=False)
         identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
     estimate = identification["T2"]["MNEKF"]
     verdict = "fits" if identification["innovations"]["estimators"]["MNEKF"]["consistent"] else "NOT"
-    return f"{estimate['error_percent']:+.1f} % ± {200 * estimate['T2_std'] / estimate['T2']:.1f} % {verdict}"
+    if not joint:
+        return f"{estimate['error_percent']:+.1f} % ± {200 * estimate['T2_std'] / estimate['T2']:.1f} % {verdict}"
+    late = result.columns["time"] >= 4.0
+    worst_T2 = 100 * np.abs(result.columns["MNEKF.T2"][late] / T2 - 1).max()
+    worst_Tc = 100 * np.abs(result.columns["MNEKF.Tc"][late] / Tc - 1).max()
+    Tc_final = 100 * (identification["Tc"]["MNEKF"]["Tc"] / Tc - 1)
+    return f"{estimate['error_percent']:+.1f} / {Tc_final:+.1f} % (≤ {worst_T2:.1f} / {worst_Tc:.1f} %) {verdict}"
 
 
 def band_calibration(runs: int = 96) -> tuple[float, float]:
@@ -127,6 +139,16 @@ def main() -> None:
     print("|---|" + "---|" * (len(drives) * len(WRONG_SHAFT_T2)))
     for Tc_factor in TC_FACTORS:
         cells = [wrong_shaft(controller, reference, f, Tc_factor) for _, controller, reference in drives
+                 for f in WRONG_SHAFT_T2]
+        print(f"| {Tc_factor:g} | " + " | ".join(cells) + " |")
+    print()
+    print("With identify: [T2, Tc]: final error of T2 / of Tc (the largest of each from 4 s), innovation test")
+    print()
+    print("| true Tc / assumed | " + " | ".join(f"{name}, T2 = {f:g} T2N" for name, _, _ in drives
+                                              for f in WRONG_SHAFT_T2) + " |")
+    print("|---|" + "---|" * (len(drives) * len(WRONG_SHAFT_T2)))
+    for Tc_factor in TC_FACTORS:
+        cells = [wrong_shaft(controller, reference, f, Tc_factor, joint=True) for _, controller, reference in drives
                  for f in WRONG_SHAFT_T2]
         print(f"| {Tc_factor:g} | " + " | ".join(cells) + " |")
     print()

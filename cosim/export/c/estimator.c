@@ -34,16 +34,21 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
 {
     int i;
     memset(f, 0, sizeof *f);
+    f->states = N_X;
     f->T1 = r[VR_T1];
     f->Tc = r[VR_TC];
     f->Ts = r[VR_SAMPLE_TIME];
     f->R = r[VR_R];
-    for (i = 0; i < 5; i++) {
-        f->Q[6 * i] = r[VR_Q + i];
-        f->P0[6 * i] = r[VR_P0 + i];
+    for (i = 0; i < N_X; i++) {
+        f->Q[(N_X + 1) * i] = r[VR_Q + i];
+        f->P0[(N_X + 1) * i] = r[VR_P0 + i];
     }
     f->lo = 1.0 / r[VR_T2_MAX];
     f->hi = 1.0 / r[VR_T2_MIN];
+#if N_X > 5 /* estimators.FilterConfig.psi_bounds */
+    f->psi_lo = (1.0 / f->T1 + f->lo) / r[VR_TC_MAX];
+    f->psi_hi = (1.0 / f->T1 + f->hi) / r[VR_TC_MIN];
+#endif
     f->discretisation = (int)r[VR_DISCRETISATION];
     f->substeps = (int)r[VR_SUBSTEPS];
     {
@@ -58,17 +63,21 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
 
 static mnekf_record record_in(double *r)
 {
-    double *b = r + VR_BLOCK;
-    mnekf_record record = {b, b + 5, b + 6, b + 6 + 5 * N, b + 6 + 10 * N, b + 6 + 11 * N, b + 6 + 12 * N};
+    double *b = r + VR_BLOCK, *m = b + N_X + 1;
+    mnekf_record record = {b, b + N_X, m, m + N_X * N, m + 2 * N_X * N, m + (2 * N_X + 1) * N,
+                           m + (2 * N_X + 2) * N};
     return record;
 }
 
-/* The outputs are the estimator's columns: fused w1 w2 ms mL T2, then per member
- * w1 w2 ms mL T2 weight score (estimators/reporting.py). */
+/* The outputs are the estimator's columns: fused w1 w2 ms mL T2 [Tc], then per member
+ * w1 w2 ms mL T2 [Tc] weight score (estimators/reporting.py). */
 static void publish(double *r)
 {
+    mnekf_filter f;
+    mnekf_layer l;
     const mnekf_record record = record_in(r);
-    mnekf_columns(N, &record, r + VR_OUTPUTS);
+    filter_settings(r, &f, &l);
+    mnekf_columns(&f, N, &record, r + VR_OUTPUTS);
 }
 
 static int whole(double value) { return value == floor(value); }
@@ -90,7 +99,19 @@ static int model_initialize(double *r, char *message, size_t size)
                         r[VR_DISCRETISATION]), 0;
     if (!whole(r[VR_SUBSTEPS]) || r[VR_SUBSTEPS] < 1 || r[VR_SUBSTEPS] > 1000)
         return snprintf(message, size, "substeps = %g: expected a whole number from 1 to 1000", r[VR_SUBSTEPS]), 0;
-    for (i = 0; i < 5; i++) {
+#if N_X > 5
+    if (!(0.0 < r[VR_TC_MIN] && r[VR_TC_MIN] < r[VR_TC_MAX])) return snprintf(message, size, "0 < Tc_min < Tc_max is required"), 0;
+    if ((int)r[VR_DISCRETISATION] != 2)
+        return snprintf(message, size, "discretisation = %g: the shaft is identified with 2 (zoh) only",
+                        r[VR_DISCRETISATION]), 0;
+    for (i = 0; i < N; i++) {
+        const double Tc = r[VR_TC_INITIAL + i];
+        if (!(Tc >= r[VR_TC_MIN] && Tc <= r[VR_TC_MAX]))
+            return snprintf(message, size, "NEKF%d.Tc_initial = %g s must lie in [Tc_min, Tc_max] = [%g, %g] s",
+                            i + 1, Tc, r[VR_TC_MIN], r[VR_TC_MAX]), 0;
+    }
+#endif
+    for (i = 0; i < N_X; i++) {
         if (!(r[VR_P0 + i] > 0.0)) return snprintf(message, size, "P0[%d] = %g must be > 0", i + 1, r[VR_P0 + i]), 0;
         if (!(r[VR_Q + i] >= 0.0)) return snprintf(message, size, "Q[%d] = %g must be >= 0", i + 1, r[VR_Q + i]), 0;
     }
@@ -103,18 +124,30 @@ static int model_initialize(double *r, char *message, size_t size)
     memset(r + VR_INTERNAL, 0, (N_REALS - VR_INTERNAL) * sizeof(double));
     {
         mnekf_record record = record_in(r);
+        double Tc_sum = 0.0;
         for (i = 0; i < N; i++) {
             const double theta = 1.0 / r[VR_T2_INITIAL + i];
             int j;
-            r[VR_THETA0 + i] = theta;
-            r[VR_X + 5 * i + 4] = theta;
-            for (j = 0; j < 5; j++) r[VR_P + 25 * i + 6 * j] = r[VR_P0 + j];
-            record.members[5 * i + 4] = theta;
+            r[VR_X0 + N_X * i + 4] = theta;
+#if N_X > 5 /* psi = (1/T1 + 1/T2)/Tc, estimators.initial_states */
+            r[VR_X0 + N_X * i + 5] = (1.0 / r[VR_T1] + theta) / r[VR_TC_INITIAL + i];
+            Tc_sum += r[VR_TC_INITIAL + i] / N;
+#endif
+            for (j = 4; j < N_X; j++) {
+                r[VR_X + N_X * i + j] = r[VR_X0 + N_X * i + j];
+                record.members[N_X * i + j] = r[VR_X0 + N_X * i + j];
+            }
+            for (j = 0; j < N_X; j++) r[VR_P + N_X * N_X * i + (N_X + 1) * j] = r[VR_P0 + j];
             record.weights[i] = 1.0 / N;
             T2_sum += r[VR_T2_INITIAL + i] / N;
         }
         record.T2[0] = T2_sum; /* before the first sample: equal weights, Eq. (14) */
         record.x[4] = 1.0 / T2_sum;
+#if N_X > 5
+        record.x[5] = (1.0 / r[VR_T1] + record.x[4]) / Tc_sum;
+#else
+        (void)Tc_sum;
+#endif
     }
     publish(r);
     return 1;
@@ -136,7 +169,7 @@ static int model_step(double *r, double time, char *message, size_t size)
         r[VR_RESET_PREVIOUS + i] = high;
     }
     status = mnekf_step(&f, &l, 1, N, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
-                        r + VR_THETA0, any ? reset : NULL, &u, &y, &record, &failed);
+                        r + VR_X0, any ? reset : NULL, &u, &y, &record, &failed);
     if (status != MNEKF_OK) {
         snprintf(message, size, "NEKF%d diverged at t = %g s: %s", failed + 1, time,
                  status == MNEKF_NOT_FINITE ? "state or covariance is not finite"

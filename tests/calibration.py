@@ -1,0 +1,70 @@
+"""The seeded runs of the band's calibration study (shared by the test and the findings script).
+
+Each run: a bench-like recording of the independent simulator (``synthetic.py``) with a true
+T2 drawn from 0.7-5 T2N and, where the shaft is identified, a true Tc from 0.6-1.6x the
+assumed 0.0026 s; the two brisk drives alternating (state controller with reversals, PI on
+the measured speed with a staircase); speed noise 1e-3 pu; 6 s; the template's MNEKF (started
+at 6.5, 2 and 0.5 T2N, the default settings, R read off the measurement). What is kept: the
+final relative errors of T2 (and Tc), the final band each run reports and whether the run
+trusts its identification, computed as ``cosim.run.trust`` computes them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.run.trust import band_std, identify
+from estimators import MNEKF, FilterConfig, measurement_noise_variance
+from synthetic import T2N, TC, drive
+
+DRIVES = (("state", "reversals"), ("pi", "staircase"))
+INITIAL_T2 = (6.5, 2.0, 0.5)
+
+
+def study(runs: int, seed: int, joint: bool, workers: int = 2) -> np.ndarray:
+    """``(runs, 5)``: per run the final relative error and the reported relative standard
+    deviation of T2, then of Tc (NaN without ``joint``), then 1.0 where the run trusts its
+    identification (no warning of :func:`cosim.run.trust.identify`), else 0.0. Run ``i``
+    depends on ``(seed, i)`` alone, so ``workers`` processes give the same rows."""
+    cases = [(seed, i, joint) for i in range(runs)]
+    if workers <= 1:
+        return np.array([one_run(*case) for case in cases])
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers) as pool:
+        return np.array(list(pool.map(one_run, *zip(*cases), chunksize=max(1, runs // (4 * workers)))))
+
+
+def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
+    """Run ``i`` of the study of ``seed`` (see :func:`study`)."""
+    rng = np.random.default_rng([seed, i])
+    row = np.full(5, np.nan)
+    identified = ("T2", "Tc") if joint else ("T2",)
+    T2 = rng.uniform(0.7, 5.0) * T2N
+    Tc = rng.uniform(0.6, 1.6) * TC if joint else TC
+    controller, profile = DRIVES[i % 2]
+    data, measured = drive(T2, 6.0, 1e-3, seed + i, controller, profile, Tc)
+    config = FilterConfig(R=measurement_noise_variance(measured), identify=identified)
+    estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
+    recorded = np.zeros((len(measured), len(estimator.columns)))
+    out = np.zeros(len(estimator.columns))
+    write_row = estimator.row_writer(out)
+    for k in range(len(measured)):
+        write_row(data.me[k], measured[k])
+        recorded[k] = out
+    column = {name: j for j, name in enumerate(estimator.columns)}
+    weights = {label: out[column[f"{label}.weight"]] for label in estimator.member_labels}
+    T2_std = band_std("T2", joint, estimator.member_T2_std(), list(weights.values()))
+    row[:2] = out[4] / T2 - 1, T2_std / out[4]
+    if joint:
+        Tc_std = band_std("Tc", joint, estimator.member_Tc_std(), list(weights.values()))
+        row[2:4] = out[5] / Tc - 1, Tc_std / out[5]
+    trajectories = {label: recorded[:, column[f"{label}.T2"]] for label in estimator.labels}
+    verdict = identify(data.time, trajectories, weights, [estimator], {estimator.name: out[5]} if joint else None)
+    row[4] = float(not verdict.warnings)
+    return row
+
+
+def coverage(errors: np.ndarray, std: np.ndarray) -> float:
+    """The share of runs whose final error lies inside the reported two standard deviations."""
+    return float(np.mean(np.abs(errors) <= 2 * std))

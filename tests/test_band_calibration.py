@@ -1,0 +1,48 @@
+"""The reported ± band against the final errors of seeded runs it was not calibrated on.
+
+The runs of ``calibration.py`` (the independent simulator; true T2 0.7-5 T2N and, with the
+shaft identified, true Tc 0.6-1.6x the assumed; both brisk drives) from seeds other than
+the calibration study's (``tests/findings/band_calibration.py``, seeds 5000 on). About three
+minutes on two cores.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calibration import coverage, study
+from cosim.run.trust import UNCERTAIN
+
+SEED = 7000  # not the calibration study's 5000
+
+
+@pytest.fixture(scope="module")
+def joint_runs():
+    return study(200, SEED, joint=True)
+
+
+@pytest.mark.parametrize("parameter, columns", [("T2", (0, 1)), ("Tc", (2, 3))])
+def test_with_the_shaft_identified_the_band_holds_90_to_98_percent_of_the_trusted_runs(joint_runs, parameter,
+                                                                                         columns):
+    trusted = joint_runs[:, 4] == 1.0
+    errors, std = joint_runs[trusted, columns[0]], joint_runs[trusted, columns[1]]
+    assert trusted.sum() >= 0.85 * len(joint_runs)  # the calibration study trusts 93 %
+    assert 0.90 <= coverage(errors, std) <= 0.98
+
+
+def test_a_run_far_off_is_never_trusted(joint_runs):
+    """Never confidently wrong: a trusted run is within the trust check's own limit of its
+    band (``UNCERTAIN``, 10 %) of the truth; the runs where a member was lost to a soft-shaft
+    solution (T2 off by up to 10x) say they are not to be trusted."""
+    trusted = joint_runs[:, 4] == 1.0
+    assert np.abs(joint_runs[trusted][:, [0, 2]]).max() < UNCERTAIN
+
+
+def test_identifying_T2_alone_the_band_holds_at_least_90_percent():
+    """The band of T2 alone is conservative (the filters' random walk of 1/T2 keeps their
+    covariance open): it must hold at least 90 %; that it holds more is the documented finding."""
+    runs = study(100, SEED + 500, joint=False)
+    trusted = runs[:, 4] == 1.0
+    assert trusted.all()
+    assert coverage(runs[:, 0], runs[:, 1]) >= 0.90
