@@ -10,6 +10,7 @@ not told about (the independent simulator ``synthetic.py``).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 
 import numpy as np
@@ -137,6 +138,10 @@ def test_the_same_recording_without_identify_Tc_is_not_trusted(tmp_path):
     assert "Tc" not in identification
     assert identification["innovations"]["consistent"] is False and identification["trusted"] is False
     assert any("identify: [T2, Tc]" in w for w in identification["warnings"])
+    # the band rests on the shaft given, and the run says how much T2 depends on it
+    estimate = identification["T2"]["MNEKF"]
+    assert estimate["given_Tc"] == TC and estimate["T2_per_Tc"] == pytest.approx(1 + estimate["T2"] / T1, rel=1e-12)
+    assert f"given Tc = {TC:.4g} s (T2 moves" in result.identified[0]
 
 
 def test_the_summary_and_the_columns_carry_Tc_with_its_band(tmp_path):
@@ -150,6 +155,7 @@ def test_the_summary_and_the_columns_carry_Tc_with_its_band(tmp_path):
     header = (tmp_path / "run" / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert {"MNEKF.Tc", "MNEKF.NEKF1.Tc", "MNEKF.NEKF3.Tc"} <= set(header)
     assert header.index("MNEKF.Tc") == header.index("MNEKF.T2") + 1
+    assert "<th>Tc [s]</th>" in (tmp_path / "run" / "report.html").read_text()
 
 
 @pytest.mark.parametrize("change, words", [
@@ -172,7 +178,8 @@ def test_an_initial_Tc_without_identify_Tc_is_refused():
 
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
-def test_the_joint_estimator_fmu_equals_the_in_process_estimator_bit_for_bit(tmp_path):
+def test_the_joint_estimator_fmu_equals_the_in_process_estimator(tmp_path):
+    """Bit for bit with the kernel's own flags; within the computation's bound under others."""
     from test_export import Stepper
 
     document = yaml.safe_load(TEMPLATE.read_text())
@@ -196,7 +203,16 @@ def test_the_joint_estimator_fmu_equals_the_in_process_estimator_bit_for_bit(tmp
             got[k] = stepper.get(stepper.outputs)
     finally:
         stepper.close()
-    assert np.array_equal(got, expected)
+    if not os.environ.get("MNEKF_CFLAGS", "").strip():
+        assert np.array_equal(got, expected)  # one kernel, one set of flags: the same rounding
+    else:
+        # other flags (CI's second pass contracts into FMAs): the FMU's translation unit and the
+        # extension may contract differently, so they agree within the computation's bound
+        numpy_spec = spec.model_copy(update={"backend": "numpy"})
+        bounds = derived_bounds(lambda u, v: numpy_spec.build(loaded.step).run(u, v), (d.me, y),
+                                ("x", "T2", "members", "weights"))
+        for j in range(got.shape[1]):
+            assert scale_error(got[:, j], expected[:, j]) <= max(bounds.values()), stepper.outputs[j]
     # and as a scenario's estimator (type: FMU) its Tc is recorded and reported
     document["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": "Joint.fmu"}]
     completed = cosim("run", write(tmp_path / "fmu.yaml", document), "--no-figures", "--out", tmp_path / "run")

@@ -116,6 +116,23 @@ def _identification(identification: dict) -> list[str]:
         rows.append(f"<tr><td>{html.escape(name)}</td><td>{estimate['T2']:.4g}</td><td>{band}</td>"
                     f"<td>{true_cell}</td><td>{error_cell}</td><td>{fit}</td></tr>")
     rows.append("</table>")
+    return rows + _shaft(identification.get("Tc") or {})
+
+
+def _shaft(estimates: dict) -> list[str]:
+    """The table of the shaft's Tc, for the estimators that identify it (``identify: [T2, Tc]``)."""
+    if not estimates:
+        return []
+    rows = ["<table><tr><th>estimator</th><th>Tc [s]</th><th>±2σ [%]</th><th>stiffness [N·m/rad]</th>"
+            "<th>true Tc [s]</th><th>error [%]</th></tr>"]
+    for name, estimate in estimates.items():
+        Tc, std, truth = estimate["Tc"], estimate.get("Tc_std"), estimate.get("true_Tc")
+        stiffness = estimate.get("stiffness_N_m_per_rad")
+        cells = [f"{Tc:.4g}", "—" if std is None else f"{200 * std / Tc:.1f}",
+                 "—" if stiffness is None else f"{stiffness:.4g}", "—" if truth is None else f"{truth:.4g}",
+                 "—" if truth is None else f"{estimate['error_percent']:+.2f}"]
+        rows.append(f"<tr><td>{html.escape(name)}</td>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    rows.append("</table>")
     return rows
 
 

@@ -64,8 +64,10 @@ BAND_WIDENING = {"T2": 1.0, "Tc": 1.15}
 @dataclass
 class Identification:
     """The end-of-run verdict: ``warnings`` (sentences) and, per estimator, its final
-    ``T2`` (s) with ``T2_std`` (s; None when the estimator publishes no covariance) and the
-    figures of its innovation test (``innovations``; absent when it was not made)."""
+    ``T2`` (s) with ``T2_std`` (s; None when the estimator publishes no covariance) and,
+    identifying T2 alone, ``given_Tc`` and ``T2_per_Tc`` (what the band rests on); the
+    figures of its innovation test (``innovations``; absent when it was not made); ``shaft``:
+    the final ``Tc`` with ``Tc_std`` of the estimators that identify it."""
 
     warnings: list[str] = field(default_factory=list)
     estimates: dict[str, dict] = field(default_factory=dict)
@@ -121,7 +123,9 @@ class Identification:
             test = self.innovations.get(name)
             fit = ("" if test is None else "; the model fits the data (innovation test)" if test["consistent"]
                    else "; the model does NOT fit the data (innovation test)")
-            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{self._shaft_text(name)}{fit}")
+            given = (f"; given Tc = {estimate['given_Tc']:.4g} s (T2 moves {estimate['T2_per_Tc']:.1f} % per % of "
+                     "error in Tc)" if "given_Tc" in estimate else "")
+            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._shaft_text(name)}{fit}")
         return out
 
     def _shaft_text(self, name: str) -> str:
@@ -158,7 +162,7 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
             continue
         final = float(fused[-1])
         std = _final_std(estimator, weights)
-        result.estimates[estimator.name] = {"T2": final, "T2_std": std}
+        result.estimates[estimator.name] = {"T2": final, "T2_std": std, **_given_shaft(estimator, final)}
         found = result.warnings
         span = (fused[tail].max() - fused[tail].min()) / final
         if span > SETTLED_SPAN:
@@ -183,6 +187,16 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
     return result
+
+
+def _given_shaft(estimator, T2: float) -> dict:
+    """What a T2 identified with a known shaft rests on: the filters' Tc, and how far T2 moves
+    per relative error in it. The data fix the resonance (1/T1 + 1/T2)/Tc, so a Tc off by a
+    fraction e moves 1/T2 by (1 + T2/T1) e to first order: the band holds for the Tc given."""
+    config = getattr(estimator, "config", None)
+    if config is None or config.joint:
+        return {}
+    return {"given_Tc": config.Tc, "T2_per_Tc": 1.0 + T2 / config.T1}
 
 
 def _shaft_check(estimator, Tc: float, weights: dict[str, float], result: Identification) -> None:
