@@ -113,8 +113,8 @@ class FilterConfig:
         ``Q = diag(1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
         2e6)``: the shaft torque's process noise drops to 1e-6, since the stiffness is now
         part of what is estimated and a noise of 1e-4 lets the filter explain the shaft's
-        oscillation by noise instead (a shaft 40 % stiffer than assumed then ends 1.8 %
-        off in Tc instead of 0.4 %); psi starts from the assumed Tc with a standard
+        oscillation by noise instead (a shaft 40 % stiffer than assumed is then up to
+        1.8 % off in Tc from 4 s on instead of 0.4 %); psi starts from the assumed Tc with a standard
         deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft
         0.6-1.6x the assumed one is within about two standard deviations; its random walk
         (1e-2, 0.1 rad^2/s^2 per sqrt(s)) keeps it open without letting it drift.

@@ -17,9 +17,11 @@ def test_the_summary_gives_T2_to_four_digits_and_its_error_against_a_known_truth
     assert completed.returncode == 0, completed.stderr
     line = next(line for line in completed.stdout.splitlines() if line.startswith("MNEKF: T2 = "))
     match = re.fullmatch(r"MNEKF: T2 = (\d\.\d{4}) s ± [\d.]+ % \(2σ\); true (0\.406) s: ([+-]\d+\.\d) %; "
+                         r"given Tc = 0\.0026 s \(T2 moves (\d\.\d) % per % of error in Tc\); "
                          r"the model fits the data \(innovation test\)", line)
     assert match, line
     assert float(match[3]) == pytest.approx(100 * (float(match[1]) / 0.406 - 1), abs=0.06)
+    assert float(match[4]) == pytest.approx(1 + float(match[1]) / 0.203, abs=0.06)  # 1 + T2/T1
 
 
 def test_a_recording_without_truth_has_no_error_in_its_summary(tmp_path):
