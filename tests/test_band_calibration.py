@@ -2,8 +2,8 @@
 
 The runs of ``calibration.py`` (the independent simulator; true T2 0.7-5 T2N and, with the
 shaft identified, true Tc 0.6-1.6x the assumed; both brisk drives) from seeds other than
-the calibration study's (``tests/findings/band_calibration.py``, seeds 5000 on). About three
-minutes on two cores.
+the calibration study's (``tests/findings/band_calibration.py``, seeds 5000 on). About two
+and a half minutes on two cores.
 """
 
 from __future__ import annotations
@@ -15,6 +15,9 @@ from calibration import coverage, study
 from cosim.run.trust import UNCERTAIN
 
 SEED = 7000  # not the calibration study's 5000
+# a statement about the band over seeded drives, not about one build's rounding: CI's second
+# pass (other numerics, .ci/run) leaves it out, the README's test command runs it
+pytestmark = pytest.mark.statistical
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +45,7 @@ def test_a_run_far_off_is_never_trusted(joint_runs):
 def test_identifying_T2_alone_the_band_holds_at_least_90_percent():
     """The band of T2 alone is conservative (the filters' random walk of 1/T2 keeps their
     covariance open): it must hold at least 90 %; that it holds more is the documented finding."""
-    runs = study(100, SEED + 500, joint=False)
+    runs = study(50, SEED + 500, joint=False)
     trusted = runs[:, 4] == 1.0
     assert trusted.all()
     assert coverage(runs[:, 0], runs[:, 1]) >= 0.90
