@@ -8,6 +8,7 @@ shaft identified too (``FilterConfig(identify=("T2", "Tc"))``) ``[w1, w2, ms, mL
 """
 
 from .bank import FilterBank
+from .changes import Change, ChangeDetection
 from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
@@ -16,12 +17,15 @@ from .mnekf import MNEKF, SecondLayer
 from .nekf import NEKF
 from .noise import measurement_noise_variance
 from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, estimate_fields, fused_T2_std, member_fields
-from .results import Estimate, Trajectory
+from .results import ESTIMATE_PARTS, Estimate, Trajectory
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
 
 __all__ = [
+    "Change",
+    "ChangeDetection",
     "DISCRETISATIONS",
     "ESTIMATE_FIELDS",
+    "ESTIMATE_PARTS",
     "Estimate",
     "EstimatorConfigError",
     "FilterBank",

@@ -10,17 +10,18 @@ state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .bank import FilterBank
+from .changes import Change, ChangeDetector
 from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
 from .reporting import Reporting, shaft_std
-from .results import Estimate, Trajectory
+from .results import ESTIMATE_PARTS, Estimate, Trajectory
 from .two_mass_model import INV_T2, PSI
 
 
@@ -51,6 +52,7 @@ class RunState:
     runs: int
     scores: np.ndarray  # (runs, n)
     extra: dict = field(default_factory=dict)
+    detector: ChangeDetector | None = None
 
 
 class MultipleModelEstimator(Reporting):
@@ -81,6 +83,8 @@ class MultipleModelEstimator(Reporting):
         self.resets = self._validate_resets(resets)
         self.backend = resolve_backend(backend)
         self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets)
+        self.changes: list[Change] = []  # detected online (with ``change_detection``)
+        self.detection_stopped: float | None = None  # when a misfit stopped the detection (s)
         self._native = self._native_engine() if self.backend == "native" else None
         self._online = self._start(1) if self._native is None else None
         self._sample = 0
@@ -174,6 +178,19 @@ class MultipleModelEstimator(Reporting):
 
     # -- stepping --------------------------------------------------------------
 
+    change_detection = None  # ChangeDetection settings, or None: no detection (MNEKF's ``changes``)
+
+    @property
+    def detects_changes(self) -> bool:
+        return self.change_detection is not None
+
+    @property
+    def detected_at_last_sample(self) -> bool:
+        if not self.changes:
+            return False
+        sample = (self._native.online.sample if self._native is not None else self._sample) - 1
+        return round(self.changes[-1].time / self.config.Ts) == sample
+
     def _start(self, runs: int) -> RunState:
         if runs == 1:
             names = self.member_names
@@ -184,13 +201,36 @@ class MultipleModelEstimator(Reporting):
         else:
             Bank = FilterBank
         bank = Bank(self.config, np.tile(self.initial_states, (runs, 1)), names)
-        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs))
+        detector = None if self.change_detection is None else ChangeDetector(self.change_detection, self.config,
+                                                                             self.n, runs)
+        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs), detector=detector)
+
+    def _rerun(self, run: int, x: np.ndarray, P: np.ndarray, scores: np.ndarray, u: np.ndarray, y: np.ndarray):
+        """One run's members from ``x``, ``P``, ``scores`` over the samples ``u``, ``y``: the
+        re-run of a detected change (:mod:`estimators.changes`)."""
+        bank = FilterBank(self.config, x, self.member_names)
+        bank.P = P
+        state = RunState(bank=bank, runs=1, scores=scores[None, :])
+        for uj, yj in zip(u, y):
+            bank.update(yj)
+            self._weigh(state, np.array([yj]))
+            bank.predict(uj)
+        return bank.x, bank.P, state.scores[0]
 
     def _advance(self, state: RunState, sample: int, u: np.ndarray, y: np.ndarray):
         bank, runs, n = state.bank, state.runs, self.n
         due = self.resets.get(sample)
         if due is not None:
             bank.reset((np.arange(runs)[:, None] * n + due[None, :]).reshape(-1))
+        detector, s = state.detector, self.config.states
+        if detector is not None:
+            if due is not None:
+                for r in range(runs):
+                    detector.clear(r)
+            P = bank.P.reshape(runs, n, s, s)
+            x = bank.x.reshape(runs, n, s)
+            detected = detector.before_update(sample, x, P, state.scores, y, self._rerun)
+            bank.P = P.reshape(runs * n, s, s)  # a view of it already, unless the bank's P was not contiguous
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
         weights = self._weigh(state, y)
         states = self.config.states
@@ -214,7 +254,10 @@ class MultipleModelEstimator(Reporting):
         self._before_predict(state, weights)
         bank.predict(u[0] if runs == 1 else np.repeat(u, n))
         bank.check(sample)
-        return record
+        if detector is not None:
+            detector.after_sample(sample, u, y, T2)
+            return record, detected
+        return record, None
 
     def step(self, u: float, y: float) -> Estimate:
         """Process one sample: measurement ``y = w1(k)``, then input ``u = me(k)`` held to k+1.
@@ -224,11 +267,28 @@ class MultipleModelEstimator(Reporting):
         if self._native is not None:
             return self._native.step(u, y)
         state = self._online
-        record = self._advance(state, self._sample, np.array([u], float), np.array([y], float))
+        record, detected = self._advance(state, self._sample, np.array([u], float), np.array([y], float))
+        if detected is not None and detected[0]:
+            self._detected(self._sample, int(detected[0]), float(state.detector.T2_before[0]))
         self.innovation_monitor.add(state.bank.innovation, state.bank.innovation_variance)
         self._sample += 1
         self._last = Estimate(*(part[0] for part in record))
         return self._last
+
+    def _detected(self, sample: int, lookback: int, T2_before: float) -> None:
+        """An online change at ``sample``, re-run from ``lookback - 1`` samples before: kept in
+        :attr:`changes`; the innovation test starts again. ``lookback`` -1: the detection
+        stopped there (:attr:`detection_stopped`), the last change was none: its restart of
+        the innovation test is withdrawn, so that the test sees the misfit."""
+        Ts = self.config.Ts
+        if lookback < 0:
+            self.detection_stopped = sample * Ts
+            if self.changes and self.changes[-1].confirmed:
+                self.changes[-1] = replace(self.changes[-1], confirmed=False)
+                self.innovation_monitor.withdraw_restart(round(self.changes[-1].time / Ts))
+            return
+        self.changes.append(Change(time=sample * Ts, onset=(sample - lookback + 1) * Ts, T2_before=T2_before))
+        self.innovation_monitor.restart()
 
     def reset(self, filters) -> None:
         """Reset members (1-based numbers) of the online estimator to their initial 1/T2 (and
@@ -240,6 +300,8 @@ class MultipleModelEstimator(Reporting):
             self._native.reset(np.array(filters, dtype=int) - 1)
         else:
             self._online.bank.reset(np.array(filters, dtype=int) - 1)
+            if self._online.detector is not None:
+                self._online.detector.clear(0)
         self.innovation_monitor.restart()
 
     def row_writer(self, out: np.ndarray):
@@ -267,16 +329,19 @@ class MultipleModelEstimator(Reporting):
             weights=np.empty((N, runs, n)),
             scores=np.empty((N, runs, n)),
             innovations=np.empty((N, runs, n)),
+            changes=np.zeros((N, runs), dtype=int) if self.detects_changes else None,
         )
         arrays = (out.x, out.T2, out.members, out.P_diag, out.weights, out.scores, out.innovations)
         for k in range(N):
             try:
-                record = self._advance(state, k, u[k], y[k])
+                record, detected = self._advance(state, k, u[k], y[k])
             except FilterDivergedError as error:
                 error.partial = _trim(out, k, single)
                 raise
             for target, value in zip(arrays, record):
                 target[k] = value
+            if detected is not None:
+                out.changes[k] = detected
         return _trim(out, N, single)
 
     def _native_run(self, u, y, single: bool) -> Trajectory:
@@ -306,7 +371,9 @@ def _replay_arrays(u, y):
 
 def _trim(out: Trajectory, N: int, single: bool) -> Trajectory:
     def cut(a):
+        if a is None:
+            return None
         a = a[:N]
         return a[:, 0] if single else a
 
-    return Trajectory(*(cut(getattr(out, f)) for f in ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")))
+    return Trajectory(*(cut(getattr(out, f)) for f in ESTIMATE_PARTS + ("changes",)))

@@ -111,6 +111,11 @@ class InnovationMonitor:
         """The filters were reset before the next sample: test only what follows."""
         self.restarts.append(self.samples)
 
+    def withdraw_restart(self, sample: int) -> None:
+        """The restart at ``sample`` was no change after all (a misfit): test across it."""
+        if sample in self.restarts:
+            self.restarts.remove(sample)
+
     def _close_window(self) -> None:
         e = self._nu / np.sqrt(self._S)
         lagged = np.vstack([self._previous[None, :], e[:-1]]) if self._sums else e[:-1]

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import MultipleModelEstimator, Reset, RunState
+from .changes import ChangeDetection
 from .config import FilterConfig, positive
 from .errors import EstimatorConfigError
 
@@ -111,6 +112,11 @@ class MNEKF(MultipleModelEstimator):
     backend
         ``"auto"``, ``"native"`` or ``"numpy"``: the kernel in C steps the whole estimator
         (both layers) in one call per sample, the numpy code is the reference.
+    changes
+        a :class:`~estimators.changes.ChangeDetection`: detect a change of the load that
+        nobody announces and restart the members at it (the detections in :attr:`changes`
+        online, ``Trajectory.changes`` in a replay); None (the default here) for none, as in
+        the paper, where ``resets`` announce every change.
     """
 
     kind = "MNEKF"
@@ -125,7 +131,11 @@ class MNEKF(MultipleModelEstimator):
         name: str = "MNEKF",
         backend: str = "auto",
         initial_Tc=None,
+        changes: ChangeDetection | None = None,
     ):
+        if changes is not None and not isinstance(changes, ChangeDetection):
+            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
+        self.change_detection = changes
         if not isinstance(layer, SecondLayer):
             raise EstimatorConfigError("layer", "a SecondLayer(gamma, beta, error_source, error_floor)", layer)
         self.layer = layer

@@ -31,7 +31,7 @@ from .consistency import monitor_for
 from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
 from .reporting import Reporting, shaft_std
-from .results import Estimate, Trajectory
+from .results import ESTIMATE_PARTS, Estimate, Trajectory
 from .two_mass_model import INV_T2, PSI
 
 
@@ -175,7 +175,7 @@ class NEKF(Reporting):
             raise EstimatorConfigError("u, y", "two arrays of the same shape (N,) or (N, R)", (u.shape, y.shape))
         if u.ndim == 2:
             runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
-            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in _FIELDS))
+            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in ESTIMATE_PARTS))
         saved = (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
                  self._posterior_x, self._posterior_parameters)
         self._restart()
@@ -192,10 +192,7 @@ class NEKF(Reporting):
         return _stack(estimates)
 
 
-_FIELDS = ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")
-
-
 def _stack(estimates: list[Estimate]) -> Trajectory | None:
     if not estimates:
         return None
-    return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in _FIELDS))
+    return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in ESTIMATE_PARTS))

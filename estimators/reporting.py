@@ -9,6 +9,9 @@ NEKF has no member columns: it is its own only member)::
     NAME.w1  NAME.w2  NAME.ms  NAME.mL  NAME.T2                        (the fused estimate)
     NAME.NEKFi.w1 ... NAME.NEKFi.T2  NAME.NEKFi.weight  NAME.NEKFi.score   (each member)
 
+With change detection (an MNEKF's ``changes``) a last column ``NAME.change`` is 1 at the
+samples that detected a change of the load (:mod:`estimators.changes`), else 0.
+
 Every ``T2`` column is a load time constant in seconds: the fused one is Eq. (14)
 applied to T2, a member's is ``1/x[4]`` of that member. With the shaft identified
 (``identify: [T2, Tc]``) a ``Tc`` column (s) follows every ``T2`` column: a member's is
@@ -101,10 +104,16 @@ class Reporting:
         return [self.name, *self.member_labels]
 
     @property
+    def detects_changes(self) -> bool:
+        """Whether the estimator detects changes of the load (then a ``.change`` column follows)."""
+        return False
+
+    @property
     def columns(self) -> list[str]:
         joint = self.joint
         fused = [f"{self.name}.{f}" for f in estimate_fields(joint)]
-        return fused + [f"{m}.{f}" for m in self.member_labels for f in member_fields(joint)]
+        change = [f"{self.name}.change"] if self.detects_changes else []
+        return fused + [f"{m}.{f}" for m in self.member_labels for f in member_fields(joint)] + change
 
     def write_row(self, estimate: Estimate, out: np.ndarray) -> None:
         """Write ``estimate`` into ``out``, a float view of ``len(self.columns)`` values (the
@@ -124,6 +133,13 @@ class Reporting:
                 out[start + 5] = (1.0 / self.assumed_T1 + member[INV_T2]) / member[PSI]
             out[start + 5 + joint] = estimate.weights[m]
             out[start + 6 + joint] = estimate.scores[m]
+        if self.detects_changes:
+            out[-1] = float(self.detected_at_last_sample)
+
+    @property
+    def detected_at_last_sample(self) -> bool:
+        """Whether the last sample detected a change (False without detection)."""
+        return False
 
     def step_into(self, u: float, y: float, out: np.ndarray) -> None:
         """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
@@ -190,4 +206,6 @@ class Reporting:
                 out[f"{label}.Tc"] = (1.0 / self.assumed_T1 + members[..., m, INV_T2]) / members[..., m, PSI]
             out[f"{label}.weight"] = weights[..., m]
             out[f"{label}.score"] = scores[..., m]
+        if self.detects_changes:
+            out[f"{self.name}.change"] = (pick(trajectory.changes) > 0).astype(float)
         return out

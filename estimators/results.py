@@ -9,6 +9,9 @@ import numpy as np
 from .two_mass_model import INV_T2
 
 
+ESTIMATE_PARTS = ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")  # of every Estimate
+
+
 class _MemberT2:
     __slots__ = ()
 
@@ -96,7 +99,9 @@ class Trajectory(_MemberT2):
     Shapes for ``N`` samples, ``n`` members and, when the replay was batched over ``R``
     runs, an extra run axis after the sample axis: ``x`` ``(N[, R], s)``, ``T2``
     ``(N[, R])``, ``members`` and ``P_diag`` ``(N[, R], n, s)``, ``weights``, ``scores``
-    and ``innovations`` ``(N[, R], n)``, for ``s`` = 5 states (6 with the shaft identified).
+    and ``innovations`` ``(N[, R], n)``, for ``s`` = 5 states (6 with the shaft identified);
+    ``changes`` ``(N[, R])`` with change detection (:mod:`estimators.changes`), else None:
+    at a sample that detected a change the samples re-run from its onset + 1, elsewhere 0.
     """
 
     x: np.ndarray
@@ -106,6 +111,7 @@ class Trajectory(_MemberT2):
     weights: np.ndarray
     scores: np.ndarray
     innovations: np.ndarray
+    changes: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.x.shape[0]

@@ -35,6 +35,7 @@ noise:
 estimators:
   - name: MNEKF
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 0.5 T2N, 2 T2N]
     gamma: 1.0e5
     beta: 10

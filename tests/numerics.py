@@ -74,3 +74,20 @@ def assert_agree(got, expected, bounds: dict[str, float], what: str) -> None:
     for field, bound in bounds.items():
         error = scale_error(getattr(got, field), getattr(expected, field))
         assert error <= bound, f"{what}: {field} differs by {error:.2e} (bound {bound:.2e} from the computation)"
+
+
+def assert_fmu_rounds_like_the_kernel(got: np.ndarray, expected: np.ndarray, reference: Callable[..., object],
+                                      inputs: tuple[np.ndarray, ...], names: list[str]) -> None:
+    """An estimator FMU's columns ``got`` against the in-process native estimator's
+    ``expected`` (``(N, columns)`` each): bit for bit when both are built with the kernel's own
+    flags (one kernel, one rounding); under other flags (CI's second pass contracts into
+    FMAs, and the FMU's translation unit and the extension may contract differently) within
+    the computation's bound, derived on ``reference`` (the numpy estimator's replay)."""
+    import os
+
+    if not os.environ.get("MNEKF_CFLAGS", "").strip():
+        assert np.array_equal(got, expected)
+        return
+    bounds = derived_bounds(reference, inputs, ("x", "T2", "members", "weights"))
+    for j in range(got.shape[1]):
+        assert scale_error(got[:, j], expected[:, j]) <= max(bounds.values()), names[j]

@@ -57,9 +57,10 @@ PROFILES = {"reversals": (reference, load)}  # completed below: name -> (speed r
 
 @lru_cache(maxsize=32)
 def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, profile: str = "reversals",
-             Tc: float = TC) -> DriveData:
+             Tc: float = TC, change: tuple[float, float] | None = None) -> DriveData:
     """The state-controlled drive (pole placement for T2N and the nominal Tc) on a named
-    reference and load profile; ``Tc`` the plant's true shaft time constant."""
+    reference and load profile; ``Tc`` the plant's true shaft time constant; ``change``
+    ``(time, T2 after)``: the load's T2 jumps at that time (the first sample at or after it)."""
     speed, torque = PROFILES[profile]
     T2d = T2N
     KI = T1 * T2d * TC * omega0**4
@@ -80,8 +81,13 @@ def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, 
         m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
-            x = held_step(x, me, m_load, T2, t, Tc)
+            x = held_step(x, me, m_load, T2_at(T2, change, t), t, Tc)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2)
+
+
+def T2_at(T2: float, change: tuple[float, float] | None, t: float) -> float:
+    """The load's T2 over the sample that starts at ``t``."""
+    return T2 if change is None or t < change[0] - 1e-9 else change[1]
 
 
 def trapezoid(t: float) -> float:
@@ -112,7 +118,8 @@ PROFILES["staircase"] = (staircase, on_off_load)
 
 @lru_cache(maxsize=32)
 def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
-                profile: str = "trapezoid", Tc: float = TC) -> tuple[DriveData, np.ndarray]:
+                profile: str = "trapezoid", Tc: float = TC,
+                change: tuple[float, float] | None = None) -> tuple[DriveData, np.ndarray]:
     """The drive under a PI controller on the *measured* motor speed (noise inside the loop)
     on a named reference and load profile; returns the data and the measured w1.
 
@@ -141,31 +148,37 @@ def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
         m_load = torque(t)
         out[k] = (me, x[0], x[1], x[2], m_load)
         if k + 1 < n:
-            x = held_step(x, me, m_load, T2, t, Tc)
+            x = held_step(x, me, m_load, T2_at(T2, change, t), t, Tc)
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2), measured
 
 
 def drive(T2: float, duration: float, noise: float, seed: int, controller: str = "state",
-          profile: str = "reversals", Tc: float = TC) -> tuple[DriveData, np.ndarray]:
+          profile: str = "reversals", Tc: float = TC,
+          change: tuple[float, float] | None = None) -> tuple[DriveData, np.ndarray]:
     """The data and the measured w1 of one bench-like run: ``controller`` ``"state"`` (the
     project's state controller on the true states, the noise added afterwards) or ``"pi"``
     (:func:`simulate_pi`, the noise inside the loop), on a named profile, with the true
-    shaft time constant ``Tc``."""
+    shaft time constant ``Tc`` and, with ``change = (time, T2 after)``, a load that changes
+    at that time."""
     if controller == "pi":
-        return simulate_pi(T2, duration, noise, seed, profile, Tc)
-    d = simulate(T2, duration, profile=profile, Tc=Tc)
+        return simulate_pi(T2, duration, noise, seed, profile, Tc, change)
+    d = simulate(T2, duration, profile=profile, Tc=Tc, change=change)
     return d, d.measured_w1(noise, seed)
 
 
 def bench_log(T2: float = 3.0 * T2N, duration: float = 8.0, noise: float = 1e-3, seed: int = 21,
-              controller: str = "state", profile: str = "reversals", Tc: float = TC):
+              controller: str = "state", profile: str = "reversals", Tc: float = TC,
+              change: tuple[float, float] | None = None):
     """A bench-like log for ``scenarios/identify_recording.yaml`` (:func:`drive`): the true and
     the measured motor speed, under a bench's column names."""
     import pandas as pd
 
-    d, measured = drive(T2, duration, noise, seed, controller, profile, Tc)
-    return pd.DataFrame({"t_s": d.time, "torque_ref_pu": d.me, "speed_motor_meas_pu": measured,
-                         "speed_motor_pu": d.w1, "speed_load_pu": d.w2, "load_torque_pu": d.mL})
+    d, measured = drive(T2, duration, noise, seed, controller, profile, Tc, change)
+    log = pd.DataFrame({"t_s": d.time, "torque_ref_pu": d.me, "speed_motor_meas_pu": measured,
+                        "speed_motor_pu": d.w1, "speed_load_pu": d.w2, "load_torque_pu": d.mL})
+    if change is not None:  # the true T2 of each sample, for scoring
+        log["T2_s"] = [T2_at(T2, change, t) for t in d.time]
+    return log
 
 
 if __name__ == "__main__":  # python tests/synthetic.py: regenerate scenarios/data/bench_log.csv

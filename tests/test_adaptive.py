@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from conftest import ROOT, T2N
@@ -198,3 +199,28 @@ def test_identified_after_is_the_start_of_the_last_stretch_within_the_band():
     T2 = np.array([2, 1.01, 2, 1.0, 1.02, 0.99, 1.0, 1.0, 1.04, 1.0])
     assert identified_after(time, T2, truth, 0.0, 1.0) == pytest.approx(0.3)
     assert identified_after(time, np.r_[T2[:-1], 1.2], truth, 0.0, 1.0) is None
+
+
+def test_the_unannounced_variant_finds_T2_again_after_a_decrease_and_the_loop_keeps_up(tmp_path):
+    """scenarios/adaptive_unannounced.yaml: T2 falls from 4 to 1.5 T2N at 3 s and rises to
+    3.5 T2N at 9 s, no resets. With detection the fused T2 is within 5 % of the truth 2.5 s
+    after the decrease and stays so until the increase; the loop's load-speed error from the
+    decrease on is at most 1.5x the ideal controller's; without detection the loop stays
+    further from the ideal run."""
+    summary = run_adaptive(ROOT / "scenarios" / "adaptive_unannounced.yaml", tmp_path)
+    assert summary["changes_s"] == [3.0, 9.0]
+    loop, ideal = (pd.read_csv(tmp_path / run / "timeseries.csv") for run in ("MNEKF", "ideal"))
+    time, T2, truth = loop["time"].to_numpy(), loop["MNEKF.T2"].to_numpy(), loop["T2"].to_numpy()
+    window = (time >= 3.0 + 2.5) & (time < 9.0)
+    assert np.abs(T2[window] / truth[window] - 1).max() <= 0.05
+    after = time >= 3.0
+
+    def rms_error(columns):
+        return np.sqrt(np.mean((columns["speed_reference"].to_numpy() - columns["w2"].to_numpy())[after] ** 2))
+
+    assert rms_error(loop) <= 1.5 * rms_error(ideal)
+    runs = summary["runs"]
+    assert runs["MNEKF"]["tracking_w2"] < runs["undetected"]["tracking_w2"]
+    changes = json.loads((tmp_path / "MNEKF" / "run.json").read_text())["identification"]["changes"]["MNEKF"]
+    assert [c["confirmed"] for c in changes] == [True, True]
+    assert 3.0 <= changes[0]["time"] <= 5.5 and 9.0 <= changes[1]["time"] <= 11.5

@@ -55,6 +55,8 @@ def test_the_template_identifies_T2_on_an_independent_recording(tmp_path, factor
     assert error.max() < 0.05
     assert abs(fused[-1] / T2 - 1) < 0.02
     assert not [p for p in result.problems if "trusted" in p], result.problems
+    # the template detects changes of the load: a constant one is never taken for one
+    assert not result.columns["MNEKF.change"].any()
 
 
 @pytest.mark.parametrize("controller", ["state", "pi"])

@@ -89,7 +89,7 @@ def recording(tmp_path, T2: float, Tc: float, controller: str, profile: str, see
 @pytest.mark.parametrize("Tc_factor", [0.6, 0.8, 1.2, 1.6], ids=lambda f: f"Tc={f}x")
 def test_a_wrong_shaft_is_said_and_never_trusted(tmp_path, drive, T2_factor, Tc_factor):
     """The filters assume Tc = 0.0026 s; the drive's shaft is 20-60 % softer or stiffer. T2
-    then ends 28-760 % off (the documentation's table) with a small covariance: the run must say
+    then ends 28-630 % off (the documentation's table) with a small covariance: the run must say
     the model does not fit."""
     result, identification = recording(tmp_path, T2_factor * T2N, Tc_factor * TC, *BRISK[drive])
     innovations = identification["innovations"]

@@ -10,7 +10,6 @@ not told about (the independent simulator ``synthetic.py``).
 from __future__ import annotations
 
 import json
-import os
 import shutil
 
 import numpy as np
@@ -24,7 +23,7 @@ from cosim.scenario import load_scenario
 from estimators import MNEKF, NEKF, EstimatorConfigError, FilterConfig, Reset, measurement_noise_variance
 from estimators.native import available as native_available
 from estimators.zoh_closed_form import zoh_blocks_joint
-from numerics import assert_agree, derived_bounds, scale_error
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds, scale_error
 from scenario_support import cosim, write
 import synthetic
 from synthetic import T2N, TC
@@ -195,7 +194,7 @@ def test_the_joint_estimator_fmu_equals_the_in_process_estimator(tmp_path):
     expected = online_rows(spec.build(loaded.step), d.me, y)
     stepper = Stepper(fmu, "joint")
     assert "fused.Tc" in stepper.outputs and "NEKF3.Tc" in stepper.outputs
-    got = np.zeros_like(expected)
+    got = np.zeros((len(y), len(stepper.outputs)))
     try:
         for k in range(len(y)):
             stepper.set({"me": d.me[k], "w1": y[k]})
@@ -203,16 +202,10 @@ def test_the_joint_estimator_fmu_equals_the_in_process_estimator(tmp_path):
             got[k] = stepper.get(stepper.outputs)
     finally:
         stepper.close()
-    if not os.environ.get("MNEKF_CFLAGS", "").strip():
-        assert np.array_equal(got, expected)  # one kernel, one set of flags: the same rounding
-    else:
-        # other flags (CI's second pass contracts into FMAs): the FMU's translation unit and the
-        # extension may contract differently, so they agree within the computation's bound
-        numpy_spec = spec.model_copy(update={"backend": "numpy"})
-        bounds = derived_bounds(lambda u, v: numpy_spec.build(loaded.step).run(u, v), (d.me, y),
-                                ("x", "T2", "members", "weights"))
-        for j in range(got.shape[1]):
-            assert scale_error(got[:, j], expected[:, j]) <= max(bounds.values()), stepper.outputs[j]
+    got = got[:, :expected.shape[1]]  # the estimator's columns (the template detects changes: .change last)
+    numpy_spec = spec.model_copy(update={"backend": "numpy"})
+    assert_fmu_rounds_like_the_kernel(got, expected, lambda u, v: numpy_spec.build(loaded.step).run(u, v), (d.me, y),
+                                      stepper.outputs)
     # and as a scenario's estimator (type: FMU) its Tc is recorded and reported
     document["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": "Joint.fmu"}]
     completed = cosim("run", write(tmp_path / "fmu.yaml", document), "--no-figures", "--out", tmp_path / "run")

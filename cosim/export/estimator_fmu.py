@@ -20,7 +20,12 @@ inputs
     rising edge above 0.5 resets member i);
 outputs (after each step: the estimate of the sample the step started with)
     ``fused.w1 .. fused.T2``, and per member ``NEKFi.w1 .. NEKFi.T2``, ``NEKFi.weight``,
-    ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2.
+    ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2;
+    with change detection (``changes: detect``, fixed at export, :mod:`estimators.changes`)
+    ``change`` (1 at a sample that detected a change of the load and restarted the members),
+    ``change_onset`` (s) and ``change_T2_before`` (s) of the last one, and the parameters
+    ``changes.threshold``, ``changes.drift``, ``changes.cap``, ``changes.armed_below`` and
+    ``changes.confirm`` (s); its look-back (samples kept for the re-run) is fixed at export.
 
 The number of members is fixed at export. A single NEKF is exported as a one-member
 MNEKF, which computes the same estimate.
@@ -38,7 +43,8 @@ from pathlib import Path
 import numpy as np
 
 import estimators.native as native
-from estimators import estimate_fields, member_fields
+from estimators import ChangeDetection, estimate_fields, member_fields
+from estimators.changes import seed_factors
 from estimators.results import block_size
 
 from ..compiler.packaging import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
@@ -89,6 +95,7 @@ class EstimatorSettings:
     joint: bool = False
     Tc_bounds: tuple[float, float] = (1e-4, 0.1)
     initial_Tc: tuple[float, ...] = ()
+    changes: ChangeDetection | None = None  # change detection, or none
 
     @classmethod
     def from_spec(cls, spec, Ts: float) -> "EstimatorSettings":
@@ -113,6 +120,7 @@ class EstimatorSettings:
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
             initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
             initial_Tc=initial_Tc if config.joint else (),
+            changes=ChangeDetection() if getattr(spec, "changes", "off") == "detect" else None,
         )
 
     @property
@@ -183,9 +191,28 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
             add(f"NEKF{i + 1}.{field}", "output", None, "s" if field in ("T2", "Tc") else "1",
                 f"member {i + 1}: {field}")
     n, states = s.n, s.states
+    sizes = [("VR_X", states * n), ("VR_P", states * states * n), ("VR_SCORES", n), ("VR_INNOVATION", n),
+             ("VR_S", n), ("VR_X0", states * n), ("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n)]
+    if s.changes is not None:
+        add("change", "output", None, "1", "1 at a sample that detected a change of the load (members restarted)",
+            constant="VR_CHANGE")
+        add("change_onset", "output", None, "s", "where the last detected change began (0 before one)",
+            constant="VR_CHANGE_ONSET")
+        add("change_T2_before", "output", None, "s", "the fused T2 the members restarted around at the last change",
+            constant="VR_CHANGE_T2_BEFORE")
+        c = s.changes
+        for name, value, unit, text in (
+                ("threshold", c.threshold, "1", "the CUSUM level every member must exceed"),
+                ("drift", c.drift, "1", "a sample adds min(e^2, cap) - drift"), ("cap", c.cap, "1", ""),
+                ("armed_below", c.armed_below, "1", "the test runs once a member's P(1/T2) < armed_below P0"),
+                ("confirm", c.confirm, "s", "a detection within this time of a restart stops the detection (a misfit)")):
+            add(f"changes.{name}", "fixed", value, unit, text, 0.0, f"VR_CHANGES_{name.upper()}")
+        L = c.lookback_samples(s.Ts)
+        sizes += [("VR_DETECTOR_G", n), ("VR_DETECTOR_ONSET", 1), ("VR_DETECTOR_SAVED_X", states * n),
+                  ("VR_DETECTOR_SAVED_T2", 1), ("VR_DETECTOR_T2_LAST", 1), ("VR_DETECTOR_U", L),
+                  ("VR_DETECTOR_Y", L), ("VR_DETECTOR_DETECTED", 1), ("VR_DETECTOR_T2_BEFORE", 1),
+                  ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_STOPPED", 1), ("VR_DETECTOR_SAMPLE", 1)]
     internal = len(out)
-    sizes = (("VR_X", states * n), ("VR_P", states * states * n), ("VR_SCORES", n), ("VR_INNOVATION", n),
-             ("VR_S", n), ("VR_X0", states * n), ("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n))
     constants["VR_INTERNAL"] = internal
     position = internal
     for name, size in sizes:
@@ -213,6 +240,11 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         f"#define N_REALS {total}",
         "#define N_STATES 0",
     ]
+    if settings.changes is not None:  # estimators.changes.seed_factors, exactly
+        lines += ["#define CHANGE_DETECTION 1",
+                  f"#define LOOKBACK_SAMPLES {settings.changes.lookback_samples(settings.Ts)}",
+                  "static const double SEED_FACTORS[N_MEMBERS] = {"
+                  + ", ".join(c_double(v) for v in seed_factors(settings.n)) + "};"]
     lines += [f"#define {name} {value}" for name, value in sorted(constants.items(), key=lambda kv: kv[1])]
     lines += [
         "#define VR_INTERNAL_STEP VR_SAMPLE_TIME /* no integrator: fmi2DoStep calls model_step */",

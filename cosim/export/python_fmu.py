@@ -47,6 +47,9 @@ def build_python(settings: EstimatorSettings, output: Path, identifier: str = "M
     if settings.joint:
         raise ExportError(f"estimator {settings.name!r} identifies the shaft (identify: [T2, Tc]): the Python-driven "
                           "FMU identifies T2 only; export the native one (--kind native)")
+    if settings.changes is not None:
+        raise ExportError(f"estimator {settings.name!r} detects changes of the load (changes: detect): the "
+                          "Python-driven FMU does not; export the native one (--kind native) or set changes: off")
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:

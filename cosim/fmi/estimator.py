@@ -5,7 +5,8 @@ writer, ``step`` and ``run``), so the master records and scores it like any esti
 It expects the variables of ``cosim export-estimator``'s FMUs (native or Python-driven):
 inputs ``me``, ``w1`` and ``NEKFi.reset``, a parameter ``Ts``, outputs ``fused.w1 ..
 fused.T2`` and ``NEKFi.w1 .. NEKFi.T2, NEKFi.weight, NEKFi.score`` (with ``fused.Tc`` and
-``NEKFi.Tc`` after the T2s when it identifies the shaft, and then a parameter ``T1``). One ``doStep`` of
+``NEKFi.Tc`` after the T2s when it identifies the shaft, and then a parameter ``T1``; with
+``change``, ``change_onset`` and ``change_T2_before`` when it detects changes). One ``doStep`` of
 ``Ts`` is one sample: the inputs set before it are the sample, the outputs after it are
 that sample's estimate.
 """
@@ -17,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators import Estimate, EstimatorConfigError, FilterDivergedError, Reporting, estimate_fields, member_fields
-from estimators import Trajectory, sample_at
+from estimators import ESTIMATE_PARTS, Change, Estimate, EstimatorConfigError, FilterDivergedError, Reporting
+from estimators import Trajectory, estimate_fields, member_fields, sample_at
 
 from .runtime import FmuRuntime, PlantError
 
@@ -49,9 +50,13 @@ class FmuEstimator(Reporting):
         while f"NEKF{self.n + 1}.T2" in variables:
             self.n += 1
         self._joint = "fused.Tc" in variables
+        self._detects = "change" in variables
         fused = [f"fused.{f}" for f in estimate_fields(self._joint)]
         members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in member_fields(self._joint)]
+        fused += ["change"] * self._detects  # after the members' columns, as the estimators' .change
         wanted = ["me", "w1", "Ts", *fused, *members, *(f"NEKF{i + 1}.reset" for i in range(self.n))]
+        if self._detects:
+            wanted += ["change_onset", "change_T2_before"]
         if self._joint:
             wanted.append("T1")
         missing = [v for v in wanted if v not in variables]
@@ -71,7 +76,12 @@ class FmuEstimator(Reporting):
             raise EstimatorConfigError("parameters", f"values the FMU accepts ({exc})", self.parameters) from None
         self._inputs = self.runtime.references(["me", "w1"], "input")
         self._reset_refs = self.runtime.references([f"NEKF{i + 1}.reset" for i in range(self.n)], "input")
-        self._outputs = self.runtime.references(fused + members, "output")
+        columns = [v for v in fused if v != "change"] + members + ["change"] * self._detects
+        self._outputs = self.runtime.references(columns, "output")
+        self._change_refs = (self.runtime.references(["change_onset", "change_T2_before"], "output")
+                             if self._detects else None)
+        self.changes: list[Change] = []  # read off the FMU's change outputs
+        self.detection_stopped = None  # the FMU does not publish a stop
         self._T1 = float(self.runtime.get(self.runtime.references(["T1"], "parameter"))[0]) if self._joint else None
         self._schedule = {}
         for reset in self.resets:
@@ -86,6 +96,14 @@ class FmuEstimator(Reporting):
     @property
     def joint(self) -> bool:
         return self._joint
+
+    @property
+    def detects_changes(self) -> bool:
+        return self._detects
+
+    @property
+    def detected_at_last_sample(self) -> bool:
+        return bool(self.changes) and round(self.changes[-1].time / self.Ts) == self._sample - 1
 
     @property
     def assumed_T1(self) -> float:
@@ -103,6 +121,9 @@ class FmuEstimator(Reporting):
             self.runtime.set(self._inputs, [u, y])
             self.runtime.do_step(k * self.Ts, self.Ts)
             values = self.runtime.get(self._outputs)
+            if self._detects and values[-1] > 0.5:
+                onset, T2_before = self.runtime.get(self._change_refs)
+                self.changes.append(Change(time=k * self.Ts, onset=float(onset), T2_before=float(T2_before)))
         except PlantError as exc:
             raise FilterDivergedError(self.name, k, k * self.Ts, f"the estimator FMU failed: {exc}") from None
         self._sample += 1
@@ -120,7 +141,7 @@ class FmuEstimator(Reporting):
     def step(self, u: float, y: float) -> Estimate:
         values = np.asarray(self._advance(u, y))
         joint = int(self._joint)
-        fused, members = values[:5 + joint], values[5 + joint:].reshape(self.n, 7 + joint)
+        fused, members = values[:5 + joint], values[5 + joint:5 + joint + self.n * (7 + joint)].reshape(self.n, 7 + joint)
 
         def state(columns):  # the columns' T2 (and Tc) as the state's 1/T2 (and psi)
             theta = 1.0 / columns[..., 4:5]
@@ -138,14 +159,22 @@ class FmuEstimator(Reporting):
             raise EstimatorConfigError("u, y", "two arrays of the same shape (N,) or (N, R)", (u.shape, y.shape))
         if u.ndim == 2:
             runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
-            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in Trajectory.__dataclass_fields__))
+            changes = np.stack([t.changes for t in runs], axis=1) if self._detects else None
+            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in ESTIMATE_PARTS),
+                              changes=changes)
         fresh = FmuEstimator(self.path, self.name, self.Ts, self.parameters, self.resets)
         try:
             estimates = [fresh.step(u[k], y[k]) for k in range(len(u))]
         finally:
             fresh.close()
-        return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates])
-                            for f in Trajectory.__dataclass_fields__))
+        changes = None
+        if self._detects:  # the samples re-run + 1 at each detection, from the FMU's onset output
+            changes = np.zeros(len(u), dtype=int)
+            for change in fresh.changes:
+                k = round(change.time / self.Ts)
+                changes[k] = k - round(change.onset / self.Ts) + 1
+        return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in ESTIMATE_PARTS),
+                          changes=changes)
 
     def close(self) -> None:
         self.runtime.close()

@@ -308,7 +308,8 @@ class OutputWriter:
         return FigureJob(folder=str(self.folder), raw=str(recorded.data.path), rows=len(recorded.data),
                          columns=recorded.columns, scenario=scenario.name, T2N=scenario.T2N,
                          formats=list(scenario.outputs.figure_formats),
-                         estimators=[(e.name, list(e.member_labels)) for e in self.estimators], labels=self.labels)
+                         estimators=[(e.name, list(e.member_labels)) for e in self.estimators], labels=self.labels,
+                         changes={e.name: [c.time for c in e.changes] for e in self.estimators if e.detects_changes})
 
     def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> dict:
         scenario, stop = self.scenario, recorded.stop

@@ -92,8 +92,15 @@ def show_settled(ax, time: np.ndarray, curves: list[np.ndarray], truth: np.ndarr
                 transform=ax.transAxes, fontsize=7, va="top", color="0.35")
 
 
-def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float):
-    """Five panels: reference, the estimator and each of its members (a matplotlib Figure)."""
+def mark_changes(ax, changes) -> None:
+    """A dotted vertical line at each detected change of the load (s), labelled once."""
+    for i, time in enumerate(changes):
+        ax.axvline(time, color="0.35", ls=":", lw=1.2, label="change detected" if i == 0 else None)
+
+
+def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float, changes=()):
+    """Five panels: reference, the estimator and each of its members (a matplotlib Figure);
+    ``changes`` the times (s) of detected changes, marked on the T2 panel."""
     from matplotlib.figure import Figure
 
     time = columns["time"]
@@ -117,9 +124,13 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
             truth = columns[variable][::step] * scale
             ax.plot(time[::step], truth, lw=1.0, color="k", ls="--", label="true" if variable == "T2" else "reference")
         show_settled(ax, time[::step], curves, truth)
+        if variable == "T2":
+            mark_changes(ax, changes)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    if changes:
+        axes[-1].legend(loc="upper right", fontsize=8)  # the T2 panel: its dotted line named
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{estimator}: estimates against the reference")
     # fixed margins: tight_layout would draw the figure twice, which is most of its cost
@@ -128,16 +139,17 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
 
 
 def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float,
-            formats=FORMATS) -> list[Path]:
+            formats=FORMATS, changes=()) -> list[Path]:
     """:func:`draw_figure3` written as ``path_stem.png`` (and ``.pdf``)."""
-    return save_figure(draw_figure3(columns, estimator, members, T2N), path_stem, formats)
+    return save_figure(draw_figure3(columns, estimator, members, T2N, changes), path_stem, formats)
 
 
 def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
-                 T2N: float, title: str = "Identification of the load time constant", fused: str | None = None):
+                 T2N: float, title: str = "Identification of the load time constant", fused: str | None = None,
+                 changes=()):
     """T2/T2N of several runs (label, time, T2 in s) on one axis, limits from the settled
     part; ``fused`` names the label drawn in the fused estimate's red (members in their
-    Figure 3 colours)."""
+    Figure 3 colours); ``changes`` the times (s) of the fused estimate's detected changes."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 4.5))
@@ -161,6 +173,7 @@ def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[
         limits = [lim for lim in limits if lim is not None]
         if limits:
             ax.set_ylim(min(lo for lo, _ in limits), max(hi for _, hi in limits))
+    mark_changes(ax, changes)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("T2 / T2N [-]")
     ax.set_title(title)
@@ -172,9 +185,9 @@ def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[
 
 def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
             T2N: float, title: str = "Identification of the load time constant", formats=FORMATS,
-            fused: str | None = None) -> list[Path]:
+            fused: str | None = None, changes=()) -> list[Path]:
     """:func:`draw_figure4` written as ``path_stem.png`` (and ``.pdf``)."""
-    return save_figure(draw_figure4(runs, T2_true, T2N, title, fused), path_stem, formats)
+    return save_figure(draw_figure4(runs, T2_true, T2N, title, fused, changes), path_stem, formats)
 
 
 def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:

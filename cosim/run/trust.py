@@ -26,6 +26,11 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   wide, and an estimate off by more than this is then no surprise (the documentation's
   "Identifying your drive").
 
+An estimator that detects changes of the load (:mod:`estimators.changes`) lists them in
+``run.json`` (``changes``) and adds two findings: its detection stopped (a detection soon after
+a restart: a model that does not fit, not a change), or its last change came too close to the
+end for the innovation test to see what followed it.
+
 These are statements about the estimates alone, so they hold for recordings without a
 known truth as well. Each finding is a sentence for the run's summary and ``run.json``; the
 final T2 and its standard deviation go to ``run.json`` too, and for an estimator that
@@ -41,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimators import fused_T2_std
+from estimators.consistency import WINDOW
 
 SETTLING_WINDOW = 2.0  # s
 SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
@@ -73,6 +79,7 @@ class Identification:
     estimates: dict[str, dict] = field(default_factory=dict)
     innovations: dict[str, dict] = field(default_factory=dict)
     shaft: dict[str, dict] = field(default_factory=dict)  # Tc of the estimators that identify it
+    changes: dict[str, list[dict]] = field(default_factory=dict)  # of the estimators that detect them
 
     def with_inertia(self, base: dict | None) -> "Identification":
         """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²), and an
@@ -108,6 +115,8 @@ class Identification:
                "innovations": innovations}
         if self.shaft:
             out["Tc"] = self.shaft
+        if self.changes:
+            out["changes"] = self.changes
         return out
 
     def lines(self) -> list[str]:
@@ -126,6 +135,10 @@ class Identification:
             given = (f"; given Tc = {estimate['given_Tc']:.4g} s (T2 moves {estimate['T2_per_Tc']:.1f} % per % of "
                      "error in Tc)" if "given_Tc" in estimate else "")
             out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._shaft_text(name)}{fit}")
+            out += [f"{name}: a change of the load detected at {c['time']:.3f} s (from {c['onset']:.3f} s): "
+                    f"T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
+                    + ("" if c["confirmed"] else " (not confirmed: the model did not fit after the restart)")
+                    for c in self.changes.get(name, [])]
         return out
 
     def _shaft_text(self, name: str) -> str:
@@ -186,7 +199,40 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                          "excite the drive with brisker or more speed changes")
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
+        if estimator.detects_changes:
+            result.changes[estimator.name] = changes_found(estimator.changes, time, fused)
+            _change_check(estimator, float(time[-1]), found)
     return result
+
+
+def _change_check(estimator, end: float, found: list[str]) -> None:
+    """A detection that stopped (the restart did not make the model fit), or a change too
+    close to the end for the innovation test to have seen what followed it."""
+    stopped, changes = estimator.detection_stopped, estimator.changes
+    if stopped is not None:
+        restart = changes[-1].time if changes else stopped
+        found.append(f"{estimator.name}: the innovations rejected the model again {stopped - restart:.2f} s after the "
+                     f"restart at {restart:.3f} s: a model that does not match the drive, not a change of the load "
+                     f"(change detection stopped at {stopped:.3f} s), so T2 is not to be trusted; identify the shaft "
+                     "too (identify: [T2, Tc]) or check the filter's T1 and Tc, R and the torque signal")
+    elif changes and end - changes[-1].time < 2 * WINDOW:
+        found.append(f"{estimator.name}: the load changed at {changes[-1].time:.3f} s, {end - changes[-1].time:.2f} s "
+                     f"before the end: too little data after it to test the model (the innovation test needs "
+                     f"{2 * WINDOW:g} s), so T2 is not to be trusted yet; record longer after a change")
+
+
+def changes_found(changes, time: np.ndarray, fused: np.ndarray) -> list[dict]:
+    """The detected changes for ``run.json``: ``time`` and ``onset`` (s), ``T2_before`` (the
+    fused T2 the members restarted around), ``T2_after``, the fused T2 re-converged: at the
+    last sample before the next detection, or at the end; ``confirmed`` False for a restart
+    the innovations rejected again (a misfit, not a change)."""
+    found = []
+    for i, change in enumerate(changes):
+        until = changes[i + 1].time if i + 1 < len(changes) else np.inf
+        last = int(np.searchsorted(time, until - 1e-9)) - 1
+        found.append({"time": change.time, "onset": change.onset, "T2_before": change.T2_before,
+                      "T2_after": float(fused[last]), "confirmed": change.confirmed})
+    return found
 
 
 def _given_shaft(estimator, T2: float) -> dict:

@@ -39,7 +39,7 @@ from pydantic import (
 
 import numpy as np
 
-from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, Reset, SecondLayer
+from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, Reset, SecondLayer
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -601,6 +601,11 @@ class _BankSpec(_EstimatorBase):
         return tuple(Reset(r.time, tuple(r.filters)) for r in self.resets)
 
 
+def _yaml_switch(value):
+    """YAML 1.1 reads a bare ``off`` (and ``no``) as false, ``on``/``yes`` as true."""
+    return {False: "off", True: "detect"}.get(value, value) if isinstance(value, bool) else value
+
+
 class MnekfSpec(_BankSpec):
     type: Literal["MNEKF"]
     """`MNEKF`: the multi-layer filter (paper Section 4)."""
@@ -612,12 +617,16 @@ class MnekfSpec(_BankSpec):
     """`posterior` (y - w1(k|k)) or `prior` (the innovation) as Eq. (11)'s error."""
     error_floor: PositiveFloat = 1e-12
     """Added to the accumulated error before it is inverted (Eq. 12)."""
+    changes: Annotated[Literal["detect", "off"], BeforeValidator(_yaml_switch)] = "detect"
+    """`detect`: a change of the load nobody announces is detected from the innovations and the
+    members restart at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
 
     def build(self, Ts: float, base: Path | None = None) -> MNEKF:
         layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
                             error_floor=self.error_floor)
         return MNEKF(self.config(Ts), self.initial_T2, layer=layer, resets=self.schedule(),
-                     name=self.name, backend=self.backend, initial_Tc=self.initial_Tc)
+                     name=self.name, backend=self.backend, initial_Tc=self.initial_Tc,
+                     changes=ChangeDetection() if self.changes == "detect" else None)
 
 
 class MmaeSpec(_BankSpec):

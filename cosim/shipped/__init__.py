@@ -75,8 +75,10 @@ TEMPLATES = {
                                    "identify T2 from a recorded bench log (CSV or MAT)"),
     "vendor": Template(("vendor_si.yaml",), ("fmus/SITwoInertias.fmu", "fmus/TwoMassController.fmu"),
                        "a vendor's plant FMU in SI units, mapped onto the per-unit drive"),
-    "adaptive": Template(("adaptive.yaml",), ("fmus/TwoMassPlant.fmu", "fmus/AdaptiveController.fmu"),
-                         "the adaptive drive: the estimator retunes the speed controller"),
+    "adaptive": Template(("adaptive.yaml", "adaptive_unannounced.yaml"),
+                         ("fmus/TwoMassPlant.fmu", "fmus/AdaptiveController.fmu"),
+                         "the adaptive drive: the estimator retunes the speed controller (changes announced, "
+                         "and not)"),
     "paper": Template(("test1.yaml", "test2.yaml", "test3.yaml", "test4.yaml"),
                       ("fmus/TwoMassPlant.fmu", "fmus/TwoMassController.fmu"),
                       "the paper's tests 1-4 with the identification settings"),

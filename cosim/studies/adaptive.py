@@ -6,6 +6,8 @@ one estimator in the loop: the controller's inputs that name the estimator's out
 as written and its variants, each a set of ``--set`` overrides of the same file:
 
 - ``MNEKF``: the scenario as written (the paper's multi-layer estimator in the loop);
+- ``undetected``: where the scenario's MNEKF detects changes of the load (``changes:
+  detect``, ``scenarios/adaptive_unannounced.yaml``), the same without detection;
 - ``NEKF1`` ... ``NEKFn``: a single NEKF in the loop, started like member i of the MNEKF, with
   the same filter settings (the rows of the paper's Table 8);
 - ``ideal``: the controller given the true T2 and the true load speed, shaft and load torque
@@ -35,7 +37,7 @@ import numpy as np
 import yaml
 
 from ..run import run_scenario
-from ..run.plots import save_figure, subplots
+from ..run.plots import mark_changes, save_figure, subplots
 from ..scenario import ScenarioError, load_scenario
 
 WITHIN = 0.05  # identified: |T2 / T2_true - 1| <= 5 %
@@ -92,6 +94,9 @@ def variants(scenario, document) -> list[Variant]:
                 for (i, variable), field in fed.items()]
 
     runs = [Variant(name, "the scenario as written", (), name)]
+    if spec.changes == "detect":  # what the detection of unannounced changes buys the loop
+        runs.append(Variant("undetected", f"{name} without change detection (changes: off)",
+                            ("estimators[0].changes=off",), name))
     for m, initial in enumerate(spec.initial_T2, start=1):
         single = {"name": f"NEKF{m}", "type": "NEKF", "initial_T2": initial, "filter": filter_spec,
                   "backend": spec.backend}
@@ -183,7 +188,8 @@ def _first_transient(columns: dict) -> float:
 def table(summary: dict) -> str:
     """Table 8's layout: Δw1, Δw2 against the ideal run and the estimators' own, and the
     times to identify T2, one line per run."""
-    lines = [f"{'':<8}{'Δw1 (vs ideal)':>16}{'δ [%]':>9}{'Δw2 (vs ideal)':>16}{'δ [%]':>9}"
+    width = max(8, *(len(name) for name in summary["runs"]))
+    lines = [f"{'':<{width}}{'Δw1 (vs ideal)':>16}{'δ [%]':>9}{'Δw2 (vs ideal)':>16}{'δ [%]':>9}"
              f"{'Δw1 (est.)':>12}{'δ [%]':>9}{'Δw2 (est.)':>12}{'δ [%]':>9}   T2 within 5 % after"]
     for name, row in summary["runs"].items():
         cells = ""
@@ -195,7 +201,7 @@ def table(summary: dict) -> str:
         when = "" if times is None else ", ".join("never" if t is None else f"{t:.3f} s" for t in times)
         if times is not None and not row.get("T2_feeds_loop", True):
             when += " (identified, not used by the loop)"
-        lines.append(f"{name:<8}{cells}   {when}")
+        lines.append(f"{name:<{width}}{cells}   {when}")
     return "\n".join(lines)
 
 
@@ -212,6 +218,12 @@ def _write(out: Path, summary: dict) -> None:
             writer.writerow([name, *[row.get(k, "") for k in keys], *["" if t is None else t for t in times]])
 
 
+def _detected_changes(folder: Path, estimator: str) -> list[float]:
+    """The times of the changes the run's estimator detected (its run.json), none without detection."""
+    identification = json.loads((folder / "run.json").read_text()).get("identification", {})
+    return [c["time"] for c in identification.get("changes", {}).get(estimator, []) if c["confirmed"]]
+
+
 def _figure8(stem: Path, scenario, plan: list[Variant], results: dict) -> list[Path]:
     """Figure 8's panels for the MNEKF run and the single NEKF of the never-reset member."""
     spec = scenario.estimators[0]
@@ -219,6 +231,8 @@ def _figure8(stem: Path, scenario, plan: list[Variant], results: dict) -> list[P
     kept = next((m for m in range(1, len(spec.initial_T2) + 1) if m not in reset), 1)
     shown = [(plan[0].name, results[plan[0].name], plan[0].estimator, "C3"),
              (f"NEKF{kept}", results[f"NEKF{kept}"], f"NEKF{kept}", "C0")]
+    if "undetected" in results:  # the same MNEKF without change detection, drawn last (it follows NEKFi)
+        shown.append((f"{plan[0].name} (changes: off)", results["undetected"], plan[0].estimator, "C1"))
     ideal = results["ideal"].columns
     panels = (("w1", "ω1 [pu]"), ("w2", "ω2 [pu]"), ("ms", "ms [pu]"), ("me", "me [pu]"), ("T2", "T2/T2N [-]"))
     fig, axes = subplots((8, 11), len(panels), 1, sharex=True)
@@ -228,6 +242,7 @@ def _figure8(stem: Path, scenario, plan: list[Variant], results: dict) -> list[P
             for name, result, estimator, color in shown:
                 ax.plot(result.columns["time"], result.columns[f"{estimator}.T2"] / scenario.T2N, color=color,
                         lw=1.0, label=f"{name} in the loop")
+            mark_changes(ax, _detected_changes(stem.parent / plan[0].name, plan[0].estimator))
         else:
             if variable in ("w1", "w2") and "speed_reference" in ideal:
                 ax.plot(ideal["time"], ideal["speed_reference"], color="0.75", lw=0.8, label="reference")
@@ -239,6 +254,6 @@ def _figure8(stem: Path, scenario, plan: list[Variant], results: dict) -> list[P
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{scenario.name}: the adaptive drive with the MNEKF and with a single NEKF in the loop")
+    fig.suptitle(f"{scenario.name}: the adaptive drive with the MNEKF\nand with a single NEKF in the loop")
     fig.tight_layout()
     return save_figure(fig, stem)

@@ -306,15 +306,121 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
     return reason;
 }
 
+/* -- change detection (estimators/changes.py) -------------------------------------- */
+
+void mnekf_detect_clear(const mnekf_detector *det, int n, int run)
+{
+    for (int i = 0; i < n; i++) det->g[n * run + i] = 0.0;
+    det->onset[run] = -1.0;
+}
+
+/* One run's members back to their state at the onset, re-seeded, re-run up to `sample`. */
+static double restart_run(const mnekf_filter *f, const mnekf_layer *l, const mnekf_detection *d,
+                          mnekf_detector *det, int runs, int n, int r, long sample, double *x, double *P,
+                          double *scores, double *innovation, double *S, const mnekf_record *out)
+{
+    const int ns = f->states;
+    double *xr = x + ns * n * r, *Pr = P + ns * ns * n * r, *sr = scores + n * r;
+    long k0 = (long)det->onset[r];
+    double T2_before;
+    if (k0 < 0 || sample - k0 > d->lookback) { /* no onset kept, or too old: restart here */
+        k0 = sample;
+        T2_before = det->T2_last[r];
+    } else {
+        memcpy(xr, det->saved_x + ns * n * r, (size_t)(ns * n) * sizeof(double));
+        T2_before = det->saved_T2[r];
+    }
+    const double inv_T1 = 1.0 / f->T1;
+    for (int i = 0; i < n; i++) {
+        double *xi = xr + ns * i;
+        const double Tc = ns > PSI ? (inv_T1 + xi[INV_T2]) / xi[PSI] : 0.0;
+        xi[INV_T2] = clip(1.0 / (T2_before * d->factors[i]), f->lo, f->hi);
+        if (ns > PSI) xi[PSI] = clip((inv_T1 + xi[INV_T2]) / Tc, f->psi_lo, f->psi_hi);
+        memcpy(Pr + ns * ns * i, f->P0, (size_t)(ns * ns) * sizeof(double));
+        sr[i] = 0.0;
+    }
+    for (long j = k0; j < sample; j++) {
+        const long at = (j % d->lookback) * runs + r;
+        for (int i = 0; i < n; i++)
+            update_one(f, xr + ns * i, Pr + ns * ns * i, det->y[at], innovation + n * r + i, S + n * r + i);
+        weigh_and_record(f, l, n, r, xr, Pr, sr, innovation + n * r, det->y[at], out);
+        for (int i = 0; i < n; i++) predict_one(f, xr + ns * i, Pr + ns * ns * i, det->u[at]);
+    }
+    mnekf_detect_clear(det, n, r);
+    det->T2_before[r] = T2_before;
+    return (double)(sample - k0 + 1);
+}
+
+void mnekf_detect(const mnekf_filter *f, const mnekf_layer *l, const mnekf_detection *d, mnekf_detector *det,
+                  int runs, int n, long sample, double *x, double *P, double *scores, double *innovation,
+                  double *S, const double *y, const mnekf_record *out)
+{
+    const int ns = f->states;
+    for (int r = 0; r < runs; r++) {
+        const double *xr = x + ns * n * r, *Pr = P + ns * ns * n * r;
+        double *g = det->g + n * r;
+        if (det->stopped[r] != 0.0) {
+            det->detected[r] = 0.0;
+            continue;
+        }
+        int armed = 0, was_zero = 0, positive = 1, over = 1;
+        for (int i = 0; i < n; i++) {
+            if (Pr[ns * ns * i + AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
+            if (g[i] == 0.0) was_zero = 1;
+        }
+        for (int i = 0; i < n; i++) {
+            const double e = y[r] - xr[ns * i + W1];
+            const double e2 = e * e / (Pr[ns * ns * i + AT(W1, W1)] + f->R);
+            const double v = g[i] + (e2 < d->cap ? e2 : d->cap) - d->drift;
+            g[i] = armed && v > 0.0 ? v : 0.0;
+            if (!(g[i] > 0.0)) positive = 0;
+            if (!(g[i] > d->threshold)) over = 0;
+        }
+        if (was_zero && positive) { /* a positive run begins: keep the members' state */
+            det->onset[r] = (double)sample;
+            memcpy(det->saved_x + ns * n * r, xr, (size_t)(ns * n) * sizeof(double));
+            det->saved_T2[r] = det->T2_last[r];
+        }
+        if (!over) {
+            det->detected[r] = 0.0;
+        } else if (det->last[r] >= 0.0 && (double)sample - det->last[r] < (double)d->confirm) {
+            det->stopped[r] = 1.0; /* the restart did not make the model fit: no change, a misfit */
+            det->detected[r] = -1.0;
+        } else {
+            det->detected[r] = restart_run(f, l, d, det, runs, n, r, sample, x, P, scores, innovation, S, out);
+            det->last[r] = (double)sample;
+        }
+    }
+}
+
+void mnekf_detect_keep(const mnekf_detection *d, mnekf_detector *det, int runs, long sample, const double *u,
+                       const double *y, const mnekf_record *out)
+{
+    const long at = (sample % d->lookback) * runs;
+    for (int r = 0; r < runs; r++) {
+        det->u[at + r] = u[r];
+        det->y[at + r] = y[r];
+        det->T2_last[r] = out->T2[r];
+    }
+}
+
 int mnekf_online_step(mnekf_online *s, double u, double y)
 {
     const unsigned char *reset = NULL;
     while (s->next_reset < s->n_resets && s->reset_samples[s->next_reset] < s->sample) s->next_reset++;
     if (s->next_reset < s->n_resets && s->reset_samples[s->next_reset] == s->sample)
         reset = s->reset_masks + (long)s->n * s->next_reset;
+    if (s->detection) {
+        if (reset) mnekf_detect_clear(s->detector, s->n, 0);
+        mnekf_detect(s->filter, s->layer, s->detection, s->detector, 1, s->n, s->sample, s->x, s->P, s->scores,
+                     s->innovation, s->S, &y, &s->record);
+    }
     const int status = mnekf_step(s->filter, s->layer, 1, s->n, s->x, s->P, s->scores, s->innovation, s->S,
                                   s->x0, reset, &u, &y, &s->record, &s->failed);
-    if (status == MNEKF_OK) s->sample++;
+    if (status == MNEKF_OK) {
+        if (s->detection) mnekf_detect_keep(s->detection, s->detector, 1, s->sample, &u, &y, &s->record);
+        s->sample++;
+    }
     return status;
 }
 
@@ -338,7 +444,8 @@ void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, dou
 int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int N, double *x, double *P,
               double *scores, double *innovation, double *S, const double *x0, int n_resets,
               const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
-              const mnekf_record *out, int *status, int *failed)
+              const mnekf_record *out, const mnekf_detection *d, mnekf_detector *det, double *changes,
+              int *status, int *failed)
 {
     const int m = runs * n, ns = f->states;
     int next_reset = 0;
@@ -349,9 +456,16 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
         const unsigned char *reset = NULL;
         while (next_reset < n_resets && reset_samples[next_reset] < k) next_reset++;
         if (next_reset < n_resets && reset_samples[next_reset] == k) reset = reset_masks + n * next_reset;
+        if (d) {
+            if (reset)
+                for (int r = 0; r < runs; r++) mnekf_detect_clear(det, n, r);
+            mnekf_detect(f, l, d, det, runs, n, k, x, P, scores, innovation, S, y + k * runs, &at);
+            for (int r = 0; r < runs; r++) changes[k * runs + r] = det->detected[r];
+        }
         *status = mnekf_step(f, l, runs, n, x, P, scores, innovation, S, x0, reset, u + k * runs,
                              y + k * runs, &at, failed);
         if (*status != MNEKF_OK) return k;
+        if (d) mnekf_detect_keep(d, det, runs, k, u + k * runs, y + k * runs, &at);
         at.x += ns * runs;
         at.T2 += runs;
         at.members += ns * m;

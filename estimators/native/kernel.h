@@ -60,14 +60,53 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
                const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
                int *failed);
 
+/* Change detection (estimators/changes.py): a CUSUM of clipped exceedances of each member's
+ * normalised innovation, g = max(0, g + min(e^2, cap) - drift), armed once some member's
+ * P[1/T2] is below armed_level; when every member's g exceeds threshold, the members go back
+ * to their state at the onset (the first sample of that positive run), are re-seeded at
+ * T2_before * factors[i] with P0 and equal scores, and re-run over the samples since. A
+ * detection within `confirm` samples of the last restart is no change of the load but a
+ * model that does not fit: the run's detection stops (detected = -1 at that sample). */
+typedef struct {
+    double threshold, drift, cap, armed_level;
+    int lookback;           /* samples kept for the re-run (the ring's length) */
+    int confirm;            /* a detection within this many samples of a restart: the model does not fit */
+    const double *factors;  /* n: the re-seeding factors on T2_before */
+} mnekf_detection;
+
+/* The detector's state for runs x n members of s states; arrays the caller owns. */
+typedef struct {
+    double *g;              /* runs * n */
+    double *onset;          /* runs: the sample the positive run began, -1 none (a double: exact to 2^53) */
+    double *saved_x, *saved_T2; /* the members' states at the onset (runs * n * s), the fused T2 before it (runs) */
+    double *T2_last;        /* runs: the fused T2 of the last sample */
+    double *u, *y;          /* lookback * runs: sample j of run r at (j % lookback) * runs + r */
+    double *detected;       /* runs: at the last sample, the samples re-run + 1; 0 none; -1 stopped */
+    double *last;           /* runs: the sample of the last restart, -1 none */
+    double *stopped;        /* runs: 1 once a detection came within `confirm` of a restart (no more tests) */
+    double *T2_before;      /* runs: the T2 the last restart re-seeded around */
+} mnekf_detector;
+
+/* Before sample `sample`'s update: the test on the prior, and the restart of the runs
+ * that detect a change (x, P, scores changed; out overwritten for those runs). */
+void mnekf_detect(const mnekf_filter *f, const mnekf_layer *l, const mnekf_detection *d, mnekf_detector *det,
+                  int runs, int n, long sample, double *x, double *P, double *scores, double *innovation,
+                  double *S, const double *y, const mnekf_record *out);
+/* After the sample: keep its u, y (one per run) and fused T2 (out). */
+void mnekf_detect_keep(const mnekf_detection *d, mnekf_detector *det, int runs, long sample, const double *u,
+                       const double *y, const mnekf_record *out);
+/* A run's announced reset: its test starts again. */
+void mnekf_detect_clear(const mnekf_detector *det, int n, int run);
+
 /* N samples: u, y (N, runs); resets: n_resets samples (ascending) with masks (n_resets, n)
  * applied to every run; out holds the first sample's record, advanced by one sample per
- * step. Returns the number of samples done (N, or the failing sample) and the reason in
- * *status. */
+ * step; with d (and det) not NULL, change detection, its decisions in changes (N, runs).
+ * Returns the number of samples done (N, or the failing sample) and the reason in *status. */
 int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int N, double *x, double *P,
               double *scores, double *innovation, double *S, const double *x0, int n_resets,
               const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
-              const mnekf_record *out, int *status, int *failed);
+              const mnekf_record *out, const mnekf_detection *d, mnekf_detector *det, double *changes,
+              int *status, int *failed);
 
 /* An online MNEKF of n members: its settings, its state and its reset schedule in one
  * place, stepped by mnekf_online_step (what the estimator FMU and the Python binding
@@ -85,6 +124,8 @@ typedef struct {
     long sample;                        /* the next sample's index */
     int next_reset;
     int failed;                         /* the member that diverged, after a failed step */
+    const mnekf_detection *detection;   /* change detection, or NULL */
+    mnekf_detector *detector;
 } mnekf_online;
 
 /* One sample: the resets due, mnekf_step with u and y, then sample + 1 on success.

@@ -5,8 +5,34 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FilterDivergedError
-from ..results import Estimate, Trajectory
+from ..changes import seed_factors
+from ..results import ESTIMATE_PARTS, Estimate, Trajectory
+from ..two_mass_model import INV_T2
 from .binding import REASONS, Record, buffer, ffi, filter_struct, layer_struct, lib
+
+
+class Detector:
+    """The kernel's change detection (``mnekf_detection``) and its state for ``runs`` runs
+    (``mnekf_detector``), on buffers owned here."""
+
+    def __init__(self, detection, config, n: int, runs: int):
+        L, s = detection.lookback_samples(config.Ts), config.states
+        self.factors = np.ascontiguousarray(seed_factors(n), dtype=float)
+        self.settings = ffi.new("mnekf_detection *")
+        self.settings.threshold, self.settings.drift, self.settings.cap = (detection.threshold, detection.drift,
+                                                                           detection.cap)
+        self.settings.armed_level = detection.armed_below * config.P0[INV_T2, INV_T2]
+        self.settings.lookback = L
+        self.settings.confirm = detection.confirm_samples(config.Ts)
+        self.settings.factors = buffer("factors", self.factors, (n,), writable=False)
+        self.arrays = {"g": np.zeros(runs * n), "saved_x": np.zeros(runs * n * s), "saved_T2": np.zeros(runs),
+                       "T2_last": np.zeros(runs), "u": np.zeros(L * runs), "y": np.zeros(L * runs),
+                       "T2_before": np.zeros(runs), "onset": np.full(runs, -1.0), "detected": np.zeros(runs),
+                       "last": np.full(runs, -1.0), "stopped": np.zeros(runs)}
+        self.detected = self.arrays["detected"]
+        self.struct = ffi.new("mnekf_detector *")
+        for name, array in self.arrays.items():
+            setattr(self.struct, name, buffer(name, array, array.shape))
 
 
 class NativeMNEKF:
@@ -57,6 +83,10 @@ class NativeMNEKF:
         online.record = self.record.struct[0]
         online.n_resets = len(self.reset_samples)
         online.reset_samples, online.reset_masks = self._schedule()
+        detection = self.estimator.change_detection
+        self.detector = None if detection is None else Detector(detection, self.estimator.config, self.n, 1)
+        if self.detector is not None:
+            online.detection, online.detector = self.detector.settings, self.detector.struct
         self.online = online
         self._block = self.record.block
         self.step = self._stepper()
@@ -73,15 +103,37 @@ class NativeMNEKF:
         online, advance, block, n = self.online, lib.mnekf_online_step, self._block, self.n
         monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
         estimate, diverged, states = Estimate.from_block, self._diverged, self.states
+        if self.detector is None:
+            def step(u: float, y: float) -> Estimate:
+                status = advance(online, u, y)
+                if status:
+                    diverged(status)
+                monitor(innovation, S)
+                return estimate(block.copy(), n, states)
 
-        def step(u: float, y: float) -> Estimate:
+            return step
+        report = self._change_reporter()
+
+        def step_detecting(u: float, y: float) -> Estimate:
             status = advance(online, u, y)
             if status:
                 diverged(status)
+            report()
             monitor(innovation, S)
             return estimate(block.copy(), n, states)
 
-        return step
+        return step_detecting
+
+    def _change_reporter(self):
+        """A function that hands the change the last sample detected (if any) to the estimator."""
+        flag, T2_before, online, detected = (self.detector.detected, self.detector.arrays["T2_before"], self.online,
+                                             self.estimator._detected)
+
+        def report() -> None:
+            if flag[0]:
+                detected(online.sample - 1, int(flag[0]), float(T2_before[0]))  # -1: detection stopped
+
+        return report
 
     def last_estimate(self) -> Estimate | None:
         """The estimate of the last online sample (a copy), or None before the first."""
@@ -92,6 +144,8 @@ class NativeMNEKF:
         mask[indices] = 1
         lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.x0,
                              ffi.cast("unsigned char *", ffi.from_buffer(mask)))
+        if self.detector is not None:
+            lib.mnekf_detect_clear(self.detector.struct, self.n, 0)
 
     def row_writer(self, out: np.ndarray):
         """A function ``(u, y)`` that steps and writes the columns of the estimate into ``out``."""
@@ -100,12 +154,27 @@ class NativeMNEKF:
         step, columns = lib.mnekf_online_step, lib.mnekf_columns
         monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
 
-        def write(u: float, y: float) -> None:
+        if self.detector is None:
+            def write(u: float, y: float) -> None:
+                status = step(online, u, y)
+                if status:
+                    self._diverged(status)
+                columns(settings, n, record, p_out)
+                monitor(innovation, S)
+
+            return write
+        flag, report = self.detector.detected, self._change_reporter()
+
+        def write_detecting(u: float, y: float) -> None:
             status = step(online, u, y)
             if status:
                 self._diverged(status)
-            columns(settings, n, record, p_out)
+            columns(settings, n, record, p_out)  # every column but the last, .change
+            out[-1] = 1.0 if flag[0] > 0 else 0.0
+            report()
             monitor(innovation, S)
+
+        return write_detecting
 
         return write
 
@@ -126,8 +195,18 @@ class NativeMNEKF:
         u = np.ascontiguousarray(u, dtype=float)
         y = np.ascontiguousarray(y, dtype=float)
         samples, masks = self._schedule()
+        detection = self.estimator.change_detection
+        detector, changes, p_changes = ffi.NULL, None, ffi.NULL
+        if detection is not None:
+            detector = Detector(detection, self.estimator.config, n, runs)
+            changes = np.zeros((N, runs))
+            p_changes = buffer("changes", changes, (N, runs))
         done = lib.mnekf_run(self.filter, self.layer, runs, n, N, p["x"], p["P"], p["scores"], p["innovation"],
                              p["S"], p["x0"], len(self.reset_samples), samples, masks,
                              buffer("u", u, (N, runs), writable=False), buffer("y", y, (N, runs), writable=False),
-                             record.struct, self.status, self.failed)
+                             record.struct, ffi.NULL if detector is ffi.NULL else detector.settings,
+                             ffi.NULL if detector is ffi.NULL else detector.struct, p_changes,
+                             self.status, self.failed)
+        if changes is not None:
+            out = Trajectory(*(getattr(out, f) for f in ESTIMATE_PARTS), changes=changes.astype(int))
         return out, done, self.status[0], self.failed[0]

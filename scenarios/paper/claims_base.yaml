@@ -22,6 +22,7 @@ noise:
 estimators:
   - name: test1
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -32,6 +33,7 @@ estimators:
       P0: [1, 1, 1, 1, 0.003]
   - name: test2
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 0.5 T2N, 5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -42,6 +44,7 @@ estimators:
       P0: [1, 1, 1, 1, 0.003]
   - name: test3
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 0.5 T2N, 2 T2N]
     gamma: 1.0e5
     beta: 10
@@ -52,6 +55,7 @@ estimators:
       P0: [1, 1, 1, 1, 0.003]
   - name: test4
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 0.5 T2N, 3.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -62,6 +66,7 @@ estimators:
       P0: [1, 1, 1, 1, 0.003]
   - name: n4
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 4.5 T2N, 2.5 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -72,6 +77,7 @@ estimators:
       P0: [1, 1, 1, 1, 0.003]
   - name: n5
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 5 T2N, 3.5 T2N, 2 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -82,6 +88,7 @@ estimators:
       P0: [1, 1, 1, 1, 0.003]
   - name: n6
     type: MNEKF
+    changes: off    # the paper's set-up: every change of the load is announced (resets)
     initial_T2: [6.5 T2N, 5.3 T2N, 4.1 T2N, 2.9 T2N, 1.7 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10

@@ -69,8 +69,35 @@ static mnekf_record record_in(double *r)
     return record;
 }
 
+#ifdef CHANGE_DETECTION
+/* The kernel's change detection (estimators/changes.py) on the FMU's parameters, its state in r[]. */
+static void detection_settings(const double *r, mnekf_detection *d, mnekf_detector *det)
+{
+    d->threshold = r[VR_CHANGES_THRESHOLD];
+    d->drift = r[VR_CHANGES_DRIFT];
+    d->cap = r[VR_CHANGES_CAP];
+    d->armed_level = r[VR_CHANGES_ARMED_BELOW] * r[VR_P0 + 4];
+    d->lookback = LOOKBACK_SAMPLES;
+    d->confirm = (int)(r[VR_CHANGES_CONFIRM] / r[VR_SAMPLE_TIME] + 0.5); /* ChangeDetection.confirm_samples */
+    if (d->confirm < 1) d->confirm = 1;
+    d->factors = SEED_FACTORS;
+    det->g = r + VR_DETECTOR_G;
+    det->onset = r + VR_DETECTOR_ONSET;
+    det->saved_x = r + VR_DETECTOR_SAVED_X;
+    det->saved_T2 = r + VR_DETECTOR_SAVED_T2;
+    det->T2_last = r + VR_DETECTOR_T2_LAST;
+    det->u = r + VR_DETECTOR_U;
+    det->y = r + VR_DETECTOR_Y;
+    det->detected = r + VR_DETECTOR_DETECTED;
+    det->T2_before = r + VR_DETECTOR_T2_BEFORE;
+    det->last = r + VR_DETECTOR_LAST;
+    det->stopped = r + VR_DETECTOR_STOPPED;
+}
+#endif
+
 /* The outputs are the estimator's columns: fused w1 w2 ms mL T2 [Tc], then per member
- * w1 w2 ms mL T2 [Tc] weight score (estimators/reporting.py). */
+ * w1 w2 ms mL T2 [Tc] weight score (estimators/reporting.py), then with change detection
+ * change, change_onset, change_T2_before. */
 static void publish(double *r)
 {
     mnekf_filter f;
@@ -78,6 +105,9 @@ static void publish(double *r)
     const mnekf_record record = record_in(r);
     filter_settings(r, &f, &l);
     mnekf_columns(&f, N, &record, r + VR_OUTPUTS);
+#ifdef CHANGE_DETECTION
+    r[VR_CHANGE] = r[VR_DETECTOR_DETECTED] > 0.0 ? 1.0 : 0.0;
+#endif
 }
 
 static int whole(double value) { return value == floor(value); }
@@ -122,6 +152,16 @@ static int model_initialize(double *r, char *message, size_t size)
                             T2, lo, hi), 0;
     }
     memset(r + VR_INTERNAL, 0, (N_REALS - VR_INTERNAL) * sizeof(double));
+#ifdef CHANGE_DETECTION
+    if (!(r[VR_CHANGES_THRESHOLD] > 0.0) || !(0.0 < r[VR_CHANGES_DRIFT] && r[VR_CHANGES_DRIFT] < r[VR_CHANGES_CAP])
+        || !(0.0 < r[VR_CHANGES_ARMED_BELOW] && r[VR_CHANGES_ARMED_BELOW] < 1.0) || !(r[VR_CHANGES_CONFIRM] > 0.0))
+        return snprintf(message, size, "changes: threshold > 0, 0 < drift < cap, 0 < armed_below < 1 and "
+                                       "confirm > 0 are required"), 0;
+    r[VR_DETECTOR_ONSET] = -1.0;
+    r[VR_DETECTOR_LAST] = -1.0;
+    r[VR_CHANGE_ONSET] = 0.0;
+    r[VR_CHANGE_T2_BEFORE] = 0.0;
+#endif
     {
         mnekf_record record = record_in(r);
         double Tc_sum = 0.0;
@@ -161,6 +201,14 @@ static int model_step(double *r, double time, char *message, size_t size)
     int i, any = 0, failed = -1, status;
     const double u = r[VR_ME], y = r[VR_W1];
     mnekf_record record = record_in(r);
+#ifdef CHANGE_DETECTION
+    /* the sample's index: the FMU steps once per Ts from its start (the kernel's ring and
+     * its intervals count samples) */
+    const long sample = (long)r[VR_DETECTOR_SAMPLE];
+    mnekf_detection d;
+    mnekf_detector det;
+    detection_settings(r, &d, &det);
+#endif
     filter_settings(r, &f, &l);
     for (i = 0; i < N; i++) { /* a rising edge of the reset input */
         const int high = r[VR_RESET + i] > 0.5;
@@ -168,6 +216,11 @@ static int model_step(double *r, double time, char *message, size_t size)
         any |= reset[i];
         r[VR_RESET_PREVIOUS + i] = high;
     }
+#ifdef CHANGE_DETECTION
+    if (any) mnekf_detect_clear(&det, N, 0);
+    mnekf_detect(&f, &l, &d, &det, 1, N, sample, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
+                 &y, &record);
+#endif
     status = mnekf_step(&f, &l, 1, N, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
                         r + VR_X0, any ? reset : NULL, &u, &y, &record, &failed);
     if (status != MNEKF_OK) {
@@ -176,6 +229,14 @@ static int model_step(double *r, double time, char *message, size_t size)
                                             : "covariance P is no longer positive definite");
         return 0;
     }
+#ifdef CHANGE_DETECTION
+    mnekf_detect_keep(&d, &det, 1, sample, &u, &y, &record);
+    if (r[VR_DETECTOR_DETECTED] > 0.0) {
+        r[VR_CHANGE_ONSET] = (double)(sample + 1 - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];
+        r[VR_CHANGE_T2_BEFORE] = r[VR_DETECTOR_T2_BEFORE];
+    }
+    r[VR_DETECTOR_SAMPLE] = (double)(sample + 1);
+#endif
     publish(r);
     return 1;
 }

@@ -1,0 +1,100 @@
+"""How change detection does on drives nobody tuned it for: delay, recovery, false alarms.
+
+    python tests/findings/changes.py [--runs N]      # about 5 min for N = 120 on two cores
+
+Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
+held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
+estimator (``scenarios/identify_recording.yaml``: an MNEKF started at 6.5, 2 and 0.5 T2N,
+the default settings, ``R`` read off the measurement, ``changes: detect``):
+
+- **changes**: true T2 drawn from 0.7-5 T2N, at a time drawn from 5-10 s it jumps by a
+  factor drawn log-uniformly from x0.4-x2.5 (bounded to 0.5-6.5 T2N), the state controller
+  and the PI on w1 alternating, speed reversals every 1.5 s (the brisk profile);
+- **no change**: true T2 drawn from 0.5-6.5 T2N on the four profiles of the identification
+  tables (reversals and trapezoid under the state controller, staircase and trapezoid under
+  the PI), 16 s, for the false alarms.
+
+Printed: a table by the size of the change (detected, the delay's median and largest, T2's
+largest error from 2.5 s after the change to the end, and the runs within 5 % there), and
+the false alarms per hour of the runs without a change. Findings, not tests:
+``tests/test_change_detection.py`` asserts what must hold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from estimators import MNEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
+from synthetic import T2N, drive  # noqa: E402
+
+SEED = 9000
+DURATION, NOISE = 16.0, 1e-3
+INITIAL_T2 = (6.5, 2.0, 0.5)
+CONSTANT_PROFILES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "staircase"), ("pi", "trapezoid"))
+BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
+
+
+def identify(me: np.ndarray, y: np.ndarray):
+    config = FilterConfig(R=measurement_noise_variance(y))
+    return MNEKF(config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection()).run(me, y)
+
+
+def with_change(i: int) -> tuple:
+    rng = np.random.default_rng(SEED + i)
+    before = rng.uniform(0.7, 5.0)
+    after = float(np.clip(before * np.exp(rng.uniform(np.log(0.4), np.log(2.5))), 0.5, 6.5))
+    at = float(rng.uniform(5.0, 10.0))
+    controller = ("state", "pi")[i % 2]
+    d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
+    r = identify(d.me, y)
+    time = d.time
+    truth = np.where(time < at - 1e-9, before, after) * T2N
+    detected = time[r.changes > 0]
+    late = np.abs(r.T2[time >= at + 2.5] / truth[time >= at + 2.5] - 1).max()
+    early = detected[detected < at]
+    return after / before, at, detected[detected >= at], len(early), float(late)
+
+
+def without_change(i: int) -> int:
+    rng = np.random.default_rng(SEED + 10_000 + i)
+    controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
+    d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
+    return int(np.count_nonzero(identify(d.me, y).changes > 0))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=120, help="runs with a change, and as many without")
+    args = parser.parse_args()
+    with ProcessPoolExecutor(2) as pool:
+        changed = list(pool.map(with_change, range(args.runs)))
+        alarms = list(pool.map(without_change, range(args.runs)))
+    print("| change of T2 | runs | detected | delay median / largest | largest error from 2.5 s after "
+          "| within 5 % from 2.5 s after |")
+    print("|---|---|---|---|---|---|")
+    for lo, hi in BINS:
+        rows = [c for c in changed if lo <= c[0] < hi]
+        if not rows:
+            continue
+        hits = [c for c in rows if len(c[2])]
+        delays = [c[2][0] - c[1] for c in hits]
+        delay = f"{np.median(delays):.2f} / {max(delays):.2f} s" if delays else "-"
+        print(f"| x{lo:g} to x{hi:g} | {len(rows)} | {len(hits)} | {delay} | {100 * max(c[4] for c in rows):.1f} % | "
+              f"{sum(c[4] <= 0.05 for c in rows)} |")
+    early = sum(c[3] for c in changed)
+    hours = args.runs * DURATION / 3600
+    print()
+    print(f"False alarms: {sum(alarms)} in {args.runs} runs without a change ({hours:.2f} h of recording, "
+          f"{sum(alarms) / hours:.1f} per hour); {early} before the change in the {args.runs} runs with one.")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,204 @@
+"""A change of the load nobody announces: detected, and the identification restarted at it.
+
+The recordings come from the independent simulator (``synthetic.py``: scipy RK45, the torque
+held over each sample) with the load's T2 jumping at a time the estimator is not told,
+replayed through the shipped template ``scenarios/identify_recording.yaml`` untouched (it
+detects changes by default) or through the estimator's API.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import ROOT
+from cosim.run import run_scenario
+from cosim.scenario import ScenarioError, load_scenario
+from estimators import MNEKF, ChangeDetection, FilterConfig, measurement_noise_variance
+from estimators.native import available as native_available
+from numerics import assert_fmu_rounds_like_the_kernel
+from scenario_support import cosim, write
+from test_joint_identification import online_rows
+import synthetic
+from synthetic import T2N, TC
+
+TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
+DURATION = 16.0
+# (controller, T2 before, T2 after in T2N, time of the change): factors x0.4 to x2.5, up
+# and down, changes during a transient and at constant speed
+JUMPS = {
+    "state x0.4 at 8 s": ("state", 2.5, 1.0, 8.0),
+    "state x2.5 at 9.3 s": ("state", 0.8, 2.0, 9.3),
+    "PI x0.5 at 6.6 s": ("pi", 3.0, 1.5, 6.6),
+    "PI x2 at 8 s": ("pi", 1.2, 2.4, 8.0),
+}
+
+
+def log_with_a_jump(path, controller, before, after, at, Tc=TC):
+    synthetic.bench_log(before * T2N, DURATION, 1e-3, 5, controller=controller, profile="reversals", Tc=Tc,
+                        change=(at, after * T2N)).to_csv(path, index=False)
+    return path
+
+
+def template_run(tmp_path, log, *changes):
+    result = run_scenario(TEMPLATE, [f"plant.recording={log}", "plant.columns.T2=T2_s", "plant.T2=null", *changes],
+                          out=tmp_path / "run", figures=False)
+    return result, json.loads((tmp_path / "run" / "run.json").read_text())["identification"]
+
+
+@pytest.mark.parametrize("jump", JUMPS, ids=list(JUMPS))
+def test_an_unannounced_change_is_detected_and_T2_found_again(tmp_path, jump):
+    controller, before, after, at = JUMPS[jump]
+    result, identification = template_run(tmp_path, log_with_a_jump(tmp_path / "log.csv", controller, *JUMPS[jump][1:]))
+    time, fused, truth = result.columns["time"], result.columns["MNEKF.T2"], result.columns["T2"]
+    error = np.abs(fused / truth - 1)
+    assert error[(time >= 0.7) & (time < at)].max() < 0.02
+    assert error[time >= at + 2.5].max() < 0.05
+    changes = identification["changes"]["MNEKF"]
+    assert len(changes) == 1 and changes[0]["confirmed"]
+    assert at <= changes[0]["time"] <= at + 2.5 and changes[0]["onset"] <= changes[0]["time"]
+    # the fused T2 before the onset: the change may have moved it a little before the test saw it
+    assert changes[0]["T2_before"] == pytest.approx(before * T2N, rel=0.05)
+    assert changes[0]["T2_after"] == pytest.approx(after * T2N, rel=0.05)
+    flagged = time[result.columns["MNEKF.change"] > 0]
+    assert list(flagged) == [pytest.approx(changes[0]["time"])]
+    assert identification["trusted"], identification["warnings"]
+    assert any(line.startswith(f"MNEKF: a change of the load detected at {changes[0]['time']:.3f} s")
+               for line in result.identified)
+
+
+def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_misfit(tmp_path):
+    """The same recording with ``changes: off``: the members follow the change only through
+    the random walk of 1/T2, tens of percent off 2.5 s after it -- and the run does not
+    trust itself."""
+    log = log_with_a_jump(tmp_path / "log.csv", *JUMPS["state x0.4 at 8 s"])
+    result, identification = template_run(tmp_path, log, "estimators[0].changes=off")
+    time, fused, truth = result.columns["time"], result.columns["MNEKF.T2"], result.columns["T2"]
+    assert np.abs(fused / truth - 1)[(time >= 10.5) & (time < 11.0)].max() > 0.10
+    assert "MNEKF.change" not in result.columns and "changes" not in identification
+
+
+@pytest.mark.parametrize("jump", ["state x0.4 at 8 s", "PI x2 at 8 s"])
+def test_numpy_and_native_decide_the_same_samples(jump):
+    controller, before, after, at = JUMPS[jump]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    config = FilterConfig(R=measurement_noise_variance(y))
+    runs = {}
+    for backend in ("numpy", "native"):
+        estimator = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)
+        runs[backend] = estimator.run(d.me, y)
+        online = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)
+        T2 = np.array([online.step(u, m).T2 for u, m in zip(d.me, y)])
+        np.testing.assert_array_equal(T2, runs[backend].T2)  # online and replay: one algorithm
+        assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(runs[backend].changes))
+    np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
+    assert np.count_nonzero(runs["native"].changes) == 1
+    # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
+    # test_native's replays), also through the restart and its re-run
+    np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+
+
+def test_a_batched_replay_detects_each_run_on_its_own():
+    logs = [synthetic.drive(b * T2N, DURATION, 1e-3, 5, "state", "reversals", change=(at, a * T2N))
+            for b, a, at in ((2.5, 1.0, 8.0), (1.5, 1.5, 8.0))]
+    u = np.stack([d.me for d, _ in logs], axis=1)
+    y = np.stack([m for _, m in logs], axis=1)
+    estimator = MNEKF(FilterConfig(R=1e-6), [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection())
+    batched = estimator.run(u, y)
+    for r in range(2):
+        alone = estimator.run(u[:, r], y[:, r])
+        np.testing.assert_array_equal(batched.changes[:, r], alone.changes)
+        np.testing.assert_array_equal(batched.T2[:, r], alone.T2)
+    assert np.count_nonzero(batched.changes[:, 0]) == 1 and not batched.changes[:, 1].any()
+
+
+def test_a_shaft_that_does_not_fit_stops_detection_and_is_never_trusted(tmp_path):
+    """A Tc 60 % off: the innovations reject the model again right after a restart. That is
+    no change of the load; the detection stops, the innovation test sees the whole misfit."""
+    log = tmp_path / "log.csv"
+    synthetic.bench_log(4.0 * T2N, 8.0, 1e-3, 5, controller="pi", profile="staircase", Tc=1.6 * TC).to_csv(log, index=False)
+    result = run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={4.0 * T2N}"], out=tmp_path / "run",
+                          figures=False)
+    identification = json.loads((tmp_path / "run" / "run.json").read_text())["identification"]
+    assert identification["trusted"] is False and identification["innovations"]["consistent"] is False
+    assert identification["changes"]["MNEKF"][-1]["confirmed"] is False
+    stopped = [w for w in identification["warnings"] if "not a change of the load" in w]
+    assert len(stopped) == 1 and "identify: [T2, Tc]" in stopped[0]
+    assert stopped[0] in result.problems
+
+
+def test_a_change_just_before_the_end_is_not_trusted_yet(tmp_path):
+    log = log_with_a_jump(tmp_path / "log.csv", "state", 2.5, 1.0, 8.0)
+    detected = template_run(tmp_path / "whole", log)[1]["changes"]["MNEKF"][0]["time"]
+    _, identification = template_run(tmp_path / "cut", log, f"duration={detected + 0.6}")
+    assert [c["time"] for c in identification["changes"]["MNEKF"]] == [pytest.approx(detected)]
+    assert identification["trusted"] is False
+    assert any("before the end: too little data after it" in w for w in identification["warnings"])
+
+
+def test_changes_is_detect_or_off():
+    scenario, _ = load_scenario(TEMPLATE, ["estimators[0].changes=off"])  # YAML's off is false: read as "off"
+    assert scenario.estimators[0].changes == "off"
+    assert load_scenario(TEMPLATE)[0].estimators[0].changes == "detect"
+    with pytest.raises(ScenarioError, match=r"estimators\[0\]\.changes.*'detect' or 'off'"):
+        load_scenario(TEMPLATE, ["estimators[0].changes=auto"])
+
+
+@pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
+def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(tmp_path):
+    """The template exported (it detects changes): under fmpy, the same samples detected and
+    the same numbers, bit for bit with the kernel's flags; within the computation's bound
+    under others. As a scenario's ``type: FMU`` estimator its change is reported."""
+    from test_export import Stepper
+
+    document = yaml.safe_load(TEMPLATE.read_text())
+    document["estimators"][0]["backend"] = "native"
+    shutil.copytree(ROOT / "scenarios" / "data", tmp_path / "data")
+    scenario = write(tmp_path / "detect.yaml", document)
+    fmu = tmp_path / "Detect.fmu"
+    completed = cosim("export-estimator", scenario, "-o", fmu)
+    assert completed.returncode == 0, completed.stderr
+    controller, before, after, at = JUMPS["state x0.4 at 8 s"]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    loaded, _ = load_scenario(scenario)
+    spec = loaded.estimators[0]
+    expected = online_rows(spec.build(loaded.step), d.me, y)
+    stepper = Stepper(fmu, "detect")
+    assert stepper.outputs[-3:] == ["change", "change_onset", "change_T2_before"]
+    got = np.zeros((len(y), len(stepper.outputs)))
+    try:
+        for k in range(len(y)):
+            stepper.set({"me": d.me[k], "w1": y[k]})
+            stepper.fmu.doStep(k * synthetic.TS, synthetic.TS)
+            got[k] = stepper.get(stepper.outputs)
+    finally:
+        stepper.close()
+    columns = got[:, :expected.shape[1]]  # the estimator's columns, .change last; then onset, T2 before
+    np.testing.assert_array_equal(columns[:, -1], expected[:, -1])  # the same samples detected
+    assert np.count_nonzero(columns[:, -1]) == 1
+    numpy_spec = spec.model_copy(update={"backend": "numpy"})
+    assert_fmu_rounds_like_the_kernel(columns, expected, lambda u, v: numpy_spec.build(loaded.step).run(u, v),
+                                      (d.me, y), stepper.outputs)
+    log = tmp_path / "log.csv"
+    log_with_a_jump(log, controller, before, after, at)
+    document["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": "Detect.fmu"}]
+    document["plant"]["recording"] = str(log)
+    document["plant"]["columns"]["T2"] = "T2_s"
+    del document["plant"]["T2"]
+    completed = cosim("run", write(tmp_path / "fmu.yaml", document), "--no-figures", "--out", tmp_path / "run")
+    assert completed.returncode == 0, completed.stderr
+    changes = json.loads((tmp_path / "run" / "run.json").read_text())["identification"]["changes"]["MNEKF"]
+    k = int(np.flatnonzero(columns[:, -1])[0])
+    assert [c["time"] for c in changes] == [pytest.approx(k * synthetic.TS)]
+    assert changes[0]["T2_before"] == got[k, -1] and changes[0]["onset"] == pytest.approx(got[k, -2])
+
+
+def test_the_python_driven_fmu_refuses_detection(tmp_path):
+    completed = cosim("export-estimator", TEMPLATE, "--kind", "python", "-o", tmp_path / "p.fmu")
+    assert completed.returncode != 0 and not (tmp_path / "p.fmu").exists()
+    assert "changes: detect" in completed.stderr and "--kind native" in completed.stderr
+    assert "Traceback" not in completed.stderr
