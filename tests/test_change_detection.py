@@ -8,6 +8,7 @@ detects changes by default) or through the estimator's API.
 
 from __future__ import annotations
 
+import html
 import json
 import shutil
 
@@ -67,8 +68,9 @@ def test_an_unannounced_change_is_detected_and_T2_found_again(tmp_path, jump):
     flagged = time[result.columns["MNEKF.change"] > 0]
     assert list(flagged) == [pytest.approx(changes[0]["time"])]
     assert identification["trusted"], identification["warnings"]
-    assert any(line.startswith(f"MNEKF: a change of the load detected at {changes[0]['time']:.3f} s")
-               for line in result.identified)
+    said = [line for line in result.identified
+            if line.startswith(f"MNEKF: a change of the load detected at {changes[0]['time']:.3f} s")]
+    assert len(said) == 1 and html.escape(said[0]) in (tmp_path / "run" / "report.html").read_text()
 
 
 def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_misfit(tmp_path):
