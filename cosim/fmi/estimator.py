@@ -53,8 +53,8 @@ class FmuEstimator(Reporting):
         self._detects = "change" in variables
         fused = [f"fused.{f}" for f in estimate_fields(self._joint)]
         members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in member_fields(self._joint)]
-        fused += ["change"] * self._detects  # after the members' columns, as the estimators' .change
-        wanted = ["me", "w1", "Ts", *fused, *members, *(f"NEKF{i + 1}.reset" for i in range(self.n))]
+        change = ["change"] * self._detects  # after the members' columns, as the estimators' .change
+        wanted = ["me", "w1", "Ts", *fused, *members, *change, *(f"NEKF{i + 1}.reset" for i in range(self.n))]
         if self._detects:
             wanted += ["change_onset", "change_T2_before"]
         if self._joint:
@@ -76,8 +76,7 @@ class FmuEstimator(Reporting):
             raise EstimatorConfigError("parameters", f"values the FMU accepts ({exc})", self.parameters) from None
         self._inputs = self.runtime.references(["me", "w1"], "input")
         self._reset_refs = self.runtime.references([f"NEKF{i + 1}.reset" for i in range(self.n)], "input")
-        columns = [v for v in fused if v != "change"] + members + ["change"] * self._detects
-        self._outputs = self.runtime.references(columns, "output")
+        self._outputs = self.runtime.references(fused + members + change, "output")
         self._change_refs = (self.runtime.references(["change_onset", "change_T2_before"], "output")
                              if self._detects else None)
         self.changes: list[Change] = []  # read off the FMU's change outputs
