@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .bank import FilterBank
-from .changes import Change, ChangeDetector
+from .changes import SETTLED, Change, ChangeDetector
 from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
@@ -205,18 +205,6 @@ class MultipleModelEstimator(Reporting):
                                                                              self.n, runs)
         return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs), detector=detector)
 
-    def _rerun(self, run: int, x: np.ndarray, P: np.ndarray, scores: np.ndarray, u: np.ndarray, y: np.ndarray):
-        """One run's members from ``x``, ``P``, ``scores`` over the samples ``u``, ``y``: the
-        re-run of a detected change (:mod:`estimators.changes`)."""
-        bank = FilterBank(self.config, x, self.member_names)
-        bank.P = P
-        state = RunState(bank=bank, runs=1, scores=scores[None, :])
-        for uj, yj in zip(u, y):
-            bank.update(yj)
-            self._weigh(state, np.array([yj]))
-            bank.predict(uj)
-        return bank.x, bank.P, state.scores[0]
-
     def _advance(self, state: RunState, sample: int, u: np.ndarray, y: np.ndarray):
         bank, runs, n = state.bank, state.runs, self.n
         due = self.resets.get(sample)
@@ -229,7 +217,7 @@ class MultipleModelEstimator(Reporting):
                     detector.clear(r)
             P = bank.P.reshape(runs, n, s, s)
             x = bank.x.reshape(runs, n, s)
-            detected = detector.before_update(sample, x, P, state.scores, y, self._rerun)
+            detected = detector.before_update(sample, x, P, y)
             bank.P = P.reshape(runs * n, s, s)  # a view of it already, unless the bank's P was not contiguous
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
         weights = self._weigh(state, y)
@@ -255,7 +243,7 @@ class MultipleModelEstimator(Reporting):
         bank.predict(u[0] if runs == 1 else np.repeat(u, n))
         bank.check(sample)
         if detector is not None:
-            detector.after_sample(sample, u, y, T2)
+            detector.after_sample(u, members, T2)
             return record, detected
         return record, None
 
@@ -276,19 +264,28 @@ class MultipleModelEstimator(Reporting):
         return self._last
 
     def _detected(self, sample: int, lookback: int, T2_before: float) -> None:
-        """An online change at ``sample``, re-run from ``lookback - 1`` samples before: kept in
-        :attr:`changes`; the innovation test starts again. ``lookback`` -1: the detection
-        stopped there (:attr:`detection_stopped`), the last change was none: its restart of
-        the innovation test is withdrawn, so that the test sees the misfit."""
+        """An online change at ``sample``, its onset ``lookback - 1`` samples before: kept in
+        :attr:`changes`; the innovation test leaves out the span from the onset to
+        :data:`SETTLED` after the detection. ``lookback`` -1: the detection stopped there
+        (:attr:`detection_stopped`), the chain of changes before it (each within ``confirm``
+        of the next) were none: their spans are tested again, so that the test sees the
+        misfit."""
         Ts = self.config.Ts
+        monitor = self.innovation_monitor
         if lookback < 0:
             self.detection_stopped = sample * Ts
-            if self.changes and self.changes[-1].confirmed:
-                self.changes[-1] = replace(self.changes[-1], confirmed=False)
-                self.innovation_monitor.withdraw_restart(round(self.changes[-1].time / Ts))
+            confirm, later = self.change_detection.samples(Ts)["confirm"], sample
+            for i in reversed(range(len(self.changes))):
+                at = round(self.changes[i].time / Ts)
+                if later - at >= confirm:
+                    break
+                self.changes[i] = replace(self.changes[i], confirmed=False)
+                monitor.include(at)
+                later = at
             return
-        self.changes.append(Change(time=sample * Ts, onset=(sample - lookback + 1) * Ts, T2_before=T2_before))
-        self.innovation_monitor.restart()
+        onset = sample - lookback + 1
+        self.changes.append(Change(time=sample * Ts, onset=onset * Ts, T2_before=T2_before))
+        monitor.exclude(sample, onset, sample + round(SETTLED / Ts))
 
     def reset(self, filters) -> None:
         """Reset members (1-based numbers) of the online estimator to their initial 1/T2 (and

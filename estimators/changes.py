@@ -1,58 +1,83 @@
-"""Detecting a change of the load nobody announces, and restarting the identification at it.
+"""Detecting a change of the load nobody announces, and correcting the identification at it.
 
 The paper resets members at a known instant (``resets``). On a running machine the load's
 T2 may change at any time; once the members have converged, their covariance of ``1/T2``
-is small and they follow a change only slowly (tens of percent off for seconds). The
-innovations say when: a filter whose model fits has normalised innovations
+is small and they follow a change only through its random walk (tens of percent off for
+seconds). Each member's innovations say when, and by how much.
 
-    e(k) = (y(k) - w1(k|k-1)) / sqrt(S(k)),    S(k) = P11(k|k-1) + R
+**The signature of a jump.** Let ``theta = 1/T2`` jump by ``nu`` between samples ``k0 - 1``
+and ``k0``. The filter's prior error ``x - x(k|k-1)`` then carries, on top of what it had,
+``D(k) [nu, mu]`` where the columns of ``D`` (the *signatures*) evolve with the filter's own
+error dynamics (Willsky and Jones' generalised likelihood ratio, GLR)::
 
-of unit variance; a changed T2 leaves a deterministic part in them while the drive
-accelerates.
+    D(k0) = [e_theta, e_mL]            (with the shaft identified, e_theta + e_psi psi/(1/T1 + theta))
+    D(k+1) = F(k) (I - K(k) C) D(k)    (F of Eq. 8-10 at x(k|k), K the update's gain)
 
-**The test: a CUSUM of clipped exceedances** per member ``i``::
+and its innovation ``eps(k) = y - w1(k|k-1)`` (variance ``S(k)``) carries ``rho(k) [nu, mu]``
+with ``rho(k) = C D(k)``. The load torque's jump ``mu`` is a nuisance: load steps happen, and
+the model lets ``mL`` wander anyway. With ``a = sum rho^T eps / S`` and ``J = sum rho^T rho / S``
+from ``k0`` to ``k``, the log-likelihood ratio of "theta jumped at k0", maximised over ``nu``
+with ``mu`` free, is
 
-    g_i(k) = max(0, g_i(k-1) + min(e_i(k)^2, cap) - drift)
+    lambda(k0, k) = (a_t - J_tm a_m / J_mm)^2 / (J_tt - J_tm^2 / J_mm)
 
-with ``drift = 2`` and ``cap = 9``. For a filter whose model fits, ``e^2`` is chi-squared
-with one degree of freedom: ``min(e^2, 9) - 2`` has mean -1.0, so ``g`` returns to 0 within a
-few samples of any excursion. A change is detected when every member's ``g`` exceeds
-``threshold = 100``: at least 15 samples at 3 sigma or beyond, more of smaller misfits, since
-the last sample at which some member fitted. Every member, because the MNEKF is a change of
-model only when no member explains the data. The cap is what tells a load *step* from a
-changed T2: the load torque is a random walk in the model, so a step gives a burst of a few
-samples of huge innovations until the estimate of ``mL`` has caught up, while a changed T2
-leaves a moderate misfit over the whole transient. Clipped, a sample adds at most 7: the
-sum grows with the duration of the misfit, not its size, and so does not depend on the noise
-level or on the step's height. On the identification tables' 32 constant-T2 recordings (load
-steps of 0.2-0.7 pu) the largest ``min_i g_i`` is 45; a Gaussian CUSUM for a variance
-increase (drift ``ln(v) v/(v - 1)`` for a factor ``v``, no cap) cannot separate the two.
+chi-squared with one degree of freedom where nothing changed and the model fits. A
+hypothesis starts every ``spacing`` (0.05 s) and is followed for ``window`` (2 s); a change
+is detected when, for some hypothesis at least ``settle`` (0.4 s) old, the smallest
+``lambda`` over the members exceeds ``threshold`` (every member, because the MNEKF's model
+changed only when no member explains the data). The test runs once some member's variance
+of ``1/T2`` is below ``armed_below`` of ``P0``: during the first convergence the innovations
+are large by design.
 
-What the innovations cannot show, the test cannot detect: a change of T2 by less than about
-a third moves them little (the filters' estimate of the load torque absorbs most of it while
-the drive accelerates), and such changes are followed only through the random walk of
-``1/T2`` (``Q[4, 4]``), within several percent seconds later.
+Why a GLR on the signature rather than a test of the innovations' size: a CUSUM of clipped
+normalised innovations squared (the first design, measured on the same data) saw a change
+of T2 by less than about a half as little more than a load step, and detected 25 of 49
+changes between x0.6 and x0.85 or x1.2 and x1.7. The signature separates them: it is the
+pattern a changed ``1/T2`` leaves in the innovations over the transients that follow, which
+the filter's own gain would take seconds to absorb. Measured (``tests/findings/changes.py``):
+on the 120 constant-T2 recordings the settings were chosen on, the largest ``lambda`` was about
+51 (a chi-squared variable of one degree of freedom would stay below 30: the model is not
+exact across load steps), so the threshold is 80; over 240 seeded changes every change by
+x0.6 or less and by x1.2 or more, and 40 of 41 between x0.6 and x0.85, was detected, 0.3-0.65 s after it
+(median; at most 1.5 s), with no false alarm in 1.07 h without a change.
 
-The test runs only once the identification has settled (*armed*: some member's variance
-of ``1/T2`` has fallen below ``armed_below`` of ``P0``): during the first convergence the
-innovations are large by design.
+**The correction**: at a detection, each member ``i`` takes the hypothesis' estimate of the
+jumps, ``[nu, mu] = J^-1 a``, into its state and the uncertainty of it into its covariance
+(``D`` the member's signatures now, before the update)::
 
-**The restart**: the onset ``k0`` is the first sample of the run of ``min_i g_i > 0`` that
-crossed the threshold (the standard CUSUM estimate of the change time). The members are
-put back to their state before ``k0`` (kept when the run began), re-seeded around the
-fused T2 before the change -- ``T2_i = T2 * 2^(-1 + 2 i/(n - 1))``, so ``x0.5, x1, x2`` for
-three members: a decrease is caught as well as an increase -- with ``P = P0`` (the
-announced reset's covariance) and equal weights, and re-run over the samples
-``k0 .. k-1`` (kept, at most ``lookback`` seconds of them), before sample ``k`` is
-processed. Without the re-run the re-seeded members would see only what is left of the
-transient that revealed the change, and end up to 40 % off until the next one; with it
-they see all of it. With the shaft identified, each member keeps its Tc.
+    x += D [nu, mu]
+    P += 4 D J^-1 D^T,   P[theta, theta] += (D[theta, 0] nu / 4)^2
 
-Measured on independently simulated drives (``tests/findings/changes.py``): detection
-0.07-1.4 s after the change (the first transient after it), T2 back within 2.5 % from
-2.5 s after it, no detection on the identification tables' 32 constant-T2 recordings.
-Turn it off (``changes: off``) to reproduce the paper's set-ups, or where a change must
-only ever be announced.
+the estimate's covariance ``J^-1`` widened to its 2-sigma band, and ``1/T2`` left free to move
+by a quarter of its correction again: the estimate is linearised about the old ``1/T2`` and
+for a large change is itself a fraction of it off. The members keep their place and their
+weights; what the data after the change say is in the estimate. Measured on the findings'
+240 changes and the adaptive drive: with no such freedom changes of x0.6-x0.85 ended up to
+6.5 % off; with the whole correction again the fused T2 overshot to 16 T2N for a few samples
+after the adaptive drive's increase (to 3.5 T2N); with a quarter, within 5.6 % and 6.2 T2N.
+(Re-seeding the members at x0.5, x1, x2 of the old T2 with ``P0`` and re-running them from the
+onset, the first design's restart, ended 11-12 % off on 2 of 30 changes by x0.4-x0.6 when the
+detection came early: the members converged together on the short stretch after the change.)
+
+**A misfit is no change**: a chain of more than ``repeats`` (2) detections, each within
+``confirm`` (4 s) of the one before, means the corrections did not make the model fit (a wrong
+shaft, a wrong unit: the innovations then show a jump at every transient): the run's
+detection stops and the chain's changes are marked unconfirmed. Two are allowed because a
+large change may take more than one correction: the estimate is linearised about the old T2,
+and the filters, corrected part of the way, become confident again within a transient. The
+first detection waits for ``settle`` (0.4 s) of the hypothesis' data. (With 0.25 s, 2 of 57
+changes by x0.4-x0.6 ended 7-23 % off, the first estimate of the jump being poorer; with
+0.4 s the worst is 5.6 % from 2.5 s after the change, and allowing three corrections changes
+nothing on the findings' runs.)
+
+The innovation test (:mod:`estimators.consistency`) leaves out the span from a change's onset
+to ``SETTLED`` (1 s) after its detection: corrected, not restarted, the filters fit before it
+and after it, and a model that does not fit shows outside such spans (a misfit taken for
+changes of the load at a few transients is still found by the test; a stopped chain's spans
+are tested again).
+
+Turn it off (``changes: off``) to reproduce the paper's set-ups, or where a change must only
+ever be announced.
 """
 
 from __future__ import annotations
@@ -63,74 +88,66 @@ import numpy as np
 
 from .config import positive
 from .errors import EstimatorConfigError
-from .two_mass_model import INV_T2, PSI, W1
+from .two_mass_model import INV_T2, ML, PSI, W1
+
+WIDEN = 4.0  # the correction's covariance: (2 sigma)^2 times the jump estimate's
+SETTLED = 1.0  # s after a detection the innovation test leaves out with the span since the onset
+FREE = 0.25  # 1/T2 free to move by this fraction of its correction again (see the module docstring)
 
 
 @dataclass(frozen=True)
 class ChangeDetection:
-    """The settings of the change test and restart (see the module docstring).
+    """The settings of the change test and correction (see the module docstring).
 
     threshold
-        the CUSUM level every member must exceed.
-    drift, cap
-        a sample adds ``min(e^2, cap) - drift``; ``0 < drift < cap``.
+        the GLR level every member's ``lambda`` must exceed.
+    spacing, window
+        a hypothesised onset every ``spacing`` s, each followed for ``window`` s.
+    settle
+        a hypothesis detects once it is at least this old (s): the estimate of the jump
+        needs some of the transient that shows it.
     armed_below
         the test runs once some member's variance of ``1/T2`` is below this fraction of P0.
-    lookback
-        the longest span (s) re-run from the onset; an older onset restarts at the sample.
-    confirm
-        a detection within this time (s) of a restart is no change of the load: the restart
-        did not make the model fit, the model does not fit; the run's detection stops.
+    confirm, repeats
+        more than ``repeats`` detections in a row, each within ``confirm`` s of the one
+        before: the corrections did not make the model fit, the model does not fit; the
+        run's detection stops.
     """
 
-    threshold: float = 100.0
-    drift: float = 2.0
-    cap: float = 9.0
+    threshold: float = 80.0
+    spacing: float = 0.05
+    window: float = 2.0
+    settle: float = 0.4
     armed_below: float = 0.05
-    lookback: float = 1.0
     confirm: float = 4.0
+    repeats: int = 2
 
     def __post_init__(self):
-        for name in ("threshold", "drift", "cap", "armed_below", "lookback", "confirm"):
+        for name in ("threshold", "spacing", "window", "settle", "armed_below", "confirm"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
-        if self.drift >= self.cap:
-            raise EstimatorConfigError("drift", f"a number below cap ({self.cap:g})", self.drift)
         if self.armed_below >= 1:
             raise EstimatorConfigError("armed_below", "a fraction of P0 below 1", self.armed_below)
+        if self.spacing > self.window:
+            raise EstimatorConfigError("spacing", f"at most the window ({self.window:g} s)", self.spacing)
+        if self.settle >= self.window:
+            raise EstimatorConfigError("settle", f"less than the window ({self.window:g} s)", self.settle)
+        if isinstance(self.repeats, bool) or not isinstance(self.repeats, (int, np.integer)) or self.repeats < 1:
+            raise EstimatorConfigError("repeats", "a whole number >= 1", self.repeats)
 
-    def lookback_samples(self, Ts: float) -> int:
-        return max(1, int(round(self.lookback / Ts)))
-
-    def confirm_samples(self, Ts: float) -> int:
-        return max(1, int(round(self.confirm / Ts)))
-
-
-def seed_factors(n: int) -> np.ndarray:
-    """The factors on the fused T2 the ``n`` members restart at: ``2^linspace(-1, 1, n)``
-    (``[1]`` for one member)."""
-    return np.ones(1) if n == 1 else 2.0 ** np.linspace(-1.0, 1.0, n)
-
-
-def reseed(x: np.ndarray, T2: float, factors: np.ndarray, config) -> np.ndarray:
-    """Members' states ``x`` ``(n, s)`` with 1/T2 at ``1/(T2 * factors)`` (clipped into its
-    bounds) and, with the shaft identified, psi keeping each member's Tc."""
-    x = x.copy()
-    lo, hi = config.inv_T2_bounds
-    inv_T1 = 1.0 / config.T1
-    Tc = (inv_T1 + x[:, INV_T2]) / x[:, PSI] if config.joint else None
-    x[:, INV_T2] = np.minimum(np.maximum(1.0 / (T2 * factors), lo), hi)
-    if config.joint:
-        psi_lo, psi_hi = config.psi_bounds
-        x[:, PSI] = np.minimum(np.maximum((inv_T1 + x[:, INV_T2]) / Tc, psi_lo), psi_hi)
-    return x
+    def samples(self, Ts: float) -> dict:
+        """The durations in samples: ``spacing``, ``hypotheses`` (how many are followed at
+        once), ``settle``, ``confirm``."""
+        spacing = max(1, int(round(self.spacing / Ts)))
+        return {"spacing": spacing, "hypotheses": max(1, int(round(self.window / Ts)) // spacing),
+                "settle": max(1, int(round(self.settle / Ts))), "confirm": max(1, int(round(self.confirm / Ts)))}
 
 
 @dataclass(frozen=True)
 class Change:
-    """A detected change: ``time`` (s) of the detection, ``onset`` (s) where its CUSUM began,
-    ``T2_before`` the fused T2 before the onset (s); ``confirmed`` False when the innovations
-    rejected the model again within ``confirm`` of its restart (then it was a misfit, not a
-    change, and the detection stopped)."""
+    """A detected change: ``time`` (s) of the detection, ``onset`` (s) of the hypothesis that
+    detected it, ``T2_before`` the fused T2 at the onset (s); ``confirmed`` False when the
+    innovations rejected the model again soon after (then it was a misfit, not a change, and
+    the detection stopped)."""
 
     time: float
     onset: float
@@ -138,84 +155,126 @@ class Change:
     confirmed: bool = True
 
 
+def glr(a: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``lambda`` of the module docstring from ``a`` ``(..., 2)`` and ``J`` ``(..., 3)``
+    (``J_tt, J_tm, J_mm``); 0 where the information is not positive."""
+    ratio = np.divide(J[..., 1], J[..., 2], out=np.zeros(J.shape[:-1]), where=J[..., 2] > 0.0)
+    a_c = a[..., 0] - ratio * a[..., 1]
+    J_c = J[..., 0] - ratio * J[..., 1]
+    return np.divide(a_c * a_c, J_c, out=np.zeros(J_c.shape), where=J_c > 0.0)
+
+
 class ChangeDetector:
-    """The test and restart for ``runs`` runs of ``n`` members (numpy; the native kernel's
-    ``mnekf_detect`` is the same arithmetic).
+    """The test and correction for ``runs`` runs of ``n`` members (numpy; the native
+    kernel's ``mnekf_detect`` is the same arithmetic).
 
     Per sample, :meth:`before_update` on the members' prior, and :meth:`after_sample` with
-    the sample's input, measurement and fused T2. ``rerun(run, x, P, scores, u, y)`` steps one run's members over
-    arrays of samples and returns their ``(x, P, scores)``: the estimator's own stepping.
+    the sample's input, the members' posterior and the fused T2.
     """
 
     def __init__(self, settings: ChangeDetection, config, n: int, runs: int):
         self.settings, self.config, self.n, self.runs = settings, config, n, runs
-        self.L = settings.lookback_samples(config.Ts)
+        counts = settings.samples(config.Ts)
+        self.spacing, self.m = counts["spacing"], counts["hypotheses"]
+        self.settle, self.confirm = counts["settle"], counts["confirm"]
         self.armed_level = settings.armed_below * config.P0[INV_T2, INV_T2]
-        self.factors = seed_factors(n)
-        self.g = np.zeros((runs, n))
-        self.onset = np.full(runs, -1)  # the sample a positive run began, -1 none
-        self.saved: list = [None] * runs  # the members' states at it and the fused T2 before it
-        self.T2_before = np.zeros(runs)  # of each run's last detected change
+        s = config.states
+        self.D = np.zeros((runs, self.m, n, 2, s))  # signatures of a theta and an mL jump, per hypothesis
+        self.a = np.zeros((runs, self.m, n, 2))
+        self.J = np.zeros((runs, self.m, n, 3))  # J_tt, J_tm, J_mm
+        self.start = np.full((runs, self.m), -1)  # each hypothesis' onset, -1 none
+        self.start_T2 = np.zeros((runs, self.m))  # the fused T2 at it
         self.T2_last = np.zeros(runs)
-        self.confirm = settings.confirm_samples(config.Ts)
-        self.last = np.full(runs, -1)  # the sample of each run's last restart
-        self.stopped = np.zeros(runs, dtype=bool)  # a detection came within `confirm` of a restart
-        self.u = np.zeros((self.L, runs))  # the last L samples, sample j at j % L
-        self.y = np.zeros((self.L, runs))
+        self.T2_before = np.zeros(runs)  # of each run's last detected change
+        self.last = np.full(runs, -1)  # the sample of each run's last detection, -1 none
+        self.chain = np.zeros(runs, dtype=int)  # detections in a row, each within `confirm` of the one before
+        self.stopped = np.zeros(runs, dtype=bool)  # a chain grew longer than `repeats`: a misfit
 
     def clear(self, run: int) -> None:
-        """An announced reset of the run: the test starts again."""
-        self.g[run] = 0.0
-        self.onset[run] = -1
-        self.saved[run] = None
+        """An announced reset of the run (or a correction): every hypothesis starts again."""
+        self.start[run] = -1
+        self.D[run] = 0.0
+        self.a[run] = 0.0
+        self.J[run] = 0.0
 
-    def before_update(self, sample: int, x: np.ndarray, P: np.ndarray, scores: np.ndarray, y: np.ndarray,
-                      rerun) -> np.ndarray:
+    def before_update(self, sample: int, x: np.ndarray, P: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The test on the prior ``x`` ``(runs, n, s)``, ``P`` ``(runs, n, s, s)`` with the
-        measurements ``y`` ``(runs,)``; restarts the runs that detect a change (``x``, ``P``,
-        ``scores`` changed in place). Returns the look-back of each run (samples re-run + 1;
-        0 where nothing was detected; -1 where the detection stopped: a misfit)."""
-        s = self.settings
+        measurements ``y`` ``(runs,)``; corrects the runs that detect a change (``x``, ``P``
+        changed in place). Returns per run the samples since the detecting hypothesis' onset
+        + 1 (0 where nothing was detected; -1 where the detection stopped: a misfit)."""
         S = P[:, :, W1, W1] + self.config.R
-        e = y[:, None] - x[:, :, W1]
-        e2 = e * e / S
+        w = (y[:, None] - x[:, :, W1]) / S
+        K = P[:, :, :, W1] / S[..., None]
         armed = (P[:, :, INV_T2, INV_T2].min(axis=1) < self.armed_level) & ~self.stopped
-        was_zero = self.g.min(axis=1) == 0.0
-        g = np.maximum(0.0, self.g + np.minimum(e2, s.cap) - s.drift)
-        g[~armed] = 0.0
-        self.g = g
+        for r in np.flatnonzero(~armed & (self.start >= 0).any(axis=1)):
+            self.clear(r)
+        if sample % self.spacing == 0:
+            self._begin(sample, (sample // self.spacing) % self.m, x, armed)
+        rho = self.D[..., W1]  # (runs, m, n, 2); 0 for the hypotheses not followed
+        self.a += rho * w[:, None, :, None]
+        self.J[..., 0] += rho[..., 0] * rho[..., 0] / S[:, None, :]
+        self.J[..., 1] += rho[..., 0] * rho[..., 1] / S[:, None, :]
+        self.J[..., 2] += rho[..., 1] * rho[..., 1] / S[:, None, :]
         detected = np.zeros(self.runs, dtype=int)
-        for r in np.flatnonzero(was_zero & (g.min(axis=1) > 0.0)):
-            self.onset[r] = sample
-            self.saved[r] = (x[r].copy(), self.T2_last[r])
-        for r in np.flatnonzero(g.min(axis=1) > s.threshold):
-            if self.last[r] >= 0 and sample - self.last[r] < self.confirm:
-                self.stopped[r] = True  # the restart did not make the model fit: a misfit, no change
+        level = glr(self.a, self.J).min(axis=2)  # (runs, m): every member
+        level[(self.start < 0) | (sample - self.start < self.settle)] = 0.0
+        best = np.argmax(level, axis=1)
+        for r in np.flatnonzero(level[np.arange(self.runs), best] > self.settings.threshold):
+            near = self.last[r] >= 0 and sample - self.last[r] < self.confirm
+            self.chain[r] = self.chain[r] + 1 if near else 1
+            self.last[r] = sample
+            if self.chain[r] > self.settings.repeats:
+                self.stopped[r] = True  # the corrections did not make the model fit: a misfit, no change
                 detected[r] = -1
             else:
-                detected[r] = self._restart(r, sample, x, P, scores, rerun)
-                self.last[r] = sample
+                detected[r] = self._correct(r, best[r], sample, x, P)
+            self.clear(r)
+        # the posterior's signatures: (I - K C) D
+        self.D -= K[:, None, :, None, :] * self.D[..., W1][..., None]
         return detected
 
-    def _restart(self, r: int, sample: int, x, P, scores, rerun) -> int:
-        k0 = self.onset[r]
-        if k0 < 0 or sample - k0 > self.L:  # no onset kept, or too old: restart here
-            k0, (x_r, T2_before) = sample, (x[r], self.T2_last[r])
-        else:
-            x_r, T2_before = self.saved[r]
-        x_r = reseed(x_r, T2_before, self.factors, self.config)
-        P_r = np.broadcast_to(self.config.P0, P[r].shape).copy()
-        scores_r = np.zeros(self.n)
-        if sample > k0:
-            span = np.arange(k0, sample) % self.L
-            x_r, P_r, scores_r = rerun(r, x_r, P_r, scores_r, self.u[span, r], self.y[span, r])
-        x[r], P[r], scores[r] = x_r, P_r, scores_r
-        self.clear(r)
-        self.T2_before[r] = T2_before
-        return sample - k0 + 1
+    def _begin(self, sample: int, j: int, x: np.ndarray, armed: np.ndarray) -> None:
+        """Hypothesis ``j`` of the armed runs: a jump between the previous sample and this one."""
+        self.D[armed, j] = 0.0
+        self.D[armed, j, :, 0, INV_T2] = 1.0
+        if self.config.joint:  # psi = (1/T1 + theta)/Tc moves with theta
+            xa = x[armed]
+            self.D[armed, j, :, 0, PSI] = xa[:, :, PSI] / (1.0 / self.config.T1 + xa[:, :, INV_T2])
+        self.D[armed, j, :, 1, ML] = 1.0
+        self.a[armed, j] = 0.0
+        self.J[armed, j] = 0.0
+        self.start[armed, j] = sample
+        self.start_T2[armed, j] = self.T2_last[armed]
 
-    def after_sample(self, sample: int, u: np.ndarray, y: np.ndarray, T2: np.ndarray) -> None:
-        """Keep the sample's input, measurement and fused T2 (each ``(runs,)``)."""
-        self.u[sample % self.L] = u
-        self.y[sample % self.L] = y
+    def _correct(self, r: int, j: int, sample: int, x: np.ndarray, P: np.ndarray) -> int:
+        """Each member of run ``r`` takes hypothesis ``j``'s estimate of the jumps."""
+        a, J, D = self.a[r, j], self.J[r, j], self.D[r, j]  # (n, 2), (n, 3), (n, 2, s)
+        det = J[:, 0] * J[:, 2] - J[:, 1] * J[:, 1]
+        C00, C01, C11 = J[:, 2] / det, -J[:, 1] / det, J[:, 0] / det
+        nu = C00 * a[:, 0] + C01 * a[:, 1]
+        mu = C01 * a[:, 0] + C11 * a[:, 1]
+        x[r] += D[:, 0, :] * nu[:, None] + D[:, 1, :] * mu[:, None]
+        G0 = D[:, 0, :] * C00[:, None] + D[:, 1, :] * C01[:, None]  # (D J^-1) columns
+        G1 = D[:, 0, :] * C01[:, None] + D[:, 1, :] * C11[:, None]
+        A = WIDEN * (G0[:, :, None] * D[:, 0, None, :] + G1[:, :, None] * D[:, 1, None, :])
+        P[r] += 0.5 * (A + A.transpose(0, 2, 1))
+        moved = FREE * D[:, 0, INV_T2] * nu
+        P[r, :, INV_T2, INV_T2] += moved * moved
+        lo, hi = self.config.inv_T2_bounds
+        x[r, :, INV_T2] = np.minimum(np.maximum(x[r, :, INV_T2], lo), hi)
+        if self.config.joint:
+            psi_lo, psi_hi = self.config.psi_bounds
+            x[r, :, PSI] = np.minimum(np.maximum(x[r, :, PSI], psi_lo), psi_hi)
+        self.T2_before[r] = self.start_T2[r, j]
+        return sample - self.start[r, j] + 1
+
+    def after_sample(self, u: np.ndarray, members: np.ndarray, T2: np.ndarray) -> None:
+        """The sample's input ``u`` ``(runs,)``, the members' posterior ``(runs, n, s)`` and the
+        fused T2 ``(runs,)``: the signatures through the prediction, ``D <- F D``."""
         self.T2_last[:] = T2
+        if not (self.start >= 0).any():
+            return
+        s = self.config.states
+        _, F = self.config.model.transition(members.reshape(-1, s), np.repeat(u, self.n))
+        F = F.reshape(self.runs, self.n, s, s)
+        self.D = np.einsum("rnij,rmnqj->rmnqi", F, self.D)

@@ -86,7 +86,8 @@ class InnovationMonitor:
     """Collects ``(nu, S)`` of ``n`` filters sample by sample, in windows of ``window``
     samples; :meth:`result` tests the second half of the finished windows since the last
     restart (``restarts``: the samples of the scheduled resets; :meth:`restart` for one made
-    online)."""
+    online), leaving out the windows that overlap a span :meth:`exclude` names (a detected
+    change of the load: the filters corrected, not restarted, fit before and after it)."""
 
     def __init__(self, n: int, window: int, Ts: float, restarts=()):
         self.n, self.window, self.Ts = n, int(window), Ts
@@ -97,6 +98,7 @@ class InnovationMonitor:
         self._filled = 0
         self._previous = np.zeros(n)  # the last normalised innovation of the window before
         self._sums: list[np.ndarray] = []  # per finished window: sum e^2, sum e(k) e(k-1)
+        self.excluded: dict[int, tuple[int, int]] = {}  # key -> samples [first, last) left out
 
     def add(self, innovation, S) -> None:
         """One sample's innovations and their variances (one value per filter)."""
@@ -111,10 +113,14 @@ class InnovationMonitor:
         """The filters were reset before the next sample: test only what follows."""
         self.restarts.append(self.samples)
 
-    def withdraw_restart(self, sample: int) -> None:
-        """The restart at ``sample`` was no change after all (a misfit): test across it."""
-        if sample in self.restarts:
-            self.restarts.remove(sample)
+    def exclude(self, key: int, first: int, last: int) -> None:
+        """Leave the samples ``first .. last - 1`` out of the test (``key`` names the span for
+        :meth:`include`)."""
+        self.excluded[key] = (int(first), int(last))
+
+    def include(self, key: int) -> None:
+        """The span ``key`` was no change after all (a misfit): test across it."""
+        self.excluded.pop(key, None)
 
     def _close_window(self) -> None:
         e = self._nu / np.sqrt(self._S)
@@ -128,11 +134,17 @@ class InnovationMonitor:
         """The test over the second half of the finished windows since the last restart;
         ``None`` before two such windows."""
         last = max((k for k in self.restarts if k < self.samples), default=0)
-        since = self._sums[-(-last // self.window):]  # the windows that start at or after it (ceil)
+        first = -(-last // self.window)  # the first window that starts at or after it (ceil)
+        since = range(first, len(self._sums))
         if len(since) < 2:
             return None
-        tested = np.array(since[len(since) // 2:])  # (J, 2, n)
-        J, W = tested.shape[0], self.window
+        W = self.window
+        kept = [j for j in since[len(since) // 2:]
+                if not any(a < (j + 1) * W and j * W < b for a, b in self.excluded.values())]
+        if not kept:
+            return None
+        tested = np.array([self._sums[j] for j in kept])  # (J, 2, n)
+        J = tested.shape[0]
         squares = tested[:, 0, :]
         samples = J * W
         nis = squares / W

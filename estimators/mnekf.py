@@ -114,7 +114,7 @@ class MNEKF(MultipleModelEstimator):
         (both layers) in one call per sample, the numpy code is the reference.
     changes
         a :class:`~estimators.changes.ChangeDetection`: detect a change of the load that
-        nobody announces and restart the members at it (the detections in :attr:`changes`
+        nobody announces and correct the members at it (the detections in :attr:`changes`
         online, ``Trajectory.changes`` in a replay); None (the default here) for none, as in
         the paper, where ``resets`` announce every change.
     """

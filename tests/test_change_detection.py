@@ -1,4 +1,4 @@
-"""A change of the load nobody announces: detected, and the identification restarted at it.
+"""A change of the load nobody announces: detected, and the identification corrected at it.
 
 The recordings come from the independent simulator (``synthetic.py``: scipy RK45, the torque
 held over each sample) with the load's T2 jumping at a time the estimator is not told,
@@ -36,6 +36,13 @@ JUMPS = {
     "state x2.5 at 9.3 s": ("state", 0.8, 2.0, 9.3),
     "PI x0.5 at 6.6 s": ("pi", 3.0, 1.5, 6.6),
     "PI x2 at 8 s": ("pi", 1.2, 2.4, 8.0),
+    "state x0.7 at 7.4 s": ("state", 3.0, 2.1, 7.4),
+    "PI x1.4 at 8.6 s": ("pi", 1.5, 2.1, 8.6),
+}
+# changes too small to show in the innovations within 2.5 s: followed through 1/T2's random walk
+SMALL_JUMPS = {
+    "state x0.9 at 7 s": ("state", 2.0, 1.8, 7.0),
+    "PI x1.1 at 8.2 s": ("pi", 3.0, 3.3, 8.2),
 }
 
 
@@ -59,18 +66,32 @@ def test_an_unannounced_change_is_detected_and_T2_found_again(tmp_path, jump):
     error = np.abs(fused / truth - 1)
     assert error[(time >= 0.7) & (time < at)].max() < 0.02
     assert error[time >= at + 2.5].max() < 0.05
+    # one change; a large one may take a second correction (ChangeDetection.repeats)
     changes = identification["changes"]["MNEKF"]
-    assert len(changes) == 1 and changes[0]["confirmed"]
-    assert at <= changes[0]["time"] <= at + 2.5 and changes[0]["onset"] <= changes[0]["time"]
-    # the fused T2 before the onset: the change may have moved it a little before the test saw it
+    assert 1 <= len(changes) <= 2 and all(c["confirmed"] for c in changes)
+    assert all(at <= c["time"] <= at + 2.5 and c["onset"] <= c["time"] for c in changes)
+    # the fused T2 at the onset: the change may have moved it a little before the test saw it
     assert changes[0]["T2_before"] == pytest.approx(before * T2N, rel=0.05)
-    assert changes[0]["T2_after"] == pytest.approx(after * T2N, rel=0.05)
+    assert changes[-1]["T2_after"] == pytest.approx(after * T2N, rel=0.05)
     flagged = time[result.columns["MNEKF.change"] > 0]
-    assert list(flagged) == [pytest.approx(changes[0]["time"])]
+    assert list(flagged) == [pytest.approx(c["time"]) for c in changes]
     assert identification["trusted"], identification["warnings"]
-    said = [line for line in result.identified
-            if line.startswith(f"MNEKF: a change of the load detected at {changes[0]['time']:.3f} s")]
-    assert len(said) == 1 and html.escape(said[0]) in (tmp_path / "run" / "report.html").read_text()
+    for change in changes:
+        said = [line for line in result.identified
+                if line.startswith(f"MNEKF: a change of the load detected at {change['time']:.3f} s")]
+        assert len(said) == 1 and html.escape(said[0]) in (tmp_path / "run" / "report.html").read_text()
+
+
+@pytest.mark.parametrize("jump", SMALL_JUMPS, ids=list(SMALL_JUMPS))
+def test_a_small_change_is_followed_and_never_detected_early(tmp_path, jump):
+    controller, before, after, at = SMALL_JUMPS[jump]
+    result, identification = template_run(tmp_path, log_with_a_jump(tmp_path / "log.csv", *SMALL_JUMPS[jump]))
+    time, fused, truth = result.columns["time"], result.columns["MNEKF.T2"], result.columns["T2"]
+    error = np.abs(fused / truth - 1)
+    assert error[(time >= 0.7) & (time < at)].max() < 0.02
+    assert error[time >= at + 2.5].max() < 0.05
+    for change in identification["changes"]["MNEKF"]:
+        assert at <= change["time"] <= at + 2.5
 
 
 def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_misfit(tmp_path):
@@ -84,11 +105,12 @@ def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_m
     assert "MNEKF.change" not in result.columns and "changes" not in identification
 
 
-@pytest.mark.parametrize("jump", ["state x0.4 at 8 s", "PI x2 at 8 s"])
-def test_numpy_and_native_decide_the_same_samples(jump):
+@pytest.mark.parametrize("jump, identify", [("state x0.4 at 8 s", ("T2",)), ("PI x2 at 8 s", ("T2",)),
+                                            ("state x0.7 at 7.4 s", ("T2", "Tc"))])
+def test_numpy_and_native_decide_the_same_samples(jump, identify):
     controller, before, after, at = JUMPS[jump]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
-    config = FilterConfig(R=measurement_noise_variance(y))
+    config = FilterConfig(R=measurement_noise_variance(y), identify=identify)
     runs = {}
     for backend in ("numpy", "native"):
         estimator = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)
@@ -98,10 +120,15 @@ def test_numpy_and_native_decide_the_same_samples(jump):
         np.testing.assert_array_equal(T2, runs[backend].T2)  # online and replay: one algorithm
         assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(runs[backend].changes))
     np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
-    assert np.count_nonzero(runs["native"].changes) == 1
+    detected = time_of(runs["native"].changes, config.Ts)
+    assert len(detected) >= 1 and all(at <= t <= at + 2.5 for t in detected)
     # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
-    # test_native's replays), also through the restart and its re-run
+    # test_native's replays), also through the signatures and the correction
     np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+
+
+def time_of(changes: np.ndarray, Ts: float) -> list[float]:
+    return list(np.flatnonzero(changes > 0) * Ts)
 
 
 def test_a_batched_replay_detects_each_run_on_its_own():
@@ -119,8 +146,9 @@ def test_a_batched_replay_detects_each_run_on_its_own():
 
 
 def test_a_shaft_that_does_not_fit_stops_detection_and_is_never_trusted(tmp_path):
-    """A Tc 60 % off: the innovations reject the model again right after a restart. That is
-    no change of the load; the detection stops, the innovation test sees the whole misfit."""
+    """A Tc 60 % off: the GLR sees a jump at transient after transient, each correction
+    soon followed by another. That chain is no change of the load; the detection stops, the
+    innovation test sees the whole misfit."""
     log = tmp_path / "log.csv"
     synthetic.bench_log(4.0 * T2N, 8.0, 1e-3, 5, controller="pi", profile="staircase", Tc=1.6 * TC).to_csv(log, index=False)
     result = run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={4.0 * T2N}"], out=tmp_path / "run",

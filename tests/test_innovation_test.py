@@ -77,6 +77,22 @@ def test_the_span_tested_is_the_second_half_since_the_last_restart():
     assert InnovationMonitor(1, 200, 0.005).result() is None  # no window yet: no test
 
 
+def test_an_excluded_span_is_left_out_until_it_is_included_again():
+    """A detected change's span (onset to a second after the correction) is left out of the
+    test; a chain of detections found to be a misfit is tested again."""
+    monitor = InnovationMonitor(1, 200, 0.005)
+    e = np.random.default_rng(3).normal(size=2400)
+    e[1500:1750] *= 4  # the misfit of a change until its correction (windows 7 and 8)
+    for value in e:
+        monitor.add(np.array([value]), np.array([1.0]))
+    assert not monitor.result().consistent[0]
+    monitor.exclude(1700, 1500, 1750)
+    test = monitor.result()
+    assert test.consistent[0] and test.windows == 4  # windows 6-11 tested, 7 and 8 left out
+    monitor.include(1700)
+    assert not monitor.result().consistent[0]
+
+
 def recording(tmp_path, T2: float, Tc: float, controller: str, profile: str, seed: int = 5):
     log = tmp_path / "log.csv"
     synthetic.bench_log(T2, 8.0, 1e-3, seed, controller=controller, profile=profile, Tc=Tc).to_csv(log, index=False)

@@ -22,10 +22,11 @@ outputs (after each step: the estimate of the sample the step started with)
     ``fused.w1 .. fused.T2``, and per member ``NEKFi.w1 .. NEKFi.T2``, ``NEKFi.weight``,
     ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2;
     with change detection (``changes: detect``, fixed at export, :mod:`estimators.changes`)
-    ``change`` (1 at a sample that detected a change of the load and restarted the members),
+    ``change`` (1 at a sample that detected a change of the load and corrected the members),
     ``change_onset`` (s) and ``change_T2_before`` (s) of the last one, and the parameters
-    ``changes.threshold``, ``changes.drift``, ``changes.cap``, ``changes.armed_below`` and
-    ``changes.confirm`` (s); its look-back (samples kept for the re-run) is fixed at export.
+    ``changes.threshold``, ``changes.settle`` (s), ``changes.armed_below``,
+    ``changes.confirm`` (s) and ``changes.repeats``; the hypotheses' spacing and window are
+    fixed at export (they size the detector's state).
 
 The number of members is fixed at export. A single NEKF is exported as a one-member
 MNEKF, which computes the same estimate.
@@ -44,7 +45,6 @@ import numpy as np
 
 import estimators.native as native
 from estimators import ChangeDetection, estimate_fields, member_fields
-from estimators.changes import seed_factors
 from estimators.results import block_size
 
 from ..compiler.packaging import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
@@ -194,24 +194,26 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
     sizes = [("VR_X", states * n), ("VR_P", states * states * n), ("VR_SCORES", n), ("VR_INNOVATION", n),
              ("VR_S", n), ("VR_X0", states * n), ("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n)]
     if s.changes is not None:
-        add("change", "output", None, "1", "1 at a sample that detected a change of the load (members restarted)",
+        add("change", "output", None, "1", "1 at a sample that detected a change of the load (members corrected)",
             constant="VR_CHANGE")
         add("change_onset", "output", None, "s", "where the last detected change began (0 before one)",
             constant="VR_CHANGE_ONSET")
-        add("change_T2_before", "output", None, "s", "the fused T2 the members restarted around at the last change",
+        add("change_T2_before", "output", None, "s", "the fused T2 at the onset of the last change",
             constant="VR_CHANGE_T2_BEFORE")
         c = s.changes
         for name, value, unit, text in (
-                ("threshold", c.threshold, "1", "the CUSUM level every member must exceed"),
-                ("drift", c.drift, "1", "a sample adds min(e^2, cap) - drift"), ("cap", c.cap, "1", ""),
+                ("threshold", c.threshold, "1", "the GLR level every member must exceed"),
+                ("settle", c.settle, "s", "a hypothesised onset detects once it is this old"),
                 ("armed_below", c.armed_below, "1", "the test runs once a member's P(1/T2) < armed_below P0"),
-                ("confirm", c.confirm, "s", "a detection within this time of a restart stops the detection (a misfit)")):
+                ("confirm", c.confirm, "s", "detections this close or closer form a chain"),
+                ("repeats", float(c.repeats), "1", "a chain of more detections stops the detection (a misfit)")):
             add(f"changes.{name}", "fixed", value, unit, text, 0.0, f"VR_CHANGES_{name.upper()}")
-        L = c.lookback_samples(s.Ts)
-        sizes += [("VR_DETECTOR_G", n), ("VR_DETECTOR_ONSET", 1), ("VR_DETECTOR_SAVED_X", states * n),
-                  ("VR_DETECTOR_SAVED_T2", 1), ("VR_DETECTOR_T2_LAST", 1), ("VR_DETECTOR_U", L),
-                  ("VR_DETECTOR_Y", L), ("VR_DETECTOR_DETECTED", 1), ("VR_DETECTOR_T2_BEFORE", 1),
-                  ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_STOPPED", 1), ("VR_DETECTOR_SAMPLE", 1)]
+        m = c.samples(s.Ts)["hypotheses"]
+        sizes += [("VR_DETECTOR_D", m * n * 2 * states), ("VR_DETECTOR_A", m * n * 2), ("VR_DETECTOR_J", m * n * 3),
+                  ("VR_DETECTOR_START", m), ("VR_DETECTOR_START_T2", m), ("VR_DETECTOR_T2_LAST", 1),
+                  ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_CHAIN", 1), ("VR_DETECTOR_DETECTED", 1),
+                  ("VR_DETECTOR_STOPPED", 1),
+                  ("VR_DETECTOR_T2_BEFORE", 1), ("VR_DETECTOR_SAMPLE", 1)]
     internal = len(out)
     constants["VR_INTERNAL"] = internal
     position = internal
@@ -240,11 +242,10 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         f"#define N_REALS {total}",
         "#define N_STATES 0",
     ]
-    if settings.changes is not None:  # estimators.changes.seed_factors, exactly
-        lines += ["#define CHANGE_DETECTION 1",
-                  f"#define LOOKBACK_SAMPLES {settings.changes.lookback_samples(settings.Ts)}",
-                  "static const double SEED_FACTORS[N_MEMBERS] = {"
-                  + ", ".join(c_double(v) for v in seed_factors(settings.n)) + "};"]
+    if settings.changes is not None:
+        counts = settings.changes.samples(settings.Ts)
+        lines += ["#define CHANGE_DETECTION 1", f"#define SPACING_SAMPLES {counts['spacing']}",
+                  f"#define HYPOTHESES {counts['hypotheses']}"]
     lines += [f"#define {name} {value}" for name, value in sorted(constants.items(), key=lambda kv: kv[1])]
     lines += [
         "#define VR_INTERNAL_STEP VR_SAMPLE_TIME /* no integrator: fmi2DoStep calls model_step */",

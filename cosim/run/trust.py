@@ -28,7 +28,7 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
 
 An estimator that detects changes of the load (:mod:`estimators.changes`) lists them in
 ``run.json`` (``changes``) and adds two findings: its detection stopped (a detection soon after
-a restart: a model that does not fit, not a change), or its last change came too close to the
+a correction: a model that does not fit, not a change), or its last change came too close to the
 end for the innovation test to see what followed it.
 
 These are statements about the estimates alone, so they hold for recordings without a
@@ -137,7 +137,7 @@ class Identification:
             out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._shaft_text(name)}{fit}")
             out += [f"{name}: a change of the load detected at {c['time']:.3f} s (from {c['onset']:.3f} s): "
                     f"T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
-                    + ("" if c["confirmed"] else " (not confirmed: the model did not fit after the restart)")
+                    + ("" if c["confirmed"] else " (not confirmed: the model did not fit after the correction)")
                     for c in self.changes.get(name, [])]
         return out
 
@@ -206,13 +206,13 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
 
 
 def _change_check(estimator, end: float, found: list[str]) -> None:
-    """A detection that stopped (the restart did not make the model fit), or a change too
+    """A detection that stopped (the corrections did not make the model fit), or a change too
     close to the end for the innovation test to have seen what followed it."""
     stopped, changes = estimator.detection_stopped, estimator.changes
     if stopped is not None:
         restart = changes[-1].time if changes else stopped
         found.append(f"{estimator.name}: the innovations rejected the model again {stopped - restart:.2f} s after the "
-                     f"restart at {restart:.3f} s: a model that does not match the drive, not a change of the load "
+                     f"correction at {restart:.3f} s: a model that does not match the drive, not a change of the load "
                      f"(change detection stopped at {stopped:.3f} s), so T2 is not to be trusted; identify the shaft "
                      "too (identify: [T2, Tc]) or check the filter's T1 and Tc, R and the torque signal")
     elif changes and end - changes[-1].time < 2 * WINDOW:
@@ -223,9 +223,9 @@ def _change_check(estimator, end: float, found: list[str]) -> None:
 
 def changes_found(changes, time: np.ndarray, fused: np.ndarray) -> list[dict]:
     """The detected changes for ``run.json``: ``time`` and ``onset`` (s), ``T2_before`` (the
-    fused T2 the members restarted around), ``T2_after``, the fused T2 re-converged: at the
-    last sample before the next detection, or at the end; ``confirmed`` False for a restart
-    the innovations rejected again (a misfit, not a change)."""
+    fused T2 at the onset), ``T2_after``, the fused T2 re-converged: at the last sample
+    before the next detection, or at the end; ``confirmed`` False for a correction the
+    innovations rejected again (a misfit, not a change)."""
     found = []
     for i, change in enumerate(changes):
         until = changes[i + 1].time if i + 1 < len(changes) else np.inf

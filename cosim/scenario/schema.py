@@ -619,7 +619,7 @@ class MnekfSpec(_BankSpec):
     """Added to the accumulated error before it is inverted (Eq. 12)."""
     changes: Annotated[Literal["detect", "off"], BeforeValidator(_yaml_switch)] = "detect"
     """`detect`: a change of the load nobody announces is detected from the innovations and the
-    members restart at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
+    members are corrected at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
 
     def build(self, Ts: float, base: Path | None = None) -> MNEKF:
         layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,

@@ -134,11 +134,9 @@ PER_SIZE void zoh(const mnekf_filter *f, double *x, double u, double *F, int ns)
     for (int r = 0; r < 3; r++) x[r] = next[r];
 }
 
-/* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + Q, symmetrised, parameters clipped. */
-PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, int ns)
+/* The discrete step x <- f_d(x, u) and its Jacobian F (TwoMassModel.transition). */
+PER_SIZE void transition(const mnekf_filter *f, double *x, double u, double *F, int ns)
 {
-    double F[MNEKF_MAX_STATES * MNEKF_MAX_STATES], T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
-    double Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     if (f->discretisation == MNEKF_ZOH) {
         zoh(f, x, u, F, ns);
     } else if (f->discretisation == MNEKF_SUBSTEPS) {
@@ -153,6 +151,14 @@ PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, i
     } else {
         euler(f, x, u, f->Ts, F);
     }
+}
+
+/* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + Q, symmetrised, parameters clipped. */
+PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, int ns)
+{
+    double F[MNEKF_MAX_STATES * MNEKF_MAX_STATES], T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    double Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    transition(f, x, u, F, ns);
     matmul(F, P, T, ns);
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++) {
@@ -308,99 +314,190 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
 
 /* -- change detection (estimators/changes.py) -------------------------------------- */
 
-void mnekf_detect_clear(const mnekf_detector *det, int n, int run)
+#define WIDEN 4.0 /* estimators.changes.WIDEN */
+#define FREE 0.25 /* estimators.changes.FREE */
+
+/* hypothesis h of member i of run r: D at (hyp(r, h) * n + i) * 2 * ns, a at ... * 2, J at ... * 3 */
+#define HYP(r, h) ((long)(r) * d->hypotheses + (h))
+
+void mnekf_detect_clear(const mnekf_detection *d, const mnekf_detector *det, int n, int ns, int run)
 {
-    for (int i = 0; i < n; i++) det->g[n * run + i] = 0.0;
-    det->onset[run] = -1.0;
+    const long m = d->hypotheses;
+    for (long h = 0; h < m; h++) det->start[run * m + h] = -1.0;
+    memset(det->D + run * m * n * 2 * ns, 0, (size_t)(m * n * 2 * ns) * sizeof(double));
+    memset(det->a + run * m * n * 2, 0, (size_t)(m * n * 2) * sizeof(double));
+    memset(det->J + run * m * n * 3, 0, (size_t)(m * n * 3) * sizeof(double));
 }
 
-/* One run's members back to their state at the onset, re-seeded, re-run up to `sample`. */
-static double restart_run(const mnekf_filter *f, const mnekf_layer *l, const mnekf_detection *d,
-                          mnekf_detector *det, int runs, int n, int r, long sample, double *x, double *P,
-                          double *scores, double *innovation, double *S, const mnekf_record *out)
+static int following(const mnekf_detection *d, const mnekf_detector *det, int r)
+{
+    for (int h = 0; h < d->hypotheses; h++)
+        if (det->start[HYP(r, h)] >= 0.0) return 1;
+    return 0;
+}
+
+/* lambda of the module docstring; 0 where the information is not positive */
+static double glr(const double *a, const double *J)
+{
+    const double ratio = J[2] > 0.0 ? J[1] / J[2] : 0.0;
+    const double a_c = a[0] - ratio * a[1];
+    const double J_c = J[0] - ratio * J[1];
+    return J_c > 0.0 ? a_c * a_c / J_c : 0.0;
+}
+
+/* Each member of run r takes hypothesis h's estimate of the jumps (ChangeDetector._correct). */
+static void correct(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int n, int r, int h,
+                    long sample, double *xr, double *Pr)
 {
     const int ns = f->states;
-    double *xr = x + ns * n * r, *Pr = P + ns * ns * n * r, *sr = scores + n * r;
-    long k0 = (long)det->onset[r];
-    double T2_before;
-    if (k0 < 0 || sample - k0 > d->lookback) { /* no onset kept, or too old: restart here */
-        k0 = sample;
-        T2_before = det->T2_last[r];
-    } else {
-        memcpy(xr, det->saved_x + ns * n * r, (size_t)(ns * n) * sizeof(double));
-        T2_before = det->saved_T2[r];
-    }
-    const double inv_T1 = 1.0 / f->T1;
     for (int i = 0; i < n; i++) {
-        double *xi = xr + ns * i;
-        const double Tc = ns > PSI ? (inv_T1 + xi[INV_T2]) / xi[PSI] : 0.0;
-        xi[INV_T2] = clip(1.0 / (T2_before * d->factors[i]), f->lo, f->hi);
-        if (ns > PSI) xi[PSI] = clip((inv_T1 + xi[INV_T2]) / Tc, f->psi_lo, f->psi_hi);
-        memcpy(Pr + ns * ns * i, f->P0, (size_t)(ns * ns) * sizeof(double));
-        sr[i] = 0.0;
+        const long at = HYP(r, h) * n + i;
+        const double *a = det->a + at * 2, *J = det->J + at * 3;
+        const double *D0 = det->D + at * 2 * ns, *D1 = D0 + ns;
+        double *x = xr + ns * i, *P = Pr + ns * ns * i;
+        const double det_ = J[0] * J[2] - J[1] * J[1];
+        const double C00 = J[2] / det_, C01 = -J[1] / det_, C11 = J[0] / det_;
+        const double nu = C00 * a[0] + C01 * a[1];
+        const double mu = C01 * a[0] + C11 * a[1];
+        double G0[MNEKF_MAX_STATES], G1[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+        for (int c = 0; c < ns; c++) {
+            x[c] += D0[c] * nu + D1[c] * mu;
+            G0[c] = D0[c] * C00 + D1[c] * C01;
+            G1[c] = D0[c] * C01 + D1[c] * C11;
+        }
+        for (int p = 0; p < ns; p++)
+            for (int q = 0; q < ns; q++) A[AT(p, q)] = WIDEN * (G0[p] * D0[q] + G1[p] * D1[q]);
+        for (int p = 0; p < ns; p++)
+            for (int q = 0; q < ns; q++) P[AT(p, q)] += 0.5 * (A[AT(p, q)] + A[AT(q, p)]);
+        const double moved = FREE * D0[INV_T2] * nu;
+        P[AT(INV_T2, INV_T2)] += moved * moved;
+        clip_parameters(f, x, ns);
     }
-    for (long j = k0; j < sample; j++) {
-        const long at = (j % d->lookback) * runs + r;
-        for (int i = 0; i < n; i++)
-            update_one(f, xr + ns * i, Pr + ns * ns * i, det->y[at], innovation + n * r + i, S + n * r + i);
-        weigh_and_record(f, l, n, r, xr, Pr, sr, innovation + n * r, det->y[at], out);
-        for (int i = 0; i < n; i++) predict_one(f, xr + ns * i, Pr + ns * ns * i, det->u[at]);
-    }
-    mnekf_detect_clear(det, n, r);
-    det->T2_before[r] = T2_before;
-    return (double)(sample - k0 + 1);
+    det->T2_before[r] = det->start_T2[HYP(r, h)];
+    det->detected[r] = (double)sample - det->start[HYP(r, h)] + 1.0;
 }
 
-void mnekf_detect(const mnekf_filter *f, const mnekf_layer *l, const mnekf_detection *d, mnekf_detector *det,
-                  int runs, int n, long sample, double *x, double *P, double *scores, double *innovation,
-                  double *S, const double *y, const mnekf_record *out)
+/* Hypothesis h of run r: a jump between the previous sample and this one. */
+static void begin(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int n, int r, int h,
+                  long sample, const double *xr)
 {
     const int ns = f->states;
+    for (int i = 0; i < n; i++) {
+        const long at = HYP(r, h) * n + i;
+        double *D = det->D + at * 2 * ns;
+        memset(D, 0, (size_t)(2 * ns) * sizeof(double));
+        D[INV_T2] = 1.0;
+        if (ns > PSI) D[PSI] = xr[ns * i + PSI] / (1.0 / f->T1 + xr[ns * i + INV_T2]);
+        D[ns + ML] = 1.0;
+        memset(det->a + at * 2, 0, 2 * sizeof(double));
+        memset(det->J + at * 3, 0, 3 * sizeof(double));
+    }
+    det->start[HYP(r, h)] = (double)sample;
+    det->start_T2[HYP(r, h)] = det->T2_last[r];
+}
+
+void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
+                  long sample, double *x, double *P, const double *y)
+{
+    const int ns = f->states, m = d->hypotheses;
     for (int r = 0; r < runs; r++) {
-        const double *xr = x + ns * n * r, *Pr = P + ns * ns * n * r;
-        double *g = det->g + n * r;
-        if (det->stopped[r] != 0.0) {
-            det->detected[r] = 0.0;
+        double *xr = x + ns * n * r, *Pr = P + ns * ns * n * r;
+        det->detected[r] = 0.0;
+        int armed = 0;
+        if (det->stopped[r] == 0.0)
+            for (int i = 0; i < n; i++)
+                if (Pr[ns * ns * i + AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
+        if (!armed) {
+            if (following(d, det, r)) mnekf_detect_clear(d, det, n, ns, r);
             continue;
         }
-        int armed = 0, was_zero = 0, positive = 1, over = 1;
-        for (int i = 0; i < n; i++) {
-            if (Pr[ns * ns * i + AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
-            if (g[i] == 0.0) was_zero = 1;
+        if (sample % d->spacing == 0) begin(f, d, det, n, r, (int)((sample / d->spacing) % m), sample, xr);
+        for (int i = 0; i < n; i++) { /* the innovation's projections on the signatures */
+            const double S = Pr[ns * ns * i + AT(W1, W1)] + f->R;
+            const double w = (y[r] - xr[ns * i + W1]) / S;
+            for (int h = 0; h < m; h++) {
+                const long at = HYP(r, h) * n + i;
+                const double *D = det->D + at * 2 * ns;
+                double *a = det->a + at * 2, *J = det->J + at * 3;
+                const double rho0 = D[W1], rho1 = D[ns + W1];
+                a[0] += rho0 * w;
+                a[1] += rho1 * w;
+                J[0] += rho0 * rho0 / S;
+                J[1] += rho0 * rho1 / S;
+                J[2] += rho1 * rho1 / S;
+            }
         }
-        for (int i = 0; i < n; i++) {
-            const double e = y[r] - xr[ns * i + W1];
-            const double e2 = e * e / (Pr[ns * ns * i + AT(W1, W1)] + f->R);
-            const double v = g[i] + (e2 < d->cap ? e2 : d->cap) - d->drift;
-            g[i] = armed && v > 0.0 ? v : 0.0;
-            if (!(g[i] > 0.0)) positive = 0;
-            if (!(g[i] > d->threshold)) over = 0;
+        int best = -1;
+        double level = 0.0;
+        for (int h = 0; h < m; h++) {
+            const double start = det->start[HYP(r, h)];
+            if (start < 0.0 || (double)sample - start < (double)d->settle) continue;
+            double least = 0.0;
+            for (int i = 0; i < n; i++) {
+                const long at = HYP(r, h) * n + i;
+                const double v = glr(det->a + at * 2, det->J + at * 3);
+                if (i == 0 || v < least) least = v;
+            }
+            if (least > level) {
+                level = least;
+                best = h;
+            }
         }
-        if (was_zero && positive) { /* a positive run begins: keep the members' state */
-            det->onset[r] = (double)sample;
-            memcpy(det->saved_x + ns * n * r, xr, (size_t)(ns * n) * sizeof(double));
-            det->saved_T2[r] = det->T2_last[r];
-        }
-        if (!over) {
-            det->detected[r] = 0.0;
-        } else if (det->last[r] >= 0.0 && (double)sample - det->last[r] < (double)d->confirm) {
-            det->stopped[r] = 1.0; /* the restart did not make the model fit: no change, a misfit */
-            det->detected[r] = -1.0;
-        } else {
-            det->detected[r] = restart_run(f, l, d, det, runs, n, r, sample, x, P, scores, innovation, S, out);
+        if (best >= 0 && level > d->threshold) {
+            const int near = det->last[r] >= 0.0 && (double)sample - det->last[r] < (double)d->confirm;
+            det->chain[r] = near ? det->chain[r] + 1.0 : 1.0;
             det->last[r] = (double)sample;
+            if (det->chain[r] > (double)d->repeats) {
+                det->stopped[r] = 1.0; /* the corrections did not make the model fit: a misfit, no change */
+                det->detected[r] = -1.0;
+            } else {
+                correct(f, d, det, n, r, best, sample, xr, Pr);
+            }
+            mnekf_detect_clear(d, det, n, ns, r);
+            continue;
+        }
+        for (int i = 0; i < n; i++) { /* the posterior's signatures: (I - K C) D */
+            const double *Pi = Pr + ns * ns * i;
+            const double S = Pi[AT(W1, W1)] + f->R;
+            double K[MNEKF_MAX_STATES];
+            for (int c = 0; c < ns; c++) K[c] = Pi[AT(c, W1)] / S;
+            for (int h = 0; h < m; h++) {
+                double *D = det->D + (HYP(r, h) * n + i) * 2 * ns;
+                for (int q = 0; q < 2; q++) {
+                    const double rho = D[q * ns + W1];
+                    for (int c = 0; c < ns; c++) D[q * ns + c] -= K[c] * rho;
+                }
+            }
         }
     }
 }
 
-void mnekf_detect_keep(const mnekf_detection *d, mnekf_detector *det, int runs, long sample, const double *u,
-                       const double *y, const mnekf_record *out)
+void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
+                       const double *u, const mnekf_record *out)
 {
-    const long at = (sample % d->lookback) * runs;
+    const int ns = f->states, m = d->hypotheses;
     for (int r = 0; r < runs; r++) {
-        det->u[at + r] = u[r];
-        det->y[at + r] = y[r];
         det->T2_last[r] = out->T2[r];
+        if (!following(d, det, r)) continue;
+        for (int i = 0; i < n; i++) { /* the signatures through the prediction: D <- F D */
+            double xi[MNEKF_MAX_STATES], F[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+            memcpy(xi, out->members + ns * (n * r + i), (size_t)ns * sizeof(double));
+            if (ns == 6) transition(f, xi, u[r], F, 6);
+            else transition(f, xi, u[r], F, 5);
+            for (int h = 0; h < m; h++) {
+                if (det->start[HYP(r, h)] < 0.0) continue;
+                double *D = det->D + (HYP(r, h) * n + i) * 2 * ns;
+                for (int q = 0; q < 2; q++) {
+                    double v[MNEKF_MAX_STATES];
+                    memcpy(v, D + q * ns, (size_t)ns * sizeof(double));
+                    for (int c = 0; c < ns; c++) {
+                        double sum = 0.0;
+                        for (int k = 0; k < ns; k++) sum += F[AT(c, k)] * v[k];
+                        D[q * ns + c] = sum;
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -411,14 +508,13 @@ int mnekf_online_step(mnekf_online *s, double u, double y)
     if (s->next_reset < s->n_resets && s->reset_samples[s->next_reset] == s->sample)
         reset = s->reset_masks + (long)s->n * s->next_reset;
     if (s->detection) {
-        if (reset) mnekf_detect_clear(s->detector, s->n, 0);
-        mnekf_detect(s->filter, s->layer, s->detection, s->detector, 1, s->n, s->sample, s->x, s->P, s->scores,
-                     s->innovation, s->S, &y, &s->record);
+        if (reset) mnekf_detect_clear(s->detection, s->detector, s->n, s->filter->states, 0);
+        mnekf_detect(s->filter, s->detection, s->detector, 1, s->n, s->sample, s->x, s->P, &y);
     }
     const int status = mnekf_step(s->filter, s->layer, 1, s->n, s->x, s->P, s->scores, s->innovation, s->S,
                                   s->x0, reset, &u, &y, &s->record, &s->failed);
     if (status == MNEKF_OK) {
-        if (s->detection) mnekf_detect_keep(s->detection, s->detector, 1, s->sample, &u, &y, &s->record);
+        if (s->detection) mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
         s->sample++;
     }
     return status;
@@ -458,14 +554,14 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
         if (next_reset < n_resets && reset_samples[next_reset] == k) reset = reset_masks + n * next_reset;
         if (d) {
             if (reset)
-                for (int r = 0; r < runs; r++) mnekf_detect_clear(det, n, r);
-            mnekf_detect(f, l, d, det, runs, n, k, x, P, scores, innovation, S, y + k * runs, &at);
+                for (int r = 0; r < runs; r++) mnekf_detect_clear(d, det, n, ns, r);
+            mnekf_detect(f, d, det, runs, n, k, x, P, y + k * runs);
             for (int r = 0; r < runs; r++) changes[k * runs + r] = det->detected[r];
         }
         *status = mnekf_step(f, l, runs, n, x, P, scores, innovation, S, x0, reset, u + k * runs,
                              y + k * runs, &at, failed);
         if (*status != MNEKF_OK) return k;
-        if (d) mnekf_detect_keep(d, det, runs, k, u + k * runs, y + k * runs, &at);
+        if (d) mnekf_detect_keep(f, d, det, runs, n, u + k * runs, &at);
         at.x += ns * runs;
         at.T2 += runs;
         at.members += ns * m;

@@ -60,43 +60,49 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
                const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
                int *failed);
 
-/* Change detection (estimators/changes.py): a CUSUM of clipped exceedances of each member's
- * normalised innovation, g = max(0, g + min(e^2, cap) - drift), armed once some member's
- * P[1/T2] is below armed_level; when every member's g exceeds threshold, the members go back
- * to their state at the onset (the first sample of that positive run), are re-seeded at
- * T2_before * factors[i] with P0 and equal scores, and re-run over the samples since. A
- * detection within `confirm` samples of the last restart is no change of the load but a
- * model that does not fit: the run's detection stops (detected = -1 at that sample). */
+/* Change detection (estimators/changes.py): for each member and each hypothesised onset (one
+ * every `spacing` samples, `hypotheses` followed at once), the signatures D (2 x s) of a jump
+ * of 1/T2 and of mL through the filter's error dynamics, D <- F (I - K C) D, and the GLR of a
+ * jump of 1/T2 with mL's free, from a = sum rho eps/S and J = sum rho rho^T/S (rho = C D).
+ * Armed once some member's P[1/T2] is below armed_level. A change when, for a hypothesis at
+ * least `settle` samples old, every member's GLR exceeds threshold: each member then takes
+ * the estimate of the jumps, x += D J^-1 a, P += 4 D J^-1 D^T, P[1/T2] += (D[1/T2] nu / 4)^2.
+ * A chain of more than `repeats` detections, each within `confirm` samples of the one before,
+ * is no change of the load but a model that does not fit: the run's detection stops
+ * (detected = -1 at that sample). */
 typedef struct {
-    double threshold, drift, cap, armed_level;
-    int lookback;           /* samples kept for the re-run (the ring's length) */
-    int confirm;            /* a detection within this many samples of a restart: the model does not fit */
-    const double *factors;  /* n: the re-seeding factors on T2_before */
+    double threshold, armed_level;
+    int spacing;            /* a hypothesis begins at every sample that is a multiple of this */
+    int hypotheses;         /* followed at once; hypothesis h begins at samples with (k / spacing) % hypotheses == h */
+    int settle;             /* a hypothesis detects once it is this many samples old */
+    int confirm, repeats;   /* a chain of more than `repeats` detections `confirm` apart or less: a misfit */
 } mnekf_detection;
 
-/* The detector's state for runs x n members of s states; arrays the caller owns. */
+/* The detector's state for runs x n members of s states; arrays the caller owns, indexed
+ * [run][hypothesis][member][...]. */
 typedef struct {
-    double *g;              /* runs * n */
-    double *onset;          /* runs: the sample the positive run began, -1 none (a double: exact to 2^53) */
-    double *saved_x, *saved_T2; /* the members' states at the onset (runs * n * s), the fused T2 before it (runs) */
+    double *D;              /* runs * hypotheses * n * 2 * s: the signatures of a 1/T2 and an mL jump */
+    double *a, *J;          /* runs * hypotheses * n * 2 and * 3 (J_tt, J_tm, J_mm) */
+    double *start;          /* runs * hypotheses: each hypothesis' onset sample, -1 none (doubles: exact to 2^53) */
+    double *start_T2;       /* runs * hypotheses: the fused T2 at it */
     double *T2_last;        /* runs: the fused T2 of the last sample */
-    double *u, *y;          /* lookback * runs: sample j of run r at (j % lookback) * runs + r */
-    double *detected;       /* runs: at the last sample, the samples re-run + 1; 0 none; -1 stopped */
-    double *last;           /* runs: the sample of the last restart, -1 none */
-    double *stopped;        /* runs: 1 once a detection came within `confirm` of a restart (no more tests) */
-    double *T2_before;      /* runs: the T2 the last restart re-seeded around */
+    double *last;           /* runs: the sample of the last detection, -1 none */
+    double *chain;          /* runs: detections in a row, each within `confirm` samples of the one before */
+    double *detected;       /* runs: at the last sample, the samples since the detecting onset + 1; 0 none; -1 stopped */
+    double *stopped;        /* runs: 1 once the detection stopped (no more tests) */
+    double *T2_before;      /* runs: the fused T2 at the onset of the last detected change */
 } mnekf_detector;
 
-/* Before sample `sample`'s update: the test on the prior, and the restart of the runs
- * that detect a change (x, P, scores changed; out overwritten for those runs). */
-void mnekf_detect(const mnekf_filter *f, const mnekf_layer *l, const mnekf_detection *d, mnekf_detector *det,
-                  int runs, int n, long sample, double *x, double *P, double *scores, double *innovation,
-                  double *S, const double *y, const mnekf_record *out);
-/* After the sample: keep its u, y (one per run) and fused T2 (out). */
-void mnekf_detect_keep(const mnekf_detection *d, mnekf_detector *det, int runs, long sample, const double *u,
-                       const double *y, const mnekf_record *out);
-/* A run's announced reset: its test starts again. */
-void mnekf_detect_clear(const mnekf_detector *det, int n, int run);
+/* Before sample `sample`'s update: the test on the prior (x, P), and the correction of the
+ * runs that detect a change (their x, P changed). */
+void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
+                  long sample, double *x, double *P, const double *y);
+/* After the sample: its fused T2, and the signatures through the prediction with u (one per
+ * run) at the members' posterior (out). */
+void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
+                       const double *u, const mnekf_record *out);
+/* A run's announced reset (or a detection): every hypothesis starts again. */
+void mnekf_detect_clear(const mnekf_detection *d, const mnekf_detector *det, int n, int ns, int run);
 
 /* N samples: u, y (N, runs); resets: n_resets samples (ascending) with masks (n_resets, n)
  * applied to every run; out holds the first sample's record, advanced by one sample per

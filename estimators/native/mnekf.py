@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FilterDivergedError
-from ..changes import seed_factors
 from ..results import ESTIMATE_PARTS, Estimate, Trajectory
 from ..two_mass_model import INV_T2
 from .binding import REASONS, Record, buffer, ffi, filter_struct, layer_struct, lib
@@ -16,19 +15,19 @@ class Detector:
     (``mnekf_detector``), on buffers owned here."""
 
     def __init__(self, detection, config, n: int, runs: int):
-        L, s = detection.lookback_samples(config.Ts), config.states
-        self.factors = np.ascontiguousarray(seed_factors(n), dtype=float)
+        counts, s = detection.samples(config.Ts), config.states
+        m = counts["hypotheses"]
         self.settings = ffi.new("mnekf_detection *")
-        self.settings.threshold, self.settings.drift, self.settings.cap = (detection.threshold, detection.drift,
-                                                                           detection.cap)
+        self.settings.threshold = detection.threshold
         self.settings.armed_level = detection.armed_below * config.P0[INV_T2, INV_T2]
-        self.settings.lookback = L
-        self.settings.confirm = detection.confirm_samples(config.Ts)
-        self.settings.factors = buffer("factors", self.factors, (n,), writable=False)
-        self.arrays = {"g": np.zeros(runs * n), "saved_x": np.zeros(runs * n * s), "saved_T2": np.zeros(runs),
-                       "T2_last": np.zeros(runs), "u": np.zeros(L * runs), "y": np.zeros(L * runs),
-                       "T2_before": np.zeros(runs), "onset": np.full(runs, -1.0), "detected": np.zeros(runs),
-                       "last": np.full(runs, -1.0), "stopped": np.zeros(runs)}
+        self.settings.spacing, self.settings.hypotheses = counts["spacing"], m
+        self.settings.settle, self.settings.confirm, self.settings.repeats = (counts["settle"], counts["confirm"],
+                                                                              detection.repeats)
+        self.arrays = {"D": np.zeros(runs * m * n * 2 * s), "a": np.zeros(runs * m * n * 2),
+                       "J": np.zeros(runs * m * n * 3), "start": np.full(runs * m, -1.0),
+                       "start_T2": np.zeros(runs * m), "T2_last": np.zeros(runs),
+                       "last": np.full(runs, -1.0), "chain": np.zeros(runs), "detected": np.zeros(runs),
+                       "stopped": np.zeros(runs), "T2_before": np.zeros(runs)}
         self.detected = self.arrays["detected"]
         self.struct = ffi.new("mnekf_detector *")
         for name, array in self.arrays.items():
@@ -145,7 +144,7 @@ class NativeMNEKF:
         lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.x0,
                              ffi.cast("unsigned char *", ffi.from_buffer(mask)))
         if self.detector is not None:
-            lib.mnekf_detect_clear(self.detector.struct, self.n, 0)
+            lib.mnekf_detect_clear(self.detector.settings, self.detector.struct, self.n, self.states, 0)
 
     def row_writer(self, out: np.ndarray):
         """A function ``(u, y)`` that steps and writes the columns of the estimate into ``out``."""
@@ -175,8 +174,6 @@ class NativeMNEKF:
             monitor(innovation, S)
 
         return write_detecting
-
-        return write
 
     # -- replay -----------------------------------------------------------------
 

@@ -1,6 +1,6 @@
 """How change detection does on drives nobody tuned it for: delay, recovery, false alarms.
 
-    python tests/findings/changes.py [--runs N]      # about 5 min for N = 120 on two cores
+    python tests/findings/changes.py [--runs N]      # about 5 min for N = 240 on two cores
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
@@ -72,7 +72,7 @@ def without_change(i: int) -> int:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=120, help="runs with a change, and as many without")
+    parser.add_argument("--runs", type=int, default=240, help="runs with a change, and as many without")
     args = parser.parse_args()
     with ProcessPoolExecutor(2) as pool:
         changed = list(pool.map(with_change, range(args.runs)))

@@ -97,7 +97,8 @@ def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: floa
         result = run_scenario(TEMPLATE, changes, out=Path(folder) / "run", figures=False)
         identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
     estimate = identification["T2"]["MNEKF"]
-    verdict = "fits" if identification["innovations"]["estimators"]["MNEKF"]["consistent"] else "NOT"
+    test = identification["innovations"]["estimators"].get("MNEKF")  # None: too little data after a detected change
+    verdict = ("fits" if test["consistent"] else "NOT") if test else ("untested" if not identification["trusted"] else "?")
     if not joint:
         return f"{estimate['error_percent']:+.1f} % ± {200 * estimate['T2_std'] / estimate['T2']:.1f} % {verdict}"
     late = result.columns["time"] >= 4.0

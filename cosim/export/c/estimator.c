@@ -74,24 +74,26 @@ static mnekf_record record_in(double *r)
 static void detection_settings(const double *r, mnekf_detection *d, mnekf_detector *det)
 {
     d->threshold = r[VR_CHANGES_THRESHOLD];
-    d->drift = r[VR_CHANGES_DRIFT];
-    d->cap = r[VR_CHANGES_CAP];
     d->armed_level = r[VR_CHANGES_ARMED_BELOW] * r[VR_P0 + 4];
-    d->lookback = LOOKBACK_SAMPLES;
-    d->confirm = (int)(r[VR_CHANGES_CONFIRM] / r[VR_SAMPLE_TIME] + 0.5); /* ChangeDetection.confirm_samples */
+    d->spacing = SPACING_SAMPLES;
+    d->hypotheses = HYPOTHESES;
+    d->repeats = (int)(r[VR_CHANGES_REPEATS] + 0.5);
+    /* ChangeDetection.samples */
+    d->settle = (int)(r[VR_CHANGES_SETTLE] / r[VR_SAMPLE_TIME] + 0.5);
+    if (d->settle < 1) d->settle = 1;
+    d->confirm = (int)(r[VR_CHANGES_CONFIRM] / r[VR_SAMPLE_TIME] + 0.5);
     if (d->confirm < 1) d->confirm = 1;
-    d->factors = SEED_FACTORS;
-    det->g = r + VR_DETECTOR_G;
-    det->onset = r + VR_DETECTOR_ONSET;
-    det->saved_x = r + VR_DETECTOR_SAVED_X;
-    det->saved_T2 = r + VR_DETECTOR_SAVED_T2;
+    det->D = r + VR_DETECTOR_D;
+    det->a = r + VR_DETECTOR_A;
+    det->J = r + VR_DETECTOR_J;
+    det->start = r + VR_DETECTOR_START;
+    det->start_T2 = r + VR_DETECTOR_START_T2;
     det->T2_last = r + VR_DETECTOR_T2_LAST;
-    det->u = r + VR_DETECTOR_U;
-    det->y = r + VR_DETECTOR_Y;
-    det->detected = r + VR_DETECTOR_DETECTED;
-    det->T2_before = r + VR_DETECTOR_T2_BEFORE;
     det->last = r + VR_DETECTOR_LAST;
+    det->chain = r + VR_DETECTOR_CHAIN;
+    det->detected = r + VR_DETECTOR_DETECTED;
     det->stopped = r + VR_DETECTOR_STOPPED;
+    det->T2_before = r + VR_DETECTOR_T2_BEFORE;
 }
 #endif
 
@@ -153,11 +155,14 @@ static int model_initialize(double *r, char *message, size_t size)
     }
     memset(r + VR_INTERNAL, 0, (N_REALS - VR_INTERNAL) * sizeof(double));
 #ifdef CHANGE_DETECTION
-    if (!(r[VR_CHANGES_THRESHOLD] > 0.0) || !(0.0 < r[VR_CHANGES_DRIFT] && r[VR_CHANGES_DRIFT] < r[VR_CHANGES_CAP])
-        || !(0.0 < r[VR_CHANGES_ARMED_BELOW] && r[VR_CHANGES_ARMED_BELOW] < 1.0) || !(r[VR_CHANGES_CONFIRM] > 0.0))
-        return snprintf(message, size, "changes: threshold > 0, 0 < drift < cap, 0 < armed_below < 1 and "
-                                       "confirm > 0 are required"), 0;
-    r[VR_DETECTOR_ONSET] = -1.0;
+    if (!(r[VR_CHANGES_THRESHOLD] > 0.0) || !(0.0 < r[VR_CHANGES_ARMED_BELOW] && r[VR_CHANGES_ARMED_BELOW] < 1.0)
+        || !(r[VR_CHANGES_CONFIRM] > 0.0) || !(r[VR_CHANGES_SETTLE] > 0.0)
+        || !(r[VR_CHANGES_SETTLE] < HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME])
+        || !(r[VR_CHANGES_REPEATS] >= 1.0))
+        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, confirm > 0, repeats >= 1 and "
+                                       "0 < settle < the window (%g s) are required",
+                        HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME]), 0;
+    for (i = 0; i < HYPOTHESES; i++) r[VR_DETECTOR_START + i] = -1.0;
     r[VR_DETECTOR_LAST] = -1.0;
     r[VR_CHANGE_ONSET] = 0.0;
     r[VR_CHANGE_T2_BEFORE] = 0.0;
@@ -217,9 +222,8 @@ static int model_step(double *r, double time, char *message, size_t size)
         r[VR_RESET_PREVIOUS + i] = high;
     }
 #ifdef CHANGE_DETECTION
-    if (any) mnekf_detect_clear(&det, N, 0);
-    mnekf_detect(&f, &l, &d, &det, 1, N, sample, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
-                 &y, &record);
+    if (any) mnekf_detect_clear(&d, &det, N, N_X, 0);
+    mnekf_detect(&f, &d, &det, 1, N, sample, r + VR_X, r + VR_P, &y);
 #endif
     status = mnekf_step(&f, &l, 1, N, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
                         r + VR_X0, any ? reset : NULL, &u, &y, &record, &failed);
@@ -230,7 +234,7 @@ static int model_step(double *r, double time, char *message, size_t size)
         return 0;
     }
 #ifdef CHANGE_DETECTION
-    mnekf_detect_keep(&d, &det, 1, sample, &u, &y, &record);
+    mnekf_detect_keep(&f, &d, &det, 1, N, &u, &record);
     if (r[VR_DETECTOR_DETECTED] > 0.0) {
         r[VR_CHANGE_ONSET] = (double)(sample + 1 - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];
         r[VR_CHANGE_T2_BEFORE] = r[VR_DETECTOR_T2_BEFORE];
