@@ -8,7 +8,7 @@ shaft identified too (``FilterConfig(identify=("T2", "Tc"))``) ``[w1, w2, ms, mL
 """
 
 from .bank import FilterBank
-from .changes import Change, ChangeDetection
+from .changes import Change, ChangeDetection, chains
 from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
@@ -42,6 +42,7 @@ __all__ = [
     "SecondLayer",
     "Trajectory",
     "TwoMassModel",
+    "chains",
     "estimate_fields",
     "fused_T2_std",
     "initial_states",

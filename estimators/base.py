@@ -10,12 +10,12 @@ state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .bank import FilterBank
-from .changes import SETTLED, Change, ChangeDetector
+from .changes import ChangeDetection, ChangeDetector, ChangeRecord
 from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
@@ -55,7 +55,7 @@ class RunState:
     detector: ChangeDetector | None = None
 
 
-class MultipleModelEstimator(Reporting):
+class MultipleModelEstimator(ChangeRecord, Reporting):
     """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2`` (and, with the
     shaft identified, their initial ``Tc``: ``initial_Tc``, one per member).
 
@@ -66,14 +66,22 @@ class MultipleModelEstimator(Reporting):
     ``backend``: ``"auto"`` (the native kernel when it is built, else numpy with one
     warning), ``"native"`` or ``"numpy"`` (the reference); see :mod:`estimators.native`.
     The backend in use is :attr:`backend`.
+
+    ``changes``: a :class:`~estimators.changes.ChangeDetection` to detect a change of the
+    load nobody announces and correct the members at it (the detections in :attr:`changes`
+    online, ``Trajectory.changes`` in a replay); None (the default) for none, as in the
+    paper, where ``resets`` announce every change.
     """
 
     kind = "multiple-model"
 
     def __init__(self, config: FilterConfig, initial_T2, *, name: str, resets=(), backend: str = "auto",
-                 initial_Tc=None):
+                 initial_Tc=None, changes: ChangeDetection | None = None):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
+        if changes is not None and not isinstance(changes, ChangeDetection):
+            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
+        self.change_detection = changes
         if not isinstance(name, str) or not name:
             raise EstimatorConfigError("name", "a non-empty string", name)
         self.config = config
@@ -83,8 +91,7 @@ class MultipleModelEstimator(Reporting):
         self.resets = self._validate_resets(resets)
         self.backend = resolve_backend(backend)
         self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets)
-        self.changes: list[Change] = []  # detected online (with ``change_detection``)
-        self.detection_stopped: float | None = None  # when a misfit stopped the detection (s)
+        self._forget_changes()
         self._native = self._native_engine() if self.backend == "native" else None
         self._online = self._start(1) if self._native is None else None
         self._sample = 0
@@ -131,7 +138,7 @@ class MultipleModelEstimator(Reporting):
         if not self.config.joint:
             return None
         x = self._posterior()[0]
-        started = (self._native.online.sample if self._native is not None else self._sample) > 0
+        started = self.samples_done > 0
         parameters = slice(INV_T2, None)
         if started:
             block = self.covariances[:, parameters, parameters] - self.config.Q[parameters, parameters]
@@ -178,18 +185,9 @@ class MultipleModelEstimator(Reporting):
 
     # -- stepping --------------------------------------------------------------
 
-    change_detection = None  # ChangeDetection settings, or None: no detection (MNEKF's ``changes``)
-
     @property
-    def detects_changes(self) -> bool:
-        return self.change_detection is not None
-
-    @property
-    def detected_at_last_sample(self) -> bool:
-        if not self.changes:
-            return False
-        sample = (self._native.online.sample if self._native is not None else self._sample) - 1
-        return round(self.changes[-1].time / self.config.Ts) == sample
+    def samples_done(self) -> int:
+        return self._native.online.sample if self._native is not None else self._sample
 
     def _start(self, runs: int) -> RunState:
         if runs == 1:
@@ -262,30 +260,6 @@ class MultipleModelEstimator(Reporting):
         self._sample += 1
         self._last = Estimate(*(part[0] for part in record))
         return self._last
-
-    def _detected(self, sample: int, lookback: int, T2_before: float) -> None:
-        """An online change at ``sample``, its onset ``lookback - 1`` samples before: kept in
-        :attr:`changes`; the innovation test leaves out the span from the onset to
-        :data:`SETTLED` after the detection. ``lookback`` -1: the detection stopped there
-        (:attr:`detection_stopped`), the chain of changes before it (each within ``confirm``
-        of the next) were none: their spans are tested again, so that the test sees the
-        misfit."""
-        Ts = self.config.Ts
-        monitor = self.innovation_monitor
-        if lookback < 0:
-            self.detection_stopped = sample * Ts
-            confirm, later = self.change_detection.samples(Ts)["confirm"], sample
-            for i in reversed(range(len(self.changes))):
-                at = round(self.changes[i].time / Ts)
-                if later - at >= confirm:
-                    break
-                self.changes[i] = replace(self.changes[i], confirmed=False)
-                monitor.include(at)
-                later = at
-            return
-        onset = sample - lookback + 1
-        self.changes.append(Change(time=sample * Ts, onset=onset * Ts, T2_before=T2_before))
-        monitor.exclude(sample, onset, sample + round(SETTLED / Ts))
 
     def reset(self, filters) -> None:
         """Reset members (1-based numbers) of the online estimator to their initial 1/T2 (and

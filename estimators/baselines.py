@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import MultipleModelEstimator, Reset, RunState
+from .changes import ChangeDetection
 from .config import FilterConfig
 from .errors import EstimatorConfigError
 
@@ -40,7 +41,8 @@ def _log_likelihood(innovation: np.ndarray, variance: np.ndarray) -> np.ndarray:
 
 
 class MMAE(MultipleModelEstimator):
-    """Likelihood-weighted bank; ``weight_floor`` is the least weight of a member."""
+    """Likelihood-weighted bank; ``weight_floor`` is the least weight of a member. The other
+    arguments (``resets``, ``changes`` ...) are those of :class:`MultipleModelEstimator`."""
 
     kind = "MMAE"
 
@@ -54,6 +56,7 @@ class MMAE(MultipleModelEstimator):
         name: str = "MMAE",
         backend: str = "auto",
         initial_Tc=None,
+        changes: ChangeDetection | None = None,
     ):
         n = np.size(initial_T2)
         try:
@@ -63,7 +66,8 @@ class MMAE(MultipleModelEstimator):
         if not (0 <= floor < 1.0 / max(n, 1)):
             raise EstimatorConfigError("weight_floor", f"a number in [0, 1/n) = [0, {1 / max(n, 1):g})", weight_floor)
         self.weight_floor = floor
-        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc,
+                         changes=changes)
 
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.full((runs, self.n), -np.log(self.n))
@@ -85,7 +89,10 @@ class IMM(MultipleModelEstimator):
     """Interacting multiple models with the Markov transition matrix ``transition``.
 
     ``transition`` is ``(n, n)`` with rows summing to 1, or a number ``p``: stay with
-    probability ``p``, move to each other member with ``(1 - p)/(n - 1)``.
+    probability ``p``, move to each other member with ``(1 - p)/(n - 1)``. The other
+    arguments (``resets``, ``changes`` ...) are those of :class:`MultipleModelEstimator`;
+    with change detection, the signatures follow each member's own filter and leave the
+    mixing out (the members, mixed towards each other, are corrected alike).
     """
 
     kind = "IMM"
@@ -100,10 +107,12 @@ class IMM(MultipleModelEstimator):
         name: str = "IMM",
         backend: str = "auto",
         initial_Tc=None,
+        changes: ChangeDetection | None = None,
     ):
         n = int(np.size(initial_T2))
         self.transition = _transition_matrix(transition, n)
-        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc,
+                         changes=changes)
 
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.full((runs, self.n), 1.0 / self.n)

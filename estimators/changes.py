@@ -22,7 +22,7 @@ with ``mu`` free, is
     lambda(k0, k) = (a_t - J_tm a_m / J_mm)^2 / (J_tt - J_tm^2 / J_mm)
 
 chi-squared with one degree of freedom where nothing changed and the model fits. A
-hypothesis starts every ``spacing`` (0.05 s) and is followed for ``window`` (2 s); a change
+hypothesis starts every ``spacing`` (0.1 s) and is followed for ``window`` (2 s); a change
 is detected when, for some hypothesis at least ``settle`` (0.4 s) old, the smallest
 ``lambda`` over the members exceeds ``threshold`` (every member, because the MNEKF's model
 changed only when no member explains the data). The test runs once some member's variance
@@ -39,7 +39,10 @@ on the 120 constant-T2 recordings the settings were chosen on, the largest ``lam
 51 (a chi-squared variable of one degree of freedom would stay below 30: the model is not
 exact across load steps), so the threshold is 80; over 240 seeded changes every change by
 x0.6 or less and by x1.2 or more, and 40 of 41 between x0.6 and x0.85, was detected, 0.3-0.65 s after it
-(median; at most 1.5 s), with no false alarm in 1.07 h without a change.
+(median; at most 1.5 s), with no false alarm in 1.07 h without a change. A hypothesis every
+0.1 s detects what one every 0.05 s did, at the same delays (the worst error from 2.5 s after
+a change of x0.6-x0.85 4.7 % instead of 3.9 %), at half the cost: the test's work is
+``window / spacing`` hypotheses x members x two signatures through ``F`` per sample.
 
 **The correction**: at a detection, each member ``i`` takes the hypothesis' estimate of the
 jumps, ``[nu, mu] = J^-1 a``, into its state and the uncertainty of it into its covariance
@@ -82,7 +85,7 @@ ever be announced.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -115,7 +118,7 @@ class ChangeDetection:
     """
 
     threshold: float = 80.0
-    spacing: float = 0.05
+    spacing: float = 0.1
     window: float = 2.0
     settle: float = 0.4
     armed_below: float = 0.05
@@ -278,3 +281,95 @@ class ChangeDetector:
         _, F = self.config.model.transition(members.reshape(-1, s), np.repeat(u, self.n))
         F = F.reshape(self.runs, self.n, s, s)
         self.D = np.einsum("rnij,rmnqj->rmnqi", F, self.D)
+
+
+def chains(changes: list[Change], confirm: int, Ts: float) -> list[list[Change]]:
+    """The detections grouped as the detector chains them: each less than ``confirm`` samples
+    (of ``Ts`` s) after the one before. A large change of the load may take two corrections
+    (``repeats``); a chain is reported as one change with its corrections (a chain longer than
+    ``repeats`` stopped the detection: its changes are unconfirmed)."""
+    grouped: list[list[Change]] = []
+    for change in changes:
+        if grouped and round((change.time - grouped[-1][-1].time) / Ts) < confirm:
+            grouped[-1].append(change)
+        else:
+            grouped.append([change])
+    return grouped
+
+
+class SingleFilterDetector:
+    """The test and correction for one filter (an NEKF): a :class:`ChangeDetector` of one
+    member and one run, on the filter's ``x`` ``(s,)`` and ``P`` ``(s, s)`` in place (the
+    native kernel's counterpart: :class:`estimators.native.mnekf.NativeSingleDetector`)."""
+
+    def __init__(self, settings: ChangeDetection, config):
+        self._detector = ChangeDetector(settings, config, 1, 1)
+
+    @property
+    def T2_before(self) -> float:
+        """T2 at the onset of the last detected change (s)."""
+        return float(self._detector.T2_before[0])
+
+    def before_update(self, sample: int, x: np.ndarray, P: np.ndarray, y: float) -> int:
+        """:meth:`ChangeDetector.before_update` of the prior ``x``, ``P``; returns its decision."""
+        return int(self._detector.before_update(sample, x[None, None], P[None, None], np.array([y], float))[0])
+
+    def after_sample(self, u: float, x: np.ndarray, T2: float) -> None:
+        """:meth:`ChangeDetector.after_sample` with the posterior ``x`` and its T2."""
+        self._detector.after_sample(np.array([u], float), x[None, None], np.array([T2], float))
+
+
+class ChangeRecord:
+    """Mixin of the estimators that can detect changes (``change_detection`` not None): the
+    online detections kept in :attr:`changes`, and the innovation test told which spans to
+    leave out. Needs ``config``, ``innovation_monitor`` and :attr:`samples_done`."""
+
+    change_detection: ChangeDetection | None = None
+
+    def _forget_changes(self) -> None:
+        self.changes: list[Change] = []  # detected online
+        self.detection_stopped: float | None = None  # when a misfit stopped the detection (s)
+
+    @property
+    def samples_done(self) -> int:
+        """How many samples the online estimator has processed."""
+        raise NotImplementedError
+
+    @property
+    def detects_changes(self) -> bool:
+        return self.change_detection is not None
+
+    def change_chains(self) -> list[list[Change]]:
+        """:attr:`changes` grouped into changes of the load, each with its corrections (:func:`chains`)."""
+        Ts = self.config.Ts
+        return chains(self.changes, self.change_detection.samples(Ts)["confirm"], Ts)
+
+    @property
+    def detected_at_last_sample(self) -> bool:
+        if not self.changes:
+            return False
+        return round(self.changes[-1].time / self.config.Ts) == self.samples_done - 1
+
+    def _detected(self, sample: int, lookback: int, T2_before: float) -> None:
+        """An online change at ``sample``, its onset ``lookback - 1`` samples before: kept in
+        :attr:`changes`; the innovation test leaves out the span from the onset to
+        :data:`SETTLED` after the detection. ``lookback`` -1: the detection stopped there
+        (:attr:`detection_stopped`), the chain of changes before it (each within ``confirm``
+        of the next) were none: their spans are tested again, so that the test sees the
+        misfit."""
+        Ts = self.config.Ts
+        monitor = self.innovation_monitor
+        if lookback < 0:
+            self.detection_stopped = sample * Ts
+            confirm, later = self.change_detection.samples(Ts)["confirm"], sample
+            for i in reversed(range(len(self.changes))):
+                at = round(self.changes[i].time / Ts)
+                if later - at >= confirm:
+                    break
+                self.changes[i] = replace(self.changes[i], confirmed=False)
+                monitor.include(at)
+                later = at
+            return
+        onset = sample - lookback + 1
+        self.changes.append(Change(time=sample * Ts, onset=onset * Ts, T2_before=T2_before))
+        monitor.exclude(sample, onset, sample + round(SETTLED / Ts))

@@ -133,15 +133,13 @@ class MNEKF(MultipleModelEstimator):
         initial_Tc=None,
         changes: ChangeDetection | None = None,
     ):
-        if changes is not None and not isinstance(changes, ChangeDetection):
-            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
-        self.change_detection = changes
         if not isinstance(layer, SecondLayer):
             raise EstimatorConfigError("layer", "a SecondLayer(gamma, beta, error_source, error_floor)", layer)
         self.layer = layer
         Ts = config.Ts if isinstance(config, FilterConfig) else 1.0
         self._decay, self._gain = leaky_integral_coefficients(layer.gamma, layer.beta, Ts)
-        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc)
+        super().__init__(config, initial_T2, name=name, resets=resets, backend=backend, initial_Tc=initial_Tc,
+                         changes=changes)
 
     @property
     def error_source(self) -> str:

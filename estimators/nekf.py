@@ -20,12 +20,17 @@ identified (``config.identify == ("T2", "Tc")``) the state has a sixth entry, ps
 With ``backend="native"`` (or ``"auto"`` when the kernel is built) the update, the
 prediction and the check run in C on the same ``x`` and ``P``; the matrices below are the
 reference they are tested against.
+
+With ``changes`` (:mod:`estimators.changes`) the filter is the detector's only member: the
+test on the prior before each update, the correction of ``x`` and ``P`` at a detection, the
+signatures through the prediction after it (in C with the native backend).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .changes import ChangeDetection, ChangeRecord, SingleFilterDetector
 from .config import FilterConfig, initial_states, state_vector
 from .consistency import monitor_for
 from .errors import EstimatorConfigError, FilterDivergedError
@@ -35,16 +40,20 @@ from .results import ESTIMATE_PARTS, Estimate, Trajectory
 from .two_mass_model import INV_T2, PSI
 
 
-class NEKF(Reporting):
+class NEKF(ChangeRecord, Reporting):
     """One NEKF started at ``initial_T2`` (s), or at a full ``initial_state``; with the shaft
-    identified, at ``initial_Tc`` (s; None: ``config.Tc``)."""
+    identified, at ``initial_Tc`` (s; None: ``config.Tc``); ``changes`` a
+    :class:`~estimators.changes.ChangeDetection`, or None (the default) for no detection."""
 
     kind = "NEKF"
 
     def __init__(self, config: FilterConfig, initial_T2: float | None = None, *, initial_state=None, name: str = "NEKF",
-                 backend: str = "auto", initial_Tc: float | None = None):
+                 backend: str = "auto", initial_Tc: float | None = None, changes: ChangeDetection | None = None):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
+        if changes is not None and not isinstance(changes, ChangeDetection):
+            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
+        self.change_detection = changes
         if (initial_T2 is None) == (initial_state is None):
             raise EstimatorConfigError("initial_T2", "either initial_T2 or initial_state", (initial_T2, initial_state))
         self.config = config
@@ -74,6 +83,20 @@ class NEKF(Reporting):
         self._posterior_var = self.P[INV_T2, INV_T2]
         self._posterior_x = self.x[INV_T2]
         self._posterior_parameters = (self.x[INV_T2:].copy(), self.P[INV_T2:, INV_T2:].copy())
+        self._forget_changes()
+        self._detector = None if self.change_detection is None else self._new_detector()
+        self.last_decision = 0  # the detector's at the last sample (see ChangeDetector.before_update)
+
+    def _new_detector(self):
+        if self._native is not None:
+            from .native.mnekf import NativeSingleDetector
+
+            return NativeSingleDetector(self.change_detection, self.config)
+        return SingleFilterDetector(self.change_detection, self.config)
+
+    @property
+    def samples_done(self) -> int:
+        return self.sample
 
     @property
     def member_names(self) -> list[str]:
@@ -133,6 +156,8 @@ class NEKF(Reporting):
 
     def step(self, u: float, y: float) -> Estimate:
         """Update with ``y = w1(k)``, then predict with ``u = me(k)``; returns x(k|k)."""
+        detector = self._detector
+        decision = 0 if detector is None else detector.before_update(self.sample, self.x, self.P, y)
         innovation = self.update(y)
         self.innovation_monitor.add(innovation, self.innovation_variance)
         self._posterior_var, self._posterior_x = self.P[INV_T2, INV_T2], self.x[INV_T2]
@@ -149,6 +174,11 @@ class NEKF(Reporting):
         )
         self.predict(u)
         self._check()
+        if detector is not None:
+            detector.after_sample(u, estimate.x, estimate.T2)
+            if decision:
+                self._detected(self.sample, decision, detector.T2_before)
+            self.last_decision = decision
         self.sample += 1
         return estimate
 
@@ -175,24 +205,27 @@ class NEKF(Reporting):
             raise EstimatorConfigError("u, y", "two arrays of the same shape (N,) or (N, R)", (u.shape, y.shape))
         if u.ndim == 2:
             runs = [self.run(u[:, r], y[:, r]) for r in range(u.shape[1])]
-            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in ESTIMATE_PARTS))
-        saved = (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
-                 self._posterior_x, self._posterior_parameters)
+            changes = None if self._detector is None else np.stack([t.changes for t in runs], axis=1)
+            return Trajectory(*(np.stack([getattr(t, f) for t in runs], axis=1) for f in ESTIMATE_PARTS),
+                              changes=changes)
+        saved = self.__dict__.copy()
         self._restart()
-        estimates = []
+        estimates, decisions = [], []
         try:
             for k in range(len(u)):
                 estimates.append(self.step(u[k], y[k]))
+                decisions.append(self.last_decision)
         except FilterDivergedError as error:
-            error.partial = _stack(estimates)
+            error.partial = _stack(estimates, decisions if self._detector is not None else None)
             raise
         finally:
-            (self.x, self.P, self.sample, self.innovation_variance, self.innovation_monitor, self._posterior_var,
-             self._posterior_x, self._posterior_parameters) = saved
-        return _stack(estimates)
+            self.__dict__.update(saved)  # the online state (x, P, monitor, detector ...) as it was
+        return _stack(estimates, decisions if self._detector is not None else None)
 
 
-def _stack(estimates: list[Estimate]) -> Trajectory | None:
+def _stack(estimates: list[Estimate], decisions: list[int] | None = None) -> Trajectory | None:
     if not estimates:
         return None
-    return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in ESTIMATE_PARTS))
+    changes = None if decisions is None else np.array(decisions, dtype=int)
+    return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in ESTIMATE_PARTS),
+                      changes=changes)

@@ -9,7 +9,7 @@ NEKF has no member columns: it is its own only member)::
     NAME.w1  NAME.w2  NAME.ms  NAME.mL  NAME.T2                        (the fused estimate)
     NAME.NEKFi.w1 ... NAME.NEKFi.T2  NAME.NEKFi.weight  NAME.NEKFi.score   (each member)
 
-With change detection (an MNEKF's ``changes``) a last column ``NAME.change`` is 1 at the
+With change detection (an estimator's ``changes``) a last column ``NAME.change`` is 1 at the
 samples that detected a change of the load (:mod:`estimators.changes`), else 0.
 
 Every ``T2`` column is a load time constant in seconds: the fused one is Eq. (14)

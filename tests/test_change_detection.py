@@ -19,7 +19,8 @@ import yaml
 from conftest import ROOT
 from cosim.run import run_scenario
 from cosim.scenario import ScenarioError, load_scenario
-from estimators import MNEKF, ChangeDetection, FilterConfig, measurement_noise_variance
+from estimators import IMM, MMAE, MNEKF, NEKF, Change, ChangeDetection, FilterConfig, chains
+from estimators import measurement_noise_variance
 from estimators.native import available as native_available
 from numerics import assert_fmu_rounds_like_the_kernel
 from scenario_support import cosim, write
@@ -67,19 +68,21 @@ def test_an_unannounced_change_is_detected_and_T2_found_again(tmp_path, jump):
     assert error[(time >= 0.7) & (time < at)].max() < 0.02
     assert error[time >= at + 2.5].max() < 0.05
     # one change; a large one may take a second correction (ChangeDetection.repeats)
-    changes = identification["changes"]["MNEKF"]
-    assert 1 <= len(changes) <= 2 and all(c["confirmed"] for c in changes)
-    assert all(at <= c["time"] <= at + 2.5 and c["onset"] <= c["time"] for c in changes)
+    [change] = identification["changes"]["MNEKF"]
+    assert change["confirmed"] and 1 <= len(change["corrections"]) <= 2
+    assert change["onset"] <= change["time"] == change["corrections"][0]
+    assert all(at <= t <= at + 2.5 for t in change["corrections"])
     # the fused T2 at the onset: the change may have moved it a little before the test saw it
-    assert changes[0]["T2_before"] == pytest.approx(before * T2N, rel=0.05)
-    assert changes[-1]["T2_after"] == pytest.approx(after * T2N, rel=0.05)
+    assert change["T2_before"] == pytest.approx(before * T2N, rel=0.05)
+    assert change["T2_after"] == pytest.approx(after * T2N, rel=0.05)
     flagged = time[result.columns["MNEKF.change"] > 0]
-    assert list(flagged) == [pytest.approx(c["time"]) for c in changes]
+    assert list(flagged) == [pytest.approx(t) for t in change["corrections"]]
     assert identification["trusted"], identification["warnings"]
-    for change in changes:
-        said = [line for line in result.identified
-                if line.startswith(f"MNEKF: a change of the load detected at {change['time']:.3f} s")]
-        assert len(said) == 1 and html.escape(said[0]) in (tmp_path / "run" / "report.html").read_text()
+    said = [line for line in result.identified if line.startswith("MNEKF: a change of the load detected at "
+                                                                   f"{change['time']:.3f} s")]
+    assert len(said) == 1 and html.escape(said[0]) in (tmp_path / "run" / "report.html").read_text()
+    assert (f"in 2 corrections (at {change['corrections'][0]:.3f}, {change['corrections'][1]:.3f} s)" in said[0]
+            if len(change["corrections"]) == 2 else "corrections" not in said[0])
 
 
 @pytest.mark.parametrize("jump", SMALL_JUMPS, ids=list(SMALL_JUMPS))
@@ -125,6 +128,55 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify):
     # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
     # test_native's replays), also through the signatures and the correction
     np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+
+
+KINDS = {
+    "NEKF": lambda config, backend: NEKF(config, 2 * T2N, changes=ChangeDetection(), backend=backend),
+    "MMAE": lambda config, backend: MMAE(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(),
+                                         backend=backend),
+    "IMM": lambda config, backend: IMM(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(),
+                                       backend=backend),
+}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("jump", ["state x0.4 at 8 s", "PI x2 at 8 s"])
+def test_a_single_NEKF_and_the_baselines_detect_the_change_too(kind, jump):
+    """The detector works on each filter of a bank and on a single NEKF alike (every member,
+    or the only one, over the threshold): the same recordings, the same acceptance."""
+    controller, before, after, at = JUMPS[jump]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    config = FilterConfig(R=measurement_noise_variance(y))
+    run = KINDS[kind](config, "auto").run(d.me, y)
+    truth = np.where(d.time < at - 1e-9, before, after) * T2N
+    error = np.abs(run.T2 / truth - 1)
+    assert error[(d.time >= 0.7) & (d.time < at)].max() < 0.02
+    assert error[d.time >= at + 2.5].max() < 0.05
+    detected = time_of(run.changes, config.Ts)
+    assert 1 <= len(detected) <= 2 and all(at <= t <= at + 2.5 for t in detected)
+    assert not (run.changes < 0).any()
+
+
+@pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
+def test_a_single_NEKF_decides_the_same_samples_in_numpy_and_in_C_as_a_one_member_MNEKF():
+    """An NEKF detecting changes is a one-member detector: numpy and the kernel decide the
+    same samples, online and in a replay; natively it computes what a one-member MNEKF
+    computes (what the estimator FMU exports for an NEKF)."""
+    controller, before, after, at = JUMPS["PI x0.5 at 6.6 s"]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    config = FilterConfig(R=measurement_noise_variance(y))
+    runs = {backend: KINDS["NEKF"](config, backend).run(d.me, y) for backend in ("numpy", "native")}
+    np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
+    np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+    assert len(time_of(runs["native"].changes, config.Ts)) >= 1
+    online = KINDS["NEKF"](config, "native")
+    T2 = np.array([online.step(u, m).T2 for u, m in zip(d.me, y)])
+    np.testing.assert_array_equal(T2, runs["native"].T2)
+    assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(runs["native"].changes))
+    assert [c.confirmed for c in online.changes] == [True] * len(online.changes)
+    one = MNEKF(config, [2 * T2N], changes=ChangeDetection(), backend="native").run(d.me, y)
+    np.testing.assert_array_equal(one.changes, runs["native"].changes)
+    np.testing.assert_allclose(one.T2, runs["native"].T2, rtol=1e-12)
 
 
 def time_of(changes: np.ndarray, Ts: float) -> list[float]:
@@ -176,6 +228,23 @@ def test_changes_is_detect_or_off():
     assert load_scenario(TEMPLATE)[0].estimators[0].changes == "detect"
     with pytest.raises(ScenarioError, match=r"estimators\[0\]\.changes.*'detect' or 'off'"):
         load_scenario(TEMPLATE, ["estimators[0].changes=auto"])
+
+
+def test_every_estimator_kind_of_a_scenario_detects_unless_told_off():
+    for kind in ("NEKF", "MMAE", "IMM"):
+        spec = {"name": kind, "type": kind, "initial_T2": "2 T2N" if kind == "NEKF" else ["6.5 T2N", "0.5 T2N"]}
+        scenario, _ = load_scenario(TEMPLATE, [f"estimators=[{json.dumps(spec)}]"])
+        assert scenario.estimators[0].changes == "detect"
+        assert scenario.estimators[0].build(0.005).detects_changes
+        scenario, _ = load_scenario(TEMPLATE, [f"estimators=[{json.dumps(dict(spec, changes='off'))}]"])
+        assert not scenario.estimators[0].build(0.005).detects_changes
+
+
+def test_corrections_within_confirm_of_one_another_are_one_change():
+    found = [Change(time=t, onset=t - 0.4, T2_before=1.0) for t in (8.4, 9.1, 14.0, 17.995)]
+    grouped = chains(found, ChangeDetection().samples(0.005)["confirm"], 0.005)
+    assert [[c.time for c in chain] for chain in grouped] == [[8.4, 9.1], [14.0, 17.995]]
+    assert [len(chain) for chain in chains(found[:3], 1, 0.005)] == [1, 1, 1]
 
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")

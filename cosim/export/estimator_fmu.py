@@ -120,7 +120,7 @@ class EstimatorSettings:
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
             initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
             initial_Tc=initial_Tc if config.joint else (),
-            changes=ChangeDetection() if getattr(spec, "changes", "off") == "detect" else None,
+            changes=spec.detection(),
         )
 
     @property

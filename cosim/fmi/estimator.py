@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from estimators import ESTIMATE_PARTS, Change, Estimate, EstimatorConfigError, FilterDivergedError, Reporting
-from estimators import Trajectory, estimate_fields, member_fields, sample_at
+from estimators import ESTIMATE_PARTS, Change, ChangeDetection, Estimate, EstimatorConfigError, FilterDivergedError
+from estimators import Reporting, Trajectory, chains, estimate_fields, member_fields, sample_at
 
 from .runtime import FmuRuntime, PlantError
 
@@ -82,6 +82,10 @@ class FmuEstimator(Reporting):
         self.changes: list[Change] = []  # read off the FMU's change outputs
         self.detection_stopped = None  # the FMU does not publish a stop
         self._T1 = float(self.runtime.get(self.runtime.references(["T1"], "parameter"))[0]) if self._joint else None
+        # how the FMU chains its detections (a third-party FMU without the parameter: the default's)
+        confirm = (float(self.runtime.get(self.runtime.references(["changes.confirm"], "parameter"))[0])
+                   if "changes.confirm" in variables else ChangeDetection().confirm)
+        self._confirm = max(1, int(round(confirm / self.Ts)))
         self._schedule = {}
         for reset in self.resets:
             self._schedule.setdefault(sample_at(reset.time, self.Ts), set()).update(f - 1 for f in reset.filters)
@@ -103,6 +107,9 @@ class FmuEstimator(Reporting):
     @property
     def detected_at_last_sample(self) -> bool:
         return bool(self.changes) and round(self.changes[-1].time / self.Ts) == self._sample - 1
+
+    def change_chains(self) -> list[list[Change]]:
+        return chains(self.changes, self._confirm, self.Ts)
 
     @property
     def assumed_T1(self) -> float:

@@ -27,7 +27,7 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   "Identifying your drive").
 
 An estimator that detects changes of the load (:mod:`estimators.changes`) lists them in
-``run.json`` (``changes``) and adds two findings: its detection stopped (a detection soon after
+``run.json`` (``changes``: one per chain of corrections, a large change may take two) and adds two findings: its detection stopped (a detection soon after
 a correction: a model that does not fit, not a change), or its last change came too close to the
 end for the innovation test to see what followed it.
 
@@ -137,7 +137,9 @@ class Identification:
             out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._shaft_text(name)}{fit}")
             out += [f"{name}: a change of the load detected at {c['time']:.3f} s (from {c['onset']:.3f} s): "
                     f"T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
-                    + ("" if c["confirmed"] else " (not confirmed: the model did not fit after the correction)")
+                    + ("" if len(c["corrections"]) == 1 else
+                       f" in {len(c['corrections'])} corrections (at {', '.join(f'{t:.3f}' for t in c['corrections'])} s)")
+                    + ("" if c["confirmed"] else " (not confirmed: the model did not fit after the corrections)")
                     for c in self.changes.get(name, [])]
         return out
 
@@ -200,7 +202,7 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
         if estimator.detects_changes:
-            result.changes[estimator.name] = changes_found(estimator.changes, time, fused)
+            result.changes[estimator.name] = changes_found(estimator.change_chains(), time, fused)
             _change_check(estimator, float(time[-1]), found)
     return result
 
@@ -221,17 +223,21 @@ def _change_check(estimator, end: float, found: list[str]) -> None:
                      f"{2 * WINDOW:g} s), so T2 is not to be trusted yet; record longer after a change")
 
 
-def changes_found(changes, time: np.ndarray, fused: np.ndarray) -> list[dict]:
-    """The detected changes for ``run.json``: ``time`` and ``onset`` (s), ``T2_before`` (the
-    fused T2 at the onset), ``T2_after``, the fused T2 re-converged: at the last sample
-    before the next detection, or at the end; ``confirmed`` False for a correction the
-    innovations rejected again (a misfit, not a change)."""
+def changes_found(chains, time: np.ndarray, fused: np.ndarray) -> list[dict]:
+    """The detected changes for ``run.json``, one per chain of corrections
+    (:func:`estimators.changes.chains`): ``time`` and ``onset`` (s) of its first detection,
+    ``T2_before`` (the fused T2 at that onset), ``T2_after``, the fused T2 re-converged: at the
+    last sample before the next change, or at the end; ``corrections``, the times (s) of its
+    detections (a large change may take two); ``confirmed`` False for a chain the innovations
+    kept rejecting (a misfit, not a change)."""
     found = []
-    for i, change in enumerate(changes):
-        until = changes[i + 1].time if i + 1 < len(changes) else np.inf
+    for i, chain in enumerate(chains):
+        first = chain[0]
+        until = chains[i + 1][0].time if i + 1 < len(chains) else np.inf
         last = int(np.searchsorted(time, until - 1e-9)) - 1
-        found.append({"time": change.time, "onset": change.onset, "T2_before": change.T2_before,
-                      "T2_after": float(fused[last]), "confirmed": change.confirmed})
+        found.append({"time": first.time, "onset": first.onset, "T2_before": first.T2_before,
+                      "T2_after": float(fused[last]), "confirmed": all(c.confirmed for c in chain),
+                      "corrections": [c.time for c in chain]})
     return found
 
 

@@ -529,6 +529,11 @@ def _identifiable(value: list[str]) -> list[str]:
     return value
 
 
+def _yaml_switch(value):
+    """YAML 1.1 reads a bare ``off`` (and ``no``) as false, ``on``/``yes`` as true."""
+    return {False: "off", True: "detect"}.get(value, value) if isinstance(value, bool) else value
+
+
 class _EstimatorBase(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
     """The estimator's name: its columns are `NAME.w1` ... `NAME.T2`."""
@@ -541,10 +546,17 @@ class _EstimatorBase(Strict):
     """`auto` (the native kernel when built), `native` or `numpy`."""
     identify: Annotated[list[Literal["T2", "Tc"]], AfterValidator(_identifiable)] = ["T2"]
     """`[T2]` (T1 and Tc known) or `[T2, Tc]`: the shaft's time constant is identified too (Tc columns, its band)."""
+    changes: Annotated[Literal["detect", "off"], BeforeValidator(_yaml_switch)] = "detect"
+    """`detect`: a change of the load nobody announces is detected from the innovations and the
+    filters are corrected at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
 
     def config(self, Ts: float) -> FilterConfig:
         """The filters' settings with what this estimator identifies."""
         return self.filter.config(Ts, self.identify)
+
+    def detection(self) -> ChangeDetection | None:
+        """The change detection's settings (the defaults), or None with `changes: off`."""
+        return ChangeDetection() if self.changes == "detect" else None
 
     @property
     def members(self) -> int:
@@ -581,7 +593,7 @@ class NekfSpec(_EstimatorBase):
 
     def build(self, Ts: float, base: Path | None = None) -> NEKF:
         return NEKF(self.config(Ts), self.initial_T2, name=self.name, backend=self.backend,
-                    initial_Tc=self.initial_Tc)
+                    initial_Tc=self.initial_Tc, changes=self.detection())
 
 
 class _BankSpec(_EstimatorBase):
@@ -601,11 +613,6 @@ class _BankSpec(_EstimatorBase):
         return tuple(Reset(r.time, tuple(r.filters)) for r in self.resets)
 
 
-def _yaml_switch(value):
-    """YAML 1.1 reads a bare ``off`` (and ``no``) as false, ``on``/``yes`` as true."""
-    return {False: "off", True: "detect"}.get(value, value) if isinstance(value, bool) else value
-
-
 class MnekfSpec(_BankSpec):
     type: Literal["MNEKF"]
     """`MNEKF`: the multi-layer filter (paper Section 4)."""
@@ -617,16 +624,12 @@ class MnekfSpec(_BankSpec):
     """`posterior` (y - w1(k|k)) or `prior` (the innovation) as Eq. (11)'s error."""
     error_floor: PositiveFloat = 1e-12
     """Added to the accumulated error before it is inverted (Eq. 12)."""
-    changes: Annotated[Literal["detect", "off"], BeforeValidator(_yaml_switch)] = "detect"
-    """`detect`: a change of the load nobody announces is detected from the innovations and the
-    members are corrected at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
 
     def build(self, Ts: float, base: Path | None = None) -> MNEKF:
         layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
                             error_floor=self.error_floor)
         return MNEKF(self.config(Ts), self.initial_T2, layer=layer, resets=self.schedule(),
-                     name=self.name, backend=self.backend, initial_Tc=self.initial_Tc,
-                     changes=ChangeDetection() if self.changes == "detect" else None)
+                     name=self.name, backend=self.backend, initial_Tc=self.initial_Tc, changes=self.detection())
 
 
 class MmaeSpec(_BankSpec):
@@ -637,7 +640,8 @@ class MmaeSpec(_BankSpec):
 
     def build(self, Ts: float, base: Path | None = None) -> MMAE:
         return MMAE(self.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
-                    resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc)
+                    resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc,
+                    changes=self.detection())
 
 
 class ImmSpec(_BankSpec):
@@ -648,7 +652,8 @@ class ImmSpec(_BankSpec):
 
     def build(self, Ts: float, base: Path | None = None) -> IMM:
         return IMM(self.config(Ts), self.initial_T2, transition=self.transition,
-                   resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc)
+                   resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc,
+                   changes=self.detection())
 
 
 class FmuEstimatorSpec(Strict):

@@ -9,7 +9,7 @@ as written and its variants, each a set of ``--set`` overrides of the same file:
 - ``undetected``: where the scenario's MNEKF detects changes of the load (``changes:
   detect``, ``scenarios/adaptive_unannounced.yaml``), the same without detection;
 - ``NEKF1`` ... ``NEKFn``: a single NEKF in the loop, started like member i of the MNEKF, with
-  the same filter settings (the rows of the paper's Table 8);
+  the same filter settings and ``changes`` (the rows of the paper's Table 8);
 - ``ideal``: the controller given the true T2 and the true load speed, shaft and load torque
   (the best the loop can do with this controller);
 - ``fixed``: the controller's T2 held at T2N, the estimator's states still fed to it (no
@@ -99,7 +99,7 @@ def variants(scenario, document) -> list[Variant]:
                             ("estimators[0].changes=off",), name))
     for m, initial in enumerate(spec.initial_T2, start=1):
         single = {"name": f"NEKF{m}", "type": "NEKF", "initial_T2": initial, "filter": filter_spec,
-                  "backend": spec.backend}
+                  "backend": spec.backend, "changes": spec.changes}
         runs.append(Variant(f"NEKF{m}", f"a single NEKF in the loop, started like {name}.NEKF{m}",
                             (f"estimators={_flow([single])}", *rewire(f"NEKF{m}", {})), f"NEKF{m}"))
     true_T2 = [[0.0, float(scenario.plant.parameters.get(T2_parameter, np.nan))]]
@@ -229,26 +229,29 @@ def _figure8(stem: Path, scenario, plan: list[Variant], results: dict) -> list[P
     spec = scenario.estimators[0]
     reset = {f for r in spec.resets for f in r.filters}
     kept = next((m for m in range(1, len(spec.initial_T2) + 1) if m not in reset), 1)
-    shown = [(plan[0].name, results[plan[0].name], plan[0].estimator, "C3"),
-             (f"NEKF{kept}", results[f"NEKF{kept}"], f"NEKF{kept}", "C0")]
-    if "undetected" in results:  # the same MNEKF without change detection, drawn last (it follows NEKFi)
-        shown.append((f"{plan[0].name} (changes: off)", results["undetected"], plan[0].estimator, "C1"))
+    # the MNEKF drawn over the others, the single NEKF dashed: where the two coincide (a
+    # detecting NEKF follows the changes as the MNEKF does) both stay visible
+    shown = [(f"NEKF{kept}", results[f"NEKF{kept}"], f"NEKF{kept}", "C0", "--")]
+    if "undetected" in results:  # the same MNEKF without change detection
+        shown.append((f"{plan[0].name} (changes: off)", results["undetected"], plan[0].estimator, "C1", "-"))
+    shown.append((plan[0].name, results[plan[0].name], plan[0].estimator, "C3", "-"))
     ideal = results["ideal"].columns
     panels = (("w1", "ω1 [pu]"), ("w2", "ω2 [pu]"), ("ms", "ms [pu]"), ("me", "me [pu]"), ("T2", "T2/T2N [-]"))
     fig, axes = subplots((8, 11), len(panels), 1, sharex=True)
     for ax, (variable, label) in zip(axes, panels):
         if variable == "T2":
             ax.plot(ideal["time"], ideal["T2"] / scenario.T2N, color="0.4", lw=1.0, label="true T2")
-            for name, result, estimator, color in shown:
+            for name, result, estimator, color, style in shown:
                 ax.plot(result.columns["time"], result.columns[f"{estimator}.T2"] / scenario.T2N, color=color,
-                        lw=1.0, label=f"{name} in the loop")
+                        lw=1.0, ls=style, label=f"{name} in the loop")
             mark_changes(ax, _detected_changes(stem.parent / plan[0].name, plan[0].estimator))
         else:
             if variable in ("w1", "w2") and "speed_reference" in ideal:
                 ax.plot(ideal["time"], ideal["speed_reference"], color="0.75", lw=0.8, label="reference")
             ax.plot(ideal["time"], ideal[variable], color="0.4", lw=0.8, ls="--", label="ideal")
-            for name, result, _, color in shown:
-                ax.plot(result.columns["time"], result.columns[variable], color=color, lw=1.0, label=f"{name} loop")
+            for name, result, _, color, style in shown:
+                ax.plot(result.columns["time"], result.columns[variable], color=color, lw=1.0, ls=style,
+                        label=f"{name} loop")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)

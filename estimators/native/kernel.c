@@ -490,7 +490,9 @@ void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_de
                 for (int q = 0; q < 2; q++) {
                     double v[MNEKF_MAX_STATES];
                     memcpy(v, D + q * ns, (size_t)ns * sizeof(double));
-                    for (int c = 0; c < ns; c++) {
+                    /* rows mL.. of F are unit rows (random walks, every discretisation): those
+                     * entries of D stay as they are, exactly what the product gives */
+                    for (int c = 0; c < ML; c++) {
                         double sum = 0.0;
                         for (int k = 0; k < ns; k++) sum += F[AT(c, k)] * v[k];
                         D[q * ns + c] = sum;

@@ -34,6 +34,36 @@ class Detector:
             setattr(self.struct, name, buffer(name, array, array.shape))
 
 
+class NativeSingleDetector:
+    """:class:`~estimators.changes.SingleFilterDetector` in C: ``mnekf_detect`` and
+    ``mnekf_detect_keep`` of one run of one member, on the NEKF's ``x`` and ``P`` in place."""
+
+    def __init__(self, detection, config):
+        self.filter = filter_struct(config)
+        self.detector = Detector(detection, config, 1, 1)
+        self.states = config.states
+        self.record = Record(1, 1, self.states)
+        self._posterior, self._T2 = self.record.arrays["members"][0, 0], self.record.arrays["T2"]
+        self._y, self._u = np.zeros(1), np.zeros(1)
+        self._p_y, self._p_u = buffer("y", self._y, (1,)), buffer("u", self._u, (1,))
+
+    @property
+    def T2_before(self) -> float:
+        return float(self.detector.arrays["T2_before"][0])
+
+    def before_update(self, sample: int, x: np.ndarray, P: np.ndarray, y: float) -> int:
+        self._y[0] = y
+        s = self.states
+        lib.mnekf_detect(self.filter, self.detector.settings, self.detector.struct, 1, 1, sample,
+                         buffer("x", x, (s,)), buffer("P", P, (s, s)), self._p_y)
+        return int(self.detector.detected[0])
+
+    def after_sample(self, u: float, x: np.ndarray, T2: float) -> None:
+        self._u[0], self._posterior[:], self._T2[0] = u, x, T2
+        lib.mnekf_detect_keep(self.filter, self.detector.settings, self.detector.struct, 1, 1, self._p_u,
+                              self.record.struct)
+
+
 class NativeMNEKF:
     """The stepping of an :class:`~estimators.MNEKF` (its settings, its resets) in C."""
 

@@ -14,7 +14,9 @@ n = 1, 3, 6, 12 members, microseconds per sample (median of R repeats after a wa
   FilterPy's best case; and the speed-up of the native step over them;
 - the replay ``MNEKF.run`` batched over 64 runs (µs per run-sample), native;
 - the joint identification (``identify: [T2, Tc]``, six states, zoh) against the T2-only
-  step, both through the public API, native, and their ratio.
+  step, both through the public API, native, and their ratio;
+- the step with change detection (``changes: detect``, the default of the scenarios'
+  estimators) against the step without, both through the public API, native, zoh.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ ROOT = HERE.parents[1]
 sys.path.insert(0, str(HERE.parent))
 from synthetic import T2N, simulate  # noqa: E402
 
-from estimators import MNEKF, FilterConfig  # noqa: E402
+from estimators import MNEKF, ChangeDetection, FilterConfig  # noqa: E402
 from estimators.native.build import COMPILE_ARGS  # noqa: E402
 from estimators.zoh_closed_form import zoh_blocks  # noqa: E402
 
@@ -119,10 +121,18 @@ def joint_figures(u, y, repeats: int, sizes=(1, 3, 6)) -> dict:
                 online_step_us(joint, initial_T2(n), u, y, "native", repeats)) for n in sizes}
 
 
-def online_step_us(config: FilterConfig, initial, u, y, backend: str, repeats: int) -> float:
+def detection_figures(u, y, repeats: int, sizes=(1, 3, 6)) -> dict:
+    """``{n: (µs without, µs with change detection)}`` per ``MNEKF.step`` through the public
+    API, native, zoh (the data converge within a second: the test runs for the rest)."""
+    config = FilterConfig()
+    return {n: (online_step_us(config, initial_T2(n), u, y, "native", repeats),
+                online_step_us(config, initial_T2(n), u, y, "native", repeats, ChangeDetection())) for n in sizes}
+
+
+def online_step_us(config: FilterConfig, initial, u, y, backend: str, repeats: int, changes=None) -> float:
     """µs per ``MNEKF.step`` through the public API (a fresh estimator each repeat)."""
     def online():
-        estimator = MNEKF(config, initial, backend=backend)
+        estimator = MNEKF(config, initial, backend=backend, changes=changes)
         for k in range(len(u)):
             estimator.step(u[k], y[k])
 
@@ -175,6 +185,10 @@ def main() -> None:
     print(f"{'n':>3} {'T2 only':>8} {'T2, Tc':>8} {'ratio':>6}")
     for n, (alone, joint) in joint_figures(u, y, args.repeats).items():
         print(f"{n:>3} {alone:8.2f} {joint:8.2f} {joint / alone:6.2f}")
+    print("\nchange detection (changes: detect), MNEKF.step through the API, native, zoh, µs per sample")
+    print(f"{'n':>3} {'off':>8} {'detect':>8} {'ratio':>6}")
+    for n, (off, on) in detection_figures(u, y, args.repeats).items():
+        print(f"{n:>3} {off:8.2f} {on:8.2f} {on / off:6.2f}")
 
 
 if __name__ == "__main__":

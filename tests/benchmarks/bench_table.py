@@ -52,6 +52,9 @@ def main() -> None:
     for n, (alone, joint) in bench_estimators.joint_figures(u, y, repeats=15).items():
         rows.append((f"`MNEKF.step` with `identify: [T2, Tc]`, n = {n} / the T2-only step",
                      f"{joint:.2f} µs / {alone:.2f} µs", joint / alone, "≤ 2"))
+    for n, (off, on) in bench_estimators.detection_figures(u, y, repeats=15).items():
+        rows.append((f"`MNEKF.step` with `changes: detect`, n = {n} / the step without",
+                     f"{on:.2f} µs / {off:.2f} µs", on / off, ""))
     loop = bench_run_loop.loop_figures()
     rows.append(("test4 loop with the MNEKF / bare fmpy loop (best of 3)", f"{loop['mnekf']:.1f} µs / "
                  f"{loop['bare']:.1f} µs per step", loop["mnekf"] / loop["bare"], "≤ 1.0"))

@@ -1,11 +1,12 @@
 """How change detection does on drives nobody tuned it for: delay, recovery, false alarms.
 
-    python tests/findings/changes.py [--runs N]      # about 5 min for N = 240 on two cores
+    python tests/findings/changes.py [--runs N] [--kind NEKF]   # about 5 min for N = 240 on two cores
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
 estimator (``scenarios/identify_recording.yaml``: an MNEKF started at 6.5, 2 and 0.5 T2N,
-the default settings, ``R`` read off the measurement, ``changes: detect``):
+the default settings, ``R`` read off the measurement, ``changes: detect``; ``--kind`` NEKF: a
+single NEKF started at 2 T2N, MMAE or IMM: the baselines with the MNEKF's members):
 
 - **changes**: true T2 drawn from 0.7-5 T2N, at a time drawn from 5-10 s it jumps by a
   factor drawn log-uniformly from x0.4-x2.5 (bounded to 0.5-6.5 T2N), the state controller
@@ -32,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from estimators import MNEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
+from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
 from synthetic import T2N, drive  # noqa: E402
 
 SEED = 9000
@@ -42,19 +43,24 @@ CONSTANT_PROFILES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "sta
 BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
 
 
-def identify(me: np.ndarray, y: np.ndarray):
+KINDS = {"MNEKF": MNEKF, "MMAE": MMAE, "IMM": IMM}
+
+
+def identify(me: np.ndarray, y: np.ndarray, kind: str):
     config = FilterConfig(R=measurement_noise_variance(y))
-    return MNEKF(config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection()).run(me, y)
+    if kind == "NEKF":
+        return NEKF(config, 2.0 * T2N, changes=ChangeDetection()).run(me, y)
+    return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection()).run(me, y)
 
 
-def with_change(i: int) -> tuple:
+def with_change(i: int, kind: str) -> tuple:
     rng = np.random.default_rng(SEED + i)
     before = rng.uniform(0.7, 5.0)
     after = float(np.clip(before * np.exp(rng.uniform(np.log(0.4), np.log(2.5))), 0.5, 6.5))
     at = float(rng.uniform(5.0, 10.0))
     controller = ("state", "pi")[i % 2]
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
-    r = identify(d.me, y)
+    r = identify(d.me, y, kind)
     time = d.time
     truth = np.where(time < at - 1e-9, before, after) * T2N
     detected = time[r.changes > 0]
@@ -63,20 +69,24 @@ def with_change(i: int) -> tuple:
     return after / before, at, detected[detected >= at], len(early), float(late)
 
 
-def without_change(i: int) -> int:
+def without_change(i: int, kind: str) -> int:
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
-    return int(np.count_nonzero(identify(d.me, y).changes > 0))
+    return int(np.count_nonzero(identify(d.me, y, kind).changes > 0))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=240, help="runs with a change, and as many without")
+    parser.add_argument("--kind", choices=("MNEKF", "NEKF", "MMAE", "IMM"), default="MNEKF",
+                        help="the estimator that detects (default: the template's MNEKF)")
     args = parser.parse_args()
+    kinds = [args.kind] * args.runs
     with ProcessPoolExecutor(2) as pool:
-        changed = list(pool.map(with_change, range(args.runs)))
-        alarms = list(pool.map(without_change, range(args.runs)))
+        changed = list(pool.map(with_change, range(args.runs), kinds))
+        alarms = list(pool.map(without_change, range(args.runs), kinds))
+    print(f"{args.kind}:")
     print("| change of T2 | runs | detected | delay median / largest | largest error from 2.5 s after "
           "| within 5 % from 2.5 s after |")
     print("|---|---|---|---|---|---|")
