@@ -97,6 +97,17 @@ def test_a_small_change_is_followed_and_never_detected_early(tmp_path, jump):
         assert at <= change["time"] <= at + 2.5
 
 
+def test_a_small_change_late_in_the_run_is_still_being_followed_and_said_so(tmp_path):
+    """x1.1 at 10 s of 16 s: too small to be detected, followed through the random walk of
+    1/T2; at the end the fused T2 still drifts towards the new value, and its band says where
+    it is, not where it goes: not trusted yet."""
+    log = log_with_a_jump(tmp_path / "log.csv", "state", 1.0, 1.1, 10.0)
+    result, identification = template_run(tmp_path, log)
+    assert identification["changes"]["MNEKF"] == [] and identification["trusted"] is False
+    drifting = [w for w in identification["warnings"] if "still drifts" in w]
+    assert len(drifting) == 1 and "record longer" in drifting[0] and drifting[0] in result.problems
+
+
 def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_misfit(tmp_path):
     """The same recording with ``changes: off``: the members follow the change only through
     the random walk of 1/T2, tens of percent off 2.5 s after it -- and the run does not

@@ -11,7 +11,11 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   but it is the T2 that best excuses the wrong model: it can be off by half;
 
 - **not settled**: over the last ``SETTLING_WINDOW`` seconds (at most the last fifth of the
-  run) the fused T2 still spans more than ``SETTLED_SPAN`` of its final value;
+  run) the fused T2 still spans more than ``SETTLED_SPAN`` of its final value, or its trend
+  there (a straight line fitted through it, its rise over the window) exceeds ``DRIFT``
+  standard deviations of it: a converged estimate wanders within its band, one still following a change (a
+  change of the load too small to be detected is followed through the random walk of 1/T2)
+  drifts, and its band describes where it is, not where it is going;
 - **members disagree**: a member's final T2 differs from the fused one by more than
   ``MEMBER_SPREAD``. Members that all saw the same data and still disagree have not
   converged, whatever their fusion says;
@@ -50,6 +54,14 @@ from estimators.consistency import WINDOW
 
 SETTLING_WINDOW = 2.0  # s
 SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
+# the trend of the fused T2 over the window in standard deviations of its band: a straight
+# line through it that rises or falls by more than one sigma there is no wandering within the
+# band. On the 240 constant-T2 runs of tests/findings/changes.py (16 s) the largest is 0.3
+# sigma, on the 250 runs of tests/test_band_calibration.py (6 s, still converging) 0.8; of
+# the 240 runs with a change, the two trusted at the end with their error outside the band
+# (changes too small to be detected) drift by 1.9 sigma (x1.11 6 s before the end: -3.1 %
+# against +/-1.5 %; said) and 0.6 sigma (x0.93 11 s before: +1.47 % against +/-1.44 %; not)
+DRIFT = 1.0
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
 UNCERTAIN = 0.10  # 2 sigma / T2 at the end
 # the variance of 1/T2 at the end below this fraction of its P0 in at least one member: the
@@ -180,9 +192,15 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         result.estimates[estimator.name] = {"T2": final, "T2_std": std, **_given_shaft(estimator, final)}
         found = result.warnings
         span = (fused[tail].max() - fused[tail].min()) / final
+        drift = _trend(time[tail], fused[tail]) * window / final
         if span > SETTLED_SPAN:
             found.append(f"{estimator.name}: T2 has not settled, it still moved by {100 * span:.1f} % of its final value "
                          f"over the last {window:g} s: the identification is not to be trusted yet")
+        elif std is not None and drift > DRIFT * std / final:
+            found.append(f"{estimator.name}: T2 has not settled, it still drifts by {100 * drift:.1f} % over the last "
+                         f"{window:g} s, more than {DRIFT:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
+                         "it is still following a change (of the load, too small to be detected?), and the "
+                         "identification is not to be trusted yet; record longer")
         members = [label for label in estimator.labels if label != estimator.name and label in T2]
         spread = {label: T2[label][-1] / final - 1 for label in members}
         worst = max(spread, key=lambda label: abs(spread[label]), default=None)
@@ -205,6 +223,14 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
             result.changes[estimator.name] = changes_found(estimator.change_chains(), time, fused)
             _change_check(estimator, float(time[-1]), found)
     return result
+
+
+def _trend(time: np.ndarray, values: np.ndarray) -> float:
+    """The magnitude of the least-squares slope of ``values`` over ``time`` (0 for fewer than
+    three samples)."""
+    if len(time) < 3:
+        return 0.0
+    return abs(float(np.polyfit(time - time[-1], values, 1)[0]))
 
 
 def _change_check(estimator, end: float, found: list[str]) -> None:
