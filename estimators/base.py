@@ -79,9 +79,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
                  initial_Tc=None, changes: ChangeDetection | None = None):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
-        if changes is not None and not isinstance(changes, ChangeDetection):
-            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
-        self.change_detection = changes
+        self._use_detection(changes)
         if not isinstance(name, str) or not name:
             raise EstimatorConfigError("name", "a non-empty string", name)
         self.config = config

@@ -326,6 +326,12 @@ class ChangeRecord:
 
     change_detection: ChangeDetection | None = None
 
+    def _use_detection(self, changes) -> None:
+        """Set :attr:`change_detection` from the estimator's ``changes`` argument."""
+        if changes is not None and not isinstance(changes, ChangeDetection):
+            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
+        self.change_detection = changes
+
     def _forget_changes(self) -> None:
         self.changes: list[Change] = []  # detected online
         self.detection_stopped: float | None = None  # when a misfit stopped the detection (s)

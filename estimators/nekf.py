@@ -51,9 +51,7 @@ class NEKF(ChangeRecord, Reporting):
                  backend: str = "auto", initial_Tc: float | None = None, changes: ChangeDetection | None = None):
         if not isinstance(config, FilterConfig):
             raise EstimatorConfigError("config", "a FilterConfig", config)
-        if changes is not None and not isinstance(changes, ChangeDetection):
-            raise EstimatorConfigError("changes", "a ChangeDetection(...) or None", changes)
-        self.change_detection = changes
+        self._use_detection(changes)
         if (initial_T2 is None) == (initial_state is None):
             raise EstimatorConfigError("initial_T2", "either initial_T2 or initial_state", (initial_T2, initial_state))
         self.config = config
