@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -224,3 +226,21 @@ def test_check_reports_what_the_run_refuses_at_the_same_key(tmp_path):
         assert run.returncode == 2 and check.returncode == 1, (what, run.stderr, check.stdout)
         run_line = run.stderr.strip().removeprefix("cosim run: error: ")
         assert key in run_line and check.stdout.strip().splitlines() == [run_line], (what, run_line, check.stdout)
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind (CI installs it)")
+def test_a_pythonfmu_fmu_leaves_nothing_to_free_twice_at_exit(vendor_fmu):
+    """PythonFMU's export library resets its static interpreter state once more at process exit,
+    after the static's destructor ran (``cosim.fmi.cosimulation.release_embedded_python``):
+    on some heaps the process then aborts after a complete run. Under valgrind, opening and
+    closing the FMU must leave no invalid access by the FMU's own binary at exit."""
+    code = ("import sys; from pathlib import Path; from cosim.fmi.cosimulation import FmuRuntime; "
+            "FmuRuntime(Path(sys.argv[1])).close()")
+    completed = subprocess.run(["valgrind", "--error-limit=no", sys.executable, "-c", code, str(vendor_fmu)],
+                               capture_output=True, text=True, env=dict(os.environ, PYTHONMALLOC="malloc"))
+    assert completed.returncode == 0, completed.stderr[-2000:]
+    lines = [re.sub(r"^==\d+== ?", "", line) for line in completed.stderr.splitlines() if line.startswith("==")]
+    errors = "\n".join(lines).split("\n\n")  # valgrind separates its reports by an empty line
+    by_the_fmu = [error for error in errors if error.startswith("Invalid") and "VendorTwoInertia.so" in error]
+    assert "ERROR SUMMARY" in completed.stderr  # valgrind ran to the end
+    assert not by_the_fmu, "\n\n".join(by_the_fmu)[:2000]

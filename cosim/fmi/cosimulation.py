@@ -34,6 +34,27 @@ def _needed_to_run(name: str) -> bool:
     return not name.startswith(("sources/", "documentation/"))
 
 
+def release_embedded_python(library) -> None:
+    """Let an FMU built by PythonFMU drop its interpreter state now, not at process exit.
+
+    PythonFMU's export library (up to 0.7 at least) keeps a static ``std::shared_ptr`` to
+    its interpreter state and resets it again in an ``__attribute__((destructor))``
+    function. Its C++ symbols make the library unloadable on glibc (``dlclose`` does
+    nothing), so both run at process exit: the static's destructor first, then the reset
+    of the destroyed pointer, which releases the freed block a second time. The process
+    then aborts ("corrupted double-linked list", status -6) after a run that wrote all its
+    results, depending on the heap's history. Calling the library's exported
+    ``finalizePythonInterpreter`` while it is alive drops the global reference (the live
+    instance keeps its own until ``fmi2FreeInstance``) and leaves nothing to release twice;
+    the next instance of the same FMU creates the state anew. Other FMUs do not export it.
+    """
+    finalize = getattr(library, "finalizePythonInterpreter", None)  # ctypes: None if not exported
+    if finalize is not None:
+        finalize.restype = None
+        finalize.argtypes = []
+        finalize()
+
+
 class FmuRuntime:
     """An instantiated, initialised co-simulation FMU with name-resolved access."""
 
@@ -286,6 +307,7 @@ class FmuRuntime:
                 self._slave.terminate()
             except Exception:
                 pass  # an FMU in its error state may refuse; freeing it is still right
+            release_embedded_python(self._slave.dll)
             try:
                 self._slave.freeInstance()
             except Exception:
