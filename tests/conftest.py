@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 
 import pytest
@@ -39,20 +37,11 @@ def drive_fmu() -> Path:
 
 
 def pytest_unconfigure(config):
-    """End the test process without running C exit handlers once a pythonfmu FMU was loaded.
+    """Before the test process exits, let every PythonFMU library it loaded drop its static
+    interpreter state, as ``cosim`` does when it frees such an FMU
+    (``cosim.fmi.cosimulation.release_embedded_python``): the tests also drive PythonFMU
+    FMUs through fmpy directly, and without this glibc's exit releases a freed block a
+    second time, which on some heaps aborts the process after every test has passed."""
+    from fmu_support import release_loaded_pythonfmu
 
-    pythonfmu 0.7.0's library destructor (finalizePythonInterpreter) reads its interpreter
-    state after a C++ static destructor freed it (valgrind: an invalid read inside a freed
-    block, at exit); after many instantiations in one process this intermittently aborts
-    the process at exit with "corrupted double-linked list", after every test has passed
-    and reported. It is pythonfmu's, at exit only; the documentation says so. Python's own
-    shutdown has run by now; only the C exit handlers are skipped.
-    """
-    if "pythonfmu" in sys.modules:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(int(getattr(config, "_mnekf_exitstatus", 0)))
-
-
-def pytest_sessionfinish(session, exitstatus):
-    session.config._mnekf_exitstatus = exitstatus
+    release_loaded_pythonfmu()

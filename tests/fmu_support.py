@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import os
 import shutil
 import tempfile
 from ctypes import byref
@@ -87,3 +89,32 @@ def run_drive(
 def temporary_copy(path: Path) -> Path:
     directory = Path(tempfile.mkdtemp())
     return Path(shutil.copy(path, directory / path.name))
+
+
+def loaded_libraries() -> list[str]:
+    """The name of every shared object loaded in this process, as it was given to ``dlopen``
+    (glibc's ``dl_iterate_phdr``; ``dl_phdr_info`` begins with ``dlpi_addr``, ``dlpi_name``)."""
+    class Info(ctypes.Structure):
+        _fields_ = [("addr", ctypes.c_void_p), ("name", ctypes.c_char_p)]
+
+    names: list[str] = []
+
+    def collect(info, size, data) -> int:
+        names.append((info.contents.name or b"").decode(errors="replace"))
+        return 0
+
+    visit = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(Info), ctypes.c_size_t, ctypes.c_void_p)(collect)
+    ctypes.CDLL(None).dl_iterate_phdr(visit, None)
+    return [name for name in names if name]
+
+
+def release_loaded_pythonfmu() -> None:
+    """:func:`cosim.fmi.cosimulation.release_embedded_python` for every library loaded here."""
+    from cosim.fmi.cosimulation import release_embedded_python
+
+    for name in loaded_libraries():
+        try:  # already loaded: RTLD_NOLOAD finds it by the name dlopen was given, file deleted or not
+            library = ctypes.CDLL(name, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        except OSError:
+            continue
+        release_embedded_python(library)
