@@ -201,7 +201,7 @@ def test_identified_after_is_the_start_of_the_last_stretch_within_the_band():
     assert identified_after(time, np.r_[T2[:-1], 1.2], truth, 0.0, 1.0) is None
 
 
-def test_the_unannounced_variant_finds_T2_again_after_a_decrease_and_the_loop_keeps_up(tmp_path):
+def test_the_unannounced_variant_finds_T2_again_after_a_decrease_and_the_loop_keeps_up(tmp_path, capsys):
     """scenarios/adaptive_unannounced.yaml: T2 falls from 4 to 1.5 T2N at 3 s and rises to
     3.5 T2N at 9 s, no resets. With detection the fused T2 is within 5 % of the truth 2.5 s
     after the decrease and stays so until the increase; the loop's load-speed error from the
@@ -224,3 +224,11 @@ def test_the_unannounced_variant_finds_T2_again_after_a_decrease_and_the_loop_ke
     changes = json.loads((tmp_path / "MNEKF" / "run.json").read_text())["identification"]["changes"]["MNEKF"]
     assert [c["confirmed"] for c in changes] == [True, True]
     assert 3.0 <= changes[0]["time"] <= 5.5 and 9.0 <= changes[1]["time"] <= 11.5
+    # the verdicts: with detection the run is trusted; without, it says why not, and each
+    # warning names its variant (both variants' estimators are called MNEKF)
+    verdict = {run: json.loads((tmp_path / run / "run.json").read_text())["identification"]
+               for run in ("MNEKF", "undetected")}
+    assert verdict["MNEKF"]["trusted"] is True and verdict["undetected"]["trusted"] is False
+    warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning: ")]
+    assert all(line.split(": ")[1] in runs for line in warned), warned
+    assert any(line.startswith("warning: undetected: MNEKF: ") for line in warned), warned

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -140,8 +141,9 @@ def run_adaptive(path: Path, out: Path) -> dict:
             raise RuntimeError(f"variant {variant.name}: {error}") from None
         if not result.complete:
             raise RuntimeError(f"variant {variant.name} stopped early: {result.stop.message}")
-        result.warn()
-        print(f"{variant.name}: {variant.what}: {result.summary().splitlines()[-1]}")
+        print(f"{variant.name}: {variant.what}: {result.summary().splitlines()[-1]}", flush=True)
+        for problem in result.problems:  # named by the variant: every variant's estimator may be called MNEKF
+            print(f"warning: {variant.name}: {problem}", file=sys.stderr, flush=True)
         results[variant.name] = result
     summary = _summary(scenario, plan, results)
     _write(out, summary)
