@@ -11,9 +11,11 @@ trusts its identification, computed as ``cosim.run.trust`` computes them.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from cosim.run.trust import band_std, identify
+from cosim.run.trust import Identification, band_std, identify
 from estimators import MNEKF, FilterConfig, measurement_noise_variance
 from synthetic import T2N, TC, drive
 
@@ -46,23 +48,43 @@ def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
     data, measured = drive(T2, 6.0, 1e-3, seed + i, controller, profile, Tc)
     config = FilterConfig(R=measurement_noise_variance(measured), identify=identified)
     estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
-    recorded = np.zeros((len(measured), len(estimator.columns)))
-    out = np.zeros(len(estimator.columns))
-    write_row = estimator.row_writer(out)
-    for k in range(len(measured)):
-        write_row(data.me[k], measured[k])
-        recorded[k] = out
-    column = {name: j for j, name in enumerate(estimator.columns)}
-    weights = {label: out[column[f"{label}.weight"]] for label in estimator.member_labels}
+    online = judged_online(estimator, data.time, data.me, measured)
+    out, weights = online.recorded[-1], online.weights
     T2_std = band_std("T2", joint, estimator.member_T2_std(), list(weights.values()))
     row[:2] = out[4] / T2 - 1, T2_std / out[4]
     if joint:
         Tc_std = band_std("Tc", joint, estimator.member_Tc_std(), list(weights.values()))
         row[2:4] = out[5] / Tc - 1, Tc_std / out[5]
-    trajectories = {label: recorded[:, column[f"{label}.T2"]] for label in estimator.labels}
-    verdict = identify(data.time, trajectories, weights, [estimator], {estimator.name: out[5]} if joint else None)
-    row[4] = float(not verdict.warnings)
+    row[4] = float(not online.verdict.warnings)
     return row
+
+
+@dataclass(frozen=True)
+class OnlineRun:
+    """An estimator stepped over a recording: its columns per sample (``recorded``, ``column``
+    the index of each name), the members' final weights and the end-of-run verdict."""
+
+    recorded: np.ndarray
+    column: dict
+    weights: dict
+    verdict: Identification
+
+
+def judged_online(estimator, time: np.ndarray, me: np.ndarray, measured: np.ndarray) -> OnlineRun:
+    """Step ``estimator`` online over the recording, as ``cosim run`` steps it (its row
+    writer, sample by sample), and judge the run as ``cosim.run.trust`` does (the final
+    fused Tc passed on where the estimator identifies the shaft)."""
+    out = np.zeros(len(estimator.columns))
+    recorded = np.zeros((len(measured), len(out)))
+    write_row = estimator.row_writer(out)
+    for k in range(len(measured)):
+        write_row(me[k], measured[k])
+        recorded[k] = out
+    column = {name: j for j, name in enumerate(estimator.columns)}
+    weights = {label: out[column[f"{label}.weight"]] for label in estimator.member_labels}
+    trajectories = {label: recorded[:, column[f"{label}.T2"]] for label in estimator.labels}
+    Tc = {estimator.name: out[column[f"{estimator.name}.Tc"]]} if f"{estimator.name}.Tc" in column else None
+    return OnlineRun(recorded, column, weights, identify(time, trajectories, weights, [estimator], Tc))
 
 
 def coverage(errors: np.ndarray, std: np.ndarray) -> float:

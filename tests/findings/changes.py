@@ -15,9 +15,12 @@ single NEKF started at 2 T2N, MMAE or IMM: the baselines with the MNEKF's member
   tables (reversals and trapezoid under the state controller, staircase and trapezoid under
   the PI), 16 s, for the false alarms.
 
-Printed: a table by the size of the change (detected, the delay's median and largest, T2's
-largest error from 2.5 s after the change to the end, and the runs within 5 % there), and
-the false alarms per hour of the runs without a change. Findings, not tests:
+Printed: a table by the size of the change (T2's largest error from 0.7 s to the change, the
+first convergence; detected, the delay's median and largest; T2's largest error from 2.5 s
+after the change to the end, the runs within 5 % there; the verdict at the end as ``cosim
+run`` gives it: the runs trusted, and of those the runs whose final error lies inside the
+reported 2σ band), and the false alarms per hour of the runs without a change. Findings,
+not tests:
 ``tests/test_change_detection.py`` asserts what must hold.
 """
 
@@ -35,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
 from synthetic import T2N, drive  # noqa: E402
+from calibration import coverage, judged_online  # noqa: E402
 
 SEED = 9000
 DURATION, NOISE = 16.0, 1e-3
@@ -46,34 +50,44 @@ BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
 KINDS = {"MNEKF": MNEKF, "MMAE": MMAE, "IMM": IMM}
 
 
-def identify(me: np.ndarray, y: np.ndarray, kind: str):
+def estimator_for(y: np.ndarray, kind: str):
     config = FilterConfig(R=measurement_noise_variance(y))
     if kind == "NEKF":
-        return NEKF(config, 2.0 * T2N, changes=ChangeDetection()).run(me, y)
-    return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection()).run(me, y)
+        return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
+    return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
 
 
 def with_change(i: int, kind: str) -> tuple:
+    """Stepped online as ``cosim run`` steps it and judged at the end as it judges
+    (``cosim.run.trust``): the factor, the change's time, the detections after it, the
+    detections before it, T2's largest error from 2.5 s after it, whether the run trusts its
+    identification, whether its final T2 lies inside the 2σ band it reports, and T2's largest
+    error from 0.7 s to the change."""
     rng = np.random.default_rng(SEED + i)
     before = rng.uniform(0.7, 5.0)
     after = float(np.clip(before * np.exp(rng.uniform(np.log(0.4), np.log(2.5))), 0.5, 6.5))
     at = float(rng.uniform(5.0, 10.0))
     controller = ("state", "pi")[i % 2]
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
-    r = identify(d.me, y, kind)
-    time = d.time
+    estimator = estimator_for(y, kind)
+    online = judged_online(estimator, d.time, d.me, y)
+    time, name = d.time, estimator.name
+    T2 = online.recorded[:, online.column[f"{name}.T2"]]
     truth = np.where(time < at - 1e-9, before, after) * T2N
-    detected = time[r.changes > 0]
-    late = np.abs(r.T2[time >= at + 2.5] / truth[time >= at + 2.5] - 1).max()
-    early = detected[detected < at]
-    return after / before, at, detected[detected >= at], len(early), float(late)
+    detected = time[online.recorded[:, online.column[f"{name}.change"]] > 0]
+    error = np.abs(T2 / truth - 1)
+    early_error, late = error[(time >= 0.7) & (time < at)].max(), error[time >= at + 2.5].max()
+    final, std = online.verdict.estimates[name]["T2"], online.verdict.estimates[name]["T2_std"]
+    inside = std is not None and coverage(np.array([final / (after * T2N) - 1]), np.array([std / final])) == 1.0
+    return (after / before, at, detected[detected >= at], int(np.sum(detected < at)), float(late),
+            not online.verdict.warnings, inside, float(early_error))
 
 
 def without_change(i: int, kind: str) -> int:
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
-    return int(np.count_nonzero(identify(d.me, y, kind).changes > 0))
+    return int(np.count_nonzero(estimator_for(y, kind).run(d.me, y).changes > 0))
 
 
 def main() -> None:
@@ -87,9 +101,9 @@ def main() -> None:
         changed = list(pool.map(with_change, range(args.runs), kinds))
         alarms = list(pool.map(without_change, range(args.runs), kinds))
     print(f"{args.kind}:")
-    print("| change of T2 | runs | detected | delay median / largest | largest error from 2.5 s after "
-          "| within 5 % from 2.5 s after |")
-    print("|---|---|---|---|---|---|")
+    print("| change of T2 | runs | worst error, 0.7 s to the change | detected | delay median / largest "
+          "| worst error from 2.5 s after | within 5 % there | trusted at the end | band holds |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for lo, hi in BINS:
         rows = [c for c in changed if lo <= c[0] < hi]
         if not rows:
@@ -97,8 +111,15 @@ def main() -> None:
         hits = [c for c in rows if len(c[2])]
         delays = [c[2][0] - c[1] for c in hits]
         delay = f"{np.median(delays):.2f} / {max(delays):.2f} s" if delays else "-"
-        print(f"| x{lo:g} to x{hi:g} | {len(rows)} | {len(hits)} | {delay} | {100 * max(c[4] for c in rows):.1f} % | "
-              f"{sum(c[4] <= 0.05 for c in rows)} |")
+        trusted = [c for c in rows if c[5]]
+        print(f"| x{lo:g} to x{hi:g} | {len(rows)} | {100 * max(c[7] for c in rows):.1f} % | {len(hits)} | {delay} | "
+              f"{100 * max(c[4] for c in rows):.1f} % | "
+              f"{sum(c[4] <= 0.05 for c in rows)} | {len(trusted)} | {sum(c[6] for c in trusted)} |")
+    trusted = [c for c in changed if c[5]]
+    print(f"| all | {len(changed)} | {100 * max(c[7] for c in changed):.1f} % ({sum(c[7] <= 0.02 for c in changed)} "
+          f"within 2 %) | {sum(len(c[2]) > 0 for c in changed)} | | "
+          f"{100 * max(c[4] for c in changed):.1f} % | {sum(c[4] <= 0.05 for c in changed)} "
+          f"| {len(trusted)} | {sum(c[6] for c in trusted)} ({100 * np.mean([c[6] for c in trusted]):.1f} %) |")
     early = sum(c[3] for c in changed)
     hours = args.runs * DURATION / 3600
     print()
