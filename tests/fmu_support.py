@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import os
 import shutil
+import sys
 import tempfile
 from ctypes import byref
 from pathlib import Path
@@ -93,7 +94,11 @@ def temporary_copy(path: Path) -> Path:
 
 def loaded_libraries() -> list[str]:
     """The name of every shared object loaded in this process, as it was given to ``dlopen``
-    (glibc's ``dl_iterate_phdr``; ``dl_phdr_info`` begins with ``dlpi_addr``, ``dlpi_name``)."""
+    (glibc's ``dl_iterate_phdr``; ``dl_phdr_info`` begins with ``dlpi_addr``, ``dlpi_name``);
+    empty where there is no such function (the double release is glibc's exit order)."""
+    if not sys.platform.startswith("linux"):
+        return []
+
     class Info(ctypes.Structure):
         _fields_ = [("addr", ctypes.c_void_p), ("name", ctypes.c_char_p)]
 
