@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from cosim.export import interop  # noqa: E402
+from fmu_support import release_loaded_pythonfmu  # noqa: E402
 
 TEST4 = ROOT / "scenarios" / "test4.yaml"
 STEP = ROOT / "scenarios" / "export_step.yaml"
@@ -101,8 +102,6 @@ def kept_per_instantiation(path: Path) -> float:
 
 
 def main() -> None:
-    import os
-
     from cosim.export import export_estimator
     from cosim.export.ssp import export_ssp
     from cosim.scenario import load_scenario
@@ -140,8 +139,7 @@ def main() -> None:
     print("memory kept per instantiation (1000 instantiate / step / free cycles, library loaded)")
     for kind in ("native", "python"):
         print(f"  {kind} estimator FMU {kept_per_instantiation(fmus[kind]):10.0f} B")
-    sys.stdout.flush()
-    os._exit(0)  # pythonfmu's library destructor misbehaves at exit (see tests/conftest.py)
+    release_loaded_pythonfmu()  # PythonFMU's double release at exit (cosim.fmi.cosimulation.release_embedded_python)
 
 
 if __name__ == "__main__":
