@@ -7,20 +7,13 @@ import os
 import shutil
 import sys
 import tempfile
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.logging import addLoggerProxy
-from fmpy import calloc, free
+from fmpy.fmi2 import FMU2Slave
+
+from cosim.fmi.fmu_logging import callbacks2, forget
 
 
 class LoggedFMU:
@@ -33,15 +26,9 @@ class LoggedFMU:
         self.directory = extract(str(path))
         self.messages: list[tuple[int, str]] = []
 
-        def logger(env, name, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self._logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self.callbacks))
+        # the process's one logger (a ctypes logger of our own would be fmpy's proxy target
+        # after this object is gone: cosim.fmi.fmu_logging says why that crashes)
+        self.callbacks = callbacks2(id(self), lambda status, text: self.messages.append((status, text)), proxy=True)
 
     def slave(self, name: str = "instance") -> FMU2Slave:
         slave = FMU2Slave(
@@ -54,6 +41,7 @@ class LoggedFMU:
         return slave
 
     def close(self) -> None:
+        forget(id(self))
         shutil.rmtree(self.directory, ignore_errors=True)
 
 

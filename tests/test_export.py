@@ -21,8 +21,12 @@ from fmpy.validation import validate_fmu
 
 from conftest import ROOT
 from cosim.export import interop
+from cosim.fmi.fmu_logging import callbacks2, forget
 from fmu_support import LoggedFMU
 from scenario_support import cosim
+
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("export")
 
 TEST4 = ROOT / "scenarios" / "test4.yaml"
 STEP = ROOT / "scenarios" / "export_step.yaml"
@@ -73,22 +77,9 @@ class Stepper:
         self.fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=self.directory, instanceName=name,
                              modelIdentifier=self.description.coSimulation.modelIdentifier)
         callbacks = None
-        if log is not None:
-            from ctypes import byref
-
-            from fmpy import calloc, free
-            from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-            from fmpy.logging import addLoggerProxy
-
-            self._logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message:
-                                                  log.append(message.decode()))
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = self._logger
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(callbacks))
-            self._callbacks = callbacks
+        if log is not None:  # through the process's one logger (cosim.fmi.fmu_logging says why)
+            callbacks = self._callbacks = callbacks2(id(self), lambda status, text: log.append(text),
+                                                  proxy=True)
         self.fmu.instantiate(callbacks=callbacks)
         if log is not None:  # pythonfmu forwards messages, errors included, only with debug logging on
             self.fmu.setDebugLogging(True, [])
@@ -107,6 +98,7 @@ class Stepper:
     def close(self) -> None:
         self.fmu.terminate()
         self.fmu.freeInstance()
+        forget(id(self))
         shutil.rmtree(self.directory, ignore_errors=True)
 
 

@@ -308,3 +308,42 @@ def test_each_fmu_keeps_its_own_log_messages_with_several_open(project_root):
     finally:
         plant.close()
         controller.close()
+
+
+def test_a_freed_fmus_logger_leaves_no_dangling_target_for_the_next(project_root, tmp_path):
+    """fmpy's logger proxy calls the logger registered last, process-wide. Our runtimes and the
+    tests' helpers all register one logger that lives as long as the process: after they are
+    closed and collected, an FMU with fmpy's default (proxied) callbacks still logs safely.
+    A helper with a ctypes logger of its own crashed here (segmentation fault) at the first
+    message after it was collected; a subprocess, so that a crash is a failure, not the end."""
+    import subprocess
+    import sys
+
+    fmu = project_root / "fmus" / "TwoMassDrive.fmu"
+    script = f"""
+import gc, sys
+sys.path.insert(0, {str(project_root / "tests")!r})
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from cosim.fmi import FmuRuntime
+from fmu_support import LoggedFMU
+
+FmuRuntime({str(fmu)!r}, "runtime").close()
+helper = LoggedFMU({str(fmu)!r})  # registered last: the proxy's target, if it had its own
+helper.slave("helper").freeInstance()
+helper.close()
+del helper
+gc.collect()
+description = read_model_description({str(fmu)!r})
+slave = FMU2Slave(guid=description.guid, unzipDirectory=extract({str(fmu)!r}, {str(tmp_path / "fmu")!r}),
+                  modelIdentifier=description.coSimulation.modelIdentifier, instanceName="after")
+slave.instantiate(loggingOn=True)  # fmpy's default callbacks: through its proxy
+slave.setupExperiment(startTime=0.0)
+slave.enterInitializationMode()
+slave.exitInitializationMode()  # logs
+slave.terminate()
+slave.freeInstance()
+print("done")
+"""
+    completed = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
+    assert completed.returncode == 0 and "done" in completed.stdout, completed.stderr[-2000:]

@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import math
 import shutil
-from ctypes import byref
 from pathlib import Path
 
 from . import fmu_logging
 from .fmu_file import PlantError, probe_binary, read_description
-from .fmu_logging import LOGS, dispatcher, instantiate2
+from .fmu_logging import callbacks2, forget, instantiate2
 from .variables import ACCESSORS, VariableTable, to_fmu
 
 
@@ -133,19 +132,9 @@ class FmuRuntime:
                 self._slave = self._instance3(common, log3)
                 self._get, self._set = self._slave.getFloat64, self._slave.setFloat64
             else:
-                from fmpy import calloc, free
-                from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions
-                from fmpy.logging import addLoggerProxy
-
                 self._environment = id(self)
-                LOGS[self._environment] = self.log
-                self._callbacks = fmi2CallbackFunctions()
-                self._callbacks.logger = dispatcher()
-                self._callbacks.componentEnvironment = self._environment
-                self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-                self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-                if fmu_logging.LOGGER_PROXY:
-                    addLoggerProxy(byref(self._callbacks))
+                self._callbacks = callbacks2(self._environment, lambda status, text, log=self.log: log.append(text),
+                                             proxy=fmu_logging.LOGGER_PROXY)
                 self._slave = self._instance2(common)
                 self._get, self._set = self._slave.getReal, self._slave.setReal
         except PlantError:
@@ -313,7 +302,7 @@ class FmuRuntime:
             except Exception:
                 pass
             self._slave = None
-        LOGS.pop(getattr(self, "_environment", None), None)
+        forget(getattr(self, "_environment", None))
         shutil.rmtree(self._directory, ignore_errors=True)
 
 
