@@ -14,6 +14,9 @@ from cosim.run import run_scenario
 from cosim.studies.adaptive import identified_after, run_adaptive
 from fmu_support import LoggedFMU
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("adaptive")
+
 SCENARIO = ROOT / "scenarios" / "adaptive.yaml"
 CONTROLLER = ROOT / "fmus" / "AdaptiveController.fmu"
 T1, TC, OMEGA0, XI = 0.203, 0.0026, 40.0, 0.7

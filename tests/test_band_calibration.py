@@ -20,11 +20,16 @@ SEED = 7000  # not the calibration study's 5000
 pytestmark = pytest.mark.statistical
 
 
+# the tests of the 200 joint runs share them: one worker runs them all (pytest-xdist)
+JOINT_RUNS = pytest.mark.xdist_group("band_calibration")
+
+
 @pytest.fixture(scope="module")
 def joint_runs():
     return study(200, SEED, joint=True)
 
 
+@JOINT_RUNS
 @pytest.mark.parametrize("parameter, columns", [("T2", (0, 1)), ("Tc", (2, 3))])
 def test_with_the_shaft_identified_the_band_holds_90_to_98_percent_of_the_trusted_runs(joint_runs, parameter,
                                                                                          columns):
@@ -34,6 +39,7 @@ def test_with_the_shaft_identified_the_band_holds_90_to_98_percent_of_the_truste
     assert 0.90 <= coverage(errors, std) <= 0.98
 
 
+@JOINT_RUNS
 def test_a_run_far_off_is_never_trusted(joint_runs):
     """Never confidently wrong: a trusted run is within the trust check's own limit of its
     band (``UNCERTAIN``, 10 %) of the truth; the runs where a member was lost to a soft-shaft

@@ -13,6 +13,9 @@ import pytest
 from conftest import MODELICA, ROOT
 from scenario_support import cosim
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("c_sources")
+
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wvla", "-Werror", "-pedantic-errors"]
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler on PATH (CI installs gcc)")

@@ -16,6 +16,9 @@ from cosim.studies.claims_search import PAPER, distance, search
 from cosim.studies.sweep import run_sweep
 from scenario_support import write
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("claims")
+
 BASE = ROOT / "scenarios" / "paper" / "claims_base.yaml"
 GRID = ROOT / "scenarios" / "claims72.yaml"
 

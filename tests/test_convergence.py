@@ -22,7 +22,7 @@ NOISE = 0.002  # the speed noise of the data; the filters' R is its variance
 def settling_time(T2: np.ndarray, true: float, tolerance: float = 0.05) -> float:
     """The first time after which the estimate stays within ``tolerance`` of ``true``."""
     outside = np.flatnonzero(np.abs(T2 / true - 1) > tolerance)
-    return 0.0 if outside.size == 0 else (outside[-1] + 1) * 0.005
+    return 0.0 if outside.size == 0 else float(outside[-1] + 1) * 0.005
 
 
 @pytest.fixture(scope="module")

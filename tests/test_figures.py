@@ -9,6 +9,9 @@ from conftest import ROOT
 from cosim.run import run_scenario
 from cosim.run.plots import SETTLING_MIN_S, draw_figure3, draw_figure4
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("figures")
+
 
 @pytest.fixture(scope="module")
 def test4(tmp_path_factory):

@@ -23,6 +23,9 @@ from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, FilterDivergedError
 from conftest import ROOT, T2N, hiding
 from numerics import assert_agree, derived_bounds, scale_error
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("native")
+
 FIELDS = ("x", "T2", "members", "P_diag", "weights", "scores", "innovations")
 
 

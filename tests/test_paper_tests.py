@@ -24,6 +24,9 @@ import numpy as np
 from cosim.run import run_scenario
 from cosim.studies.paper import TESTS, claims, scenario_file
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("paper_tests")
+
 TABLES = {"identification": ROOT / "tests" / "data" / "paper_claims.json",
           "slow": ROOT / "tests" / "data" / "paper_claims_slow.json"}
 

@@ -21,6 +21,9 @@ from cosim.export import interop
 from scenario_support import cosim
 from test_export import Stepper
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("system_fmu")
+
 TEST4 = ROOT / "scenarios" / "test4.yaml"
 # the container holds one plant FMU and the estimator FMU: test 4 on the one-FMU drive
 ONE_FMU = ROOT / "scenarios" / "paper" / "test4_slow.yaml"

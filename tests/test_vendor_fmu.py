@@ -18,6 +18,9 @@ import pytest
 from conftest import ROOT
 from scenario_support import cosim, write
 
+# the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
+pytestmark = pytest.mark.xdist_group("vendor_fmu")
+
 pytest.importorskip("pythonfmu")
 
 SPEED, TORQUE = 151.8, 3.3  # the drive's 1 pu (rad/s, N·m), from the motor's data sheet
