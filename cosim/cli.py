@@ -216,24 +216,51 @@ def _count(name: str, minimum: int):
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from .studies.figure5 import report
+    from .second_process import SecondProcess
     from .studies.study import load_study
     from .studies.sweep import SweepError, run_sweep
     from .scenario import ScenarioError
 
+    reporter = None
     try:
-        study, _ = load_study(project_path(args.study))
-        result = run_sweep(project_path(args.study), out=args.out, scheduler=args.scheduler, workers=args.workers, limit=args.limit)
-    except (ScenarioError, SweepError) as exc:
-        raise UserError(str(exc)) from None
+        try:
+            study, _ = load_study(project_path(args.study))
+            # the Figure-5 report's process imports pandas and matplotlib while the sweep runs
+            reporter = SecondProcess.started("cosim.studies.figure5") if study.report == "figure5" else None
+            result = run_sweep(project_path(args.study), out=args.out, scheduler=args.scheduler, workers=args.workers,
+                               limit=args.limit)
+        except (ScenarioError, SweepError) as exc:
+            raise UserError(str(exc)) from None
+        return _sweep_report(study, args.study, result, reporter)
+    finally:
+        if reporter is not None:
+            reporter.cancel()
+
+
+def _figure5_verdicts(folder: Path, formats, cases: tuple[int, int], reporter) -> list[dict]:
+    """The Figure-5 report of a sweep's folder, by ``reporter`` (a started second process) where
+    there is one, else here; its verdicts on the paper's claims."""
+    if reporter is None:
+        from .studies.figure5 import report
+
+        return report(folder, formats=formats, cases=cases)["claims"]
+    from .second_process import SecondProcessError
+
+    reporter.submit({"folder": str(folder), "formats": list(formats), "cases": list(cases)})
+    try:
+        return reporter.result()["claims"]
+    except SecondProcessError as exc:
+        raise UserError(f"{folder}: the sweep's report could not be written: {exc}") from None
+
+
+def _sweep_report(study, study_path, result, reporter) -> int:
     print(f"{study.name}: {result.total} cases, {result.skipped} already done, {result.executed} run "
           f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
     print(f"results: {result.csv}")
     if study.report == "figure5" and result.executed + result.skipped > 0:
         finished = result.skipped + result.executed - result.failed
         partial = finished < result.total
-        verdicts = report(result.folder, formats=study.outputs.figure_formats,
-                          cases=(finished, result.total))["claims"]
+        verdicts = _figure5_verdicts(result.folder, study.outputs.figure_formats, (finished, result.total), reporter)
         if partial:
             print(f"PARTIAL: {finished} of {result.total} cases finished; the verdicts below cover those only")
         for verdict in verdicts:
@@ -241,7 +268,7 @@ def _sweep(args: argparse.Namespace) -> int:
             print(f"{state}{' (partial)' if partial else ''}: {verdict['claim']} ({verdict['evidence']})")
         print(f"Figure 5 and the error matrices written to {result.folder}")
     if study.report == "claims" and result.executed + result.skipped > 0:
-        _claims_report(study, args.study, result)
+        _claims_report(study, study_path, result)
     return 0 if result.failed == 0 else 1
 
 

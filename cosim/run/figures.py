@@ -12,12 +12,10 @@ to draw from it.
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+
+from ..second_process import SecondProcess, SecondProcessError, serve
 
 MAX_PLOT_POINTS = 20_000  # rows read for the figures: every n-th of a long run
 
@@ -72,74 +70,50 @@ class FigureError(RuntimeError):
 
 
 class FigureProcess:
-    """A second interpreter that imports matplotlib at once and draws one job when given it.
+    """The figures drawn in a second interpreter (:class:`~cosim.second_process.SecondProcess`
+    running this module), which imports matplotlib at once and draws one job when given it.
 
     :meth:`started` early, ``submit(job)`` when the recording is complete, ``result()`` for
     the files; ``cancel()`` ends it unused (a run that failed).
     """
 
-    def __init__(self, process: subprocess.Popen):
+    def __init__(self, process: SecondProcess):
         self._process = process
-
-    @staticmethod
-    def worthwhile() -> bool:
-        """A second process pays where there is a second core to run it on."""
-        return (os.cpu_count() or 1) > 1
 
     @classmethod
     def started(cls) -> "FigureProcess | None":
         """A started process where a second core would run it, else None (the run draws in
         its own process, as it does when the interpreter cannot be started)."""
-        if not cls.worthwhile():
-            return None
-        try:
-            return cls(subprocess.Popen([sys.executable, "-m", "cosim.run.figures"], stdin=subprocess.PIPE,
-                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
-        except OSError:
-            return None
+        process = SecondProcess.started("cosim.run.figures")
+        return None if process is None else cls(process)
 
     def submit(self, job: FigureJob) -> None:
-        try:
-            self._process.stdin.write(json.dumps(asdict(job)) + "\n")
-            self._process.stdin.flush()  # communicate() closes it
-        except OSError:
-            pass  # it ended already: result() says why
+        self._process.submit(asdict(job))
 
     def result(self) -> list[Path]:
-        out, err = self._process.communicate()
-        try:  # its last line; anything a library printed before is not ours to read
-            reply = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
-        except ValueError:
-            reply = {}
-        if self._process.returncode or "paths" not in reply:
-            why = reply.get("error") or (err.strip().splitlines() or [f"exit status {self._process.returncode}"])[-1]
-            raise FigureError(f"the figures could not be drawn: {why}")
+        try:
+            reply = self._process.result()
+        except SecondProcessError as exc:
+            raise FigureError(str(exc) if exc.reported else f"the figures could not be drawn: {exc}") from None
         return [Path(p) for p in reply["paths"]]
 
     def cancel(self) -> None:
-        if self._process.poll() is None:
-            self._process.kill()
-            self._process.communicate()
+        self._process.cancel()
 
 
-def _serve() -> None:
-    """The second process: import what drawing needs, then draw the job read from stdin."""
-    import matplotlib.figure  # noqa: F401 (the point: imported while the run steps)
+def _prepare() -> None:
+    """What drawing needs, imported while the run steps (the point of the second process)."""
+    import matplotlib.figure  # noqa: F401
     from matplotlib.backends import backend_agg  # noqa: F401
 
     from . import plots  # noqa: F401
 
-    line = sys.stdin.readline()
-    if not line:
-        return  # the run ended without figures
-    job = FigureJob(**json.loads(line))
+
+def _work(job: dict) -> dict:
+    job = FigureJob(**job)
     job.estimators = [tuple(e) for e in job.estimators]
-    try:
-        print(json.dumps({"paths": [str(p) for p in draw(job)]}))
-    except FigureError as exc:  # said by the run, as a problem of its own
-        print(json.dumps({"error": str(exc).removeprefix("the figures could not be drawn: ")}))
-        sys.exit(1)
+    return {"paths": [str(p) for p in draw(job)]}
 
 
 if __name__ == "__main__":
-    _serve()
+    serve(_prepare, _work, expected=(FigureError,))

@@ -22,6 +22,7 @@ import pandas as pd
 
 from ..run.metrics import VARIABLES
 from ..run.plots import save_figure, subplots
+from ..second_process import serve
 
 T2_AXIS = "plant.parameters.T2"
 SET_AXIS = "estimators[0].initial_T2"
@@ -146,3 +147,19 @@ def _write_page(folder: Path, estimator: str, tables: dict, verdicts: list[dict]
         body += [f"<h2>Mean absolute error of {html.escape(variable)} (rows n, columns true T2 / T2N)</h2>",
                  frame_table(table)]
     (folder / "report.html").write_text(html_page(f"{folder.name}: sweep report", body), encoding="utf-8")
+
+
+def _prepare() -> None:
+    """What the report needs beyond pandas, imported while the sweep runs (``cosim sweep``
+    starts this module as its second process, :mod:`cosim.second_process`)."""
+    import matplotlib.figure  # noqa: F401
+    from matplotlib.backends import backend_agg  # noqa: F401
+
+
+def _work(job: dict) -> dict:
+    cases = tuple(job["cases"]) if job.get("cases") else None
+    return {"claims": report(Path(job["folder"]), formats=tuple(job["formats"]), cases=cases)["claims"]}
+
+
+if __name__ == "__main__":
+    serve(_prepare, _work)
