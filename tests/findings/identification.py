@@ -1,6 +1,7 @@
 """How well the default filter settings identify T2 on recordings nobody tuned them for.
 
     python tests/findings/identification.py      # prints the documentation's three tables (about 3 min)
+    python tests/findings/identification.py --joint-search   # the random walks tried for the third (4 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -86,26 +87,76 @@ WRONG_SHAFT_T2 = (1.0, 2.5, 4.0)
 TC_FACTORS = (0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.6)
 
 
-def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: float, joint: bool = False) -> str:
-    """One cell of the second (or, ``joint``, the third) table: the template's run on a shaft
-    of ``Tc_factor`` x TC."""
+def template_run(controller: str, profile: str, T2_factor: float, Tc_factor: float, changes=()):
+    """The template replayed on the recording of a shaft of ``Tc_factor`` x TC with the
+    scenario ``changes`` (``--set``): its columns and ``run.json["identification"]``."""
     T2, Tc = T2_factor * T2N, Tc_factor * TC
     with tempfile.TemporaryDirectory() as folder:
         log = Path(folder) / "log.csv"
         bench_log(T2, DURATION, NOISE, 5, controller=controller, profile=profile, Tc=Tc).to_csv(log, index=False)
-        changes = [f"plant.recording={log}", f"plant.T2={T2}"] + (["estimators[0].identify=[T2, Tc]"] if joint else [])
+        changes = [f"plant.recording={log}", f"plant.T2={T2}", *changes]
         result = run_scenario(TEMPLATE, changes, out=Path(folder) / "run", figures=False)
         identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
+    return result.columns, identification
+
+
+def worst_from_4s(columns: dict, T2_factor: float, Tc_factor: float) -> tuple[float, float]:
+    """The largest relative errors of the fused T2 and Tc from 4 s to the end."""
+    late = columns["time"] >= 4.0
+    return (float(np.abs(columns["MNEKF.T2"][late] / (T2_factor * T2N) - 1).max()),
+            float(np.abs(columns["MNEKF.Tc"][late] / (Tc_factor * TC) - 1).max()))
+
+
+def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: float, joint: bool = False) -> str:
+    """One cell of the second (or, ``joint``, the third) table: the template's run on a shaft
+    of ``Tc_factor`` x TC."""
+    columns, identification = template_run(controller, profile, T2_factor, Tc_factor, [JOINT] if joint else [])
     estimate = identification["T2"]["MNEKF"]
     test = identification["innovations"]["estimators"].get("MNEKF")  # None: too little data after a detected change
     verdict = ("fits" if test["consistent"] else "NOT") if test else ("untested" if not identification["trusted"] else "?")
     if not joint:
         return f"{estimate['error_percent']:+.1f} % ± {200 * estimate['T2_std'] / estimate['T2']:.1f} % {verdict}"
-    late = result.columns["time"] >= 4.0
-    worst_T2 = 100 * np.abs(result.columns["MNEKF.T2"][late] / T2 - 1).max()
-    worst_Tc = 100 * np.abs(result.columns["MNEKF.Tc"][late] / Tc - 1).max()
-    Tc_final = 100 * (identification["Tc"]["MNEKF"]["Tc"] / Tc - 1)
-    return f"{estimate['error_percent']:+.1f} / {Tc_final:+.1f} % (≤ {worst_T2:.1f} / {worst_Tc:.1f} %) {verdict}"
+    worst_T2, worst_Tc = worst_from_4s(columns, T2_factor, Tc_factor)
+    Tc_final = 100 * (identification["Tc"]["MNEKF"]["Tc"] / (Tc_factor * TC) - 1)
+    return (f"{estimate['error_percent']:+.1f} / {Tc_final:+.1f} % (≤ {100 * worst_T2:.1f} / {100 * worst_Tc:.1f} %) "
+            f"{verdict}")
+
+
+JOINT = "estimators[0].identify=[T2, Tc]"
+# the random walks of a joint identification tried one at a time (the defaults, estimators.config:
+# 1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2 for w1, w2, ms, mL, 1/T2, psi)
+JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-7": (4, 1e-7), "1/T2: 3e-6": (4, 3e-6),
+                "psi: 1e-3": (5, 1e-3), "psi: 1e-1": (5, 1e-1), "mL: 3e-4": (3, 3e-4), "mL: 3e-3": (3, 3e-3),
+                "ms: 1e-7": (2, 1e-7), "ms: 1e-5": (2, 1e-5)}
+
+
+def joint_search_cell(args) -> tuple[float, float]:
+    change, (controller, profile, T2_factor, Tc_factor) = args
+    columns, _ = template_run(controller, profile, T2_factor, Tc_factor, [JOINT, *change])
+    return worst_from_4s(columns, T2_factor, Tc_factor)
+
+
+def joint_search() -> None:
+    """Whether other random walks bring the joint identification's T2 within 2 % from 4 s:
+    the third table's 42 recordings replayed with each setting of :data:`JOINT_SEARCH`."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from estimators.config import DEFAULT_Q_JOINT
+
+    cells = [(controller, reference, f, g) for controller, reference, _ in
+             [v for v in PROFILES.values() if v[1] != "trapezoid"] for f in WRONG_SHAFT_T2 for g in TC_FACTORS]
+    print("| Q changed (the rest the defaults) | worst error of T2 from 4 s | recordings within 2 % | worst error of Tc "
+          "from 4 s |")
+    print("|---|---|---|---|")
+    with ProcessPoolExecutor(2) as pool:
+        for name, change in JOINT_SEARCH.items():
+            Q = list(DEFAULT_Q_JOINT)
+            if change is not None:
+                Q[change[0]] = change[1]
+            setting = [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]"]
+            worst = np.array(list(pool.map(joint_search_cell, [(setting, c) for c in cells])))
+            print(f"| {name} | {100 * worst[:, 0].max():.1f} % | {int(np.sum(worst[:, 0] <= 0.02))} of {len(cells)} | "
+                  f"{100 * worst[:, 1].max():.1f} % |")
 
 
 def band_calibration(runs: int = 96) -> tuple[float, float]:
@@ -159,4 +210,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] == ["--joint-search"]:
+        joint_search()
+    else:
+        main()
