@@ -148,6 +148,8 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         return self._posterior()[1][:, INV_T2] / self.config.P0[INV_T2, INV_T2]
 
     def innovation_test(self):
+        if self._native is not None:
+            self._native.sync_monitor()
         return self.innovation_monitor.result()
 
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:

@@ -109,6 +109,31 @@ class InnovationMonitor:
         if self._filled == self.window:
             self._close_window()
 
+    @property
+    def window_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current window's innovations and variances, ``(window, n)`` each, for a
+        writer that fills them in place a row a sample (the native kernel's online step,
+        ``mnekf_window``), starting at row :attr:`rows_filled`, instead of :meth:`add`. It
+        reports with :meth:`written`: at every full window, before its rows are written
+        again, and before :meth:`restart` or :meth:`result`."""
+        return self._nu, self._S
+
+    @property
+    def rows_filled(self) -> int:
+        """Rows of the current window filled so far."""
+        return self._filled
+
+    def written(self, samples: int) -> None:
+        """The writer of :attr:`window_buffers` has filled the rows of every sample up to
+        ``samples`` (counted since the start, as :attr:`samples`); a full window is closed."""
+        filled = self._filled + samples - self.samples
+        if not 0 <= filled <= self.window:
+            raise ValueError(f"{samples} samples written: the window of {self.window} has {self._filled} rows "
+                             f"of {self.samples} samples filled")
+        self._filled, self.samples = filled, samples
+        if filled == self.window:
+            self._close_window()
+
     def restart(self) -> None:
         """The filters were reset before the next sample: test only what follows."""
         self.restarts.append(self.samples)

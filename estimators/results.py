@@ -67,21 +67,21 @@ class Estimate(_MemberT2):
     into these parts only when one is read: building an estimate costs next to nothing.
     """
 
-    __slots__ = ("_parts", "_block", "_n", "_states")
+    __slots__ = ("_parts", "_block", "_layout")
 
     def __init__(self, x, T2, members, P_diag, weights, scores, innovations):
         self._parts = (x, T2, members, P_diag, weights, scores, innovations)
 
     @classmethod
     def from_block(cls, block: np.ndarray, n: int, states: int = 5) -> "Estimate":
-        estimate = cls.__new__(cls)
-        estimate._parts, estimate._block, estimate._n, estimate._states = None, block, n, states
-        return estimate
+        return estimates_from_blocks(n, states)(block)
 
     def _part(self, index: int):
-        if self._parts is None:
-            self._parts = split_block(self._block, self._n, self._states)
-        return self._parts[index]
+        try:
+            return self._parts[index]
+        except AttributeError:  # made from a block: split at the first read
+            self._parts = split_block(self._block, *self._layout)
+            return self._parts[index]
 
     x = property(lambda self: self._part(0))
     T2 = property(lambda self: self._part(1))
@@ -90,6 +90,20 @@ class Estimate(_MemberT2):
     weights = property(lambda self: self._part(4))
     scores = property(lambda self: self._part(5))
     innovations = property(lambda self: self._part(6))
+
+
+def estimates_from_blocks(n: int, states: int = 5):
+    """A function ``block -> Estimate`` for blocks of ``n`` members of ``states`` states
+    (:func:`split_block`), the block kept as it is: what the native online step calls every
+    sample, so it only makes the object and sets two fields."""
+    layout, new = (n, states), object.__new__
+
+    def estimate(block: np.ndarray) -> Estimate:
+        made = new(Estimate)
+        made._block, made._layout = block, layout
+        return made
+
+    return estimate
 
 
 @dataclass(frozen=True, eq=False)

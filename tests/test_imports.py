@@ -18,14 +18,15 @@ def test_importing_cosim_run_loads_no_plotting_mat_or_parquet_library():
 
 
 def test_a_run_imports_matplotlib_and_scipy_io_only_for_figures_and_mat_files(tmp_path):
-    """A CSV-only run without figures loads neither; the figure process of the command line
-    imports matplotlib in its own interpreter, never in the run's."""
+    """A CSV-only run without figures loads neither, nor a C parser (the declarations of the
+    FMI calls the loop makes through cffi are prepared at install); the figure process of
+    the command line imports matplotlib in its own interpreter, never in the run's."""
     from conftest import ROOT
 
     scenario = str(ROOT / "scenarios" / "test1.yaml")
     code = (f"import json, sys; from cosim.run import run_scenario; run_scenario({scenario!r}, ['duration=0.5', "
             f"'outputs.formats=[csv]'], out={str(tmp_path / 'csv')!r}, figures=False, progress=False); "
-            "print(json.dumps([m for m in ('matplotlib', 'scipy.io', 'pyarrow') if m in sys.modules]))")
+            "print(json.dumps([m for m in ('matplotlib', 'scipy.io', 'pyarrow', 'pycparser') if m in sys.modules]))")
     completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert completed.returncode == 0, completed.stderr
     assert json.loads(completed.stdout) == []

@@ -178,3 +178,25 @@ def test_every_estimator_and_backend_tests_the_same_innovations(backend):
         # three orders of magnitude for their accumulation over the 1200 samples
         assert test.nis_worst == pytest.approx(expected_nis, rel=1e-9)
         assert test.windows == 3 and not test.consistent.any()
+
+
+def test_an_online_reset_inside_a_window_restarts_the_test_at_its_own_sample():
+    """The native online step writes the innovations into the monitor's window itself and
+    tells it once a window; a reset between (sample 730, inside the fourth window of 200)
+    still restarts the test at its own sample, as on numpy: of the eight windows finished
+    by sample 1700, windows 4-7 follow the reset and the last two are tested (counting from
+    the window before it, 600, would test three)."""
+    d, y = synthetic.drive(2 * T2N, 8.6, 1e-3, 4, "state", "reversals")
+    tests = {}
+    for backend in ("numpy", "native"):
+        estimator = MNEKF(FilterConfig(R=1e-6), [2 * T2N, 1.5 * T2N], name="M", backend=backend)
+        for k in range(1700):
+            if k == 730:
+                estimator.reset([1, 2])
+            estimator.step(d.me[k], y[k])
+        tests[backend] = estimator.innovation_test()
+    for test in tests.values():
+        assert test.windows == 2 and test.samples == 400
+    # the same arithmetic rounded differently by numpy and C (see the test above)
+    np.testing.assert_allclose(tests["native"].nis_worst, tests["numpy"].nis_worst, rtol=1e-9)
+    np.testing.assert_allclose(tests["native"].correlation, tests["numpy"].correlation, rtol=1e-9)

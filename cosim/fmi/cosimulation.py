@@ -23,7 +23,7 @@ import math
 import shutil
 from pathlib import Path
 
-from . import fmu_logging
+from . import fast_calls, fmu_logging
 from .fmu_file import PlantError, probe_binary, read_description
 from .fmu_logging import callbacks2, forget, instantiate2
 from .variables import ACCESSORS, VariableTable, to_fmu
@@ -255,7 +255,8 @@ class FmuRuntime:
         instance, without fmpy's per-call wrapper (the loop calls it every sample)."""
         if not (self.fmi_version.startswith("2") and type(self) is FmuRuntime):
             return self.do_step
-        call, component = self._slave.dll.fmi2DoStep, self._slave.component
+        call = fast_calls.pointer(self._slave.dll.fmi2DoStep, "fmi2_do_step")
+        component = fast_calls.instance(self._slave.component)
 
         def step_fmi2(time: float, step: float) -> None:
             status = call(component, time, step, 1)
@@ -308,29 +309,26 @@ class FmuRuntime:
 
 class Port:
     """Real (FMI 3.0: Float64) variables of a Co-Simulation FMU, set or read with one FMI call
-    and no allocation: the value references and a value buffer are ctypes arrays built once
-    (fmpy's ``setReal``/``getReal`` build both, and a Python list, on every call), and
-    ``values`` is that buffer seen as a numpy array: fill it, then :meth:`send`; or
-    :meth:`read` into it. The call is fmpy's own function of the FMU's library, with the
-    argument types fmpy gave it; a refused call is a :class:`PlantError` quoting the FMU's
+    and no allocation: the value references and a value buffer are built once (fmpy's
+    ``setReal``/``getReal`` build both, and a Python list, on every call), and ``values`` is
+    that buffer seen as a numpy array: fill it, then :meth:`send`; or :meth:`read` into it.
+    The call is fmpy's own function of the FMU's library, through a cffi pointer
+    (:mod:`cosim.fmi.fast_calls`); a refused call is a :class:`PlantError` quoting the FMU's
     log, as through the runtime's :meth:`~FmuRuntime.set` and :meth:`~FmuRuntime.get`.
     """
 
     def __init__(self, runtime: FmuRuntime, refs: list[int], what: str):
-        from ctypes import c_double, c_size_t, c_uint32
-
-        import numpy as np
-
         self.runtime, self.what = runtime, what
-        n = len(refs)
-        vr, buffer, count = (c_uint32 * n)(*refs), (c_double * n)(), c_size_t(n)
-        self.values = np.ctypeslib.as_array(buffer)
+        self._buffers = fast_calls.Values(refs)  # kept: the calls point into it
+        self.values = self._buffers.array
         slave = runtime._slave
         fmi3 = runtime.fmi_version.startswith("3")
         self._names = ("fmi3SetFloat64", "fmi3GetFloat64") if fmi3 else ("fmi2SetReal", "fmi2GetReal")
-        self._set, self._get = (getattr(slave.dll, name) for name in self._names)
+        kind = "fmi3_values" if fmi3 else "fmi2_values"
+        self._set, self._get = (fast_calls.pointer(getattr(slave.dll, name), kind) for name in self._names)
         # the arguments never change: the buffer is passed by address (FMI 3.0 adds nValues)
-        self._args = (slave.component, vr, count, buffer) + ((count,) if fmi3 else ())
+        b = self._buffers
+        self._args = (fast_calls.instance(slave.component), b.refs, b.count, b.buffer) + ((b.count,) if fmi3 else ())
 
     def send(self) -> None:
         """Set the variables to :attr:`values`."""

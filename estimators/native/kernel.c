@@ -515,11 +515,18 @@ int mnekf_online_step(mnekf_online *s, double u, double y)
     }
     const int status = mnekf_step(s->filter, s->layer, 1, s->n, s->x, s->P, s->scores, s->innovation, s->S,
                                   s->x0, reset, &u, &y, &s->record, &s->failed);
-    if (status == MNEKF_OK) {
-        if (s->detection) mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
-        s->sample++;
+    if (status != MNEKF_OK) return status;
+    if (s->detection) mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
+    s->sample++;
+    mnekf_window *w = s->innovations;
+    if (!w) return MNEKF_OK;
+    for (int i = 0; i < s->n; i++) {
+        w->nu[(long)s->n * w->filled + i] = s->innovation[i];
+        w->S[(long)s->n * w->filled + i] = s->S[i];
     }
-    return status;
+    if (++w->filled < w->window) return MNEKF_OK;
+    w->filled = 0;
+    return MNEKF_WINDOW_FULL;
 }
 
 void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, double *out)
@@ -537,6 +544,18 @@ void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, dou
         member[5 + joint] = record->weights[i];
         member[6 + joint] = record->scores[i];
     }
+}
+
+int mnekf_online_row(mnekf_online *s, double u, double y, double *out)
+{
+    const int status = mnekf_online_step(s, u, y);
+    if (status != MNEKF_OK && status != MNEKF_WINDOW_FULL) return status;
+    mnekf_columns(s->filter, s->n, &s->record, out);
+    if (s->detection) {
+        const int joint = s->filter->states > PSI;
+        out[5 + joint + (7 + joint) * s->n] = s->detector->detected[0] > 0 ? 1.0 : 0.0;
+    }
+    return status;
 }
 
 int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int N, double *x, double *P,

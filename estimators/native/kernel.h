@@ -13,6 +13,8 @@
 
 enum { MNEKF_EULER = 0, MNEKF_SUBSTEPS = 1, MNEKF_ZOH = 2 };
 enum { MNEKF_OK = 0, MNEKF_NOT_FINITE = 1, MNEKF_NOT_POSITIVE_DEFINITE = 2 };
+/* Not a failure: mnekf_online_step filled the last row of its innovation window. */
+enum { MNEKF_WINDOW_FULL = -1 };
 
 typedef struct {
     int states;          /* 5 (T2 identified) or 6 (T2 and the shaft; MNEKF_ZOH only) */
@@ -114,6 +116,16 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
               const mnekf_record *out, const mnekf_detection *d, mnekf_detector *det, double *changes,
               int *status, int *failed);
 
+/* The window of the innovation test (estimators/consistency.py) filled in place by an
+ * online MNEKF: after each successful sample, row `filled` of nu and S (window x n,
+ * row-major) gets the members' innovations and their variances; when that was the last
+ * row, filled goes back to 0 and the step returns MNEKF_WINDOW_FULL, for the caller to
+ * close the window before the next sample overwrites it. */
+typedef struct {
+    double *nu, *S;
+    int window, filled;
+} mnekf_window;
+
 /* An online MNEKF of n members: its settings, its state and its reset schedule in one
  * place, stepped by mnekf_online_step (what the estimator FMU and the Python binding
  * call once per sample). All pointers are the caller's. */
@@ -132,15 +144,22 @@ typedef struct {
     int failed;                         /* the member that diverged, after a failed step */
     const mnekf_detection *detection;   /* change detection, or NULL */
     mnekf_detector *detector;
+    mnekf_window *innovations;          /* the innovation test's window, or NULL */
 } mnekf_online;
 
 /* One sample: the resets due, mnekf_step with u and y, then sample + 1 on success.
- * Returns MNEKF_OK or the reason of a divergence (member in s->failed). */
+ * Returns MNEKF_OK, MNEKF_WINDOW_FULL (a success that filled the innovation window) or
+ * the reason of a divergence (member in s->failed). */
 int mnekf_online_step(mnekf_online *s, double u, double y);
 
 /* One sample's record (runs = 1) in the column layout of the estimators' reports
  * (estimators/reporting.py): fused w1 w2 ms mL T2 [Tc], then per member w1 w2 ms mL T2
  * [Tc] weight score (a member's T2 is 1/x[4], its Tc (1/T1 + x[4])/x[5]; Tc with 6 states). */
 void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, double *out);
+
+/* mnekf_online_step, then (when it succeeded) the sample's columns into out: those of
+ * mnekf_columns and, with change detection, one more, 1 at a sample that detected a change
+ * (else 0). Returns what mnekf_online_step returned. */
+int mnekf_online_row(mnekf_online *s, double u, double y, double *out);
 
 #endif

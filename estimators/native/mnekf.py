@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FilterDivergedError
-from ..results import ESTIMATE_PARTS, Estimate, Trajectory
+from ..results import ESTIMATE_PARTS, Estimate, Trajectory, estimates_from_blocks
 from ..two_mass_model import INV_T2
 from .binding import REASONS, Record, buffer, ffi, filter_struct, layer_struct, lib
 
@@ -116,9 +116,32 @@ class NativeMNEKF:
         self.detector = None if detection is None else Detector(detection, self.estimator.config, self.n, 1)
         if self.detector is not None:
             online.detection, online.detector = self.detector.settings, self.detector.struct
+        self.window = self._window()  # kept: the struct only points at it
+        online.innovations = self.window
         self.online = online
         self._block = self.record.block
         self.step = self._stepper()
+
+    def _window(self):
+        """The kernel's ``mnekf_window`` on the innovation monitor's buffers: the step writes
+        each sample's innovations there itself, the monitor hears of them once a window."""
+        self.monitor = self.estimator.innovation_monitor
+        nu, S = self.monitor.window_buffers
+        window = ffi.new("mnekf_window *")
+        window.nu, window.S = buffer("nu", nu, nu.shape), buffer("S", S, S.shape)
+        window.window, window.filled = self.monitor.window, self.monitor.rows_filled
+        return window
+
+    def sync_monitor(self) -> None:
+        """Tell the innovation monitor of the samples written into its window so far."""
+        self.monitor.written(self.online.sample)
+
+    def _status(self, status: int) -> None:
+        """What a step's non-zero status asks: close the innovation window, or a divergence."""
+        if status == lib.MNEKF_WINDOW_FULL:
+            self.monitor.written(self.online.sample)
+        else:
+            self._diverged(status)
 
     def _diverged(self, status: int):
         sample = self.online.sample
@@ -128,17 +151,16 @@ class NativeMNEKF:
     def _stepper(self):
         """``step(u, y)``: one sample (resets due included), the estimate after its
         measurement update. Everything it touches is bound once: per sample, the C call,
-        the innovations to the monitor and the estimate's copy, nothing looked up."""
+        and the estimate's copy, nothing looked up (the kernel writes the innovations into
+        the monitor's window itself)."""
         online, advance, block, n = self.online, lib.mnekf_online_step, self._block, self.n
-        monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
-        estimate, diverged, states = Estimate.from_block, self._diverged, self.states
+        estimate, handle = estimates_from_blocks(n, self.states), self._status
         if self.detector is None:
             def step(u: float, y: float) -> Estimate:
                 status = advance(online, u, y)
                 if status:
-                    diverged(status)
-                monitor(innovation, S)
-                return estimate(block.copy(), n, states)
+                    handle(status)
+                return estimate(block.copy())
 
             return step
         report = self._change_reporter()
@@ -146,10 +168,9 @@ class NativeMNEKF:
         def step_detecting(u: float, y: float) -> Estimate:
             status = advance(online, u, y)
             if status:
-                diverged(status)
+                handle(status)
             report()
-            monitor(innovation, S)
-            return estimate(block.copy(), n, states)
+            return estimate(block.copy())
 
         return step_detecting
 
@@ -171,37 +192,32 @@ class NativeMNEKF:
     def reset(self, indices) -> None:
         mask = np.zeros(self.n, dtype=np.uint8)
         mask[indices] = 1
+        self.sync_monitor()  # before the estimator restarts its test at this sample
         lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.x0,
                              ffi.cast("unsigned char *", ffi.from_buffer(mask)))
         if self.detector is not None:
             lib.mnekf_detect_clear(self.detector.settings, self.detector.struct, self.n, self.states, 0)
 
     def row_writer(self, out: np.ndarray):
-        """A function ``(u, y)`` that steps and writes the columns of the estimate into ``out``."""
+        """A function ``(u, y)`` that steps and writes the columns of the estimate into ``out``
+        (one C call, ``mnekf_online_row``)."""
         p_out = buffer("out", out, (len(self.estimator.columns),))
-        online, record, n, settings = self.online, ffi.addressof(self.online, "record"), self.n, self.filter
-        step, columns = lib.mnekf_online_step, lib.mnekf_columns
-        monitor, innovation, S = self.estimator.innovation_monitor.add, self.arrays["innovation"], self.arrays["S"]
+        online, row, handle = self.online, lib.mnekf_online_row, self._status
 
         if self.detector is None:
             def write(u: float, y: float) -> None:
-                status = step(online, u, y)
+                status = row(online, u, y, p_out)
                 if status:
-                    self._diverged(status)
-                columns(settings, n, record, p_out)
-                monitor(innovation, S)
+                    handle(status)
 
             return write
-        flag, report = self.detector.detected, self._change_reporter()
+        report = self._change_reporter()
 
         def write_detecting(u: float, y: float) -> None:
-            status = step(online, u, y)
+            status = row(online, u, y, p_out)
             if status:
-                self._diverged(status)
-            columns(settings, n, record, p_out)  # every column but the last, .change
-            out[-1] = 1.0 if flag[0] > 0 else 0.0
+                handle(status)
             report()
-            monitor(innovation, S)
 
         return write_detecting
 

@@ -5,7 +5,8 @@
 In one process, on scenarios/test4.yaml (12 s, 2401 steps; plant and controller FMUs):
 - bare fmpy loop: the two FMUs by hand in test 4's order (set, get, set again, doStep each),
   same FMUs and inputs; the master without estimators; the master with test4's MNEKF
-  (three members, closed-form ZOH); each a best of 3, and its ratio to the bare loop;
+  (three members, closed-form ZOH); each the best of 7 rounds of all three, and its ratio
+  to the bare loop;
 - `cosim run scenarios/test4.yaml` as a user types it (figures, CSV and MAT), median of 5,
   against the floor ``python -c "import numpy, fmpy"`` started the same way
   (:mod:`reference`);
@@ -122,19 +123,21 @@ def peak_rss_during(function) -> tuple[float, int]:
     return elapsed, peak[0]
 
 
-def loop_figures(repeats: int = 3) -> dict:
-    """µs per step of the bare fmpy loop and of the master without and with the MNEKF (best of ``repeats``)."""
+def loop_figures(repeats: int = 7) -> dict:
+    """µs per step of the bare fmpy loop and of the master without and with the MNEKF, each
+    the best of ``repeats`` rounds that run all three in turn (a busy minute of a shared
+    machine then slows all three, not one)."""
     scenario, _ = load_scenario(SCENARIO)
     times = np.arange(scenario.samples) * scenario.step
     from cosim.run.signals import build_signal
 
     w_ref = build_signal(scenario.signals["speed_reference"], ROOT).values(times)
     m_load = build_signal(scenario.signals["load_torque"], ROOT).values(times)
+    loops = {"bare": lambda: bare_loop(times, w_ref, m_load), "master": lambda: master_loop([], False),
+             "mnekf": lambda: master_loop([], True)}
+    rounds = [{name: loop() for name, loop in loops.items()} for _ in range(repeats)]
     per_step = 1e6 / len(times)
-    return {"steps": len(times),
-            "bare": min(bare_loop(times, w_ref, m_load) for _ in range(repeats)) * per_step,
-            "master": min(master_loop([], False) for _ in range(repeats)) * per_step,
-            "mnekf": min(master_loop([], True) for _ in range(repeats)) * per_step}
+    return {"steps": len(times), **{name: min(r[name] for r in rounds) * per_step for name in loops}}
 
 
 def command_figures(repeats: int = 5) -> dict:
@@ -185,7 +188,7 @@ def main() -> None:
     parser.add_argument("--memory", action="store_true", help="peak memory of long runs, each in its own process")
     args = parser.parse_args()
     loop = loop_figures()
-    print(f"test4, {loop['steps']} steps, best of 3 runs:")
+    print(f"test4, {loop['steps']} steps, best of 7 rounds of the three loops:")
     print(f"  bare fmpy loop (2 FMUs: set/get/doStep) {loop['bare']:7.1f} us/step")
     print(f"  master, no estimator                  {loop['master']:7.1f} us/step  ratio {loop['master'] / loop['bare']:5.2f}")
     print(f"  master with the MNEKF (3 members)     {loop['mnekf']:7.1f} us/step  ratio {loop['mnekf'] / loop['bare']:5.2f}")

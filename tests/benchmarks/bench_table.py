@@ -56,7 +56,7 @@ def main() -> None:
         rows.append((f"`MNEKF.step` with `changes: detect`, n = {n} / the step without",
                      f"{on:.2f} µs / {off:.2f} µs", on / off, ""))
     loop = bench_run_loop.loop_figures()
-    rows.append(("test4 loop with the MNEKF / bare fmpy loop (best of 3)", f"{loop['mnekf']:.1f} µs / "
+    rows.append(("test4 loop with the MNEKF / bare fmpy loop (best of 7 rounds)", f"{loop['mnekf']:.1f} µs / "
                  f"{loop['bare']:.1f} µs per step", loop["mnekf"] / loop["bare"], "≤ 1.0"))
     command = bench_run_loop.command_figures()
     rows.append(("`cosim run scenarios/test4.yaml` / floor (medians of 5)",
