@@ -91,7 +91,7 @@ def figure4_starts(estimators) -> dict[str, dict]:
     return out
 
 
-def _errors(row: pd.Series, labels: list[str]) -> dict[str, dict[str, float]]:
+def _errors(row: dict, labels: list[str]) -> dict[str, dict[str, float]]:
     return {label: {v: float(row[f"{label}.{v}"]) for v in VARIABLES} for label in labels}
 
 
@@ -104,7 +104,7 @@ def case_table(frame: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
         raise ClaimsError(f"a claims study needs the estimators {', '.join(TESTS)} (the paper's tests 1-4) in its "
                           f"base scenario; missing {', '.join(missing)}")
     rows = []
-    for _, row in ok.iterrows():
+    for row in ok.to_dict("records"):  # plain dicts: a Series per row costs more than the claims
         margin = margins(_errors(row, labels))
         verdict = holds(margin)
         rows.append({**{a: row[a] for a in axes}, **{f"{c}.margin": margin[c] for c in CASE_CLAIMS},

@@ -27,7 +27,7 @@ import math
 import os
 import tempfile
 import time as clock
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -150,6 +150,15 @@ class Plan:
     errors: dict[int, str]
     labels: list[str]
     open_loop: bool
+    trajectory_keys: dict[int, str] = field(default_factory=dict)  # filled by trajectory_of
+
+    def trajectory_of(self, index: int) -> str:
+        """The :func:`trajectory_key` of valid case ``index``, computed once (a scenario's
+        dump and JSON: thousands of cases ask several times each)."""
+        key = self.trajectory_keys.get(index)
+        if key is None:
+            key = self.trajectory_keys[index] = trajectory_key(self.valid[index])
+        return key
 
 
 def plan(study: Study, document: Document) -> tuple[Path, Plan]:
@@ -404,10 +413,11 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
 def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
     """The estimated seconds of work of the pending cases: the co-simulated samples, and on
     the replay path the distinct trajectories plus every filter's replayed samples."""
-    runs = [todo.valid[c.index] for c in pending if c.index in todo.valid]
+    valid = [c.index for c in pending if c.index in todo.valid]
+    runs = [todo.valid[index] for index in valid]
     if not use_replay:
         return sum(s.samples for s in runs) * SECONDS_PER_SAMPLE
-    trajectories = list({trajectory_key(s): s for s in runs}.values())
+    trajectories = list({todo.trajectory_of(index): todo.valid[index] for index in valid}.values())
     replayed = sum(s.samples * sum(e.members for e in s.estimators) for s in runs)
     return sum(s.samples for s in trajectories) * SECONDS_PER_SAMPLE + replayed * SECONDS_PER_REPLAYED_FILTER_SAMPLE
 
@@ -417,7 +427,7 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
     trajectories in batches of up to 64 runs; a case is emitted when all its estimators are in."""
     groups: dict[str, list[Case]] = {}
     for case in cases:
-        groups.setdefault(trajectory_key(todo.valid[case.index]), []).append(case)
+        groups.setdefault(todo.trajectory_of(case.index), []).append(case)
     keep = replayed_columns(spec for c in cases for spec in todo.valid[c.index].estimators)
     trajectories = _simulate_groups(pool, base_file, groups, emit, keep)
     batches: dict[tuple, list[Case]] = {}
@@ -438,7 +448,7 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
     for (spec_json, step, T2N, _), members in batches.items():
         for start in range(0, len(members), 64):
             chunk = members[start:start + 64]
-            data = [trajectories[trajectory_key(todo.valid[c.index])] for c in chunk]
+            data = [trajectories[todo.trajectory_of(c.index)] for c in chunk]
             submitted[pool.submit(replay_estimator, spec_json, step, T2N, str(base_file.parent), data,
                                   pure=False)] = chunk
     for future in pool.as_completed(list(submitted)):

@@ -100,18 +100,24 @@ def filterpy_time(config, initial, u, y, repeats) -> float:
     return median_time(loop, len(u), repeats)
 
 
-def c_limits() -> dict:
-    """``{(discretisation, n): µs}`` from the C harness, or {} without a compiler."""
+def c_limits(rounds: int = 1, between=None) -> list[dict]:
+    """``rounds`` runs of the C harness, each ``{(discretisation, n): µs}`` (compiled once;
+    ``between()`` is called after each run), or [] without a compiler."""
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
-        return {}
+        return []
     native = ROOT / "estimators" / "native"
+    runs = []
     with tempfile.TemporaryDirectory() as folder:
         binary = Path(folder) / "bench_kernel"
         subprocess.run([compiler, *COMPILE_ARGS, f"-I{native}", str(HERE / "bench_kernel.c"), str(native / "kernel.c"),
                         "-lm", "-o", str(binary)], check=True)
-        text = subprocess.run([str(binary)], check=True, capture_output=True, text=True).stdout
-    return {(d, int(n)): float(us) for d, n, us in (line.split() for line in text.splitlines())}
+        for _ in range(rounds):
+            text = subprocess.run([str(binary)], check=True, capture_output=True, text=True).stdout
+            runs.append({(d, int(n)): float(us) for d, n, us in (line.split() for line in text.splitlines())})
+            if between is not None:
+                between()
+    return runs
 
 
 def joint_figures(u, y, repeats: int, sizes=(1, 3, 6)) -> dict:
@@ -149,11 +155,21 @@ def step_data(samples: int = 2000) -> tuple[np.ndarray, np.ndarray]:
     return data.me[:samples], data.measured_w1(0.002, seed=1)[:samples]
 
 
-def step_figures(samples: int = 2000, repeats: int = 5, sizes=(1, 3, 6)) -> dict:
-    """``{n: (public API µs, C loop µs)}`` of the closed-form ZOH MNEKF the scenarios use."""
+def step_figures(samples: int = 2000, rounds: int = 5, sizes=(1, 3, 6)) -> dict:
+    """``{n: (public API µs, C loop µs)}`` of the closed-form ZOH MNEKF the scenarios use:
+    ``rounds`` rounds of the C harness and of three repeats through the API in turn, the best
+    round of each (a shared machine's busy minutes then slow both, not one)."""
     u, y = step_data(samples)
-    limits, config = c_limits(), FilterConfig()
-    return {n: (online_step_us(config, initial_T2(n), u, y, "native", repeats), limits.get(("zoh", n), float("nan")))
+    config, api = FilterConfig(), {n: [] for n in sizes}
+
+    def through_the_api():
+        for n in sizes:
+            api[n].append(online_step_us(config, initial_T2(n), u, y, "native", 3))
+
+    limits = c_limits(rounds, between=through_the_api)
+    if not limits:
+        through_the_api()
+    return {n: (min(api[n]), min((r.get(("zoh", n), float("nan")) for r in limits), default=float("nan")))
             for n in sizes}
 
 
@@ -165,7 +181,7 @@ def main() -> None:
     u, y = step_data(args.samples)
     runs = 64
     U, Y = np.tile(u[:500, None], (1, runs)), np.tile(y[:500, None], (1, runs))
-    limits = c_limits()
+    limits = next(iter(c_limits()), {})
     print(f"median of {args.repeats} repeats after a warm-up, {args.samples} samples, µs per sample")
     print(f"{'disc':>5} {'n':>3} {'native':>8} {'numpy':>8} {'C limit':>8} {'native/C':>9} {'FilterPy':>9} "
           f"{'FilterPy/native':>16} {'replay x64':>11}")

@@ -44,9 +44,11 @@ def main() -> None:
     parser.add_argument("--claims", action="store_true", help="also the claims map's CPU-seconds per case")
     args = parser.parse_args()
     rows = []
-    # first, on a machine not yet warmed by the studies; 15 repeats: a step is a few µs
-    for n, (api, limit) in bench_estimators.step_figures(repeats=15).items():
-        rows.append((f"`MNEKF.step`, n = {n}, public API / the kernel looped in C", f"{api:.2f} µs / {limit:.2f} µs",
+    # first, on a machine not yet warmed by the studies; the C loop and the API in five rounds
+    # in turn, the best of each; the joint and detection figures medians of 15: a step is a few µs
+    for n, (api, limit) in bench_estimators.step_figures().items():
+        rows.append((f"`MNEKF.step`, n = {n}, public API / the kernel looped in C (best of 5 rounds)",
+                     f"{api:.2f} µs / {limit:.2f} µs",
                      api / limit, "≤ 2.5"))
     u, y = bench_estimators.step_data()
     for n, (alone, joint) in bench_estimators.joint_figures(u, y, repeats=15).items():
