@@ -128,13 +128,20 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
             mark_changes(ax, changes)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-    if changes:
-        axes[-1].legend(loc="upper right", fontsize=8)  # the T2 panel: its dotted line named
+    # the curves' names in a band of their own under the title: inside a panel they would
+    # cover its curves (the speeds run from edge to edge)
+    handles, names = axes[0].get_legend_handles_labels()
+    columns_per_row = min(len(names), 7) or 1
+    rows = -(-len(names) // columns_per_row)
+    fig.legend(handles, names, loc="upper center", bbox_to_anchor=(0.54, 0.962), ncol=columns_per_row, fontsize=8,
+               frameon=False)
+    if changes:  # the T2 panel names what only it draws: the true T2 and the detected changes
+        own = [(h, name) for h, name in zip(*axes[-1].get_legend_handles_labels()) if name not in names]
+        axes[-1].legend(*zip(*own), loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{estimator}: estimates against the reference")
+    fig.suptitle(f"{estimator}: estimates against the reference", y=0.99)
     # fixed margins: tight_layout would draw the figure twice, which is most of its cost
-    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.05, top=0.95, hspace=0.12)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.05, top=0.94 - 0.016 * rows, hspace=0.12)
     return fig
 
 
