@@ -202,6 +202,35 @@ def test_an_fmu_that_refuses_instantiation_says_why(tmp_path):
         assert len(text.strip().splitlines()) == 1, text
 
 
+def test_an_fmu_that_refuses_a_step_stops_the_run_there_and_says_so(tmp_path):
+    """The loop calls doStep through a cffi pointer to fmpy's function (cosim.fmi.fast_calls):
+    a step the FMU refuses in the middle of the run stops it at that sample with the call and
+    the time named, incomplete, the rows before it kept."""
+    script = tmp_path / "StopsAt.py"
+    script.write_text(
+        "from pythonfmu import Fmi2Causality, Fmi2Slave, Real\n\n\n"
+        "class StopsAt(Fmi2Slave):\n"
+        "    def __init__(self, **kwargs):\n"
+        "        super().__init__(**kwargs)\n"
+        "        self.w1 = 0.0\n"
+        "        self.register_variable(Real('w1', causality=Fmi2Causality.output))\n\n"
+        "    def do_step(self, current_time, step_size):\n"
+        "        self.w1 = current_time\n"
+        "        return current_time < 0.0499  # refuses the step from t = 0.05 s\n")
+    fmu = build(script, tmp_path / "fmu")
+    spec = {"name": "refusing", "step": 0.005, "duration": 0.2,
+            "plant": {"fmu": str(fmu), "inputs": {}, "outputs": {"w1": "w1"}}}
+    completed = cosim("run", write(tmp_path / "refusing.yaml", spec), "--out", tmp_path / "out")
+    assert completed.returncode == 1, completed.stderr
+    assert "INCOMPLETE" in completed.stdout and "doStep at t = 0.05 s failed" in completed.stdout, completed.stdout
+    stop = json.loads((tmp_path / "out" / "run.json").read_text())["stopped"]
+    assert stop["sample"] == 11 and "fmi2DoStep" in stop["message"], stop  # the step from sample 10 to 11
+    import pandas as pd
+
+    frame = pd.read_csv(tmp_path / "out" / "timeseries.csv")
+    assert len(frame) == 11 and frame["w1"].iloc[-1] == pytest.approx(0.045)
+
+
 def test_check_reports_what_the_run_refuses_at_the_same_key(tmp_path):
     """A misspelt estimator input, a bus name nothing writes, an interface the FMU lacks."""
     from scenario_support import base_scenario
