@@ -64,6 +64,37 @@ def test_a_failing_case_is_a_row_with_its_error_and_the_others_complete(tmp_path
     assert "Traceback" not in completed.stderr
 
 
+def test_settings_replayed_together_in_one_task_give_the_same_rows_and_a_failing_one_fails_alone(tmp_path,
+                                                                                                 monkeypatch):
+    """Replays of several estimator settings on the same trajectories go to one task (the
+    claims map's thousand settings would otherwise be a thousand tasks): the rows are those
+    of one setting a task, byte for byte; a setting whose filter diverges (P0 of 1e300: not
+    positive definite after its first update) makes its own cases error rows, saying so, and
+    the settings beside it in its task complete."""
+    import cosim.studies.sweep as sweep
+
+    base = base_scenario(duration=1.0)
+    base["estimators"] = [{"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "0.5 T2N"],
+                           "filter": {"discretisation": "zoh", "R": 1e-6}}]
+    write(tmp_path / "base.yaml", base)
+    study = write(tmp_path / "study.yaml", {"name": "grouped", "base": "base.yaml", "axes": {
+        "plant.parameters.T2": ["1 T2N", "3 T2N"],
+        "estimators[0].filter.P0": [[1, 1, 1, 1, 0.003], [1e300] * 5, [1, 1, 1, 1, 0.01], [2, 2, 2, 2, 0.003],
+                                    [1, 1, 1, 1, 0.001]]}})
+    monkeypatch.setattr(sweep, "SETTINGS_PER_TASK", 1)
+    alone = run_sweep(study, out=tmp_path / "alone", workers=0)
+    monkeypatch.setattr(sweep, "SETTINGS_PER_TASK", 8)
+    monkeypatch.setattr(sweep, "MIN_REPLAY_TASKS", 1)
+    together = run_sweep(study, out=tmp_path / "together", workers=0)
+    assert "5 batched passes (5 tasks)" in alone.detail and "5 batched passes (1 tasks)" in together.detail
+    assert (tmp_path / "alone" / "sweep.csv").read_bytes() == (tmp_path / "together" / "sweep.csv").read_bytes()
+    rows = read(together.csv)
+    failed = [r for r in rows if r["status"] == "error"]
+    assert together.failed == 2 and all("1e+300" in r["estimators[0].filter.P0"] for r in failed), failed
+    assert all(r["error"].startswith("estimator: ") and "diverged" in r["error"] for r in failed), failed
+    assert all(r["MNEKF.T2"] for r in rows if r["status"] == "ok") and len(rows) == 10
+
+
 def test_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study):
     full = run_sweep(study, out=tmp_path / "full", workers=0)
     first = run_sweep(study, out=tmp_path / "resumed", workers=0, limit=2)

@@ -96,8 +96,11 @@ def _estimator_adapter():
     return TypeAdapter(Estimator)
 
 
-def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict]) -> list[dict]:
-    """One estimator configuration replayed on ``R`` trajectories at once; Eq. (15) per run."""
+def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict],
+                     truth: dict[str, np.ndarray] | None = None) -> list[dict]:
+    """One estimator configuration replayed on ``R`` trajectories at once; Eq. (15) per run
+    (``truth``: the trajectories' true values stacked, :func:`stacked_truth`, when the caller
+    has them already)."""
     spec = _estimator_adapter().validate_python(json.loads(spec_json), context={"T2N": T2N})
     estimator = spec.build(step, Path(base_dir))
     u = np.stack([_seen(t, spec.inputs.u) for t in trajectories], axis=1)
@@ -107,8 +110,29 @@ def replay_estimator(spec_json: str, step: float, T2N: float, base_dir: str, tra
             result = estimator.run(u, y)
     finally:
         estimator.close()
-    truth = {v: np.stack([np.asarray(t[v], dtype=float) for t in trajectories]) for v in metrics_module.VARIABLES}
+    truth = stacked_truth(trajectories) if truth is None else truth
     return metrics_module.batch_mean_absolute_errors(truth, estimator.trajectory_columns(result), estimator.labels, T2N)
+
+
+def stacked_truth(trajectories: list[dict]) -> dict[str, np.ndarray]:
+    """The true values Eq. (15) compares with, ``(R, N)`` per variable."""
+    return {v: np.stack([np.asarray(t[v], dtype=float) for t in trajectories]) for v in metrics_module.VARIABLES}
+
+
+def replay_estimators(spec_jsons: list[str], step: float, T2N: float, base_dir: str,
+                      trajectories: list[dict]) -> list[tuple[bool, list[dict] | str]]:
+    """Several estimator configurations replayed one after another on the same ``R``
+    trajectories, in one task: a study of thousands of settings pays the scheduler once per
+    group, not per setting. Per configuration ``(True, Eq. (15) per run)``, or ``(False,
+    the error's message)``: a setting that fails is the rows of its own cases only."""
+    truth = stacked_truth(trajectories)
+    out = []
+    for spec_json in spec_jsons:
+        try:
+            out.append((True, replay_estimator(spec_json, step, T2N, base_dir, trajectories, truth)))
+        except Exception as exc:  # what the estimator raised, as a failed batch said it before
+            out.append((False, str(exc)))
+    return out
 
 
 def replayed_columns(specs) -> list[str]:
@@ -290,6 +314,12 @@ SECONDS_PER_SAMPLE = 20e-6
 # "replay x64" column), more with the numpy reference: 0.4 µs is the conservative estimate.
 SECONDS_PER_REPLAYED_FILTER_SAMPLE = 0.4e-6
 CLUSTER_START_S = 2.0
+# Replays of one chunk of trajectories go to a task together, up to this many settings (each
+# task costs the scheduler some milliseconds: the claims map's 1 008 replays were 1 008 tasks),
+# but a study keeps at least MIN_REPLAY_TASKS tasks where it has that many replays, for the
+# workers to share.
+SETTINGS_PER_TASK = 8
+MIN_REPLAY_TASKS = 16
 
 
 def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math.inf):
@@ -424,7 +454,8 @@ def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
 
 def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> str:
     """Simulate each distinct trajectory once, then replay every estimator on all of its
-    trajectories in batches of up to 64 runs; a case is emitted when all its estimators are in."""
+    trajectories in batches of up to 64 runs (several settings on the same trajectories to a
+    task, :func:`_replay_tasks`); a case is emitted when all its estimators are in."""
     groups: dict[str, list[Case]] = {}
     for case in cases:
         groups.setdefault(todo.trajectory_of(case.index), []).append(case)
@@ -445,31 +476,57 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
         if count == 0:
             emit(by_index[index], "ok", "replay", "", {})
     submitted = {}
+    for (step, T2N, keys), group in _replay_tasks(batches, todo):
+        data = [trajectories[key] for key in keys]
+        submitted[pool.submit(replay_estimators, [spec_json for spec_json, _ in group], step, T2N,
+                              str(base_file.parent), data, pure=False)] = [chunk for _, chunk in group]
+
+    def failed(chunk: list[Case], message: str) -> None:
+        for case in chunk:
+            if outstanding.pop(case.index, None) is not None:
+                emit(case, "error", "replay", f"estimator: {message}")
+
+    for future in pool.as_completed(list(submitted)):
+        chunks = submitted[future]
+        try:
+            outcomes = future.result()
+        except Exception as exc:  # the task itself failed (a worker lost): every case of its batches
+            for chunk in chunks:
+                failed(chunk, str(exc))
+            continue
+        for chunk, (ok, value) in zip(chunks, outcomes):
+            if not ok:
+                failed(chunk, value)
+                continue
+            for case, absolute in zip(chunk, value):
+                if case.index not in outstanding:
+                    continue
+                results[case.index].update(absolute)
+                outstanding[case.index] -= 1
+                if outstanding[case.index] == 0:
+                    outstanding.pop(case.index)
+                    emit(by_index[case.index], "ok", "replay", "", results.pop(case.index))
+    passes = sum(len(chunks) for chunks in submitted.values())
+    return (f"replay path: {len(trajectories)} plant trajectories simulated once, "
+            f"{sum(len(m) for m in batches.values())} estimator runs replayed in {passes} batched passes "
+            f"({len(submitted)} tasks)")
+
+
+def _replay_tasks(batches: dict[tuple, list[Case]], todo: Plan) -> list[tuple[tuple, list[tuple[str, list[Case]]]]]:
+    """The batches (cases by estimator setting) cut into chunks of up to 64 runs, and the
+    chunks on the same trajectories grouped into tasks of up to :data:`SETTINGS_PER_TASK`
+    settings (fewer where the study would have fewer than :data:`MIN_REPLAY_TASKS` tasks):
+    ``((step, T2N, trajectory keys), [(setting, chunk), ...])`` per task."""
+    on_trajectories: dict[tuple, list[tuple[str, list[Case]]]] = {}
     for (spec_json, step, T2N, _), members in batches.items():
         for start in range(0, len(members), 64):
             chunk = members[start:start + 64]
-            data = [trajectories[todo.trajectory_of(c.index)] for c in chunk]
-            submitted[pool.submit(replay_estimator, spec_json, step, T2N, str(base_file.parent), data,
-                                  pure=False)] = chunk
-    for future in pool.as_completed(list(submitted)):
-        chunk = submitted[future]
-        try:
-            per_run = future.result()
-        except Exception as exc:  # the estimator failed: every case of the batch is a row with the error
-            for case in chunk:
-                if outstanding.pop(case.index, None) is not None:
-                    emit(case, "error", "replay", f"estimator: {exc}")
-            continue
-        for case, absolute in zip(chunk, per_run):
-            if case.index not in outstanding:
-                continue
-            results[case.index].update(absolute)
-            outstanding[case.index] -= 1
-            if outstanding[case.index] == 0:
-                outstanding.pop(case.index)
-                emit(by_index[case.index], "ok", "replay", "", results.pop(case.index))
-    return (f"replay path: {len(trajectories)} plant trajectories simulated once, "
-            f"{sum(len(m) for m in batches.values())} estimator runs replayed in {len(submitted)} batched passes")
+            keys = tuple(todo.trajectory_of(c.index) for c in chunk)
+            on_trajectories.setdefault((step, T2N, keys), []).append((spec_json, chunk))
+    replays = sum(len(chunks) for chunks in on_trajectories.values())
+    per_task = max(1, min(SETTINGS_PER_TASK, replays // MIN_REPLAY_TASKS))
+    return [(where, chunks[start:start + per_task]) for where, chunks in on_trajectories.items()
+            for start in range(0, len(chunks), per_task)]
 
 
 def _simulate_groups(pool, base_file: Path, groups: dict[str, list[Case]], emit, keep: list[str]) -> dict:
