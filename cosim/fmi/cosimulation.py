@@ -252,7 +252,8 @@ class FmuRuntime:
     def stepper(self):
         """:meth:`do_step` as a function ``(time, step)`` with what it calls bound once: for
         an FMI 2.0 Co-Simulation FMU, fmpy's own ``fmi2DoStep`` of the library on the
-        instance, without fmpy's per-call wrapper (the loop calls it every sample)."""
+        instance, without fmpy's per-call wrapper and through a cffi pointer
+        (:mod:`cosim.fmi.fast_calls`: the loop calls it every sample)."""
         if not (self.fmi_version.startswith("2") and type(self) is FmuRuntime):
             return self.do_step
         call = fast_calls.pointer(self._slave.dll.fmi2DoStep, "fmi2_do_step")
