@@ -95,6 +95,39 @@ def test_settings_replayed_together_in_one_task_give_the_same_rows_and_a_failing
     assert all(r["MNEKF.T2"] for r in rows if r["status"] == "ok") and len(rows) == 10
 
 
+def test_a_run_that_diverges_in_a_batch_fails_alone_and_its_partners_keep_their_numbers(tmp_path):
+    """A batched replay stops at the first filter that fails; the batch is then replayed run
+    by run: the run whose measured speed is NaN from 0.5 s is the error, naming the filter and
+    the sample, the two beside it give the numbers of their replay alone."""
+    import json
+
+    import numpy as np
+
+    from cosim.scenario import load_scenario
+    from cosim.studies.sweep import replay_estimators, replayed_columns, simulate_trajectory
+
+    base = base_scenario(duration=1.0)
+    base["estimators"] = [{"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "0.5 T2N"],
+                           "filter": {"discretisation": "zoh", "R": 1e-6}}]
+    base_file = write(tmp_path / "base.yaml", base)
+    scenario, _ = load_scenario(base_file)
+    spec = scenario.estimators[0]
+    spec_json = json.dumps(spec.model_dump(mode="json", by_alias=True), sort_keys=True)
+    good = simulate_trajectory(str(base_file), {}, replayed_columns([spec]))
+    bad = dict(good)
+    for name in (spec.inputs.y, f"{spec.inputs.y}_measured"):
+        if name in bad:
+            bad[name] = np.where(np.arange(len(bad[name])) >= 100, np.nan, bad[name])
+
+    def replay(trajectories):
+        return replay_estimators([spec_json], scenario.step, scenario.T2N, str(tmp_path), trajectories)[0]
+
+    (first_ok, first), (bad_ok, message), (third_ok, third) = replay([good, bad, good])
+    assert first_ok and third_ok and not bad_ok
+    assert first == third == replay([good])[0][1]
+    assert "MNEKF.NEKF1 diverged at sample 100" in message and "[run" not in message, message
+
+
 def test_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study):
     full = run_sweep(study, out=tmp_path / "full", workers=0)
     first = run_sweep(study, out=tmp_path / "resumed", workers=0, limit=2)

@@ -120,19 +120,25 @@ def stacked_truth(trajectories: list[dict]) -> dict[str, np.ndarray]:
 
 
 def replay_estimators(spec_jsons: list[str], step: float, T2N: float, base_dir: str,
-                      trajectories: list[dict]) -> list[tuple[bool, list[dict] | str]]:
+                      trajectories: list[dict]) -> list[list[tuple[bool, dict | str]]]:
     """Several estimator configurations replayed one after another on the same ``R``
     trajectories, in one task: a study of thousands of settings pays the scheduler once per
-    group, not per setting. Per configuration ``(True, Eq. (15) per run)``, or ``(False,
-    the error's message)``: a setting that fails is the rows of its own cases only."""
+    group, not per setting. Per configuration, per run ``(True, Eq. (15))`` or ``(False, the
+    error's message)``. A batch in which a filter fails is replayed again run by run, so that
+    each case gets its own verdict rather than its batch's (the runs of a batch are
+    independent: those that complete give the numbers they give in the batch)."""
     truth = stacked_truth(trajectories)
-    out = []
-    for spec_json in spec_jsons:
-        try:
-            out.append((True, replay_estimator(spec_json, step, T2N, base_dir, trajectories, truth)))
-        except Exception as exc:  # what the estimator raised, as a failed batch said it before
-            out.append((False, str(exc)))
-    return out
+    return [_replay_runs(spec_json, step, T2N, base_dir, trajectories, truth) for spec_json in spec_jsons]
+
+
+def _replay_runs(spec_json: str, step: float, T2N: float, base_dir: str, trajectories: list[dict],
+                 truth: dict[str, np.ndarray] | None) -> list[tuple[bool, dict | str]]:
+    try:
+        return [(True, absolute) for absolute in replay_estimator(spec_json, step, T2N, base_dir, trajectories, truth)]
+    except Exception as exc:  # what the estimator raised (a diverged filter, a setting it refuses)
+        if len(trajectories) == 1:
+            return [(False, str(exc))]
+    return [_replay_runs(spec_json, step, T2N, base_dir, [trajectory], None)[0] for trajectory in trajectories]
 
 
 def replayed_columns(specs) -> list[str]:
@@ -481,27 +487,26 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
         submitted[pool.submit(replay_estimators, [spec_json for spec_json, _ in group], step, T2N,
                               str(base_file.parent), data, pure=False)] = [chunk for _, chunk in group]
 
-    def failed(chunk: list[Case], message: str) -> None:
-        for case in chunk:
-            if outstanding.pop(case.index, None) is not None:
-                emit(case, "error", "replay", f"estimator: {message}")
+    def failed(case: Case, message: str) -> None:
+        if outstanding.pop(case.index, None) is not None:
+            emit(case, "error", "replay", f"estimator: {message}")
 
     for future in pool.as_completed(list(submitted)):
         chunks = submitted[future]
         try:
-            outcomes = future.result()
+            per_setting = future.result()
         except Exception as exc:  # the task itself failed (a worker lost): every case of its batches
-            for chunk in chunks:
-                failed(chunk, str(exc))
+            for case in (case for chunk in chunks for case in chunk):
+                failed(case, str(exc))
             continue
-        for chunk, (ok, value) in zip(chunks, outcomes):
-            if not ok:
-                failed(chunk, value)
-                continue
-            for case, absolute in zip(chunk, value):
+        for chunk, per_run in zip(chunks, per_setting):
+            for case, (ok, value) in zip(chunk, per_run):
+                if not ok:
+                    failed(case, value)
+                    continue
                 if case.index not in outstanding:
                     continue
-                results[case.index].update(absolute)
+                results[case.index].update(value)
                 outstanding[case.index] -= 1
                 if outstanding[case.index] == 0:
                     outstanding.pop(case.index)
