@@ -62,6 +62,31 @@ after the adaptive drive's increase (to 3.5 T2N); with a quarter, within 5.6 % a
 onset, the first design's restart, ended 11-12 % off on 2 of 30 changes by x0.4-x0.6 when the
 detection came early: the members converged together on the short stretch after the change.)
 
+**A small change, seen but not called** (``reopen``): a change of T2 by 10-20 % reaches the
+threshold late or never, and the random walk of ``1/T2`` alone takes 4-5 s to follow it (the
+drive shows T2 only in its speed transients, here one every 1.5 s). Where, at every sample
+for ``reopen_hold`` (0.1 s), the best hypothesis is at least ``reopen_after`` (1 s) old, its
+``lambda`` above ``reopen`` (12) but not above the threshold, and every member's estimate of
+the jump of ``1/T2`` (``nu D[theta]``) within ``reopen_within`` (15 %) of its ``1/T2``, each
+member's variance of ``1/T2`` grows by the square of that estimate::
+
+    P[theta, theta] += (D[theta, 0] nu)^2
+
+and the run's hypotheses start again. Nothing else moves and nothing is reported: the data
+after it decide, and where nothing changed they put ``1/T2`` back where it was. The bound
+keeps large changes for the test to call, the age gives the estimate a transient, and the
+hold lets a fresh hypothesis take over: a large change shows first in the old hypotheses, as
+a small jump diluted over their span (without the hold 16 of 200 called changes, some by
+x2.3, were re-opened for instead and not reported). Measured on 240 seeded changes and, to
+check the choice, 240 others (``tests/findings/changes.py`` and the same with other seeds):
+without re-opening, changes of x0.85-x1.2 left 3 and 4 runs more than 5 % off from 2.5 s
+after the change (up to 7.7 and 9.9 %); with it none. The level was chosen before the hold
+was added: with 15 one run re-opened during a transient and overshot to 10 %; with 10, two
+more of the 240 runs without a change were off by more than 2 % from 0.7 s. With 12 and the
+hold the 480 runs without a change give the errors they gave without re-opening. The price:
+8 changes of x0.83-x0.86 and x1.16-x1.23 that the test called 0.6-1.7 s after them are now
+followed without being called.
+
 **A misfit is no change**: a chain of more than ``repeats`` (2) detections, each within
 ``confirm`` (4 s) of the one before, means the corrections did not make the model fit (a wrong
 shaft, a wrong unit: the innovations then show a jump at every transient): the run's
@@ -115,6 +140,13 @@ class ChangeDetection:
         more than ``repeats`` detections in a row, each within ``confirm`` s of the one
         before: the corrections did not make the model fit, the model does not fit; the
         run's detection stops.
+    reopen, reopen_after, reopen_within, reopen_hold
+        a small change, seen but not called: where, at every sample for ``reopen_hold`` s,
+        the best hypothesis is at least ``reopen_after`` s old, its ``lambda`` above ``reopen``
+        (and not above ``threshold``) and every member's estimate of the jump of ``1/T2``
+        within ``reopen_within`` of it, each member's variance of ``1/T2`` grows by the square
+        of that estimate; nothing else moves, nothing is reported. ``reopen`` equal to
+        ``threshold``: never.
     """
 
     threshold: float = 80.0
@@ -124,10 +156,19 @@ class ChangeDetection:
     armed_below: float = 0.05
     confirm: float = 4.0
     repeats: int = 2
+    reopen: float = 12.0
+    reopen_after: float = 1.0
+    reopen_within: float = 0.15
+    reopen_hold: float = 0.1
 
     def __post_init__(self):
-        for name in ("threshold", "spacing", "window", "settle", "armed_below", "confirm"):
+        for name in ("threshold", "spacing", "window", "settle", "armed_below", "confirm", "reopen",
+                     "reopen_after", "reopen_within"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
+        object.__setattr__(self, "reopen_hold", positive("reopen_hold", self.reopen_hold, allow_zero=True))
+        if self.reopen > self.threshold:
+            raise EstimatorConfigError("reopen", f"at most the threshold ({self.threshold:g}; equal: never)",
+                                       self.reopen)
         if self.armed_below >= 1:
             raise EstimatorConfigError("armed_below", "a fraction of P0 below 1", self.armed_below)
         if self.spacing > self.window:
@@ -139,10 +180,12 @@ class ChangeDetection:
 
     def samples(self, Ts: float) -> dict:
         """The durations in samples: ``spacing``, ``hypotheses`` (how many are followed at
-        once), ``settle``, ``confirm``."""
+        once), ``settle``, ``confirm``, ``reopen_after``, ``reopen_hold``."""
         spacing = max(1, int(round(self.spacing / Ts)))
         return {"spacing": spacing, "hypotheses": max(1, int(round(self.window / Ts)) // spacing),
-                "settle": max(1, int(round(self.settle / Ts))), "confirm": max(1, int(round(self.confirm / Ts)))}
+                "settle": max(1, int(round(self.settle / Ts))), "confirm": max(1, int(round(self.confirm / Ts))),
+                "reopen_after": max(1, int(round(self.reopen_after / Ts))),
+                "reopen_hold": int(round(self.reopen_hold / Ts))}
 
 
 @dataclass(frozen=True)
@@ -180,6 +223,7 @@ class ChangeDetector:
         counts = settings.samples(config.Ts)
         self.spacing, self.m = counts["spacing"], counts["hypotheses"]
         self.settle, self.confirm = counts["settle"], counts["confirm"]
+        self.reopen_after, self.reopen_hold = counts["reopen_after"], counts["reopen_hold"]
         self.armed_level = settings.armed_below * config.P0[INV_T2, INV_T2]
         s = config.states
         self.D = np.zeros((runs, self.m, n, 2, s))  # signatures of a theta and an mL jump, per hypothesis
@@ -192,10 +236,12 @@ class ChangeDetector:
         self.last = np.full(runs, -1)  # the sample of each run's last detection, -1 none
         self.chain = np.zeros(runs, dtype=int)  # detections in a row, each within `confirm` of the one before
         self.stopped = np.zeros(runs, dtype=bool)  # a chain grew longer than `repeats`: a misfit
+        self.seen = np.full(runs, -1)  # since when a small change is seen at every sample, -1 none
 
     def clear(self, run: int) -> None:
         """An announced reset of the run (or a correction): every hypothesis starts again."""
         self.start[run] = -1
+        self.seen[run] = -1
         self.D[run] = 0.0
         self.a[run] = 0.0
         self.J[run] = 0.0
@@ -222,7 +268,14 @@ class ChangeDetector:
         level = glr(self.a, self.J).min(axis=2)  # (runs, m): every member
         level[(self.start < 0) | (sample - self.start < self.settle)] = 0.0
         best = np.argmax(level, axis=1)
-        for r in np.flatnonzero(level[np.arange(self.runs), best] > self.settings.threshold):
+        top = level[np.arange(self.runs), best]
+        small = np.array([self.settings.reopen < top[r] <= self.settings.threshold and self._small(r, best[r], sample, x)
+                          for r in range(self.runs)], dtype=bool)
+        self.seen[~small] = -1
+        self.seen[small & (self.seen < 0)] = sample
+        for r in np.flatnonzero(small & (sample - self.seen >= self.reopen_hold)):
+            self._reopen(r, best[r], P)
+        for r in np.flatnonzero(top > self.settings.threshold):
             near = self.last[r] >= 0 and sample - self.last[r] < self.confirm
             self.chain[r] = self.chain[r] + 1 if near else 1
             self.last[r] = sample
@@ -249,13 +302,33 @@ class ChangeDetector:
         self.start[armed, j] = sample
         self.start_T2[armed, j] = self.T2_last[armed]
 
-    def _correct(self, r: int, j: int, sample: int, x: np.ndarray, P: np.ndarray) -> int:
-        """Each member of run ``r`` takes hypothesis ``j``'s estimate of the jumps."""
-        a, J, D = self.a[r, j], self.J[r, j], self.D[r, j]  # (n, 2), (n, 3), (n, 2, s)
+    def _jumps(self, r: int, j: int) -> tuple:
+        """Hypothesis ``j`` of run ``r``, per member: the estimated jumps ``nu``, ``mu`` and
+        their covariance ``J^-1`` (``C00, C01, C11``)."""
+        a, J = self.a[r, j], self.J[r, j]  # (n, 2), (n, 3)
         det = J[:, 0] * J[:, 2] - J[:, 1] * J[:, 1]
         C00, C01, C11 = J[:, 2] / det, -J[:, 1] / det, J[:, 0] / det
-        nu = C00 * a[:, 0] + C01 * a[:, 1]
-        mu = C01 * a[:, 0] + C11 * a[:, 1]
+        return C00 * a[:, 0] + C01 * a[:, 1], C01 * a[:, 0] + C11 * a[:, 1], C00, C01, C11
+
+    def _small(self, r: int, j: int, sample: int, x: np.ndarray) -> bool:
+        """Whether hypothesis ``j`` of run ``r`` is old enough and its every jump of ``1/T2``
+        small enough to re-open for (a large change is for the test to call)."""
+        if sample - self.start[r, j] < self.reopen_after:
+            return False
+        step = self.D[r, j, :, 0, INV_T2] * self._jumps(r, j)[0]
+        return not np.any(np.abs(step) > self.settings.reopen_within * x[r, :, INV_T2])
+
+    def _reopen(self, r: int, j: int, P: np.ndarray) -> None:
+        """A small change seen by hypothesis ``j`` of run ``r`` but not called (the module
+        docstring): each member's variance of ``1/T2`` grows by its jump's square."""
+        step = self.D[r, j, :, 0, INV_T2] * self._jumps(r, j)[0]
+        P[r, :, INV_T2, INV_T2] += step * step
+        self.clear(r)
+
+    def _correct(self, r: int, j: int, sample: int, x: np.ndarray, P: np.ndarray) -> int:
+        """Each member of run ``r`` takes hypothesis ``j``'s estimate of the jumps."""
+        D = self.D[r, j]  # (n, 2, s)
+        nu, mu, C00, C01, C11 = self._jumps(r, j)
         x[r] += D[:, 0, :] * nu[:, None] + D[:, 1, :] * mu[:, None]
         G0 = D[:, 0, :] * C00[:, None] + D[:, 1, :] * C01[:, None]  # (D J^-1) columns
         G1 = D[:, 0, :] * C01[:, None] + D[:, 1, :] * C11[:, None]

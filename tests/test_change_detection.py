@@ -20,7 +20,7 @@ from conftest import ROOT
 from cosim.run import run_scenario
 from cosim.scenario import ScenarioError, load_scenario
 from estimators import IMM, MMAE, MNEKF, NEKF, Change, ChangeDetection, FilterConfig, chains
-from estimators import measurement_noise_variance
+from estimators import EstimatorConfigError, measurement_noise_variance
 from estimators.native import available as native_available
 from numerics import assert_fmu_rounds_like_the_kernel
 from scenario_support import cosim, write
@@ -40,10 +40,14 @@ JUMPS = {
     "state x0.7 at 7.4 s": ("state", 3.0, 2.1, 7.4),
     "PI x1.4 at 8.6 s": ("pi", 1.5, 2.1, 8.6),
 }
-# changes too small to show in the innovations within 2.5 s: followed through 1/T2's random walk
+# changes too small to be called within 2.5 s: followed through 1/T2's random walk and, once the
+# test sees them, a re-opened covariance (ChangeDetection.reopen)
 SMALL_JUMPS = {
     "state x0.9 at 7 s": ("state", 2.0, 1.8, 7.0),
     "PI x1.1 at 8.2 s": ("pi", 3.0, 3.3, 8.2),
+    "state x0.88 at 5.05 s": ("state", 2.6, 2.29, 5.05),
+    "PI x0.88 at 6.34 s": ("pi", 1.1, 0.97, 6.34),
+    "state x1.12 at 7 s": ("state", 1.0, 1.12, 7.0),
 }
 
 
@@ -98,14 +102,14 @@ def test_a_small_change_is_followed_and_never_detected_early(tmp_path, jump):
 
 
 def test_a_small_change_late_in_the_run_is_still_being_followed_and_said_so(tmp_path):
-    """x1.1 at 10 s of 16 s: too small to be detected, followed through the random walk of
-    1/T2; at the end the fused T2 still drifts towards the new value, and its band says where
-    it is, not where it goes: not trusted yet."""
-    log = log_with_a_jump(tmp_path / "log.csv", "state", 1.0, 1.1, 10.0)
+    """x1.1 at 14 s of 16 s: too small to be called, followed through the random walk of 1/T2
+    and, where the test sees it, a re-opened covariance: at the end T2 is still being followed
+    (moving, or its band wide again): not trusted yet, and the run says to record longer."""
+    log = log_with_a_jump(tmp_path / "log.csv", "state", 1.0, 1.1, 14.0)
     result, identification = template_run(tmp_path, log)
     assert identification["changes"]["MNEKF"] == [] and identification["trusted"] is False
-    drifting = [w for w in identification["warnings"] if "still drifts" in w]
-    assert len(drifting) == 1 and "record longer" in drifting[0] and drifting[0] in result.problems
+    said = [w for w in identification["warnings"] if "record longer" in w]
+    assert len(said) == 1 and said[0] in result.problems
 
 
 def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_misfit(tmp_path):
@@ -139,6 +143,36 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify):
     # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
     # test_native's replays), also through the signatures and the correction
     np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+
+
+def test_a_small_change_is_followed_because_the_covariance_is_reopened():
+    """x0.88, never called: with the covariance of 1/T2 re-opened where the test sees it
+    (the default), T2 is within 5 % 2.5 s after the change; never re-opened (``reopen`` equal
+    to ``threshold``), the random walk alone leaves it further off. Both backends re-open at
+    the same samples: their T2 agree to the recursion's round-off."""
+    controller, before, after, at = SMALL_JUMPS["PI x0.88 at 6.34 s"]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    config = FilterConfig(R=measurement_noise_variance(y))
+    truth = np.where(d.time < at - 1e-9, before, after) * T2N
+    late = d.time >= at + 2.5
+    errors = {}
+    for reopen in (ChangeDetection().reopen, ChangeDetection().threshold):
+        for kind in ("numpy", "native"):
+            run = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(reopen=reopen),
+                        backend=kind).run(d.me, y)
+            errors[reopen, kind] = np.abs(run.T2 / truth - 1)
+            assert not run.changes.any()
+    for backend in ("numpy", "native"):
+        reopened, never = errors[ChangeDetection().reopen, backend], errors[ChangeDetection().threshold, backend]
+        assert reopened[late].max() < 0.05 < never[late].max()
+    np.testing.assert_allclose(errors[ChangeDetection().reopen, "native"], errors[ChangeDetection().reopen, "numpy"],
+                               rtol=0, atol=1e-10)
+
+
+def test_reopen_is_a_level_below_the_threshold():
+    with pytest.raises(EstimatorConfigError, match="reopen"):
+        ChangeDetection(reopen=81.0)
+    assert ChangeDetection(reopen=80.0).reopen == 80.0  # equal: never
 
 
 KINDS = {
@@ -259,12 +293,8 @@ def test_corrections_within_confirm_of_one_another_are_one_change():
 
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
-def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(tmp_path):
-    """The template exported (it detects changes): under fmpy, the same samples detected and
-    the same numbers, bit for bit with the kernel's flags; within the computation's bound
-    under others. As a scenario's ``type: FMU`` estimator its change is reported."""
-    from test_export import Stepper
-
+def exported_template(tmp_path):
+    """The template with the native backend, exported: (its document, its file, the FMU)."""
     document = yaml.safe_load(TEMPLATE.read_text())
     document["estimators"][0]["backend"] = "native"
     shutil.copytree(ROOT / "scenarios" / "data", tmp_path / "data")
@@ -272,8 +302,15 @@ def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(t
     fmu = tmp_path / "Detect.fmu"
     completed = cosim("export-estimator", scenario, "-o", fmu)
     assert completed.returncode == 0, completed.stderr
-    controller, before, after, at = JUMPS["state x0.4 at 8 s"]
-    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    return document, scenario, fmu
+
+
+def stepped_like_the_kernel(scenario, fmu, d, y):
+    """The FMU stepped under fmpy on ``d.me``, ``y``: its outputs by name, and its estimator
+    columns asserted equal to the in-process estimator's (the detections bit for bit, the numbers
+    within the kernel's rounding)."""
+    from test_export import Stepper
+
     loaded, _ = load_scenario(scenario)
     spec = loaded.estimators[0]
     expected = online_rows(spec.build(loaded.step), d.me, y)
@@ -289,10 +326,32 @@ def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(t
         stepper.close()
     columns = got[:, :expected.shape[1]]  # the estimator's columns, .change last; then onset, T2 before
     np.testing.assert_array_equal(columns[:, -1], expected[:, -1])  # the same samples detected
-    assert np.count_nonzero(columns[:, -1]) == 1
     numpy_spec = spec.model_copy(update={"backend": "numpy"})
     assert_fmu_rounds_like_the_kernel(columns, expected, lambda u, v: numpy_spec.build(loaded.step).run(u, v),
                                       (d.me, y), stepper.outputs)
+    return dict(zip(stepper.outputs, got.T)), got, columns
+
+
+def test_the_estimator_fmu_reopens_for_a_small_change_as_the_in_process_estimator(tmp_path):
+    """x0.88, never called: the exported template re-opens the covariance where the kernel
+    does (the same numbers), and follows the change within 5 % from 2.5 s after it."""
+    _, scenario, fmu = exported_template(tmp_path)
+    controller, before, after, at = SMALL_JUMPS["PI x0.88 at 6.34 s"]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    outputs, _, columns = stepped_like_the_kernel(scenario, fmu, d, y)
+    assert not columns[:, -1].any()
+    assert np.abs(outputs["fused.T2"] / (after * T2N) - 1)[d.time >= at + 2.5].max() < 0.05
+
+
+def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(tmp_path):
+    """The template exported (it detects changes): under fmpy, the same samples detected and
+    the same numbers, bit for bit with the kernel's flags; within the computation's bound
+    under others. As a scenario's ``type: FMU`` estimator its change is reported."""
+    document, scenario, fmu = exported_template(tmp_path)
+    controller, before, after, at = JUMPS["state x0.4 at 8 s"]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    _, got, columns = stepped_like_the_kernel(scenario, fmu, d, y)
+    assert np.count_nonzero(columns[:, -1]) == 1
     log = tmp_path / "log.csv"
     log_with_a_jump(log, controller, before, after, at)
     document["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": "Detect.fmu"}]

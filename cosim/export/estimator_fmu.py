@@ -25,7 +25,9 @@ outputs (after each step: the estimate of the sample the step started with)
     ``change`` (1 at a sample that detected a change of the load and corrected the members),
     ``change_onset`` (s) and ``change_T2_before`` (s) of the last one, and the parameters
     ``changes.threshold``, ``changes.settle`` (s), ``changes.armed_below``,
-    ``changes.confirm`` (s) and ``changes.repeats``; the hypotheses' spacing and window are
+    ``changes.confirm`` (s), ``changes.repeats``, ``changes.reopen``,
+    ``changes.reopen_after`` (s), ``changes.reopen_within`` and ``changes.reopen_hold`` (s);
+    the hypotheses' spacing and window are
     fixed at export (they size the detector's state).
 
 The number of members is fixed at export. A single NEKF is exported as a one-member
@@ -206,14 +208,18 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("settle", c.settle, "s", "a hypothesised onset detects once it is this old"),
                 ("armed_below", c.armed_below, "1", "the test runs once a member's P(1/T2) < armed_below P0"),
                 ("confirm", c.confirm, "s", "detections this close or closer form a chain"),
-                ("repeats", float(c.repeats), "1", "a chain of more detections stops the detection (a misfit)")):
+                ("repeats", float(c.repeats), "1", "a chain of more detections stops the detection (a misfit)"),
+                ("reopen", c.reopen, "1", "a GLR level below threshold that re-opens P(1/T2) for a small change"),
+                ("reopen_after", c.reopen_after, "s", "... of a hypothesised onset at least this old"),
+                ("reopen_within", c.reopen_within, "1", "... whose every jump of 1/T2 is within this fraction of it"),
+                ("reopen_hold", c.reopen_hold, "s", "... seen so at every sample for this long")):
             add(f"changes.{name}", "fixed", value, unit, text, 0.0, f"VR_CHANGES_{name.upper()}")
         m = c.samples(s.Ts)["hypotheses"]
         sizes += [("VR_DETECTOR_D", m * n * 2 * states), ("VR_DETECTOR_A", m * n * 2), ("VR_DETECTOR_J", m * n * 3),
                   ("VR_DETECTOR_START", m), ("VR_DETECTOR_START_T2", m), ("VR_DETECTOR_T2_LAST", 1),
                   ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_CHAIN", 1), ("VR_DETECTOR_DETECTED", 1),
                   ("VR_DETECTOR_STOPPED", 1),
-                  ("VR_DETECTOR_T2_BEFORE", 1), ("VR_DETECTOR_SAMPLE", 1)]
+                  ("VR_DETECTOR_T2_BEFORE", 1), ("VR_DETECTOR_SEEN", 1), ("VR_DETECTOR_SAMPLE", 1)]
     internal = len(out)
     constants["VR_INTERNAL"] = internal
     position = internal

@@ -195,7 +195,7 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         drift = _trend(time[tail], fused[tail]) * window / final
         if span > SETTLED_SPAN:
             found.append(f"{estimator.name}: T2 has not settled, it still moved by {100 * span:.1f} % of its final value "
-                         f"over the last {window:g} s: the identification is not to be trusted yet")
+                         f"over the last {window:g} s: the identification is not to be trusted yet; record longer")
         elif std is not None and drift > DRIFT * std / final:
             found.append(f"{estimator.name}: T2 has not settled, it still drifts by {100 * drift:.1f} % over the last "
                          f"{window:g} s, more than {DRIFT:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
@@ -216,7 +216,9 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         if std is not None and 2 * std > UNCERTAIN * final:
             found.append(f"{estimator.name}: the data determine T2 only to ± {200 * std / final:.0f} % (2σ of the "
                          "filters' covariances): the identification is not to be trusted; "
-                         "excite the drive with brisker or more speed changes")
+                         "excite the drive with brisker or more speed changes"
+                         + (", or record longer (a change of the load being followed at the end widens it too)"
+                            if estimator.detects_changes else ""))
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
         if estimator.detects_changes:

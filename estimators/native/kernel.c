@@ -324,6 +324,7 @@ void mnekf_detect_clear(const mnekf_detection *d, const mnekf_detector *det, int
 {
     const long m = d->hypotheses;
     for (long h = 0; h < m; h++) det->start[run * m + h] = -1.0;
+    det->seen[run] = -1.0;
     memset(det->D + run * m * n * 2 * ns, 0, (size_t)(m * n * 2 * ns) * sizeof(double));
     memset(det->a + run * m * n * 2, 0, (size_t)(m * n * 2) * sizeof(double));
     memset(det->J + run * m * n * 3, 0, (size_t)(m * n * 3) * sizeof(double));
@@ -345,6 +346,50 @@ static double glr(const double *a, const double *J)
     return J_c > 0.0 ? a_c * a_c / J_c : 0.0;
 }
 
+/* A hypothesis' estimated jumps nu, mu and their covariance J^-1 (C00, C01, C11) from a, J
+ * (ChangeDetector._jumps). */
+static void jumps(const double *a, const double *J, double *nu, double *mu, double *C)
+{
+    const double det_ = J[0] * J[2] - J[1] * J[1];
+    C[0] = J[2] / det_;
+    C[1] = -J[1] / det_;
+    C[2] = J[0] / det_;
+    *nu = C[0] * a[0] + C[1] * a[1];
+    *mu = C[1] * a[0] + C[2] * a[1];
+}
+
+/* Hypothesis h's every member's jump of 1/T2, nu D[1/T2] (ChangeDetector._small, _reopen). */
+static double jump_of_theta(const mnekf_detector *det, int ns, long at)
+{
+    double nu, mu, C[3];
+    jumps(det->a + at * 2, det->J + at * 3, &nu, &mu, C);
+    return det->D[at * 2 * ns + INV_T2] * nu;
+}
+
+/* Whether hypothesis h of run r is old enough and its every jump of 1/T2 within reopen_within
+ * of the member's 1/T2 (a large change is for the test to call). */
+static int small_change(const mnekf_filter *f, const mnekf_detection *d, const mnekf_detector *det, int n, int r,
+                        int h, long sample, const double *xr)
+{
+    const int ns = f->states;
+    if ((double)sample - det->start[HYP(r, h)] < (double)d->reopen_after) return 0;
+    for (int i = 0; i < n; i++)
+        if (fabs(jump_of_theta(det, ns, HYP(r, h) * n + i)) > d->reopen_within * xr[ns * i + INV_T2]) return 0;
+    return 1;
+}
+
+/* A small change hypothesis h of run r sees but does not call (ChangeDetector._reopen): each
+ * member's P[1/T2] grows by the square of its jump of 1/T2. */
+static void reopen(const mnekf_filter *f, const mnekf_detection *d, const mnekf_detector *det, int n, int r, int h,
+                   double *Pr)
+{
+    const int ns = f->states;
+    for (int i = 0; i < n; i++) {
+        const double step = jump_of_theta(det, ns, HYP(r, h) * n + i);
+        Pr[ns * ns * i + AT(INV_T2, INV_T2)] += step * step;
+    }
+}
+
 /* Each member of run r takes hypothesis h's estimate of the jumps (ChangeDetector._correct). */
 static void correct(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int n, int r, int h,
                     long sample, double *xr, double *Pr)
@@ -355,10 +400,9 @@ static void correct(const mnekf_filter *f, const mnekf_detection *d, mnekf_detec
         const double *a = det->a + at * 2, *J = det->J + at * 3;
         const double *D0 = det->D + at * 2 * ns, *D1 = D0 + ns;
         double *x = xr + ns * i, *P = Pr + ns * ns * i;
-        const double det_ = J[0] * J[2] - J[1] * J[1];
-        const double C00 = J[2] / det_, C01 = -J[1] / det_, C11 = J[0] / det_;
-        const double nu = C00 * a[0] + C01 * a[1];
-        const double mu = C01 * a[0] + C11 * a[1];
+        double nu, mu, C[3];
+        jumps(a, J, &nu, &mu, C);
+        const double C00 = C[0], C01 = C[1], C11 = C[2];
         double G0[MNEKF_MAX_STATES], G1[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
         for (int c = 0; c < ns; c++) {
             x[c] += D0[c] * nu + D1[c] * mu;
@@ -455,6 +499,16 @@ void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detecto
             }
             mnekf_detect_clear(d, det, n, ns, r);
             continue;
+        }
+        if (best >= 0 && level > d->reopen && small_change(f, d, det, n, r, best, sample, xr)) {
+            if (det->seen[r] < 0.0) det->seen[r] = (double)sample;
+            if ((double)sample - det->seen[r] >= (double)d->reopen_hold) {
+                reopen(f, d, det, n, r, best, Pr);
+                mnekf_detect_clear(d, det, n, ns, r);
+                continue;
+            }
+        } else {
+            det->seen[r] = -1.0;
         }
         for (int i = 0; i < n; i++) { /* the posterior's signatures: (I - K C) D */
             const double *Pi = Pr + ns * ns * i;

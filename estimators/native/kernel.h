@@ -71,13 +71,19 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
  * the estimate of the jumps, x += D J^-1 a, P += 4 D J^-1 D^T, P[1/T2] += (D[1/T2] nu / 4)^2.
  * A chain of more than `repeats` detections, each within `confirm` samples of the one before,
  * is no change of the load but a model that does not fit: the run's detection stops
- * (detected = -1 at that sample). */
+ * (detected = -1 at that sample). Below threshold, a best hypothesis at least reopen_after
+ * samples old whose GLR exceeds reopen and whose every jump of 1/T2 nu D[1/T2] is within
+ * reopen_within of the member's 1/T2, at every sample for reopen_hold samples, is a small
+ * change: P[1/T2] += (nu D[1/T2])^2, nothing else, not reported. */
 typedef struct {
     double threshold, armed_level;
     int spacing;            /* a hypothesis begins at every sample that is a multiple of this */
     int hypotheses;         /* followed at once; hypothesis h begins at samples with (k / spacing) % hypotheses == h */
     int settle;             /* a hypothesis detects once it is this many samples old */
     int confirm, repeats;   /* a chain of more than `repeats` detections `confirm` apart or less: a misfit */
+    double reopen, reopen_within; /* a small change: lambda above reopen, every jump within reopen_within of 1/T2 */
+    int reopen_after;       /* ... of a best hypothesis at least this many samples old */
+    int reopen_hold;        /* ... seen so at every sample for this many samples */
 } mnekf_detection;
 
 /* The detector's state for runs x n members of s states; arrays the caller owns, indexed
@@ -93,6 +99,7 @@ typedef struct {
     double *detected;       /* runs: at the last sample, the samples since the detecting onset + 1; 0 none; -1 stopped */
     double *stopped;        /* runs: 1 once the detection stopped (no more tests) */
     double *T2_before;      /* runs: the fused T2 at the onset of the last detected change */
+    double *seen;           /* runs: since when a small change is seen at every sample, -1 none */
 } mnekf_detector;
 
 /* Before sample `sample`'s update: the test on the prior (x, P), and the correction of the

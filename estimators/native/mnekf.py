@@ -23,11 +23,13 @@ class Detector:
         self.settings.spacing, self.settings.hypotheses = counts["spacing"], m
         self.settings.settle, self.settings.confirm, self.settings.repeats = (counts["settle"], counts["confirm"],
                                                                               detection.repeats)
+        self.settings.reopen, self.settings.reopen_within = detection.reopen, detection.reopen_within
+        self.settings.reopen_after, self.settings.reopen_hold = counts["reopen_after"], counts["reopen_hold"]
         self.arrays = {"D": np.zeros(runs * m * n * 2 * s), "a": np.zeros(runs * m * n * 2),
                        "J": np.zeros(runs * m * n * 3), "start": np.full(runs * m, -1.0),
                        "start_T2": np.zeros(runs * m), "T2_last": np.zeros(runs),
                        "last": np.full(runs, -1.0), "chain": np.zeros(runs), "detected": np.zeros(runs),
-                       "stopped": np.zeros(runs), "T2_before": np.zeros(runs)}
+                       "stopped": np.zeros(runs), "T2_before": np.zeros(runs), "seen": np.full(runs, -1.0)}
         self.detected = self.arrays["detected"]
         self.struct = ffi.new("mnekf_detector *")
         for name, array in self.arrays.items():

@@ -83,6 +83,11 @@ static void detection_settings(const double *r, mnekf_detection *d, mnekf_detect
     if (d->settle < 1) d->settle = 1;
     d->confirm = (int)(r[VR_CHANGES_CONFIRM] / r[VR_SAMPLE_TIME] + 0.5);
     if (d->confirm < 1) d->confirm = 1;
+    d->reopen = r[VR_CHANGES_REOPEN];
+    d->reopen_within = r[VR_CHANGES_REOPEN_WITHIN];
+    d->reopen_after = (int)(r[VR_CHANGES_REOPEN_AFTER] / r[VR_SAMPLE_TIME] + 0.5);
+    if (d->reopen_after < 1) d->reopen_after = 1;
+    d->reopen_hold = (int)(r[VR_CHANGES_REOPEN_HOLD] / r[VR_SAMPLE_TIME] + 0.5);
     det->D = r + VR_DETECTOR_D;
     det->a = r + VR_DETECTOR_A;
     det->J = r + VR_DETECTOR_J;
@@ -94,6 +99,7 @@ static void detection_settings(const double *r, mnekf_detection *d, mnekf_detect
     det->detected = r + VR_DETECTOR_DETECTED;
     det->stopped = r + VR_DETECTOR_STOPPED;
     det->T2_before = r + VR_DETECTOR_T2_BEFORE;
+    det->seen = r + VR_DETECTOR_SEEN;
 }
 #endif
 
@@ -158,12 +164,17 @@ static int model_initialize(double *r, char *message, size_t size)
     if (!(r[VR_CHANGES_THRESHOLD] > 0.0) || !(0.0 < r[VR_CHANGES_ARMED_BELOW] && r[VR_CHANGES_ARMED_BELOW] < 1.0)
         || !(r[VR_CHANGES_CONFIRM] > 0.0) || !(r[VR_CHANGES_SETTLE] > 0.0)
         || !(r[VR_CHANGES_SETTLE] < HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME])
-        || !(r[VR_CHANGES_REPEATS] >= 1.0))
-        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, confirm > 0, repeats >= 1 and "
+        || !(r[VR_CHANGES_REPEATS] >= 1.0)
+        || !(0.0 < r[VR_CHANGES_REOPEN] && r[VR_CHANGES_REOPEN] <= r[VR_CHANGES_THRESHOLD])
+        || !(r[VR_CHANGES_REOPEN_AFTER] > 0.0) || !(r[VR_CHANGES_REOPEN_WITHIN] > 0.0)
+        || !(r[VR_CHANGES_REOPEN_HOLD] >= 0.0))
+        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, confirm > 0, repeats >= 1, "
+                                       "0 < reopen <= threshold, reopen_after > 0, reopen_within > 0, reopen_hold >= 0 and "
                                        "0 < settle < the window (%g s) are required",
                         HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME]), 0;
     for (i = 0; i < HYPOTHESES; i++) r[VR_DETECTOR_START + i] = -1.0;
     r[VR_DETECTOR_LAST] = -1.0;
+    r[VR_DETECTOR_SEEN] = -1.0;
     r[VR_CHANGE_ONSET] = 0.0;
     r[VR_CHANGE_T2_BEFORE] = 0.0;
 #endif
