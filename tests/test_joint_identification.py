@@ -117,8 +117,9 @@ def test_the_template_with_identify_T2_Tc_finds_a_shaft_it_was_not_told(tmp_path
     T2, Tc = T2_factor * T2N, Tc_factor * TC
     time, columns = result.columns["time"], result.columns
     late = time >= 4.0
-    # the aims are 2 % (T2) and 3 % (Tc) from 4 s; with Tc unknown the data of these 8 s
-    # determine T2 to a standard deviation of 1.3-2 % (the filters' own), so 5 % is asserted
+    # the aims are 2 % (T2) and 3 % (Tc) from 4 s; with Tc unknown and the load a random walk
+    # (the filters' model) these 4 s determine T2 to a standard deviation of 1.4-2.2 % (its
+    # Cramer-Rao bound, tests/findings/information.py; the filters reach it), so 5 % is asserted
     # for both from 4 s (the findings table has the measured figures), and at the end T2
     # inside the band the run reports and Tc within 3 %
     assert np.abs(columns["MNEKF.T2"][late] / T2 - 1).max() < 0.05
