@@ -57,17 +57,21 @@ def estimator_for(y: np.ndarray, kind: str):
     return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
 
 
+def drawn(i: int) -> tuple[float, float, float, str]:
+    """Run ``i`` of the changes: (T2 before and after in T2N, the change's time in s, the controller)."""
+    rng = np.random.default_rng(SEED + i)
+    before = rng.uniform(0.7, 5.0)
+    after = float(np.clip(before * np.exp(rng.uniform(np.log(0.4), np.log(2.5))), 0.5, 6.5))
+    return before, after, float(rng.uniform(5.0, 10.0)), ("state", "pi")[i % 2]
+
+
 def with_change(i: int, kind: str) -> tuple:
     """Stepped online as ``cosim run`` steps it and judged at the end as it judges
     (``cosim.run.trust``): the factor, the change's time, the detections after it, the
     detections before it, T2's largest error from 2.5 s after it, whether the run trusts its
     identification, whether its final T2 lies inside the 2σ band it reports, and T2's largest
     error from 0.7 s to the change."""
-    rng = np.random.default_rng(SEED + i)
-    before = rng.uniform(0.7, 5.0)
-    after = float(np.clip(before * np.exp(rng.uniform(np.log(0.4), np.log(2.5))), 0.5, 6.5))
-    at = float(rng.uniform(5.0, 10.0))
-    controller = ("state", "pi")[i % 2]
+    before, after, at, controller = drawn(i)
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
     estimator = estimator_for(y, kind)
     online = judged_online(estimator, d.time, d.me, y)

@@ -1,6 +1,7 @@
 """What the recordings could determine: the Cramér-Rao bound of T2 along the true trajectories.
 
-    python tests/findings/information.py     # prints the documentation's table (about 1 min)
+    python tests/findings/information.py                       # the documentation's table (about 1 min)
+    python tests/findings/information.py --first-convergence   # the change runs before their change (about 2 min)
 
 The question it answers: is the joint identification's error from 4 s (up to 4.3 %, against an
 aim of 2 %) what the data allow, or what the filters' model of them allows? For each of the
@@ -34,6 +35,12 @@ known under the filters' noise model. The last two columns: the filters' own sta
 at 4 s (``estimators.fused_T2_std`` on the members' covariances, the template's MNEKF with
 ``identify: [T2, Tc]``) and their largest error from 4 s to the end, over the same seven.
 
+``--first-convergence``: the same question for T2 alone (Tc known), on the 240 runs of
+``changes.py`` before their change (the template's MNEKF with ``changes: detect``, ``R`` read
+off the whole recording): the runs whose T2 is more than 2 % off somewhere from 0.7 s to the
+change, and for those the bound at the moment of their largest error under the filters' noise
+model and for a load drifting slowly.
+
 A finding, not a test.
 """
 
@@ -47,11 +54,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from estimators import MNEKF, FilterConfig, fused_T2_std, measurement_noise_variance  # noqa: E402
 from estimators.config import DEFAULT_P0, DEFAULT_P0_JOINT, DEFAULT_Q_JOINT  # noqa: E402
 from estimators.two_mass_model import INV_T2, ML, PSI, TwoMassModel  # noqa: E402
 from synthetic import T1, T2N, TC, TS, drive  # noqa: E402
+import changes  # noqa: E402  (the change runs of tests/findings/changes.py)
 
 NOISE, DURATION, SEED, AT = 1e-3, 8.0, 5, 4.0
 DRIVES = {"reversals, state controller": ("state", "reversals"), "staircase, PI on w1": ("pi", "staircase")}
@@ -65,13 +74,15 @@ LOAD_MODELS = {  # name -> (random walk of [w1, w2, ms, mL] per sample, the step
 }
 
 
-def bound(d, Tc: float, joint: bool, walk, steps_known: bool) -> np.ndarray:
+def bound(d, Tc: float, joint: bool, walk, steps_known: bool, samples: int | None = None) -> np.ndarray:
     """The Cramér-Rao bound of ``std(1/T2) / (1/T2)`` (= that of T2) at every sample of the
-    drive ``d`` (true shaft ``Tc``), with or without psi identified, under the load model."""
+    drive ``d`` (true shaft ``Tc``; the first ``samples``, all if None), with or without psi
+    identified, under the load model."""
     model = TwoMassModel(T1, Tc, TS, "zoh", joint=joint)
     theta = 1.0 / d.T2
-    x = np.zeros((len(d.time), model.states))
-    x[:, :4] = np.column_stack([d.w1, d.w2, d.ms, d.mL])
+    n = len(d.time) if samples is None else samples
+    x = np.zeros((n, model.states))
+    x[:, :4] = np.column_stack([d.w1, d.w2, d.ms, d.mL])[:n]
     x[:, INV_T2] = theta
     if joint:
         x[:, PSI] = (1.0 / T1 + theta) / Tc
@@ -82,13 +93,13 @@ def bound(d, Tc: float, joint: bool, walk, steps_known: bool) -> np.ndarray:
     C = np.zeros(model.states)
     C[0] = 1.0
     R = NOISE**2
-    relative = np.zeros(len(d.time))
-    for k in range(len(d.time)):
+    relative = np.zeros(n)
+    for k in range(n):
         K = P @ C / (P[0, 0] + R)
         A = np.eye(model.states) - np.outer(K, C)
         P = A @ P @ A.T + R * np.outer(K, K)  # Joseph form: symmetric and definite over 1600 updates
         relative[k] = np.sqrt(P[INV_T2, INV_T2]) / theta
-        if k + 1 < len(d.time):
+        if k + 1 < n:
             _, F = model.transition(x[k], d.me[k])
             P = F @ P @ F.T + np.diag(Q)
             if k + 1 in steps:
@@ -138,5 +149,33 @@ def main() -> None:
             print(f"| {name}, T2 = {factor:g} T2N | " + " | ".join(spans) + " |")
 
 
+def first_convergence(i: int) -> tuple[float, float, float, float, float]:
+    """Run ``i`` of ``changes.py`` before its change: (T2 in T2N, T2's largest error from 0.7 s
+    to the change, its time, the bounds there under the filters' noise model and for a load
+    drifting slowly)."""
+    before, after, at, controller = changes.drawn(i)
+    d, y = drive(before * T2N, changes.DURATION, NOISE, changes.SEED + i, controller, "reversals",
+                 change=(at, after * T2N))
+    error = np.abs(changes.estimator_for(y, "MNEKF").run(d.me, y).T2 / (before * T2N) - 1)
+    k = int(np.argmax(np.where((d.time >= 0.7) & (d.time < at - 1e-9), error, -1.0)))
+    return (before, float(error[k]), float(d.time[k]),
+            *(float(bound(d, TC, False, *LOAD_MODELS[m], samples=k + 1)[k]) for m in ("the filters' noise model",
+                                                                                       "the load drifting slowly")))
+
+
+def first_convergence_table(runs: int = 240) -> None:
+    with ProcessPoolExecutor(2) as pool:
+        rows = np.array(list(pool.map(first_convergence, range(runs))))
+    off = rows[rows[:, 1] > 0.02]
+    print(f"{len(off)} of {runs} runs more than 2 % off from 0.7 s (T2 {off[:, 0].min():.1f}-{off[:, 0].max():.1f} T2N, "
+          f"at most {100 * off[:, 1].max():.1f} %, at {off[:, 2].min():.2f}-{off[:, 2].max():.2f} s); the bound of T2 "
+          f"there: {100 * off[:, 3].min():.2f}-{100 * off[:, 3].max():.2f} % under the filters' noise model, "
+          f"{100 * off[:, 4].min():.2f}-{100 * off[:, 4].max():.2f} % for a load drifting slowly; over all "
+          f"{runs} runs the largest error is {np.median(rows[:, 1] / rows[:, 3]):.2f} x the first bound (median)")
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] == ["--first-convergence"]:
+        first_convergence_table()
+    else:
+        main()
