@@ -8,7 +8,7 @@ shaft identified too (``FilterConfig(identify=("T2", "Tc"))``) ``[w1, w2, ms, mL
 """
 
 from .bank import FilterBank
-from .changes import Change, ChangeDetection, chains
+from .changes import REOPENED, STOPPED, Change, ChangeDetection, Reopening, chains, last_sample_flag
 from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
@@ -37,8 +37,11 @@ __all__ = [
     "MNEKF",
     "MultipleModelEstimator",
     "NEKF",
+    "REOPENED",
+    "Reopening",
     "Reporting",
     "Reset",
+    "STOPPED",
     "SecondLayer",
     "Trajectory",
     "TwoMassModel",
@@ -46,6 +49,7 @@ __all__ = [
     "estimate_fields",
     "fused_T2_std",
     "initial_states",
+    "last_sample_flag",
     "measurement_noise_variance",
     "member_fields",
     "sample_at",

@@ -72,8 +72,9 @@ member's variance of ``1/T2`` grows by the square of that estimate::
 
     P[theta, theta] += (D[theta, 0] nu)^2
 
-and the run's hypotheses start again. Nothing else moves and nothing is reported: the data
-after it decide, and where nothing changed they put ``1/T2`` back where it was. The bound
+and the run's hypotheses start again. Nothing else moves (the decision is :data:`REOPENED`,
+the run's ``followed`` changes where T2 then moved: ``cosim.run.trust``): the data after it
+decide, and where nothing changed they put ``1/T2`` back where it was. The bound
 keeps large changes for the test to call, the age gives the estimate a transient, and the
 hold lets a fresh hypothesis take over: a large change shows first in the old hypotheses, as
 a small jump diluted over their span (without the hold 16 of 200 called changes, some by
@@ -119,6 +120,7 @@ from .errors import EstimatorConfigError
 from .two_mass_model import INV_T2, ML, PSI, W1
 
 WIDEN = 4.0  # the correction's covariance: (2 sigma)^2 times the jump estimate's
+STOPPED, REOPENED = -1, -2  # the detector's decisions besides a detection's lookback (> 0) and nothing (0)
 SETTLED = 1.0  # s after a detection the innovation test leaves out with the span since the onset
 FREE = 0.25  # 1/T2 free to move by this fraction of its correction again (see the module docstring)
 
@@ -145,7 +147,7 @@ class ChangeDetection:
         the best hypothesis is at least ``reopen_after`` s old, its ``lambda`` above ``reopen``
         (and not above ``threshold``) and every member's estimate of the jump of ``1/T2``
         within ``reopen_within`` of it, each member's variance of ``1/T2`` grows by the square
-        of that estimate; nothing else moves, nothing is reported. ``reopen`` equal to
+        of that estimate; nothing else moves (decision :data:`REOPENED`). ``reopen`` equal to
         ``threshold``: never.
     """
 
@@ -201,6 +203,15 @@ class Change:
     confirmed: bool = True
 
 
+@dataclass(frozen=True)
+class Reopening:
+    """A small change seen but not called (``reopen``): ``time`` (s) at which the covariance of
+    1/T2 was re-opened, ``T2_before`` the fused T2 at the onset of the hypothesis that saw it (s)."""
+
+    time: float
+    T2_before: float
+
+
 def glr(a: np.ndarray, J: np.ndarray) -> np.ndarray:
     """``lambda`` of the module docstring from ``a`` ``(..., 2)`` and ``J`` ``(..., 3)``
     (``J_tt, J_tm, J_mm``); 0 where the information is not positive."""
@@ -232,7 +243,7 @@ class ChangeDetector:
         self.start = np.full((runs, self.m), -1)  # each hypothesis' onset, -1 none
         self.start_T2 = np.zeros((runs, self.m))  # the fused T2 at it
         self.T2_last = np.zeros(runs)
-        self.T2_before = np.zeros(runs)  # of each run's last detected change
+        self.T2_before = np.zeros(runs)  # at the onset of each run's last detected change or re-opening
         self.last = np.full(runs, -1)  # the sample of each run's last detection, -1 none
         self.chain = np.zeros(runs, dtype=int)  # detections in a row, each within `confirm` of the one before
         self.stopped = np.zeros(runs, dtype=bool)  # a chain grew longer than `repeats`: a misfit
@@ -250,7 +261,8 @@ class ChangeDetector:
         """The test on the prior ``x`` ``(runs, n, s)``, ``P`` ``(runs, n, s, s)`` with the
         measurements ``y`` ``(runs,)``; corrects the runs that detect a change (``x``, ``P``
         changed in place). Returns per run the samples since the detecting hypothesis' onset
-        + 1 (0 where nothing was detected; -1 where the detection stopped: a misfit)."""
+        + 1 (0 where nothing was detected; :data:`STOPPED` where the detection stopped: a
+        misfit; :data:`REOPENED` where a small change re-opened the covariance of 1/T2)."""
         S = P[:, :, W1, W1] + self.config.R
         w = (y[:, None] - x[:, :, W1]) / S
         K = P[:, :, :, W1] / S[..., None]
@@ -275,13 +287,14 @@ class ChangeDetector:
         self.seen[small & (self.seen < 0)] = sample
         for r in np.flatnonzero(small & (sample - self.seen >= self.reopen_hold)):
             self._reopen(r, best[r], P)
+            detected[r] = REOPENED
         for r in np.flatnonzero(top > self.settings.threshold):
             near = self.last[r] >= 0 and sample - self.last[r] < self.confirm
             self.chain[r] = self.chain[r] + 1 if near else 1
             self.last[r] = sample
             if self.chain[r] > self.settings.repeats:
                 self.stopped[r] = True  # the corrections did not make the model fit: a misfit, no change
-                detected[r] = -1
+                detected[r] = STOPPED
             else:
                 detected[r] = self._correct(r, best[r], sample, x, P)
             self.clear(r)
@@ -320,9 +333,11 @@ class ChangeDetector:
 
     def _reopen(self, r: int, j: int, P: np.ndarray) -> None:
         """A small change seen by hypothesis ``j`` of run ``r`` but not called (the module
-        docstring): each member's variance of ``1/T2`` grows by its jump's square."""
+        docstring): each member's variance of ``1/T2`` grows by its jump's square; the fused T2
+        at the hypothesis' onset is kept as :attr:`T2_before`."""
         step = self.D[r, j, :, 0, INV_T2] * self._jumps(r, j)[0]
         P[r, :, INV_T2, INV_T2] += step * step
+        self.T2_before[r] = self.start_T2[r, j]
         self.clear(r)
 
     def _correct(self, r: int, j: int, sample: int, x: np.ndarray, P: np.ndarray) -> int:
@@ -354,6 +369,22 @@ class ChangeDetector:
         _, F = self.config.model.transition(members.reshape(-1, s), np.repeat(u, self.n))
         F = F.reshape(self.runs, self.n, s, s)
         self.D = np.einsum("rnij,rmnqj->rmnqi", F, self.D)
+
+
+def change_flags(decisions: np.ndarray) -> np.ndarray:
+    """The ``.change`` column of the detector's decisions (:meth:`ChangeDetector.before_update`):
+    1 a detected change, -1 a re-opening for a small change, 0 otherwise (a stopped detection
+    included); the native kernel's ``mnekf_change_flag``."""
+    return np.where(decisions > 0, 1.0, np.where(decisions == REOPENED, -1.0, 0.0))
+
+
+def last_sample_flag(changes: list[Change], reopenings: list[Reopening], last: float, Ts: float) -> float:
+    """:func:`change_flags` of the sample at ``last`` (s) from the online records."""
+    if changes and round(changes[-1].time / Ts) == round(last / Ts):
+        return 1.0
+    if reopenings and round(reopenings[-1].time / Ts) == round(last / Ts):
+        return -1.0
+    return 0.0
 
 
 def chains(changes: list[Change], confirm: int, Ts: float) -> list[list[Change]]:
@@ -407,6 +438,7 @@ class ChangeRecord:
 
     def _forget_changes(self) -> None:
         self.changes: list[Change] = []  # detected online
+        self.reopenings: list[Reopening] = []  # small changes seen, not called, online
         self.detection_stopped: float | None = None  # when a misfit stopped the detection (s)
 
     @property
@@ -424,10 +456,10 @@ class ChangeRecord:
         return chains(self.changes, self.change_detection.samples(Ts)["confirm"], Ts)
 
     @property
-    def detected_at_last_sample(self) -> bool:
-        if not self.changes:
-            return False
-        return round(self.changes[-1].time / self.config.Ts) == self.samples_done - 1
+    def change_flag(self) -> float:
+        """1 where the last sample detected a change, -1 where it re-opened for a small one, else 0."""
+        last = (self.samples_done - 1) * self.config.Ts
+        return last_sample_flag(self.changes, self.reopenings, last, self.config.Ts)
 
     def _detected(self, sample: int, lookback: int, T2_before: float) -> None:
         """An online change at ``sample``, its onset ``lookback - 1`` samples before: kept in
@@ -435,10 +467,14 @@ class ChangeRecord:
         :data:`SETTLED` after the detection. ``lookback`` -1: the detection stopped there
         (:attr:`detection_stopped`), the chain of changes before it (each within ``confirm``
         of the next) were none: their spans are tested again, so that the test sees the
-        misfit."""
+        misfit. :data:`REOPENED`: a small change re-opened the covariance of 1/T2 there
+        (:attr:`reopenings`); the innovation test is not told, since nothing was corrected."""
         Ts = self.config.Ts
         monitor = self.innovation_monitor
-        if lookback < 0:
+        if lookback == REOPENED:
+            self.reopenings.append(Reopening(time=sample * Ts, T2_before=T2_before))
+            return
+        if lookback == STOPPED:
             self.detection_stopped = sample * Ts
             confirm, later = self.change_detection.samples(Ts)["confirm"], sample
             for i in reversed(range(len(self.changes))):

@@ -10,7 +10,8 @@ NEKF has no member columns: it is its own only member)::
     NAME.NEKFi.w1 ... NAME.NEKFi.T2  NAME.NEKFi.weight  NAME.NEKFi.score   (each member)
 
 With change detection (an estimator's ``changes``) a last column ``NAME.change`` is 1 at the
-samples that detected a change of the load (:mod:`estimators.changes`), else 0.
+samples that detected a change of the load (:mod:`estimators.changes`), -1 at those that
+re-opened the covariance of 1/T2 for a small change not called, else 0.
 
 Every ``T2`` column is a load time constant in seconds: the fused one is Eq. (14)
 applied to T2, a member's is ``1/x[4]`` of that member. With the shaft identified
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .changes import change_flags
 from .results import Estimate, Trajectory
 from .two_mass_model import INV_T2, PSI
 
@@ -134,12 +136,13 @@ class Reporting:
             out[start + 5 + joint] = estimate.weights[m]
             out[start + 6 + joint] = estimate.scores[m]
         if self.detects_changes:
-            out[-1] = float(self.detected_at_last_sample)
+            out[-1] = self.change_flag
 
     @property
-    def detected_at_last_sample(self) -> bool:
-        """Whether the last sample detected a change (False without detection)."""
-        return False
+    def change_flag(self) -> float:
+        """The last sample's ``.change``: 1 a detected change, -1 a re-opening for a small
+        change (:func:`estimators.changes.change_flags`), else 0 (also without detection)."""
+        return 0.0
 
     def step_into(self, u: float, y: float, out: np.ndarray) -> None:
         """:meth:`step` with ``u``, ``y``, its estimate written into ``out`` (see :meth:`write_row`)."""
@@ -207,5 +210,5 @@ class Reporting:
             out[f"{label}.weight"] = weights[..., m]
             out[f"{label}.score"] = scores[..., m]
         if self.detects_changes:
-            out[f"{self.name}.change"] = (pick(trajectory.changes) > 0).astype(float)
+            out[f"{self.name}.change"] = change_flags(pick(trajectory.changes))
         return out

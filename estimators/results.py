@@ -115,7 +115,9 @@ class Trajectory(_MemberT2):
     ``(N[, R])``, ``members`` and ``P_diag`` ``(N[, R], n, s)``, ``weights``, ``scores``
     and ``innovations`` ``(N[, R], n)``, for ``s`` = 5 states (6 with the shaft identified);
     ``changes`` ``(N[, R])`` with change detection (:mod:`estimators.changes`), else None:
-    at a sample that detected a change the samples re-run from its onset + 1, elsewhere 0.
+    at a sample that detected a change the samples since its onset + 1, ``STOPPED`` (-1)
+    where the detection stopped, ``REOPENED`` (-2) where a small change re-opened the
+    covariance of 1/T2, elsewhere 0.
     """
 
     x: np.ndarray

@@ -18,9 +18,10 @@ import yaml
 
 from conftest import ROOT
 from cosim.run import run_scenario
+from cosim.run.trust import followed_changes
 from cosim.scenario import ScenarioError, load_scenario
-from estimators import IMM, MMAE, MNEKF, NEKF, Change, ChangeDetection, FilterConfig, chains
-from estimators import EstimatorConfigError, measurement_noise_variance
+from estimators import IMM, MMAE, MNEKF, NEKF, REOPENED, STOPPED, Change, ChangeDetection, FilterConfig, chains
+from estimators import EstimatorConfigError, Reopening, measurement_noise_variance
 from estimators.native import available as native_available
 from numerics import assert_fmu_rounds_like_the_kernel
 from scenario_support import cosim, write
@@ -97,8 +98,17 @@ def test_a_small_change_is_followed_and_never_detected_early(tmp_path, jump):
     error = np.abs(fused / truth - 1)
     assert error[(time >= 0.7) & (time < at)].max() < 0.02
     assert error[time >= at + 2.5].max() < 0.05
-    for change in identification["changes"]["MNEKF"]:
-        assert at <= change["time"] <= at + 2.5
+    # reported either way: called (a detected change) or followed (seen, not called, the
+    # covariance of 1/T2 re-opened), within 2.5 s, with the T2 before and after it
+    reported = identification["changes"]["MNEKF"] + identification.get("followed", {}).get("MNEKF", [])
+    assert len(reported) == 1
+    change = reported[0]
+    assert at <= change["time"] <= at + 2.5
+    assert abs(change["T2_before"] / (before * T2N) - 1) < 0.02 and abs(change["T2_after"] / (after * T2N) - 1) < 0.05
+    if "reopenings" in change:  # a followed one: its line in the summary, its samples flagged -1
+        assert f"a small change of the load followed from {change['time']:.3f} s" in "\n".join(result.identified)
+        flagged = time[result.columns["MNEKF.change"] < 0]
+        assert list(flagged) == pytest.approx(change["reopenings"])
 
 
 def test_a_small_change_late_in_the_run_is_still_being_followed_and_said_so(tmp_path):
@@ -136,7 +146,9 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify):
         online = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)
         T2 = np.array([online.step(u, m).T2 for u, m in zip(d.me, y)])
         np.testing.assert_array_equal(T2, runs[backend].T2)  # online and replay: one algorithm
-        assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(runs[backend].changes))
+        decisions = runs[backend].changes
+        assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(decisions > 0))
+        assert [round(r.time / config.Ts) for r in online.reopenings] == list(np.flatnonzero(decisions == REOPENED))
     np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
     detected = time_of(runs["native"].changes, config.Ts)
     assert len(detected) >= 1 and all(at <= t <= at + 2.5 for t in detected)
@@ -161,7 +173,8 @@ def test_a_small_change_is_followed_because_the_covariance_is_reopened():
             run = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(reopen=reopen),
                         backend=kind).run(d.me, y)
             errors[reopen, kind] = np.abs(run.T2 / truth - 1)
-            assert not run.changes.any()
+            assert not (run.changes > 0).any()  # never called; re-opened (REOPENED) only with reopen below threshold
+            assert (run.changes == REOPENED).any() == (reopen < ChangeDetection().threshold)
     for backend in ("numpy", "native"):
         reopened, never = errors[ChangeDetection().reopen, backend], errors[ChangeDetection().threshold, backend]
         assert reopened[late].max() < 0.05 < never[late].max()
@@ -199,7 +212,7 @@ def test_a_single_NEKF_and_the_baselines_detect_the_change_too(kind, jump):
     assert error[d.time >= at + 2.5].max() < 0.05
     detected = time_of(run.changes, config.Ts)
     assert 1 <= len(detected) <= 2 and all(at <= t <= at + 2.5 for t in detected)
-    assert not (run.changes < 0).any()
+    assert not (run.changes == STOPPED).any()
 
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
@@ -217,7 +230,7 @@ def test_a_single_NEKF_decides_the_same_samples_in_numpy_and_in_C_as_a_one_membe
     online = KINDS["NEKF"](config, "native")
     T2 = np.array([online.step(u, m).T2 for u, m in zip(d.me, y)])
     np.testing.assert_array_equal(T2, runs["native"].T2)
-    assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(runs["native"].changes))
+    assert [round(c.time / config.Ts) for c in online.changes] == list(np.flatnonzero(runs["native"].changes > 0))
     assert [c.confirmed for c in online.changes] == [True] * len(online.changes)
     one = MNEKF(config, [2 * T2N], changes=ChangeDetection(), backend="native").run(d.me, y)
     np.testing.assert_array_equal(one.changes, runs["native"].changes)
@@ -239,7 +252,7 @@ def test_a_batched_replay_detects_each_run_on_its_own():
         alone = estimator.run(u[:, r], y[:, r])
         np.testing.assert_array_equal(batched.changes[:, r], alone.changes)
         np.testing.assert_array_equal(batched.T2[:, r], alone.T2)
-    assert np.count_nonzero(batched.changes[:, 0]) == 1 and not batched.changes[:, 1].any()
+    assert np.count_nonzero(batched.changes[:, 0] > 0) == 1 and not (batched.changes[:, 1] > 0).any()
 
 
 def test_a_shaft_that_does_not_fit_stops_detection_and_is_never_trusted(tmp_path):
@@ -285,6 +298,21 @@ def test_every_estimator_kind_of_a_scenario_detects_unless_told_off():
         assert not scenario.estimators[0].build(0.005).detects_changes
 
 
+def test_a_followed_change_is_reported_where_T2_moved_and_not_as_a_detected_change_again():
+    """Re-openings less than 4 s apart are one small change; it is reported where the fused T2
+    moved by more than the band from the onset's T2 to the next change (or the end), and a
+    re-opening within 4 s of a detected change's correction is that change followed further."""
+    time = np.arange(0, 20.0, 0.005)
+    fused = np.where(time < 6.0, 1.0, np.where(time < 13.0, 1.1, 1.102))
+    detected = [[Change(time=16.0, onset=15.5, T2_before=1.102)]]
+    reopenings = [Reopening(6.5, 1.0), Reopening(7.6, 1.02), Reopening(12.5, 1.1), Reopening(17.5, 1.3)]
+    found = followed_changes(reopenings, detected, time, fused, band=0.02)
+    # 6.5 and 7.6: one change, T2 1.0 -> 1.1 before the next re-opening (12.5); 12.5: T2 stayed
+    # within the band (1.1 -> 1.102 before the detection at 16 s); 17.5: after the detection
+    assert found == [{"time": 6.5, "T2_before": 1.0, "T2_after": 1.1, "reopenings": [6.5, 7.6]}]
+    assert [c["time"] for c in followed_changes(reopenings, detected, time, fused, band=None)] == [6.5, 12.5]
+
+
 def test_corrections_within_confirm_of_one_another_are_one_change():
     found = [Change(time=t, onset=t - 0.4, T2_before=1.0) for t in (8.4, 9.1, 14.0, 17.995)]
     grouped = chains(found, ChangeDetection().samples(0.005)["confirm"], 0.005)
@@ -292,7 +320,6 @@ def test_corrections_within_confirm_of_one_another_are_one_change():
     assert [len(chain) for chain in chains(found[:3], 1, 0.005)] == [1, 1, 1]
 
 
-@pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def exported_template(tmp_path):
     """The template with the native backend, exported: (its document, its file, the FMU)."""
     document = yaml.safe_load(TEMPLATE.read_text())
@@ -332,17 +359,30 @@ def stepped_like_the_kernel(scenario, fmu, d, y):
     return dict(zip(stepper.outputs, got.T)), got, columns
 
 
+@pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_reopens_for_a_small_change_as_the_in_process_estimator(tmp_path):
     """x0.88, never called: the exported template re-opens the covariance where the kernel
-    does (the same numbers), and follows the change within 5 % from 2.5 s after it."""
-    _, scenario, fmu = exported_template(tmp_path)
+    does (the same numbers), and follows the change within 5 % from 2.5 s after it. As a
+    scenario's ``type: FMU`` estimator the change is reported as followed, from its outputs."""
+    document, scenario, fmu = exported_template(tmp_path)
     controller, before, after, at = SMALL_JUMPS["PI x0.88 at 6.34 s"]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
-    outputs, _, columns = stepped_like_the_kernel(scenario, fmu, d, y)
-    assert not columns[:, -1].any()
+    outputs, got, columns = stepped_like_the_kernel(scenario, fmu, d, y)  # the same samples flagged, -1 too
+    assert not (columns[:, -1] > 0).any() and (columns[:, -1] < 0).any()
     assert np.abs(outputs["fused.T2"] / (after * T2N) - 1)[d.time >= at + 2.5].max() < 0.05
+    log = log_with_a_jump(tmp_path / "log.csv", controller, before, after, at)
+    document["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": "Detect.fmu"}]
+    document["plant"]["recording"] = str(log)
+    completed = cosim("run", write(tmp_path / "fmu.yaml", document), "--no-figures", "--out", tmp_path / "run")
+    assert completed.returncode == 0, completed.stderr
+    followed = json.loads((tmp_path / "run" / "run.json").read_text())["identification"]["followed"]["MNEKF"]
+    k = int(np.flatnonzero(columns[:, -1] < 0)[0])
+    assert [c["time"] for c in followed] == [pytest.approx(k * synthetic.TS)]
+    assert followed[0]["T2_before"] == got[k, -1]
+    assert "a small change of the load followed from" in completed.stdout
 
 
+@pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(tmp_path):
     """The template exported (it detects changes): under fmpy, the same samples detected and
     the same numbers, bit for bit with the kernel's flags; within the computation's bound
@@ -351,7 +391,7 @@ def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(t
     controller, before, after, at = JUMPS["state x0.4 at 8 s"]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
     _, got, columns = stepped_like_the_kernel(scenario, fmu, d, y)
-    assert np.count_nonzero(columns[:, -1]) == 1
+    assert np.count_nonzero(columns[:, -1] > 0) == 1
     log = tmp_path / "log.csv"
     log_with_a_jump(log, controller, before, after, at)
     document["estimators"] = [{"name": "MNEKF", "type": "FMU", "fmu": "Detect.fmu"}]
@@ -361,7 +401,7 @@ def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(t
     completed = cosim("run", write(tmp_path / "fmu.yaml", document), "--no-figures", "--out", tmp_path / "run")
     assert completed.returncode == 0, completed.stderr
     changes = json.loads((tmp_path / "run" / "run.json").read_text())["identification"]["changes"]["MNEKF"]
-    k = int(np.flatnonzero(columns[:, -1])[0])
+    k = int(np.flatnonzero(columns[:, -1] > 0)[0])
     assert [c["time"] for c in changes] == [pytest.approx(k * synthetic.TS)]
     assert changes[0]["T2_before"] == got[k, -1] and changes[0]["onset"] == pytest.approx(got[k, -2])
 

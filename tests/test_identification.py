@@ -55,8 +55,12 @@ def test_the_template_identifies_T2_on_an_independent_recording(tmp_path, factor
     assert error.max() < 0.05
     assert abs(fused[-1] / T2 - 1) < 0.02
     assert not [p for p in result.problems if "trusted" in p], result.problems
-    # the template detects changes of the load: a constant one is never taken for one
-    assert not result.columns["MNEKF.change"].any()
+    # the template detects changes of the load: a constant one is never taken for one, nor
+    # reported as a small change followed (a re-opening, -1 in the column, may happen: the
+    # data then put T2 back within its band)
+    assert not (result.columns["MNEKF.change"] > 0).any()
+    identification = json.loads((tmp_path / "run" / "run.json").read_text())["identification"]
+    assert identification["changes"]["MNEKF"] == [] and "followed" not in identification
 
 
 @pytest.mark.parametrize("controller", ["state", "pi"])

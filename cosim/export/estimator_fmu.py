@@ -22,8 +22,10 @@ outputs (after each step: the estimate of the sample the step started with)
     ``fused.w1 .. fused.T2``, and per member ``NEKFi.w1 .. NEKFi.T2``, ``NEKFi.weight``,
     ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2;
     with change detection (``changes: detect``, fixed at export, :mod:`estimators.changes`)
-    ``change`` (1 at a sample that detected a change of the load and corrected the members),
-    ``change_onset`` (s) and ``change_T2_before`` (s) of the last one, and the parameters
+    ``change`` (1 at a sample that detected a change of the load and corrected the members,
+    -1 at one that re-opened the covariance of 1/T2 for a small change it did not call),
+    ``change_onset`` (s) of the last detected change, ``change_T2_before`` (s) the fused T2
+    at the onset of the last change or re-opening, and the parameters
     ``changes.threshold``, ``changes.settle`` (s), ``changes.armed_below``,
     ``changes.confirm`` (s), ``changes.repeats``, ``changes.reopen``,
     ``changes.reopen_after`` (s), ``changes.reopen_within`` and ``changes.reopen_hold`` (s);
@@ -196,11 +198,12 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
     sizes = [("VR_X", states * n), ("VR_P", states * states * n), ("VR_SCORES", n), ("VR_INNOVATION", n),
              ("VR_S", n), ("VR_X0", states * n), ("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n)]
     if s.changes is not None:
-        add("change", "output", None, "1", "1 at a sample that detected a change of the load (members corrected)",
+        add("change", "output", None, "1", "1 at a sample that detected a change of the load (members corrected), "
+            "-1 at one that re-opened the covariance of 1/T2 for a small change",
             constant="VR_CHANGE")
         add("change_onset", "output", None, "s", "where the last detected change began (0 before one)",
             constant="VR_CHANGE_ONSET")
-        add("change_T2_before", "output", None, "s", "the fused T2 at the onset of the last change",
+        add("change_T2_before", "output", None, "s", "the fused T2 at the onset of the last change or re-opening",
             constant="VR_CHANGE_T2_BEFORE")
         c = s.changes
         for name, value, unit, text in (

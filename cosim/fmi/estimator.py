@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from estimators import ESTIMATE_PARTS, Change, ChangeDetection, Estimate, EstimatorConfigError, FilterDivergedError
-from estimators import Reporting, Trajectory, chains, estimate_fields, member_fields, sample_at
+from estimators import REOPENED, Reopening, Reporting, Trajectory, chains, estimate_fields, last_sample_flag
+from estimators import member_fields, sample_at
 
 from .runtime import FmuRuntime, PlantError
 
@@ -80,6 +81,7 @@ class FmuEstimator(Reporting):
         self._change_refs = (self.runtime.references(["change_onset", "change_T2_before"], "output")
                              if self._detects else None)
         self.changes: list[Change] = []  # read off the FMU's change outputs
+        self.reopenings: list[Reopening] = []  # likewise (change = -1)
         self.detection_stopped = None  # the FMU does not publish a stop
         self._T1 = float(self.runtime.get(self.runtime.references(["T1"], "parameter"))[0]) if self._joint else None
         # how the FMU chains its detections (a third-party FMU without the parameter: the default's)
@@ -105,8 +107,8 @@ class FmuEstimator(Reporting):
         return self._detects
 
     @property
-    def detected_at_last_sample(self) -> bool:
-        return bool(self.changes) and round(self.changes[-1].time / self.Ts) == self._sample - 1
+    def change_flag(self) -> float:
+        return last_sample_flag(self.changes, self.reopenings, (self._sample - 1) * self.Ts, self.Ts)
 
     def change_chains(self) -> list[list[Change]]:
         return chains(self.changes, self._confirm, self.Ts)
@@ -130,6 +132,9 @@ class FmuEstimator(Reporting):
             if self._detects and values[-1] > 0.5:
                 onset, T2_before = self.runtime.get(self._change_refs)
                 self.changes.append(Change(time=k * self.Ts, onset=float(onset), T2_before=float(T2_before)))
+            elif self._detects and values[-1] < -0.5:
+                _, T2_before = self.runtime.get(self._change_refs)
+                self.reopenings.append(Reopening(time=k * self.Ts, T2_before=float(T2_before)))
         except PlantError as exc:
             raise FilterDivergedError(self.name, k, k * self.Ts, f"the estimator FMU failed: {exc}") from None
         self._sample += 1
@@ -179,6 +184,8 @@ class FmuEstimator(Reporting):
             for change in fresh.changes:
                 k = round(change.time / self.Ts)
                 changes[k] = k - round(change.onset / self.Ts) + 1
+            for reopening in fresh.reopenings:
+                changes[round(reopening.time / self.Ts)] = REOPENED
         return Trajectory(*(np.stack([np.asarray(getattr(e, f)) for e in estimates]) for f in ESTIMATE_PARTS),
                           changes=changes)
 

@@ -33,7 +33,9 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
 An estimator that detects changes of the load (:mod:`estimators.changes`) lists them in
 ``run.json`` (``changes``: one per chain of corrections, a large change may take two) and adds two findings: its detection stopped (a detection soon after
 a correction: a model that does not fit, not a change), or its last change came too close to the
-end for the innovation test to see what followed it.
+end for the innovation test to see what followed it. A small change it saw but did not call
+re-opens the covariance of 1/T2 and the data then decide: where T2 then moved by more than
+its final band, ``run.json`` lists it too (``followed``), with the T2 before and after.
 
 These are statements about the estimates alone, so they hold for recordings without a
 known truth as well. Each finding is a sentence for the run's summary and ``run.json``; the
@@ -77,6 +79,10 @@ DETERMINED = 0.1
 # ever widened. Identifying T2 alone, the filters' band holds every final error and is 8x the
 # RMS error: conservative, and left so (the documentation's "Identifying your drive" says why).
 BAND_WIDENING = {"T2": 1.0, "Tc": 1.15}
+# re-openings for small changes less than this apart (s) are one change being followed: the
+# detector's hypotheses start again after each, and a change it follows in steps re-opens
+# again about reopen_after + reopen_hold (1.1 s) later
+REOPENINGS_APART = 4.0
 
 
 @dataclass
@@ -92,6 +98,7 @@ class Identification:
     innovations: dict[str, dict] = field(default_factory=dict)
     shaft: dict[str, dict] = field(default_factory=dict)  # Tc of the estimators that identify it
     changes: dict[str, list[dict]] = field(default_factory=dict)  # of the estimators that detect them
+    followed: dict[str, list[dict]] = field(default_factory=dict)  # small changes seen, not called, T2 moved
 
     def with_inertia(self, base: dict | None) -> "Identification":
         """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²), and an
@@ -129,6 +136,8 @@ class Identification:
             out["Tc"] = self.shaft
         if self.changes:
             out["changes"] = self.changes
+        if any(self.followed.values()):
+            out["followed"] = {name: found for name, found in self.followed.items() if found}
         return out
 
     def lines(self) -> list[str]:
@@ -153,6 +162,9 @@ class Identification:
                        f" in {len(c['corrections'])} corrections (at {', '.join(f'{t:.3f}' for t in c['corrections'])} s)")
                     + ("" if c["confirmed"] else " (not confirmed: the model did not fit after the corrections)")
                     for c in self.changes.get(name, [])]
+            out += [f"{name}: a small change of the load followed from {c['time']:.3f} s (seen, not called: the "
+                    f"covariance of 1/T2 re-opened): T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
+                    for c in self.followed.get(name, [])]
         return out
 
     def _shaft_text(self, name: str) -> str:
@@ -222,7 +234,10 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
         if estimator.detects_changes:
-            result.changes[estimator.name] = changes_found(estimator.change_chains(), time, fused)
+            chained = estimator.change_chains()
+            result.changes[estimator.name] = changes_found(chained, time, fused)
+            result.followed[estimator.name] = followed_changes(estimator.reopenings, chained, time, fused,
+                                                               None if std is None else 2 * std / final)
             _change_check(estimator, float(time[-1]), found)
     return result
 
@@ -266,6 +281,37 @@ def changes_found(chains, time: np.ndarray, fused: np.ndarray) -> list[dict]:
         found.append({"time": first.time, "onset": first.onset, "T2_before": first.T2_before,
                       "T2_after": float(fused[last]), "confirmed": all(c.confirmed for c in chain),
                       "corrections": [c.time for c in chain]})
+    return found
+
+
+def followed_changes(reopenings, chained, time: np.ndarray, fused: np.ndarray, band: float | None) -> list[dict]:
+    """The small changes that were followed, for ``run.json``: the re-openings
+    (:class:`estimators.Reopening`) grouped as the detector chains its detections (each
+    within ``REOPENINGS_APART`` of the one before), each group with ``time`` (s) of its first
+    re-opening, ``T2_before`` (the fused T2 at that hypothesis' onset) and ``T2_after`` (the
+    fused T2 at the last sample before the next re-opening or detected change, or at the
+    end), kept where T2 moved by more than ``band`` (the final 2σ, relative; None: kept):
+    elsewhere the data put T2 back, and nothing changed that the run can tell. A re-opening
+    less than ``REOPENINGS_APART`` after a detected change's last correction is that change
+    being followed further (its ``T2_after`` has it), not another one."""
+    corrected = [t for chain in chained for t in (c.time for c in chain)]
+    groups: list[list] = []
+    for reopening in reopenings:
+        if any(0 <= reopening.time - t < REOPENINGS_APART for t in corrected):
+            continue
+        if groups and reopening.time - groups[-1][-1].time < REOPENINGS_APART:
+            groups[-1].append(reopening)
+        else:
+            groups.append([reopening])
+    events = sorted([g[0].time for g in groups] + [chain[0].time for chain in chained])
+    found = []
+    for group in groups:
+        first = group[0]
+        until = next((t for t in events if t > group[-1].time + 1e-9), np.inf)
+        after = float(fused[int(np.searchsorted(time, until - 1e-9)) - 1])
+        if band is None or abs(after / first.T2_before - 1) > band:
+            found.append({"time": first.time, "T2_before": first.T2_before, "T2_after": after,
+                          "reopenings": [r.time for r in group]})
     return found
 
 

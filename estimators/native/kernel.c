@@ -493,7 +493,7 @@ void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detecto
             det->last[r] = (double)sample;
             if (det->chain[r] > (double)d->repeats) {
                 det->stopped[r] = 1.0; /* the corrections did not make the model fit: a misfit, no change */
-                det->detected[r] = -1.0;
+                det->detected[r] = MNEKF_STOPPED;
             } else {
                 correct(f, d, det, n, r, best, sample, xr, Pr);
             }
@@ -504,6 +504,8 @@ void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detecto
             if (det->seen[r] < 0.0) det->seen[r] = (double)sample;
             if ((double)sample - det->seen[r] >= (double)d->reopen_hold) {
                 reopen(f, d, det, n, r, best, Pr);
+                det->T2_before[r] = det->start_T2[HYP(r, best)];
+                det->detected[r] = MNEKF_REOPENED;
                 mnekf_detect_clear(d, det, n, ns, r);
                 continue;
             }
@@ -607,7 +609,7 @@ int mnekf_online_row(mnekf_online *s, double u, double y, double *out)
     mnekf_columns(s->filter, s->n, &s->record, out);
     if (s->detection) {
         const int joint = s->filter->states > PSI;
-        out[5 + joint + (7 + joint) * s->n] = s->detector->detected[0] > 0 ? 1.0 : 0.0;
+        out[5 + joint + (7 + joint) * s->n] = mnekf_change_flag(s->detector->detected[0]);
     }
     return status;
 }

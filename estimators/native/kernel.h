@@ -71,10 +71,16 @@ int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, dou
  * the estimate of the jumps, x += D J^-1 a, P += 4 D J^-1 D^T, P[1/T2] += (D[1/T2] nu / 4)^2.
  * A chain of more than `repeats` detections, each within `confirm` samples of the one before,
  * is no change of the load but a model that does not fit: the run's detection stops
- * (detected = -1 at that sample). Below threshold, a best hypothesis at least reopen_after
- * samples old whose GLR exceeds reopen and whose every jump of 1/T2 nu D[1/T2] is within
- * reopen_within of the member's 1/T2, at every sample for reopen_hold samples, is a small
- * change: P[1/T2] += (nu D[1/T2])^2, nothing else, not reported. */
+ * (detected = MNEKF_STOPPED at that sample). Below threshold, a best hypothesis at least
+ * reopen_after samples old whose GLR exceeds reopen and whose every jump of 1/T2 nu D[1/T2] is
+ * within reopen_within of the member's 1/T2, at every sample for reopen_hold samples, is a
+ * small change: P[1/T2] += (nu D[1/T2])^2, nothing else is corrected (detected =
+ * MNEKF_REOPENED, T2_before the fused T2 at the hypothesis' onset). */
+#define MNEKF_STOPPED (-1.0)
+#define MNEKF_REOPENED (-2.0)
+/* The .change column (and the estimator FMU's change output) of a decision: 1 a detected
+ * change, -1 a re-opening for a small change, 0 otherwise (a stopped detection included). */
+#define mnekf_change_flag(detected) ((detected) > 0.0 ? 1.0 : (detected) == MNEKF_REOPENED ? -1.0 : 0.0)
 typedef struct {
     double threshold, armed_level;
     int spacing;            /* a hypothesis begins at every sample that is a multiple of this */
@@ -96,9 +102,10 @@ typedef struct {
     double *T2_last;        /* runs: the fused T2 of the last sample */
     double *last;           /* runs: the sample of the last detection, -1 none */
     double *chain;          /* runs: detections in a row, each within `confirm` samples of the one before */
-    double *detected;       /* runs: at the last sample, the samples since the detecting onset + 1; 0 none; -1 stopped */
+    double *detected;       /* runs: at the last sample, the samples since the detecting onset + 1; 0 none;
+                               MNEKF_STOPPED, MNEKF_REOPENED */
     double *stopped;        /* runs: 1 once the detection stopped (no more tests) */
-    double *T2_before;      /* runs: the fused T2 at the onset of the last detected change */
+    double *T2_before;      /* runs: the fused T2 at the onset of the last detected change or re-opening */
     double *seen;           /* runs: since when a small change is seen at every sample, -1 none */
 } mnekf_detector;
 
@@ -165,8 +172,8 @@ int mnekf_online_step(mnekf_online *s, double u, double y);
 void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, double *out);
 
 /* mnekf_online_step, then (when it succeeded) the sample's columns into out: those of
- * mnekf_columns and, with change detection, one more, 1 at a sample that detected a change
- * (else 0). Returns what mnekf_online_step returned. */
+ * mnekf_columns and, with change detection, one more: mnekf_change_flag of the sample's
+ * decision. Returns what mnekf_online_step returned. */
 int mnekf_online_row(mnekf_online *s, double u, double y, double *out);
 
 #endif

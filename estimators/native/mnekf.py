@@ -183,7 +183,7 @@ class NativeMNEKF:
 
         def report() -> None:
             if flag[0]:
-                detected(online.sample - 1, int(flag[0]), float(T2_before[0]))  # -1: detection stopped
+                detected(online.sample - 1, int(flag[0]), float(T2_before[0]))  # STOPPED, REOPENED too
 
         return report
 

@@ -16,10 +16,13 @@ single NEKF started at 2 T2N, MMAE or IMM: the baselines with the MNEKF's member
   the PI), 16 s, for the false alarms.
 
 Printed: a table by the size of the change (T2's largest error from 0.7 s to the change, the
-first convergence; detected, the delay's median and largest; T2's largest error from 2.5 s
-after the change to the end, the runs within 5 % there; the verdict at the end as ``cosim
+first convergence; detected, the delay's median and largest; the runs that report the change
+as a small one followed instead (seen, not called: the covariance of 1/T2 re-opened and T2
+moved by more than its band), and the runs that report it either way within 2.5 s; T2's
+largest error from 2.5 s after the change to the end, the runs within 5 % there; the verdict at the end as ``cosim
 run`` gives it: the runs trusted, and of those the runs whose final error lies inside the
-reported 2σ band), and the false alarms per hour of the runs without a change. Findings,
+reported 2σ band), and the false alarms per hour of the runs without a change (detections,
+and small changes reported as followed). Findings,
 not tests:
 ``tests/test_change_detection.py`` asserts what must hold.
 """
@@ -69,8 +72,9 @@ def with_change(i: int, kind: str) -> tuple:
     """Stepped online as ``cosim run`` steps it and judged at the end as it judges
     (``cosim.run.trust``): the factor, the change's time, the detections after it, the
     detections before it, T2's largest error from 2.5 s after it, whether the run trusts its
-    identification, whether its final T2 lies inside the 2σ band it reports, and T2's largest
-    error from 0.7 s to the change."""
+    identification, whether its final T2 lies inside the 2σ band it reports, T2's largest
+    error from 0.7 s to the change, and the times of the small changes the run reports as
+    followed (seen, not called: ``run.json["identification"]["followed"]``)."""
     before, after, at, controller = drawn(i)
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
     estimator = estimator_for(y, kind)
@@ -83,15 +87,21 @@ def with_change(i: int, kind: str) -> tuple:
     early_error, late = error[(time >= 0.7) & (time < at)].max(), error[time >= at + 2.5].max()
     final, std = online.verdict.estimates[name]["T2"], online.verdict.estimates[name]["T2_std"]
     inside = std is not None and coverage(np.array([final / (after * T2N) - 1]), np.array([std / final])) == 1.0
+    followed = [c["time"] for c in online.verdict.followed.get(name, [])]
     return (after / before, at, detected[detected >= at], int(np.sum(detected < at)), float(late),
-            not online.verdict.warnings, inside, float(early_error))
+            not online.verdict.warnings, inside, float(early_error), followed)
 
 
-def without_change(i: int, kind: str) -> int:
+def without_change(i: int, kind: str) -> tuple[int, int]:
+    """Run ``i`` without a change, stepped and judged as ``cosim run`` does: its detections and
+    the small changes it reports as followed."""
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
-    return int(np.count_nonzero(estimator_for(y, kind).run(d.me, y).changes > 0))
+    estimator = estimator_for(y, kind)
+    online = judged_online(estimator, d.time, d.me, y)
+    flags = online.recorded[:, online.column[f"{estimator.name}.change"]]
+    return int(np.count_nonzero(flags > 0)), len(online.verdict.followed.get(estimator.name, []))
 
 
 def main() -> None:
@@ -106,8 +116,9 @@ def main() -> None:
         alarms = list(pool.map(without_change, range(args.runs), kinds))
     print(f"{args.kind}:")
     print("| change of T2 | runs | worst error, 0.7 s to the change | detected | delay median / largest "
+          "| followed, not called | reported within 2.5 s "
           "| worst error from 2.5 s after | within 5 % there | trusted at the end | band holds |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for lo, hi in BINS:
         rows = [c for c in changed if lo <= c[0] < hi]
         if not rows:
@@ -117,18 +128,33 @@ def main() -> None:
         delay = f"{np.median(delays):.2f} / {max(delays):.2f} s" if delays else "-"
         trusted = [c for c in rows if c[5]]
         print(f"| x{lo:g} to x{hi:g} | {len(rows)} | {100 * max(c[7] for c in rows):.1f} % | {len(hits)} | {delay} | "
+              f"{sum(followed_only(c) for c in rows)} | {sum(reported(c) for c in rows)} | "
               f"{100 * max(c[4] for c in rows):.1f} % | "
               f"{sum(c[4] <= 0.05 for c in rows)} | {len(trusted)} | {sum(c[6] for c in trusted)} |")
     trusted = [c for c in changed if c[5]]
     print(f"| all | {len(changed)} | {100 * max(c[7] for c in changed):.1f} % ({sum(c[7] <= 0.02 for c in changed)} "
-          f"within 2 %) | {sum(len(c[2]) > 0 for c in changed)} | | "
-          f"{100 * max(c[4] for c in changed):.1f} % | {sum(c[4] <= 0.05 for c in changed)} "
+          f"within 2 %) | {sum(len(c[2]) > 0 for c in changed)} | | {sum(followed_only(c) for c in changed)} | "
+          f"{sum(reported(c) for c in changed)} | {100 * max(c[4] for c in changed):.1f} % | {sum(c[4] <= 0.05 for c in changed)} "
           f"| {len(trusted)} | {sum(c[6] for c in trusted)} ({100 * np.mean([c[6] for c in trusted]):.1f} %) |")
     early = sum(c[3] for c in changed)
     hours = args.runs * DURATION / 3600
     print()
-    print(f"False alarms: {sum(alarms)} in {args.runs} runs without a change ({hours:.2f} h of recording, "
-          f"{sum(alarms) / hours:.1f} per hour); {early} before the change in the {args.runs} runs with one.")
+    detections, followed = sum(a[0] for a in alarms), sum(a[1] for a in alarms)
+    print(f"False alarms: {detections} in {args.runs} runs without a change ({hours:.2f} h of recording, "
+          f"{detections / hours:.1f} per hour), and {followed} small changes reported as followed there; "
+          f"{early} detections and {sum(any(t < c[1] for t in c[8]) for c in changed)} followed before the change "
+          f"in the {args.runs} runs with one.")
+
+
+def followed_only(c) -> bool:
+    """A run with a change that reports it as followed after it and never detects it."""
+    return not len(c[2]) and any(t >= c[1] for t in c[8])
+
+
+def reported(c) -> bool:
+    """A run with a change whose first report after it (detected or followed) is within 2.5 s of it."""
+    after = [t for t in [*c[2], *c[8]] if t >= c[1]]
+    return bool(after) and min(after) <= c[1] + 2.5
 
 
 if __name__ == "__main__":

@@ -114,7 +114,7 @@ static void publish(double *r)
     filter_settings(r, &f, &l);
     mnekf_columns(&f, N, &record, r + VR_OUTPUTS);
 #ifdef CHANGE_DETECTION
-    r[VR_CHANGE] = r[VR_DETECTOR_DETECTED] > 0.0 ? 1.0 : 0.0;
+    r[VR_CHANGE] = mnekf_change_flag(r[VR_DETECTOR_DETECTED]);
 #endif
 }
 
@@ -248,6 +248,8 @@ static int model_step(double *r, double time, char *message, size_t size)
     mnekf_detect_keep(&f, &d, &det, 1, N, &u, &record);
     if (r[VR_DETECTOR_DETECTED] > 0.0) {
         r[VR_CHANGE_ONSET] = (double)(sample + 1 - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];
+        r[VR_CHANGE_T2_BEFORE] = r[VR_DETECTOR_T2_BEFORE];
+    } else if (r[VR_DETECTOR_DETECTED] == MNEKF_REOPENED) {
         r[VR_CHANGE_T2_BEFORE] = r[VR_DETECTOR_T2_BEFORE];
     }
     r[VR_DETECTOR_SAMPLE] = (double)(sample + 1);
