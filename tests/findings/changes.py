@@ -1,6 +1,6 @@
 """How change detection does on drives nobody tuned it for: delay, recovery, false alarms.
 
-    python tests/findings/changes.py [--runs N] [--kind NEKF]   # about 5 min for N = 240 on two cores
+    python tests/findings/changes.py [--runs N] [--kind NEKF]   # N = 240 on two cores: 4-5 min, MMAE or IMM 9 min
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
@@ -19,11 +19,10 @@ Printed: a table by the size of the change (T2's largest error from 0.7 s to the
 first convergence; detected, the delay's median and largest; the runs that report the change
 as a small one followed instead (seen, not called: the covariance of 1/T2 re-opened and T2
 moved by more than its band), and the runs that report it either way within 2.5 s; T2's
-largest error from 2.5 s after the change to the end, the runs within 5 % there; the verdict at the end as ``cosim
-run`` gives it: the runs trusted, and of those the runs whose final error lies inside the
-reported 2σ band), and the false alarms per hour of the runs without a change (detections,
-and small changes reported as followed). Findings,
-not tests:
+largest error from 2.5 s after the change to the end, the runs within 5 % there; the verdict
+at the end as ``cosim run`` gives it: the runs trusted, and of those the runs whose final
+error lies inside the reported 2σ band), and the false alarms per hour of the runs without a
+change (detections, and small changes reported as followed). Findings, not tests:
 ``tests/test_change_detection.py`` asserts what must hold.
 """
 
@@ -134,8 +133,8 @@ def main() -> None:
     trusted = [c for c in changed if c[5]]
     print(f"| all | {len(changed)} | {100 * max(c[7] for c in changed):.1f} % ({sum(c[7] <= 0.02 for c in changed)} "
           f"within 2 %) | {sum(len(c[2]) > 0 for c in changed)} | | {sum(followed_only(c) for c in changed)} | "
-          f"{sum(reported(c) for c in changed)} | {100 * max(c[4] for c in changed):.1f} % | {sum(c[4] <= 0.05 for c in changed)} "
-          f"| {len(trusted)} | {sum(c[6] for c in trusted)} ({100 * np.mean([c[6] for c in trusted]):.1f} %) |")
+          f"{sum(reported(c) for c in changed)} | {100 * max(c[4] for c in changed):.1f} % | "
+          f"{sum(c[4] <= 0.05 for c in changed)} | {len(trusted)} | {sum(c[6] for c in trusted)} ({100 * np.mean([c[6] for c in trusted]):.1f} %) |")
     early = sum(c[3] for c in changed)
     hours = args.runs * DURATION / 3600
     print()
