@@ -24,9 +24,10 @@ INITIAL_T2 = (6.5, 2.0, 0.5)
 
 
 def study(runs: int, seed: int, joint: bool, workers: int = 2) -> np.ndarray:
-    """``(runs, 5)``: per run the final relative error and the reported relative standard
+    """``(runs, 7)``: per run the final relative error and the reported relative standard
     deviation of T2, then of Tc (NaN without ``joint``), then 1.0 where the run trusts its
-    identification (no warning of :func:`cosim.run.trust.identify`), else 0.0. Run ``i``
+    identification (no warning of :func:`cosim.run.trust.identify`), else 0.0; then what the
+    run was: its true T2 in T2N and its drive (the index into :data:`DRIVES`). Run ``i``
     depends on ``(seed, i)`` alone, so ``workers`` processes give the same rows."""
     cases = [(seed, i, joint) for i in range(runs)]
     if workers <= 1:
@@ -40,7 +41,7 @@ def study(runs: int, seed: int, joint: bool, workers: int = 2) -> np.ndarray:
 def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
     """Run ``i`` of the study of ``seed`` (see :func:`study`)."""
     rng = np.random.default_rng([seed, i])
-    row = np.full(5, np.nan)
+    row = np.full(7, np.nan)
     identified = ("T2", "Tc") if joint else ("T2",)
     T2 = rng.uniform(0.7, 5.0) * T2N
     Tc = rng.uniform(0.6, 1.6) * TC if joint else TC
@@ -56,6 +57,7 @@ def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
         Tc_std = band_std("Tc", joint, estimator.member_Tc_std(), list(weights.values()))
         row[2:4] = out[5] / Tc - 1, Tc_std / out[5]
     row[4] = float(not online.verdict.warnings)
+    row[5:] = T2 / T2N, i % 2
     return row
 
 

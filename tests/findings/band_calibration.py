@@ -12,6 +12,11 @@ of the trusted runs (``BAND_WIDENING`` is set from them: 96 % rather than 94 %, 
 of the 90-98 % the test accepts, because the share of 200 fresh runs scatters by about
 ±3 % around the true coverage, and a band is better a little wide than a little narrow).
 Seeds 5000 on: the test (``tests/test_band_calibration.py``) draws its runs from other seeds.
+
+The second table: the same runs by drive and true T2. A share over the whole set can hide a
+kind of drive whose band is too narrow; this says which (the mean final error shows a bias
+that the band, the filters' own covariance, does not know of), with the widening each group
+would need to hold 96 %, and the last line what the worst group's widening would do to the set.
 """
 
 from __future__ import annotations
@@ -25,10 +30,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from calibration import coverage, study  # noqa: E402
+from calibration import DRIVES, coverage, study  # noqa: E402
 from cosim.run.trust import BAND_WIDENING  # noqa: E402
 
 SEED = 5000
+T2_RANGES = ((0.7, 1.5), (1.5, 3.0), (3.0, 5.0))  # true T2 in T2N
 
 
 def main() -> None:
@@ -39,8 +45,8 @@ def main() -> None:
     print("| identified | parameter | runs trusted | band holds (trusted runs) | band without widening | "
           "median 2σ / RMS error | widening for 96 % |")
     print("|---|---|---|---|---|---|---|")
-    for joint in (True,) if args.joint_only else (False, True):
-        rows = study(args.runs, SEED, joint)
+    studies = {joint: study(args.runs, SEED, joint) for joint in ((True,) if args.joint_only else (False, True))}
+    for joint, rows in studies.items():
         trusted = rows[:, 4] == 1.0
         for parameter, (e, s) in (("T2", (0, 1)), ("Tc", (2, 3))):
             if parameter == "Tc" and not joint:
@@ -53,6 +59,30 @@ def main() -> None:
             print(f"| {'T2, Tc' if joint else 'T2'} | {parameter} | {trusted.sum()} of {len(rows)} | "
                   f"{100 * coverage(errors, std):.1f} % | {100 * coverage(errors, raw):.1f} % | {ratio:.1f} | "
                   f"{needed:.2f} |")
+    print()
+    print("| identified | drive | true T2 [T2N] | runs trusted | T2: band holds, mean error, widening for 96 % | "
+          "Tc: the same |")
+    print("|---|---|---|---|---|---|")
+    worst = {}  # per study: the largest widening of T2's band a group needs
+    for joint, rows in studies.items():
+        for d, (controller, profile) in enumerate(DRIVES):
+            for lo, hi in T2_RANGES:
+                group = (rows[:, 6] == d) & (rows[:, 5] >= lo) & (rows[:, 5] < hi)
+                kept = rows[group & (rows[:, 4] == 1.0)]
+                cells = []
+                for e, s in ((0, 1), (2, 3)) if joint else ((0, 1),):
+                    needed = float(np.quantile(np.abs(kept[:, e]) / (2 * kept[:, s]), 0.96))
+                    if e == 0:
+                        worst[joint] = max(worst.get(joint, 0.0), needed)
+                    cells.append(f"{100 * coverage(kept[:, e], kept[:, s]):.0f} %, {100 * np.mean(kept[:, e]):+.2f} %, "
+                                 f"{needed:.2f}")
+                print(f"| {'T2, Tc' if joint else 'T2'} | {controller}, {profile} | {lo:g}-{hi:g} | "
+                      f"{len(kept)} of {group.sum()} | " + " | ".join(cells + [""] * (2 - len(cells))) + " |")
+    if True in studies:
+        trusted = studies[True][studies[True][:, 4] == 1.0]
+        print()
+        print(f"Identifying T2 and Tc, the band of T2 widened by the {worst[True]:.2f} its worst group needs holds "
+              f"{100 * coverage(trusted[:, 0], worst[True] * trusted[:, 1]):.1f} % of the trusted runs.")
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
     python tests/findings/identification.py      # prints the documentation's three tables (about 3 min)
     python tests/findings/identification.py --joint-search   # the random walks tried for the third (5 min)
+    python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (5 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -33,6 +34,14 @@ and does not trust the identification).
 The third table: the same recordings replayed with ``identify: [T2, Tc]`` (the template
 with ``--set "estimators[0].identify=[T2, Tc]"``): each cell the final errors of T2 and of
 Tc, the largest errors of both from 4 s to the end, and the innovation test's verdict.
+
+With ``--joint-seeds``: the third table draws one noise sequence (seed 5) for every cell, and
+one sequence can flatter or spoil a drive (the PI drive's noise is inside its loop, so it
+shapes the trajectory too). The same drives with Tc 0.6, 1 and 1.6x the assumed, each over
+the noise seeds 5-24: per cell the median and the worst over the seeds of the largest error
+of T2 from 4 s, how many stay within 2 % from 4 s, the median final error of T2, how many runs
+are trusted, how many of those end outside the band they report, and the largest final error
+of a trusted run.
 
 The last line: how the band compares with the errors where the model fits, over 96 seeded
 runs (true T2 drawn from 0.7-5 T2N, the two brisk drives alternating, 6 s each): the share
@@ -87,13 +96,13 @@ WRONG_SHAFT_T2 = (1.0, 2.5, 4.0)
 TC_FACTORS = (0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.6)
 
 
-def template_run(controller: str, profile: str, T2_factor: float, Tc_factor: float, changes=()):
-    """The template replayed on the recording of a shaft of ``Tc_factor`` x TC with the
-    scenario ``changes`` (``--set``): its columns and ``run.json["identification"]``."""
+def template_run(controller: str, profile: str, T2_factor: float, Tc_factor: float, changes=(), seed: int = 5):
+    """The template replayed on the recording (noise ``seed``) of a shaft of ``Tc_factor`` x TC
+    with the scenario ``changes`` (``--set``): its columns and ``run.json["identification"]``."""
     T2, Tc = T2_factor * T2N, Tc_factor * TC
     with tempfile.TemporaryDirectory() as folder:
         log = Path(folder) / "log.csv"
-        bench_log(T2, DURATION, NOISE, 5, controller=controller, profile=profile, Tc=Tc).to_csv(log, index=False)
+        bench_log(T2, DURATION, NOISE, seed, controller=controller, profile=profile, Tc=Tc).to_csv(log, index=False)
         changes = [f"plant.recording={log}", f"plant.T2={T2}", *changes]
         result = run_scenario(TEMPLATE, changes, out=Path(folder) / "run", figures=False)
         identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
@@ -160,6 +169,43 @@ def joint_search() -> None:
                   f"{100 * worst[:, 1].max():.1f} % |")
 
 
+SEEDS = range(5, 25)
+SEED_TC_FACTORS = (0.6, 1.0, 1.6)
+
+
+def joint_seed_run(args) -> tuple[float, float, float, float]:
+    """(largest error of T2 from 4 s, final error, final 2 sigma, 1.0 where trusted) of one
+    joint replay; ``args`` the drive, T2 and Tc factors and the noise seed."""
+    controller, profile, T2_factor, Tc_factor, seed = args
+    columns, identification = template_run(controller, profile, T2_factor, Tc_factor, [JOINT], seed)
+    estimate = identification["T2"]["MNEKF"]
+    return (worst_from_4s(columns, T2_factor, Tc_factor)[0], estimate["T2"] / (T2_factor * T2N) - 1,
+            2 * estimate["T2_std"] / estimate["T2"], float(identification["trusted"]))
+
+
+def joint_seeds() -> None:
+    """The third table's brisk drives over :data:`SEEDS` (see the module docstring)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    print(f"| drive | true T2 [T2N] | true Tc / assumed | T2 from 4 s: median / worst of {len(SEEDS)} seeds | "
+          "within 2 % from 4 s | median final error of T2 | trusted | trusted, outside their band | "
+          "largest final error trusted |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    drives = [(name, controller, reference) for name, (controller, reference, _) in PROFILES.items()
+              if reference != "trapezoid"]
+    with ProcessPoolExecutor(2) as pool:
+        for name, controller, reference in drives:
+            for f in WRONG_SHAFT_T2:
+                for g in SEED_TC_FACTORS:
+                    runs = np.array(list(pool.map(joint_seed_run, [(controller, reference, f, g, s) for s in SEEDS])))
+                    worst, final, band, trusted = runs.T
+                    trusted = trusted == 1.0
+                    print(f"| {name} | {f:g} | {g:g} | {100 * np.median(worst):.1f} / {100 * worst.max():.1f} % | "
+                          f"{int(np.sum(worst <= 0.02))} of {len(runs)} | {100 * np.median(final):+.2f} % | "
+                          f"{int(trusted.sum())} | {int(np.sum(trusted & (np.abs(final) > band)))} | "
+                          f"{100 * np.abs(final[trusted]).max(initial=0.0):.1f} % |")
+
+
 def band_calibration(runs: int = 96) -> tuple[float, float]:
     """(share of final errors inside 2 sigma, 2 sigma / RMS final error) over seeded runs."""
     rng = np.random.default_rng(2026)
@@ -213,5 +259,7 @@ def main() -> None:
 if __name__ == "__main__":
     if sys.argv[1:] == ["--joint-search"]:
         joint_search()
+    elif sys.argv[1:] == ["--joint-seeds"]:
+        joint_seeds()
     else:
         main()
