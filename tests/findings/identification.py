@@ -2,7 +2,7 @@
 
     python tests/findings/identification.py      # prints the documentation's three tables (about 3 min)
     python tests/findings/identification.py --joint-search   # the random walks tried for the third (5 min)
-    python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (5 min)
+    python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (1-2 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
