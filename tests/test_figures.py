@@ -95,3 +95,20 @@ def test_figures_that_cannot_be_drawn_are_a_warning_of_a_run_that_keeps_its_resu
     assert status["complete"] and status["figures"] == []
     assert any("figures could not be drawn" in p for p in status["problems"])
     assert (tmp_path / "out" / "timeseries.csv").exists() and (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_detected_and_followed_changes_are_marked_on_the_T2_axes(test4):
+    """A detected change is a dotted line, a small change followed (``cosim.run.trust``) a
+    dash-dotted one, each named once in the legend of the axes that draw them."""
+    columns, T2N = test4.columns, test4.scenario.T2N
+    members = ["MNEKF.NEKF1", "MNEKF.NEKF2", "MNEKF.NEKF3"]
+    figures = {"figure 3": (draw_figure3(columns, "MNEKF", members, T2N, changes=[2.0, 3.0], followed=[5.0]), 4),
+               "figure 4": (draw_figure4([("MNEKF", columns["time"], columns["MNEKF.T2"])], None, T2N,
+                                         fused="MNEKF", changes=[2.0, 3.0], followed=[5.0]), 0)}
+    for name, (fig, panel) in figures.items():
+        ax = fig.axes[panel]
+        marks = {(line.get_linestyle(), float(line.get_xdata()[0])) for line in ax.get_lines()
+                 if len(set(line.get_xdata())) == 1}
+        assert marks == {(":", 2.0), (":", 3.0), ("-.", 5.0)}, name
+        legend = [text.get_text() for text in ax.get_legend().get_texts()]
+        assert legend.count("change detected") == 1 and legend.count("small change followed") == 1, name

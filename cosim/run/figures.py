@@ -34,6 +34,7 @@ class FigureJob:
     estimators: list[tuple[str, list[str]]]  # name, member labels
     labels: list[str]  # every estimate drawn in Figure 4 (fused and members)
     changes: dict[str, list[float]] = field(default_factory=dict)  # estimator -> times of detected changes (s)
+    followed: dict[str, list[float]] = field(default_factory=dict)  # estimator -> times of small changes followed (s)
 
 
 def draw(job: FigureJob) -> list[Path]:
@@ -56,12 +57,13 @@ def _draw(job: FigureJob) -> list[Path]:
     for i, (name, members) in enumerate(job.estimators):
         suffix = "" if i == 0 else f"_{name}"
         paths += figure3(folder / f"figure3{suffix}", plotted, name, members, job.T2N, job.formats,
-                         changes=job.changes.get(name, ()))
+                         changes=job.changes.get(name, ()), followed=job.followed.get(name, ()))
     runs = [(label, plotted["time"], plotted[f"{label}.T2"]) for label in job.labels if f"{label}.T2" in plotted]
     paths += figure4(folder / "figure4", runs, (plotted["time"], plotted["T2"]), job.T2N,
                      title=f"{job.scenario}: identification of T2", formats=job.formats,
                      fused=job.estimators[0][0] if job.estimators else None,
-                     changes=job.changes.get(job.estimators[0][0], ()) if job.estimators else ())
+                     changes=job.changes.get(job.estimators[0][0], ()) if job.estimators else (),
+                     followed=job.followed.get(job.estimators[0][0], ()) if job.estimators else ())
     return paths
 
 

@@ -202,13 +202,16 @@ class OutputWriter:
 
     def write(self, recorded: Recorded) -> RunResult:
         drawing = self.figures and len(recorded.data) > 0
-        job = self._figure_job(recorded) if drawing else None
         process, self.figure_process = self.figure_process, None
-        if process is not None and job is not None:
-            process.submit(job)
-        elif process is not None:
-            process.cancel()
         try:
+            # the end-of-run checks before the figures (a strided read of the recording): they
+            # mark the small changes the checks report as followed
+            self.identification = self._trust(recorded)
+            job = self._figure_job(recorded) if drawing else None
+            if process is not None and job is not None:
+                process.submit(job)
+            elif process is not None:
+                process.cancel()
             return self._write(recorded, job, process)
         finally:
             if process is not None:
@@ -218,7 +221,6 @@ class OutputWriter:
         data = recorded.data
         problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
         problems += self._clipped(recorded)
-        self.identification = self._trust(recorded)
         problems += self.identification.warnings
         problems += mechanics_warnings(self.estimators, recorded.plant_info)
         # The caller gets the columns in memory for runs of moderate size; a long run is read
@@ -309,7 +311,9 @@ class OutputWriter:
                          columns=recorded.columns, scenario=scenario.name, T2N=scenario.T2N,
                          formats=list(scenario.outputs.figure_formats),
                          estimators=[(e.name, list(e.member_labels)) for e in self.estimators], labels=self.labels,
-                         changes={e.name: [c.time for c in e.changes] for e in self.estimators if e.detects_changes})
+                         changes={e.name: [c.time for c in e.changes] for e in self.estimators if e.detects_changes},
+                         followed={name: [c["time"] for c in found]
+                                   for name, found in self.identification.followed.items() if found})
 
     def _status(self, recorded: Recorded, complete: bool, figure_paths: list[Path], problems: list[str]) -> dict:
         scenario, stop = self.scenario, recorded.stop

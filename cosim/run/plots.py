@@ -92,15 +92,21 @@ def show_settled(ax, time: np.ndarray, curves: list[np.ndarray], truth: np.ndarr
                 transform=ax.transAxes, fontsize=7, va="top", color="0.35")
 
 
-def mark_changes(ax, changes) -> None:
-    """A dotted vertical line at each detected change of the load (s), labelled once."""
+def mark_changes(ax, changes, followed=()) -> None:
+    """A dotted vertical line at each detected change of the load (s), a dash-dotted one where a
+    small change was followed (the covariance of 1/T2 re-opened, T2 then moved by more than its
+    band: ``cosim.run.trust.followed_changes``), each kind labelled once."""
     for i, time in enumerate(changes):
         ax.axvline(time, color="0.35", ls=":", lw=1.2, label="change detected" if i == 0 else None)
+    for i, time in enumerate(followed):
+        ax.axvline(time, color="0.55", ls="-.", lw=1.0, label="small change followed" if i == 0 else None)
 
 
-def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float, changes=()):
+def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float, changes=(),
+                 followed=()):
     """Five panels: reference, the estimator and each of its members (a matplotlib Figure);
-    ``changes`` the times (s) of detected changes, marked on the T2 panel."""
+    ``changes`` the times (s) of detected changes and ``followed`` of small changes followed,
+    marked on the T2 panel."""
     from matplotlib.figure import Figure
 
     time = columns["time"]
@@ -125,7 +131,7 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
             ax.plot(time[::step], truth, lw=1.0, color="k", ls="--", label="true" if variable == "T2" else "reference")
         show_settled(ax, time[::step], curves, truth)
         if variable == "T2":
-            mark_changes(ax, changes)
+            mark_changes(ax, changes, followed)
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     # the curves' names in a band of their own under the title: inside a panel they would
@@ -135,7 +141,7 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
     rows = -(-len(names) // columns_per_row)
     fig.legend(handles, names, loc="upper center", bbox_to_anchor=(0.54, 0.962), ncol=columns_per_row, fontsize=8,
                frameon=False)
-    if changes:  # the T2 panel names what only it draws: the true T2 and the detected changes
+    if changes or followed:  # the T2 panel names what only it draws: the true T2 and the changes
         own = [(h, name) for h, name in zip(*axes[-1].get_legend_handles_labels()) if name not in names]
         axes[-1].legend(*zip(*own), loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
@@ -146,17 +152,18 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
 
 
 def figure3(path_stem: Path, columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float,
-            formats=FORMATS, changes=()) -> list[Path]:
+            formats=FORMATS, changes=(), followed=()) -> list[Path]:
     """:func:`draw_figure3` written as ``path_stem.png`` (and ``.pdf``)."""
-    return save_figure(draw_figure3(columns, estimator, members, T2N, changes), path_stem, formats)
+    return save_figure(draw_figure3(columns, estimator, members, T2N, changes, followed), path_stem, formats)
 
 
 def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
                  T2N: float, title: str = "Identification of the load time constant", fused: str | None = None,
-                 changes=()):
+                 changes=(), followed=()):
     """T2/T2N of several runs (label, time, T2 in s) on one axis, limits from the settled
     part; ``fused`` names the label drawn in the fused estimate's red (members in their
-    Figure 3 colours); ``changes`` the times (s) of the fused estimate's detected changes."""
+    Figure 3 colours); ``changes`` the times (s) of the fused estimate's detected changes,
+    ``followed`` of its small changes followed."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 4.5))
@@ -180,7 +187,7 @@ def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[
         limits = [lim for lim in limits if lim is not None]
         if limits:
             ax.set_ylim(min(lo for lo, _ in limits), max(hi for _, hi in limits))
-    mark_changes(ax, changes)
+    mark_changes(ax, changes, followed)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("T2 / T2N [-]")
     ax.set_title(title)
@@ -192,9 +199,9 @@ def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[
 
 def figure4(path_stem: Path, runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[np.ndarray, np.ndarray] | None,
             T2N: float, title: str = "Identification of the load time constant", formats=FORMATS,
-            fused: str | None = None, changes=()) -> list[Path]:
+            fused: str | None = None, changes=(), followed=()) -> list[Path]:
     """:func:`draw_figure4` written as ``path_stem.png`` (and ``.pdf``)."""
-    return save_figure(draw_figure4(runs, T2_true, T2N, title, fused, changes), path_stem, formats)
+    return save_figure(draw_figure4(runs, T2_true, T2N, title, fused, changes, followed), path_stem, formats)
 
 
 def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
