@@ -13,6 +13,7 @@ from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
+from .load_steps import LoadSteps
 from .mnekf import MNEKF, SecondLayer
 from .nekf import NEKF
 from .noise import measurement_noise_variance
@@ -32,6 +33,7 @@ __all__ = [
     "FilterConfig",
     "FilterDivergedError",
     "IMM",
+    "LoadSteps",
     "MEMBER_FIELDS",
     "MMAE",
     "MNEKF",

@@ -29,7 +29,8 @@ import numpy as np
 
 from .config import FilterConfig
 from .errors import FilterDivergedError
-from .two_mass_model import INV_T2, PSI, W1
+from .load_steps import LoadStepTest
+from .two_mass_model import INV_T2, ML, PSI, W1
 
 
 class FilterBank:
@@ -63,6 +64,9 @@ class FilterBank:
         self._psi_bounds = config.psi_bounds if config.joint else None
         self.innovation = np.zeros(self.n)
         self.innovation_variance = np.ones(self.n)
+        self.load_steps = (None if config.load_steps is None else
+                           LoadStepTest(config.load_steps, self.n, config.states, config.P0, config.joint))
+        self._sample = 0
 
     def update(self, y) -> None:
         """Measurement update with ``y`` (scalar, or one value per filter).
@@ -85,18 +89,31 @@ class FilterBank:
         P *= 0.5
         self.P = P
         self._clip()
+        if self.load_steps is not None:
+            self.load_steps.update(self._sample, innovation, S, K, P)
         self.innovation = innovation
         self.innovation_variance = S
 
     def predict(self, u) -> None:
-        """Propagate every filter over one Ts with the input ``u`` held (Eq. 8-10)."""
+        """Propagate every filter over one Ts with the input ``u`` held (Eq. 8-10); with the
+        load-step test, each filter's random walk of the load is its own (:mod:`estimators.load_steps`)."""
+        steps = self.load_steps
+        if steps is not None:
+            steps.arm(self.P)
         self.x, F = self.model.transition(self.x, u, self._F)
         P = F @ self.P @ F.transpose(0, 2, 1)
         P += P.transpose(0, 2, 1)
         P *= 0.5
-        P += self._Q
+        if steps is None:
+            P += self._Q
+        else:
+            Q = np.broadcast_to(self._Q, P.shape).copy()
+            Q[:, ML, ML] = steps.walk(self._Q[ML, ML])
+            P += Q
+            steps.predict(self._sample, F)
         self.P = P
         self._clip()
+        self._sample += 1
 
     def _clip(self) -> None:
         theta = self.x[:, INV_T2]
@@ -113,6 +130,8 @@ class FilterBank:
         indices = np.asarray(indices, dtype=int)
         self.x[indices, INV_T2:] = self.initial_states[indices, INV_T2:]
         self.P[indices] = self.config.P0
+        if self.load_steps is not None:
+            self.load_steps.reset(indices)
 
     def check(self, sample: int) -> None:
         """Raise :class:`FilterDivergedError` for the first filter whose state or covariance

@@ -19,6 +19,7 @@ from .changes import ChangeDetection, ChangeDetector, ChangeRecord
 from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
+from .load_steps import leave_out_step
 from .native import resolve_backend
 from .reporting import Reporting, shaft_std
 from .results import ESTIMATE_PARTS, Estimate, Trajectory
@@ -218,6 +219,12 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             detected = detector.before_update(sample, x, P, y)
             bank.P = P.reshape(runs * n, s, s)  # a view of it already, unless the bank's P was not contiguous
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
+        steps = getattr(bank, "load_steps", None)
+        if detector is not None and steps is not None and steps.found.any():
+            # a load step the filters just found leaves in the innovations that the change
+            # test's hypotheses hold what no jump of 1/T2 explains: they start again
+            for r in np.flatnonzero(steps.found.reshape(runs, n).any(axis=1)):
+                detector.clear(r)
         weights = self._weigh(state, y)
         states = self.config.states
         members = bank.x.reshape(runs, n, states).copy()  # the prediction may work in place (native bank)
@@ -256,6 +263,8 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         record, detected = self._advance(state, self._sample, np.array([u], float), np.array([y], float))
         if detected is not None and detected[0]:
             self._detected(self._sample, int(detected[0]), float(state.detector.T2_before[0]))
+        if state.bank.load_steps is not None and state.bank.load_steps.found.any():
+            leave_out_step(self.innovation_monitor, self._sample, self.config.load_steps.window)
         self.innovation_monitor.add(state.bank.innovation, state.bank.innovation_variance)
         self._sample += 1
         self._last = Estimate(*(part[0] for part in record))

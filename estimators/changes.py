@@ -422,6 +422,10 @@ class SingleFilterDetector:
         """:meth:`ChangeDetector.after_sample` with the posterior ``x`` and its T2."""
         self._detector.after_sample(np.array([u], float), x[None, None], np.array([T2], float))
 
+    def clear(self) -> None:
+        """Every hypothesis starts again (:meth:`ChangeDetector.clear`)."""
+        self._detector.clear(0)
+
 
 class ChangeRecord:
     """Mixin of the estimators that can detect changes (``change_detection`` not None): the

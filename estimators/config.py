@@ -134,6 +134,11 @@ class FilterConfig:
     identify
         ``("T2",)`` (default: T1 and Tc known) or ``("T2", "Tc")``: the shaft's time
         constant is identified as well, starting from ``Tc`` (needs ``discretisation="zoh"``).
+    load_steps
+        the load torque's model: ``"default"`` (a :class:`~estimators.load_steps.LoadSteps`
+        with the shaft identified, None with T2 alone), None (the random walk of ``Q``
+        throughout) or a :class:`~estimators.load_steps.LoadSteps`: nearly constant between
+        steps found in the innovations (:mod:`estimators.load_steps`).
     Tc_bounds
         ``[lo, hi]`` (s) of the shaft's time constant with ``identify=("T2", "Tc")``: psi
         is clipped into ``[(1/T1 + 1/T2_max)/hi, (1/T1 + 1/T2_min)/lo]``, the resonances
@@ -151,6 +156,7 @@ class FilterConfig:
     inv_T2_bounds: tuple[float, float] = (0.05, 50.0)
     identify: tuple[str, ...] = ("T2",)
     Tc_bounds: tuple[float, float] = (1e-4, 0.1)
+    load_steps: LoadSteps | str | None = "default"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -195,6 +201,12 @@ class FilterConfig:
         set_(self, "Tc_bounds", (Tc_lo, Tc_hi))
         set_(self, "Q", _readonly(self.Q))
         set_(self, "P0", _readonly(self.P0))
+        from .load_steps import LoadSteps  # it validates with this module's helpers
+
+        if isinstance(self.load_steps, str) and self.load_steps == "default":
+            set_(self, "load_steps", LoadSteps() if joint else None)
+        elif self.load_steps is not None and not isinstance(self.load_steps, LoadSteps):
+            raise EstimatorConfigError("load_steps", "'default', None or a LoadSteps", self.load_steps)
 
     @property
     def joint(self) -> bool:

@@ -37,7 +37,8 @@ from .errors import EstimatorConfigError, FilterDivergedError
 from .native import resolve_backend
 from .reporting import Reporting, shaft_std
 from .results import ESTIMATE_PARTS, Estimate, Trajectory
-from .two_mass_model import INV_T2, PSI
+from .load_steps import LoadStepTest, leave_out_step
+from .two_mass_model import INV_T2, ML, PSI
 
 
 class NEKF(ChangeRecord, Reporting):
@@ -83,6 +84,12 @@ class NEKF(ChangeRecord, Reporting):
         self._posterior_parameters = (self.x[INV_T2:].copy(), self.P[INV_T2:, INV_T2:].copy())
         self._forget_changes()
         self._detector = None if self.change_detection is None else self._new_detector()
+        settings = self.config.load_steps
+        if self._native is not None:
+            self._load_steps = self._native.load_steps()
+        else:
+            self._load_steps = (None if settings is None else
+                                LoadStepTest(settings, 1, self.config.states, self.config.P0, self.config.joint))
         self.last_decision = 0  # the detector's at the last sample (see ChangeDetector.before_update)
 
     def _new_detector(self):
@@ -128,7 +135,7 @@ class NEKF(ChangeRecord, Reporting):
 
     def update(self, y: float) -> float:
         if self._native is not None:
-            innovation = self._native.update(self.x, self.P, y)
+            innovation = self._native.update(self.x, self.P, y, self._load_steps)
             self.innovation_variance = self._native.innovation_variance
             return innovation
         C, P, R = self.C, self.P, self.config.R
@@ -141,22 +148,36 @@ class NEKF(ChangeRecord, Reporting):
         P = I_KC @ P @ I_KC.T + R * (K @ K.T)
         self.P = 0.5 * (P + P.T)
         self._clip()
+        if self._load_steps is not None:
+            self._load_steps.update(self.sample, np.array([innovation]), np.array([float(S)]), K.T, self.P[None])
         return innovation
 
     def predict(self, u: float) -> None:
         if self._native is not None:
-            self._native.predict(self.x, self.P, u)
+            self._native.predict(self.x, self.P, u, self._load_steps)
             return
+        steps = self._load_steps
+        Q = self.config.Q
+        if steps is not None:
+            steps.arm(self.P[None])
+            Q = Q.copy()
+            Q[ML, ML] = steps.walk(Q[ML, ML])[0]
         self.x, F = self.model.transition(self.x, u)
-        P = F @ self.P @ F.T + self.config.Q
+        P = F @ self.P @ F.T + Q
         self.P = 0.5 * (P + P.T)
         self._clip()
+        if steps is not None:
+            steps.predict(self.sample, F[None])
 
     def step(self, u: float, y: float) -> Estimate:
         """Update with ``y = w1(k)``, then predict with ``u = me(k)``; returns x(k|k)."""
         detector = self._detector
         decision = 0 if detector is None else detector.before_update(self.sample, self.x, self.P, y)
         innovation = self.update(y)
+        if self._load_steps is not None and self._load_steps.found[0]:
+            if detector is not None:
+                detector.clear()  # as the MNEKF's (MultipleModelEstimator._advance)
+            leave_out_step(self.innovation_monitor, self.sample, self.config.load_steps.window)
         self.innovation_monitor.add(innovation, self.innovation_variance)
         self._posterior_var, self._posterior_x = self.P[INV_T2, INV_T2], self.x[INV_T2]
         if self.config.joint:

@@ -51,10 +51,10 @@ def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
     estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
     online = judged_online(estimator, data.time, data.me, measured)
     out, weights = online.recorded[-1], online.weights
-    T2_std = band_std("T2", joint, estimator.member_T2_std(), list(weights.values()))
+    T2_std = band_std(estimator.member_T2_std(), list(weights.values()))
     row[:2] = out[4] / T2 - 1, T2_std / out[4]
     if joint:
-        Tc_std = band_std("Tc", joint, estimator.member_Tc_std(), list(weights.values()))
+        Tc_std = band_std(estimator.member_Tc_std(), list(weights.values()))
         row[2:4] = out[5] / Tc - 1, Tc_std / out[5]
     row[4] = float(not online.verdict.warnings)
     row[5:] = T2 / T2N, i % 2

@@ -117,13 +117,12 @@ def test_the_template_with_identify_T2_Tc_finds_a_shaft_it_was_not_told(tmp_path
     T2, Tc = T2_factor * T2N, Tc_factor * TC
     time, columns = result.columns["time"], result.columns
     late = time >= 4.0
-    # the aims are 2 % (T2) and 3 % (Tc) from 4 s; with Tc unknown and the load a random walk
-    # (the filters' model) these 4 s determine T2 to a standard deviation of 1.4-2.2 % (its
-    # Cramer-Rao bound, tests/findings/information.py; the filters reach it), so 5 % is asserted
-    # for both from 4 s (the findings table has the measured figures), and at the end T2
-    # inside the band the run reports and Tc within 3 %
-    assert np.abs(columns["MNEKF.T2"][late] / T2 - 1).max() < 0.05
-    assert np.abs(columns["MNEKF.Tc"][late] / Tc - 1).max() < 0.05
+    # the aims: T2 within 2 % and Tc within 3 % from 4 s. With the load's steps found
+    # (estimators.load_steps) 41 of the findings table's 42 recordings keep T2 within 2 %; on
+    # the stiff shaft at 4 T2N (state drive) a speed reversal 50 ms after a load step moves the
+    # members together by 2.3 % for 60 ms, so T2 is asserted within 2.5 %, short of the aim
+    assert np.abs(columns["MNEKF.T2"][late] / T2 - 1).max() < 0.025
+    assert np.abs(columns["MNEKF.Tc"][late] / Tc - 1).max() < 0.03
     estimate, shaft = identification["T2"]["MNEKF"], identification["Tc"]["MNEKF"]
     assert abs(estimate["T2"] / T2 - 1) <= 2 * estimate["T2_std"] / estimate["T2"]
     assert abs(shaft["Tc"] / Tc - 1) < 0.03

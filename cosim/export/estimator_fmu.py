@@ -30,7 +30,11 @@ outputs (after each step: the estimate of the sample the step started with)
     ``changes.confirm`` (s), ``changes.repeats``, ``changes.reopen``,
     ``changes.reopen_after`` (s), ``changes.reopen_within`` and ``changes.reopen_hold`` (s);
     the hypotheses' spacing and window are
-    fixed at export (they size the detector's state).
+    fixed at export (they size the detector's state); with the load-step test
+    (:mod:`estimators.load_steps`, the default with the shaft identified) the parameters
+    ``load_steps.walk``, ``load_steps.threshold``, ``load_steps.settle`` (samples),
+    ``load_steps.armed_below`` and ``load_steps.fit_max``, its window and fit window fixed at
+    export (they size its state).
 
 The number of members is fixed at export. A single NEKF is exported as a one-member
 MNEKF, which computes the same estimate.
@@ -48,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 import estimators.native as native
-from estimators import ChangeDetection, estimate_fields, member_fields
+from estimators import ChangeDetection, LoadSteps, estimate_fields, member_fields
 from estimators.results import block_size
 
 from ..compiler.packaging import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
@@ -100,6 +104,7 @@ class EstimatorSettings:
     Tc_bounds: tuple[float, float] = (1e-4, 0.1)
     initial_Tc: tuple[float, ...] = ()
     changes: ChangeDetection | None = None  # change detection, or none
+    load_steps: LoadSteps | None = None  # the load-step test, or the load's random walk throughout
 
     @classmethod
     def from_spec(cls, spec, Ts: float) -> "EstimatorSettings":
@@ -124,7 +129,7 @@ class EstimatorSettings:
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
             initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
             initial_Tc=initial_Tc if config.joint else (),
-            changes=spec.detection(),
+            changes=spec.detection(), load_steps=config.load_steps,
         )
 
     @property
@@ -223,6 +228,19 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                   ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_CHAIN", 1), ("VR_DETECTOR_DETECTED", 1),
                   ("VR_DETECTOR_STOPPED", 1),
                   ("VR_DETECTOR_T2_BEFORE", 1), ("VR_DETECTOR_SEEN", 1), ("VR_DETECTOR_SAMPLE", 1)]
+    if s.load_steps is not None:
+        ls = s.load_steps
+        for name, value, unit, text in (
+                ("walk", ls.walk, "1", "the load torque's random walk once the test is armed (pu^2 per sample)"),
+                ("threshold", ls.threshold, "1", "the GLR level of a load step"),
+                ("settle", float(ls.settle), "1", "a hypothesised step detects once it is this many samples old"),
+                ("armed_below", ls.armed_below, "1", "the test arms once P(1/T2) and P(psi) < armed_below P0"),
+                ("fit_max", ls.fit_max, "1", "a step is found only where the mean NIS before it was at most this")):
+            add(f"load_steps.{name}", "fixed", value, unit, text, 0.0, f"VR_LOADS_{name.upper()}")
+        W, Wn = ls.window, ls.fit_window
+        sizes += [("VR_LOADS_D", n * W * states), ("VR_LOADS_A", n * W), ("VR_LOADS_J", n * W),
+                  ("VR_LOADS_ONSET", n * W), ("VR_LOADS_FITTED", n * W), ("VR_LOADS_NIS", n * Wn),
+                  ("VR_LOADS_TOTAL", n), ("VR_LOADS_SEEN", n), ("VR_LOADS_ARMED", n), ("VR_LOADS_FOUND", n), ("VR_LOADS_SAMPLE", 1)]
     internal = len(out)
     constants["VR_INTERNAL"] = internal
     position = internal
@@ -255,6 +273,9 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         counts = settings.changes.samples(settings.Ts)
         lines += ["#define CHANGE_DETECTION 1", f"#define SPACING_SAMPLES {counts['spacing']}",
                   f"#define HYPOTHESES {counts['hypotheses']}"]
+    if settings.load_steps is not None:
+        lines += ["#define LOAD_STEPS 1", f"#define LOAD_WINDOW {settings.load_steps.window}",
+                  f"#define LOAD_FIT_WINDOW {settings.load_steps.fit_window}"]
     lines += [f"#define {name} {value}" for name, value in sorted(constants.items(), key=lambda kv: kv[1])]
     lines += [
         "#define VR_INTERNAL_STEP VR_SAMPLE_TIME /* no integrator: fmi2DoStep calls model_step */",

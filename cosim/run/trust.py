@@ -64,6 +64,13 @@ SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
 # (changes too small to be detected) drift by 1.9 sigma (x1.11 6 s before the end: -3.1 %
 # against +/-1.5 %; said) and 0.6 sigma (x0.93 11 s before: +1.47 % against +/-1.44 %; not)
 DRIFT = 1.0
+# identifying the shaft too, the filters find the load's steps (estimators.load_steps) and are
+# still converging at the end of a 6 s run: over the 300 joint runs of the calibration study
+# (seed 5000) the drift limit 1.0 / 1.5 / 2.0 sigma trusts 252 / 273 / 283 runs, the band
+# holding 99.6 / 99.6 / 99.3 % of T2's final errors among them (the largest 1.43 / 1.43 /
+# 1.57 %); 1.5 stays below the 1.9 sigma of the x1.11 change above (a run identifying T2
+# alone: no runs with a change were measured identifying the shaft)
+DRIFT_JOINT = 1.5
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
 UNCERTAIN = 0.10  # 2 sigma / T2 at the end
 # the variance of 1/T2 at the end below this fraction of its P0 in at least one member: the
@@ -71,14 +78,6 @@ UNCERTAIN = 0.10  # 2 sigma / T2 at the end
 # brisk speed changes bring it to 1e-4 of P0 and less (the default P0: 25 1/s^2)
 DETERMINED = 0.1
 
-# The band where the shaft is identified too. Over 600 seeded runs of the calibration study
-# (tests/findings/band_calibration.py: true T2 0.7-5 T2N, true Tc 0.6-1.6x the assumed, both
-# brisk drives, 6 s) the filters' own 2 sigma held 96 % of the final errors of T2 and 92 % of
-# those of Tc among the trusted runs (549 of 600). The band reported is theirs widened by
-# these factors, the smallest that hold 96 % there (0.99 and 1.14), rounded up; a band is only
-# ever widened. Identifying T2 alone, the filters' band holds every final error and is 8x the
-# RMS error: conservative, and left so (the documentation's "Identifying your drive" says why).
-BAND_WIDENING = {"T2": 1.0, "Tc": 1.15}
 # re-openings for small changes less than this apart (s) are one change being followed: the
 # detector's hypotheses start again after each, and a change it follows in steps re-opens
 # again about reopen_after + reopen_hold (1.1 s) later
@@ -208,9 +207,9 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         if span > SETTLED_SPAN:
             found.append(f"{estimator.name}: T2 has not settled, it still moved by {100 * span:.1f} % of its final value "
                          f"over the last {window:g} s: the identification is not to be trusted yet; record longer")
-        elif std is not None and drift > DRIFT * std / final:
+        elif std is not None and drift > (limit := DRIFT_JOINT if estimator.joint else DRIFT) * std / final:
             found.append(f"{estimator.name}: T2 has not settled, it still drifts by {100 * drift:.1f} % over the last "
-                         f"{window:g} s, more than {DRIFT:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
+                         f"{window:g} s, more than {limit:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
                          "it is still following a change (of the load, too small to be detected?), and the "
                          "identification is not to be trusted yet; record longer")
         members = [label for label in estimator.labels if label != estimator.name and label in T2]
@@ -326,7 +325,7 @@ def _given_shaft(estimator, T2: float) -> dict:
 
 
 def _shaft_check(estimator, Tc: float, weights: dict[str, float], result: Identification) -> None:
-    std = band_std("Tc", True, estimator.member_Tc_std(), [weights[m] for m in estimator.member_labels] or [1.0])
+    std = band_std(estimator.member_Tc_std(), [weights[m] for m in estimator.member_labels] or [1.0])
     result.shaft[estimator.name] = {"Tc": Tc, "Tc_std": std}
     if std is not None and 2 * std > UNCERTAIN * Tc:
         result.warnings.append(f"{estimator.name}: the data determine the shaft's Tc only to ± {200 * std / Tc:.0f} % "
@@ -369,18 +368,17 @@ def _innovation_check(estimator, weights: dict[str, float], result: Identificati
         + "R against the speed noise, and the torque signal's unit, sign and delay")
 
 
-def band_std(parameter: str, joint: bool, member_std, weights) -> float | None:
-    """The standard deviation reported for the fused ``parameter`` (``"T2"`` or ``"Tc"``, s):
-    the members' own (``member_std``, by the delta method on their posterior covariances)
-    combined for Eq. (14)'s weighted sum with ``weights`` (:func:`estimators.fused_T2_std`;
-    a single NEKF: its own), times :data:`BAND_WIDENING` where the shaft is identified."""
+def band_std(member_std, weights) -> float | None:
+    """The standard deviation reported for a fused parameter (T2 or Tc, s): the members' own
+    (``member_std``, by the delta method on their posterior covariances) combined for Eq.
+    (14)'s weighted sum with ``weights`` (:func:`estimators.fused_T2_std`; a single NEKF: its
+    own). None where a member publishes none."""
     if member_std is None or not np.all(np.isfinite(member_std)):
         return None
     member_std = np.asarray(member_std, dtype=float)
-    std = float(member_std[0]) if len(member_std) == 1 else fused_T2_std(member_std, weights)
-    return std * BAND_WIDENING[parameter] if joint else std
+    return float(member_std[0]) if len(member_std) == 1 else fused_T2_std(member_std, weights)
 
 
 def _final_std(estimator, weights: dict[str, float]) -> float | None:
     members = estimator.member_labels
-    return band_std("T2", estimator.joint, estimator.member_T2_std(), [weights[m] for m in members] or [1.0])
+    return band_std(estimator.member_T2_std(), [weights[m] for m in members] or [1.0])

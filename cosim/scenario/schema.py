@@ -39,7 +39,7 @@ from pydantic import (
 
 import numpy as np
 
-from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, Reset, SecondLayer
+from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, LoadSteps, Reset, SecondLayer
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -487,6 +487,10 @@ class FilterSpec(Strict):
     """`[lo, hi]` (1/s): 1/T2 is kept inside after every update and prediction."""
     Tc_bounds: tuple[PositiveFloat, PositiveFloat] = (1e-4, 0.1)
     """`[lo, hi]` (s): with `identify: [T2, Tc]`, the shaft's time constant the filters may reach."""
+    load: Literal["auto", "steps", "walk"] = "auto"
+    """The load torque's model: `steps` (nearly constant between steps found in the innovations,
+    `estimators.load_steps`), `walk` (the random walk of `Q` throughout), or `auto`: `steps` with
+    `identify: [T2, Tc]`, `walk` with T2 alone (the setting its tables were measured with)."""
 
     def config(self, Ts: float, identify=("T2",)) -> FilterConfig:
         """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
@@ -506,6 +510,7 @@ class FilterSpec(Strict):
             inv_T2_bounds=tuple(self.inv_T2_bounds),
             identify=tuple(identify),
             Tc_bounds=tuple(self.Tc_bounds),
+            load_steps={"auto": "default", "steps": LoadSteps(), "walk": None}[self.load],
         )
 
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..bank import FilterBank
 from ..errors import FilterDivergedError
-from .binding import REASONS, buffer, ffi, filter_struct, lib
+from .binding import REASONS, buffer, ffi, filter_struct, lib, loads_for, loads_pointer
 
 
 class NativeFilterBank(FilterBank):
@@ -21,6 +21,8 @@ class NativeFilterBank(FilterBank):
         super().__init__(config, initial_states, names)
         self._struct = filter_struct(config)
         self._reason = ffi.new("int *")
+        self.load_steps = loads_for(config, self.n)  # the kernel's, in place of the numpy test
+        self._loads = loads_pointer(self.load_steps)
 
     def _buffers(self):
         self.x = np.ascontiguousarray(self.x, dtype=float)
@@ -35,12 +37,12 @@ class NativeFilterBank(FilterBank):
         self.innovation, self.innovation_variance = np.empty(self.n), np.empty(self.n)
         lib.mnekf_bank_update(self._struct, self.n, x, P, buffer("y", y, (self.n,), writable=False),
                               buffer("innovation", self.innovation, (self.n,)),
-                              buffer("S", self.innovation_variance, (self.n,)))
+                              buffer("S", self.innovation_variance, (self.n,)), self._loads)
 
     def predict(self, u) -> None:
         x, P = self._buffers()
         u = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=float), (self.n,)))
-        lib.mnekf_bank_predict(self._struct, self.n, x, P, buffer("u", u, (self.n,), writable=False))
+        lib.mnekf_bank_predict(self._struct, self.n, x, P, buffer("u", u, (self.n,), writable=False), self._loads)
 
     def reset(self, indices) -> None:
         x, P = self._buffers()
@@ -48,7 +50,7 @@ class NativeFilterBank(FilterBank):
         mask[np.asarray(indices, dtype=int)] = 1
         x0 = np.ascontiguousarray(self.initial_states)
         lib.mnekf_bank_reset(self._struct, self.n, x, P, buffer("x0", x0, x0.shape, writable=False),
-                             ffi.cast("unsigned char *", ffi.from_buffer(mask)))
+                             ffi.cast("unsigned char *", ffi.from_buffer(mask)), self._loads)
 
     def check(self, sample: int) -> None:
         x, P = self._buffers()
@@ -62,6 +64,7 @@ class NativeSingle:
 
     def __init__(self, config):
         self._struct = filter_struct(config)
+        self._config = config
         self._s = config.states
         self._reason = ffi.new("int *")
         self._value = np.zeros(1)
@@ -71,11 +74,15 @@ class NativeSingle:
         self._p_innovation = buffer("innovation", self._innovation, (1,))
         self._p_S = buffer("S", self._S, (1,))
 
-    def update(self, x: np.ndarray, P: np.ndarray, y: float) -> float:
+    def load_steps(self):
+        """A fresh load-step test of the filter in C (None without one): ``loads`` below."""
+        return loads_for(self._config, 1)
+
+    def update(self, x: np.ndarray, P: np.ndarray, y: float, loads=None) -> float:
         self._value[0] = y
         s = self._s
         lib.mnekf_bank_update(self._struct, 1, buffer("x", x, (s,)), buffer("P", P, (s, s)), self._p_value,
-                              self._p_innovation, self._p_S)
+                              self._p_innovation, self._p_S, loads_pointer(loads))
         return float(self._innovation[0])
 
     @property
@@ -83,10 +90,11 @@ class NativeSingle:
         """``S = C P C^T + R`` of the last update."""
         return float(self._S[0])
 
-    def predict(self, x: np.ndarray, P: np.ndarray, u: float) -> None:
+    def predict(self, x: np.ndarray, P: np.ndarray, u: float, loads=None) -> None:
         self._value[0] = u
         s = self._s
-        lib.mnekf_bank_predict(self._struct, 1, buffer("x", x, (s,)), buffer("P", P, (s, s)), self._p_value)
+        lib.mnekf_bank_predict(self._struct, 1, buffer("x", x, (s,)), buffer("P", P, (s, s)), self._p_value,
+                               loads_pointer(loads))
 
     def check(self, x: np.ndarray, P: np.ndarray) -> str | None:
         """Why the filter diverged, or None."""

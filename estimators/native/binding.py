@@ -52,6 +52,49 @@ def layer_struct(decay: float, gain: float, floor: float, posterior: bool):
     return layer
 
 
+class Loads:
+    """The kernel's load-step test (``mnekf_load_steps``, ``mnekf_loads``) for ``m`` filters of
+    ``s`` states, on buffers owned here (:class:`estimators.load_steps.LoadStepTest`'s layout)."""
+
+    def __init__(self, settings, m: int, states: int):
+        W, Wn = settings.window, settings.fit_window
+        self.settings = ffi.new("mnekf_load_steps *")
+        for name in ("walk", "threshold", "armed_below", "fit_max", "window", "settle", "fit_window"):
+            setattr(self.settings, name, getattr(settings, name))
+        self.arrays = {"D": np.zeros((m, W, states)), "a": np.zeros((m, W)), "J": np.zeros((m, W)),
+                       "onset": np.full((m, W), -1.0), "fitted": np.zeros((m, W)), "nis": np.zeros((m, Wn)),
+                       "total": np.zeros(m), "seen": np.zeros(m), "armed": np.zeros(m), "found": np.zeros(m)}
+        self.struct = ffi.new("mnekf_loads *")
+        self.struct.settings = self.settings
+        self.struct.found_at = -1
+        for name, array in self.arrays.items():
+            setattr(self.struct, name, buffer(name, array, array.shape))
+
+    @property
+    def found(self) -> np.ndarray:
+        """The filters that found a load step at the last update."""
+        return self.arrays["found"] != 0.0
+
+    @property
+    def armed(self) -> np.ndarray:
+        """The filters whose test is armed."""
+        return self.arrays["armed"] != 0.0
+
+    @property
+    def fitted(self) -> np.ndarray:
+        """(m, window): whether each filter fitted the data before each hypothesis' onset."""
+        return self.arrays["fitted"] != 0.0
+
+
+def loads_for(config: FilterConfig, m: int) -> Loads | None:
+    """The kernel's load-step test for ``m`` filters of ``config`` (None: the load's random walk)."""
+    return None if config.load_steps is None else Loads(config.load_steps, m, config.states)
+
+
+def loads_pointer(loads: Loads | None):
+    return ffi.NULL if loads is None else loads.struct
+
+
 class Record:
     """The buffers of one sample's estimates for ``runs x n`` members of ``s`` states, and
     their ``mnekf_record``.
@@ -81,4 +124,5 @@ class Record:
             setattr(self.struct, name, buffer(name, target, target.shape))
 
 
-__all__ = ["REASONS", "Record", "buffer", "filter_struct", "layer_struct", "lib", "ffi"]
+__all__ = ["REASONS", "Loads", "Record", "buffer", "filter_struct", "layer_struct", "lib", "ffi", "loads_for",
+           "loads_pointer"]

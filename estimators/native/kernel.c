@@ -47,9 +47,9 @@ PER_SIZE void symmetrise(double *P, int ns)
 /* Measurement update with C = [1 0 0 0 0 ...], Joseph form without its products by 0 and 1
  * (see FilterBank.update): A = P - K p^T, P = A + (R K - A e1) K^T, p = row 0 of P. */
 PER_SIZE void update_n(const mnekf_filter *f, double *x, double *P, double y, double *innovation, double *S,
-                            int ns)
+                            double *K, int ns)
 {
-    double p[MNEKF_MAX_STATES], K[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    double p[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     for (int j = 0; j < ns; j++) p[j] = P[AT(W1, j)];
     const double s = p[W1] + f->R;
     for (int j = 0; j < ns; j++) K[j] = p[j] / s;
@@ -69,10 +69,11 @@ PER_SIZE void update_n(const mnekf_filter *f, double *x, double *P, double y, do
     *S = s;
 }
 
-static void update_one(const mnekf_filter *f, double *x, double *P, double y, double *innovation, double *S)
+static void update_one(const mnekf_filter *f, double *x, double *P, double y, double *innovation, double *S,
+                       double *K)
 {
-    if (f->states == 6) update_n(f, x, P, y, innovation, S, 6);
-    else update_n(f, x, P, y, innovation, S, 5);
+    if (f->states == 6) update_n(f, x, P, y, innovation, S, K, 6);
+    else update_n(f, x, P, y, innovation, S, K, 5);
 }
 
 /* One Euler step of h (Eq. 8-9): x <- x + h f(x, u), F = I + h J(x). Five states only. */
@@ -153,10 +154,11 @@ PER_SIZE void transition(const mnekf_filter *f, double *x, double u, double *F, 
     }
 }
 
-/* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + Q, symmetrised, parameters clipped. */
-PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, int ns)
+/* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + Q, symmetrised, parameters clipped;
+ * Q[mL, mL] is q_load (the load-step test's walk for this filter), F the Jacobian used. */
+PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, double q_load, double *F, int ns)
 {
-    double F[MNEKF_MAX_STATES * MNEKF_MAX_STATES], T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    double T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     double Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     transition(f, x, u, F, ns);
     matmul(F, P, T, ns);
@@ -167,14 +169,128 @@ PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, i
             Pn[AT(r, c)] = sum;
         }
     symmetrise(Pn, ns);
-    for (int i = 0; i < ns * ns; i++) P[i] = Pn[i] + f->Q[i];
+    for (int i = 0; i < ns * ns; i++) P[i] = Pn[i] + (i == AT(ML, ML) ? q_load : f->Q[i]);
     clip_parameters(f, x, ns);
 }
 
-static void predict_one(const mnekf_filter *f, double *x, double *P, double u)
+static void predict_one(const mnekf_filter *f, double *x, double *P, double u, double q_load, double *F)
 {
-    if (f->states == 6) predict_n(f, x, P, u, 6);
-    else predict_n(f, x, P, u, 5);
+    if (f->states == 6) predict_n(f, x, P, u, q_load, F, 6);
+    else predict_n(f, x, P, u, q_load, F, 5);
+}
+
+/* -- the load-step test (estimators/load_steps.py) ----------------------------------- */
+
+/* Filter i's test at the update: the sums on the prior innovation nu (variance S), the
+ * signatures through (I - K C), the NIS kept; a step found re-opens its posterior P. */
+static void load_update(mnekf_loads *loads, int i, int ns, double nu, double S, const double *K, double *P)
+{
+    const mnekf_load_steps *s = loads->settings;
+    const long W = s->window, at = (long)i * W;
+    double *D = loads->D + at * ns, *a = loads->a + at, *J = loads->J + at;
+    const double *onset = loads->onset + at, *fitted = loads->fitted + at;
+    const double w = nu / S, sample = (double)loads->sample;
+    for (long h = 0; h < W; h++) {
+        const double rho = D[h * ns + W1];
+        if (onset[h] >= 0.0) {
+            a[h] += rho * w;
+            J[h] += rho * rho / S;
+        }
+        for (int c = 0; c < ns; c++) D[h * ns + c] -= K[c] * rho;
+    }
+    double *kept = loads->nis + (long)i * s->fit_window + loads->sample % s->fit_window;
+    const double nis = nu * nu / S;
+    loads->total[i] += nis - *kept;
+    *kept = nis;
+    if (loads->seen[i] < (double)s->fit_window) loads->seen[i] += 1.0;
+    long best = -1;
+    double level = 0.0;
+    if (loads->armed[i] != 0.0)
+        for (long h = 0; h < W; h++) {
+            if (!(onset[h] >= 0.0) || fitted[h] == 0.0 || sample - onset[h] < (double)s->settle || !(J[h] > 0.0))
+                continue;
+            const double lambda = a[h] * a[h] / J[h];
+            if (lambda > level) {
+                level = lambda;
+                best = h;
+            }
+        }
+    loads->found[i] = best >= 0 && level > s->threshold;
+    if (loads->found[i] == 0.0) return;
+    loads->found_at = loads->sample;
+    const double *d = D + best * ns, mu = a[best] / J[best], size = mu * mu + 1.0 / J[best];
+    for (int r = 0; r < ns; r++)
+        for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] * size;
+    memset(D, 0, (size_t)(W * ns) * sizeof(double));
+    for (long h = 0; h < W; h++) {
+        a[h] = J[h] = 0.0;
+        loads->onset[at + h] = -1.0;
+    }
+}
+
+/* Whether filter i's test arms (its variances of 1/T2, and psi, below armed_below of P0),
+ * then its random walk of the load for the prediction. */
+static double load_walk(const mnekf_filter *f, mnekf_loads *loads, int i, const double *P)
+{
+    const int ns = f->states;
+    const double below = loads->settings->armed_below;
+    int armed = P[AT(INV_T2, INV_T2)] < below * f->P0[AT(INV_T2, INV_T2)];
+    if (ns > PSI) armed = armed && P[AT(PSI, PSI)] < below * f->P0[AT(PSI, PSI)];
+    if (armed) loads->armed[i] = 1.0;
+    return loads->armed[i] != 0.0 ? loads->settings->walk : f->Q[AT(ML, ML)];
+}
+
+/* Filter i's signatures through the prediction with F, and a hypothesis of a step at the next sample. */
+static void load_predict(mnekf_loads *loads, int i, int ns, const double *F)
+{
+    const mnekf_load_steps *s = loads->settings;
+    const long W = s->window, at = (long)i * W, slot = (loads->sample + 1) % W;
+    double *D = loads->D + at * ns;
+    for (long h = 0; h < W; h++) {
+        /* D <- F D. The load torque and the identified parameters are random walks: F's rows
+         * from ML on are the identity's (every discretisation), and the numpy reference's full
+         * product leaves those entries as they are; the others summed in the order of k, as
+         * there, the rows accumulated side by side (one after the other waits on each sum). */
+        double v[MNEKF_MAX_STATES], *d = D + h * ns;
+        memcpy(v, d, (size_t)ns * sizeof(double));
+        for (int r = 0; r < ML; r++) d[r] = F[AT(r, 0)] * v[0];
+        for (int k = 1; k < ns; k++)
+            for (int r = 0; r < ML; r++) d[r] += F[AT(r, k)] * v[k];
+    }
+    memset(D + slot * ns, 0, (size_t)ns * sizeof(double));
+    D[slot * ns + ML] = 1.0;
+    loads->a[at + slot] = loads->J[at + slot] = 0.0;
+    loads->onset[at + slot] = (double)(loads->sample + 1);
+    loads->fitted[at + slot] = loads->seen[i] >= (double)s->fit_window && loads->total[i] / s->fit_window <= s->fit_max;
+}
+
+static void load_reset(mnekf_loads *loads, int i, int ns)
+{
+    const mnekf_load_steps *s = loads->settings;
+    const long W = s->window, at = (long)i * W;
+    memset(loads->D + at * ns, 0, (size_t)(W * ns) * sizeof(double));
+    for (long h = 0; h < W; h++) {
+        loads->a[at + h] = loads->J[at + h] = 0.0;
+        loads->onset[at + h] = -1.0;
+    }
+    memset(loads->nis + (long)i * s->fit_window, 0, (size_t)s->fit_window * sizeof(double));
+    loads->seen[i] = loads->armed[i] = loads->total[i] = 0.0;
+}
+
+static void update_filter(const mnekf_filter *f, mnekf_loads *loads, int i, double *x, double *P, double y,
+                          double *innovation, double *S)
+{
+    double K[MNEKF_MAX_STATES];
+    update_one(f, x, P, y, innovation, S, K);
+    if (loads) load_update(loads, i, f->states, *innovation, *S, K, P);
+}
+
+static void predict_filter(const mnekf_filter *f, mnekf_loads *loads, int i, double *x, double *P, double u)
+{
+    const int ns = f->states;
+    double F[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    predict_one(f, x, P, u, loads ? load_walk(f, loads, i, P) : f->Q[AT(ML, ML)], F);
+    if (loads) load_predict(loads, i, f->states, F);
 }
 
 /* The Cholesky factorisation exists exactly for positive definite matrices. */
@@ -205,18 +321,19 @@ PER_SIZE int check_n(const double *x, const double *P, int ns)
 }
 
 void mnekf_bank_update(const mnekf_filter *f, int m, double *x, double *P, const double *y,
-                       double *innovation, double *S)
+                       double *innovation, double *S, mnekf_loads *loads)
 {
     const int ns = f->states;
     for (int i = 0; i < m; i++)
-        update_one(f, x + ns * i, P + ns * ns * i, y[i], innovation + i, S + i);
+        update_filter(f, loads, i, x + ns * i, P + ns * ns * i, y[i], innovation + i, S + i);
 }
 
-void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u)
+void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u, mnekf_loads *loads)
 {
     const int ns = f->states;
     for (int i = 0; i < m; i++)
-        predict_one(f, x + ns * i, P + ns * ns * i, u[i]);
+        predict_filter(f, loads, i, x + ns * i, P + ns * ns * i, u[i]);
+    if (loads) loads->sample++;
 }
 
 static int check_one(const double *x, const double *P, int ns)
@@ -242,15 +359,20 @@ int mnekf_bank_check(const mnekf_filter *f, int m, const double *x, const double
     return check_bank(f->states, m, x, P, reason);
 }
 
-void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *x0,
-                      const unsigned char *mask)
+/* Filter i of a bank (x, P, x0 its first filter's) back to its initial parameters and P0. */
+static void reset_filter(const mnekf_filter *f, mnekf_loads *loads, int i, double *x, double *P, const double *x0)
 {
     const int ns = f->states;
+    for (int j = INV_T2; j < ns; j++) x[ns * i + j] = x0[ns * i + j];
+    memcpy(P + ns * ns * i, f->P0, (size_t)(ns * ns) * sizeof(double));
+    if (loads) load_reset(loads, i, ns);
+}
+
+void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *x0,
+                      const unsigned char *mask, mnekf_loads *loads)
+{
     for (int i = 0; i < m; i++)
-        if (mask[i]) {
-            for (int j = INV_T2; j < ns; j++) x[ns * i + j] = x0[ns * i + j];
-            memcpy(P + ns * ns * i, f->P0, (size_t)(ns * ns) * sizeof(double));
-        }
+        if (mask[i]) reset_filter(f, loads, i, x, P, x0);
 }
 
 /* The second layer and the record of one run's members (Eq. 11-14). */
@@ -294,19 +416,21 @@ static void weigh_and_record(const mnekf_filter *f, const mnekf_layer *l, int n,
 int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, double *x, double *P,
                double *scores, double *innovation, double *S, const double *x0,
                const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
-               int *failed)
+               mnekf_loads *loads, int *failed)
 {
     const int m = runs * n, ns = f->states;
     if (reset) /* the members' mask, the same for every run */
         for (int r = 0; r < runs; r++)
-            mnekf_bank_reset(f, n, x + ns * n * r, P + ns * ns * n * r, x0 + ns * n * r, reset);
+            for (int i = 0; i < n; i++)
+                if (reset[i]) reset_filter(f, loads, n * r + i, x, P, x0);
     for (int i = 0; i < m; i++)
-        update_one(f, x + ns * i, P + ns * ns * i, y[i / n], innovation + i, S + i);
+        update_filter(f, loads, i, x + ns * i, P + ns * ns * i, y[i / n], innovation + i, S + i);
     for (int r = 0; r < runs; r++)
         weigh_and_record(f, l, n, r, x + ns * n * r, P + ns * ns * n * r, scores + n * r, innovation + n * r, y[r],
                          out);
     for (int i = 0; i < m; i++)
-        predict_one(f, x + ns * i, P + ns * ns * i, u[i / n]);
+        predict_filter(f, loads, i, x + ns * i, P + ns * ns * i, u[i / n]);
+    if (loads) loads->sample++;
     int reason;
     *failed = check_bank(ns, m, x, P, &reason);
     return reason;
@@ -559,6 +683,17 @@ void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_de
     }
 }
 
+void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
+                              int runs, int n, int ns)
+{
+    for (int r = 0; r < runs; r++)
+        for (int i = 0; i < n; i++)
+            if (loads->found[n * r + i] != 0.0) {
+                mnekf_detect_clear(d, det, n, ns, r);
+                break;
+            }
+}
+
 int mnekf_online_step(mnekf_online *s, double u, double y)
 {
     const unsigned char *reset = NULL;
@@ -570,9 +705,12 @@ int mnekf_online_step(mnekf_online *s, double u, double y)
         mnekf_detect(s->filter, s->detection, s->detector, 1, s->n, s->sample, s->x, s->P, &y);
     }
     const int status = mnekf_step(s->filter, s->layer, 1, s->n, s->x, s->P, s->scores, s->innovation, s->S,
-                                  s->x0, reset, &u, &y, &s->record, &s->failed);
+                                  s->x0, reset, &u, &y, &s->record, s->loads, &s->failed);
     if (status != MNEKF_OK) return status;
-    if (s->detection) mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
+    if (s->detection) {
+        if (s->loads) mnekf_detect_after_steps(s->detection, s->detector, s->loads, 1, s->n, s->filter->states);
+        mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
+    }
     s->sample++;
     mnekf_window *w = s->innovations;
     if (!w) return MNEKF_OK;
@@ -618,7 +756,7 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
               double *scores, double *innovation, double *S, const double *x0, int n_resets,
               const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
               const mnekf_record *out, const mnekf_detection *d, mnekf_detector *det, double *changes,
-              int *status, int *failed)
+              mnekf_loads *loads, int *status, int *failed)
 {
     const int m = runs * n, ns = f->states;
     int next_reset = 0;
@@ -636,9 +774,12 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
             for (int r = 0; r < runs; r++) changes[k * runs + r] = det->detected[r];
         }
         *status = mnekf_step(f, l, runs, n, x, P, scores, innovation, S, x0, reset, u + k * runs,
-                             y + k * runs, &at, failed);
+                             y + k * runs, &at, loads, failed);
         if (*status != MNEKF_OK) return k;
-        if (d) mnekf_detect_keep(f, d, det, runs, n, u + k * runs, &at);
+        if (d) {
+            if (loads) mnekf_detect_after_steps(d, det, loads, runs, n, ns);
+            mnekf_detect_keep(f, d, det, runs, n, u + k * runs, &at);
+        }
         at.x += ns * runs;
         at.T2 += runs;
         at.members += ns * m;

@@ -41,17 +41,40 @@ typedef struct {
     double *x, *T2, *members, *P_diag, *weights, *scores, *innovations;
 } mnekf_record;
 
-/* The first layer. y and u hold one value per filter. S receives C P C^T + R. */
+/* The load-step test (estimators/load_steps.py): each filter takes its load torque as a random
+ * walk of `walk` once armed (its variances of 1/T2 and psi below armed_below of P0) and finds
+ * its steps, a GLR lambda = a^2 / J on the signature d <- F (I - K C) d of a step at each of the
+ * last `window` samples; a hypothesis at least `settle` samples old whose lambda exceeds
+ * threshold, begun where the mean NIS of the fit_window samples before it was at most fit_max,
+ * re-opens P += d d^T (mu^2 + 1/J), mu = a / J, and the filter's hypotheses start again. */
+typedef struct {
+    double walk, threshold, armed_below, fit_max;
+    int window, settle, fit_window;
+} mnekf_load_steps;
+
+/* Its state for m filters of s states, arrays the caller owns (filter first): D (m, window, s),
+ * a, J, onset (-1 none) and fitted (0 or 1) (m, window), nis (m, fit_window), and per filter
+ * total (the sum of its nis, kept as they change: total += new - old), seen (NIS kept, up to
+ * fit_window), armed and found (a step found at the last update). */
+typedef struct {
+    const mnekf_load_steps *settings;
+    double *D, *a, *J, *onset, *fitted, *nis, *total, *seen, *armed, *found;
+    long sample;   /* the next update's sample */
+    long found_at; /* the last sample at which some filter found a step, -1 none (for the caller) */
+} mnekf_loads;
+
+/* The first layer. y and u hold one value per filter. S receives C P C^T + R. With loads not
+ * NULL, the load-step test of the m filters (loads->sample advances with each prediction). */
 void mnekf_bank_update(const mnekf_filter *f, int m, double *x, double *P, const double *y,
-                       double *innovation, double *S);
-void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u);
+                       double *innovation, double *S, mnekf_loads *loads);
+void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u, mnekf_loads *loads);
 /* The first filter whose state or covariance is not finite, or whose covariance is not
  * positive definite (Cholesky), or -1; *reason says which. */
 int mnekf_bank_check(const mnekf_filter *f, int m, const double *x, const double *P, int *reason);
 /* The identified parameters (1/T2, and psi) of the filters with mask[i] != 0 back to
  * their initial states x0 (m, s), their P back to P0. */
 void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *x0,
-                      const unsigned char *mask);
+                      const unsigned char *mask, mnekf_loads *loads);
 
 /* One MNEKF sample for runs x n members (filters flat, run-major): reset (a mask of the n
  * members, the same for every run, or NULL), update with y (one per run), weights, record, prediction with u
@@ -60,7 +83,7 @@ void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const 
 int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, double *x, double *P,
                double *scores, double *innovation, double *S, const double *x0,
                const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
-               int *failed);
+               mnekf_loads *loads, int *failed);
 
 /* Change detection (estimators/changes.py): for each member and each hypothesised onset (one
  * every `spacing` samples, `hypotheses` followed at once), the signatures D (2 x s) of a jump
@@ -119,6 +142,10 @@ void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_de
                        const double *u, const mnekf_record *out);
 /* A run's announced reset (or a detection): every hypothesis starts again. */
 void mnekf_detect_clear(const mnekf_detection *d, const mnekf_detector *det, int n, int ns, int run);
+/* After a sample's update: the hypotheses of every run one of whose members found a load step
+ * start again (they hold innovations no jump of 1/T2 explains; MultipleModelEstimator._advance). */
+void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
+                              int runs, int n, int ns);
 
 /* N samples: u, y (N, runs); resets: n_resets samples (ascending) with masks (n_resets, n)
  * applied to every run; out holds the first sample's record, advanced by one sample per
@@ -128,7 +155,7 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
               double *scores, double *innovation, double *S, const double *x0, int n_resets,
               const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
               const mnekf_record *out, const mnekf_detection *d, mnekf_detector *det, double *changes,
-              int *status, int *failed);
+              mnekf_loads *loads, int *status, int *failed);
 
 /* The window of the innovation test (estimators/consistency.py) filled in place by an
  * online MNEKF: after each successful sample, row `filled` of nu and S (window x n,
@@ -159,6 +186,7 @@ typedef struct {
     const mnekf_detection *detection;   /* change detection, or NULL */
     mnekf_detector *detector;
     mnekf_window *innovations;          /* the innovation test's window, or NULL */
+    mnekf_loads *loads;                 /* the load-step test, or NULL */
 } mnekf_online;
 
 /* One sample: the resets due, mnekf_step with u and y, then sample + 1 on success.

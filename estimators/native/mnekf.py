@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import FilterDivergedError
+from ..load_steps import leave_out_step
 from ..results import ESTIMATE_PARTS, Estimate, Trajectory, estimates_from_blocks
 from ..two_mass_model import INV_T2
-from .binding import REASONS, Record, buffer, ffi, filter_struct, layer_struct, lib
+from .binding import REASONS, Record, buffer, ffi, filter_struct, layer_struct, lib, loads_for, loads_pointer
 
 
 class Detector:
@@ -65,6 +66,9 @@ class NativeSingleDetector:
         lib.mnekf_detect_keep(self.filter, self.detector.settings, self.detector.struct, 1, 1, self._p_u,
                               self.record.struct)
 
+    def clear(self) -> None:
+        lib.mnekf_detect_clear(self.detector.settings, self.detector.struct, 1, self.states, 0)
+
 
 class NativeMNEKF:
     """The stepping of an :class:`~estimators.MNEKF` (its settings, its resets) in C."""
@@ -120,6 +124,8 @@ class NativeMNEKF:
             online.detection, online.detector = self.detector.settings, self.detector.struct
         self.window = self._window()  # kept: the struct only points at it
         online.innovations = self.window
+        self.loads = loads_for(self.estimator.config, self.n)
+        online.loads = loads_pointer(self.loads)
         self.online = online
         self._block = self.record.block
         self.step = self._stepper()
@@ -157,7 +163,8 @@ class NativeMNEKF:
         the monitor's window itself)."""
         online, advance, block, n = self.online, lib.mnekf_online_step, self._block, self.n
         estimate, handle = estimates_from_blocks(n, self.states), self._status
-        if self.detector is None:
+        report = self._reporter()
+        if report is None:
             def step(u: float, y: float) -> Estimate:
                 status = advance(online, u, y)
                 if status:
@@ -165,7 +172,6 @@ class NativeMNEKF:
                 return estimate(block.copy())
 
             return step
-        report = self._change_reporter()
 
         def step_detecting(u: float, y: float) -> Estimate:
             status = advance(online, u, y)
@@ -176,14 +182,22 @@ class NativeMNEKF:
 
         return step_detecting
 
-    def _change_reporter(self):
-        """A function that hands the change the last sample detected (if any) to the estimator."""
-        flag, T2_before, online, detected = (self.detector.detected, self.detector.arrays["T2_before"], self.online,
-                                             self.estimator._detected)
+    def _reporter(self):
+        """A function that hands the change the last sample detected (if any) to the estimator
+        and tells the innovation test of a load step found, or None with neither to report."""
+        online, estimator = self.online, self.estimator
+        loads = None if self.loads is None else self.loads.struct  # its found_at: a struct field, cheaper than an array
+        window = None if self.loads is None else estimator.config.load_steps.window
+        if self.detector is None and loads is None:
+            return None
+        flag = None if self.detector is None else self.detector.detected
+        T2_before = None if self.detector is None else self.detector.arrays["T2_before"]
 
         def report() -> None:
-            if flag[0]:
-                detected(online.sample - 1, int(flag[0]), float(T2_before[0]))  # STOPPED, REOPENED too
+            if flag is not None and flag[0]:
+                estimator._detected(online.sample - 1, int(flag[0]), float(T2_before[0]))  # STOPPED, REOPENED too
+            if loads is not None and loads.found_at == online.sample - 1:
+                leave_out_step(estimator.innovation_monitor, online.sample - 1, window)
 
         return report
 
@@ -196,7 +210,7 @@ class NativeMNEKF:
         mask[indices] = 1
         self.sync_monitor()  # before the estimator restarts its test at this sample
         lib.mnekf_bank_reset(self.filter, self.n, self.online.x, self.online.P, self.online.x0,
-                             ffi.cast("unsigned char *", ffi.from_buffer(mask)))
+                             ffi.cast("unsigned char *", ffi.from_buffer(mask)), self.online.loads)
         if self.detector is not None:
             lib.mnekf_detect_clear(self.detector.settings, self.detector.struct, self.n, self.states, 0)
 
@@ -206,14 +220,14 @@ class NativeMNEKF:
         p_out = buffer("out", out, (len(self.estimator.columns),))
         online, row, handle = self.online, lib.mnekf_online_row, self._status
 
-        if self.detector is None:
+        report = self._reporter()
+        if report is None:
             def write(u: float, y: float) -> None:
                 status = row(online, u, y, p_out)
                 if status:
                     handle(status)
 
             return write
-        report = self._change_reporter()
 
         def write_detecting(u: float, y: float) -> None:
             status = row(online, u, y, p_out)
@@ -240,6 +254,7 @@ class NativeMNEKF:
         u = np.ascontiguousarray(u, dtype=float)
         y = np.ascontiguousarray(y, dtype=float)
         samples, masks = self._schedule()
+        loads = loads_for(self.estimator.config, runs * n)
         detection = self.estimator.change_detection
         detector, changes, p_changes = ffi.NULL, None, ffi.NULL
         if detection is not None:
@@ -251,7 +266,7 @@ class NativeMNEKF:
                              buffer("u", u, (N, runs), writable=False), buffer("y", y, (N, runs), writable=False),
                              record.struct, ffi.NULL if detector is ffi.NULL else detector.settings,
                              ffi.NULL if detector is ffi.NULL else detector.struct, p_changes,
-                             self.status, self.failed)
+                             loads_pointer(loads), self.status, self.failed)
         if changes is not None:
             out = Trajectory(*(getattr(out, f) for f in ESTIMATE_PARTS), changes=changes.astype(int))
         return out, done, self.status[0], self.failed[0]

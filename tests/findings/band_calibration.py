@@ -5,18 +5,17 @@
 Seeded runs of ``tests/calibration.py`` (the independent simulator, true T2 0.7-5 T2N and,
 identifying the shaft, true Tc 0.6-1.6x the assumed; both brisk drives; 6 s; the
 template's MNEKF), once identifying T2 alone and once T2 and Tc. For each: the share of the
-trusted runs whose final error lies inside the reported 2σ (with and without
-``cosim.run.trust.BAND_WIDENING``), the band's median against the RMS final error, the
-share of runs the check does not trust, and the factors the band would need to hold 96 %
-of the trusted runs (``BAND_WIDENING`` is set from them: 96 % rather than 94 %, the middle
-of the 90-98 % the test accepts, because the share of 200 fresh runs scatters by about
-±3 % around the true coverage, and a band is better a little wide than a little narrow).
+trusted runs whose final error lies inside the reported 2σ, the band's median against the
+RMS final error, the share of runs the check trusts, and the factor by which the band would
+have to be scaled to hold 96 % of the trusted runs (below 1: it could be narrower; 96 %
+rather than 94 %, the middle of 90-98 %, because the share of 200 fresh runs scatters by
+about ±3 % around the true coverage).
 Seeds 5000 on: the test (``tests/test_band_calibration.py``) draws its runs from other seeds.
 
 The second table: the same runs by drive and true T2. A share over the whole set can hide a
 kind of drive whose band is too narrow; this says which (the mean final error shows a bias
-that the band, the filters' own covariance, does not know of), with the widening each group
-would need to hold 96 %, and the last line what the worst group's widening would do to the set.
+that the band, the filters' own covariance, does not know of), with the factor each group
+would need to hold 96 %, and the last line what the worst group's factor would do to the set.
 """
 
 from __future__ import annotations
@@ -31,7 +30,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from calibration import DRIVES, coverage, study  # noqa: E402
-from cosim.run.trust import BAND_WIDENING  # noqa: E402
 
 SEED = 5000
 T2_RANGES = ((0.7, 1.5), (1.5, 3.0), (3.0, 5.0))  # true T2 in T2N
@@ -42,9 +40,9 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=600)
     parser.add_argument("--joint-only", action="store_true", help="only the runs that identify T2 and Tc")
     args = parser.parse_args()
-    print("| identified | parameter | runs trusted | band holds (trusted runs) | band without widening | "
-          "median 2σ / RMS error | widening for 96 % |")
-    print("|---|---|---|---|---|---|---|")
+    print("| identified | parameter | runs trusted | band holds (trusted runs) | median 2σ / RMS error | "
+          "factor for 96 % |")
+    print("|---|---|---|---|---|---|")
     studies = {joint: study(args.runs, SEED, joint) for joint in ((True,) if args.joint_only else (False, True))}
     for joint, rows in studies.items():
         trusted = rows[:, 4] == 1.0
@@ -52,18 +50,15 @@ def main() -> None:
             if parameter == "Tc" and not joint:
                 continue
             errors, std = rows[trusted, e], rows[trusted, s]
-            widening = BAND_WIDENING[parameter] if joint else 1.0
-            raw = std / widening
-            needed = float(np.quantile(np.abs(errors) / (2 * raw), 0.96))
+            needed = float(np.quantile(np.abs(errors) / (2 * std), 0.96))
             ratio = float(np.median(2 * std) / np.sqrt(np.mean(errors ** 2)))
             print(f"| {'T2, Tc' if joint else 'T2'} | {parameter} | {trusted.sum()} of {len(rows)} | "
-                  f"{100 * coverage(errors, std):.1f} % | {100 * coverage(errors, raw):.1f} % | {ratio:.1f} | "
-                  f"{needed:.2f} |")
+                  f"{100 * coverage(errors, std):.1f} % | {ratio:.1f} | {needed:.2f} |")
     print()
-    print("| identified | drive | true T2 [T2N] | runs trusted | T2: band holds, mean error, widening for 96 % | "
+    print("| identified | drive | true T2 [T2N] | runs trusted | T2: band holds, mean error, factor for 96 % | "
           "Tc: the same |")
     print("|---|---|---|---|---|---|")
-    worst = {}  # per study: the largest widening of T2's band a group needs
+    worst = {}  # per study: the largest factor on T2's band a group needs
     for joint, rows in studies.items():
         for d, (controller, profile) in enumerate(DRIVES):
             for lo, hi in T2_RANGES:
@@ -81,7 +76,7 @@ def main() -> None:
     if True in studies:
         trusted = studies[True][studies[True][:, 4] == 1.0]
         print()
-        print(f"Identifying T2 and Tc, the band of T2 widened by the {worst[True]:.2f} its worst group needs holds "
+        print(f"Identifying T2 and Tc, the band of T2 scaled by the {worst[True]:.2f} its worst group needs holds "
               f"{100 * coverage(trusted[:, 0], worst[True] * trusted[:, 1]):.1f} % of the trusted runs.")
 
 

@@ -193,17 +193,23 @@ def joint_seeds() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     drives = [(name, controller, reference) for name, (controller, reference, _) in PROFILES.items()
               if reference != "trapezoid"]
+    every = []
     with ProcessPoolExecutor(2) as pool:
         for name, controller, reference in drives:
             for f in WRONG_SHAFT_T2:
                 for g in SEED_TC_FACTORS:
                     runs = np.array(list(pool.map(joint_seed_run, [(controller, reference, f, g, s) for s in SEEDS])))
+                    every.append(runs)
                     worst, final, band, trusted = runs.T
                     trusted = trusted == 1.0
                     print(f"| {name} | {f:g} | {g:g} | {100 * np.median(worst):.1f} / {100 * worst.max():.1f} % | "
                           f"{int(np.sum(worst <= 0.02))} of {len(runs)} | {100 * np.median(final):+.2f} % | "
                           f"{int(trusted.sum())} | {int(np.sum(trusted & (np.abs(final) > band)))} | "
                           f"{100 * np.abs(final[trusted]).max(initial=0.0):.1f} % |")
+    worst, final, band, trusted = np.concatenate(every).T
+    trusted = trusted == 1.0
+    print(f"\n{int(np.sum(worst <= 0.02))} of {len(worst)} runs within 2 % from 4 s; {int(trusted.sum())} trusted, "
+          f"{int(np.sum(trusted & (np.abs(final) > band)))} of them outside their band.")
 
 
 def band_calibration(runs: int = 96) -> tuple[float, float]:

@@ -3,8 +3,9 @@
     python tests/findings/information.py                       # the documentation's table (about 1 min)
     python tests/findings/information.py --first-convergence   # the change runs before their change (about 2 min)
 
-The question it answers: is the joint identification's error from 4 s (up to 4.3 %, against an
-aim of 2 %) what the data allow, or what the filters' model of them allows? For each of the
+The question it answers: is the joint identification's error from 4 s (up to 2.3 % with the
+load's steps found, 4.3 % with the load a random walk; the aim is 2 %) what the data allow, or
+what the filters' model of them allows? For each of the
 recordings of the joint identification's table (``identification.py``: the two brisk drives,
 true T2 1, 2.5 and 4 T2N, true Tc 0.6-1.6 x the assumed 0.0026 s, 8 s, speed noise 1e-3 pu) the
 standard deviation no unbiased estimator can beat, from the Fisher information of the
@@ -24,14 +25,15 @@ from the filters' prior ``P0``, with ``Q`` the model of what moves between sampl
   torque, which at each of its steps becomes a new unknown (its variance grows by 10^4 pu^2
   there and only there). An estimator that had to find the steps first can only do worse.
 - ``the load drifting slowly``: the same with a random walk of the load of 10^-5 pu^2 per
-  sample between the steps, for a load that is not quite constant.
-- ``the filters' noise model``: ``Q`` of the filters (``estimators.config.DEFAULT_Q_JOINT``
+  sample between the steps, for a load that is not quite constant (the joint filters' model
+  between the steps they find, ``estimators.load_steps``).
+- ``a random walk of the load``: ``Q`` of the filters (``estimators.config.DEFAULT_Q_JOINT``
   without the random walks of 1/T2 and psi, the truth being constant): a load torque that is a
   random walk of 10^-3 pu^2 per sample and a shaft torque of 10^-6, no steps known.
 
 Each cell: the bound's standard deviation of T2 at 4 s, relative, over the seven shafts (the
 smallest-largest), with Tc identified under each load model and, for comparison, with Tc
-known under the filters' noise model. The last two columns: the filters' own standard deviation of the fused T2
+known under a random walk of the load. The last two columns: the filters' own standard deviation of the fused T2
 at 4 s (``estimators.fused_T2_std`` on the members' covariances, the template's MNEKF with
 ``identify: [T2, Tc]``) and their largest error from 4 s to the end, over the same seven.
 
@@ -70,7 +72,7 @@ NEW_LOAD = 1e4  # pu^2: the variance a load step adds (a new unknown)
 LOAD_MODELS = {  # name -> (random walk of [w1, w2, ms, mL] per sample, the steps known)
     "load constant between steps": ((0.0, 0.0, 0.0, 0.0), True),
     "the load drifting slowly": ((0.0, 0.0, 0.0, 1e-5), True),
-    "the filters' noise model": (tuple(DEFAULT_Q_JOINT[:4]), False),
+    "a random walk of the load": (tuple(DEFAULT_Q_JOINT[:4]), False),
 }
 
 
@@ -119,14 +121,14 @@ def filters(d, y, Tc: float) -> tuple[float, float]:
 
 
 def cell(args) -> list[float]:
-    """One recording: the bounds at 4 s (Tc identified, each load model; Tc known, the filters'
-    noise model), then the filters' own standard deviation and largest error."""
+    """One recording: the bounds at 4 s (Tc identified, each load model; Tc known, a random walk
+    of the load), then the filters' own standard deviation and largest error."""
     controller, profile, T2_factor, Tc_factor = args
     Tc = Tc_factor * TC
     d, y = drive(T2_factor * T2N, DURATION, NOISE, SEED, controller, profile, Tc)
     at = int(round(AT / TS))
     bounds = [bound(d, Tc, True, *model)[at] for model in LOAD_MODELS.values()]
-    bounds.append(bound(d, Tc, False, *LOAD_MODELS["the filters' noise model"])[at])
+    bounds.append(bound(d, Tc, False, *LOAD_MODELS["a random walk of the load"])[at])
     return bounds + list(filters(d, y, Tc))
 
 
@@ -159,7 +161,7 @@ def first_convergence(i: int) -> tuple[float, float, float, float, float]:
     error = np.abs(changes.estimator_for(y, "MNEKF").run(d.me, y).T2 / (before * T2N) - 1)
     k = int(np.argmax(np.where((d.time >= 0.7) & (d.time < at - 1e-9), error, -1.0)))
     return (before, float(error[k]), float(d.time[k]),
-            *(float(bound(d, TC, False, *LOAD_MODELS[m], samples=k + 1)[k]) for m in ("the filters' noise model",
+            *(float(bound(d, TC, False, *LOAD_MODELS[m], samples=k + 1)[k]) for m in ("a random walk of the load",
                                                                                        "the load drifting slowly")))
 
 

@@ -103,6 +103,33 @@ static void detection_settings(const double *r, mnekf_detection *d, mnekf_detect
 }
 #endif
 
+#ifdef LOAD_STEPS
+/* The kernel's load-step test (estimators/load_steps.py) on the FMU's parameters, its state in r[]. */
+static void load_settings(double *r, mnekf_load_steps *settings, mnekf_loads *loads)
+{
+    settings->walk = r[VR_LOADS_WALK];
+    settings->threshold = r[VR_LOADS_THRESHOLD];
+    settings->armed_below = r[VR_LOADS_ARMED_BELOW];
+    settings->fit_max = r[VR_LOADS_FIT_MAX];
+    settings->window = LOAD_WINDOW;
+    settings->settle = (int)(r[VR_LOADS_SETTLE] + 0.5);
+    settings->fit_window = LOAD_FIT_WINDOW;
+    loads->settings = settings;
+    loads->D = r + VR_LOADS_D;
+    loads->a = r + VR_LOADS_A;
+    loads->J = r + VR_LOADS_J;
+    loads->onset = r + VR_LOADS_ONSET;
+    loads->fitted = r + VR_LOADS_FITTED;
+    loads->nis = r + VR_LOADS_NIS;
+    loads->total = r + VR_LOADS_TOTAL;
+    loads->seen = r + VR_LOADS_SEEN;
+    loads->armed = r + VR_LOADS_ARMED;
+    loads->found = r + VR_LOADS_FOUND;
+    loads->sample = (long)r[VR_LOADS_SAMPLE];
+    loads->found_at = -1; /* the FMU's outputs do not use it */
+}
+#endif
+
 /* The outputs are the estimator's columns: fused w1 w2 ms mL T2 [Tc], then per member
  * w1 w2 ms mL T2 [Tc] weight score (estimators/reporting.py), then with change detection
  * change, change_onset, change_T2_before. */
@@ -178,6 +205,14 @@ static int model_initialize(double *r, char *message, size_t size)
     r[VR_CHANGE_ONSET] = 0.0;
     r[VR_CHANGE_T2_BEFORE] = 0.0;
 #endif
+#ifdef LOAD_STEPS
+    if (!(r[VR_LOADS_WALK] > 0.0) || !(r[VR_LOADS_THRESHOLD] > 0.0) || !(r[VR_LOADS_FIT_MAX] > 0.0)
+        || !(0.0 < r[VR_LOADS_ARMED_BELOW] && r[VR_LOADS_ARMED_BELOW] < 1.0) || !whole(r[VR_LOADS_SETTLE])
+        || !(r[VR_LOADS_SETTLE] >= 1.0 && r[VR_LOADS_SETTLE] < LOAD_WINDOW))
+        return snprintf(message, size, "load_steps: walk > 0, threshold > 0, fit_max > 0, 0 < armed_below < 1 and "
+                                       "settle a whole number of samples from 1 to %d are required", LOAD_WINDOW - 1), 0;
+    for (i = 0; i < N * LOAD_WINDOW; i++) r[VR_LOADS_ONSET + i] = -1.0;
+#endif
     {
         mnekf_record record = record_in(r);
         double Tc_sum = 0.0;
@@ -225,6 +260,13 @@ static int model_step(double *r, double time, char *message, size_t size)
     mnekf_detector det;
     detection_settings(r, &d, &det);
 #endif
+#ifdef LOAD_STEPS
+    mnekf_load_steps load_steps;
+    mnekf_loads loads_state, *loads = &loads_state;
+    load_settings(r, &load_steps, loads);
+#else
+    mnekf_loads *loads = NULL;
+#endif
     filter_settings(r, &f, &l);
     for (i = 0; i < N; i++) { /* a rising edge of the reset input */
         const int high = r[VR_RESET + i] > 0.5;
@@ -237,14 +279,18 @@ static int model_step(double *r, double time, char *message, size_t size)
     mnekf_detect(&f, &d, &det, 1, N, sample, r + VR_X, r + VR_P, &y);
 #endif
     status = mnekf_step(&f, &l, 1, N, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
-                        r + VR_X0, any ? reset : NULL, &u, &y, &record, &failed);
+                        r + VR_X0, any ? reset : NULL, &u, &y, &record, loads, &failed);
     if (status != MNEKF_OK) {
         snprintf(message, size, "NEKF%d diverged at t = %g s: %s", failed + 1, time,
                  status == MNEKF_NOT_FINITE ? "state or covariance is not finite"
                                             : "covariance P is no longer positive definite");
         return 0;
     }
+#ifdef LOAD_STEPS
+    r[VR_LOADS_SAMPLE] = (double)loads->sample;
+#endif
 #ifdef CHANGE_DETECTION
+    if (loads) mnekf_detect_after_steps(&d, &det, loads, 1, N, N_X);
     mnekf_detect_keep(&f, &d, &det, 1, N, &u, &record);
     if (r[VR_DETECTOR_DETECTED] > 0.0) {
         r[VR_CHANGE_ONSET] = (double)(sample + 1 - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];

@@ -1,0 +1,96 @@
+"""The load torque nearly constant between steps found in the innovations (``estimators.load_steps``).
+
+On recordings of the independent simulator (``synthetic.py``: loads that step and hold), the
+filters of a bank find every load step within the test's window, numpy and the kernel find
+the same ones, and the settings are validated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimators import (EstimatorConfigError, FilterBank, FilterConfig, LoadSteps, initial_states,
+                        measurement_noise_variance)
+from estimators.native import available as native_available
+from synthetic import T2N, TC, drive
+
+INITIAL_T2 = (6.5 * T2N, 2 * T2N, 0.5 * T2N)
+
+
+def stepped(bank: FilterBank, me: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's ``found`` (N, n) of the bank stepped over the recording, and whether the
+    test could find a step beginning at that sample (armed, and the filter fitted before it)."""
+    found, open_ = np.zeros((len(y), bank.n), bool), np.zeros((len(y), bank.n), bool)
+    window = bank.config.load_steps.window
+    for k in range(len(y)):
+        bank.update(y[k])
+        found[k] = bank.load_steps.found
+        bank.predict(me[k])
+        if k + 1 < len(y):  # the hypothesis of a step at k + 1, begun by this prediction
+            open_[k + 1] = (np.asarray(bank.load_steps.armed) != 0) & bank.load_steps.fitted[:, (k + 1) % window]
+    return found, open_
+
+
+def recording(controller: str, T2_factor: float, Tc_factor: float):
+    profile = "reversals" if controller == "state" else "staircase"
+    return drive(T2_factor * T2N, 8.0, 1e-3, 5, controller, profile, Tc_factor * TC)
+
+
+def joint_bank(y, Tc: float = TC, T1: float = 0.203, backend: str = "numpy") -> FilterBank:
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), Tc=Tc, T1=T1)
+    if backend == "native":
+        from estimators.native.bank import NativeFilterBank
+
+        return NativeFilterBank(config, initial_states(config, INITIAL_T2))
+    return FilterBank(config, initial_states(config, INITIAL_T2))
+
+
+@pytest.mark.parametrize("controller, T2_factor, Tc_factor", [("state", 1.0, 1.0), ("pi", 1.0, 1.0),
+                                                              ("pi", 2.5, 1.6), ("state", 4.0, 0.6)])
+def test_every_load_step_is_found_by_every_filter_within_the_window(controller, T2_factor, Tc_factor):
+    d, y = recording(controller, T2_factor, Tc_factor)
+    bank = joint_bank(y)
+    found, open_ = stepped(bank, d.me, y)
+    settings = bank.config.load_steps
+    steps = np.flatnonzero(np.diff(d.mL) != 0) + 1  # the first sample of each new load
+    assert len(steps) >= 3
+    for k in steps:
+        # a step shows in w1 only through the shaft: found once its hypothesis is settle samples
+        # old and its GLR has grown, within the window of samples the test follows it, by
+        # every filter that fitted the data before it (a member still far off does not)
+        late = found[k + settings.settle:k + settings.window + 1].any(axis=0)
+        assert np.all(late[open_[k]]), f"a load step at {d.time[k]:.3f} s not found by a filter that fitted"
+    assert open_[steps[-1]].all(), "by the last step every filter fits"
+
+
+@pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
+@pytest.mark.parametrize("controller, T2_factor, Tc_factor", [("state", 4.0, 0.6), ("pi", 1.0, 1.0)])
+def test_numpy_and_the_kernel_find_the_same_steps(controller, T2_factor, Tc_factor):
+    d, y = recording(controller, T2_factor, Tc_factor)
+    banks = {b: joint_bank(y, backend=b) for b in ("numpy", "native")}
+    runs = {b: stepped(bank, d.me, y) for b, bank in banks.items()}
+    # the decisions; the estimates they lead to are bounded from the computation in
+    # tests/test_joint_identification.py (numpy and native MNEKF and NEKF, load steps on)
+    assert runs["numpy"][0].any()
+    assert np.array_equal(runs["numpy"][0], runs["native"][0])
+    assert np.array_equal(runs["numpy"][1], runs["native"][1])  # armed and fitted at the same samples
+
+
+def test_the_settings_are_validated():
+    with pytest.raises(EstimatorConfigError, match="settle"):
+        LoadSteps(settle=10, window=10)
+    with pytest.raises(EstimatorConfigError, match="window"):
+        LoadSteps(window=0)
+    with pytest.raises(EstimatorConfigError, match="walk"):
+        LoadSteps(walk=-1e-5)
+    with pytest.raises(EstimatorConfigError, match="load_steps"):
+        FilterConfig(load_steps="on")
+
+
+def test_by_default_only_a_joint_identification_finds_load_steps():
+    """Identifying T2 alone keeps the random walk (its tables were measured so); with the shaft
+    identified the load-step test is on, and None turns it off."""
+    assert FilterConfig().load_steps is None
+    assert FilterConfig(identify=("T2", "Tc")).load_steps == LoadSteps()
+    assert FilterConfig(identify=("T2", "Tc"), load_steps=None).load_steps is None
