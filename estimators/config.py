@@ -71,7 +71,7 @@ DEFAULT_Q = (1e-8, 1e-8, 1e-4, 1e-3, 1e-6)
 DEFAULT_P0 = (1.0, 1.0, 1.0, 0.01, 25.0)
 DEFAULT_R = 1e-6
 # with the shaft identified (identify: [T2, Tc]): the state gains psi, the squared resonance
-DEFAULT_Q_JOINT = (1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2)
+DEFAULT_Q_JOINT = (1e-8, 1e-8, 1e-5, 1e-3, 1e-6, 1e-2)
 DEFAULT_P0_JOINT = (1.0, 1.0, 1.0, 0.01, 25.0, 2e6)
 IDENTIFIABLE = (("T2",), ("T2", "Tc"))
 
@@ -110,11 +110,16 @@ class FilterConfig:
 
         With ``identify=("T2", "Tc")`` the state has a sixth entry ``psi`` (the squared
         shaft resonance, :mod:`estimators.two_mass_model`) and the defaults are
-        ``Q = diag(1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
-        2e6)``: the shaft torque's process noise drops to 1e-6, since the stiffness is now
+        ``Q = diag(1e-8, 1e-8, 1e-5, 1e-3, 1e-6, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
+        2e6)``: the shaft torque's process noise drops to 1e-5, since the stiffness is now
         part of what is estimated and a noise of 1e-4 lets the filter explain the shaft's
         oscillation by noise instead (a shaft 40 % stiffer than assumed is then up to
-        1.8 % off in Tc from 4 s on instead of 0.4 %); psi starts from the assumed Tc with a standard
+        1.8 % off in Tc from 4 s on instead of 0.4 %); with the load's steps found
+        (:mod:`estimators.load_steps`) 1e-5 rather than 1e-6 keeps T2 within 2 % from 4 s on
+        335 of the 360 seeded runs of ``tests/findings/identification.py --joint-seeds`` (321),
+        trusts 61 of 84 runs on gentle profiles (42) with their largest error 1.38 of the band
+        (1.80), the calibration study's band holding 99.6 % of T2 and 97.3 % of Tc (99.1 %
+        and 98.9 %); psi starts from the assumed Tc with a standard
         deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft
         0.6-1.6x the assumed one is within about two standard deviations; its random walk
         (1e-2, 0.1 rad^2/s^2 per sqrt(s)) keeps it open without letting it drift.

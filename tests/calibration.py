@@ -23,13 +23,14 @@ DRIVES = (("state", "reversals"), ("pi", "staircase"))
 INITIAL_T2 = (6.5, 2.0, 0.5)
 
 
-def study(runs: int, seed: int, joint: bool, workers: int = 2) -> np.ndarray:
+def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None) -> np.ndarray:
     """``(runs, 7)``: per run the final relative error and the reported relative standard
     deviation of T2, then of Tc (NaN without ``joint``), then 1.0 where the run trusts its
     identification (no warning of :func:`cosim.run.trust.identify`), else 0.0; then what the
     run was: its true T2 in T2N and its drive (the index into :data:`DRIVES`). Run ``i``
-    depends on ``(seed, i)`` alone, so ``workers`` processes give the same rows."""
-    cases = [(seed, i, joint) for i in range(runs)]
+    depends on ``(seed, i)`` alone, so ``workers`` processes give the same rows. ``Q``: the
+    filters' process noise (its diagonal) instead of the defaults, for the findings' trials."""
+    cases = [(seed, i, joint, Q) for i in range(runs)]
     if workers <= 1:
         return np.array([one_run(*case) for case in cases])
     from concurrent.futures import ProcessPoolExecutor
@@ -38,7 +39,7 @@ def study(runs: int, seed: int, joint: bool, workers: int = 2) -> np.ndarray:
         return np.array(list(pool.map(one_run, *zip(*cases), chunksize=max(1, runs // (4 * workers)))))
 
 
-def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
+def one_run(seed: int, i: int, joint: bool, Q=None) -> np.ndarray:
     """Run ``i`` of the study of ``seed`` (see :func:`study`)."""
     rng = np.random.default_rng([seed, i])
     row = np.full(7, np.nan)
@@ -47,7 +48,8 @@ def one_run(seed: int, i: int, joint: bool) -> np.ndarray:
     Tc = rng.uniform(0.6, 1.6) * TC if joint else TC
     controller, profile = DRIVES[i % 2]
     data, measured = drive(T2, 6.0, 1e-3, seed + i, controller, profile, Tc)
-    config = FilterConfig(R=measurement_noise_variance(measured), identify=identified)
+    config = FilterConfig(R=measurement_noise_variance(measured), identify=identified,
+                          Q=None if Q is None else np.diag(Q))
     estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
     online = judged_online(estimator, data.time, data.me, measured)
     out, weights = online.recorded[-1], online.weights

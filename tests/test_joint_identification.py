@@ -117,11 +117,10 @@ def test_the_template_with_identify_T2_Tc_finds_a_shaft_it_was_not_told(tmp_path
     T2, Tc = T2_factor * T2N, Tc_factor * TC
     time, columns = result.columns["time"], result.columns
     late = time >= 4.0
-    # the aims: T2 within 2 % and Tc within 3 % from 4 s. With the load's steps found
-    # (estimators.load_steps) 41 of the findings table's 42 recordings keep T2 within 2 %; on
-    # the stiff shaft at 4 T2N (state drive) a speed reversal 50 ms after a load step moves the
-    # members together by 2.3 % for 60 ms, so T2 is asserted within 2.5 %, short of the aim
-    assert np.abs(columns["MNEKF.T2"][late] / T2 - 1).max() < 0.025
+    # the aims: T2 within 2 % and Tc within 3 % from 4 s (the findings table: 1.8 % and
+    # 1.0 % at worst over its 42 recordings; over 20 noise seeds 335 of 360 runs keep T2 within
+    # 2 %, so another seed's recording can miss it: --joint-seeds)
+    assert np.abs(columns["MNEKF.T2"][late] / T2 - 1).max() < 0.02
     assert np.abs(columns["MNEKF.Tc"][late] / Tc - 1).max() < 0.03
     estimate, shaft = identification["T2"]["MNEKF"], identification["Tc"]["MNEKF"]
     assert abs(estimate["T2"] / T2 - 1) <= 2 * estimate["T2_std"] / estimate["T2"]

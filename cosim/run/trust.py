@@ -66,10 +66,10 @@ SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
 DRIFT = 1.0
 # identifying the shaft too, the filters find the load's steps (estimators.load_steps) and are
 # still converging at the end of a 6 s run: over the 300 joint runs of the calibration study
-# (seed 5000) the drift limit 1.0 / 1.5 / 2.0 sigma trusts 252 / 273 / 283 runs, the band
-# holding 99.6 / 99.6 / 99.3 % of T2's final errors among them (the largest 1.43 / 1.43 /
-# 1.57 %); 1.5 stays below the 1.9 sigma of the x1.11 change above (a run identifying T2
-# alone: no runs with a change were measured identifying the shaft)
+# (tests/calibration.py, study(300, 5000, joint=True)) the drift limit 1.0 / 1.5 / 2.0 sigma
+# trusts 250 / 276 / 285 runs, the band holding 99.6 / 99.6 / 99.3 % of T2's final errors among
+# them (the largest 1.63 / 1.63 / 1.91 %); 1.5 stays below the 1.9 sigma of the x1.11 change
+# above (a run identifying T2 alone: no runs with a change were measured identifying the shaft)
 DRIFT_JOINT = 1.5
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
 UNCERTAIN = 0.10  # 2 sigma / T2 at the end

@@ -3,6 +3,8 @@
     python tests/findings/identification.py      # prints the documentation's three tables (about 3 min)
     python tests/findings/identification.py --joint-search   # the random walks tried for the third (5 min)
     python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (1-2 min)
+    python tests/findings/identification.py --joint-gentle   # identify: [T2, Tc] on the gentle profiles (1-2 min)
+    python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-7   # either, with another walk of 1/T2
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -42,6 +44,12 @@ the noise seeds 5-24: per cell the median and the worst over the seeds of the la
 of T2 from 4 s, how many stay within 2 % from 4 s, the median final error of T2, how many runs
 are trusted, how many of those end outside the band they report, and the largest final error
 of a trusted run.
+
+With ``--joint-gentle``: the shaft identified on the gentle profiles, where the errors come
+from too little information rather than from noise (both trapezoid drives, true T2 0.5-6.5
+T2N, true Tc 0.6, 1 and 1.6x the assumed, noise seeds 5 and 6; the template's MNEKF stepped
+online and judged as ``cosim.run.trust`` judges it): how many runs are trusted and, among
+those, how their final errors compare with the band they report.
 
 The last line: how the band compares with the errors where the model fits, over 96 seeded
 runs (true T2 drawn from 0.7-5 T2N, the two brisk drives alternating, 6 s each): the share
@@ -137,7 +145,7 @@ JOINT = "estimators[0].identify=[T2, Tc]"
 JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-7": (4, 1e-7), "1/T2: 3e-6": (4, 3e-6),
                 "psi: 1e-3": (5, 1e-3), "psi: 1e-1": (5, 1e-1), "mL: 1e-5": (3, 1e-5), "mL: 1e-4": (3, 1e-4),
                 "mL: 3e-4": (3, 3e-4), "mL: 3e-3": (3, 3e-3),
-                "ms: 1e-7": (2, 1e-7), "ms: 1e-5": (2, 1e-5)}
+                "ms: 1e-6": (2, 1e-6), "ms: 1e-4": (2, 1e-4)}
 
 
 def joint_search_cell(args) -> tuple[float, float]:
@@ -173,17 +181,31 @@ SEEDS = range(5, 25)
 SEED_TC_FACTORS = (0.6, 1.0, 1.6)
 
 
+def joint_Q(walk_inv_T2: float | None) -> list[float] | None:
+    """The joint filters' Q with ``walk_inv_T2`` for 1/T2, or None: the defaults."""
+    from estimators.config import DEFAULT_Q_JOINT
+    from estimators.two_mass_model import INV_T2
+
+    if walk_inv_T2 is None:
+        return None
+    Q = list(DEFAULT_Q_JOINT)
+    Q[INV_T2] = walk_inv_T2
+    return Q
+
+
 def joint_seed_run(args) -> tuple[float, float, float, float]:
     """(largest error of T2 from 4 s, final error, final 2 sigma, 1.0 where trusted) of one
-    joint replay; ``args`` the drive, T2 and Tc factors and the noise seed."""
-    controller, profile, T2_factor, Tc_factor, seed = args
-    columns, identification = template_run(controller, profile, T2_factor, Tc_factor, [JOINT], seed)
+    joint replay; ``args`` the drive, T2 and Tc factors, the noise seed and Q (None: the
+    defaults)."""
+    controller, profile, T2_factor, Tc_factor, seed, Q = args
+    setting = [] if Q is None else [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]"]
+    columns, identification = template_run(controller, profile, T2_factor, Tc_factor, [JOINT, *setting], seed)
     estimate = identification["T2"]["MNEKF"]
     return (worst_from_4s(columns, T2_factor, Tc_factor)[0], estimate["T2"] / (T2_factor * T2N) - 1,
             2 * estimate["T2_std"] / estimate["T2"], float(identification["trusted"]))
 
 
-def joint_seeds() -> None:
+def joint_seeds(Q=None) -> None:
     """The third table's brisk drives over :data:`SEEDS` (see the module docstring)."""
     from concurrent.futures import ProcessPoolExecutor
 
@@ -198,7 +220,8 @@ def joint_seeds() -> None:
         for name, controller, reference in drives:
             for f in WRONG_SHAFT_T2:
                 for g in SEED_TC_FACTORS:
-                    runs = np.array(list(pool.map(joint_seed_run, [(controller, reference, f, g, s) for s in SEEDS])))
+                    cases = [(controller, reference, f, g, s, Q) for s in SEEDS]
+                    runs = np.array(list(pool.map(joint_seed_run, cases)))
                     every.append(runs)
                     worst, final, band, trusted = runs.T
                     trusted = trusted == 1.0
@@ -210,6 +233,37 @@ def joint_seeds() -> None:
     trusted = trusted == 1.0
     print(f"\n{int(np.sum(worst <= 0.02))} of {len(worst)} runs within 2 % from 4 s; {int(trusted.sum())} trusted, "
           f"{int(np.sum(trusted & (np.abs(final) > band)))} of them outside their band.")
+
+
+GENTLE_T2 = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.5)
+
+
+def joint_gentle_run(args) -> tuple[float, float]:
+    """(final error of T2 over its reported 2 sigma, 1.0 where trusted) of one gentle run."""
+    from calibration import judged_online
+    from cosim.run.trust import band_std
+
+    controller, T2_factor, Tc_factor, seed, Q = args
+    d, y = drive(T2_factor * T2N, DURATION, NOISE, seed, controller, "trapezoid", Tc_factor * TC)
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), Q=None if Q is None else np.diag(Q))
+    estimator = MNEKF(config, [x * T2N for x in INITIAL_T2])
+    online = judged_online(estimator, d.time, d.me, y)
+    T2 = online.recorded[-1, online.column["MNEKF.T2"]]
+    band = 2 * band_std(estimator.member_T2_std(), list(online.weights.values()))
+    return (T2 / (T2_factor * T2N) - 1) * T2 / band, float(not online.verdict.warnings)
+
+
+def joint_gentle(Q=None) -> None:
+    """The shaft identified on the gentle profiles (see the module docstring)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    cases = [(c, f, g, s) for c in ("state", "pi") for f in GENTLE_T2 for g in SEED_TC_FACTORS for s in (5, 6)]
+    cases = [(*case, Q) for case in cases]
+    with ProcessPoolExecutor(2) as pool:
+        ratio, trusted = np.array(list(pool.map(joint_gentle_run, cases))).T
+    kept = np.abs(ratio[trusted == 1.0])
+    print(f"{len(kept)} of {len(cases)} trusted; among them |final error| / band: median {np.median(kept):.2f}, "
+          f"96 % {np.quantile(kept, 0.96):.2f}, largest {kept.max():.2f}; {int(np.sum(kept > 1))} outside their band.")
 
 
 def band_calibration(runs: int = 96) -> tuple[float, float]:
@@ -263,9 +317,23 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--joint-search"]:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    mode = parser.add_mutually_exclusive_group()
+    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle"):
+        mode.add_argument(flag, action="store_true")
+    parser.add_argument("--walk-inv-T2", type=float, default=None,
+                        help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
+                             "sample) instead of the default")
+    args = parser.parse_args()
+    if args.walk_inv_T2 is not None and not (args.joint_seeds or args.joint_gentle):
+        parser.error("--walk-inv-T2 goes with --joint-seeds or --joint-gentle")
+    if args.joint_search:
         joint_search()
-    elif sys.argv[1:] == ["--joint-seeds"]:
-        joint_seeds()
+    elif args.joint_seeds:
+        joint_seeds(joint_Q(args.walk_inv_T2))
+    elif args.joint_gentle:
+        joint_gentle(joint_Q(args.walk_inv_T2))
     else:
         main()

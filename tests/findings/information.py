@@ -3,7 +3,7 @@
     python tests/findings/information.py                       # the documentation's table (about 1 min)
     python tests/findings/information.py --first-convergence   # the change runs before their change (about 2 min)
 
-The question it answers: is the joint identification's error from 4 s (up to 2.3 % with the
+The question it answers: is the joint identification's error from 4 s (up to 1.8 % with the
 load's steps found, 4.3 % with the load a random walk; the aim is 2 %) what the data allow, or
 what the filters' model of them allows? For each of the
 recordings of the joint identification's table (``identification.py``: the two brisk drives,
@@ -29,7 +29,7 @@ from the filters' prior ``P0``, with ``Q`` the model of what moves between sampl
   between the steps they find, ``estimators.load_steps``).
 - ``a random walk of the load``: ``Q`` of the filters (``estimators.config.DEFAULT_Q_JOINT``
   without the random walks of 1/T2 and psi, the truth being constant): a load torque that is a
-  random walk of 10^-3 pu^2 per sample and a shaft torque of 10^-6, no steps known.
+  random walk of 10^-3 pu^2 per sample and a shaft torque of 10^-5, no steps known.
 
 Each cell: the bound's standard deviation of T2 at 4 s, relative, over the seven shafts (the
 smallest-largest), with Tc identified under each load model and, for comparison, with Tc
