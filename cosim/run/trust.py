@@ -69,7 +69,8 @@ DRIFT = 1.0
 # (tests/calibration.py, study(300, 5000, joint=True)) the drift limit 1.0 / 1.5 / 2.0 sigma
 # trusts 250 / 276 / 285 runs, the band holding 99.6 / 99.6 / 99.3 % of T2's final errors among
 # them (the largest 1.63 / 1.63 / 1.91 %); 1.5 stays below the 1.9 sigma of the x1.11 change
-# above (a run identifying T2 alone: no runs with a change were measured identifying the shaft)
+# above (a run identifying T2 alone; with the shaft identified see tests/findings/changes.py
+# --joint)
 DRIFT_JOINT = 1.5
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
 UNCERTAIN = 0.10  # 2 sigma / T2 at the end

@@ -1,12 +1,15 @@
 """How change detection does on drives nobody tuned it for: delay, recovery, false alarms.
 
     python tests/findings/changes.py [--runs N] [--kind NEKF]   # N = 240 on two cores: 4-5 min, MMAE or IMM 9 min
+    python tests/findings/changes.py --joint                    # the same, the shaft identified too (identify: [T2, Tc])
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
 estimator (``scenarios/identify_recording.yaml``: an MNEKF started at 6.5, 2 and 0.5 T2N,
 the default settings, ``R`` read off the measurement, ``changes: detect``; ``--kind`` NEKF: a
-single NEKF started at 2 T2N, MMAE or IMM: the baselines with the MNEKF's members):
+single NEKF started at 2 T2N, MMAE or IMM: the baselines with the MNEKF's members; ``--joint``:
+the same estimator identifying the shaft too, which the simulated drive's Tc, the assumed one,
+does not need):
 
 - **changes**: true T2 drawn from 0.7-5 T2N, at a time drawn from 5-10 s it jumps by a
   factor drawn log-uniformly from x0.4-x2.5 (bounded to 0.5-6.5 T2N), the state controller
@@ -52,8 +55,8 @@ BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
 KINDS = {"MNEKF": MNEKF, "MMAE": MMAE, "IMM": IMM}
 
 
-def estimator_for(y: np.ndarray, kind: str):
-    config = FilterConfig(R=measurement_noise_variance(y))
+def estimator_for(y: np.ndarray, kind: str, joint: bool = False):
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if joint else ("T2",))
     if kind == "NEKF":
         return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
     return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
@@ -67,7 +70,7 @@ def drawn(i: int) -> tuple[float, float, float, str]:
     return before, after, float(rng.uniform(5.0, 10.0)), ("state", "pi")[i % 2]
 
 
-def with_change(i: int, kind: str) -> tuple:
+def with_change(i: int, kind: str, joint: bool = False) -> tuple:
     """Stepped online as ``cosim run`` steps it and judged at the end as it judges
     (``cosim.run.trust``): the factor, the change's time, the detections after it, the
     detections before it, T2's largest error from 2.5 s after it, whether the run trusts its
@@ -76,7 +79,7 @@ def with_change(i: int, kind: str) -> tuple:
     followed (seen, not called: ``run.json["identification"]["followed"]``)."""
     before, after, at, controller = drawn(i)
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
-    estimator = estimator_for(y, kind)
+    estimator = estimator_for(y, kind, joint)
     online = judged_online(estimator, d.time, d.me, y)
     time, name = d.time, estimator.name
     T2 = online.recorded[:, online.column[f"{name}.T2"]]
@@ -91,13 +94,13 @@ def with_change(i: int, kind: str) -> tuple:
             not online.verdict.warnings, inside, float(early_error), followed)
 
 
-def without_change(i: int, kind: str) -> tuple[int, int]:
+def without_change(i: int, kind: str, joint: bool = False) -> tuple[int, int]:
     """Run ``i`` without a change, stepped and judged as ``cosim run`` does: its detections and
     the small changes it reports as followed."""
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
-    estimator = estimator_for(y, kind)
+    estimator = estimator_for(y, kind, joint)
     online = judged_online(estimator, d.time, d.me, y)
     flags = online.recorded[:, online.column[f"{estimator.name}.change"]]
     return int(np.count_nonzero(flags > 0)), len(online.verdict.followed.get(estimator.name, []))
@@ -108,12 +111,13 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=240, help="runs with a change, and as many without")
     parser.add_argument("--kind", choices=("MNEKF", "NEKF", "MMAE", "IMM"), default="MNEKF",
                         help="the estimator that detects (default: the template's MNEKF)")
+    parser.add_argument("--joint", action="store_true", help="identify the shaft too (identify: [T2, Tc])")
     args = parser.parse_args()
-    kinds = [args.kind] * args.runs
+    kinds, joint = [args.kind] * args.runs, [args.joint] * args.runs
     with ProcessPoolExecutor(2) as pool:
-        changed = list(pool.map(with_change, range(args.runs), kinds))
-        alarms = list(pool.map(without_change, range(args.runs), kinds))
-    print(f"{args.kind}:")
+        changed = list(pool.map(with_change, range(args.runs), kinds, joint))
+        alarms = list(pool.map(without_change, range(args.runs), kinds, joint))
+    print(f"{args.kind}{', identify: [T2, Tc]' if args.joint else ''}:")
     print("| change of T2 | runs | worst error, 0.7 s to the change | detected | delay median / largest "
           "| followed, not called | reported within 2.5 s "
           "| worst error from 2.5 s after | within 5 % there | trusted at the end | band holds |")
