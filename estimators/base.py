@@ -219,7 +219,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             detected = detector.before_update(sample, x, P, y)
             bank.P = P.reshape(runs * n, s, s)  # a view of it already, unless the bank's P was not contiguous
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
-        steps = getattr(bank, "load_steps", None)
+        steps = bank.load_steps
         if detector is not None and steps is not None and steps.found.any():
             # a load step the filters just found leaves in the innovations that the change
             # test's hypotheses hold what no jump of 1/T2 explains: they start again
