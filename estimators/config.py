@@ -67,11 +67,11 @@ def state_vector(name: str, value, states: int = N_STATES) -> np.ndarray:
 
 
 # The defaults for identification, with their reasons in FilterConfig's docstring.
-DEFAULT_Q = (1e-8, 1e-8, 1e-4, 1e-3, 1e-6)
+DEFAULT_Q = (1e-8, 1e-8, 1e-4, 1e-3, 1e-7)
 DEFAULT_P0 = (1.0, 1.0, 1.0, 0.01, 25.0)
 DEFAULT_R = 1e-6
 # with the shaft identified (identify: [T2, Tc]): the state gains psi, the squared resonance
-DEFAULT_Q_JOINT = (1e-8, 1e-8, 1e-5, 1e-3, 1e-6, 1e-2)
+DEFAULT_Q_JOINT = (1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2)
 DEFAULT_P0_JOINT = (1.0, 1.0, 1.0, 0.01, 25.0, 2e6)
 IDENTIFIABLE = (("T2",), ("T2", "Tc"))
 
@@ -89,12 +89,23 @@ class FilterConfig:
 
         - ``R = 1e-6``, a speed noise of 0.001 pu; give the variance of your measurement
           (:func:`~estimators.measurement_noise_variance` reads it off the data);
-        - ``Q = diag(1e-8, 1e-8, 1e-4, 1e-3, 1e-6)``: the speed equations are exact given
+        - ``Q = diag(1e-8, 1e-8, 1e-4, 1e-3, 1e-7)``: the speed equations are exact given
           ``me`` (1e-8 only absorbs rounding and discretisation), the shaft torque carries
           the stiffness and damping the model leaves out (1e-4), the load torque is a random
           walk of 0.45 pu per sqrt(s) so that a load step is followed within about 0.1 s
-          (1e-3), and 1/T2 a slow drift of 0.014 (1/s) per sqrt(s) (1e-6), enough for a
-          filter to recover from a too-confident first transient and to follow a change;
+          (1e-3), and 1/T2 a slow drift of 0.0045 (1/s) per sqrt(s) (1e-7): enough for a
+          filter to recover from a too-confident first transient; a change of the load is
+          called by the change detection (:mod:`estimators.changes`), which corrects the
+          members, or, too small to be called, re-opens the covariance of 1/T2. A walk of
+          1/T2 keeps the covariance open although nothing changed; chosen on the calibration
+          study of ``tests/findings/band_calibration.py``: with 1e-6, its value before, the band of
+          T2 was 8x the RMS final error (100 % held), with 1e-7 it is 3.9x (still 100 %: the
+          load's random walk, not this one, now keeps it wide; 1e-8 gives 3.4x), and the
+          change detection's table (``tests/findings/changes.py``) improves in nearly every
+          column (first convergence 236 of 240 runs within 2 %, 229 before; changes reported
+          within 2.5 s 232, 225 before; no false alarm either way); a drift of T2 is followed
+          as well, by the re-opened covariance (``changes.py --drift``: within 5 % from 1 s
+          after a drift by x0.5-x2 over 4-8 s in 219 of 240 runs with either walk);
         - ``P0 = diag(1, 1, 1, 0.01, 25)``: 1 pu of doubt on the speeds and the shaft
           torque; 0.1 pu on the load torque, for a run that starts with the drive at rest and
           unloaded, as identification runs do (the first acceleration carries the product
@@ -110,18 +121,22 @@ class FilterConfig:
 
         With ``identify=("T2", "Tc")`` the state has a sixth entry ``psi`` (the squared
         shaft resonance, :mod:`estimators.two_mass_model`) and the defaults are
-        ``Q = diag(1e-8, 1e-8, 1e-5, 1e-3, 1e-6, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
+        ``Q = diag(1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
         2e6)``: the shaft torque's process noise drops to 1e-5, since the stiffness is now
         part of what is estimated and a noise of 1e-4 lets the filter explain the shaft's
         oscillation by noise instead (a shaft 40 % stiffer than assumed is then up to
         1.8 % off in Tc from 4 s on instead of 0.4 %); with the load's steps found
-        (:mod:`estimators.load_steps`) 1e-5 rather than 1e-6 keeps T2 within 2 % from 4 s on
-        335 of the 360 seeded runs of ``tests/findings/identification.py --joint-seeds`` (321),
-        trusts 61 of 84 runs on gentle profiles (42) with their largest error 1.38 of the band
-        (1.80), the calibration study's band holding 99.6 % of T2 and 97.3 % of Tc (99.1 %
-        and 98.9 %); psi starts from the assumed Tc with a standard
-        deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft
-        0.6-1.6x the assumed one is within about two standard deviations; its random walk
+        (:mod:`estimators.load_steps`) and the walk of 1/T2 at 1e-6, 1e-5 rather than 1e-6
+        kept T2 within 2 % from 4 s on 335 of the 360 seeded runs of
+        ``tests/findings/identification.py --joint-seeds`` (321) and trusted 61 of 84 runs
+        on gentle profiles (42) with their largest error 1.38 of the band (1.80). The walk
+        of 1/T2 then went to 1e-7, as with T2 alone: the calibration study's band holds
+        96.0 % of T2 and 94.4 % of Tc (99.6 % and 97.3 % with 1e-6: T2's band was 8x its
+        RMS error), 323 of the 360 seeded runs stay within 2 % from 4 s and 10 of the 334
+        trusted end outside their band, about the 5 % a calibrated band leaves (1 of 342),
+        the gentle profiles' largest error 1.43 of the band. psi starts from the assumed Tc
+        with a standard deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so
+        that a shaft 0.6-1.6x the assumed one is within about two standard deviations; its random walk
         (1e-2, 0.1 rad^2/s^2 per sqrt(s)) keeps it open without letting it drift.
         The values were chosen on ``tests/synthetic.py``'s drives (prototype, 8 s runs);
         the documentation's "Identifying your drive" has the measured table.

@@ -8,7 +8,10 @@
 #    speed change at 1.5 s; after the T2 change further speed changes and a load step;
 #  - estimator (Table 7): three filters started at 5, 3 and 1 T2N, gamma = 1e5, beta = 10,
 #    P0 = 1; at the change NEKF1 and NEKF3 are reset to their initial values, NEKF2 runs on.
-#    Q, R and the discretisation are the identification defaults (the paper gives none).
+#    R and the discretisation are the identification defaults (the paper gives none), Q too
+#    except for the random walk of 1/T2: 1e-6, ten times the default, because the paper's
+#    scheme needs it: NEKF2, never reset, follows the change only through that walk (with the
+#    default 1e-7 the fused T2 is not within 5 % for good by the end; docs, "The adaptive drive").
 # `cosim adaptive` runs this with its variants (a single NEKF in the loop, the ideal and the
 # fixed controller); see the documentation, "The adaptive drive".
 name: adaptive
@@ -45,6 +48,7 @@ estimators:
     resets: [{time: 3.0, filters: [1, 3]}]
     filter:
       P0: [1, 1, 1, 1, 1]
+      Q: [1.0e-8, 1.0e-8, 1.0e-4, 1.0e-3, 1.0e-6]
 outputs:
   formats: [csv]
   figures: true

@@ -17,20 +17,24 @@ import numpy as np
 
 from cosim.run.trust import Identification, band_std, identify
 from estimators import MNEKF, FilterConfig, measurement_noise_variance
+from estimators.load_steps import LoadSteps
 from synthetic import T2N, TC, drive
 
 DRIVES = (("state", "reversals"), ("pi", "staircase"))
+# the scenario key filter.load's values as FilterConfig.load_steps takes them
+LOAD_MODELS = {"auto": "default", "steps": LoadSteps(), "walk": None}
 INITIAL_T2 = (6.5, 2.0, 0.5)
 
 
-def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None) -> np.ndarray:
+def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None, load: str = "auto") -> np.ndarray:
     """``(runs, 7)``: per run the final relative error and the reported relative standard
     deviation of T2, then of Tc (NaN without ``joint``), then 1.0 where the run trusts its
     identification (no warning of :func:`cosim.run.trust.identify`), else 0.0; then what the
     run was: its true T2 in T2N and its drive (the index into :data:`DRIVES`). Run ``i``
     depends on ``(seed, i)`` alone, so ``workers`` processes give the same rows. ``Q``: the
-    filters' process noise (its diagonal) instead of the defaults, for the findings' trials."""
-    cases = [(seed, i, joint, Q) for i in range(runs)]
+    filters' process noise (its diagonal) instead of the defaults, ``load`` the load's model as
+    the scenario key ``filter.load`` names it, for the findings' trials."""
+    cases = [(seed, i, joint, Q, load) for i in range(runs)]
     if workers <= 1:
         return np.array([one_run(*case) for case in cases])
     from concurrent.futures import ProcessPoolExecutor
@@ -39,7 +43,7 @@ def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None) -> np.nda
         return np.array(list(pool.map(one_run, *zip(*cases), chunksize=max(1, runs // (4 * workers)))))
 
 
-def one_run(seed: int, i: int, joint: bool, Q=None) -> np.ndarray:
+def one_run(seed: int, i: int, joint: bool, Q=None, load: str = "auto") -> np.ndarray:
     """Run ``i`` of the study of ``seed`` (see :func:`study`)."""
     rng = np.random.default_rng([seed, i])
     row = np.full(7, np.nan)
@@ -49,7 +53,7 @@ def one_run(seed: int, i: int, joint: bool, Q=None) -> np.ndarray:
     controller, profile = DRIVES[i % 2]
     data, measured = drive(T2, 6.0, 1e-3, seed + i, controller, profile, Tc)
     config = FilterConfig(R=measurement_noise_variance(measured), identify=identified,
-                          Q=None if Q is None else np.diag(Q))
+                          Q=None if Q is None else np.diag(Q), load_steps=LOAD_MODELS[load])
     estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
     online = judged_online(estimator, data.time, data.me, measured)
     out, weights = online.recorded[-1], online.weights

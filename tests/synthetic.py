@@ -57,7 +57,7 @@ PROFILES = {"reversals": (reference, load)}  # completed below: name -> (speed r
 
 @lru_cache(maxsize=32)
 def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, profile: str = "reversals",
-             Tc: float = TC, change: tuple[float, float] | None = None) -> DriveData:
+             Tc: float = TC, change: tuple[float, ...] | None = None) -> DriveData:
     """The state-controlled drive (pole placement for T2N and the nominal Tc) on a named
     reference and load profile; ``Tc`` the plant's true shaft time constant; ``change``
     ``(time, T2 after)``: the load's T2 jumps at that time (the first sample at or after it)."""
@@ -85,9 +85,15 @@ def simulate(T2: float, duration: float, omega0: float = 40.0, xi: float = 0.7, 
     return DriveData(time, out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], T2)
 
 
-def T2_at(T2: float, change: tuple[float, float] | None, t: float) -> float:
-    """The load's T2 over the sample that starts at ``t``."""
-    return T2 if change is None or t < change[0] - 1e-9 else change[1]
+def T2_at(T2: float, change: tuple[float, ...] | None, t: float) -> float:
+    """The load's T2 over the sample that starts at ``t``: ``change`` ``(time, T2 after)``
+    jumps at that time; ``(time, T2 after, seconds)`` moves T2 linearly to the value after
+    over that many seconds from that time (a load that drifts, a winder's growing roll)."""
+    if change is None or t < change[0] - 1e-9:
+        return T2
+    if len(change) == 3 and t < change[0] + change[2]:
+        return T2 + (change[1] - T2) * (t - change[0]) / change[2]
+    return change[1]
 
 
 def trapezoid(t: float) -> float:
@@ -119,7 +125,7 @@ PROFILES["staircase"] = (staircase, on_off_load)
 @lru_cache(maxsize=32)
 def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
                 profile: str = "trapezoid", Tc: float = TC,
-                change: tuple[float, float] | None = None) -> tuple[DriveData, np.ndarray]:
+                change: tuple[float, ...] | None = None) -> tuple[DriveData, np.ndarray]:
     """The drive under a PI controller on the *measured* motor speed (noise inside the loop)
     on a named reference and load profile; returns the data and the measured w1.
 
@@ -154,7 +160,7 @@ def simulate_pi(T2: float, duration: float, noise: float, seed: int = 3,
 
 def drive(T2: float, duration: float, noise: float, seed: int, controller: str = "state",
           profile: str = "reversals", Tc: float = TC,
-          change: tuple[float, float] | None = None) -> tuple[DriveData, np.ndarray]:
+          change: tuple[float, ...] | None = None) -> tuple[DriveData, np.ndarray]:
     """The data and the measured w1 of one bench-like run: ``controller`` ``"state"`` (the
     project's state controller on the true states, the noise added afterwards) or ``"pi"``
     (:func:`simulate_pi`, the noise inside the loop), on a named profile, with the true
@@ -168,7 +174,7 @@ def drive(T2: float, duration: float, noise: float, seed: int, controller: str =
 
 def bench_log(T2: float = 3.0 * T2N, duration: float = 8.0, noise: float = 1e-3, seed: int = 21,
               controller: str = "state", profile: str = "reversals", Tc: float = TC,
-              change: tuple[float, float] | None = None):
+              change: tuple[float, ...] | None = None):
     """A bench-like log for ``scenarios/identify_recording.yaml`` (:func:`drive`): the true and
     the measured motor speed, under a bench's column names."""
     import pandas as pd

@@ -31,14 +31,16 @@ def joint_runs():
 
 @JOINT_RUNS
 @pytest.mark.parametrize("parameter, columns", [("T2", (0, 1)), ("Tc", (2, 3))])
-def test_with_the_shaft_identified_the_band_holds_at_least_90_percent_on_each_drive(joint_runs, parameter, columns):
-    """Never too narrow, on either drive: the band holds at least 90 % of the trusted runs'
-    final errors on the state-controlled and on the PI drive alike (a share over both can hide
-    a biased drive; before the load's steps were found the PI drive's band held 82 % of T2 at
-    light load). That it holds more (about 99 %: the random walks of 1/T2 and psi keep the
-    filters' covariance open although nothing changed) is the documented finding."""
+def test_with_the_shaft_identified_the_band_is_calibrated(joint_runs, parameter, columns):
+    """The issue's calibration: over the seeded set the 2σ band holds the final error of T2,
+    and of Tc, in 90-98 % of the trusted runs (the calibration study: 96.0 % and 94.4 %); and
+    never too narrow on either drive, the state-controlled and the PI drive each at least 90 %
+    (a share over both can hide a biased drive: before the load's steps were found the PI
+    drive's band held 82 % of T2 at light load)."""
     trusted = joint_runs[:, 4] == 1.0
-    assert trusted.sum() >= 0.85 * len(joint_runs)  # the calibration study trusts 91 %
+    assert trusted.sum() >= 0.85 * len(joint_runs)  # the calibration study trusts 92 %
+    errors, std = joint_runs[trusted, columns[0]], joint_runs[trusted, columns[1]]
+    assert 0.90 <= coverage(errors, std) <= 0.98
     for drive in (0, 1):
         kept = trusted & (joint_runs[:, 6] == drive)
         assert coverage(joint_runs[kept, columns[0]], joint_runs[kept, columns[1]]) >= 0.90, drive
@@ -54,8 +56,9 @@ def test_a_run_far_off_is_never_trusted(joint_runs):
 
 
 def test_identifying_T2_alone_the_band_holds_at_least_90_percent():
-    """The band of T2 alone is conservative (the filters' random walk of 1/T2 keeps their
-    covariance open): it must hold at least 90 %; that it holds more is the documented finding."""
+    """The band of T2 alone is conservative (the load's random walk keeps the filters'
+    covariance open): it must hold at least 90 %; that it holds every final error, at about 4x
+    the RMS error, is the documented finding."""
     runs = study(50, SEED + 500, joint=False)
     trusted = runs[:, 4] == 1.0
     assert trusted.all()

@@ -158,10 +158,11 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify):
 
 
 def test_a_small_change_is_followed_because_the_covariance_is_reopened():
-    """x0.88, never called: with the covariance of 1/T2 re-opened where the test sees it
-    (the default), T2 is within 5 % 2.5 s after the change; never re-opened (``reopen`` equal
-    to ``threshold``), the random walk alone leaves it further off. Both backends re-open at
-    the same samples: their T2 agree to the recursion's round-off."""
+    """x0.88: with the covariance of 1/T2 re-opened where the test sees it (the default) it
+    is never called and T2 is within 5 % 2.5 s after the change; never re-opened (``reopen``
+    equal to ``threshold``), it is not called within 2.5 s either (it is, about 3 s after the
+    change) and the random walk alone leaves T2 further off. Both backends re-open at the
+    same samples: their T2 agree to the recursion's round-off."""
     controller, before, after, at = SMALL_JUMPS["PI x0.88 at 6.34 s"]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
     config = FilterConfig(R=measurement_noise_variance(y))
@@ -173,7 +174,11 @@ def test_a_small_change_is_followed_because_the_covariance_is_reopened():
             run = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(reopen=reopen),
                         backend=kind).run(d.me, y)
             errors[reopen, kind] = np.abs(run.T2 / truth - 1)
-            assert not (run.changes > 0).any()  # never called; re-opened (REOPENED) only with reopen below threshold
+            called = d.time[run.changes > 0]
+            if reopen < ChangeDetection().threshold:
+                assert not len(called)  # followed: re-opened (REOPENED), never called
+            else:
+                assert not np.any(called <= at + 2.5), called  # too small to be called in time
             assert (run.changes == REOPENED).any() == (reopen < ChangeDetection().threshold)
     for backend in ("numpy", "native"):
         reopened, never = errors[ChangeDetection().reopen, backend], errors[ChangeDetection().threshold, backend]

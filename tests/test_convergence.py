@@ -58,8 +58,10 @@ def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_proper
         biases[discretisation] = float(trajectory.T2[d.time > 4].mean() / TRUE_T2 - 1)
     record_property("steady_T2_bias", biases)
     print("steady relative bias of T2:", {k: f"{100 * v:+.2f} %" for k, v in biases.items()})
-    # measured +75 %, +0.44 % and +0.08 % (the documentation's figures), asserted with a margin of about 2x
-    assert 0.50 < biases["euler"] < 1.0  # far more than "several percent" with this Tc
+    # measured +49 %, +0.34 % and +0.02 % (the documentation's figures; +75 %, +0.44 %, +0.08 % with
+    # the random walk of 1/T2 at 1e-6, the default before): Euler's bias is tens of percent, the others'
+    # asserted with a margin of about 2x
+    assert 0.20 < biases["euler"] < 1.0  # far more than "several percent" with this Tc
     assert abs(biases["substeps"]) < 0.01 and abs(biases["zoh"]) < 0.002
 
 

@@ -5,6 +5,7 @@ midway keeps its partial results."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 import yaml
@@ -139,7 +140,8 @@ def test_estimator_divergence_midway_keeps_partial_results(tmp_path):
     path = write(tmp_path / "s.yaml", spec)
     completed = cosim("run", path, "--out", tmp_path / "out")
     assert completed.returncode == 1, completed.stderr
-    assert "estimator MNEKF.NEKF1 diverged at sample" in completed.stdout
+    # which member fails first is the noise's business; that the run names it and the sample is ours
+    assert re.search(r"estimator MNEKF\.NEKF[123] diverged at sample \d+ \(t = ", completed.stdout), completed.stdout
     status = json.loads((tmp_path / "out" / "run.json").read_text())
     assert status["complete"] is False and status["samples_recorded"] == status["stopped"]["sample"]
 

@@ -62,7 +62,9 @@ SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
 # sigma, on the 250 runs of tests/test_band_calibration.py (6 s, still converging) 0.8; of
 # the 240 runs with a change, the two trusted at the end with their error outside the band
 # (changes too small to be detected) drift by 1.9 sigma (x1.11 6 s before the end: -3.1 %
-# against +/-1.5 %; said) and 0.6 sigma (x0.93 11 s before: +1.47 % against +/-1.44 %; not)
+# against +/-1.5 %; said) and 0.6 sigma (x0.93 11 s before: +1.47 % against +/-1.44 %; not),
+# with the random walk of 1/T2 at 1e-6; at 1e-7, the default since, all 240 end trusted and
+# inside their band
 DRIFT = 1.0
 # identifying the shaft too, the filters find the load's steps (estimators.load_steps) and are
 # still converging at the end of a 6 s run: over the 300 joint runs of the calibration study
@@ -70,7 +72,8 @@ DRIFT = 1.0
 # trusts 250 / 276 / 285 runs, the band holding 99.6 / 99.6 / 99.3 % of T2's final errors among
 # them (the largest 1.63 / 1.63 / 1.91 %); 1.5 stays below the 1.9 sigma of the x1.11 change
 # above (a run identifying T2 alone; with the shaft identified see tests/findings/changes.py
-# --joint)
+# --joint). Those figures are of the random walk of 1/T2 at 1e-6; at 1e-7, the default since,
+# the calibration study trusts 554 of its 600 joint runs (553 before) and all 600 of T2 alone.
 DRIFT_JOINT = 1.5
 MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
 UNCERTAIN = 0.10  # 2 sigma / T2 at the end

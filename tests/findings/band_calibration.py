@@ -1,7 +1,7 @@
 """How well the reported ± band holds the final error: the calibration study.
 
     python tests/findings/band_calibration.py [--runs N]     # about 4 min for N = 600 on two cores
-    python tests/findings/band_calibration.py --joint-only --runs 300 --walk-inv-T2 1e-7   # a trial
+    python tests/findings/band_calibration.py --T2-only --walk-inv-T2 1e-8 --load steps   # a trial
 
 Seeded runs of ``tests/calibration.py`` (the independent simulator, true T2 0.7-5 T2N and,
 identifying the shaft, true Tc 0.6-1.6x the assumed; both brisk drives; 6 s; the
@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from calibration import DRIVES, coverage, study  # noqa: E402
-from estimators.config import DEFAULT_Q_JOINT  # noqa: E402
+from estimators.config import DEFAULT_Q, DEFAULT_Q_JOINT  # noqa: E402
 from estimators.two_mass_model import INV_T2  # noqa: E402
 
 SEED = 5000
@@ -41,19 +41,19 @@ T2_RANGES = ((0.7, 1.5), (1.5, 3.0), (3.0, 5.0))  # true T2 in T2N
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=600)
-    parser.add_argument("--joint-only", action="store_true", help="only the runs that identify T2 and Tc")
+    only = parser.add_mutually_exclusive_group()
+    only.add_argument("--joint-only", action="store_true", help="only the runs that identify T2 and Tc")
+    only.add_argument("--T2-only", action="store_true", help="only the runs that identify T2 alone")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
-                        help="the joint filters' random walk of 1/T2 (Q, per sample) instead of the default")
+                        help="the filters' random walk of 1/T2 (Q, per sample) instead of the default")
+    parser.add_argument("--load", choices=("auto", "steps", "walk"), default="auto",
+                        help="the load's model (the scenario key filter.load) instead of the default")
     args = parser.parse_args()
-    Q = None
-    if args.walk_inv_T2 is not None:
-        Q = list(DEFAULT_Q_JOINT)
-        Q[INV_T2] = args.walk_inv_T2
     print("| identified | parameter | runs trusted | band holds (trusted runs) | median 2σ / RMS error | "
           "factor for 96 % |")
     print("|---|---|---|---|---|---|")
-    studies = {joint: study(args.runs, SEED, joint, Q=Q if joint else None)
-               for joint in ((True,) if args.joint_only else (False, True))}
+    studies = {joint: study(args.runs, SEED, joint, Q=walk_of_inv_T2(args.walk_inv_T2, joint), load=args.load)
+               for joint in ((True,) if args.joint_only else (False,) if args.T2_only else (False, True))}
     for joint, rows in studies.items():
         trusted = rows[:, 4] == 1.0
         for parameter, (e, s) in (("T2", (0, 1)), ("Tc", (2, 3))):
@@ -88,6 +88,15 @@ def main() -> None:
         print()
         print(f"Identifying T2 and Tc, the band of T2 scaled by the {worst[True]:.2f} its worst group needs holds "
               f"{100 * coverage(trusted[:, 0], worst[True] * trusted[:, 1]):.1f} % of the trusted runs.")
+
+
+def walk_of_inv_T2(walk: float | None, joint: bool) -> list[float] | None:
+    """The default process noise with ``walk`` as the random walk of 1/T2 (None: the defaults)."""
+    if walk is None:
+        return None
+    Q = list(DEFAULT_Q_JOINT if joint else DEFAULT_Q)
+    Q[INV_T2] = walk
+    return Q
 
 
 if __name__ == "__main__":

@@ -2,6 +2,8 @@
 
     python tests/findings/changes.py [--runs N] [--kind NEKF]   # N = 240 on two cores: 4-5 min, MMAE or IMM 9 min
     python tests/findings/changes.py --joint                    # the same, the shaft identified too (identify: [T2, Tc])
+    python tests/findings/changes.py --drift                    # T2 drifting slowly instead (2-3 min)
+    python tests/findings/changes.py --walk-inv-T2 1e-6         # a trial: another random walk of 1/T2
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
@@ -16,7 +18,9 @@ does not need):
   and the PI on w1 alternating, speed reversals every 1.5 s (the brisk profile);
 - **no change**: true T2 drawn from 0.5-6.5 T2N on the four profiles of the identification
   tables (reversals and trapezoid under the state controller, staircase and trapezoid under
-  the PI), 16 s, for the false alarms.
+  the PI), 16 s, for the false alarms;
+- **drifts** (``--drift``, instead): T2 drawn from 0.7-5 T2N moves linearly from 4 s by a
+  factor drawn log-uniformly from x0.5-x2 over 4-8 s (a load that drifts rather than jumps).
 
 Printed: a table by the size of the change (T2's largest error from 0.7 s to the change, the
 first convergence; detected, the delay's median and largest; the runs that report the change
@@ -42,7 +46,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
-from synthetic import T2N, drive  # noqa: E402
+from estimators.config import DEFAULT_Q, DEFAULT_Q_JOINT  # noqa: E402
+from estimators.two_mass_model import INV_T2  # noqa: E402
+from synthetic import T2N, T2_at, drive  # noqa: E402
 from calibration import coverage, judged_online  # noqa: E402
 
 SEED = 9000
@@ -55,8 +61,12 @@ BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
 KINDS = {"MNEKF": MNEKF, "MMAE": MMAE, "IMM": IMM}
 
 
-def estimator_for(y: np.ndarray, kind: str, joint: bool = False):
-    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if joint else ("T2",))
+def estimator_for(y: np.ndarray, kind: str, joint: bool = False, walk: float | None = None):
+    Q = None
+    if walk is not None:
+        Q = np.diag(DEFAULT_Q_JOINT if joint else DEFAULT_Q)
+        Q[INV_T2, INV_T2] = walk
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if joint else ("T2",), Q=Q)
     if kind == "NEKF":
         return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
     return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
@@ -70,7 +80,7 @@ def drawn(i: int) -> tuple[float, float, float, str]:
     return before, after, float(rng.uniform(5.0, 10.0)), ("state", "pi")[i % 2]
 
 
-def with_change(i: int, kind: str, joint: bool = False) -> tuple:
+def with_change(i: int, kind: str, joint: bool = False, walk: float | None = None) -> tuple:
     """Stepped online as ``cosim run`` steps it and judged at the end as it judges
     (``cosim.run.trust``): the factor, the change's time, the detections after it, the
     detections before it, T2's largest error from 2.5 s after it, whether the run trusts its
@@ -79,7 +89,7 @@ def with_change(i: int, kind: str, joint: bool = False) -> tuple:
     followed (seen, not called: ``run.json["identification"]["followed"]``)."""
     before, after, at, controller = drawn(i)
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
-    estimator = estimator_for(y, kind, joint)
+    estimator = estimator_for(y, kind, joint, walk)
     online = judged_online(estimator, d.time, d.me, y)
     time, name = d.time, estimator.name
     T2 = online.recorded[:, online.column[f"{name}.T2"]]
@@ -94,13 +104,63 @@ def with_change(i: int, kind: str, joint: bool = False) -> tuple:
             not online.verdict.warnings, inside, float(early_error), followed)
 
 
-def without_change(i: int, kind: str, joint: bool = False) -> tuple[int, int]:
+DRIFT_START, DRIFT_BINS = 4.0, ((0.5, 0.8), (0.8, 1.25), (1.25, 2.0))
+
+
+def with_drift(i: int, kind: str, joint: bool = False, walk: float | None = None) -> tuple:
+    """Run ``i`` of the drifts, stepped and judged as ``cosim run`` does: T2 (0.7-5 T2N) moves
+    linearly from 4 s by a factor drawn log-uniformly from x0.5-x2 over 4-8 s (a load that
+    drifts: a winder's roll, a conveyor filling), reversals every 1.5 s, the state controller
+    and the PI alternating. Returned: the factor, T2's largest error during the drift, its
+    largest error from 1 s after the drift's end, the detections, the small changes reported
+    as followed, whether the run trusts its identification at the end and whether the final
+    T2 lies inside its band."""
+    rng = np.random.default_rng(SEED + 20_000 + i)
+    before = rng.uniform(0.7, 5.0)
+    after = float(np.clip(before * np.exp(rng.uniform(np.log(0.5), np.log(2.0))), 0.5, 6.5))
+    seconds = float(rng.uniform(4.0, 8.0))
+    change = (DRIFT_START, after * T2N, seconds)
+    d, y = drive(before * T2N, DURATION, NOISE, SEED + 20_000 + i, ("state", "pi")[i % 2], "reversals", change=change)
+    estimator = estimator_for(y, kind, joint, walk)
+    online = judged_online(estimator, d.time, d.me, y)
+    name = estimator.name
+    T2 = online.recorded[:, online.column[f"{name}.T2"]]
+    truth = np.array([T2_at(before * T2N, change, t) for t in d.time])
+    error = np.abs(T2 / truth - 1)
+    end = DRIFT_START + seconds
+    during, late = error[(d.time >= DRIFT_START) & (d.time < end)].max(), error[d.time >= end + 1.0].max()
+    final, std = online.verdict.estimates[name]["T2"], online.verdict.estimates[name]["T2_std"]
+    inside = std is not None and coverage(np.array([final / (after * T2N) - 1]), np.array([std / final])) == 1.0
+    detections = int(np.count_nonzero(online.recorded[:, online.column[f"{name}.change"]] > 0))
+    return (after / before, float(during), float(late), detections, len(online.verdict.followed.get(name, [])),
+            not online.verdict.warnings, inside)
+
+
+def drift_table(runs: int, kind: str, joint: bool, walk: float | None) -> None:
+    """The table of ``--drift`` (see :func:`with_drift`)."""
+    with ProcessPoolExecutor(2) as pool:
+        rows = list(pool.map(with_drift, range(runs), [kind] * runs, [joint] * runs, [walk] * runs))
+    print(f"{kind}{', identify: [T2, Tc]' if joint else ''}, T2 drifting linearly over 4-8 s from 4 s:")
+    print("| drift of T2 | runs | worst error during the drift | median of the worst | "
+          "worst error from 1 s after its end | within 5 % there | runs with a change detected / followed "
+          "| trusted at the end | band holds |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for label, (lo, hi) in [*((f"x{lo:g} to x{hi:g}", (lo, hi)) for lo, hi in DRIFT_BINS), ("all", (0.0, np.inf))]:
+        kept = [r for r in rows if lo <= r[0] < hi]
+        trusted = [r for r in kept if r[5]]
+        print(f"| {label} | {len(kept)} | {100 * max(r[1] for r in kept):.1f} % | "
+              f"{100 * np.median([r[1] for r in kept]):.1f} % | {100 * max(r[2] for r in kept):.1f} % | "
+              f"{sum(r[2] <= 0.05 for r in kept)} | {sum(r[3] > 0 for r in kept)} / {sum(r[4] > 0 for r in kept)} | "
+              f"{len(trusted)} | {sum(r[6] for r in trusted)} |")
+
+
+def without_change(i: int, kind: str, joint: bool = False, walk: float | None = None) -> tuple[int, int]:
     """Run ``i`` without a change, stepped and judged as ``cosim run`` does: its detections and
     the small changes it reports as followed."""
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
-    estimator = estimator_for(y, kind, joint)
+    estimator = estimator_for(y, kind, joint, walk)
     online = judged_online(estimator, d.time, d.me, y)
     flags = online.recorded[:, online.column[f"{estimator.name}.change"]]
     return int(np.count_nonzero(flags > 0)), len(online.verdict.followed.get(estimator.name, []))
@@ -112,11 +172,17 @@ def main() -> None:
     parser.add_argument("--kind", choices=("MNEKF", "NEKF", "MMAE", "IMM"), default="MNEKF",
                         help="the estimator that detects (default: the template's MNEKF)")
     parser.add_argument("--joint", action="store_true", help="identify the shaft too (identify: [T2, Tc])")
+    parser.add_argument("--walk-inv-T2", type=float, default=None,
+                        help="the filters' random walk of 1/T2 (Q, per sample) instead of the default")
+    parser.add_argument("--drift", action="store_true", help="T2 drifting slowly instead of jumping")
     args = parser.parse_args()
-    kinds, joint = [args.kind] * args.runs, [args.joint] * args.runs
+    if args.drift:
+        drift_table(args.runs, args.kind, args.joint, args.walk_inv_T2)
+        return
+    kinds, joint, walk = [args.kind] * args.runs, [args.joint] * args.runs, [args.walk_inv_T2] * args.runs
     with ProcessPoolExecutor(2) as pool:
-        changed = list(pool.map(with_change, range(args.runs), kinds, joint))
-        alarms = list(pool.map(without_change, range(args.runs), kinds, joint))
+        changed = list(pool.map(with_change, range(args.runs), kinds, joint, walk))
+        alarms = list(pool.map(without_change, range(args.runs), kinds, joint, walk))
     print(f"{args.kind}{', identify: [T2, Tc]' if args.joint else ''}:")
     print("| change of T2 | runs | worst error, 0.7 s to the change | detected | delay median / largest "
           "| followed, not called | reported within 2.5 s "

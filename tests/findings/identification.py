@@ -4,7 +4,7 @@
     python tests/findings/identification.py --joint-search   # the random walks tried for the third (5 min)
     python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (1-2 min)
     python tests/findings/identification.py --joint-gentle   # identify: [T2, Tc] on the gentle profiles (1-2 min)
-    python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-7   # either, with another walk of 1/T2
+    python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-6   # either, with another walk of 1/T2
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -141,8 +141,8 @@ def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: floa
 
 JOINT = "estimators[0].identify=[T2, Tc]"
 # the random walks of a joint identification tried one at a time (the defaults, estimators.config:
-# 1e-8, 1e-8, 1e-6, 1e-3, 1e-6, 1e-2 for w1, w2, ms, mL, 1/T2, psi)
-JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-7": (4, 1e-7), "1/T2: 3e-6": (4, 3e-6),
+# 1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2 for w1, w2, ms, mL, 1/T2, psi)
+JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-6": (4, 1e-6), "1/T2: 3e-6": (4, 3e-6),
                 "psi: 1e-3": (5, 1e-3), "psi: 1e-1": (5, 1e-1), "mL: 1e-5": (3, 1e-5), "mL: 1e-4": (3, 1e-4),
                 "mL: 3e-4": (3, 3e-4), "mL: 3e-3": (3, 3e-3),
                 "ms: 1e-6": (2, 1e-6), "ms: 1e-4": (2, 1e-4)}
