@@ -4,6 +4,7 @@
     python tests/findings/changes.py --joint                    # the same, the shaft identified too (identify: [T2, Tc])
     python tests/findings/changes.py --drift                    # T2 drifting slowly instead (2-3 min)
     python tests/findings/changes.py --walk-inv-T2 1e-6         # a trial: another random walk of 1/T2
+    python tests/findings/changes.py --load steps               # a trial: T2 alone with the load's steps found
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
@@ -38,6 +39,7 @@ from __future__ import annotations
 import argparse
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +51,7 @@ from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, me
 from estimators.config import DEFAULT_Q, DEFAULT_Q_JOINT  # noqa: E402
 from estimators.two_mass_model import INV_T2  # noqa: E402
 from synthetic import T2N, T2_at, drive  # noqa: E402
-from calibration import coverage, judged_online  # noqa: E402
+from calibration import LOAD_MODELS, coverage, judged_online  # noqa: E402
 
 SEED = 9000
 DURATION, NOISE = 16.0, 1e-3
@@ -61,15 +63,33 @@ BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
 KINDS = {"MNEKF": MNEKF, "MMAE": MMAE, "IMM": IMM}
 
 
-def estimator_for(y: np.ndarray, kind: str, joint: bool = False, walk: float | None = None):
-    Q = None
-    if walk is not None:
-        Q = np.diag(DEFAULT_Q_JOINT if joint else DEFAULT_Q)
-        Q[INV_T2, INV_T2] = walk
-    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if joint else ("T2",), Q=Q)
-    if kind == "NEKF":
-        return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
-    return KINDS[kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
+@dataclass(frozen=True)
+class Trial:
+    """What is replayed: the estimator that detects (``kind``), whether it identifies the shaft
+    too, and for the findings' trials the random walk of 1/T2 (None: the default) and the
+    load's model as the scenario key ``filter.load`` names it."""
+
+    kind: str = "MNEKF"
+    joint: bool = False
+    walk: float | None = None
+    load: str = "auto"
+
+    def estimator(self, y: np.ndarray):
+        """The trial's estimator, R read off the measurement ``y``, ``changes: detect``."""
+        Q = None
+        if self.walk is not None:
+            Q = np.diag(DEFAULT_Q_JOINT if self.joint else DEFAULT_Q)
+            Q[INV_T2, INV_T2] = self.walk
+        config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if self.joint else ("T2",),
+                              Q=Q, load_steps=LOAD_MODELS[self.load])
+        if self.kind == "NEKF":
+            return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
+        return KINDS[self.kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
+
+    def title(self) -> str:
+        return (f"{self.kind}{', identify: [T2, Tc]' if self.joint else ''}"
+                f"{'' if self.walk is None else f', walk of 1/T2 {self.walk:g}'}"
+                f"{'' if self.load == 'auto' else f', filter.load: {self.load}'}")
 
 
 def drawn(i: int) -> tuple[float, float, float, str]:
@@ -80,7 +100,7 @@ def drawn(i: int) -> tuple[float, float, float, str]:
     return before, after, float(rng.uniform(5.0, 10.0)), ("state", "pi")[i % 2]
 
 
-def with_change(i: int, kind: str, joint: bool = False, walk: float | None = None) -> tuple:
+def with_change(i: int, trial: Trial) -> tuple:
     """Stepped online as ``cosim run`` steps it and judged at the end as it judges
     (``cosim.run.trust``): the factor, the change's time, the detections after it, the
     detections before it, T2's largest error from 2.5 s after it, whether the run trusts its
@@ -89,7 +109,7 @@ def with_change(i: int, kind: str, joint: bool = False, walk: float | None = Non
     followed (seen, not called: ``run.json["identification"]["followed"]``)."""
     before, after, at, controller = drawn(i)
     d, y = drive(before * T2N, DURATION, NOISE, SEED + i, controller, "reversals", change=(at, after * T2N))
-    estimator = estimator_for(y, kind, joint, walk)
+    estimator = trial.estimator(y)
     online = judged_online(estimator, d.time, d.me, y)
     time, name = d.time, estimator.name
     T2 = online.recorded[:, online.column[f"{name}.T2"]]
@@ -107,7 +127,7 @@ def with_change(i: int, kind: str, joint: bool = False, walk: float | None = Non
 DRIFT_START, DRIFT_BINS = 4.0, ((0.5, 0.8), (0.8, 1.25), (1.25, 2.0))
 
 
-def with_drift(i: int, kind: str, joint: bool = False, walk: float | None = None) -> tuple:
+def with_drift(i: int, trial: Trial) -> tuple:
     """Run ``i`` of the drifts, stepped and judged as ``cosim run`` does: T2 (0.7-5 T2N) moves
     linearly from 4 s by a factor drawn log-uniformly from x0.5-x2 over 4-8 s (a load that
     drifts: a winder's roll, a conveyor filling), reversals every 1.5 s, the state controller
@@ -121,7 +141,7 @@ def with_drift(i: int, kind: str, joint: bool = False, walk: float | None = None
     seconds = float(rng.uniform(4.0, 8.0))
     change = (DRIFT_START, after * T2N, seconds)
     d, y = drive(before * T2N, DURATION, NOISE, SEED + 20_000 + i, ("state", "pi")[i % 2], "reversals", change=change)
-    estimator = estimator_for(y, kind, joint, walk)
+    estimator = trial.estimator(y)
     online = judged_online(estimator, d.time, d.me, y)
     name = estimator.name
     T2 = online.recorded[:, online.column[f"{name}.T2"]]
@@ -136,11 +156,11 @@ def with_drift(i: int, kind: str, joint: bool = False, walk: float | None = None
             not online.verdict.warnings, inside)
 
 
-def drift_table(runs: int, kind: str, joint: bool, walk: float | None) -> None:
+def drift_table(runs: int, trial: Trial) -> None:
     """The table of ``--drift`` (see :func:`with_drift`)."""
     with ProcessPoolExecutor(2) as pool:
-        rows = list(pool.map(with_drift, range(runs), [kind] * runs, [joint] * runs, [walk] * runs))
-    print(f"{kind}{', identify: [T2, Tc]' if joint else ''}, T2 drifting linearly over 4-8 s from 4 s:")
+        rows = list(pool.map(with_drift, range(runs), [trial] * runs))
+    print(f"{trial.title()}, T2 drifting linearly over 4-8 s from 4 s:")
     print("| drift of T2 | runs | worst error during the drift | median of the worst | "
           "worst error from 1 s after its end | within 5 % there | runs with a change detected / followed "
           "| trusted at the end | band holds |")
@@ -154,13 +174,13 @@ def drift_table(runs: int, kind: str, joint: bool, walk: float | None) -> None:
               f"{len(trusted)} | {sum(r[6] for r in trusted)} |")
 
 
-def without_change(i: int, kind: str, joint: bool = False, walk: float | None = None) -> tuple[int, int]:
+def without_change(i: int, trial: Trial) -> tuple[int, int]:
     """Run ``i`` without a change, stepped and judged as ``cosim run`` does: its detections and
     the small changes it reports as followed."""
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
-    estimator = estimator_for(y, kind, joint, walk)
+    estimator = trial.estimator(y)
     online = judged_online(estimator, d.time, d.me, y)
     flags = online.recorded[:, online.column[f"{estimator.name}.change"]]
     return int(np.count_nonzero(flags > 0)), len(online.verdict.followed.get(estimator.name, []))
@@ -174,16 +194,19 @@ def main() -> None:
     parser.add_argument("--joint", action="store_true", help="identify the shaft too (identify: [T2, Tc])")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="the filters' random walk of 1/T2 (Q, per sample) instead of the default")
+    parser.add_argument("--load", choices=tuple(LOAD_MODELS), default="auto",
+                        help="the load's model (the scenario key filter.load) instead of the default")
     parser.add_argument("--drift", action="store_true", help="T2 drifting slowly instead of jumping")
     args = parser.parse_args()
+    trial = Trial(args.kind, args.joint, args.walk_inv_T2, args.load)
     if args.drift:
-        drift_table(args.runs, args.kind, args.joint, args.walk_inv_T2)
+        drift_table(args.runs, trial)
         return
-    kinds, joint, walk = [args.kind] * args.runs, [args.joint] * args.runs, [args.walk_inv_T2] * args.runs
+    trials = [trial] * args.runs
     with ProcessPoolExecutor(2) as pool:
-        changed = list(pool.map(with_change, range(args.runs), kinds, joint, walk))
-        alarms = list(pool.map(without_change, range(args.runs), kinds, joint, walk))
-    print(f"{args.kind}{', identify: [T2, Tc]' if args.joint else ''}:")
+        changed = list(pool.map(with_change, range(args.runs), trials))
+        alarms = list(pool.map(without_change, range(args.runs), trials))
+    print(f"{trial.title()}:")
     print("| change of T2 | runs | worst error, 0.7 s to the change | detected | delay median / largest "
           "| followed, not called | reported within 2.5 s "
           "| worst error from 2.5 s after | within 5 % there | trusted at the end | band holds |")

@@ -158,7 +158,7 @@ def first_convergence(i: int) -> tuple[float, float, float, float, float]:
     before, after, at, controller = changes.drawn(i)
     d, y = drive(before * T2N, changes.DURATION, NOISE, changes.SEED + i, controller, "reversals",
                  change=(at, after * T2N))
-    error = np.abs(changes.estimator_for(y, "MNEKF").run(d.me, y).T2 / (before * T2N) - 1)
+    error = np.abs(changes.Trial().estimator(y).run(d.me, y).T2 / (before * T2N) - 1)
     k = int(np.argmax(np.where((d.time >= 0.7) & (d.time < at - 1e-9), error, -1.0)))
     return (before, float(error[k]), float(d.time[k]),
             *(float(bound(d, TC, False, *LOAD_MODELS[m], samples=k + 1)[k]) for m in ("a random walk of the load",
