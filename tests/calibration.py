@@ -17,13 +17,25 @@ import numpy as np
 
 from cosim.run.trust import Identification, band_std, identify
 from estimators import MNEKF, FilterConfig, measurement_noise_variance
+from estimators.config import DEFAULT_Q, DEFAULT_Q_JOINT
 from estimators.load_steps import LoadSteps
+from estimators.two_mass_model import INV_T2
 from synthetic import T2N, TC, drive
 
 DRIVES = (("state", "reversals"), ("pi", "staircase"))
 # the scenario key filter.load's values as FilterConfig.load_steps takes them
 LOAD_MODELS = {"auto": "default", "steps": LoadSteps(), "walk": None}
 INITIAL_T2 = (6.5, 2.0, 0.5)
+
+
+def walk_of_inv_T2(walk: float | None, joint: bool) -> list[float] | None:
+    """The default process noise's diagonal (T2 alone or, ``joint``, with the shaft) with
+    ``walk`` as the random walk of 1/T2, for the findings' trials; None: the defaults."""
+    if walk is None:
+        return None
+    Q = list(DEFAULT_Q_JOINT if joint else DEFAULT_Q)
+    Q[INV_T2] = walk
+    return Q
 
 
 def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None, load: str = "auto") -> np.ndarray:

@@ -30,9 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from calibration import DRIVES, coverage, study  # noqa: E402
-from estimators.config import DEFAULT_Q, DEFAULT_Q_JOINT  # noqa: E402
-from estimators.two_mass_model import INV_T2  # noqa: E402
+from calibration import DRIVES, coverage, study, walk_of_inv_T2  # noqa: E402
 
 SEED = 5000
 T2_RANGES = ((0.7, 1.5), (1.5, 3.0), (3.0, 5.0))  # true T2 in T2N
@@ -88,15 +86,6 @@ def main() -> None:
         print()
         print(f"Identifying T2 and Tc, the band of T2 scaled by the {worst[True]:.2f} its worst group needs holds "
               f"{100 * coverage(trusted[:, 0], worst[True] * trusted[:, 1]):.1f} % of the trusted runs.")
-
-
-def walk_of_inv_T2(walk: float | None, joint: bool) -> list[float] | None:
-    """The default process noise with ``walk`` as the random walk of 1/T2 (None: the defaults)."""
-    if walk is None:
-        return None
-    Q = list(DEFAULT_Q_JOINT if joint else DEFAULT_Q)
-    Q[INV_T2] = walk
-    return Q
 
 
 if __name__ == "__main__":

@@ -74,6 +74,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cosim.run import run_scenario  # noqa: E402
 from cosim.run.trust import UNCERTAIN  # noqa: E402
 from estimators import MNEKF, FilterConfig, fused_T2_std, measurement_noise_variance  # noqa: E402
+from calibration import walk_of_inv_T2  # noqa: E402
 from synthetic import T2N, TC, bench_log, drive  # noqa: E402
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "scenarios" / "identify_recording.yaml"
@@ -179,18 +180,6 @@ def joint_search() -> None:
 
 SEEDS = range(5, 25)
 SEED_TC_FACTORS = (0.6, 1.0, 1.6)
-
-
-def joint_Q(walk_inv_T2: float | None) -> list[float] | None:
-    """The joint filters' Q with ``walk_inv_T2`` for 1/T2, or None: the defaults."""
-    from estimators.config import DEFAULT_Q_JOINT
-    from estimators.two_mass_model import INV_T2
-
-    if walk_inv_T2 is None:
-        return None
-    Q = list(DEFAULT_Q_JOINT)
-    Q[INV_T2] = walk_inv_T2
-    return Q
 
 
 def joint_seed_run(args) -> tuple[float, float, float, float]:
@@ -332,8 +321,8 @@ if __name__ == "__main__":
     if args.joint_search:
         joint_search()
     elif args.joint_seeds:
-        joint_seeds(joint_Q(args.walk_inv_T2))
+        joint_seeds(walk_of_inv_T2(args.walk_inv_T2, joint=True))
     elif args.joint_gentle:
-        joint_gentle(joint_Q(args.walk_inv_T2))
+        joint_gentle(walk_of_inv_T2(args.walk_inv_T2, joint=True))
     else:
         main()
