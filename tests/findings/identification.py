@@ -149,6 +149,11 @@ JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-6": (4,
                 "ms: 1e-6": (2, 1e-6), "ms: 1e-4": (2, 1e-4)}
 
 
+def Q_setting(Q) -> list[str]:
+    """The template's ``--set`` of the filters' Q (its diagonal ``Q``; None: the defaults, nothing set)."""
+    return [] if Q is None else [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]"]
+
+
 def joint_search_cell(args) -> tuple[float, float]:
     change, (controller, profile, T2_factor, Tc_factor) = args
     columns, _ = template_run(controller, profile, T2_factor, Tc_factor, [JOINT, *change])
@@ -172,8 +177,7 @@ def joint_search() -> None:
             Q = list(DEFAULT_Q_JOINT)
             if change is not None:
                 Q[change[0]] = change[1]
-            setting = [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]"]
-            worst = np.array(list(pool.map(joint_search_cell, [(setting, c) for c in cells])))
+            worst = np.array(list(pool.map(joint_search_cell, [(Q_setting(Q), c) for c in cells])))
             print(f"| {name} | {100 * worst[:, 0].max():.1f} % | {int(np.sum(worst[:, 0] <= 0.02))} of {len(cells)} | "
                   f"{100 * worst[:, 1].max():.1f} % |")
 
@@ -187,8 +191,7 @@ def joint_seed_run(args) -> tuple[float, float, float, float]:
     joint replay; ``args`` the drive, T2 and Tc factors, the noise seed and Q (None: the
     defaults)."""
     controller, profile, T2_factor, Tc_factor, seed, Q = args
-    setting = [] if Q is None else [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]"]
-    columns, identification = template_run(controller, profile, T2_factor, Tc_factor, [JOINT, *setting], seed)
+    columns, identification = template_run(controller, profile, T2_factor, Tc_factor, [JOINT, *Q_setting(Q)], seed)
     estimate = identification["T2"]["MNEKF"]
     return (worst_from_4s(columns, T2_factor, Tc_factor)[0], estimate["T2"] / (T2_factor * T2N) - 1,
             2 * estimate["T2_std"] / estimate["T2"], float(identification["trusted"]))

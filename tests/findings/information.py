@@ -3,7 +3,7 @@
     python tests/findings/information.py                       # the documentation's table (about 1 min)
     python tests/findings/information.py --first-convergence   # the change runs before their change (about 2 min)
 
-The question it answers: is the joint identification's error from 4 s (up to 1.8 % with the
+The question it answers: is the joint identification's error from 4 s (up to 1.2 % with the
 load's steps found, 4.3 % with the load a random walk; the aim is 2 %) what the data allow, or
 what the filters' model of them allows? For each of the
 recordings of the joint identification's table (``identification.py``: the two brisk drives,
