@@ -221,10 +221,8 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         bank.update(y[0] if runs == 1 else np.repeat(y, n))
         steps = bank.load_steps
         if detector is not None and steps is not None and steps.found.any():
-            # a load step the filters just found leaves in the innovations that the change
-            # test's hypotheses hold what no jump of 1/T2 explains: they start again
             for r in np.flatnonzero(steps.found.reshape(runs, n).any(axis=1)):
-                detector.clear(r)
+                detector.load_step_found(r)
         weights = self._weigh(state, y)
         states = self.config.states
         members = bank.x.reshape(runs, n, states).copy()  # the prediction may work in place (native bank)

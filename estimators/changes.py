@@ -99,6 +99,22 @@ changes by x0.4-x0.6 ended 7-23 % off, the first estimate of the jump being poor
 0.4 s the worst is 5.6 % from 2.5 s after the change, and allowing three corrections changes
 nothing on the findings' runs.)
 
+**A load step found is no reason to start again** (``filter.load: steps``,
+:mod:`estimators.load_steps`): a step the filters find re-opens their covariance along its
+signature, they absorb it within a few samples, and the change test's hypotheses keep what
+they hold; those that span the step may still detect a change but no longer re-open for a
+small one, whose jump of ``1/T2`` the step's leftover in the innovations mimics. Started
+again at every found step (the first design), they lost a change of T2 that came within
+about 0.5 s of a load step, or whose own first samples the load-step test took for steps;
+the detection then came from a later hypothesis fed by a step's innovations and its
+correction sent ``1/T2`` towards its bound. Kept and allowed to re-open, they re-opened on
+constant-T2 recordings a second after a load step (the joint identification table's stiff
+shafts at 1 T2N, T2 then up to 3.9 % off). Measured over the findings' 240 changes
+(``tests/findings/changes.py --load steps``, T2 alone): 235 within 5 % from 2.5 s after the
+change (209 started again; 239 with the load's random walk, the templates' default), 223
+trusted, all inside their band, no false alarm on the 240 without a change; identifying the
+shaft too (``--joint``) 211 (197), the median delays 0.29-0.55 s (0.70-1.04 s).
+
 The innovation test (:mod:`estimators.consistency`) leaves out the span from a change's onset
 to ``SETTLED`` (1 s) after its detection: corrected, not restarted, the filters fit before it
 and after it, and a model that does not fit shows outside such spans (a misfit taken for
@@ -242,12 +258,19 @@ class ChangeDetector:
         self.J = np.zeros((runs, self.m, n, 3))  # J_tt, J_tm, J_mm
         self.start = np.full((runs, self.m), -1)  # each hypothesis' onset, -1 none
         self.start_T2 = np.zeros((runs, self.m))  # the fused T2 at it
+        self.stepped = np.zeros((runs, self.m), dtype=bool)  # a load step found since the onset: no re-opening
         self.T2_last = np.zeros(runs)
         self.T2_before = np.zeros(runs)  # at the onset of each run's last detected change or re-opening
         self.last = np.full(runs, -1)  # the sample of each run's last detection, -1 none
         self.chain = np.zeros(runs, dtype=int)  # detections in a row, each within `confirm` of the one before
         self.stopped = np.zeros(runs, dtype=bool)  # a chain grew longer than `repeats`: a misfit
         self.seen = np.full(runs, -1)  # since when a small change is seen at every sample, -1 none
+
+    def load_step_found(self, run: int) -> None:
+        """A member of run ``run`` found a load step: the hypotheses followed now hold its
+        innovations, which a small jump of ``1/T2`` would explain as well; they may still detect
+        a change, no longer re-open for a small one (the module docstring)."""
+        self.stepped[run, self.start[run] >= 0] = True
 
     def clear(self, run: int) -> None:
         """An announced reset of the run (or a correction): every hypothesis starts again."""
@@ -313,6 +336,7 @@ class ChangeDetector:
         self.a[armed, j] = 0.0
         self.J[armed, j] = 0.0
         self.start[armed, j] = sample
+        self.stepped[armed, j] = False
         self.start_T2[armed, j] = self.T2_last[armed]
 
     def _jumps(self, r: int, j: int) -> tuple:
@@ -326,7 +350,7 @@ class ChangeDetector:
     def _small(self, r: int, j: int, sample: int, x: np.ndarray) -> bool:
         """Whether hypothesis ``j`` of run ``r`` is old enough and its every jump of ``1/T2``
         small enough to re-open for (a large change is for the test to call)."""
-        if sample - self.start[r, j] < self.reopen_after:
+        if sample - self.start[r, j] < self.reopen_after or self.stepped[r, j]:
             return False
         step = self.D[r, j, :, 0, INV_T2] * self._jumps(r, j)[0]
         return not np.any(np.abs(step) > self.settings.reopen_within * x[r, :, INV_T2])
@@ -425,6 +449,10 @@ class SingleFilterDetector:
     def clear(self) -> None:
         """Every hypothesis starts again (:meth:`ChangeDetector.clear`)."""
         self._detector.clear(0)
+
+    def load_step_found(self) -> None:
+        """:meth:`ChangeDetector.load_step_found`."""
+        self._detector.load_step_found(0)
 
 
 class ChangeRecord:

@@ -132,7 +132,7 @@ class FilterConfig:
         on gentle profiles (42) with their largest error 1.38 of the band (1.80). The walk
         of 1/T2 then went to 1e-7, as with T2 alone: the calibration study's band holds
         96.0 % of T2 and 94.4 % of Tc (99.6 % and 97.3 % with 1e-6: T2's band was 8x its
-        RMS error), 323 of the 360 seeded runs stay within 2 % from 4 s and 10 of the 334
+        RMS error), 326 of the 360 seeded runs stay within 2 % from 4 s and 9 of the 335
         trusted end outside their band, about the 5 % a calibrated band leaves (1 of 342),
         the gentle profiles' largest error 1.43 of the band. psi starts from the assumed Tc
         with a standard deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so

@@ -176,7 +176,7 @@ class NEKF(ChangeRecord, Reporting):
         innovation = self.update(y)
         if self._load_steps is not None and self._load_steps.found[0]:
             if detector is not None:
-                detector.clear()  # as the MNEKF's (MultipleModelEstimator._advance)
+                detector.load_step_found()  # as the MNEKF's (MultipleModelEstimator._advance)
             leave_out_step(self.innovation_monitor, self.sample, self.config.load_steps.window)
         self.innovation_monitor.add(innovation, self.innovation_variance)
         self._posterior_var, self._posterior_x = self.P[INV_T2, INV_T2], self.x[INV_T2]

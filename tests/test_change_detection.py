@@ -21,7 +21,7 @@ from cosim.run import run_scenario
 from cosim.run.trust import followed_changes
 from cosim.scenario import ScenarioError, load_scenario
 from estimators import IMM, MMAE, MNEKF, NEKF, REOPENED, STOPPED, Change, ChangeDetection, FilterConfig, chains
-from estimators import EstimatorConfigError, Reopening, measurement_noise_variance
+from estimators import EstimatorConfigError, LoadSteps, Reopening, measurement_noise_variance
 from estimators.native import available as native_available
 from numerics import assert_fmu_rounds_like_the_kernel
 from scenario_support import cosim, write
@@ -90,6 +90,29 @@ def test_an_unannounced_change_is_detected_and_T2_found_again(tmp_path, jump):
             if len(change["corrections"]) == 2 else "corrections" not in said[0])
 
 
+# a change shortly before one of the recording's load steps (every 2 s from 0.5 s), replayed
+# with the load's steps found (filter.load: steps): the load-step test finds the step while the
+# change test is still gathering the change's evidence
+NEAR_A_LOAD_STEP = {
+    "state x0.7 at 8 s, the load steps at 8.5 s": ("state", 2.3, 1.6, 8.0),
+    "PI x2 at 10.2 s, the load steps at 10.5 s": ("pi", 1.2, 2.4, 10.2),
+}
+
+
+@pytest.mark.parametrize("jump", NEAR_A_LOAD_STEP, ids=list(NEAR_A_LOAD_STEP))
+def test_a_change_just_before_a_load_step_is_detected_with_the_load_steps_found(tmp_path, jump):
+    controller, before, after, at = NEAR_A_LOAD_STEP[jump]
+    log = log_with_a_jump(tmp_path / "log.csv", controller, before, after, at)
+    result, identification = template_run(tmp_path, log, "estimators[0].filter.load=steps")
+    time, fused, truth = result.columns["time"], result.columns["MNEKF.T2"], result.columns["T2"]
+    error = np.abs(fused / truth - 1)
+    assert error[(time >= 0.7) & (time < at)].max() < 0.02
+    assert error[time >= at + 2.5].max() < 0.05
+    [change] = identification["changes"]["MNEKF"]
+    assert change["confirmed"] and all(at <= t <= at + 2.5 for t in change["corrections"])
+    assert identification["trusted"], identification["warnings"]
+
+
 @pytest.mark.parametrize("jump", SMALL_JUMPS, ids=list(SMALL_JUMPS))
 def test_a_small_change_is_followed_and_never_detected_early(tmp_path, jump):
     controller, before, after, at = SMALL_JUMPS[jump]
@@ -133,12 +156,14 @@ def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_m
     assert "MNEKF.change" not in result.columns and "changes" not in identification
 
 
-@pytest.mark.parametrize("jump, identify", [("state x0.4 at 8 s", ("T2",)), ("PI x2 at 8 s", ("T2",)),
-                                            ("state x0.7 at 7.4 s", ("T2", "Tc"))])
-def test_numpy_and_native_decide_the_same_samples(jump, identify):
-    controller, before, after, at = JUMPS[jump]
+@pytest.mark.parametrize("jump, identify, load_steps", [
+    ("state x0.4 at 8 s", ("T2",), "default"), ("PI x2 at 8 s", ("T2",), "default"),
+    ("state x0.7 at 7.4 s", ("T2", "Tc"), "default"),
+    ("PI x2 at 10.2 s, the load steps at 10.5 s", ("T2",), LoadSteps())])
+def test_numpy_and_native_decide_the_same_samples(jump, identify, load_steps):
+    controller, before, after, at = {**JUMPS, **NEAR_A_LOAD_STEP}[jump]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
-    config = FilterConfig(R=measurement_noise_variance(y), identify=identify)
+    config = FilterConfig(R=measurement_noise_variance(y), identify=identify, load_steps=load_steps)
     runs = {}
     for backend in ("numpy", "native"):
         estimator = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)

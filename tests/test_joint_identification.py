@@ -118,7 +118,7 @@ def test_the_template_with_identify_T2_Tc_finds_a_shaft_it_was_not_told(tmp_path
     time, columns = result.columns["time"], result.columns
     late = time >= 4.0
     # the aims: T2 within 2 % and Tc within 3 % from 4 s (the findings table: 1.2 % and
-    # 1.0 % at worst over its 42 recordings; over 20 noise seeds 323 of 360 runs keep T2 within
+    # 1.0 % at worst over its 42 recordings; over 20 noise seeds 326 of 360 runs keep T2 within
     # 2 %, so another seed's recording can miss it: --joint-seeds)
     assert np.abs(columns["MNEKF.T2"][late] / T2 - 1).max() < 0.02
     assert np.abs(columns["MNEKF.Tc"][late] / Tc - 1).max() < 0.03

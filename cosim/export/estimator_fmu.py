@@ -224,7 +224,8 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
             add(f"changes.{name}", "fixed", value, unit, text, 0.0, f"VR_CHANGES_{name.upper()}")
         m = c.samples(s.Ts)["hypotheses"]
         sizes += [("VR_DETECTOR_D", m * n * 2 * states), ("VR_DETECTOR_A", m * n * 2), ("VR_DETECTOR_J", m * n * 3),
-                  ("VR_DETECTOR_START", m), ("VR_DETECTOR_START_T2", m), ("VR_DETECTOR_T2_LAST", 1),
+                  ("VR_DETECTOR_START", m), ("VR_DETECTOR_START_T2", m), ("VR_DETECTOR_STEPPED", m),
+                  ("VR_DETECTOR_T2_LAST", 1),
                   ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_CHAIN", 1), ("VR_DETECTOR_DETECTED", 1),
                   ("VR_DETECTOR_STOPPED", 1),
                   ("VR_DETECTOR_T2_BEFORE", 1), ("VR_DETECTOR_SEEN", 1), ("VR_DETECTOR_SAMPLE", 1)]

@@ -496,7 +496,7 @@ static int small_change(const mnekf_filter *f, const mnekf_detection *d, const m
                         int h, long sample, const double *xr)
 {
     const int ns = f->states;
-    if ((double)sample - det->start[HYP(r, h)] < (double)d->reopen_after) return 0;
+    if ((double)sample - det->start[HYP(r, h)] < (double)d->reopen_after || det->stepped[HYP(r, h)] != 0.0) return 0;
     for (int i = 0; i < n; i++)
         if (fabs(jump_of_theta(det, ns, HYP(r, h) * n + i)) > d->reopen_within * xr[ns * i + INV_T2]) return 0;
     return 1;
@@ -562,6 +562,7 @@ static void begin(const mnekf_filter *f, const mnekf_detection *d, mnekf_detecto
     }
     det->start[HYP(r, h)] = (double)sample;
     det->start_T2[HYP(r, h)] = det->T2_last[r];
+    det->stepped[HYP(r, h)] = 0.0;
 }
 
 void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
@@ -686,12 +687,19 @@ void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_de
 void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
                               int runs, int n, int ns)
 {
+    (void)ns;
     for (int r = 0; r < runs; r++)
         for (int i = 0; i < n; i++)
             if (loads->found[n * r + i] != 0.0) {
-                mnekf_detect_clear(d, det, n, ns, r);
+                mnekf_detect_stepped(d, det, r);
                 break;
             }
+}
+
+void mnekf_detect_stepped(const mnekf_detection *d, const mnekf_detector *det, int run)
+{
+    for (int h = 0; h < d->hypotheses; h++)
+        if (det->start[HYP(run, h)] >= 0.0) det->stepped[HYP(run, h)] = 1.0;
 }
 
 int mnekf_online_step(mnekf_online *s, double u, double y)

@@ -122,6 +122,7 @@ typedef struct {
     double *a, *J;          /* runs * hypotheses * n * 2 and * 3 (J_tt, J_tm, J_mm) */
     double *start;          /* runs * hypotheses: each hypothesis' onset sample, -1 none (doubles: exact to 2^53) */
     double *start_T2;       /* runs * hypotheses: the fused T2 at it */
+    double *stepped;        /* runs * hypotheses: 1 where a load step was found since the onset (no re-opening) */
     double *T2_last;        /* runs: the fused T2 of the last sample */
     double *last;           /* runs: the sample of the last detection, -1 none */
     double *chain;          /* runs: detections in a row, each within `confirm` samples of the one before */
@@ -142,8 +143,11 @@ void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_de
                        const double *u, const mnekf_record *out);
 /* A run's announced reset (or a detection): every hypothesis starts again. */
 void mnekf_detect_clear(const mnekf_detection *d, const mnekf_detector *det, int n, int ns, int run);
-/* After a sample's update: the hypotheses of every run one of whose members found a load step
- * start again (they hold innovations no jump of 1/T2 explains; MultipleModelEstimator._advance). */
+/* A load step found in run `run`: its hypotheses followed now hold the step's innovations, which
+ * a small jump of 1/T2 would explain as well; they may still detect, no longer re-open. */
+void mnekf_detect_stepped(const mnekf_detection *d, const mnekf_detector *det, int run);
+/* After a sample's update: mnekf_detect_stepped for every run one of whose members found a load
+ * step (ChangeDetector.load_step_found). */
 void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
                               int runs, int n, int ns);
 

@@ -28,7 +28,7 @@ class Detector:
         self.settings.reopen_after, self.settings.reopen_hold = counts["reopen_after"], counts["reopen_hold"]
         self.arrays = {"D": np.zeros(runs * m * n * 2 * s), "a": np.zeros(runs * m * n * 2),
                        "J": np.zeros(runs * m * n * 3), "start": np.full(runs * m, -1.0),
-                       "start_T2": np.zeros(runs * m), "T2_last": np.zeros(runs),
+                       "start_T2": np.zeros(runs * m), "stepped": np.zeros(runs * m), "T2_last": np.zeros(runs),
                        "last": np.full(runs, -1.0), "chain": np.zeros(runs), "detected": np.zeros(runs),
                        "stopped": np.zeros(runs), "T2_before": np.zeros(runs), "seen": np.full(runs, -1.0)}
         self.detected = self.arrays["detected"]
@@ -68,6 +68,9 @@ class NativeSingleDetector:
 
     def clear(self) -> None:
         lib.mnekf_detect_clear(self.detector.settings, self.detector.struct, 1, self.states, 0)
+
+    def load_step_found(self) -> None:
+        lib.mnekf_detect_stepped(self.detector.settings, self.detector.struct, 0)
 
 
 class NativeMNEKF:

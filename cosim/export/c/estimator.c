@@ -93,6 +93,7 @@ static void detection_settings(const double *r, mnekf_detection *d, mnekf_detect
     det->J = r + VR_DETECTOR_J;
     det->start = r + VR_DETECTOR_START;
     det->start_T2 = r + VR_DETECTOR_START_T2;
+    det->stepped = r + VR_DETECTOR_STEPPED;
     det->T2_last = r + VR_DETECTOR_T2_LAST;
     det->last = r + VR_DETECTOR_LAST;
     det->chain = r + VR_DETECTOR_CHAIN;
