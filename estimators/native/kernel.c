@@ -685,9 +685,8 @@ void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_de
 }
 
 void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
-                              int runs, int n, int ns)
+                              int runs, int n)
 {
-    (void)ns;
     for (int r = 0; r < runs; r++)
         for (int i = 0; i < n; i++)
             if (loads->found[n * r + i] != 0.0) {
@@ -716,7 +715,7 @@ int mnekf_online_step(mnekf_online *s, double u, double y)
                                   s->x0, reset, &u, &y, &s->record, s->loads, &s->failed);
     if (status != MNEKF_OK) return status;
     if (s->detection) {
-        if (s->loads) mnekf_detect_after_steps(s->detection, s->detector, s->loads, 1, s->n, s->filter->states);
+        if (s->loads) mnekf_detect_after_steps(s->detection, s->detector, s->loads, 1, s->n);
         mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
     }
     s->sample++;
@@ -785,7 +784,7 @@ int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int 
                              y + k * runs, &at, loads, failed);
         if (*status != MNEKF_OK) return k;
         if (d) {
-            if (loads) mnekf_detect_after_steps(d, det, loads, runs, n, ns);
+            if (loads) mnekf_detect_after_steps(d, det, loads, runs, n);
             mnekf_detect_keep(f, d, det, runs, n, u + k * runs, &at);
         }
         at.x += ns * runs;

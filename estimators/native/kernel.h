@@ -149,7 +149,7 @@ void mnekf_detect_stepped(const mnekf_detection *d, const mnekf_detector *det, i
 /* After a sample's update: mnekf_detect_stepped for every run one of whose members found a load
  * step (ChangeDetector.load_step_found). */
 void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
-                              int runs, int n, int ns);
+                              int runs, int n);
 
 /* N samples: u, y (N, runs); resets: n_resets samples (ascending) with masks (n_resets, n)
  * applied to every run; out holds the first sample's record, advanced by one sample per

@@ -291,7 +291,7 @@ static int model_step(double *r, double time, char *message, size_t size)
     r[VR_LOADS_SAMPLE] = (double)loads->sample;
 #endif
 #ifdef CHANGE_DETECTION
-    if (loads) mnekf_detect_after_steps(&d, &det, loads, 1, N, N_X);
+    if (loads) mnekf_detect_after_steps(&d, &det, loads, 1, N);
     mnekf_detect_keep(&f, &d, &det, 1, N, &u, &record);
     if (r[VR_DETECTOR_DETECTED] > 0.0) {
         r[VR_CHANGE_ONSET] = (double)(sample + 1 - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];
