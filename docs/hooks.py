@@ -2,7 +2,9 @@
 
 - ``reference/scenario-keys.md``: every key of a scenario file, from the pydantic schema
   (``cosim/scenario/schema.py``, each field's attribute docstring is its description);
-- ``reference/cli.md``: every ``cosim`` command's help, from the argparse parser.
+- ``reference/cli.md``: every ``cosim`` command's help, from the argparse parser;
+- on ``estimators.md``, the marker ``<!-- constants -->``: every module's table of constants with
+  their provenance (``estimators.provenance``), from the modules that run them.
 """
 
 from __future__ import annotations
@@ -16,6 +18,34 @@ from pathlib import Path
 from mkdocs.structure.files import File
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+CONSTANT_MODULES = {
+    "estimators.config": "The filters' defaults (`FilterConfig`)",
+    "estimators.mnekf": "The MNEKF's second layer (`SecondLayer`)",
+    "estimators.changes": "The change test (`ChangeDetection`)",
+    "estimators.load_steps": "The load-step test (`LoadSteps`)",
+    "estimators.consistency": "The innovation test",
+    "cosim.run.trust": "The end-of-run trust checks",
+}
+
+
+def constants_tables() -> str:
+    import importlib
+
+    from estimators.provenance import markdown
+
+    parts = []
+    for module, title in CONSTANT_MODULES.items():
+        parts += [f"### {title}", "", f"`{module}.CONSTANTS`:", "", markdown(importlib.import_module(module).CONSTANTS),
+                  ""]
+    return "\n".join(parts)
+
+
+def on_page_markdown(markdown, page, config, files):
+    if page.file.src_path == "estimators.md":
+        return markdown.replace("<!-- constants -->", constants_tables())
+    return markdown
 
 
 def on_files(files, config):

@@ -29,14 +29,16 @@ import numpy as np
 
 from .config import FilterConfig
 from .errors import FilterDivergedError
-from .load_steps import LoadStepTest
 from .two_mass_model import INV_T2, ML, PSI, W1
 
 
 class FilterBank:
     """``n`` NEKFs with shared settings, states ``(n, s)``, covariances ``(n, s, s)``.
 
-    ``names`` label the filters in divergence errors (default ``NEKF1`` ... ``NEKFn``).
+    ``names`` label the filters in divergence errors (default ``NEKF1`` ... ``NEKFn``). After
+    :meth:`update` the bank holds each filter's ``innovation``, its variance ``innovation_variance``
+    and the gain ``K`` ``(n, s)``; after :meth:`predict` the Jacobians ``F`` ``(n, s, s)`` it used
+    (what the GLR tests propagate their signatures with).
     """
 
     def __init__(self, config: FilterConfig, initial_states: np.ndarray, names: list[str] | None = None):
@@ -64,9 +66,12 @@ class FilterBank:
         self._psi_bounds = config.psi_bounds if config.joint else None
         self.innovation = np.zeros(self.n)
         self.innovation_variance = np.ones(self.n)
-        self.load_steps = (None if config.load_steps is None else
-                           LoadStepTest(config.load_steps, self.n, config.states, config.P0, config.joint))
-        self._sample = 0
+        self.K = np.zeros((self.n, config.states))
+        self.F = np.zeros((self.n, config.states, config.states))
+
+    def prior_innovation(self, y) -> tuple[np.ndarray, np.ndarray]:
+        """``(y - w1(k|k-1), C P C^T + R)`` of every filter before its update."""
+        return y - self.x[:, W1], self.P[:, W1, W1] + self._R
 
     def update(self, y) -> None:
         """Measurement update with ``y`` (scalar, or one value per filter).
@@ -89,31 +94,27 @@ class FilterBank:
         P *= 0.5
         self.P = P
         self._clip()
-        if self.load_steps is not None:
-            self.load_steps.update(self._sample, innovation, S, K, P)
         self.innovation = innovation
         self.innovation_variance = S
+        self.K = K
 
-    def predict(self, u) -> None:
-        """Propagate every filter over one Ts with the input ``u`` held (Eq. 8-10); with the
-        load-step test, each filter's random walk of the load is its own (:mod:`estimators.load_steps`)."""
-        steps = self.load_steps
-        if steps is not None:
-            steps.arm(self.P)
+    def predict(self, u, q_load: np.ndarray | None = None) -> None:
+        """Propagate every filter over one Ts with the input ``u`` held (Eq. 8-10); ``q_load``
+        (one per filter) in place of ``Q[mL, mL]`` where the load-step test set each filter's
+        random walk of the load (:mod:`estimators.load_steps`)."""
         self.x, F = self.model.transition(self.x, u, self._F)
         P = F @ self.P @ F.transpose(0, 2, 1)
         P += P.transpose(0, 2, 1)
         P *= 0.5
-        if steps is None:
+        if q_load is None:
             P += self._Q
         else:
             Q = np.broadcast_to(self._Q, P.shape).copy()
-            Q[:, ML, ML] = steps.walk(self._Q[ML, ML])
+            Q[:, ML, ML] = q_load
             P += Q
-            steps.predict(self._sample, F)
         self.P = P
+        self.F = F
         self._clip()
-        self._sample += 1
 
     def _clip(self) -> None:
         theta = self.x[:, INV_T2]
@@ -130,8 +131,6 @@ class FilterBank:
         indices = np.asarray(indices, dtype=int)
         self.x[indices, INV_T2:] = self.initial_states[indices, INV_T2:]
         self.P[indices] = self.config.P0
-        if self.load_steps is not None:
-            self.load_steps.reset(indices)
 
     def check(self, sample: int) -> None:
         """Raise :class:`FilterDivergedError` for the first filter whose state or covariance

@@ -1,10 +1,20 @@
-"""The shared machinery of the multiple-model estimators (MNEKF, MMAE, IMM).
+"""The shared machinery of every estimator (NEKF, MNEKF, MMAE, IMM): one sample's sequence.
 
-Each of them is a :class:`~estimators.bank.FilterBank` (the first layer) plus a rule
-that turns the members' errors into weights (the second layer). Online use calls
-:meth:`step` once per sample; :meth:`run` replays whole arrays, optionally batched over
-``R`` runs at once (``R * n`` filters advanced together), without touching the online
-state.
+Each of them is a :class:`~estimators.bank.FilterBank` (the first layer; a single NEKF is a
+bank of one) plus a rule that turns the members' errors into weights (the second layer).
+Online use calls :meth:`step` once per sample; :meth:`run` replays whole arrays, optionally
+batched over ``R`` runs at once (``R * n`` filters advanced together), without touching the
+online state. Per sample ``k`` (:meth:`MultipleModelEstimator._advance`, the numpy reference of
+the kernel's ``mnekf_sample``):
+
+1. the resets due (members back to their initial 1/T2 and P0);
+2. the change test on the members' prior (:mod:`estimators.changes`), which may correct them;
+3. the measurement update with ``y = w1(k)`` (:meth:`~estimators.bank.FilterBank.update`), the
+   change test's signatures through it, the load-step test (:mod:`estimators.load_steps`),
+   which may correct a filter and hands the step to the change test as a nuisance;
+4. the second layer's weights and the fused estimate (Eq. 11-14), recorded;
+5. the prediction with ``u = me(k)`` and the load-step test's walk of the load, both tests'
+   signatures through it, the check of every filter.
 """
 
 from __future__ import annotations
@@ -19,11 +29,11 @@ from .changes import ChangeDetection, ChangeDetector, ChangeRecord
 from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
-from .load_steps import leave_out_step
+from .load_steps import LoadStepTest, leave_out_step
 from .native import resolve_backend
 from .reporting import Reporting, shaft_std
 from .results import ESTIMATE_PARTS, Estimate, Trajectory
-from .two_mass_model import INV_T2, PSI
+from .two_mass_model import INV_T2, ML, PSI
 
 
 def sample_at(time: float, Ts: float) -> int:
@@ -45,20 +55,22 @@ class Reset:
 
 @dataclass
 class RunState:
-    """What the hooks of a multiple-model estimator work on during one (batched) run: the
-    bank of ``runs * n`` filters, each run's second-layer scores, and whatever a subclass
-    keeps between samples (``extra``, e.g. the IMM's mixing)."""
+    """What the hooks of an estimator work on during one (batched) run: the bank of
+    ``runs * n`` filters, each run's second-layer scores, whatever a subclass keeps between
+    samples (``extra``, e.g. the IMM's mixing), and the tests."""
 
     bank: FilterBank
     runs: int
     scores: np.ndarray  # (runs, n)
     extra: dict = field(default_factory=dict)
     detector: ChangeDetector | None = None
+    loads: LoadStepTest | None = None
 
 
 class MultipleModelEstimator(ChangeRecord, Reporting):
     """Base class: a bank of ``n`` NEKFs differing in their initial ``1/T2`` (and, with the
-    shaft identified, their initial ``Tc``: ``initial_Tc``, one per member).
+    shaft identified, their initial ``Tc``: ``initial_Tc``, one per member); a single NEKF is
+    the bank of one with weight 1.
 
     Subclasses define :meth:`_initial_scores` and :meth:`_weigh` (and may override
     :meth:`_before_predict`), and may step wholly in the native kernel
@@ -102,6 +114,12 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
     @property
     def member_names(self) -> list[str]:
         return [f"{self.name}.NEKF{i + 1}" for i in range(self.n)]
+
+    def filter_names(self, runs: int) -> list[str]:
+        """The filters' names in divergence errors, for a replay of ``runs`` runs."""
+        if runs == 1:
+            return self.member_names
+        return [f"{self.name}[run {r}].NEKF{i + 1}" for r in range(runs) for i in range(self.n)]
 
     @property
     def member_labels(self) -> list[str]:
@@ -148,6 +166,26 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
     def information_left(self) -> np.ndarray:
         return self._posterior()[1][:, INV_T2] / self.config.P0[INV_T2, INV_T2]
 
+    @property
+    def change_statistic(self) -> float:
+        """The change test's statistic at the last online sample: over the hypotheses old enough to
+        detect, the largest of the members' smallest ``lambda`` (:mod:`estimators.changes`); 0
+        without the test or while it is not armed."""
+        if self.change_detection is None or self.samples_done == 0:
+            return 0.0
+        if self._native is not None:
+            return float(self._native.state["detector"]["level"][0])
+        return float(self._online.detector.level[0])
+
+    def load_step_state(self) -> dict[str, np.ndarray] | None:
+        """The online load-step test's state after the last sample (copies of the arrays of
+        ``mnekf_loads``, :mod:`estimators.layout`: ``found``, ``armed``, ``fitted`` ... one row per
+        member), or None without the test (:mod:`estimators.load_steps`)."""
+        if self.config.load_steps is None:
+            return None
+        arrays = self._native.state["loads"] if self._native is not None else self._online.loads.arrays
+        return {name: array.copy() for name, array in arrays.items()}
+
     def innovation_test(self):
         if self._native is not None:
             self._native.sync_monitor()
@@ -188,49 +226,58 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
 
     @property
     def samples_done(self) -> int:
-        return self._native.online.sample if self._native is not None else self._sample
+        return self._native.sample if self._native is not None else self._sample
 
     def _start(self, runs: int) -> RunState:
-        if runs == 1:
-            names = self.member_names
-        else:
-            names = [f"{self.name}[run {r}].NEKF{i + 1}" for r in range(runs) for i in range(self.n)]
         if self.backend == "native":
             from .native.bank import NativeFilterBank as Bank
         else:
             Bank = FilterBank
-        bank = Bank(self.config, np.tile(self.initial_states, (runs, 1)), names)
-        detector = None if self.change_detection is None else ChangeDetector(self.change_detection, self.config,
-                                                                             self.n, runs)
-        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs), detector=detector)
+        config = self.config
+        bank = Bank(config, np.tile(self.initial_states, (runs, 1)), self.filter_names(runs))
+        detecting = self.change_detection is not None
+        detector = ChangeDetector(self.change_detection, config, self.n, runs) if detecting else None
+        loads = (None if config.load_steps is None else
+                 LoadStepTest(config.load_steps, runs * self.n, config, detecting))
+        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs), detector=detector, loads=loads)
 
     def _advance(self, state: RunState, sample: int, u: np.ndarray, y: np.ndarray):
-        bank, runs, n = state.bank, state.runs, self.n
+        """One sample of every run (the module docstring): returns the record of the sample's
+        estimates and the change test's decisions (None without it)."""
+        bank, runs, n, config = state.bank, state.runs, self.n, self.config
+        detector, loads = state.detector, state.loads
+        measured = y[0] if runs == 1 else np.repeat(y, n)
         due = self.resets.get(sample)
         if due is not None:
-            bank.reset((np.arange(runs)[:, None] * n + due[None, :]).reshape(-1))
-        detector, s = state.detector, self.config.states
-        if detector is not None:
-            if due is not None:
+            reset = (np.arange(runs)[:, None] * n + due[None, :]).reshape(-1)
+            bank.reset(reset)
+            if loads is not None:
+                loads.reset(reset)
+            if detector is not None:
                 for r in range(runs):
                     detector.clear(r)
-            P = bank.P.reshape(runs, n, s, s)
-            x = bank.x.reshape(runs, n, s)
-            detected = detector.before_update(sample, x, P, y)
-            bank.P = P.reshape(runs * n, s, s)  # a view of it already, unless the bank's P was not contiguous
-        bank.update(y[0] if runs == 1 else np.repeat(y, n))
-        steps = bank.load_steps
-        if detector is not None and steps is not None and steps.found.any():
-            for r in np.flatnonzero(steps.found.reshape(runs, n).any(axis=1)):
-                detector.load_step_found(r)
+        detected = None
+        if detector is not None:
+            eps, S = bank.prior_innovation(measured)
+            detected = detector.before_update(sample, eps, S, bank.x, bank.P)
+            if loads is not None:  # a corrected state: what the load hypotheses summed no longer holds
+                for r in np.flatnonzero(detected > 0):
+                    loads.clear(slice(r * n, (r + 1) * n))
+        bank.update(measured)
+        if detector is not None:
+            detector.through_update(bank.K)
+        if loads is not None:
+            found = None if detector is None else (lambda f: detector.load_step_found(f, loads, sample))
+            loads.after_update(sample, bank.innovation, bank.innovation_variance, bank.K, bank.x, bank.P,
+                               config.clip, found)
         weights = self._weigh(state, y)
-        states = self.config.states
+        states = config.states
         members = bank.x.reshape(runs, n, states).copy()  # the prediction may work in place (native bank)
         fused = (weights[:, None, :] @ members)[:, 0, :]
         T2 = (weights / members[..., INV_T2]).sum(axis=1)  # Eq. (14) applied to T2
         fused[:, INV_T2] = 1.0 / T2  # so that the fused state is [w1, w2, ms, mL, 1/T2_M]
-        if self.config.joint:  # and psi of the fused Tc, Eq. (14) applied to Tc
-            inv_T1 = 1.0 / self.config.T1
+        if config.joint:  # and psi of the fused Tc, Eq. (14) applied to Tc
+            inv_T1 = 1.0 / config.T1
             Tc = (weights * ((inv_T1 + members[..., INV_T2]) / members[..., PSI])).sum(axis=1)
             fused[:, PSI] = (inv_T1 + fused[:, INV_T2]) / Tc
         record = (
@@ -243,12 +290,14 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             bank.innovation.reshape(runs, n),
         )
         self._before_predict(state, weights)
-        bank.predict(u[0] if runs == 1 else np.repeat(u, n))
-        bank.check(sample)
+        walk = None if loads is None else loads.walk(bank.P, config.Q[ML, ML])
+        bank.predict(u[0] if runs == 1 else np.repeat(u, n), walk)
+        if loads is not None:
+            loads.through_prediction(sample, bank.F, bank.x)
         if detector is not None:
-            detector.after_sample(u, members, T2)
-            return record, detected
-        return record, None
+            detector.through_prediction(bank.F, T2)
+        bank.check(sample)
+        return record, detected
 
     def step(self, u: float, y: float) -> Estimate:
         """Process one sample: measurement ``y = w1(k)``, then input ``u = me(k)`` held to k+1.
@@ -261,7 +310,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         record, detected = self._advance(state, self._sample, np.array([u], float), np.array([y], float))
         if detected is not None and detected[0]:
             self._detected(self._sample, int(detected[0]), float(state.detector.T2_before[0]))
-        if state.bank.load_steps is not None and state.bank.load_steps.found.any():
+        if state.loads is not None and state.loads.found.any():
             leave_out_step(self.innovation_monitor, self._sample, self.config.load_steps.window)
         self.innovation_monitor.add(state.bank.innovation, state.bank.innovation_variance)
         self._sample += 1
@@ -277,7 +326,10 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         if self._native is not None:
             self._native.reset(np.array(filters, dtype=int) - 1)
         else:
-            self._online.bank.reset(np.array(filters, dtype=int) - 1)
+            indices = np.array(filters, dtype=int) - 1
+            self._online.bank.reset(indices)
+            if self._online.loads is not None:
+                self._online.loads.reset(indices)
             if self._online.detector is not None:
                 self._online.detector.clear(0)
         self.innovation_monitor.restart()
@@ -328,8 +380,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         if done < N:
             from .native.binding import REASONS
 
-            run, member = divmod(failed, self.n)
-            name = self.member_names[member] if runs == 1 else f"{self.name}[run {run}].NEKF{member + 1}"
+            name = self.filter_names(runs)[failed]
             error = FilterDivergedError(name, done, done * self.config.Ts, REASONS[status])
             error.partial = _trim(out, done, single)
             raise error

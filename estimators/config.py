@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import EstimatorConfigError
+from .provenance import Constant, Constants
 from .two_mass_model import DISCRETISATIONS, N_STATES, TwoMassModel
 
 
@@ -66,13 +67,41 @@ def state_vector(name: str, value, states: int = N_STATES) -> np.ndarray:
     return array
 
 
-# The defaults for identification, with their reasons in FilterConfig's docstring.
-DEFAULT_Q = (1e-8, 1e-8, 1e-4, 1e-3, 1e-7)
-DEFAULT_P0 = (1.0, 1.0, 1.0, 0.01, 25.0)
-DEFAULT_R = 1e-6
+CONSTANTS = Constants(
+    Constant("Q.w1", 1e-8, "pu^2 per sample", "derived", "from the model: the speed equations are exact given me; "
+             "it absorbs rounding and discretisation"),
+    Constant("Q.w2", 1e-8, "pu^2 per sample", "derived", "as Q.w1, from the model"),
+    Constant("Q.ms", 1e-4, "pu^2 per sample", "tuned", "on tests/synthetic.py's drives (8 s prototype runs): the "
+             "shaft's stiffness and damping the model leaves out"),
+    Constant("Q.mL", 1e-3, "pu^2 per sample", "tuned", "on tests/synthetic.py's drives: a load step followed within "
+             "about 0.1 s (0.45 pu per sqrt(s))"),
+    Constant("Q.inv_T2", 1e-7, "1/s^2 per sample", "checked", "chosen on the band calibration study "
+             "(tests/findings/band_calibration.py), checked on the identification, joint and change tables not used "
+             "to choose it (docs)"),
+    Constant("Q.ms_joint", 1e-5, "pu^2 per sample", "checked", "chosen on identification.py --joint-search, "
+             "checked on --joint-seeds and --joint-gentle (docs)"),
+    Constant("Q.psi", 1e-2, "rad^4/s^4 per sample", "tuned", "on tests/synthetic.py's drives: keeps psi open "
+             "without letting it drift"),
+    Constant("P0.w1", 1.0, "pu^2", "derived", "from a drive at rest: 1 pu of doubt"),
+    Constant("P0.w2", 1.0, "pu^2", "derived", "as P0.w1, from a drive at rest"),
+    Constant("P0.ms", 1.0, "pu^2", "derived", "as P0.w1, from a drive at rest"),
+    Constant("P0.mL", 0.01, "pu^2", "tuned", "on the gentle profiles of tests/findings/identification.py: a run "
+             "starts at rest and unloaded; a load free to be anything takes the place of 1/T2 in the first "
+             "acceleration"),
+    Constant("P0.inv_T2", 25.0, "1/s^2", "derived", "from the range: from any start in [0.5, 6.5] T2N the truth is "
+             "within about two standard deviations (5 1/s)"),
+    Constant("P0.psi", 2e6, "rad^4/s^4", "derived", "from the range: a shaft 0.6-1.6x the assumed within about two "
+             "standard deviations (1400 rad^2/s^2)"),
+    Constant("R", 1e-6, "pu^2", "derived", "from a speed noise of 0.001 pu; give the variance of your measurement "
+             "(measurement_noise_variance reads it off the data)"),
+)
+# The defaults for identification, with their provenance in CONSTANTS.
+DEFAULT_Q = tuple(CONSTANTS.value(f"Q.{s}") for s in ("w1", "w2", "ms", "mL", "inv_T2"))
+DEFAULT_P0 = tuple(CONSTANTS.value(f"P0.{s}") for s in ("w1", "w2", "ms", "mL", "inv_T2"))
+DEFAULT_R = CONSTANTS.value("R")
 # with the shaft identified (identify: [T2, Tc]): the state gains psi, the squared resonance
-DEFAULT_Q_JOINT = (1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2)
-DEFAULT_P0_JOINT = (1.0, 1.0, 1.0, 0.01, 25.0, 2e6)
+DEFAULT_Q_JOINT = tuple(CONSTANTS.value(f"Q.{s}") for s in ("w1", "w2", "ms_joint", "mL", "inv_T2", "psi"))
+DEFAULT_P0_JOINT = DEFAULT_P0 + (CONSTANTS.value("P0.psi"),)
 IDENTIFIABLE = (("T2",), ("T2", "Tc"))
 
 
@@ -85,61 +114,33 @@ class FilterConfig:
     Q, R, P0
         process-noise covariance (5x5 or its diagonal), measurement-noise variance of
         ``w1`` (pu^2), initial covariance (5x5 or its diagonal). The defaults are for
-        identification on an ordinary drive, not for a paper comparison:
+        identification on an ordinary drive, not for a paper comparison (each value with its
+        provenance in :data:`CONSTANTS`; the documentation's "Identifying your drive" has the
+        tables they were chosen and checked on):
 
         - ``R = 1e-6``, a speed noise of 0.001 pu; give the variance of your measurement
           (:func:`~estimators.measurement_noise_variance` reads it off the data);
         - ``Q = diag(1e-8, 1e-8, 1e-4, 1e-3, 1e-7)``: the speed equations are exact given
-          ``me`` (1e-8 only absorbs rounding and discretisation), the shaft torque carries
-          the stiffness and damping the model leaves out (1e-4), the load torque is a random
-          walk of 0.45 pu per sqrt(s) so that a load step is followed within about 0.1 s
-          (1e-3), and 1/T2 a slow drift of 0.0045 (1/s) per sqrt(s) (1e-7): enough for a
-          filter to recover from a too-confident first transient; a change of the load is
-          called by the change detection (:mod:`estimators.changes`), which corrects the
-          members, or, too small to be called, re-opens the covariance of 1/T2. A walk of
-          1/T2 keeps the covariance open although nothing changed; chosen on the calibration
-          study of ``tests/findings/band_calibration.py``: with 1e-6, its value before, the band of
-          T2 was 8x the RMS final error (100 % held), with 1e-7 it is 3.9x (still 100 %: the
-          load's random walk, not this one, now keeps it wide; 1e-8 gives 3.4x), and the
-          change detection's table (``tests/findings/changes.py``) improves in nearly every
-          column (first convergence 236 of 240 runs within 2 %, 229 before; changes reported
-          within 2.5 s 232, 225 before; no false alarm either way); a drift of T2 is followed
-          as well, by the re-opened covariance (``changes.py --drift``: within 5 % from 1 s
-          after a drift by x0.5-x2 over 4-8 s in 219 of 240 runs with either walk);
-        - ``P0 = diag(1, 1, 1, 0.01, 25)``: 1 pu of doubt on the speeds and the shaft
-          torque; 0.1 pu on the load torque, for a run that starts with the drive at rest and
-          unloaded, as identification runs do (the first acceleration carries the product
-          (ms - mL)/T2, and a load torque left free to be anything then takes the place of
-          1/T2; a run that starts under load is followed within about a second through Q);
-          and a standard deviation of 5 1/s on 1/T2, so that from any start in [0.5, 6.5] T2N
-          (1/T2 between 0.76 and 9.9 1/s) the truth is within about two standard deviations.
-
-        With these, on data nobody tuned them for and with repeated brisk speed changes
-        (tests/test_identification.py), T2 is within 2 % half a second after the first
-        speed transient; gentle ramps with light loads are harder (the documentation's
-        "Identifying your drive" has the table and what causes it).
+          ``me``, the shaft torque carries the stiffness and damping the model leaves out, the
+          load torque is a random walk of 0.45 pu per sqrt(s) (a load step followed within
+          about 0.1 s), and 1/T2 a slow drift of 0.0045 (1/s) per sqrt(s): a change of the load
+          is called by the change detection (:mod:`estimators.changes`), which corrects the
+          members, or, too small to be called, re-opens the covariance of 1/T2;
+        - ``P0 = diag(1, 1, 1, 0.01, 25)``: 1 pu of doubt on the speeds and the shaft torque;
+          0.1 pu on the load torque, for a run that starts at rest and unloaded (the first
+          acceleration carries only the product (ms - mL)/T2, and a load torque free to be
+          anything takes the place of 1/T2); a standard deviation of 5 1/s on 1/T2, so that
+          from any start in [0.5, 6.5] T2N the truth is within about two standard deviations.
 
         With ``identify=("T2", "Tc")`` the state has a sixth entry ``psi`` (the squared
         shaft resonance, :mod:`estimators.two_mass_model`) and the defaults are
         ``Q = diag(1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
-        2e6)``: the shaft torque's process noise drops to 1e-5, since the stiffness is now
-        part of what is estimated and a noise of 1e-4 lets the filter explain the shaft's
-        oscillation by noise instead (a shaft 40 % stiffer than assumed is then up to
-        1.8 % off in Tc from 4 s on instead of 0.4 %); with the load's steps found
-        (:mod:`estimators.load_steps`) and the walk of 1/T2 at 1e-6, 1e-5 rather than 1e-6
-        kept T2 within 2 % from 4 s on 335 of the 360 seeded runs of
-        ``tests/findings/identification.py --joint-seeds`` (321) and trusted 61 of 84 runs
-        on gentle profiles (42) with their largest error 1.38 of the band (1.80). The walk
-        of 1/T2 then went to 1e-7, as with T2 alone: the calibration study's band holds
-        96.0 % of T2 and 94.4 % of Tc (99.6 % and 97.3 % with 1e-6: T2's band was 8x its
-        RMS error), 326 of the 360 seeded runs stay within 2 % from 4 s and 9 of the 335
-        trusted end outside their band, about the 5 % a calibrated band leaves (1 of 342),
-        the gentle profiles' largest error 1.43 of the band. psi starts from the assumed Tc
-        with a standard deviation of 1400 rad^2/s^2, about half its value for T2 = 2 T2N, so
-        that a shaft 0.6-1.6x the assumed one is within about two standard deviations; its random walk
-        (1e-2, 0.1 rad^2/s^2 per sqrt(s)) keeps it open without letting it drift.
-        The values were chosen on ``tests/synthetic.py``'s drives (prototype, 8 s runs);
-        the documentation's "Identifying your drive" has the measured table.
+        2e6)``: the shaft torque's process noise is smaller, since the stiffness is now part
+        of what is estimated (with more, the filter explains the shaft's oscillation by noise
+        instead); psi starts from the assumed Tc with a standard deviation of 1400
+        rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft 0.6-1.6x the assumed
+        one is within about two standard deviations, and its random walk keeps it open
+        without letting it drift.
     discretisation, substeps
         ``"zoh"`` (exact zero-order hold, default: no discretisation error when the torque
         is held over each sample, as a digital drive holds it), ``"euler"`` (the paper's
@@ -244,6 +245,15 @@ class FilterConfig:
         lo, hi = self.inv_T2_bounds
         Tc_lo, Tc_hi = self.Tc_bounds
         return (1.0 / self.T1 + lo) / Tc_hi, (1.0 / self.T1 + hi) / Tc_lo
+
+    def clip(self, x: np.ndarray) -> np.ndarray:
+        """``x`` ``(..., s)`` with 1/T2 (and psi) clipped into their bounds (in place; returned)."""
+        lo, hi = self.inv_T2_bounds
+        x[..., 4] = np.minimum(np.maximum(x[..., 4], lo), hi)
+        if self.joint:
+            lo, hi = self.psi_bounds
+            x[..., 5] = np.minimum(np.maximum(x[..., 5], lo), hi)
+        return x
 
     @property
     def model(self) -> TwoMassModel:

@@ -22,8 +22,9 @@ half of the span since the last one, as a reset restarts the convergence) say so
 Both tests are one-sided. Filters set for robustness (the defaults: a process noise on the
 shaft torque that the plant does not have) predict innovations a little larger than they
 are and slightly negatively correlated (NIS about 0.8, rho about -0.1 on the tests' drives);
-that is caution, not misfit. A Tc 30 % off gives NIS above 2 and rho above +0.4 (measured
-in ``tests/test_innovation_test.py``).
+that is caution, not misfit. A wrong shaft leaves a deterministic part at every transient:
+windows of NIS well above 1 and a positive rho (the documentation's "Identifying your drive"
+has the tables).
 
 Everything here works on streams: :class:`InnovationMonitor` keeps the sums of finished
 windows, a few numbers per window, so an hour's run costs kilobytes.
@@ -36,8 +37,20 @@ from statistics import NormalDist
 
 import numpy as np
 
-ALPHA = 1e-3  # the chance that a fitting run fails the test (each of the two)
-WINDOW = 1.0  # s: long enough for a chi-squared bound near its mean, short enough to localise
+from .layout import allocate
+from .provenance import Constant, Constants
+
+CONSTANTS = Constants(
+    Constant("ALPHA", 1e-3, "1", "derived", "from the chance asked of each test that a run whose model is the "
+             "filters' own fails it (a choice; how often runs whose model is right are refused is measured in "
+             "the docs)"),
+    Constant("WINDOW", 1.0, "s", "tuned", "with the first design on tests/test_innovation_test.py's drives: long "
+             "enough for a chi-squared bound near its mean, short enough to localise"),
+    Constant("MAX_WINDOW_SAMPLES", 100_000, "samples", "derived", "from memory: a window's buffers are allocated "
+             "at once, 1.6 MB a filter at most"),
+)
+ALPHA = CONSTANTS.value("ALPHA")  # the chance that a fitting run fails the test (each of the two)
+WINDOW = CONSTANTS.value("WINDOW")  # s
 
 
 def chi2_mean_quantile(p: float, dof: int) -> float:
@@ -93,8 +106,8 @@ class InnovationMonitor:
         self.n, self.window, self.Ts = n, int(window), Ts
         self.restarts = sorted(int(k) for k in restarts)
         self.samples = 0
-        self._nu = np.empty((self.window, n))
-        self._S = np.empty((self.window, n))
+        arrays = allocate("mnekf_window", {"window": self.window, "members": n})  # the kernel's mnekf_window
+        self._nu, self._S = arrays["nu"], arrays["S"]
         self._filled = 0
         self._previous = np.zeros(n)  # the last normalised innovation of the window before
         self._sums: list[np.ndarray] = []  # per finished window: sum e^2, sum e(k) e(k-1)
@@ -185,7 +198,7 @@ class InnovationMonitor:
         )
 
 
-MAX_WINDOW_SAMPLES = 100_000  # a window's buffers are allocated at once: 1.6 MB a filter at most
+MAX_WINDOW_SAMPLES = int(CONSTANTS.value("MAX_WINDOW_SAMPLES"))
 
 
 def monitor_for(n: int, Ts: float, restarts=()) -> InnovationMonitor:

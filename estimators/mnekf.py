@@ -31,9 +31,8 @@ Which estimate of w1 the error uses is not stated by the paper: ``error_source="
 uses the member's prediction before the update (its innovation), ``"posterior"``
 (default) the updated estimate. The updated estimate is the innovation scaled by
 R/(P_w1 + R), so the two differ through the members' covariances: a member that is
-still uncertain is penalised less. Measured over true T2 from 0.5 to 6.5 T2N, 2 to 4
-members and 3 noise seeds (``tests/test_convergence.py``), "posterior" gives the smaller
-mean T2 error (by about 2 %); "prior" wins for T2 above 4 T2N.
+still uncertain is penalised less. The defaults and what they rest on are in
+:data:`CONSTANTS`.
 """
 
 from __future__ import annotations
@@ -46,6 +45,20 @@ from .base import MultipleModelEstimator, Reset, RunState
 from .changes import ChangeDetection
 from .config import FilterConfig, positive
 from .errors import EstimatorConfigError
+from .provenance import Constant, Constants
+
+
+CONSTANTS = Constants(
+    Constant("gamma", 1e5, "1", "derived", "from the paper's Table 1 (test 1; Table 3 keeps it); it cancels out of "
+             "Eq. (12) but for the floor"),
+    Constant("beta", 10.0, "1/s", "derived", "from the paper's Table 1 (test 1; Table 3 keeps it): errors fade "
+             "within about 0.1 s"),
+    Constant("error_floor", 1e-12, "1", "derived", "from Eq. (12): keeps 1/Delta defined while every error is still "
+             "zero, far below any accumulated error"),
+    Constant("error_source", 1, "1 = posterior", "measured", "on tests/test_convergence.py's runs (true T2 0.5-6.5 "
+             "T2N, 2-4 members, 3 seeds): the posterior error gives a mean T2 error about 2 % smaller; the prior "
+             "wins above 4 T2N"),
+)
 
 
 def leaky_integral_coefficients(gamma: float, beta: float, Ts: float) -> tuple[float, float]:
@@ -79,10 +92,10 @@ class SecondLayer:
         the positive constant added to Delta_n before inverting it (Eq. 12).
     """
 
-    gamma: float = 1e5
-    beta: float = 10.0
-    error_source: str = "posterior"
-    error_floor: float = 1e-12
+    gamma: float = CONSTANTS.value("gamma")
+    beta: float = CONSTANTS.value("beta")
+    error_source: str = "posterior"  # CONSTANTS["error_source"]
+    error_floor: float = CONSTANTS.value("error_floor")
 
     def __post_init__(self):
         object.__setattr__(self, "gamma", positive("gamma", self.gamma))
@@ -152,7 +165,8 @@ class MNEKF(MultipleModelEstimator):
     def _native_engine(self):
         from .native.mnekf import NativeMNEKF
 
-        return NativeMNEKF(self)
+        return NativeMNEKF(self, {"decay": self._decay, "gain": self._gain, "floor": self.error_floor,
+                                  "posterior": self.error_source == "posterior"})
 
     def _initial_scores(self, runs: int) -> np.ndarray:
         return np.zeros((runs, self.n))

@@ -21,9 +21,8 @@ sixth entry, ``psi = (1/T1 + 1/T2)/Tc``: the square of the shaft's resonance
 ``(1/T1 + 1/T2)/psi``. The resonance rather than ``1/Tc`` because it is what the data show
 directly (the oscillation of w1 after every torque step), whatever T2: with ``1/Tc`` as the
 state its estimate and that of 1/T2 are strongly correlated through the product
-``(1/T1 + 1/T2)/Tc``, and on the tests' bench logs with a shaft 40 % stiffer than assumed
-the filter ended 5 % off in T2 where the resonance gave 1 % (prototyped with scipy's expm
-on ``tests/synthetic.py``'s drives). Joint identification uses the exact zero-order hold.
+``(1/T1 + 1/T2)/Tc`` (the documentation's "The estimators" has the comparison). Joint
+identification uses the exact zero-order hold.
 
 Three discretisations of the step ``x(k) -> x(k+1)`` over ``Ts`` with ``u`` held:
 
@@ -51,6 +50,17 @@ from .zoh_closed_form import zoh_blocks, zoh_blocks_joint
 W1, W2, MS, ML, INV_T2, PSI = range(6)
 N_STATES = 5  # the state identifying T2; N_STATES + 1 with the shaft (``TwoMassModel.states``)
 DISCRETISATIONS = ("euler", "substeps", "zoh")
+
+
+def theta_jump(x: np.ndarray, T1: float | None) -> np.ndarray:
+    """The direction in the state of a jump of ``theta = 1/T2`` at states ``x`` ``(..., s)``:
+    ``e_theta``, and with the shaft identified (``T1`` given) ``e_psi psi / (1/T1 + theta)``
+    besides, since ``psi = (1/T1 + theta)/Tc`` moves with theta at a fixed shaft."""
+    direction = np.zeros_like(x)
+    direction[..., INV_T2] = 1.0
+    if T1 is not None:
+        direction[..., PSI] = x[..., PSI] / (1.0 / T1 + x[..., INV_T2])
+    return direction
 
 
 @dataclass(frozen=True)

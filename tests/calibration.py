@@ -88,23 +88,31 @@ class OnlineRun:
     column: dict
     weights: dict
     verdict: Identification
+    sampled: np.ndarray | None = None
 
 
-def judged_online(estimator, time: np.ndarray, me: np.ndarray, measured: np.ndarray) -> OnlineRun:
+def judged_online(estimator, time: np.ndarray, me: np.ndarray, measured: np.ndarray, sample=None) -> OnlineRun:
     """Step ``estimator`` online over the recording, as ``cosim run`` steps it (its row
     writer, sample by sample), and judge the run as ``cosim.run.trust`` does (the final
-    fused Tc passed on where the estimator identifies the shaft)."""
+    fused Tc passed on where the estimator identifies the shaft); ``sample()``, if given, read
+    after every sample into ``OnlineRun.sampled`` (one row of its values a sample)."""
     out = np.zeros(len(estimator.columns))
     recorded = np.zeros((len(measured), len(out)))
+    sampled = None
     write_row = estimator.row_writer(out)
     for k in range(len(measured)):
         write_row(me[k], measured[k])
         recorded[k] = out
+        if sample is not None:
+            values = np.atleast_1d(sample())
+            if sampled is None:
+                sampled = np.zeros((len(measured), len(values)))
+            sampled[k] = values
     column = {name: j for j, name in enumerate(estimator.columns)}
     weights = {label: out[column[f"{label}.weight"]] for label in estimator.member_labels}
     trajectories = {label: recorded[:, column[f"{label}.T2"]] for label in estimator.labels}
     Tc = {estimator.name: out[column[f"{estimator.name}.Tc"]]} if f"{estimator.name}.Tc" in column else None
-    return OnlineRun(recorded, column, weights, identify(time, trajectories, weights, [estimator], Tc))
+    return OnlineRun(recorded, column, weights, identify(time, trajectories, weights, [estimator], Tc), sampled)
 
 
 def coverage(errors: np.ndarray, std: np.ndarray) -> float:

@@ -7,9 +7,13 @@ quantity, and the recursion carries them on. How far is a property of the recurs
 not of a CPU, so it is measured on the reference itself:
 
 1. **Its conditioning.** The reference is rerun with every input sample moved by one unit
-   in the last place (random sign, seeded); ``s_f``, the largest change of field ``f`` on
-   its own scale, is how the recursion amplifies a one-ulp error entering each step. A
-   likelihood bank's weights amplify most (exponentials of summed log-likelihoods).
+   in the last place (random sign, seeded), and rerun with every filter's covariance moved by
+   one unit in the last place at every prediction (the covariance path, which the inputs
+   hardly excite, feeds the gains and the GLR tests' information, whose inverse at a change's
+   correction amplifies most where two jumps' signatures are alike); ``s_f``, the largest
+   change of field ``f`` on its own scale, is how the recursion amplifies a one-ulp error
+   entering each step. A likelihood bank's weights amplify most among the estimators without
+   change detection (exponentials of summed log-likelihoods).
 2. **What the inputs do not excite.** A covariance hardly depends on the data, so a
    perturbed input does not move it; its rounding errors still add up, at most like a
    random walk over the ``N`` steps: ``u * sqrt(N)``.
@@ -27,6 +31,7 @@ core type changed and the C compiled with contraction into FMAs (``.ci/run``).
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from typing import Callable, Iterable
 
 import numpy as np
@@ -48,22 +53,48 @@ def ulp_perturbed(values: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.where(rng.random(values.shape) < 0.5, np.nextafter(values, -np.inf), np.nextafter(values, np.inf))
 
 
+@contextmanager
+def covariances_perturbed(rng: np.random.Generator):
+    """Within it, the numpy bank (:class:`estimators.FilterBank`) moves every covariance entry
+    by one unit in the last place, up or down at random, after each prediction: the rounding a
+    step commits on the covariance path, as an input of the recursion."""
+    from estimators.bank import FilterBank
+
+    predict = FilterBank.predict
+
+    def perturbed(self, u, q_load=None):
+        predict(self, u, q_load)
+        P = ulp_perturbed(self.P, rng)
+        self.P = 0.5 * (P + P.transpose(0, 2, 1))  # still symmetric, as every covariance of the bank
+
+    FilterBank.predict = perturbed
+    try:
+        yield
+    finally:
+        FilterBank.predict = predict
+
+
 def derived_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], fields: Iterable[str],
                    seed: int = 0, repeats: int = 2) -> dict[str, float]:
     """The bound of each field of ``run(*inputs)`` (see the module's docstring).
 
     ``run`` is the reference implementation; it returns an object with the fields as
-    attributes. ``repeats`` perturbed runs (seeded) give the conditioning.
+    attributes. ``repeats`` runs on perturbed inputs and one on perturbed covariances (seeded)
+    give the conditioning.
     """
     fields = tuple(fields)
     reference = run(*inputs)
     rng = np.random.default_rng(seed)
     sensitivity = dict.fromkeys(fields, 0.0)
-    for _ in range(repeats):
-        perturbed = run(*(ulp_perturbed(x, rng) for x in inputs))
-        for field in fields:
-            sensitivity[field] = max(sensitivity[field],
-                                     scale_error(getattr(perturbed, field), getattr(reference, field)))
+    for repeat in range(repeats):
+        runs = [run(*(ulp_perturbed(x, rng) for x in inputs))]
+        if repeat == 0:  # one covariance path moved: its excitation does not depend on the signs' draw
+            with covariances_perturbed(rng):
+                runs.append(run(*inputs))
+        for perturbed in runs:
+            for field in fields:
+                sensitivity[field] = max(sensitivity[field],
+                                         scale_error(getattr(perturbed, field), getattr(reference, field)))
     steps = len(np.asarray(inputs[0]))
     walk = UNIT_ROUNDOFF * np.sqrt(steps)
     return {field: ROUNDINGS_PER_STEP * max(sensitivity[field], walk) for field in fields}

@@ -54,7 +54,9 @@ def exported(tmp_path_factory) -> dict[str, Path]:
 
 @needs_cc
 def test_the_native_kernel_compiles_as_strict_c99(tmp_path):
-    for name in ("kernel.c", "kernel.h", "zoh_closed_form.h"):
+    from cosim.export.estimator_fmu import KERNEL_FILES  # what an estimator FMU ships of the kernel
+
+    for name in KERNEL_FILES:
         shutil.copy(ROOT / "estimators" / "native" / name, tmp_path / name)
     completed = compile_strict(tmp_path / "kernel.c", tmp_path)
     assert completed.returncode == 0, completed.stderr

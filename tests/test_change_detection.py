@@ -23,7 +23,7 @@ from cosim.scenario import ScenarioError, load_scenario
 from estimators import IMM, MMAE, MNEKF, NEKF, REOPENED, STOPPED, Change, ChangeDetection, FilterConfig, chains
 from estimators import EstimatorConfigError, LoadSteps, Reopening, measurement_noise_variance
 from estimators.native import available as native_available
-from numerics import assert_fmu_rounds_like_the_kernel
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds, ulp_perturbed
 from scenario_support import cosim, write
 from test_joint_identification import online_rows
 import synthetic
@@ -179,15 +179,43 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify, load_steps):
     assert len(detected) >= 1 and all(at <= t <= at + 2.5 for t in detected)
     # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
     # test_native's replays), also through the signatures and the correction
-    np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+    reference = lambda u, v: MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(),  # noqa: E731
+                                   backend="numpy").run(u, v)
+    assert_agree(runs["native"], runs["numpy"], derived_bounds(reference, (d.me, y), ("T2",)), jump)
+
+
+EVERY_RECORDING = {**{name: (*jump, None) for name, jump in {**JUMPS, **SMALL_JUMPS}.items()},
+                   **{name: (*jump, LoadSteps()) for name, jump in NEAR_A_LOAD_STEP.items()}}
+
+
+@pytest.mark.parametrize("jump", EVERY_RECORDING, ids=list(EVERY_RECORDING))
+def test_numpy_and_native_decide_the_same_samples_on_every_recording_of_these_tests(jump):
+    """Every recording above, replayed with the template's estimator (the load's steps found where
+    its test does): the same decisions at the same samples, also on the data moved by one unit in
+    the last place (the decisions do not rest on rounding), and T2 within the bound derived from
+    the computation."""
+    controller, before, after, at, load_steps = EVERY_RECORDING[jump]
+    d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
+    config = FilterConfig(R=measurement_noise_variance(y), load_steps=load_steps)
+
+    def replay(backend, u=d.me, v=y):
+        return MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend).run(u, v)
+
+    runs = {backend: replay(backend) for backend in ("numpy", "native")}
+    np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
+    assert (runs["native"].changes != 0).any()
+    rng = np.random.default_rng(1)
+    moved = replay("native", ulp_perturbed(d.me, rng), ulp_perturbed(y, rng))
+    np.testing.assert_array_equal(moved.changes, runs["native"].changes)
+    assert_agree(runs["native"], runs["numpy"], derived_bounds(lambda u, v: replay("numpy", u, v), (d.me, y), ("T2",)),
+                 jump)
 
 
 def test_a_small_change_is_followed_because_the_covariance_is_reopened():
     """x0.88: with the covariance of 1/T2 re-opened where the test sees it (the default) it
     is never called and T2 is within 5 % 2.5 s after the change; never re-opened (``reopen``
     equal to ``threshold``), it is not called within 2.5 s either (it is, about 3 s after the
-    change) and the random walk alone leaves T2 further off. Both backends re-open at the
-    same samples: their T2 agree to the recursion's round-off."""
+    change) and the random walk alone leaves T2 further off, on either backend."""
     controller, before, after, at = SMALL_JUMPS["PI x0.88 at 6.34 s"]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
     config = FilterConfig(R=measurement_noise_variance(y))
@@ -208,8 +236,6 @@ def test_a_small_change_is_followed_because_the_covariance_is_reopened():
     for backend in ("numpy", "native"):
         reopened, never = errors[ChangeDetection().reopen, backend], errors[ChangeDetection().threshold, backend]
         assert reopened[late].max() < 0.05 < never[late].max()
-    np.testing.assert_allclose(errors[ChangeDetection().reopen, "native"], errors[ChangeDetection().reopen, "numpy"],
-                               rtol=0, atol=1e-10)
 
 
 def test_reopen_is_a_level_below_the_threshold():
@@ -255,7 +281,8 @@ def test_a_single_NEKF_decides_the_same_samples_in_numpy_and_in_C_as_a_one_membe
     config = FilterConfig(R=measurement_noise_variance(y))
     runs = {backend: KINDS["NEKF"](config, backend).run(d.me, y) for backend in ("numpy", "native")}
     np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
-    np.testing.assert_allclose(runs["native"].T2, runs["numpy"].T2, rtol=1e-10)
+    bounds = derived_bounds(lambda u, v: KINDS["NEKF"](config, "numpy").run(u, v), (d.me, y), ("T2",))
+    assert_agree(runs["native"], runs["numpy"], bounds, "NEKF")
     assert len(time_of(runs["native"].changes, config.Ts)) >= 1
     online = KINDS["NEKF"](config, "native")
     T2 = np.array([online.step(u, m).T2 for u, m in zip(d.me, y)])
@@ -264,7 +291,7 @@ def test_a_single_NEKF_decides_the_same_samples_in_numpy_and_in_C_as_a_one_membe
     assert [c.confirmed for c in online.changes] == [True] * len(online.changes)
     one = MNEKF(config, [2 * T2N], changes=ChangeDetection(), backend="native").run(d.me, y)
     np.testing.assert_array_equal(one.changes, runs["native"].changes)
-    np.testing.assert_allclose(one.T2, runs["native"].T2, rtol=1e-12)
+    np.testing.assert_array_equal(one.T2, runs["native"].T2)  # weight 1 either way: the same sequence
 
 
 def time_of(changes: np.ndarray, Ts: float) -> list[float]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import re
 import subprocess
 import sys
 
@@ -38,3 +39,16 @@ def test_the_site_builds_strictly_with_every_key_and_command(tmp_path):
         assert f"cosim {command}" in cli
     api = (tmp_path / "site" / "reference" / "api" / "index.html").read_text()
     assert "InnovationMonitor" in api and "fused_T2_std" in api
+    # every constant of the estimators and the trust checks, with its provenance, from the module that runs it
+    import importlib
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    from hooks import CONSTANT_MODULES
+
+    estimators_page = (tmp_path / "site" / "estimators" / "index.html").read_text()
+    for module in CONSTANT_MODULES:
+        table = estimators_page.split(f"<code>{module}.CONSTANTS</code>")[1].split("</table>")[0]
+        for constant in importlib.import_module(module).CONSTANTS.values():
+            row = re.search(rf"<code>{re.escape(constant.name)}</code></td>\s*<td>([^<]*)</td>\s*<td>[^<]*</td>\s*"
+                            rf"<td>{constant.basis}: ", table)
+            assert row and float(row.group(1)) == constant.value, (module, constant.name)

@@ -233,10 +233,10 @@ def test_member_T2_std_is_the_delta_method_on_the_covariance_of_1_over_T2(backen
     y = d.measured_w1(1e-3, 1)
     bank = MNEKF(FilterConfig(), [6.5 * T2N, 2 * T2N, 0.5 * T2N], backend=backend)
     single = NEKF(FilterConfig(), 2 * T2N, backend=backend)
-    for estimator, read in ((bank, lambda e: (e.states, e.covariances)), (single, lambda e: (e.x[None], e.P[None]))):
+    for estimator in (bank, single):  # a single NEKF is the bank of one
         for k in range(len(y)):
             estimator.step(d.me[k], y[k])
-        x, P = read(estimator)
+        x, P = estimator.states, estimator.covariances
         std = estimator.member_T2_std()
         # against the spread of T2 = 1/theta for theta ~ N(x[4], P[4, 4]), sampled: the delta
         # method is exact to first order in the relative spread (here a few percent, so the

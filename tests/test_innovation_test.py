@@ -160,8 +160,8 @@ def test_every_estimator_and_backend_tests_the_same_innovations(backend):
     reference = NEKF(config, 2 * T2N, backend="numpy")
     nu, S = [], []
     for k in range(len(y)):
-        nu.append(y[k] - reference.x[0])
-        S.append(reference.P[0, 0] + config.R)
+        nu.append(y[k] - reference.states[0, 0])  # the prior of the filter, the bank of one
+        S.append(reference.covariances[0, 0, 0] + config.R)
         reference.step(d.me[k], y[k])
     e = np.array(nu) / np.sqrt(S)
     tested = e[600:1200]  # windows 3-5 of 6 s, the second half of the six finished ones

@@ -10,25 +10,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators import (EstimatorConfigError, FilterBank, FilterConfig, LoadSteps, initial_states,
-                        measurement_noise_variance)
+from estimators import EstimatorConfigError, FilterConfig, LoadSteps, MNEKF, measurement_noise_variance
 from estimators.native import available as native_available
 from synthetic import T2N, TC, drive
 
 INITIAL_T2 = (6.5 * T2N, 2 * T2N, 0.5 * T2N)
 
 
-def stepped(bank: FilterBank, me: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each sample's ``found`` (N, n) of the bank stepped over the recording, and whether the
-    test could find a step beginning at that sample (armed, and the filter fitted before it)."""
-    found, open_ = np.zeros((len(y), bank.n), bool), np.zeros((len(y), bank.n), bool)
-    window = bank.config.load_steps.window
+def stepped(estimator: MNEKF, me: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's ``found`` (N, n) of the estimator's load-step test stepped over the
+    recording, and whether the test could find a step beginning at that sample (armed, and the
+    filter fitted before it)."""
+    found, open_ = np.zeros((len(y), estimator.n), bool), np.zeros((len(y), estimator.n), bool)
+    window = estimator.config.load_steps.window
     for k in range(len(y)):
-        bank.update(y[k])
-        found[k] = bank.load_steps.found
-        bank.predict(me[k])
-        if k + 1 < len(y):  # the hypothesis of a step at k + 1, begun by this prediction
-            open_[k + 1] = (np.asarray(bank.load_steps.armed) != 0) & bank.load_steps.fitted[:, (k + 1) % window]
+        estimator.step(me[k], y[k])
+        state = estimator.load_step_state()
+        found[k] = state["found"] != 0
+        if k + 1 < len(y):  # the hypothesis of a step at k + 1, begun by this sample's prediction
+            open_[k + 1] = (state["armed"] != 0) & (state["fitted"][:, (k + 1) % window] != 0)
     return found, open_
 
 
@@ -37,22 +37,18 @@ def recording(controller: str, T2_factor: float, Tc_factor: float):
     return drive(T2_factor * T2N, 8.0, 1e-3, 5, controller, profile, Tc_factor * TC)
 
 
-def joint_bank(y, Tc: float = TC, T1: float = 0.203, backend: str = "numpy") -> FilterBank:
+def joint_estimator(y, Tc: float = TC, T1: float = 0.203, backend: str = "numpy") -> MNEKF:
     config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), Tc=Tc, T1=T1)
-    if backend == "native":
-        from estimators.native.bank import NativeFilterBank
-
-        return NativeFilterBank(config, initial_states(config, INITIAL_T2))
-    return FilterBank(config, initial_states(config, INITIAL_T2))
+    return MNEKF(config, INITIAL_T2, backend=backend)
 
 
 @pytest.mark.parametrize("controller, T2_factor, Tc_factor", [("state", 1.0, 1.0), ("pi", 1.0, 1.0),
                                                               ("pi", 2.5, 1.6), ("state", 4.0, 0.6)])
 def test_every_load_step_is_found_by_every_filter_within_the_window(controller, T2_factor, Tc_factor):
     d, y = recording(controller, T2_factor, Tc_factor)
-    bank = joint_bank(y)
-    found, open_ = stepped(bank, d.me, y)
-    settings = bank.config.load_steps
+    estimator = joint_estimator(y)
+    found, open_ = stepped(estimator, d.me, y)
+    settings = estimator.config.load_steps
     steps = np.flatnonzero(np.diff(d.mL) != 0) + 1  # the first sample of each new load
     assert len(steps) >= 3
     for k in steps:
@@ -68,8 +64,7 @@ def test_every_load_step_is_found_by_every_filter_within_the_window(controller, 
 @pytest.mark.parametrize("controller, T2_factor, Tc_factor", [("state", 4.0, 0.6), ("pi", 1.0, 1.0)])
 def test_numpy_and_the_kernel_find_the_same_steps(controller, T2_factor, Tc_factor):
     d, y = recording(controller, T2_factor, Tc_factor)
-    banks = {b: joint_bank(y, backend=b) for b in ("numpy", "native")}
-    runs = {b: stepped(bank, d.me, y) for b, bank in banks.items()}
+    runs = {b: stepped(joint_estimator(y, backend=b), d.me, y) for b in ("numpy", "native")}
     # the decisions; the estimates they lead to are bounded from the computation in
     # tests/test_joint_identification.py (numpy and native MNEKF and NEKF, load steps on)
     assert runs["numpy"][0].any()

@@ -255,6 +255,22 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
     assert not out.with_name("out.lock").exists() and not list(tmp_path.glob(".out.writing-*"))
 
 
+def test_an_interruption_while_writing_keeps_the_recording_and_goes_on_up(tmp_path, monkeypatch):
+    """Ctrl-C or SIGTERM while the outputs are written: the run is kept as incomplete, and the
+    interruption reaches the caller (a sweep stops, `cosim run` exits 130), not an error."""
+    from cosim.run import outputs
+
+    def interrupted(self, recorded):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(outputs.OutputWriter, "write", interrupted)
+    with pytest.raises(KeyboardInterrupt, match="while writing; what was recorded is kept in"):
+        run_scenario(write(tmp_path / "s.yaml", base_scenario()), out=tmp_path / "out", figures=False)
+    status = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert status["complete"] is False and "interrupted while writing" in status["stopped"]["message"]
+    assert (tmp_path / "out" / ".timeseries.raw").stat().st_size > 0
+
+
 def test_every_shipped_scenarios_resolved_file_runs_from_elsewhere_with_the_same_results(tmp_path):
     for name in ("test1", "paper/test1_slow", "identify_recording"):
         first = tmp_path / name

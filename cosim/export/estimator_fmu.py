@@ -52,7 +52,10 @@ from pathlib import Path
 import numpy as np
 
 import estimators.native as native
-from estimators import ChangeDetection, LoadSteps, estimate_fields, member_fields
+from estimators import ChangeDetection, FilterConfig, LoadSteps, estimate_fields, member_fields
+from estimators.changes import detector_dims
+from estimators.layout import STRUCTS, Nested, leaves
+from estimators.load_steps import loads_dims
 from estimators.results import block_size
 
 from ..compiler.packaging import FRAMEWORK_DIR, FRAMEWORK_FILES, package_fmu
@@ -61,7 +64,7 @@ from ..compiler.model_description import FmuDescription, build_description_xml, 
 
 NATIVE_DIR = Path(native.__file__).resolve().parent  # the kernel's C sources, installed with the package
 ESTIMATOR_C = Path(__file__).resolve().parent / "c" / "estimator.c"
-KERNEL_FILES = ("kernel.c", "kernel.h", "zoh_closed_form.h")
+KERNEL_FILES = ("kernel.c", "kernel.h", "layout.h", "constants.h", "zoh_closed_form.h")
 SOURCE_FILE = "all.c"
 DISCRETISATION_CODES = {"euler": 0, "substeps": 1, "zoh": 2}
 
@@ -200,8 +203,7 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
             add(f"NEKF{i + 1}.{field}", "output", None, "s" if field in ("T2", "Tc") else "1",
                 f"member {i + 1}: {field}")
     n, states = s.n, s.states
-    sizes = [("VR_X", states * n), ("VR_P", states * states * n), ("VR_SCORES", n), ("VR_INNOVATION", n),
-             ("VR_S", n), ("VR_X0", states * n), ("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n)]
+    sizes = [("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n), ("VR_SAMPLE", 1)]
     if s.changes is not None:
         add("change", "output", None, "1", "1 at a sample that detected a change of the load (members corrected), "
             "-1 at one that re-opened the covariance of 1/T2 for a small change",
@@ -222,13 +224,6 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("reopen_within", c.reopen_within, "1", "... whose every jump of 1/T2 is within this fraction of it"),
                 ("reopen_hold", c.reopen_hold, "s", "... seen so at every sample for this long")):
             add(f"changes.{name}", "fixed", value, unit, text, 0.0, f"VR_CHANGES_{name.upper()}")
-        m = c.samples(s.Ts)["hypotheses"]
-        sizes += [("VR_DETECTOR_D", m * n * 2 * states), ("VR_DETECTOR_A", m * n * 2), ("VR_DETECTOR_J", m * n * 3),
-                  ("VR_DETECTOR_START", m), ("VR_DETECTOR_START_T2", m), ("VR_DETECTOR_STEPPED", m),
-                  ("VR_DETECTOR_T2_LAST", 1),
-                  ("VR_DETECTOR_LAST", 1), ("VR_DETECTOR_CHAIN", 1), ("VR_DETECTOR_DETECTED", 1),
-                  ("VR_DETECTOR_STOPPED", 1),
-                  ("VR_DETECTOR_T2_BEFORE", 1), ("VR_DETECTOR_SEEN", 1), ("VR_DETECTOR_SAMPLE", 1)]
     if s.load_steps is not None:
         ls = s.load_steps
         for name, value, unit, text in (
@@ -238,17 +233,59 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("armed_below", ls.armed_below, "1", "the test arms once P(1/T2) and P(psi) < armed_below P0"),
                 ("fit_max", ls.fit_max, "1", "a step is found only where the mean NIS before it was at most this")):
             add(f"load_steps.{name}", "fixed", value, unit, text, 0.0, f"VR_LOADS_{name.upper()}")
-        W, Wn = ls.window, ls.fit_window
-        sizes += [("VR_LOADS_D", n * W * states), ("VR_LOADS_A", n * W), ("VR_LOADS_J", n * W),
-                  ("VR_LOADS_ONSET", n * W), ("VR_LOADS_FITTED", n * W), ("VR_LOADS_NIS", n * Wn),
-                  ("VR_LOADS_TOTAL", n), ("VR_LOADS_SEEN", n), ("VR_LOADS_ARMED", n), ("VR_LOADS_FOUND", n), ("VR_LOADS_SAMPLE", 1)]
     internal = len(out)
     constants["VR_INTERNAL"] = internal
     position = internal
     for name, size in sizes:
         constants[name] = position
         position += size
+    for struct, prefix, dims in state_parts(settings):  # the kernel's state, as the layout declares it
+        for path, _, shape in leaves(struct, dims):
+            constants[state_constant(prefix, path)] = position
+            position += int(np.prod(shape))
     return out, constants, position
+
+
+def state_parts(settings: EstimatorSettings) -> list[tuple[str, str, dict]]:
+    """The kernel's state structs of the estimator (:mod:`estimators.layout`), each with the
+    prefix of its value-reference constants and its dimensions."""
+    n, s = settings.n, settings.states
+    config = FilterConfig(T1=settings.T1, Tc=settings.Tc, Ts=settings.Ts, identify=("T2", "Tc") if settings.joint
+                          else ("T2",), load_steps=settings.load_steps, Tc_bounds=settings.Tc_bounds)
+    parts = [("mnekf_bank", "BANK", {"filters": n, "states": s})]
+    if settings.changes is not None:
+        parts.append(("mnekf_detector", "DETECTOR", detector_dims(settings.changes, config, n, 1)))
+    if settings.load_steps is not None:
+        parts.append(("mnekf_loads", "LOADS", loads_dims(settings.load_steps, n, s, settings.changes is not None)))
+    return parts
+
+
+def state_constant(prefix: str, path: str) -> str:
+    """``VR_DETECTOR_GLR_ONSET`` for the array ``glr.onset`` of the part ``DETECTOR``."""
+    return f"VR_{prefix}_{path.replace('.', '_').upper()}"
+
+
+def _state_c(settings: EstimatorSettings) -> list[str]:
+    """The generated C that binds the kernel's state structs onto the FMU's reals and starts
+    every array at its declared initial value."""
+    fields = {"BANK": "bank", "DETECTOR": "detector", "LOADS": "loads"}
+    bind, start = [], []
+    for struct, prefix, dims in state_parts(settings):
+        target = f"e->{fields[prefix]}"
+        for dim in STRUCTS[struct].dims:
+            bind.append(f"    {target}.{dim} = {int(dims[dim])};")
+        for nested in (f for f in STRUCTS[struct].fields if isinstance(f, Nested)):
+            bind += [f"    {target}.{nested.name}.{dim} = {int(dims[dim])};" for dim in STRUCTS[nested.struct].dims]
+        for path, array, shape in leaves(struct, dims):
+            constant = state_constant(prefix, path)
+            bind.append(f"    {target}.{path} = r + {constant};")
+            if array.initial != 0.0:
+                start.append(f"    for (i = 0; i < {int(np.prod(shape))}; i++) r[{constant} + i] = {c_double(array.initial)};")
+    return (["/* The kernel's state structs on r[] (generated from estimators/layout.py). */",
+             "static void bind_state(double *r, mnekf_estimator *e)", "{", *bind, "}", "",
+             "/* Every array of the state at its declared initial value (after r[] was zeroed). */",
+             "static void initial_state(double *r)", "{", "    int i;" if start else "", *start,
+             "    (void)r;" if not start else "", "}", ""])
 
 
 def _model_c(settings: EstimatorSettings, published, constants, total: int, guid: str, identifier: str) -> str:
@@ -287,6 +324,23 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         *rows,
         "};",
         "",
+        "/* The kernel's functions are this FMU's own: hidden, so that only the fmi2* functions are",
+        " * exported (two estimator FMUs loaded into one process with RTLD_GLOBAL would otherwise",
+        " * interpose each other's mnekf_* symbols). Compilers without the pragma export nothing but",
+        " * what is marked for export (MSVC) or ignore it. The C library's headers come first: their",
+        " * declarations must keep the default visibility. */",
+        "#include <math.h>",
+        "#include <stdio.h>",
+        "#include <string.h>",
+        "#if defined(__GNUC__) || defined(__clang__)",
+        "#pragma GCC visibility push(hidden)",
+        "#endif",
+        '#include "kernel.c"',
+        "#if defined(__GNUC__) || defined(__clang__)",
+        "#pragma GCC visibility pop",
+        "#endif",
+        "",
+        *_state_c(settings),
         '#include "estimator.c"',
         "",
         "static void model_start_values(double *r)",

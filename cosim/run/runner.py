@@ -73,12 +73,16 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
     draw = scenario.outputs.figures if figures is None else figures
     try:
         result = OutputWriter(folder.staging, scenario, document, estimators, draw, figure_process).write(recorded)
-    except (OSError, KeyboardInterrupt) as exc:
-        # the recording stays (its raw file), and run.json says what happened
-        reason = "interrupted while writing" if isinstance(exc, KeyboardInterrupt) else f"writing failed: {exc}"
-        target, kept = _keep_failed(folder, scenario, recorded, reason, len(data))
-        raise ResultsFolderError(f"{reason}; what was recorded is kept in {target / '.timeseries.raw'}{kept}") \
+    except KeyboardInterrupt:
+        # the recording stays (its raw file), run.json says what happened, and the interruption
+        # goes on up: it stops a sweep as an interruption of its loop does, not only this case
+        target, kept = _keep_failed(folder, scenario, recorded, "interrupted while writing", len(data))
+        raise KeyboardInterrupt(f"while writing; what was recorded is kept in {target / '.timeseries.raw'}{kept}") \
             from None
+    except OSError as exc:
+        target, kept = _keep_failed(folder, scenario, recorded, f"writing failed: {exc}", len(data))
+        raise ResultsFolderError(f"writing failed: {exc}; what was recorded is kept in "
+                                 f"{target / '.timeseries.raw'}{kept}") from None
     remove(raw)  # only once every output exists
     return dataclasses.replace(result, folder=folder.publish())
 

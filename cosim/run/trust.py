@@ -53,39 +53,39 @@ import numpy as np
 
 from estimators import fused_T2_std
 from estimators.consistency import WINDOW
+from estimators.provenance import Constant, Constants
 
-SETTLING_WINDOW = 2.0  # s
-SETTLED_SPAN = 0.03  # (max - min) / final of the fused T2 over the window
+CONSTANTS = Constants(
+    Constant("SETTLING_WINDOW", 2.0, "s", "tuned", "with the first design on tests/findings/identification.py's "
+             "runs (at most the last fifth of a run)"),
+    Constant("SETTLED_SPAN", 0.03, "1", "tuned", "with the first design on tests/findings/identification.py's runs: "
+             "(max - min) / final of the fused T2 over the window"),
+    Constant("DRIFT", 1.0, "sigma", "measured", "on the 240 constant-T2 runs of tests/findings/changes.py (largest "
+             "trend 0.3 sigma) and the band calibration's 6 s runs (0.8 sigma), with the walk of 1/T2 at 1e-6; two "
+             "changes too small to be detected drifted by 1.9 and 0.6 sigma"),
+    Constant("DRIFT_JOINT", 1.5, "sigma", "tuned", "on the band calibration study's 300 joint runs (walk of 1/T2 "
+             "1e-6): 1.0 / 1.5 / 2.0 sigma trusted 250 / 276 / 285, the band holding 99.6 / 99.6 / 99.3 %"),
+    Constant("MEMBER_SPREAD", 0.10, "1", "tuned", "with the first design: |member / fused - 1| at the end"),
+    Constant("UNCERTAIN", 0.10, "1", "tuned", "with the first design: 2 sigma / T2 at the end (the gentle "
+             "profiles' errors above 5 % all warned)"),
+    Constant("DETERMINED", 0.1, "1", "derived", "from the prior: a tenth of P0's variance of 1/T2 is a third of its "
+             "standard deviation (brisk speed changes bring it to 1e-4 and less)"),
+    Constant("REOPENINGS_APART", 4.0, "s", "derived", "from the change test: a change followed in steps re-opens "
+             "again about reopen_after + reopen_hold (1.1 s) later; 4 s groups such steps into one change"),
+)
+SETTLING_WINDOW = CONSTANTS.value("SETTLING_WINDOW")  # s
+SETTLED_SPAN = CONSTANTS.value("SETTLED_SPAN")  # (max - min) / final of the fused T2 over the window
 # the trend of the fused T2 over the window in standard deviations of its band: a straight
-# line through it that rises or falls by more than one sigma there is no wandering within the
-# band. On the 240 constant-T2 runs of tests/findings/changes.py (16 s) the largest is 0.3
-# sigma, on the 250 runs of tests/test_band_calibration.py (6 s, still converging) 0.8; of
-# the 240 runs with a change, the two trusted at the end with their error outside the band
-# (changes too small to be detected) drift by 1.9 sigma (x1.11 6 s before the end: -3.1 %
-# against +/-1.5 %; said) and 0.6 sigma (x0.93 11 s before: +1.47 % against +/-1.44 %; not),
-# with the random walk of 1/T2 at 1e-6; at 1e-7, the default since, all 240 end trusted and
-# inside their band
-DRIFT = 1.0
-# identifying the shaft too, the filters find the load's steps (estimators.load_steps) and are
-# still converging at the end of a 6 s run: over the 300 joint runs of the calibration study
-# (tests/calibration.py, study(300, 5000, joint=True)) the drift limit 1.0 / 1.5 / 2.0 sigma
-# trusts 250 / 276 / 285 runs, the band holding 99.6 / 99.6 / 99.3 % of T2's final errors among
-# them (the largest 1.63 / 1.63 / 1.91 %); 1.5 stays below the 1.9 sigma of the x1.11 change
-# above (a run identifying T2 alone; with the shaft identified see tests/findings/changes.py
-# --joint). Those figures are of the random walk of 1/T2 at 1e-6; at 1e-7, the default since,
-# the calibration study trusts 554 of its 600 joint runs (553 before) and all 600 of T2 alone.
-DRIFT_JOINT = 1.5
-MEMBER_SPREAD = 0.10  # |member / fused - 1| at the end
-UNCERTAIN = 0.10  # 2 sigma / T2 at the end
+# line through it that rises or falls by more than this there is no wandering within the band
+DRIFT = CONSTANTS.value("DRIFT")
+DRIFT_JOINT = CONSTANTS.value("DRIFT_JOINT")  # the same identifying the shaft: those filters converge later
+MEMBER_SPREAD = CONSTANTS.value("MEMBER_SPREAD")  # |member / fused - 1| at the end
+UNCERTAIN = CONSTANTS.value("UNCERTAIN")  # 2 sigma / T2 at the end
 # the variance of 1/T2 at the end below this fraction of its P0 in at least one member: the
-# data said something (a tenth of the variance is a third of the prior's standard deviation);
-# brisk speed changes bring it to 1e-4 of P0 and less (the default P0: 25 1/s^2)
-DETERMINED = 0.1
-
-# re-openings for small changes less than this apart (s) are one change being followed: the
-# detector's hypotheses start again after each, and a change it follows in steps re-opens
-# again about reopen_after + reopen_hold (1.1 s) later
-REOPENINGS_APART = 4.0
+# data said something
+DETERMINED = CONSTANTS.value("DETERMINED")
+# re-openings for small changes less than this apart (s) are one change being followed
+REOPENINGS_APART = CONSTANTS.value("REOPENINGS_APART")
 
 
 @dataclass

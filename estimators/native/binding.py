@@ -2,7 +2,8 @@
 
 Every array handed to C goes through :func:`buffer`, which checks dtype, shape,
 contiguity and writability first: a wrong array is a ``ValueError`` naming it, never
-memory corruption.
+memory corruption. The state structs are pointed at arrays allocated from the one layout
+declaration (:mod:`estimators.layout`) by :func:`state_struct`.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import FilterConfig
+from ..layout import STRUCTS, Nested, allocate, leaves
 from ..results import block_size
 from . import ffi, lib
 
@@ -27,6 +29,30 @@ def buffer(name: str, array: np.ndarray, shape: tuple, writable: bool = True):
         raise ValueError(f"{name}: expected a C-contiguous{' writable' if writable else ''} array")
     # the caller keeps ``array`` alive as long as C may use the pointer
     return ffi.from_buffer("double[]", array, require_writable=writable)
+
+
+def point(target, struct: str, arrays: dict, dims: dict) -> None:
+    """Point the cffi struct ``target`` (a ``struct`` of :mod:`estimators.layout`) at
+    ``arrays`` (by dotted path, as :func:`~estimators.layout.allocate` makes them), its
+    dimension fields set from ``dims``."""
+    for dim in STRUCTS[struct].dims:
+        setattr(target, dim, int(dims[dim]))
+    for field in STRUCTS[struct].fields:
+        if isinstance(field, Nested):
+            point(getattr(target, field.name), field.struct,
+                  {k[len(field.name) + 1:]: v for k, v in arrays.items() if k.startswith(field.name + ".")}, dims)
+    for path, _, shape in leaves(struct, dims):
+        if "." not in path:
+            setattr(target, path, buffer(path, arrays[path], shape))
+
+
+def state_struct(struct: str, dims: dict, arrays: dict | None = None):
+    """``(arrays, cffi struct)`` of ``struct`` for ``dims``: fresh arrays at their initial
+    values (or the given ones, checked), and a ``struct *`` pointing at them."""
+    arrays = allocate(struct, dims) if arrays is None else arrays
+    target = ffi.new(f"{struct} *")
+    point(target, struct, arrays, dims)
+    return arrays, target
 
 
 def filter_struct(config: FilterConfig):
@@ -52,47 +78,25 @@ def layer_struct(decay: float, gain: float, floor: float, posterior: bool):
     return layer
 
 
-class Loads:
-    """The kernel's load-step test (``mnekf_load_steps``, ``mnekf_loads``) for ``m`` filters of
-    ``s`` states, on buffers owned here (:class:`estimators.load_steps.LoadStepTest`'s layout)."""
-
-    def __init__(self, settings, m: int, states: int):
-        W, Wn = settings.window, settings.fit_window
-        self.settings = ffi.new("mnekf_load_steps *")
-        for name in ("walk", "threshold", "armed_below", "fit_max", "window", "settle", "fit_window"):
-            setattr(self.settings, name, getattr(settings, name))
-        self.arrays = {"D": np.zeros((m, W, states)), "a": np.zeros((m, W)), "J": np.zeros((m, W)),
-                       "onset": np.full((m, W), -1.0), "fitted": np.zeros((m, W)), "nis": np.zeros((m, Wn)),
-                       "total": np.zeros(m), "seen": np.zeros(m), "armed": np.zeros(m), "found": np.zeros(m)}
-        self.struct = ffi.new("mnekf_loads *")
-        self.struct.settings = self.settings
-        self.struct.found_at = -1
-        for name, array in self.arrays.items():
-            setattr(self.struct, name, buffer(name, array, array.shape))
-
-    @property
-    def found(self) -> np.ndarray:
-        """The filters that found a load step at the last update."""
-        return self.arrays["found"] != 0.0
-
-    @property
-    def armed(self) -> np.ndarray:
-        """The filters whose test is armed."""
-        return self.arrays["armed"] != 0.0
-
-    @property
-    def fitted(self) -> np.ndarray:
-        """(m, window): whether each filter fitted the data before each hypothesis' onset."""
-        return self.arrays["fitted"] != 0.0
+def detection_struct(detection, config: FilterConfig):
+    """The kernel's ``mnekf_detection`` for a :class:`~estimators.ChangeDetection`."""
+    counts = detection.samples(config.Ts)
+    d = ffi.new("mnekf_detection *")
+    d.threshold = detection.threshold
+    d.armed_level = detection.armed_below * config.P0[4, 4]
+    d.spacing, d.settle, d.confirm, d.repeats = (counts["spacing"], counts["settle"], counts["confirm"],
+                                                 detection.repeats)
+    d.reopen, d.reopen_within = detection.reopen, detection.reopen_within
+    d.reopen_after, d.reopen_hold = counts["reopen_after"], counts["reopen_hold"]
+    return d
 
 
-def loads_for(config: FilterConfig, m: int) -> Loads | None:
-    """The kernel's load-step test for ``m`` filters of ``config`` (None: the load's random walk)."""
-    return None if config.load_steps is None else Loads(config.load_steps, m, config.states)
-
-
-def loads_pointer(loads: Loads | None):
-    return ffi.NULL if loads is None else loads.struct
+def load_steps_struct(settings):
+    """The kernel's ``mnekf_load_steps`` for a :class:`~estimators.LoadSteps`."""
+    s = ffi.new("mnekf_load_steps *")
+    for name in ("walk", "threshold", "armed_below", "fit_max", "window", "settle", "fit_window"):
+        setattr(s, name, getattr(settings, name))
+    return s
 
 
 class Record:
@@ -124,5 +128,5 @@ class Record:
             setattr(self.struct, name, buffer(name, target, target.shape))
 
 
-__all__ = ["REASONS", "Loads", "Record", "buffer", "filter_struct", "layer_struct", "lib", "ffi", "loads_for",
-           "loads_pointer"]
+__all__ = ["REASONS", "Record", "buffer", "detection_struct", "filter_struct", "layer_struct", "lib", "ffi",
+           "load_steps_struct", "point", "state_struct"]

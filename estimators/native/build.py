@@ -25,8 +25,9 @@ COMPILE_ARGS = ["-O3", "-std=c99", "-ffp-contract=off", *shlex.split(os.environ.
 
 
 def declarations() -> str:
-    """kernel.h as cffi's cdef reads it: the declarations without the include guard."""
-    text = (HERE / "kernel.h").read_text()
+    """layout.h and kernel.h as cffi's cdef reads them: the declarations without the include
+    guards and includes."""
+    text = (HERE / "layout.h").read_text() + (HERE / "kernel.h").read_text()
     text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
     return "\n".join(line for line in text.splitlines()
                      if not line.startswith("#") or re.match(r"#define \w+ \d+$", line))

@@ -1,6 +1,10 @@
 /* The native core of the estimators; see kernel.h. Each function mirrors its numpy
  * reference operation by operation (the same expressions in the same order), so the two
- * agree to round-off; compile without floating-point contraction (-ffp-contract=off).
+ * agree to round-off; compile without floating-point contraction (-ffp-contract=off). One of
+ * each: the EKF step (update_n, predict_n; numpy estimators/bank.py), the GLR signature bank
+ * (glr_*; estimators/glr.py), the load-step and change tests on it (load_*, detect_*), the
+ * second layer, and the one per-sample sequence, mnekf_sample (estimators/base.py), which the
+ * online step, the replay and the estimator FMU all call.
  *
  * Every function works on filters of ns = f->states states (5, or 6 with the shaft
  * identified); the per-filter functions are inline and called with a literal ns, so that
@@ -8,6 +12,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "constants.h"
 #include "kernel.h"
 #include "zoh_closed_form.h"
 
@@ -179,118 +184,20 @@ static void predict_one(const mnekf_filter *f, double *x, double *P, double u, d
     else predict_n(f, x, P, u, q_load, F, 5);
 }
 
-/* -- the load-step test (estimators/load_steps.py) ----------------------------------- */
+/* -- the first layer ------------------------------------------------------------ */
 
-/* Filter i's test at the update: the sums on the prior innovation nu (variance S), the
- * signatures through (I - K C), the NIS kept; a step found re-opens its posterior P. */
-static void load_update(mnekf_loads *loads, int i, int ns, double nu, double S, const double *K, double *P)
+/* Filter i of a bank: its x, P, x0 and K, F. */
+#define X_OF(b, i) ((b)->x + (long)(b)->states * (i))
+#define P_OF(b, i) ((b)->P + (long)(b)->states * (b)->states * (i))
+
+static void update_filter(const mnekf_filter *f, mnekf_bank *b, int i, double y)
 {
-    const mnekf_load_steps *s = loads->settings;
-    const long W = s->window, at = (long)i * W;
-    double *D = loads->D + at * ns, *a = loads->a + at, *J = loads->J + at;
-    const double *onset = loads->onset + at, *fitted = loads->fitted + at;
-    const double w = nu / S, sample = (double)loads->sample;
-    for (long h = 0; h < W; h++) {
-        const double rho = D[h * ns + W1];
-        if (onset[h] >= 0.0) {
-            a[h] += rho * w;
-            J[h] += rho * rho / S;
-        }
-        for (int c = 0; c < ns; c++) D[h * ns + c] -= K[c] * rho;
-    }
-    double *kept = loads->nis + (long)i * s->fit_window + loads->sample % s->fit_window;
-    const double nis = nu * nu / S;
-    loads->total[i] += nis - *kept;
-    *kept = nis;
-    if (loads->seen[i] < (double)s->fit_window) loads->seen[i] += 1.0;
-    long best = -1;
-    double level = 0.0;
-    if (loads->armed[i] != 0.0)
-        for (long h = 0; h < W; h++) {
-            if (!(onset[h] >= 0.0) || fitted[h] == 0.0 || sample - onset[h] < (double)s->settle || !(J[h] > 0.0))
-                continue;
-            const double lambda = a[h] * a[h] / J[h];
-            if (lambda > level) {
-                level = lambda;
-                best = h;
-            }
-        }
-    loads->found[i] = best >= 0 && level > s->threshold;
-    if (loads->found[i] == 0.0) return;
-    loads->found_at = loads->sample;
-    const double *d = D + best * ns, mu = a[best] / J[best], size = mu * mu + 1.0 / J[best];
-    for (int r = 0; r < ns; r++)
-        for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] * size;
-    memset(D, 0, (size_t)(W * ns) * sizeof(double));
-    for (long h = 0; h < W; h++) {
-        a[h] = J[h] = 0.0;
-        loads->onset[at + h] = -1.0;
-    }
+    update_one(f, X_OF(b, i), P_OF(b, i), y, b->innovation + i, b->S + i, b->K + (long)b->states * i);
 }
 
-/* Whether filter i's test arms (its variances of 1/T2, and psi, below armed_below of P0),
- * then its random walk of the load for the prediction. */
-static double load_walk(const mnekf_filter *f, mnekf_loads *loads, int i, const double *P)
+static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, double u, double q_load)
 {
-    const int ns = f->states;
-    const double below = loads->settings->armed_below;
-    int armed = P[AT(INV_T2, INV_T2)] < below * f->P0[AT(INV_T2, INV_T2)];
-    if (ns > PSI) armed = armed && P[AT(PSI, PSI)] < below * f->P0[AT(PSI, PSI)];
-    if (armed) loads->armed[i] = 1.0;
-    return loads->armed[i] != 0.0 ? loads->settings->walk : f->Q[AT(ML, ML)];
-}
-
-/* Filter i's signatures through the prediction with F, and a hypothesis of a step at the next sample. */
-static void load_predict(mnekf_loads *loads, int i, int ns, const double *F)
-{
-    const mnekf_load_steps *s = loads->settings;
-    const long W = s->window, at = (long)i * W, slot = (loads->sample + 1) % W;
-    double *D = loads->D + at * ns;
-    for (long h = 0; h < W; h++) {
-        /* D <- F D. The load torque and the identified parameters are random walks: F's rows
-         * from ML on are the identity's (every discretisation), and the numpy reference's full
-         * product leaves those entries as they are; the others summed in the order of k, as
-         * there, the rows accumulated side by side (one after the other waits on each sum). */
-        double v[MNEKF_MAX_STATES], *d = D + h * ns;
-        memcpy(v, d, (size_t)ns * sizeof(double));
-        for (int r = 0; r < ML; r++) d[r] = F[AT(r, 0)] * v[0];
-        for (int k = 1; k < ns; k++)
-            for (int r = 0; r < ML; r++) d[r] += F[AT(r, k)] * v[k];
-    }
-    memset(D + slot * ns, 0, (size_t)ns * sizeof(double));
-    D[slot * ns + ML] = 1.0;
-    loads->a[at + slot] = loads->J[at + slot] = 0.0;
-    loads->onset[at + slot] = (double)(loads->sample + 1);
-    loads->fitted[at + slot] = loads->seen[i] >= (double)s->fit_window && loads->total[i] / s->fit_window <= s->fit_max;
-}
-
-static void load_reset(mnekf_loads *loads, int i, int ns)
-{
-    const mnekf_load_steps *s = loads->settings;
-    const long W = s->window, at = (long)i * W;
-    memset(loads->D + at * ns, 0, (size_t)(W * ns) * sizeof(double));
-    for (long h = 0; h < W; h++) {
-        loads->a[at + h] = loads->J[at + h] = 0.0;
-        loads->onset[at + h] = -1.0;
-    }
-    memset(loads->nis + (long)i * s->fit_window, 0, (size_t)s->fit_window * sizeof(double));
-    loads->seen[i] = loads->armed[i] = loads->total[i] = 0.0;
-}
-
-static void update_filter(const mnekf_filter *f, mnekf_loads *loads, int i, double *x, double *P, double y,
-                          double *innovation, double *S)
-{
-    double K[MNEKF_MAX_STATES];
-    update_one(f, x, P, y, innovation, S, K);
-    if (loads) load_update(loads, i, f->states, *innovation, *S, K, P);
-}
-
-static void predict_filter(const mnekf_filter *f, mnekf_loads *loads, int i, double *x, double *P, double u)
-{
-    const int ns = f->states;
-    double F[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
-    predict_one(f, x, P, u, loads ? load_walk(f, loads, i, P) : f->Q[AT(ML, ML)], F);
-    if (loads) load_predict(loads, i, f->states, F);
+    predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, b->F + (long)b->states * b->states * i);
 }
 
 /* The Cholesky factorisation exists exactly for positive definite matrices. */
@@ -320,31 +227,11 @@ PER_SIZE int check_n(const double *x, const double *P, int ns)
     return positive_definite(P, ns) ? MNEKF_OK : MNEKF_NOT_POSITIVE_DEFINITE;
 }
 
-void mnekf_bank_update(const mnekf_filter *f, int m, double *x, double *P, const double *y,
-                       double *innovation, double *S, mnekf_loads *loads)
+int mnekf_bank_check(const mnekf_filter *f, const mnekf_bank *b, int *reason)
 {
-    const int ns = f->states;
-    for (int i = 0; i < m; i++)
-        update_filter(f, loads, i, x + ns * i, P + ns * ns * i, y[i], innovation + i, S + i);
-}
-
-void mnekf_bank_predict(const mnekf_filter *f, int m, double *x, double *P, const double *u, mnekf_loads *loads)
-{
-    const int ns = f->states;
-    for (int i = 0; i < m; i++)
-        predict_filter(f, loads, i, x + ns * i, P + ns * ns * i, u[i]);
-    if (loads) loads->sample++;
-}
-
-static int check_one(const double *x, const double *P, int ns)
-{
-    return ns == 6 ? check_n(x, P, 6) : check_n(x, P, 5);
-}
-
-static int check_bank(int ns, int m, const double *x, const double *P, int *reason)
-{
-    for (int i = 0; i < m; i++) {
-        const int status = check_one(x + ns * i, P + ns * ns * i, ns);
+    (void)f;
+    for (int i = 0; i < b->filters; i++) {
+        const int status = b->states == 6 ? check_n(X_OF(b, i), P_OF(b, i), 6) : check_n(X_OF(b, i), P_OF(b, i), 5);
         if (status != MNEKF_OK) {
             *reason = status;
             return i;
@@ -354,33 +241,591 @@ static int check_bank(int ns, int m, const double *x, const double *P, int *reas
     return -1;
 }
 
-int mnekf_bank_check(const mnekf_filter *f, int m, const double *x, const double *P, int *reason)
-{
-    return check_bank(f->states, m, x, P, reason);
-}
-
-/* Filter i of a bank (x, P, x0 its first filter's) back to its initial parameters and P0. */
-static void reset_filter(const mnekf_filter *f, mnekf_loads *loads, int i, double *x, double *P, const double *x0)
+/* Filter i back to its initial parameters (1/T2, and psi) and P0. */
+static void reset_filter(const mnekf_filter *f, mnekf_bank *b, int i)
 {
     const int ns = f->states;
-    for (int j = INV_T2; j < ns; j++) x[ns * i + j] = x0[ns * i + j];
-    memcpy(P + ns * ns * i, f->P0, (size_t)(ns * ns) * sizeof(double));
-    if (loads) load_reset(loads, i, ns);
+    for (int j = INV_T2; j < ns; j++) X_OF(b, i)[j] = b->x0[(long)ns * i + j];
+    memcpy(P_OF(b, i), f->P0, (size_t)(ns * ns) * sizeof(double));
 }
 
-void mnekf_bank_reset(const mnekf_filter *f, int m, double *x, double *P, const double *x0,
-                      const unsigned char *mask, mnekf_loads *loads)
+void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const double *y)
 {
-    for (int i = 0; i < m; i++)
-        if (mask[i]) reset_filter(f, loads, i, x, P, x0);
+    for (int i = 0; i < b->filters; i++) update_filter(f, b, i, y[i]);
 }
 
-/* The second layer and the record of one run's members (Eq. 11-14). */
-static void weigh_and_record(const mnekf_filter *f, const mnekf_layer *l, int n, int r, const double *x,
-                             const double *P, double *scores, const double *innovation, double y,
-                             const mnekf_record *out)
+void mnekf_bank_predict(const mnekf_filter *f, mnekf_bank *b, const double *u, const double *q_load)
 {
+    const double q = f->Q[f->states * ML + ML];
+    for (int i = 0; i < b->filters; i++) predict_filter(f, b, i, u[i], q_load ? q_load[i] : q);
+}
+
+void mnekf_bank_reset(const mnekf_filter *f, mnekf_bank *b, const unsigned char *mask)
+{
+    for (int i = 0; i < b->filters; i++)
+        if (mask[i]) reset_filter(f, b, i);
+}
+
+/* -- GLR signature banks (estimators/glr.py) --------------------------------------- */
+
+/* hypothesis h of filter i: D at (i slots + h) columns states, a and applied at (...) columns,
+ * J at (...) columns^2; the ring's sample t: rho at ((i ring + t) slots + h) columns */
+#define SLOT(g, i, h) ((long)(i) * (g)->slots + (h))
+#define G_D(g, i, h) ((g)->D + SLOT(g, i, h) * (g)->columns * (g)->states)
+#define G_A(g, i, h) ((g)->a + SLOT(g, i, h) * (g)->columns)
+#define G_APPLIED(g, i, h) ((g)->applied + SLOT(g, i, h) * (g)->columns)
+#define G_J(g, i, h) ((g)->J + SLOT(g, i, h) * (g)->columns * (g)->columns)
+#define G_RHO(g, i, t, h) ((g)->rho + (((long)(i) * (g)->ring + (t)) * (g)->slots + (h)) * (g)->columns)
+
+static void glr_clear_slot(const mnekf_glr *g, int i, int h)
+{
+    const long C = g->columns;
+    memset(G_D(g, i, h), 0, (size_t)(C * g->states) * sizeof(double));
+    memset(G_A(g, i, h), 0, (size_t)C * sizeof(double));
+    memset(G_APPLIED(g, i, h), 0, (size_t)C * sizeof(double));
+    memset(G_J(g, i, h), 0, (size_t)(C * C) * sizeof(double));
+    g->used[SLOT(g, i, h)] = 0.0;
+    g->onset[SLOT(g, i, h)] = -1.0;
+}
+
+/* Every hypothesis of filter i ends. */
+static void glr_clear(const mnekf_glr *g, int i)
+{
+    for (int h = 0; h < g->slots; h++) glr_clear_slot(g, i, h);
+}
+
+static int glr_following(const mnekf_glr *g, int i)
+{
+    for (int h = 0; h < g->slots; h++)
+        if (g->onset[SLOT(g, i, h)] >= 0.0) return 1;
+    return 0;
+}
+
+/* Hypothesis h of filter i begins at onset with the q columns of E (q x states). */
+static void glr_begin(const mnekf_glr *g, int i, int h, const double *E, int q, long onset)
+{
+    glr_clear_slot(g, i, h);
+    memcpy(G_D(g, i, h), E, (size_t)(q * g->states) * sizeof(double));
+    g->used[SLOT(g, i, h)] = (double)q;
+    g->onset[SLOT(g, i, h)] = (double)onset;
+}
+
+/* The sums on the prior innovation eps (variance S) of filter i, the corrections already
+ * applied added back; the projections kept in the ring (SignatureBank.accumulate). */
+static void glr_accumulate(const mnekf_glr *g, int i, long sample, double eps, double S)
+{
+    const int C = g->columns, ns = g->states;
+    const long t = g->ring ? sample % g->ring : 0;
+    for (int h = 0; h < g->slots; h++) {
+        double *kept = g->ring ? G_RHO(g, i, t, h) : NULL;
+        const int q = (int)g->used[SLOT(g, i, h)];
+        if (g->onset[SLOT(g, i, h)] < 0.0) {
+            if (kept) memset(kept, 0, (size_t)C * sizeof(double));
+            continue;
+        }
+        const double *D = G_D(g, i, h), *applied = G_APPLIED(g, i, h);
+        double *a = G_A(g, i, h), *J = G_J(g, i, h), rho[MNEKF_MAX_COLUMNS];
+        double restored = eps;
+        for (int c = 0; c < q; c++) {
+            rho[c] = D[c * ns + W1];
+            restored = restored + rho[c] * applied[c];
+        }
+        const double w = restored / S;
+        for (int c = 0; c < q; c++) {
+            a[c] += rho[c] * w;
+            for (int d = 0; d < q; d++) J[c * C + d] += rho[c] * rho[d] / S;
+        }
+        if (kept) {
+            memset(kept, 0, (size_t)C * sizeof(double));
+            memcpy(kept, rho, (size_t)q * sizeof(double));
+        }
+    }
+    if (g->ring) {
+        g->eps[(long)i * g->ring + t] = eps;
+        g->S[(long)i * g->ring + t] = S;
+    }
+}
+
+/* D <- (I - K C) D for filter i's hypotheses. */
+static void glr_through_update(const mnekf_glr *g, int i, const double *K)
+{
+    const int ns = g->states;
+    for (int h = 0; h < g->slots; h++) {
+        if (g->onset[SLOT(g, i, h)] < 0.0) continue;
+        double *D = G_D(g, i, h);
+        const int q = (int)g->used[SLOT(g, i, h)];
+        for (int c = 0; c < q; c++) {
+            const double rho = D[c * ns + W1];
+            for (int j = 0; j < ns; j++) D[c * ns + j] -= K[j] * rho;
+        }
+    }
+}
+
+/* D <- F D for filter i's hypotheses. Rows mL.. of F are unit rows (random walks, every
+ * discretisation): those entries of D stay as they are, exactly what the product gives; the
+ * others are summed in the order of the states, as the numpy reference sums them. */
+static void glr_through_prediction(const mnekf_glr *g, int i, const double *F)
+{
+    const int ns = g->states;
+    for (int h = 0; h < g->slots; h++) {
+        if (g->onset[SLOT(g, i, h)] < 0.0) continue;
+        double *D = G_D(g, i, h);
+        const int q = (int)g->used[SLOT(g, i, h)];
+        for (int c = 0; c < q; c++) {
+            double v[MNEKF_MAX_STATES], *d = D + c * ns;
+            memcpy(v, d, (size_t)ns * sizeof(double));
+            for (int r = 0; r < ML; r++) d[r] = F[AT(r, 0)] * v[0];
+            for (int k = 1; k < ns; k++)
+                for (int r = 0; r < ML; r++) d[r] += F[AT(r, k)] * v[k];
+        }
+    }
+}
+
+/* J = L diag(d) L^T and y = L^-1 a of a q x q information matrix in the column order p (its
+ * leading dimension C), Crout's order as glr._ldl: a pivot not positive leaves its column out. */
+typedef struct {
+    double L[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS], d[MNEKF_MAX_COLUMNS], y[MNEKF_MAX_COLUMNS];
+} ldl_factor;
+
+static void ldl(const double *J, const double *a, int C, const int *p, int q, ldl_factor *out)
+{
+    double W[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
+    const int M = MNEKF_MAX_COLUMNS;
+    for (int j = 0; j < q; j++) {
+        double dj = J[p[j] * C + p[j]], yj = a[p[j]];
+        out->L[j * M + j] = 1.0;
+        for (int k = 0; k < j; k++) {
+            double w = J[p[j] * C + p[k]];
+            for (int m = 0; m < k; m++) w = w - out->L[k * M + m] * W[j * M + m];
+            W[j * M + k] = w;
+            out->L[j * M + k] = out->d[k] > 0.0 ? w / out->d[k] : 0.0;
+            dj = dj - out->L[j * M + k] * w;
+            yj = yj - out->L[j * M + k] * out->y[k];
+        }
+        out->d[j] = dj;
+        out->y[j] = yj;
+    }
+}
+
+/* lambda of column `tested` of hypothesis h of filter i, every other column in use a
+ * nuisance (SignatureBank.statistic); 0 for a free slot. */
+static double glr_statistic(const mnekf_glr *g, int i, int h, int tested)
+{
+    const int q = (int)g->used[SLOT(g, i, h)];
+    if (q <= tested) return 0.0;
+    int p[MNEKF_MAX_COLUMNS] = {0}, n = 0;
+    for (int c = 0; c < q; c++)
+        if (c != tested) p[n++] = c;
+    p[n] = tested;
+    ldl_factor f;
+    ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
+    const double y = f.y[q - 1], d = f.d[q - 1];
+    return d > 0.0 ? y * y / d : 0.0;
+}
+
+/* The jumps beta = J^-1 a and their covariance J^-1 (q x q, leading dimension
+ * MNEKF_MAX_COLUMNS) of hypothesis h of filter i (SignatureBank.estimate); returns q. */
+static int glr_estimate(const mnekf_glr *g, int i, int h, double *beta, double *cov)
+{
+    const int q = (int)g->used[SLOT(g, i, h)], M = MNEKF_MAX_COLUMNS;
+    int p[MNEKF_MAX_COLUMNS] = {0};
+    for (int c = 0; c < q; c++) p[c] = c;
+    ldl_factor f;
+    ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
+    double inv_d[MNEKF_MAX_COLUMNS], G[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS] = {0};
+    for (int k = 0; k < q; k++) inv_d[k] = f.d[k] > 0.0 ? 1.0 / f.d[k] : 0.0;
+    for (int j = 0; j < q; j++) { /* G = L^-1 */
+        G[j * M + j] = 1.0;
+        for (int r = j + 1; r < q; r++) {
+            double s = 0.0;
+            for (int k = j; k < r; k++) s = s + f.L[r * M + k] * G[k * M + j];
+            G[r * M + j] = -s;
+        }
+    }
+    for (int r = 0; r < q; r++) {
+        double b = 0.0;
+        for (int k = r; k < q; k++) b = b + G[k * M + r] * (f.y[k] * inv_d[k]);
+        beta[r] = b;
+        for (int c = 0; c < q; c++) {
+            double v = 0.0;
+            for (int k = r > c ? r : c; k < q; k++) v = v + G[k * M + r] * (inv_d[k] * G[k * M + c]);
+            cov[r * M + c] = v;
+        }
+    }
+    return q;
+}
+
+/* A jump found and corrected in another bank: its signature now, the correction it took, its
+ * onset, the sample it was found at, its projections kept (ring entries, stride apart), and
+ * the age a hypothesis must have had at its onset to take it. */
+typedef struct {
+    const double *D;
+    double applied;
+    long onset, sample;
+    const double *rho;
+    long stride;
+    long min_age;
+} glr_column;
+
+/* The jump enters the hypotheses of filter i at least min_age old at its onset as a nuisance
+ * column, its sums from max(k0, onset) to the sample from the ring; a hypothesis with no
+ * column free ends (SignatureBank.add_column). */
+static void glr_add_column(const mnekf_glr *g, int i, const glr_column *col)
+{
+    const int C = g->columns, ns = g->states;
+    for (int h = 0; h < g->slots; h++) {
+        const double onset = g->onset[SLOT(g, i, h)];
+        if (onset < 0.0 || (double)col->onset - onset < (double)col->min_age) continue;
+        const int c = (int)g->used[SLOT(g, i, h)];
+        if (c == C) {
+            glr_clear_slot(g, i, h);
+            continue;
+        }
+        double *a = G_A(g, i, h), *J = G_J(g, i, h);
+        const double *applied = G_APPLIED(g, i, h);
+        for (long k = (long)onset > col->onset ? (long)onset : col->onset; k <= col->sample; k++) {
+            const long t = k % g->ring;
+            double *rho = G_RHO(g, i, t, h);
+            const double r_new = col->rho[t * col->stride], S = g->S[(long)i * g->ring + t];
+            double restored = g->eps[(long)i * g->ring + t];
+            for (int j = 0; j < c; j++) restored = restored + rho[j] * applied[j];
+            a[c] += r_new * (restored / S);
+            for (int j = 0; j < c; j++) {
+                J[j * C + c] += rho[j] * r_new / S;
+                J[c * C + j] = J[j * C + c];
+            }
+            J[c * C + c] += r_new * r_new / S;
+            rho[c] = r_new;
+        }
+        memcpy(G_D(g, i, h) + c * ns, col->D, (size_t)ns * sizeof(double));
+        G_APPLIED(g, i, h)[c] = col->applied;
+        g->used[SLOT(g, i, h)] = (double)(c + 1);
+    }
+}
+
+/* The direction of a jump of 1/T2 at filter i's state (two_mass_model.theta_jump): psi =
+ * (1/T1 + theta)/Tc moves with theta at a fixed shaft. */
+static void theta_jump(const mnekf_estimator *e, int i, double *E)
+{
+    const mnekf_filter *f = e->filter;
+    const double *x = X_OF(&e->bank, i);
+    E[INV_T2] = 1.0;
+    if (f->states > PSI) E[PSI] = x[PSI] / (1.0 / f->T1 + x[INV_T2]);
+}
+
+/* -- the change test (estimators/changes.py) -------------------------------------- */
+
+#define THETA 0   /* the tested column: the jump of 1/T2 (the mL jump at the onset is column 1) */
+
+static void detect_clear(mnekf_estimator *e, int r)
+{
+    for (int j = 0; j < e->members; j++) glr_clear(&e->detector.glr, e->members * r + j);
+    e->detector.seen[r] = -1.0;
+}
+
+/* Hypothesis h of run r: the onset the run's members follow it from, -1 none. */
+static double detect_start(const mnekf_estimator *e, int r, int h)
+{
+    const mnekf_glr *g = &e->detector.glr;
+    double start = -1.0;
+    for (int j = 0; j < e->members; j++) {
+        const double onset = g->onset[SLOT(g, e->members * r + j, h)];
+        if (onset > start) start = onset;
+    }
+    return start;
+}
+
+/* Hypothesis h of run r: a jump of 1/T2 and of the load between the previous sample and this one. */
+static void detect_begin(mnekf_estimator *e, int r, int h)
+{
+    const mnekf_filter *f = e->filter;
     const int ns = f->states;
+    for (int j = 0; j < e->members; j++) {
+        const int i = e->members * r + j;
+        double E[2 * MNEKF_MAX_STATES] = {0};
+        theta_jump(e, i, E + THETA * ns);
+        E[ns + ML] = 1.0;
+        glr_begin(&e->detector.glr, i, h, E, 2, e->sample);
+    }
+    e->detector.start_T2[(long)r * e->detector.slots + h] = e->detector.T2_last[r];
+    e->detector.confounded[(long)r * e->detector.slots + h] = 0.0;
+}
+
+/* Member i's estimated jump of 1/T2 at hypothesis h, nu D[1/T2]. */
+static double jump_of_theta(const mnekf_glr *g, int i, int h)
+{
+    double beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
+    glr_estimate(g, i, h, beta, cov);
+    return G_D(g, i, h)[THETA * g->states + INV_T2] * beta[THETA];
+}
+
+/* Whether hypothesis h of run r is old enough, not confounded with an ambiguous load step, and
+ * its every jump of 1/T2 within reopen_within of the member's 1/T2 (a large change is for the
+ * test to call). */
+static int detect_small(const mnekf_estimator *e, int r, int h, double start)
+{
+    const mnekf_glr *g = &e->detector.glr;
+    if ((double)e->sample - start < (double)e->detection->reopen_after
+        || e->detector.confounded[(long)r * e->detector.slots + h] != 0.0)
+        return 0;
+    for (int j = 0; j < e->members; j++) {
+        const int i = e->members * r + j;
+        if (fabs(jump_of_theta(g, i, h)) > e->detection->reopen_within * X_OF(&e->bank, i)[INV_T2]) return 0;
+    }
+    return 1;
+}
+
+/* Each member's P[1/T2] grows by the square of its jump of 1/T2. */
+static void detect_reopen(mnekf_estimator *e, int r, int h)
+{
+    const int ns = e->bank.states;
+    for (int j = 0; j < e->members; j++) {
+        const int i = e->members * r + j;
+        const double step = jump_of_theta(&e->detector.glr, i, h);
+        P_OF(&e->bank, i)[AT(INV_T2, INV_T2)] += step * step;
+    }
+}
+
+/* Each member of run r takes hypothesis h's estimate of the jumps, less what it was already
+ * corrected by (ChangeDetector._correct). */
+static void detect_correct(mnekf_estimator *e, int r, int h, double start)
+{
+    const mnekf_glr *g = &e->detector.glr;
+    const int ns = e->bank.states, M = MNEKF_MAX_COLUMNS;
+    for (int j = 0; j < e->members; j++) {
+        const int i = e->members * r + j;
+        double beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
+        const int q = (int)g->used[SLOT(g, i, h)];
+        if (q == 0) continue;
+        glr_estimate(g, i, h, beta, cov);
+        const double *D = G_D(g, i, h), *applied = G_APPLIED(g, i, h);
+        double *x = X_OF(&e->bank, i), *P = P_OF(&e->bank, i);
+        double G[MNEKF_MAX_COLUMNS * MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+        for (int p = 0; p < ns; p++) {
+            double step = 0.0;
+            for (int c = 0; c < q; c++) step = step + D[c * ns + p] * (beta[c] - applied[c]);
+            x[p] += step;
+        }
+        for (int c = 0; c < q; c++) /* J^-1 D, row by row */
+            for (int p = 0; p < ns; p++) {
+                double v = 0.0;
+                for (int d = 0; d < q; d++) v = v + cov[c * M + d] * D[d * ns + p];
+                G[c * ns + p] = v;
+            }
+        for (int p = 0; p < ns; p++)
+            for (int k = 0; k < ns; k++) {
+                double v = 0.0;
+                for (int c = 0; c < q; c++) v = v + G[c * ns + p] * D[c * ns + k];
+                A[AT(p, k)] = MNEKF_WIDEN * v;
+            }
+        for (int p = 0; p < ns; p++)
+            for (int k = 0; k < ns; k++) P[AT(p, k)] += 0.5 * (A[AT(p, k)] + A[AT(k, p)]);
+        const double moved = MNEKF_FREE * D[THETA * ns + INV_T2] * beta[THETA];
+        P[AT(INV_T2, INV_T2)] += moved * moved;
+        clip_parameters(e->filter, x, ns);
+    }
+    e->detector.T2_before[r] = e->detector.start_T2[(long)r * e->detector.slots + h];
+    e->detector.detected[r] = (double)e->sample - start + 1.0;
+}
+
+/* Run r's test on its members' prior with the run's measurement y (ChangeDetector.before_update):
+ * a run that detects a change is corrected. */
+static void detect_run(mnekf_estimator *e, int r, double y)
+{
+    const mnekf_detection *d = e->detection;
+    mnekf_detector *det = &e->detector;
+    mnekf_glr *g = &det->glr;
+    const int ns = e->bank.states, n = e->members;
+    const long sample = e->sample;
+    det->detected[r] = 0.0;
+    det->level[r] = 0.0;
+    int armed = 0, following = 0;
+    for (int j = 0; j < n; j++) {
+        if (P_OF(&e->bank, n * r + j)[AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
+        if (glr_following(g, n * r + j)) following = 1;
+    }
+    if (det->stopped[r] != 0.0) armed = 0;
+    if (!armed) {
+        if (following) detect_clear(e, r);
+        return;
+    }
+    if (sample % d->spacing == 0) detect_begin(e, r, (int)((sample / d->spacing) % det->slots));
+    for (int j = 0; j < n; j++) {
+        const int i = n * r + j;
+        const double *P = P_OF(&e->bank, i);
+        glr_accumulate(g, i, sample, y - X_OF(&e->bank, i)[W1], P[AT(W1, W1)] + e->filter->R);
+    }
+    int best = -1;
+    double level = 0.0, best_start = -1.0;
+    for (int h = 0; h < det->slots; h++) {
+        const double start = detect_start(e, r, h);
+        if (start < 0.0 || (double)sample - start < (double)d->settle) continue;
+        double least = 0.0;
+        for (int j = 0; j < n; j++) {
+            const double v = glr_statistic(g, n * r + j, h, THETA);
+            if (j == 0 || v < least) least = v;
+        }
+        if (least > level) {
+            level = least;
+            best = h;
+            best_start = start;
+        }
+    }
+    det->level[r] = level;
+    if (best >= 0 && level > d->threshold) {
+        const int near = det->last[r] >= 0.0 && (double)sample - det->last[r] < (double)d->confirm;
+        det->chain[r] = near ? det->chain[r] + 1.0 : 1.0;
+        det->last[r] = (double)sample;
+        if (det->chain[r] > (double)d->repeats) {
+            det->stopped[r] = 1.0; /* the corrections did not make the model fit: a misfit, no change */
+            det->detected[r] = MNEKF_STOPPED;
+        } else {
+            detect_correct(e, r, best, best_start);
+        }
+        detect_clear(e, r);
+        return;
+    }
+    if (best >= 0 && level > d->reopen && detect_small(e, r, best, best_start)) {
+        if (det->seen[r] < 0.0) det->seen[r] = (double)sample;
+        if ((double)sample - det->seen[r] >= (double)d->reopen_hold) {
+            detect_reopen(e, r, best);
+            det->T2_before[r] = det->start_T2[(long)r * det->slots + best];
+            det->detected[r] = MNEKF_REOPENED;
+            detect_clear(e, r);
+        }
+    } else {
+        det->seen[r] = -1.0;
+    }
+}
+
+/* An ambiguous step found by member i: the hypotheses of its run that span it no longer
+ * re-open (ChangeDetector.load_step_found). */
+static void detect_confounded(mnekf_estimator *e, int i)
+{
+    const mnekf_glr *g = &e->detector.glr;
+    const int r = i / e->members;
+    for (int h = 0; h < g->slots; h++)
+        if (g->onset[SLOT(g, i, h)] >= 0.0) e->detector.confounded[(long)r * g->slots + h] = 1.0;
+}
+
+/* -- the load-step test (estimators/load_steps.py) -------------------------------- */
+
+enum { STEP = 0, RIVAL = 1 }; /* a step hypothesis' columns: the step of the load, a jump of 1/T2 */
+
+/* Filter i's test after its update (LoadStepTest.after_update): the sums, the signatures
+ * through (I - K C), the NIS kept; a step found corrects x and P (Willsky and Jones), or where
+ * the window could not tell it from a jump of 1/T2 hedges P, and with the change test enters its
+ * hypotheses as a nuisance. */
+static void load_after_update(mnekf_estimator *e, int i)
+{
+    const mnekf_load_steps *s = e->load_steps;
+    mnekf_loads *L = &e->loads;
+    const mnekf_glr *g = &L->glr;
+    mnekf_bank *b = &e->bank;
+    const int ns = b->states;
+    const long sample = e->sample;
+    const double eps = b->innovation[i], S = b->S[i];
+    glr_accumulate(g, i, sample, eps, S);
+    glr_through_update(g, i, b->K + (long)ns * i);
+    double *kept = L->nis + (long)i * s->fit_window + sample % s->fit_window;
+    const double nis = eps * eps / S;
+    L->total[i] += nis - *kept;
+    *kept = nis;
+    if (L->seen[i] < (double)s->fit_window) L->seen[i] += 1.0;
+    int best = -1;
+    double level = 0.0;
+    if (L->armed[i] != 0.0)
+        for (int h = 0; h < g->slots; h++) {
+            const double onset = g->onset[SLOT(g, i, h)], J = G_J(g, i, h)[STEP * g->columns + STEP],
+                         a = G_A(g, i, h)[STEP];
+            if (!(onset >= 0.0) || L->fitted[SLOT(g, i, h)] == 0.0 || (double)sample - onset < (double)s->settle
+                || !(J > 0.0))
+                continue;
+            const double lambda = a * a / J;
+            if (lambda > level) {
+                level = lambda;
+                best = h;
+            }
+        }
+    L->found[i] = best >= 0 && level > s->threshold;
+    L->found_slot[i] = L->found[i] != 0.0 ? (double)best : -1.0;
+    if (L->found[i] == 0.0) return;
+    e->found_at = sample;
+    const int C = g->columns;
+    const double *d = G_D(g, i, best), *Jh = G_J(g, i, best), J = Jh[STEP * C + STEP], mu = G_A(g, i, best)[STEP] / J;
+    const double r2 = Jh[RIVAL * C + RIVAL] > 0.0 ? Jh[STEP * C + RIVAL] * Jh[STEP * C + RIVAL]
+                                                     / (Jh[STEP * C + STEP] * Jh[RIVAL * C + RIVAL]) : 0.0;
+    double *x = X_OF(b, i), *P = P_OF(b, i);
+    L->ambiguous[i] = r2 > MNEKF_AMBIGUOUS_R2;
+    if (L->ambiguous[i] != 0.0) { /* hedged: the data after it decide */
+        const double size = mu * mu + 1.0 / J;
+        L->step[i] = 0.0;
+        for (int r = 0; r < ns; r++)
+            for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] * size;
+    } else { /* Willsky and Jones: the state takes the step, the covariance its uncertainty */
+        L->step[i] = mu;
+        for (int r = 0; r < ns; r++) x[r] += d[r] * mu;
+        for (int r = 0; r < ns; r++)
+            for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] / J;
+        clip_parameters(e->filter, x, ns);
+    }
+    if (e->detection) {
+        const glr_column column = {d, L->step[i], (long)g->onset[SLOT(g, i, best)], sample,
+                                   g->rho + ((long)i * g->ring * g->slots + best) * g->columns + STEP,
+                                   (long)g->slots * g->columns,
+                                   L->ambiguous[i] != 0.0 ? (long)e->detection->settle : 0};
+        if (L->ambiguous[i] != 0.0) detect_confounded(e, i);
+        glr_add_column(&e->detector.glr, i, &column);
+    }
+    glr_clear(g, i);
+}
+
+/* Whether filter i's test arms (its variances of 1/T2, and psi, below armed_below of P0),
+ * then its random walk of the load for the prediction (LoadStepTest.walk). */
+static double load_walk(const mnekf_estimator *e, int i)
+{
+    const mnekf_filter *f = e->filter;
+    const int ns = f->states;
+    const double below = e->load_steps->armed_below, *P = P_OF(&e->bank, i);
+    int armed = P[AT(INV_T2, INV_T2)] < below * f->P0[AT(INV_T2, INV_T2)];
+    if (ns > PSI) armed = armed && P[AT(PSI, PSI)] < below * f->P0[AT(PSI, PSI)];
+    if (armed) e->loads.armed[i] = 1.0;
+    return e->loads.armed[i] != 0.0 ? e->load_steps->walk : f->Q[AT(ML, ML)];
+}
+
+/* Filter i's signatures through the prediction, and a hypothesis of a step at the next
+ * sample, its rival a jump of 1/T2 (LoadStepTest.through_prediction). */
+static void load_through_prediction(mnekf_estimator *e, int i)
+{
+    const mnekf_load_steps *s = e->load_steps;
+    mnekf_loads *L = &e->loads;
+    const int ns = e->bank.states, slot = (int)((e->sample + 1) % s->window);
+    glr_through_prediction(&L->glr, i, e->bank.F + (long)ns * ns * i);
+    double E[2 * MNEKF_MAX_STATES] = {0};
+    E[STEP * ns + ML] = 1.0;
+    theta_jump(e, i, E + RIVAL * ns);
+    glr_begin(&L->glr, i, slot, E, 2, e->sample + 1);
+    L->fitted[SLOT(&L->glr, i, slot)] = L->seen[i] >= (double)s->fit_window
+                                        && L->total[i] / s->fit_window <= s->fit_max;
+}
+
+static void load_reset(mnekf_loads *L, const mnekf_load_steps *s, int i)
+{
+    glr_clear(&L->glr, i);
+    memset(L->nis + (long)i * s->fit_window, 0, (size_t)s->fit_window * sizeof(double));
+    L->seen[i] = L->armed[i] = L->total[i] = 0.0;
+}
+
+/* -- the second layer and the record (Eq. 11-14) ----------------------------------- */
+
+static void weigh_and_record(const mnekf_estimator *e, int r, double y, const mnekf_record *out)
+{
+    const mnekf_filter *f = e->filter;
+    const mnekf_layer *l = e->layer;
+    const int ns = f->states, n = e->members;
+    const mnekf_bank *b = &e->bank;
+    const double *x = X_OF(b, n * r), *innovation = b->innovation + n * r;
+    double *scores = b->scores + n * r;
     double *weights = out->weights + r * n; /* first the inverse errors, then normalised */
     double total = 0.0;
     for (int i = 0; i < n; i++) {
@@ -407,326 +852,107 @@ static void weigh_and_record(const mnekf_filter *f, const mnekf_layer *l, int n,
     out->T2[r] = T2;
     memcpy(out->members + ns * n * r, x, (size_t)(ns * n) * sizeof(double));
     for (int i = 0; i < n; i++) {
-        for (int j = 0; j < ns; j++) out->P_diag[ns * (n * r + i) + j] = P[ns * ns * i + AT(j, j)];
+        for (int j = 0; j < ns; j++) out->P_diag[ns * (n * r + i) + j] = P_OF(b, n * r + i)[AT(j, j)];
         out->scores[n * r + i] = scores[i];
         out->innovations[n * r + i] = innovation[i];
     }
 }
 
-int mnekf_step(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, double *x, double *P,
-               double *scores, double *innovation, double *S, const double *x0,
-               const unsigned char *reset, const double *u, const double *y, const mnekf_record *out,
-               mnekf_loads *loads, int *failed)
+/* -- one sample ---------------------------------------------------------------------- */
+
+/* The resets due at this sample: the members' filters, their load tests, and every run's
+ * change hypotheses. */
+static void reset_due(mnekf_estimator *e)
 {
-    const int m = runs * n, ns = f->states;
-    if (reset) /* the members' mask, the same for every run */
-        for (int r = 0; r < runs; r++)
-            for (int i = 0; i < n; i++)
-                if (reset[i]) reset_filter(f, loads, n * r + i, x, P, x0);
-    for (int i = 0; i < m; i++)
-        update_filter(f, loads, i, x + ns * i, P + ns * ns * i, y[i / n], innovation + i, S + i);
-    for (int r = 0; r < runs; r++)
-        weigh_and_record(f, l, n, r, x + ns * n * r, P + ns * ns * n * r, scores + n * r, innovation + n * r, y[r],
-                         out);
-    for (int i = 0; i < m; i++)
-        predict_filter(f, loads, i, x + ns * i, P + ns * ns * i, u[i / n]);
-    if (loads) loads->sample++;
+    mnekf_resets *s = &e->resets;
+    while (s->next < s->count && s->samples[s->next] < e->sample) s->next++;
+    if (!(s->next < s->count && s->samples[s->next] == e->sample)) return;
+    const unsigned char *mask = s->masks + (long)e->members * s->next;
+    for (int r = 0; r < e->runs; r++) {
+        for (int j = 0; j < e->members; j++)
+            if (mask[j]) {
+                reset_filter(e->filter, &e->bank, e->members * r + j);
+                if (e->load_steps) load_reset(&e->loads, e->load_steps, e->members * r + j);
+            }
+        if (e->detection) detect_clear(e, r);
+    }
+}
+
+int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mnekf_record *out)
+{
+    const mnekf_filter *f = e->filter;
+    mnekf_bank *b = &e->bank;
+    const int n = e->members, m = e->runs * n, ns = f->states;
+    reset_due(e);
+    if (e->detection)
+        for (int r = 0; r < e->runs; r++) {
+            detect_run(e, r, y[r]);
+            if (e->load_steps && e->detector.detected[r] > 0.0) /* a corrected state: the load hypotheses' sums no longer hold */
+                for (int j = 0; j < n; j++) glr_clear(&e->loads.glr, n * r + j);
+        }
+    for (int i = 0; i < m; i++) {
+        update_filter(f, b, i, y[i / n]);
+        if (e->detection) glr_through_update(&e->detector.glr, i, b->K + (long)ns * i);
+        if (e->load_steps) load_after_update(e, i);
+    }
+    for (int r = 0; r < e->runs; r++) weigh_and_record(e, r, y[r], out);
+    for (int i = 0; i < m; i++) {
+        predict_filter(f, b, i, u[i / n], e->load_steps ? load_walk(e, i) : f->Q[AT(ML, ML)]);
+        if (e->load_steps) load_through_prediction(e, i);
+        if (e->detection) glr_through_prediction(&e->detector.glr, i, b->F + (long)ns * ns * i);
+    }
+    if (e->detection)
+        for (int r = 0; r < e->runs; r++) e->detector.T2_last[r] = out->T2[r];
     int reason;
-    *failed = check_bank(ns, m, x, P, &reason);
+    e->failed = mnekf_bank_check(f, b, &reason);
+    if (reason == MNEKF_OK) e->sample++;
     return reason;
 }
 
-/* -- change detection (estimators/changes.py) -------------------------------------- */
-
-#define WIDEN 4.0 /* estimators.changes.WIDEN */
-#define FREE 0.25 /* estimators.changes.FREE */
-
-/* hypothesis h of member i of run r: D at (hyp(r, h) * n + i) * 2 * ns, a at ... * 2, J at ... * 3 */
-#define HYP(r, h) ((long)(r) * d->hypotheses + (h))
-
-void mnekf_detect_clear(const mnekf_detection *d, const mnekf_detector *det, int n, int ns, int run)
+int mnekf_run(mnekf_estimator *e, const mnekf_series *series, int *status)
 {
-    const long m = d->hypotheses;
-    for (long h = 0; h < m; h++) det->start[run * m + h] = -1.0;
-    det->seen[run] = -1.0;
-    memset(det->D + run * m * n * 2 * ns, 0, (size_t)(m * n * 2 * ns) * sizeof(double));
-    memset(det->a + run * m * n * 2, 0, (size_t)(m * n * 2) * sizeof(double));
-    memset(det->J + run * m * n * 3, 0, (size_t)(m * n * 3) * sizeof(double));
-}
-
-static int following(const mnekf_detection *d, const mnekf_detector *det, int r)
-{
-    for (int h = 0; h < d->hypotheses; h++)
-        if (det->start[HYP(r, h)] >= 0.0) return 1;
-    return 0;
-}
-
-/* lambda of the module docstring; 0 where the information is not positive */
-static double glr(const double *a, const double *J)
-{
-    const double ratio = J[2] > 0.0 ? J[1] / J[2] : 0.0;
-    const double a_c = a[0] - ratio * a[1];
-    const double J_c = J[0] - ratio * J[1];
-    return J_c > 0.0 ? a_c * a_c / J_c : 0.0;
-}
-
-/* A hypothesis' estimated jumps nu, mu and their covariance J^-1 (C00, C01, C11) from a, J
- * (ChangeDetector._jumps). */
-static void jumps(const double *a, const double *J, double *nu, double *mu, double *C)
-{
-    const double det_ = J[0] * J[2] - J[1] * J[1];
-    C[0] = J[2] / det_;
-    C[1] = -J[1] / det_;
-    C[2] = J[0] / det_;
-    *nu = C[0] * a[0] + C[1] * a[1];
-    *mu = C[1] * a[0] + C[2] * a[1];
-}
-
-/* Hypothesis h's every member's jump of 1/T2, nu D[1/T2] (ChangeDetector._small, _reopen). */
-static double jump_of_theta(const mnekf_detector *det, int ns, long at)
-{
-    double nu, mu, C[3];
-    jumps(det->a + at * 2, det->J + at * 3, &nu, &mu, C);
-    return det->D[at * 2 * ns + INV_T2] * nu;
-}
-
-/* Whether hypothesis h of run r is old enough and its every jump of 1/T2 within reopen_within
- * of the member's 1/T2 (a large change is for the test to call). */
-static int small_change(const mnekf_filter *f, const mnekf_detection *d, const mnekf_detector *det, int n, int r,
-                        int h, long sample, const double *xr)
-{
-    const int ns = f->states;
-    if ((double)sample - det->start[HYP(r, h)] < (double)d->reopen_after || det->stepped[HYP(r, h)] != 0.0) return 0;
-    for (int i = 0; i < n; i++)
-        if (fabs(jump_of_theta(det, ns, HYP(r, h) * n + i)) > d->reopen_within * xr[ns * i + INV_T2]) return 0;
-    return 1;
-}
-
-/* A small change hypothesis h of run r sees but does not call (ChangeDetector._reopen): each
- * member's P[1/T2] grows by the square of its jump of 1/T2. */
-static void reopen(const mnekf_filter *f, const mnekf_detection *d, const mnekf_detector *det, int n, int r, int h,
-                   double *Pr)
-{
-    const int ns = f->states;
-    for (int i = 0; i < n; i++) {
-        const double step = jump_of_theta(det, ns, HYP(r, h) * n + i);
-        Pr[ns * ns * i + AT(INV_T2, INV_T2)] += step * step;
+    const int runs = e->runs, m = runs * e->members, ns = e->filter->states;
+    mnekf_record at = series->record;
+    *status = MNEKF_OK;
+    for (int k = 0; k < series->N; k++) {
+        *status = mnekf_sample(e, series->u + (long)k * runs, series->y + (long)k * runs, &at);
+        if (series->changes)
+            for (int r = 0; r < runs; r++) series->changes[(long)k * runs + r] = e->detector.detected[r];
+        if (*status != MNEKF_OK) return k;
+        at.x += ns * runs;
+        at.T2 += runs;
+        at.members += ns * m;
+        at.P_diag += ns * m;
+        at.weights += m;
+        at.scores += m;
+        at.innovations += m;
     }
+    return series->N;
 }
 
-/* Each member of run r takes hypothesis h's estimate of the jumps (ChangeDetector._correct). */
-static void correct(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int n, int r, int h,
-                    long sample, double *xr, double *Pr)
+void mnekf_reset(mnekf_estimator *e, const unsigned char *mask)
 {
-    const int ns = f->states;
-    for (int i = 0; i < n; i++) {
-        const long at = HYP(r, h) * n + i;
-        const double *a = det->a + at * 2, *J = det->J + at * 3;
-        const double *D0 = det->D + at * 2 * ns, *D1 = D0 + ns;
-        double *x = xr + ns * i, *P = Pr + ns * ns * i;
-        double nu, mu, C[3];
-        jumps(a, J, &nu, &mu, C);
-        const double C00 = C[0], C01 = C[1], C11 = C[2];
-        double G0[MNEKF_MAX_STATES], G1[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
-        for (int c = 0; c < ns; c++) {
-            x[c] += D0[c] * nu + D1[c] * mu;
-            G0[c] = D0[c] * C00 + D1[c] * C01;
-            G1[c] = D0[c] * C01 + D1[c] * C11;
+    for (int j = 0; j < e->members; j++)
+        if (mask[j]) {
+            reset_filter(e->filter, &e->bank, j);
+            if (e->load_steps) load_reset(&e->loads, e->load_steps, j);
         }
-        for (int p = 0; p < ns; p++)
-            for (int q = 0; q < ns; q++) A[AT(p, q)] = WIDEN * (G0[p] * D0[q] + G1[p] * D1[q]);
-        for (int p = 0; p < ns; p++)
-            for (int q = 0; q < ns; q++) P[AT(p, q)] += 0.5 * (A[AT(p, q)] + A[AT(q, p)]);
-        const double moved = FREE * D0[INV_T2] * nu;
-        P[AT(INV_T2, INV_T2)] += moved * moved;
-        clip_parameters(f, x, ns);
-    }
-    det->T2_before[r] = det->start_T2[HYP(r, h)];
-    det->detected[r] = (double)sample - det->start[HYP(r, h)] + 1.0;
-}
-
-/* Hypothesis h of run r: a jump between the previous sample and this one. */
-static void begin(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int n, int r, int h,
-                  long sample, const double *xr)
-{
-    const int ns = f->states;
-    for (int i = 0; i < n; i++) {
-        const long at = HYP(r, h) * n + i;
-        double *D = det->D + at * 2 * ns;
-        memset(D, 0, (size_t)(2 * ns) * sizeof(double));
-        D[INV_T2] = 1.0;
-        if (ns > PSI) D[PSI] = xr[ns * i + PSI] / (1.0 / f->T1 + xr[ns * i + INV_T2]);
-        D[ns + ML] = 1.0;
-        memset(det->a + at * 2, 0, 2 * sizeof(double));
-        memset(det->J + at * 3, 0, 3 * sizeof(double));
-    }
-    det->start[HYP(r, h)] = (double)sample;
-    det->start_T2[HYP(r, h)] = det->T2_last[r];
-    det->stepped[HYP(r, h)] = 0.0;
-}
-
-void mnekf_detect(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
-                  long sample, double *x, double *P, const double *y)
-{
-    const int ns = f->states, m = d->hypotheses;
-    for (int r = 0; r < runs; r++) {
-        double *xr = x + ns * n * r, *Pr = P + ns * ns * n * r;
-        det->detected[r] = 0.0;
-        int armed = 0;
-        if (det->stopped[r] == 0.0)
-            for (int i = 0; i < n; i++)
-                if (Pr[ns * ns * i + AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
-        if (!armed) {
-            if (following(d, det, r)) mnekf_detect_clear(d, det, n, ns, r);
-            continue;
-        }
-        if (sample % d->spacing == 0) begin(f, d, det, n, r, (int)((sample / d->spacing) % m), sample, xr);
-        for (int i = 0; i < n; i++) { /* the innovation's projections on the signatures */
-            const double S = Pr[ns * ns * i + AT(W1, W1)] + f->R;
-            const double w = (y[r] - xr[ns * i + W1]) / S;
-            for (int h = 0; h < m; h++) {
-                const long at = HYP(r, h) * n + i;
-                const double *D = det->D + at * 2 * ns;
-                double *a = det->a + at * 2, *J = det->J + at * 3;
-                const double rho0 = D[W1], rho1 = D[ns + W1];
-                a[0] += rho0 * w;
-                a[1] += rho1 * w;
-                J[0] += rho0 * rho0 / S;
-                J[1] += rho0 * rho1 / S;
-                J[2] += rho1 * rho1 / S;
-            }
-        }
-        int best = -1;
-        double level = 0.0;
-        for (int h = 0; h < m; h++) {
-            const double start = det->start[HYP(r, h)];
-            if (start < 0.0 || (double)sample - start < (double)d->settle) continue;
-            double least = 0.0;
-            for (int i = 0; i < n; i++) {
-                const long at = HYP(r, h) * n + i;
-                const double v = glr(det->a + at * 2, det->J + at * 3);
-                if (i == 0 || v < least) least = v;
-            }
-            if (least > level) {
-                level = least;
-                best = h;
-            }
-        }
-        if (best >= 0 && level > d->threshold) {
-            const int near = det->last[r] >= 0.0 && (double)sample - det->last[r] < (double)d->confirm;
-            det->chain[r] = near ? det->chain[r] + 1.0 : 1.0;
-            det->last[r] = (double)sample;
-            if (det->chain[r] > (double)d->repeats) {
-                det->stopped[r] = 1.0; /* the corrections did not make the model fit: a misfit, no change */
-                det->detected[r] = MNEKF_STOPPED;
-            } else {
-                correct(f, d, det, n, r, best, sample, xr, Pr);
-            }
-            mnekf_detect_clear(d, det, n, ns, r);
-            continue;
-        }
-        if (best >= 0 && level > d->reopen && small_change(f, d, det, n, r, best, sample, xr)) {
-            if (det->seen[r] < 0.0) det->seen[r] = (double)sample;
-            if ((double)sample - det->seen[r] >= (double)d->reopen_hold) {
-                reopen(f, d, det, n, r, best, Pr);
-                det->T2_before[r] = det->start_T2[HYP(r, best)];
-                det->detected[r] = MNEKF_REOPENED;
-                mnekf_detect_clear(d, det, n, ns, r);
-                continue;
-            }
-        } else {
-            det->seen[r] = -1.0;
-        }
-        for (int i = 0; i < n; i++) { /* the posterior's signatures: (I - K C) D */
-            const double *Pi = Pr + ns * ns * i;
-            const double S = Pi[AT(W1, W1)] + f->R;
-            double K[MNEKF_MAX_STATES];
-            for (int c = 0; c < ns; c++) K[c] = Pi[AT(c, W1)] / S;
-            for (int h = 0; h < m; h++) {
-                double *D = det->D + (HYP(r, h) * n + i) * 2 * ns;
-                for (int q = 0; q < 2; q++) {
-                    const double rho = D[q * ns + W1];
-                    for (int c = 0; c < ns; c++) D[q * ns + c] -= K[c] * rho;
-                }
-            }
-        }
-    }
-}
-
-void mnekf_detect_keep(const mnekf_filter *f, const mnekf_detection *d, mnekf_detector *det, int runs, int n,
-                       const double *u, const mnekf_record *out)
-{
-    const int ns = f->states, m = d->hypotheses;
-    for (int r = 0; r < runs; r++) {
-        det->T2_last[r] = out->T2[r];
-        if (!following(d, det, r)) continue;
-        for (int i = 0; i < n; i++) { /* the signatures through the prediction: D <- F D */
-            double xi[MNEKF_MAX_STATES], F[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
-            memcpy(xi, out->members + ns * (n * r + i), (size_t)ns * sizeof(double));
-            if (ns == 6) transition(f, xi, u[r], F, 6);
-            else transition(f, xi, u[r], F, 5);
-            for (int h = 0; h < m; h++) {
-                if (det->start[HYP(r, h)] < 0.0) continue;
-                double *D = det->D + (HYP(r, h) * n + i) * 2 * ns;
-                for (int q = 0; q < 2; q++) {
-                    double v[MNEKF_MAX_STATES];
-                    memcpy(v, D + q * ns, (size_t)ns * sizeof(double));
-                    /* rows mL.. of F are unit rows (random walks, every discretisation): those
-                     * entries of D stay as they are, exactly what the product gives */
-                    for (int c = 0; c < ML; c++) {
-                        double sum = 0.0;
-                        for (int k = 0; k < ns; k++) sum += F[AT(c, k)] * v[k];
-                        D[q * ns + c] = sum;
-                    }
-                }
-            }
-        }
-    }
-}
-
-void mnekf_detect_after_steps(const mnekf_detection *d, const mnekf_detector *det, const mnekf_loads *loads,
-                              int runs, int n)
-{
-    for (int r = 0; r < runs; r++)
-        for (int i = 0; i < n; i++)
-            if (loads->found[n * r + i] != 0.0) {
-                mnekf_detect_stepped(d, det, r);
-                break;
-            }
-}
-
-void mnekf_detect_stepped(const mnekf_detection *d, const mnekf_detector *det, int run)
-{
-    for (int h = 0; h < d->hypotheses; h++)
-        if (det->start[HYP(run, h)] >= 0.0) det->stepped[HYP(run, h)] = 1.0;
+    if (e->detection) detect_clear(e, 0);
 }
 
 int mnekf_online_step(mnekf_online *s, double u, double y)
 {
-    const unsigned char *reset = NULL;
-    while (s->next_reset < s->n_resets && s->reset_samples[s->next_reset] < s->sample) s->next_reset++;
-    if (s->next_reset < s->n_resets && s->reset_samples[s->next_reset] == s->sample)
-        reset = s->reset_masks + (long)s->n * s->next_reset;
-    if (s->detection) {
-        if (reset) mnekf_detect_clear(s->detection, s->detector, s->n, s->filter->states, 0);
-        mnekf_detect(s->filter, s->detection, s->detector, 1, s->n, s->sample, s->x, s->P, &y);
-    }
-    const int status = mnekf_step(s->filter, s->layer, 1, s->n, s->x, s->P, s->scores, s->innovation, s->S,
-                                  s->x0, reset, &u, &y, &s->record, s->loads, &s->failed);
+    mnekf_estimator *e = &s->estimator;
+    const int status = mnekf_sample(e, &u, &y, &s->record);
     if (status != MNEKF_OK) return status;
-    if (s->detection) {
-        if (s->loads) mnekf_detect_after_steps(s->detection, s->detector, s->loads, 1, s->n);
-        mnekf_detect_keep(s->filter, s->detection, s->detector, 1, s->n, &u, &s->record);
-    }
-    s->sample++;
-    mnekf_window *w = s->innovations;
+    mnekf_window *w = s->window;
     if (!w) return MNEKF_OK;
-    for (int i = 0; i < s->n; i++) {
-        w->nu[(long)s->n * w->filled + i] = s->innovation[i];
-        w->S[(long)s->n * w->filled + i] = s->S[i];
+    for (int i = 0; i < e->members; i++) {
+        w->nu[(long)e->members * s->filled + i] = e->bank.innovation[i];
+        w->S[(long)e->members * s->filled + i] = e->bank.S[i];
     }
-    if (++w->filled < w->window) return MNEKF_OK;
-    w->filled = 0;
+    if (++s->filled < w->window) return MNEKF_OK;
+    s->filled = 0;
     return MNEKF_WINDOW_FULL;
 }
 
@@ -751,49 +977,11 @@ int mnekf_online_row(mnekf_online *s, double u, double y, double *out)
 {
     const int status = mnekf_online_step(s, u, y);
     if (status != MNEKF_OK && status != MNEKF_WINDOW_FULL) return status;
-    mnekf_columns(s->filter, s->n, &s->record, out);
-    if (s->detection) {
-        const int joint = s->filter->states > PSI;
-        out[5 + joint + (7 + joint) * s->n] = mnekf_change_flag(s->detector->detected[0]);
+    const mnekf_estimator *e = &s->estimator;
+    mnekf_columns(e->filter, s->published, &s->record, out);
+    if (e->detection) {
+        const int joint = e->filter->states > PSI;
+        out[5 + joint + (7 + joint) * s->published] = mnekf_change_flag(e->detector.detected[0]);
     }
     return status;
-}
-
-int mnekf_run(const mnekf_filter *f, const mnekf_layer *l, int runs, int n, int N, double *x, double *P,
-              double *scores, double *innovation, double *S, const double *x0, int n_resets,
-              const int *reset_samples, const unsigned char *reset_masks, const double *u, const double *y,
-              const mnekf_record *out, const mnekf_detection *d, mnekf_detector *det, double *changes,
-              mnekf_loads *loads, int *status, int *failed)
-{
-    const int m = runs * n, ns = f->states;
-    int next_reset = 0;
-    mnekf_record at = *out;
-    *status = MNEKF_OK;
-    *failed = -1;
-    for (int k = 0; k < N; k++) {
-        const unsigned char *reset = NULL;
-        while (next_reset < n_resets && reset_samples[next_reset] < k) next_reset++;
-        if (next_reset < n_resets && reset_samples[next_reset] == k) reset = reset_masks + n * next_reset;
-        if (d) {
-            if (reset)
-                for (int r = 0; r < runs; r++) mnekf_detect_clear(d, det, n, ns, r);
-            mnekf_detect(f, d, det, runs, n, k, x, P, y + k * runs);
-            for (int r = 0; r < runs; r++) changes[k * runs + r] = det->detected[r];
-        }
-        *status = mnekf_step(f, l, runs, n, x, P, scores, innovation, S, x0, reset, u + k * runs,
-                             y + k * runs, &at, loads, failed);
-        if (*status != MNEKF_OK) return k;
-        if (d) {
-            if (loads) mnekf_detect_after_steps(d, det, loads, runs, n);
-            mnekf_detect_keep(f, d, det, runs, n, u + k * runs, &at);
-        }
-        at.x += ns * runs;
-        at.T2 += runs;
-        at.members += ns * m;
-        at.P_diag += ns * m;
-        at.weights += m;
-        at.scores += m;
-        at.innovations += m;
-    }
-    return N;
 }

@@ -4,7 +4,7 @@
  *      estimators/native/kernel.c -lm -o bench_kernel && ./bench_kernel
  *
  * (tests/benchmarks/bench_estimators.py compiles and runs it.) Prints one line per
- * discretisation and n: the median over 5 repeats of microseconds per mnekf_step, after
+ * discretisation and n: the median over 5 repeats of microseconds per mnekf_sample, after
  * a warm-up, on a synthetic input. */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -41,9 +41,13 @@ static double run(int discretisation, int n)
                      .posterior = 1};
     double *x = calloc(5 * n, sizeof *x), *P = calloc(25 * n, sizeof *P), *scores = calloc(n, sizeof *scores);
     double *innovation = calloc(n, sizeof *innovation), *S = calloc(n, sizeof *S), *x0 = calloc(5 * n, sizeof *x0);
+    double *K = calloc(5 * n, sizeof *K), *F = calloc(25 * n, sizeof *F);
     double *block = calloc(6 + 13 * n, sizeof *block);
     mnekf_record record = {block, block + 5, block + 6, block + 6 + 5 * n, block + 6 + 10 * n, block + 6 + 11 * n,
                            block + 6 + 12 * n};
+    mnekf_estimator e = {.filter = &f, .layer = &l, .runs = 1, .members = n,
+                         .bank = {.filters = n, .states = 5, .x = x, .P = P, .x0 = x0, .innovation = innovation,
+                                  .S = S, .K = K, .F = F, .scores = scores}};
     double samples[REPEATS];
     for (int repeat = -1; repeat < REPEATS; repeat++) { /* repeat -1 is the warm-up */
         for (int i = 0; i < n; i++) {
@@ -53,13 +57,13 @@ static double run(int discretisation, int n)
             memcpy(P + 25 * i, f.P0, 25 * sizeof *P);
             scores[i] = 0.0;
         }
+        e.sample = 0;
         double speed = 0.0;
         const double start = now();
         for (int k = 0; k < STEPS; k++) {
             const double u = ((k / 200) % 2) ? -1.0 : 1.0;
             speed += 0.005 * (u - 0.5 * speed);
-            int failed;
-            if (mnekf_step(&f, &l, 1, n, x, P, scores, innovation, S, x0, NULL, &u, &speed, &record, &failed)) {
+            if (mnekf_sample(&e, &u, &speed, &record)) {
                 fprintf(stderr, "diverged at %d\n", k);
                 exit(1);
             }
@@ -67,7 +71,7 @@ static double run(int discretisation, int n)
         if (repeat >= 0) samples[repeat] = (now() - start) / STEPS * 1e6;
     }
     qsort(samples, REPEATS, sizeof *samples, compare);
-    free(x); free(P); free(scores); free(innovation); free(S); free(x0); free(block);
+    free(x); free(P); free(scores); free(innovation); free(S); free(x0); free(K); free(F); free(block);
     return samples[REPEATS / 2];
 }
 

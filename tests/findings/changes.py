@@ -5,6 +5,7 @@
     python tests/findings/changes.py --drift                    # T2 drifting slowly instead (2-3 min)
     python tests/findings/changes.py --walk-inv-T2 1e-6         # a trial: another random walk of 1/T2
     python tests/findings/changes.py --load steps               # a trial: T2 alone with the load's steps found
+    python tests/findings/changes.py --null                     # the statistic where nothing changed, per configuration
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
@@ -169,16 +170,56 @@ def drift_table(runs: int, trial: Trial) -> None:
               f"{len(trusted)} | {sum(r[6] for r in trusted)} |")
 
 
-def without_change(i: int, trial: Trial) -> tuple[int, int]:
-    """Run ``i`` without a change, stepped and judged as ``cosim run`` does: its detections and
-    the small changes it reports as followed."""
+def without_change(i: int, trial: Trial) -> tuple[int, int, np.ndarray]:
+    """Run ``i`` without a change, stepped and judged as ``cosim run`` does: its detections, the
+    small changes it reports as followed, and the change test's statistic at every sample (its
+    null distribution)."""
     rng = np.random.default_rng(SEED + 10_000 + i)
     controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
     estimator = trial.estimator(y)
-    online = judged_online(estimator, d.time, d.me, y)
+
+    def sample() -> tuple[float, float, float]:
+        """The change test's statistic, and the load steps the members found and how many of
+        those were ambiguous (the load-step test could not tell them from a jump of 1/T2)."""
+        steps = estimator.load_step_state()
+        if steps is None:
+            return estimator.change_statistic, 0.0, 0.0
+        return estimator.change_statistic, steps["found"].sum(), (steps["found"] * steps["ambiguous"]).sum()
+
+    online = judged_online(estimator, d.time, d.me, y, sample=sample)
     flags = online.recorded[:, online.column[f"{estimator.name}.change"]]
-    return int(np.count_nonzero(flags > 0)), len(online.verdict.followed.get(estimator.name, []))
+    return int(np.count_nonzero(flags > 0)), len(online.verdict.followed.get(estimator.name, [])), online.sampled
+
+
+NULL_CONFIGURATIONS = {"T2 alone, the load's walk": Trial(load="walk"), "T2 alone, the load's steps found":
+                       Trial(load="steps"), "T2 and Tc, the load's steps found": Trial(joint=True, load="steps"),
+                       "T2 and Tc, the load's walk": Trial(joint=True, load="walk")}
+
+
+def null_table(runs: int, kind: str) -> None:
+    """The change test's statistic where nothing changed (``--null``), per configuration: the
+    runs without a change of the table, the statistic after every sample (the largest, over the
+    hypotheses old enough to detect, of the members' smallest); its 99.9 % quantile over the
+    samples, the runs' largest values, and the detections at the threshold."""
+    threshold = ChangeDetection().threshold
+    print(f"{kind}, {runs} runs of {DURATION:g} s without a change (the statistic after every sample; "
+          f"threshold {threshold:g}):")
+    print("| configuration | 99.9 % of the samples | runs' largest: median / 90 % / largest | runs above the "
+          "threshold | false alarms per hour | load steps found (ambiguous) per run |")
+    print("|---|---|---|---|---|---|")
+    hours = runs * DURATION / 3600
+    for title, trial in NULL_CONFIGURATIONS.items():
+        trial = Trial(kind, trial.joint, trial.walk, trial.load)
+        with ProcessPoolExecutor(2) as pool:
+            rows = list(pool.map(without_change, range(runs), [trial] * runs))
+        levels = np.concatenate([r[2][:, 0] for r in rows])
+        largest = np.array([r[2][:, 0].max() for r in rows])
+        found, ambiguous = (sum(r[2][:, j].sum() for r in rows) / runs for j in (1, 2))
+        steps = "-" if not found else f"{found:.1f} ({100 * ambiguous / found:.0f} %)"
+        print(f"| {title} | {np.quantile(levels, 0.999):.1f} | {np.median(largest):.1f} / "
+              f"{np.quantile(largest, 0.9):.1f} / {largest.max():.1f} | {int(np.sum(largest > threshold))} | "
+              f"{sum(r[0] for r in rows) / hours:.1f} | {steps} |")
 
 
 def main() -> None:
@@ -192,8 +233,13 @@ def main() -> None:
     parser.add_argument("--load", choices=tuple(LOAD_MODELS), default="auto",
                         help="the load's model (the scenario key filter.load) instead of the default")
     parser.add_argument("--drift", action="store_true", help="T2 drifting slowly instead of jumping")
+    parser.add_argument("--null", action="store_true",
+                        help="the change test's statistic where nothing changed, per configuration (its null)")
     args = parser.parse_args()
     trial = Trial(args.kind, args.joint, args.walk_inv_T2, args.load)
+    if args.null:
+        null_table(args.runs, args.kind)
+        return
     if args.drift:
         drift_table(args.runs, trial)
         return

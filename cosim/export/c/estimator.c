@@ -1,32 +1,18 @@
 /* The MNEKF as a discrete-time FMU model over the shared FMI 2.0 framework.
  *
- * Included by the generated model.c after its value references (VR_*), N_MEMBERS and
- * VARIABLES table, and before the framework. The estimation itself is the project's one
- * native kernel (estimators/native/kernel.c, in the same translation unit): this file only
- * maps the FMU's variables onto the kernel's buffers, which live in r[] so that the FMU
- * state (get, set, serialise) holds the whole estimator.
+ * Included by the generated model.c after its value references (VR_*), N_MEMBERS, the
+ * VARIABLES table, the project's one native kernel (estimators/native/kernel.c) and the
+ * generated bind_state / initial_state (the kernel's state structs on r[], from
+ * estimators/layout.py), and before the framework. The estimation is the kernel's
+ * mnekf_sample, the function the in-process estimator calls; this file maps the FMU's
+ * variables onto its settings. The whole state lives in r[], so that the FMU state (get, set,
+ * serialise) holds the whole estimator.
  *
  * One fmi2DoStep(t, Ts) is one sample: the measurement w1 and the torque me set before the
  * step are the sample at t; after the step the outputs are that sample's estimate x(k|k)
  * (available one sampling period later, as on a digital drive where the estimator
  * computes during the period). A reset input rising above 0.5 puts its member back to its
  * initial T2 and P0 at that sample. */
-#include <math.h>
-#include <stdio.h>
-#include <string.h>
-
-/* The kernel's functions are this FMU's own: hidden, so that only the fmi2* functions are
- * exported (two estimator FMUs loaded into one process with RTLD_GLOBAL would otherwise
- * interpose each other's mnekf_* symbols). Compilers without the pragma export nothing but
- * what is marked for export (MSVC) or ignore it. The C library's headers come first: their
- * declarations must keep the default visibility. */
-#if defined(__GNUC__) || defined(__clang__)
-#pragma GCC visibility push(hidden)
-#endif
-#include "kernel.c"
-#if defined(__GNUC__) || defined(__clang__)
-#pragma GCC visibility pop
-#endif
 
 #define N N_MEMBERS
 
@@ -70,43 +56,33 @@ static mnekf_record record_in(double *r)
 }
 
 #ifdef CHANGE_DETECTION
-/* The kernel's change detection (estimators/changes.py) on the FMU's parameters, its state in r[]. */
-static void detection_settings(const double *r, mnekf_detection *d, mnekf_detector *det)
+/* ChangeDetection.samples: a duration in samples, at least `least`. */
+static int samples_of(double seconds, double Ts, int least)
 {
+    const int k = (int)(seconds / Ts + 0.5);
+    return k < least ? least : k;
+}
+
+/* The kernel's change detection (estimators/changes.py) on the FMU's parameters. */
+static void detection_settings(const double *r, mnekf_detection *d)
+{
+    const double Ts = r[VR_SAMPLE_TIME];
     d->threshold = r[VR_CHANGES_THRESHOLD];
     d->armed_level = r[VR_CHANGES_ARMED_BELOW] * r[VR_P0 + 4];
     d->spacing = SPACING_SAMPLES;
-    d->hypotheses = HYPOTHESES;
     d->repeats = (int)(r[VR_CHANGES_REPEATS] + 0.5);
-    /* ChangeDetection.samples */
-    d->settle = (int)(r[VR_CHANGES_SETTLE] / r[VR_SAMPLE_TIME] + 0.5);
-    if (d->settle < 1) d->settle = 1;
-    d->confirm = (int)(r[VR_CHANGES_CONFIRM] / r[VR_SAMPLE_TIME] + 0.5);
-    if (d->confirm < 1) d->confirm = 1;
+    d->settle = samples_of(r[VR_CHANGES_SETTLE], Ts, 1);
+    d->confirm = samples_of(r[VR_CHANGES_CONFIRM], Ts, 1);
     d->reopen = r[VR_CHANGES_REOPEN];
     d->reopen_within = r[VR_CHANGES_REOPEN_WITHIN];
-    d->reopen_after = (int)(r[VR_CHANGES_REOPEN_AFTER] / r[VR_SAMPLE_TIME] + 0.5);
-    if (d->reopen_after < 1) d->reopen_after = 1;
-    d->reopen_hold = (int)(r[VR_CHANGES_REOPEN_HOLD] / r[VR_SAMPLE_TIME] + 0.5);
-    det->D = r + VR_DETECTOR_D;
-    det->a = r + VR_DETECTOR_A;
-    det->J = r + VR_DETECTOR_J;
-    det->start = r + VR_DETECTOR_START;
-    det->start_T2 = r + VR_DETECTOR_START_T2;
-    det->stepped = r + VR_DETECTOR_STEPPED;
-    det->T2_last = r + VR_DETECTOR_T2_LAST;
-    det->last = r + VR_DETECTOR_LAST;
-    det->chain = r + VR_DETECTOR_CHAIN;
-    det->detected = r + VR_DETECTOR_DETECTED;
-    det->stopped = r + VR_DETECTOR_STOPPED;
-    det->T2_before = r + VR_DETECTOR_T2_BEFORE;
-    det->seen = r + VR_DETECTOR_SEEN;
+    d->reopen_after = samples_of(r[VR_CHANGES_REOPEN_AFTER], Ts, 1);
+    d->reopen_hold = samples_of(r[VR_CHANGES_REOPEN_HOLD], Ts, 0);
 }
 #endif
 
 #ifdef LOAD_STEPS
-/* The kernel's load-step test (estimators/load_steps.py) on the FMU's parameters, its state in r[]. */
-static void load_settings(double *r, mnekf_load_steps *settings, mnekf_loads *loads)
+/* The kernel's load-step test (estimators/load_steps.py) on the FMU's parameters. */
+static void load_settings(const double *r, mnekf_load_steps *settings)
 {
     settings->walk = r[VR_LOADS_WALK];
     settings->threshold = r[VR_LOADS_THRESHOLD];
@@ -115,19 +91,6 @@ static void load_settings(double *r, mnekf_load_steps *settings, mnekf_loads *lo
     settings->window = LOAD_WINDOW;
     settings->settle = (int)(r[VR_LOADS_SETTLE] + 0.5);
     settings->fit_window = LOAD_FIT_WINDOW;
-    loads->settings = settings;
-    loads->D = r + VR_LOADS_D;
-    loads->a = r + VR_LOADS_A;
-    loads->J = r + VR_LOADS_J;
-    loads->onset = r + VR_LOADS_ONSET;
-    loads->fitted = r + VR_LOADS_FITTED;
-    loads->nis = r + VR_LOADS_NIS;
-    loads->total = r + VR_LOADS_TOTAL;
-    loads->seen = r + VR_LOADS_SEEN;
-    loads->armed = r + VR_LOADS_ARMED;
-    loads->found = r + VR_LOADS_FOUND;
-    loads->sample = (long)r[VR_LOADS_SAMPLE];
-    loads->found_at = -1; /* the FMU's outputs do not use it */
 }
 #endif
 
@@ -187,7 +150,6 @@ static int model_initialize(double *r, char *message, size_t size)
             return snprintf(message, size, "T2_initial[%d] = %g s must lie in [T2_min, T2_max] = [%g, %g] s", i + 1,
                             T2, lo, hi), 0;
     }
-    memset(r + VR_INTERNAL, 0, (N_REALS - VR_INTERNAL) * sizeof(double));
 #ifdef CHANGE_DETECTION
     if (!(r[VR_CHANGES_THRESHOLD] > 0.0) || !(0.0 < r[VR_CHANGES_ARMED_BELOW] && r[VR_CHANGES_ARMED_BELOW] < 1.0)
         || !(r[VR_CHANGES_CONFIRM] > 0.0) || !(r[VR_CHANGES_SETTLE] > 0.0)
@@ -200,11 +162,6 @@ static int model_initialize(double *r, char *message, size_t size)
                                        "0 < reopen <= threshold, reopen_after > 0, reopen_within > 0, reopen_hold >= 0 and "
                                        "0 < settle < the window (%g s) are required",
                         HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME]), 0;
-    for (i = 0; i < HYPOTHESES; i++) r[VR_DETECTOR_START + i] = -1.0;
-    r[VR_DETECTOR_LAST] = -1.0;
-    r[VR_DETECTOR_SEEN] = -1.0;
-    r[VR_CHANGE_ONSET] = 0.0;
-    r[VR_CHANGE_T2_BEFORE] = 0.0;
 #endif
 #ifdef LOAD_STEPS
     if (!(r[VR_LOADS_WALK] > 0.0) || !(r[VR_LOADS_THRESHOLD] > 0.0) || !(r[VR_LOADS_FIT_MAX] > 0.0)
@@ -212,7 +169,12 @@ static int model_initialize(double *r, char *message, size_t size)
         || !(r[VR_LOADS_SETTLE] >= 1.0 && r[VR_LOADS_SETTLE] < LOAD_WINDOW))
         return snprintf(message, size, "load_steps: walk > 0, threshold > 0, fit_max > 0, 0 < armed_below < 1 and "
                                        "settle a whole number of samples from 1 to %d are required", LOAD_WINDOW - 1), 0;
-    for (i = 0; i < N * LOAD_WINDOW; i++) r[VR_LOADS_ONSET + i] = -1.0;
+#endif
+    memset(r + VR_INTERNAL, 0, (N_REALS - VR_INTERNAL) * sizeof(double));
+    initial_state(r);
+#ifdef CHANGE_DETECTION
+    r[VR_CHANGE_ONSET] = 0.0;
+    r[VR_CHANGE_T2_BEFORE] = 0.0;
 #endif
     {
         mnekf_record record = record_in(r);
@@ -220,16 +182,16 @@ static int model_initialize(double *r, char *message, size_t size)
         for (i = 0; i < N; i++) {
             const double theta = 1.0 / r[VR_T2_INITIAL + i];
             int j;
-            r[VR_X0 + N_X * i + 4] = theta;
+            r[VR_BANK_X0 + N_X * i + 4] = theta;
 #if N_X > 5 /* psi = (1/T1 + 1/T2)/Tc, estimators.initial_states */
-            r[VR_X0 + N_X * i + 5] = (1.0 / r[VR_T1] + theta) / r[VR_TC_INITIAL + i];
+            r[VR_BANK_X0 + N_X * i + 5] = (1.0 / r[VR_T1] + theta) / r[VR_TC_INITIAL + i];
             Tc_sum += r[VR_TC_INITIAL + i] / N;
 #endif
             for (j = 4; j < N_X; j++) {
-                r[VR_X + N_X * i + j] = r[VR_X0 + N_X * i + j];
-                record.members[N_X * i + j] = r[VR_X0 + N_X * i + j];
+                r[VR_BANK_X + N_X * i + j] = r[VR_BANK_X0 + N_X * i + j];
+                record.members[N_X * i + j] = r[VR_BANK_X0 + N_X * i + j];
             }
-            for (j = 0; j < N_X; j++) r[VR_P + N_X * N_X * i + (N_X + 1) * j] = r[VR_P0 + j];
+            for (j = 0; j < N_X; j++) r[VR_BANK_P + N_X * N_X * i + (N_X + 1) * j] = r[VR_P0 + j];
             record.weights[i] = 1.0 / N;
             T2_sum += r[VR_T2_INITIAL + i] / N;
         }
@@ -249,58 +211,61 @@ static int model_step(double *r, double time, char *message, size_t size)
 {
     mnekf_filter f;
     mnekf_layer l;
+    mnekf_estimator e;
     unsigned char reset[N];
-    int i, any = 0, failed = -1, status;
+    int i, any = 0, status;
     const double u = r[VR_ME], y = r[VR_W1];
-    mnekf_record record = record_in(r);
+    const mnekf_record record = record_in(r);
 #ifdef CHANGE_DETECTION
-    /* the sample's index: the FMU steps once per Ts from its start (the kernel's ring and
-     * its intervals count samples) */
-    const long sample = (long)r[VR_DETECTOR_SAMPLE];
     mnekf_detection d;
-    mnekf_detector det;
-    detection_settings(r, &d, &det);
 #endif
 #ifdef LOAD_STEPS
     mnekf_load_steps load_steps;
-    mnekf_loads loads_state, *loads = &loads_state;
-    load_settings(r, &load_steps, loads);
-#else
-    mnekf_loads *loads = NULL;
 #endif
+    int due;
+    memset(&e, 0, sizeof e);
     filter_settings(r, &f, &l);
-    for (i = 0; i < N; i++) { /* a rising edge of the reset input */
+    e.filter = &f;
+    e.layer = &l;
+#ifdef CHANGE_DETECTION
+    detection_settings(r, &d);
+    e.detection = &d;
+#endif
+#ifdef LOAD_STEPS
+    load_settings(r, &load_steps);
+    e.load_steps = &load_steps;
+#endif
+    e.runs = 1;
+    e.members = N;
+    bind_state(r, &e);
+    e.sample = (long)r[VR_SAMPLE];
+    e.found_at = -1;
+    for (i = 0; i < N; i++) { /* a rising edge of the reset input: a reset due at this sample */
         const int high = r[VR_RESET + i] > 0.5;
         reset[i] = high && !(r[VR_RESET_PREVIOUS + i] > 0.5);
         any |= reset[i];
         r[VR_RESET_PREVIOUS + i] = high;
     }
-#ifdef CHANGE_DETECTION
-    if (any) mnekf_detect_clear(&d, &det, N, N_X, 0);
-    mnekf_detect(&f, &d, &det, 1, N, sample, r + VR_X, r + VR_P, &y);
-#endif
-    status = mnekf_step(&f, &l, 1, N, r + VR_X, r + VR_P, r + VR_SCORES, r + VR_INNOVATION, r + VR_S,
-                        r + VR_X0, any ? reset : NULL, &u, &y, &record, loads, &failed);
+    due = (int)e.sample;
+    e.resets.count = any;
+    e.resets.samples = &due;
+    e.resets.masks = reset;
+    status = mnekf_sample(&e, &u, &y, &record);
     if (status != MNEKF_OK) {
-        snprintf(message, size, "NEKF%d diverged at t = %g s: %s", failed + 1, time,
+        snprintf(message, size, "NEKF%d diverged at t = %g s: %s", e.failed + 1, time,
                  status == MNEKF_NOT_FINITE ? "state or covariance is not finite"
                                             : "covariance P is no longer positive definite");
         return 0;
     }
-#ifdef LOAD_STEPS
-    r[VR_LOADS_SAMPLE] = (double)loads->sample;
-#endif
 #ifdef CHANGE_DETECTION
-    if (loads) mnekf_detect_after_steps(&d, &det, loads, 1, N);
-    mnekf_detect_keep(&f, &d, &det, 1, N, &u, &record);
     if (r[VR_DETECTOR_DETECTED] > 0.0) {
-        r[VR_CHANGE_ONSET] = (double)(sample + 1 - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];
+        r[VR_CHANGE_ONSET] = (double)(e.sample - (long)r[VR_DETECTOR_DETECTED]) * r[VR_SAMPLE_TIME];
         r[VR_CHANGE_T2_BEFORE] = r[VR_DETECTOR_T2_BEFORE];
     } else if (r[VR_DETECTOR_DETECTED] == MNEKF_REOPENED) {
         r[VR_CHANGE_T2_BEFORE] = r[VR_DETECTOR_T2_BEFORE];
     }
-    r[VR_DETECTOR_SAMPLE] = (double)(sample + 1);
 #endif
+    r[VR_SAMPLE] = (double)e.sample;
     publish(r);
     return 1;
 }
