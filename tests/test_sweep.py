@@ -286,19 +286,19 @@ def test_a_request_for_more_workers_than_the_machine_holds_is_capped_with_a_warn
 def test_a_signal_stops_a_serial_sweep_on_the_cosimulation_path(tmp_path, signum):
     """Not one case marked failed and the rest run on: the sweep stops, the finished cases
     stay in the ledger, a rerun continues."""
-    base = base_scenario(duration=120.0)
+    base = base_scenario(duration=600.0)  # seconds of work a case: the second is still running when signalled
     write(tmp_path / "base.yaml", base)
     study = write(tmp_path / "study.yaml", {"name": "long", "base": "base.yaml", "outputs": {"timeseries": True},
                                             "axes": {"noise.seed": [1, 2, 3]}})
     process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out", str(tmp_path / "out"),
                                 "--workers", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not list((tmp_path / "out").glob("case00000.lock")) and time.monotonic() < deadline:
-        time.sleep(0.1)  # the first case has started writing its run
+    while not (tmp_path / "out" / "case00001.lock").exists():  # the first case done, the second running
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.05)
     time.sleep(0.5)
     process.send_signal(signum)
     stdout, stderr = process.communicate(timeout=120)
     assert process.returncode == 130 and "interrupted" in stderr, (process.returncode, stderr)
     rows = read(tmp_path / "out" / "sweep.csv")
-    assert not [r for r in rows if r["status"] != "ok"], rows  # the interrupted case is no failure
-    assert len(rows) < 3
+    assert [(r["case"], r["status"]) for r in rows] == [("0", "ok")], rows  # the interrupted case is no failure
