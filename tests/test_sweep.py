@@ -290,8 +290,11 @@ def test_a_signal_stops_a_serial_sweep_on_the_cosimulation_path(tmp_path, signum
     write(tmp_path / "base.yaml", base)
     study = write(tmp_path / "study.yaml", {"name": "long", "base": "base.yaml", "outputs": {"timeseries": True},
                                             "axes": {"noise.seed": [1, 2, 3]}})
+    # as from a terminal: a shell's background job (a CI runner's, say) ignores SIGINT, and so
+    # would the sweep, which inherits it
     process = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out", str(tmp_path / "out"),
-                                "--workers", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                "--workers", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not (tmp_path / "out" / "case00001.lock").exists():  # the first case done, the second running
         assert process.poll() is None and time.monotonic() < deadline, process.communicate()
