@@ -17,7 +17,9 @@ from pathlib import Path
 PROJECT_FMUS = (
     ("TwoMassDrive.Drive", "TwoMassDrive"),
     ("TwoMassDrive.Plant", "TwoMassPlant"),
+    ("TwoMassDrive.BenchPlant", "TwoMassBench"),
     ("TwoMassDrive.StateController", "TwoMassController"),
+    ("TwoMassDrive.PIController", "TwoMassPI"),
     ("TwoMassDrive.AdaptiveStateController", "AdaptiveController"),
     ("TwoMassDrive.AdaptiveDrive", "AdaptiveDrive"),
     ("SIDrive.TwoInertias", "SITwoInertias"),

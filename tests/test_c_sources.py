@@ -75,7 +75,8 @@ def test_the_csv_formatter_compiles_as_strict_c99(tmp_path, int128):
 
 
 @needs_cc
-@pytest.mark.parametrize("which", ["TwoMassDrive", "TwoMassPlant", "TwoMassController", "AdaptiveController",
+@pytest.mark.parametrize("which", ["TwoMassDrive", "TwoMassPlant", "TwoMassBench", "TwoMassController", "TwoMassPI",
+                                   "AdaptiveController",
                                    "AdaptiveDrive", "SITwoInertias", "estimator", "fmi3", "me"])
 def test_every_fmus_sources_compile_as_strict_c99(tmp_path, exported, which):
     fmu = exported.get(which, ROOT / "fmus" / f"{which}.fmu")

@@ -7,8 +7,9 @@ Each sample ``k`` (time ``t_k = k Ts``) goes through the same phases:
    ``components``), applies its parameter events and the connections aimed at it, takes
    its inputs from the bus and writes its outputs to it (a recording writes its row);
 3. **truth**: the true ``w1 w2 ms mL T2 me`` of ``t_k`` are recorded and put on the bus;
-4. **noise**: seeded measurement noise is added to the copies of the signals the
-   estimators see, never to the recorded truth;
+4. **noise and sensors**: seeded measurement noise is added to the copies of the signals the
+   estimators see, never to the recorded truth, and the scenario's sensors make their copies
+   (an encoder's count, a delay: :mod:`cosim.run.sensors`);
 5. **estimators**: every estimator steps with its ``u`` and ``y`` of ``t_k``, writes its
    columns into the row and its fused estimate to the bus;
 6. **record** the row of ``t_k``;
@@ -115,6 +116,10 @@ class SampleStepper:
         self.slots = tuple(as_slice(s) for s in (plan.signal_slots, plan.truth_slots, plan.output_slots,
                                                   plan.measured_slots, plan.noisy_slots))
         self.truth_row = self.row[self.columns[1]]  # a view: the stage writes the truth into the row
+        self.sensors = plan.sensors
+        measured = range(self.columns[3].start, self.columns[3].stop)
+        self.sensor_columns, self.sensor_slots, self.true_slots = (
+            list(measured), plan.measured_slots.tolist(), plan.noisy_slots.tolist())
         # each estimator writes into its slice of this one row buffer, bound once
         self.estimators = [(b.estimator.row_writer(self.row[b.row]), self.row[b.row], b.u_slot, b.y_slot, b.fused)
                            for b in plan.estimators]
@@ -131,6 +136,9 @@ class SampleStepper:
         if self.own_outputs:
             row[output_columns] = values[output_slots]
         row[measured_columns] = values[measured_slots] = values[noisy_slots] + noise
+        for j, sensor in self.sensors:  # a sensor makes its copy itself: the noise is one of its parts
+            row[self.sensor_columns[j]] = values[self.sensor_slots[j]] = sensor.measure(
+                values[self.true_slots[j]], values, noise[j])
         for write, out, u_slot, y_slot, fused in self.estimators:
             write(values[u_slot], values[y_slot])
             values[fused] = out[:5]

@@ -328,6 +328,9 @@ class OutputWriter:
             "wall_time_s": recorded.wall_time,
             "plant": recorded.plant_info,
             "estimators": {e.name: {"kind": e.kind, "backend": e.backend} for e in self.estimators},
+            # how the estimators' copies were measured: made so here, or as a recording declares
+            "sensors": {name: {**spec.model_dump(), "applied": scenario.plant.kind != "recording"}
+                        for name, spec in scenario.sensors.items()},
             "versions": versions(),
             "columns": recorded.columns,
             "figures": [str(p.relative_to(self.folder)) for p in figure_paths],

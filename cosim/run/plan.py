@@ -28,6 +28,7 @@ from estimators import ESTIMATE_FIELDS
 from ..scenario import Document, Scenario
 from .bus import Bus, Layout
 from .plant import TRUTH, FmuStage, RecordingStage, fmu_stage, recording_stage
+from .sensors import Encoder, Sensor, sensor_seed
 from .signals import build_signal
 
 
@@ -54,6 +55,7 @@ class Plan:
     noisy_slots: np.ndarray  # the bus slots of the noisy signals
     measured_slots: np.ndarray  # where their measured copies are kept
     noise_std: np.ndarray
+    sensors: list  # (index among the measured copies, Sensor): made as the scenario's sensors measure them
     layout: Layout
     columns: dict  # group name -> slice of the row: signals, truth, outputs, measured
     estimators: list[EstimatorBinding]
@@ -94,6 +96,7 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
         outputs = _own_outputs(scenario)
         output_slots = np.array([bus.slots[name] for name in outputs], dtype=int)
         noisy = _noisy_signals(scenario, document, bus)
+        noisy += [name for name in _sensed_signals(scenario, document, bus) if name not in noisy]
         sources = {name: bus.slots[name] for name in noisy}
         if stage.measured is not None:
             # the recorded measurement of w1 is its measured copy (plus noise only if asked for)
@@ -117,8 +120,37 @@ def build_plan(scenario: Scenario, document: Document, estimators: list) -> Plan
         stage.close()
         raise
     noise_std = np.array([scenario.noise.std.get(n, 0.0) for n in noisy])
+    sensors = [] if scenario.plant.kind == "recording" else _sensors(scenario, document, bus, noisy)
     return Plan(scenario, signals, signal_slots, stage, bus, truth_slots, output_slots, noisy_slots, measured_slots,
-                noise_std, layout, columns, bindings)
+                noise_std, sensors, layout, columns, bindings)
+
+
+def _sensed_signals(scenario: Scenario, document: Document, bus: Bus) -> list[str]:
+    """The bus signals the scenario's sensors measure (each gets a measured copy)."""
+    for name in scenario.sensors:
+        if name not in bus or "." in name:
+            raise document.error(("sensors", name), "expected a signal the estimators see: w1, w2, ms, me, mL or a "
+                                                    f"signal name; the bus has {_plain_names(bus)}")
+    return list(scenario.sensors)
+
+
+def _sensors(scenario: Scenario, document: Document, bus: Bus, measured: list[str]) -> list:
+    """The sensors of an FMU plant's signals, each at its measured copy's index, seeded from
+    ``noise.seed`` (a stream of their own: the noise's draws are those of a run without them)."""
+    rng = sensor_seed(scenario.noise.seed)
+    sensors = []
+    for name, spec in scenario.sensors.items():
+        encoder = None
+        if spec.encoder is not None:
+            angle = spec.encoder.angle
+            if angle is not None and (angle not in bus or "." in angle):
+                raise document.error(("sensors", name, "encoder", "angle"), "expected a bus signal of the motor "
+                                     f"angle (rad), an FMU output such as phi1; the bus has {_plain_names(bus)}")
+            encoder = Encoder(spec.encoder.counts_per_rev, spec.encoder.w_base, scenario.step,
+                              spec.encoder.quantum(scenario.step), float(rng.uniform(0, 2 * np.pi)),
+                              None if angle is None else bus.slots[angle])
+        sensors.append((measured.index(name), Sensor(encoder, spec.noise, spec.delay, rng)))
+    return sensors
 
 
 def _own_outputs(scenario: Scenario) -> list[str]:

@@ -4,8 +4,9 @@ After validation, two kinds of value may still be open:
 
 - ``duration`` left out with a recording: the whole recording, ``(rows - 1) * step``;
 - ``R: auto`` in an estimator's filter: the variance of the noise on its ``y``. In a
-  co-simulation that is the declared ``noise.std`` of that signal squared (a noise-free
-  co-simulation gets ``NOISE_FREE_R``); on a recording it is read off the measured column
+  co-simulation that is the declared ``noise.std`` of that signal squared, with what its
+  sensor adds (:func:`sensor_variance`; a noise-free co-simulation gets ``NOISE_FREE_R``); on a
+  recording it is read off the measured column
   by :func:`estimators.measurement_noise_variance` over the replayed samples, plus the
   declared noise when ``noise.add_to_recording`` asks for it on top.
 
@@ -124,12 +125,25 @@ def recording_columns(scenario: Scenario) -> dict[str, str]:
     return names
 
 
+def sensor_variance(scenario: Scenario, y: str) -> float:
+    """The variance a sensor of ``y`` adds in a co-simulation (:mod:`cosim.run.sensors`): its
+    white noise, and an encoder's quantization as if it were white: the count difference of two
+    angles each rounded down by a uniform fraction of a count, ``q^2 / 6`` for the speed
+    quantum ``q`` (white only roughly: successive differences share an angle's rounding)."""
+    sensor = scenario.sensors.get(y)
+    if sensor is None:
+        return 0.0
+    quantization = 0.0 if sensor.encoder is None else sensor.encoder.quantum(scenario.step) ** 2 / 6
+    return sensor.noise ** 2 + quantization
+
+
 def _noise_variance(scenario: Scenario, document: Document, recording: Recording | None, i: int, y: str) -> float:
     declared = scenario.noise.std.get(y, 0.0) ** 2
     if not math.isfinite(declared):
         raise document.error(("estimators", i, "filter", "R"), f"expected a number: R: auto squares noise.std.{y}, "
                                                                f"{scenario.noise.std[y]:g}, which has no finite square")
     if recording is None:
+        declared += sensor_variance(scenario, y)
         return declared if declared > 0 else NOISE_FREE_R
     role = "w1_measured" if y == "w1" and "w1_measured" in recording.columns else y
     if role not in recording.columns:

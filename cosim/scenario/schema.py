@@ -714,6 +714,40 @@ class NoiseSpec(Strict):
     """Also add it to a recording's own measurement (to study a noisier sensor)."""
 
 
+class EncoderSpec(Strict):
+    """An incremental encoder on the motor: the speed is the count difference over each sample
+    (`cosim.run.sensors`)."""
+
+    counts_per_rev: Annotated[int, Field(ge=1, le=2**31)]
+    """Counts per revolution, as counted (a quadrature count of 2048 lines: 8192)."""
+    speed_base_rpm: PositiveFloat
+    """The motor speed of 1 pu (1/min)."""
+    angle: str | None = None
+    """The bus signal of the motor angle (rad) it counts, an FMU output such as the bench plant's `phi1`; left out: the speed integrated."""
+
+    @property
+    def w_base(self) -> float:
+        """The motor speed of 1 pu in rad/s."""
+        return 2 * math.pi * self.speed_base_rpm / 60
+
+    def quantum(self, step: float) -> float:
+        """The speed of one count per sample of ``step`` s, pu: the resolution of its speed."""
+        return 2 * math.pi / (self.counts_per_rev * step * self.w_base)
+
+
+class SensorSpec(Strict):
+    """How the estimators' copy of a bus signal is measured (`cosim.run.sensors`): made so from
+    the true signal with an FMU plant; declared only for a recording, whose measurement was made
+    so already."""
+
+    encoder: EncoderSpec | None = None
+    """An incremental encoder: the mean speed over the sample, quantized by the count."""
+    delay: Annotated[int, Field(ge=0, le=1000)] = 0
+    """Samples by which the measurement lags the signal."""
+    noise: Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)] = 0.0
+    """White noise (pu, standard deviation) on the reading, besides `noise.std`."""
+
+
 class TruthSpec(Strict):
     """Where the reference values of the load torque and of T2 come from.
 
@@ -792,6 +826,8 @@ class Scenario(Strict):
     """Where the reference load torque and T2 come from."""
     noise: NoiseSpec = NoiseSpec()
     """Measurement noise added to what the estimators see."""
+    sensors: dict[str, SensorSpec] = {}
+    """Per bus signal the estimators see (`w1`), how it is measured: an encoder, a delay, noise."""
     components: list[FmuComponent] = []
     """Further FMUs on the bus (a controller, say)."""
     order: list[str] | None = None

@@ -73,6 +73,9 @@ TEMPLATES = {
                          "identify T2 of a simulated drive: our plant and sampled state controller FMUs"),
     "identify_recording": Template(("identify_recording.yaml",), ("scenarios/data/bench_log.csv",),
                                    "identify T2 from a recorded bench log (CSV or MAT)"),
+    "bench": Template(("bench.yaml",), ("fmus/TwoMassBench.fmu", "fmus/TwoMassController.fmu"),
+                      "identify T2 on a bench-like drive: a current loop, friction, backlash, ripple and an "
+                      "encoder read a sample late"),
     "vendor": Template(("vendor_si.yaml",), ("fmus/SITwoInertias.fmu", "fmus/TwoMassController.fmu"),
                        "a vendor's plant FMU in SI units, mapped onto the per-unit drive"),
     "adaptive": Template(("adaptive.yaml", "adaptive_unannounced.yaml"),

@@ -6,6 +6,7 @@
     python tests/findings/changes.py --walk-inv-T2 1e-6         # a trial: another random walk of 1/T2
     python tests/findings/changes.py --load steps               # a trial: T2 alone with the load's steps found
     python tests/findings/changes.py --null                     # the statistic where nothing changed, per configuration
+    python tests/findings/changes.py --bench                    # on the bench plant, one effect at a time (3 min)
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
 held over each sample), speed noise 1e-3 pu, 16 s each, replayed with the template's
@@ -235,8 +236,12 @@ def main() -> None:
     parser.add_argument("--drift", action="store_true", help="T2 drifting slowly instead of jumping")
     parser.add_argument("--null", action="store_true",
                         help="the change test's statistic where nothing changed, per configuration (its null)")
+    parser.add_argument("--bench", action="store_true", help="on the bench plant, one effect at a time")
     args = parser.parse_args()
     trial = Trial(args.kind, args.joint, args.walk_inv_T2, args.load)
+    if args.bench:
+        bench_table()
+        return
     if args.null:
         null_table(args.runs, args.kind)
         return
@@ -277,6 +282,51 @@ def main() -> None:
           f"{detections / hours:.1f} per hour), and {followed} small changes reported as followed there; "
           f"{early} detections and {sum(any(t < c[1] for t in c[8]) for c in changed)} followed before the change "
           f"in the {args.runs} runs with one.")
+
+
+BENCH_CHANGES = (0.5, 2.0)  # the factor T2 changes by at 8 s of a 16 s bench run
+
+
+def bench_change(case) -> tuple:
+    """One bench run with or without a change of T2 (:class:`bench_runs.Case`): the detections
+    after the change (times) and before it (count), T2's largest error from 2.5 s after it, and
+    whether the run trusts itself at the end."""
+    run = case.run()
+    time, flags = run["time"], run["change"]
+    at = case.change[0] if case.change else np.inf
+    detected = time[flags > 0]
+    late = time >= at + 2.5
+    error = float(np.abs(run["T2"] / run["truth"] - 1)[late].max()) if late.any() else np.nan
+    return detected[detected >= at], int(np.sum(detected < at)), error, not run["identification"]["warnings"]
+
+
+def bench_table() -> None:
+    """``--bench``: change detection on the bench plant, one effect at a time (``tests/bench_runs.py``):
+    T2 changing by x0.5 and x2 at 8 s, T2 before 1 and 3 T2N, both controllers, 16 s runs; and as
+    many runs without a change, for the false alarms."""
+    from bench_runs import CONTROLLERS, EFFECTS, Case
+
+    before = (1.0, 3.0)
+    changed = [Case(effect, size, controller, T2, 16.0, (8.0, factor)) for effect, sizes in EFFECTS.items()
+               for size in range(len(sizes)) for controller in CONTROLLERS for T2 in before for factor in BENCH_CHANGES]
+    quiet = [Case(effect, size, controller, T2, 16.0) for effect, sizes in EFFECTS.items()
+             for size in range(len(sizes)) for controller in CONTROLLERS for T2 in before]
+    with ProcessPoolExecutor(2) as pool:
+        results = dict(zip(changed + quiet, pool.map(bench_change, changed + quiet)))
+    print("On the bench plant, one effect at a time, the template's estimator (changes: detect): T2 changing by "
+          "x0.5 or x2 at 8 s from 1 or 3 T2N under either controller (8 runs), and 4 runs without a change")
+    print()
+    print("| effect | size | detected within 2.5 s | delay median | worst error from 2.5 s after | within 5 % there "
+          "| trusted at the end | detections without a change |")
+    print("|---|---|---|---|---|---|---|---|")
+    for effect, sizes in EFFECTS.items():
+        for size, (label, _) in enumerate(sizes):
+            rows = [results[c] for c in changed if (c.effect, c.size) == (effect, size)]
+            alarms = sum(len(results[c][0]) + results[c][1] for c in quiet if (c.effect, c.size) == (effect, size))
+            delays = [r[0][0] - 8.0 for r in rows if len(r[0]) and r[0][0] <= 10.5]
+            print(f"| {effect} | {label or '-'} | {len(delays)} of {len(rows)} | "
+                  f"{f'{np.median(delays):.2f} s' if delays else '-'} | {100 * max(r[2] for r in rows):.1f} % | "
+                  f"{sum(r[2] <= 0.05 for r in rows)} | {sum(r[3] for r in rows)} | {alarms} |")
 
 
 def followed_only(c) -> bool:

@@ -5,6 +5,7 @@
     python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (1-2 min)
     python tests/findings/identification.py --joint-gentle   # identify: [T2, Tc] on the gentle profiles (1-2 min)
     python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-6   # either, with another walk of 1/T2
+    python tests/findings/identification.py --bench          # the bench plant, one effect at a time (2 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -65,6 +66,7 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -308,12 +310,59 @@ def main() -> None:
           f"of the runs and is {ratio:.1f}x the RMS final error.")
 
 
+# the kinds of reasons a run gives for not trusting itself (cosim.run.trust), by a phrase of each
+REASONS = {"has not settled": "not settled", "does not fit": "the model does not fit", "disagree": "members disagree",
+           "determine": "not determined", "no information": "no information", "stopped": "detection stopped",
+           "before the end": "a change before the end"}
+
+
+def bench_cell(case) -> tuple:
+    """One bench run (:class:`bench_runs.Case`): the final error of T2, its largest error from 4 s,
+    whether the run trusts itself, and the kinds of reason it gives where it does not."""
+    run = case.run()
+    error = run["T2"] / run["truth"] - 1
+    warnings = run["identification"]["warnings"]
+    kinds = {kind for w in warnings for phrase, kind in REASONS.items() if phrase in w}
+    return float(error[-1]), float(np.abs(error[run["time"] >= 4.0]).max()), not warnings, kinds
+
+
+def bench_table() -> None:
+    """``--bench``: the template's estimator on the bench plant, one effect at a time
+    (``tests/bench_runs.py``), through the FMU and the master."""
+    from bench_runs import CONTROLLERS, EFFECTS, T2_RANGE, Case
+
+    cases = [Case(effect, size, controller, T2) for effect, sizes in EFFECTS.items() for size in range(len(sizes))
+             for controller in CONTROLLERS for T2 in T2_RANGE]
+    with ProcessPoolExecutor(2) as pool:
+        cells = dict(zip(cases, pool.map(bench_cell, cases)))
+    print(f"On the bench plant, one effect at a time, the template's estimator (T2 {', '.join(f'{t:g}' for t in T2_RANGE)} "
+          "T2N under each controller): T2 at the end, min ... max; the largest error from 4 s; runs trusted (the "
+          "largest final error among them)")
+    print()
+    print("| effect | size | " + " | ".join(f"{c} controller: T2 at the end / largest from 4 s / trusted"
+                                          for c in CONTROLLERS) + " |")
+    print("|---|---|" + "---|" * len(CONTROLLERS))
+    for effect, sizes in EFFECTS.items():
+        for size, (label, _) in enumerate(sizes):
+            parts = []
+            for controller in CONTROLLERS:
+                runs = [cells[Case(effect, size, controller, T2)] for T2 in T2_RANGE]
+                finals = [100 * r[0] for r in runs]
+                trusted = [abs(100 * r[0]) for r in runs if r[2]]
+                parts.append(f"{min(finals):+.1f} … {max(finals):+.1f} % / {100 * max(r[1] for r in runs):.1f} % / "
+                             f"{len(trusted)} of {len(runs)}" + (f" ({max(trusted):.1f} %)" if trusted else ""))
+            print(f"| {effect} | {label or '-'} | " + " | ".join(parts) + " |")
+    counts = {kind: sum(kind in r[3] for r in cells.values()) for kind in REASONS.values()}
+    print()
+    print("Reasons the runs not trusted give: " + "; ".join(f"{kind} ({n})" for kind, n in counts.items() if n) + ".")
+
+
 if __name__ == "__main__":
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
-    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle"):
+    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench"):
         mode.add_argument(flag, action="store_true")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
@@ -327,5 +376,7 @@ if __name__ == "__main__":
         joint_seeds(walk_of_inv_T2(args.walk_inv_T2, joint=True))
     elif args.joint_gentle:
         joint_gentle(walk_of_inv_T2(args.walk_inv_T2, joint=True))
+    elif args.bench:
+        bench_table()
     else:
         main()
