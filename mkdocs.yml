@@ -3,9 +3,12 @@ site_description: Online identification of two-mass electric drives by Modelica/
 docs_dir: docs
 exclude_docs: |
   hooks.py
+  __pycache__/
 theme:
   name: material
   features: [navigation.sections, content.code.copy]
+extra_css:
+  - stylesheets/extra.css
 hooks:
   - docs/hooks.py
 plugins:
@@ -15,7 +18,7 @@ plugins:
         python:
           paths: [.]
           options:
-            docstring_style: null
+            docstring_style: numpy
             show_source: false
             show_root_heading: true
             heading_level: 3

@@ -7,7 +7,8 @@ and there, with a PATH that holds no C compiler (only the environment's own ``bi
 is there, as fmpy's PyPI dependency ``cmake``, but nothing to compile with), writes a working folder with ``cosim init`` for every template and runs each of its
 scenarios. Every run's ``metrics.json`` and ``timeseries.csv`` must equal, byte for byte, those
 of the same scenario run from the clone. ``cosim run test4`` must find the shipped template by
-name, and ``cosim build-fmu`` must say what it needs instead of failing somewhere inside CMake.
+name, and ``cosim build-fmu`` must say what it needs instead of failing somewhere inside CMake
+(as must the Python estimator FMU without pythonfmu, naming the installed package's extra).
 ``auditwheel show`` must find the wheel consistent with a manylinux tag (nothing to repair: the
 kernel links only the C library).
 """
@@ -105,6 +106,14 @@ def main() -> int:
             failures.append(f"cosim export-estimator --kind native without a compiler: exit {export.returncode}, "
                             f"{said!r}")
         print(f"cosim export-estimator without a compiler: {said}")
+        # test4's estimator (changes off) is one the Python-driven FMU can hold: what is missing is pythonfmu
+        python = run([cosim, "export-estimator", "test4", "--kind", "python", "--output", work / "py.fmu"],
+                     env=bare, cwd=work, check=False)
+        said = python.stderr.strip()
+        if python.returncode != 2 or 'pip install "mnekf-cosim[export]"' not in said or "-e" in said.split():
+            failures.append(f"cosim export-estimator --kind python without pythonfmu: exit {python.returncode}, "
+                            f"{said!r} (expected the installed package's extra, not the clone's)")
+        print(f"cosim export-estimator --kind python without pythonfmu: {said}")
         for failure in failures:
             print(f"FAILED: {failure}", file=sys.stderr)
         return 1 if failures else 0

@@ -13,6 +13,8 @@ import signal
 import sys
 from pathlib import Path
 
+from .written import foreign_file
+
 # The FMUs checked in under fmus/: (Modelica class, model identifier = file name).
 PROJECT_FMUS = (
     ("TwoMassDrive.Drive", "TwoMassDrive"),
@@ -35,9 +37,9 @@ def scenario_path(name: str) -> Path:
     from .shipped import not_found
 
     path = project_path(name)
-    if not path.is_file():
-        raise UserError(not_found(name))
-    return path
+    if path.is_file() or name == "-" or os.path.lexists(path):
+        return path  # a folder, a device, a looping link: the loader says which
+    raise UserError(not_found(name))
 
 
 def project_path(relative: str) -> Path:
@@ -84,6 +86,9 @@ def _build_fmu(args: argparse.Namespace) -> int:
         identifier = args.identifier or args.model.split(".")[0]
         targets = [(args.model, identifier, Path(args.output) if args.output else Path("fmus") / f"{identifier}.fmu")]
     for model, identifier, output in targets:
+        if foreign_file(output):
+            raise UserError(f"--output {output}: the file is there and cosim did not write it; choose another name or "
+                            "move it away")
         try:
             options = BuildOptions(model=model, roots=roots, output=output, identifier=identifier,
                                    internal_step=args.internal_step, interface=args.interface,
@@ -110,7 +115,7 @@ def _run(args: argparse.Namespace) -> int:
         try:
             result = run_scenario(scenario_path(args.scenario), args.set or [], out=args.out,
                                   figures=False if args.no_figures else None, force=args.force, figure_process=figures)
-        except (ScenarioError, ResultsFolderError) as exc:
+        except (ScenarioError, ResultsFolderError) as exc:  # (a BindingError is one)
             raise UserError(str(exc)) from None
     finally:
         if figures is not None:
@@ -124,9 +129,16 @@ def _run(args: argparse.Namespace) -> int:
 def _info(args: argparse.Namespace) -> int:
     from .fmi import PlantError
     from .fmi.info import fmu_summary
+    from .shipped import find_scenario
 
+    path = Path(args.fmu)
+    if path.is_dir():
+        raise UserError(f"{args.fmu}: expected an FMU file, this is a folder")
+    if path.suffix.lower() in (".yaml", ".yml") or (not path.exists() and find_scenario(args.fmu) != path):
+        raise UserError(f"{args.fmu}: a scenario, not an FMU; `cosim check {args.fmu}` resolves its FMUs' "
+                        "variables, `cosim info FILE.fmu` describes one")
     try:
-        print(fmu_summary(Path(args.fmu)))
+        print(fmu_summary(path))
     except PlantError as exc:
         raise UserError(str(exc)) from None
     return 0
@@ -335,6 +347,9 @@ def _exporting(args: argparse.Namespace, export) -> int:
     if not args.output.strip() or output.suffix.lower() != suffix or output.is_dir():
         raise UserError(f"-o {args.output!r}: expected the {suffix} file to write (a name ending in {suffix}"
                         f"{', not a folder' if output.is_dir() else ''})")
+    if foreign_file(output):
+        raise UserError(f"-o {args.output}: the file is there and cosim did not write it; choose another name or "
+                        "move it away")
     try:
         scenario, document = load_scenario(scenario_path(args.scenario))
         path = export(scenario, document)
@@ -379,6 +394,8 @@ def _export_ssp(args: argparse.Namespace) -> int:
 def _init(args: argparse.Namespace) -> int:
     from .shipped import TEMPLATES, InitError, init_folder
 
+    if not args.folder.strip():  # Path("") is the current folder
+        raise UserError(f"folder {args.folder!r}: expected the name of the folder to write (. for this one)")
     try:
         written = init_folder(Path(args.folder), args.template)
     except InitError as exc:
@@ -426,7 +443,8 @@ def _add_build_fmu(commands) -> None:
         metavar="DIR",
         help="directory holding the top-level package (repeatable; default modelica)",
     )
-    build.add_argument("--output", "-o", help="FMU file to write (default fmus/<Package>.fmu)")
+    build.add_argument("--output", "-o", help="FMU file to write (default fmus/<Package>.fmu; a file there is "
+                                              "replaced only if cosim wrote it)")
     build.add_argument("--identifier", help="FMI model identifier (default: the top-level package name)")
     build.add_argument(
         "--internal-step",
@@ -590,7 +608,8 @@ def _add_export_estimator(commands) -> None:
     export.add_argument("scenario", help="scenario YAML file")
     export.add_argument("--estimator", help="the estimator's name (default: the scenario's first)")
     export.add_argument("--kind", choices=("native", "python"), default="native", help="default %(default)s")
-    export.add_argument("-o", "--output", required=True, help="FMU file to write")
+    export.add_argument("-o", "--output", required=True,
+                        help="FMU file to write (a file there is replaced only if cosim wrote it)")
     export.set_defaults(handler=_export_estimator)
 
 
@@ -605,7 +624,8 @@ def _add_export_ssp(commands) -> None:
     ssp.add_argument("scenario", help="scenario YAML file (its signals must be constant)")
     ssp.add_argument("--estimator", help="the estimator's name (default: the scenario's first)")
     ssp.add_argument("--kind", choices=("native", "python"), default="native", help="default %(default)s")
-    ssp.add_argument("-o", "--output", required=True, help="SSP file to write")
+    ssp.add_argument("-o", "--output", required=True,
+                        help="SSP file to write (a file there is replaced only if cosim wrote it)")
     ssp.set_defaults(handler=_export_ssp)
 
 
@@ -623,7 +643,8 @@ def _add_export_system(commands) -> None:
                         help="a signal the host sets, as an input (repeatable; or type: external in the scenario)")
     system.add_argument("--kind", choices=("python", "container"), default="python", help="default %(default)s")
     system.add_argument("--estimator", help="container: the estimator's name (default: the scenario's first)")
-    system.add_argument("-o", "--output", required=True, help="FMU file to write")
+    system.add_argument("-o", "--output", required=True,
+                        help="FMU file to write (a file there is replaced only if cosim wrote it)")
     system.set_defaults(handler=_export_system)
 
 
@@ -651,12 +672,27 @@ def main(argv: list[str] | None = None) -> int:
 
     warnings.showwarning = _one_line_warning  # e.g. the estimators falling back to numpy, said once
     signal.signal(signal.SIGTERM, _terminated)  # stopped like Ctrl-C: the run keeps what it recorded
+    for stream in (sys.stdout, sys.stderr):  # a terminal without UTF-8 gets Δ and σ escaped, not a crash
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
+    try:
+        os.getcwd()
+    except FileNotFoundError:  # every relative path would fail, each with a stranger message
+        print("cosim: error: the current folder no longer exists; cd into one that does", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "modelica_path", None) is None and args.command == "build-fmu":
         args.modelica_path = ["modelica"]
+    stdout, sys.stdout = sys.stdout, _Output(sys.stdout)
     try:
-        return args.handler(args)
+        status = args.handler(args)
+        sys.stdout.flush()  # here, where its failure is handled, not at exit
+        return status
+    except _OutputError as exc:
+        stdout = open(os.devnull, "w")  # (else its buffer fails once more at exit)
+        print(f"cosim {args.command}: error: its output cannot be written ({exc.strerror or exc})", file=sys.stderr)
+        return 2
     except UserError as exc:
         print(f"cosim {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -664,14 +700,49 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim {args.command}: interrupted" + (f" {exc}" if str(exc) else ""), file=sys.stderr)
         return 130
     except BrokenPipeError:  # the reader of our output went away (e.g. `| head`)
-        sys.stdout = open(os.devnull, "w")
+        stdout = open(os.devnull, "w")
         return 0
-    except Exception as exc:  # a bug of ours: one line for the user, the traceback on request
-        if os.environ.get("COSIM_DEBUG"):
+    except Exception as exc:
+        return _internal_error(args, exc)
+    finally:
+        sys.stdout = stdout
+
+
+class _OutputError(OSError):
+    """Standard output failed (a full disk, /dev/full): the user's to fix, not a bug of ours."""
+
+
+class _Output:
+    """``sys.stdout`` with its write failures told apart from everything else that can fail."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        return self._guarded(self._stream.write, text)
+
+    def flush(self) -> None:
+        self._guarded(self._stream.flush)
+
+    def _guarded(self, call, *args):
+        try:
+            return call(*args)
+        except BrokenPipeError:
             raise
-        print(f"cosim {args.command}: internal error: {type(exc).__name__}: {exc} "
-              "(set COSIM_DEBUG=1 for the traceback)", file=sys.stderr)
-        return 3
+        except OSError as exc:
+            raise _OutputError(exc.errno, exc.strerror) from None
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _internal_error(args: argparse.Namespace, exc: Exception) -> int:
+    """A bug of ours: one line for the user, the traceback on request."""
+    if os.environ.get("COSIM_DEBUG"):
+        raise exc
+    print(f"cosim {args.command}: internal error: {type(exc).__name__}: {exc} "
+          "(set COSIM_DEBUG=1 for the traceback)", file=sys.stderr)
+    return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import re
 import sys
 import typing
 from pathlib import Path
@@ -46,6 +47,15 @@ def on_page_markdown(markdown, page, config, files):
     if page.file.src_path == "estimators.md":
         return markdown.replace("<!-- constants -->", constants_tables())
     return markdown
+
+
+# A Sphinx role in a docstring (:class:`~estimators.changes.ChangeDetection`), which the
+# docstrings keep for IDEs and help(): on the site the name as code, the last part with ~.
+_ROLE = re.compile(r":(?:class|func|meth|attr|mod|data|exc|obj):<code>(~?)([\w.]+)</code>")
+
+
+def on_page_content(html, page, config, files):
+    return _ROLE.sub(lambda m: f"<code>{m[2].rsplit('.', 1)[-1] if m[1] else m[2]}</code>", html)
 
 
 def on_files(files, config):

@@ -130,6 +130,8 @@ class ChangeDetection:
     """The settings of the change test and correction (see the module docstring; every default
     with its provenance in :data:`CONSTANTS`).
 
+    Parameters
+    ----------
     threshold
         the GLR level every member's ``lambda`` must exceed.
     spacing, window

@@ -109,44 +109,30 @@ IDENTIFIABLE = (("T2",), ("T2", "Tc"))
 class FilterConfig:
     """Everything an NEKF needs except its initial state.
 
-    T1, Tc, Ts
-        known motor and shaft time constants and the sampling time (s).
-    Q, R, P0
-        process-noise covariance (5x5 or its diagonal), measurement-noise variance of
-        ``w1`` (pu^2), initial covariance (5x5 or its diagonal). The defaults are for
-        identification on an ordinary drive, not for a paper comparison (each value with its
-        provenance in :data:`CONSTANTS`; the documentation's "Identifying your drive" has the
-        tables they were chosen and checked on):
-
-        - ``R = 1e-6``, a speed noise of 0.001 pu; give the variance of your measurement
-          (:func:`~estimators.measurement_noise_variance` reads it off the data);
-        - ``Q = diag(1e-8, 1e-8, 1e-4, 1e-3, 1e-7)``: the speed equations are exact given
-          ``me``, the shaft torque carries the stiffness and damping the model leaves out, the
-          load torque is a random walk of 0.45 pu per sqrt(s) (a load step followed within
-          about 0.1 s), and 1/T2 a slow drift of 0.0045 (1/s) per sqrt(s): a change of the load
-          is called by the change detection (:mod:`estimators.changes`), which corrects the
-          members, or, too small to be called, re-opens the covariance of 1/T2;
-        - ``P0 = diag(1, 1, 1, 0.01, 25)``: 1 pu of doubt on the speeds and the shaft torque;
-          0.1 pu on the load torque, for a run that starts at rest and unloaded (the first
-          acceleration carries only the product (ms - mL)/T2, and a load torque free to be
-          anything takes the place of 1/T2); a standard deviation of 5 1/s on 1/T2, so that
-          from any start in [0.5, 6.5] T2N the truth is within about two standard deviations.
-
-        With ``identify=("T2", "Tc")`` the state has a sixth entry ``psi`` (the squared
-        shaft resonance, :mod:`estimators.two_mass_model`) and the defaults are
-        ``Q = diag(1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
-        2e6)``: the shaft torque's process noise is smaller, since the stiffness is now part
-        of what is estimated (with more, the filter explains the shaft's oscillation by noise
-        instead); psi starts from the assumed Tc with a standard deviation of 1400
-        rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft 0.6-1.6x the assumed
-        one is within about two standard deviations, and its random walk keeps it open
-        without letting it drift.
-    discretisation, substeps
+    Parameters
+    ----------
+    T1
+        known motor time constant (s).
+    Tc
+        known shaft time constant (s); with ``identify=("T2", "Tc")`` where psi starts.
+    Ts
+        the sampling time (s).
+    Q
+        process-noise covariance (5x5 or its diagonal; 6 with the shaft identified); None:
+        the defaults in the notes.
+    R
+        measurement-noise variance of ``w1`` (pu^2).
+    P0
+        initial covariance (5x5 or its diagonal; 6 with the shaft identified); None: the
+        defaults in the notes.
+    discretisation
         ``"zoh"`` (exact zero-order hold, default: no discretisation error when the torque
         is held over each sample, as a digital drive holds it), ``"euler"`` (the paper's
         Eq. 9: against an accurately integrated plant a bias of tens of percent in T2 at
-        Ts = 5 ms, tests/test_convergence.py) or ``"substeps"``
-        (``substeps`` Euler sub-steps per Ts); see :mod:`estimators.two_mass_model`.
+        Ts = 5 ms, tests/test_convergence.py) or ``"substeps"``; see
+        :mod:`estimators.two_mass_model`.
+    substeps
+        Euler sub-steps per Ts with ``discretisation="substeps"``.
     inv_T2_bounds
         the physical interval ``[lo, hi]`` (1/s) of ``1/T2``. After every update and
         every prediction the estimate of ``1/T2`` is clipped into it (estimate
@@ -164,12 +150,42 @@ class FilterConfig:
         ``[lo, hi]`` (s) of the shaft's time constant with ``identify=("T2", "Tc")``: psi
         is clipped into ``[(1/T1 + 1/T2_max)/hi, (1/T1 + 1/T2_min)/lo]``, the resonances
         those bounds allow with any T2 inside its own. Default 0.1 ms to 0.1 s.
+
+    Notes
+    -----
+    The defaults are for identification on an ordinary drive, not for a paper comparison
+    (each value with its provenance in :data:`CONSTANTS`; the documentation's "Identifying
+    your drive" has the tables they were chosen and checked on):
+
+    - ``R = 1e-6``, a speed noise of 0.001 pu; give the variance of your measurement
+      (:func:`~estimators.measurement_noise_variance` reads it off the data);
+    - ``Q = diag(1e-8, 1e-8, 1e-4, 1e-3, 1e-7)``: the speed equations are exact given
+      ``me``, the shaft torque carries the stiffness and damping the model leaves out, the
+      load torque is a random walk of 0.45 pu per sqrt(s) (a load step followed within
+      about 0.1 s), and 1/T2 a slow drift of 0.0045 (1/s) per sqrt(s): a change of the load
+      is called by the change detection (:mod:`estimators.changes`), which corrects the
+      members, or, too small to be called, re-opens the covariance of 1/T2;
+    - ``P0 = diag(1, 1, 1, 0.01, 25)``: 1 pu of doubt on the speeds and the shaft torque;
+      0.1 pu on the load torque, for a run that starts at rest and unloaded (the first
+      acceleration carries only the product (ms - mL)/T2, and a load torque free to be
+      anything takes the place of 1/T2); a standard deviation of 5 1/s on 1/T2, so that
+      from any start in [0.5, 6.5] T2N the truth is within about two standard deviations.
+
+    With ``identify=("T2", "Tc")`` the state has a sixth entry ``psi`` (the squared
+    shaft resonance, :mod:`estimators.two_mass_model`) and the defaults are
+    ``Q = diag(1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2)``, ``P0 = diag(1, 1, 1, 0.01, 25,
+    2e6)``: the shaft torque's process noise is smaller, since the stiffness is now part
+    of what is estimated (with more, the filter explains the shaft's oscillation by noise
+    instead); psi starts from the assumed Tc with a standard deviation of 1400
+    rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft 0.6-1.6x the assumed
+    one is within about two standard deviations, and its random walk keeps it open
+    without letting it drift.
     """
 
     T1: float = 0.203
     Tc: float = 0.0026
     Ts: float = 0.005
-    Q: np.ndarray | None = None  # None: the defaults above, for what is identified
+    Q: np.ndarray | None = None  # None: the defaults in the notes, for what is identified
     R: float = DEFAULT_R
     P0: np.ndarray | None = None
     discretisation: str = "zoh"

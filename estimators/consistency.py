@@ -21,8 +21,8 @@ half of the span since the last one, as a reset restarts the convergence) say so
 
 Both tests are one-sided. Filters set for robustness (the defaults: a process noise on the
 shaft torque that the plant does not have) predict innovations a little larger than they
-are and slightly negatively correlated (NIS about 0.8, rho about -0.1 on the tests' drives);
-that is caution, not misfit. A wrong shaft leaves a deterministic part at every transient:
+are and slightly negatively correlated (NIS below 1, rho below 0); that is caution, not
+misfit. A wrong shaft leaves a deterministic part at every transient:
 windows of NIS well above 1 and a positive rho (the documentation's "Identifying your drive"
 has the tables).
 

@@ -79,6 +79,8 @@ class LoadSteps:
     """The settings of the load-step test (see the module docstring; every default with its
     provenance in :data:`CONSTANTS`).
 
+    Parameters
+    ----------
     walk
         the load torque's random walk once the test is armed (pu^2 per sample).
     threshold

@@ -84,8 +84,12 @@ def weights_from_errors(scores: np.ndarray, floor: float) -> np.ndarray:
 class SecondLayer:
     """The MNEKF's second layer (Eq. 11-12), validated on construction.
 
-    gamma, beta
-        learning (> 0) and forgetting (>= 0, 1/s) coefficients of Eq. (11).
+    Parameters
+    ----------
+    gamma
+        the learning coefficient (> 0) of Eq. (11).
+    beta
+        the forgetting coefficient (>= 0, 1/s) of Eq. (11).
     error_source
         ``"prior"`` or ``"posterior"``, see the module docstring.
     error_floor

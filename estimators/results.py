@@ -41,6 +41,8 @@ def split_block(block: np.ndarray, n: int, states: int = 5) -> tuple:
 class Estimate(_MemberT2):
     """The estimate after the measurement of one sample.
 
+    Attributes
+    ----------
     x
         fused state ``[w1, w2, ms, mL, 1/T2]`` (for one filter, its state; with the shaft
         identified a sixth entry, psi of the fused T2 and Tc). For a
@@ -51,9 +53,10 @@ class Estimate(_MemberT2):
     T2
         fused load time constant (s). For a multiple-model estimator this is the weighted
         sum of the members' T2 (Eq. 14 applied to T2, not to 1/T2).
-    members, P_diag
-        every member filter's state and covariance diagonal, ``(n, 5)`` (``(n, 6)`` with
-        the shaft identified).
+    members
+        every member filter's state, ``(n, 5)`` (``(n, 6)`` with the shaft identified).
+    P_diag
+        every member filter's covariance diagonal, of the shape of ``members``.
     weights
         the members' weights, ``(n,)``, positive and summing to 1.
     scores

@@ -1,6 +1,6 @@
 # The adaptive drive of scenarios/adaptive.yaml with changes of the load nobody announces: the
 # load's T2 falls from 4 to 1.5 T2N at 3 s and rises to 3.5 T2N at 9 s, and the estimator is not
-# told (no resets); it detects the changes from its innovations (changes: detect) and restarts
+# told (no resets); it detects the changes from its innovations (changes: detect) and corrects
 # its members at them. After a decrease the paper's reset scheme fails (README, "What we found");
 # this is the variant that has to work on a running machine.
 #  - plant: fmus/TwoMassPlant.fmu, true T2 = 4 T2N, 1.5 T2N from 3 s, 3.5 T2N from 9 s;

@@ -40,8 +40,8 @@ estimators:
   - name: MNEKF
     type: MNEKF
     initial_T2: [6.5 T2N, 2 T2N, 0.5 T2N]
-    # identify: [T2, Tc]      # the shaft's Tc too, where it is not known to a few percent: T2 then
-    #                         # ends within about 2.4 % instead of 0.3 % (docs: "Identifying your drive")
+    # identify: [T2, Tc]      # the shaft's Tc too, where it is not known to a few percent (what
+    #                         # each costs in T2's error: docs, "Identifying your drive")
 outputs:
   formats: [csv]
   figures: true

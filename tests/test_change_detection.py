@@ -188,6 +188,7 @@ EVERY_RECORDING = {**{name: (*jump, None) for name, jump in {**JUMPS, **SMALL_JU
                    **{name: (*jump, LoadSteps()) for name, jump in NEAR_A_LOAD_STEP.items()}}
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("jump", EVERY_RECORDING, ids=list(EVERY_RECORDING))
 def test_numpy_and_native_decide_the_same_samples_on_every_recording_of_these_tests(jump):
     """Every recording above, replayed with the template's estimator (the load's steps found where

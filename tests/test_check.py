@@ -104,3 +104,25 @@ def test_check_refuses_what_the_run_refuses_before_its_first_step(tmp_path):
         assert check.returncode == 1 and "Traceback" not in check.stderr + check.stdout, (what, check.stdout)
         run_line = run.stderr.strip().splitlines()[-1].removeprefix("cosim run: error: ")
         assert check.stdout.strip().splitlines() == [run_line], what
+
+
+def test_the_run_refuses_what_check_refuses_at_the_same_line(tmp_path):
+    """One set of refusals: an output of the FMU mapped as its input (the run once diverged at
+    6 s and still said the model fits), an input mapped as an output, a missing variable."""
+    test4 = (ROOT / "scenarios" / "test4.yaml").read_text().replace("../fmus/", f"{ROOT}/fmus/")
+    import yaml
+
+    base = yaml.safe_load(test4)
+    cases = {"an output as an input": ("inputs", {"w1": "speed_reference"}),
+             "an input as an output": ("outputs", {"w1": "me"}),
+             "no such variable": ("parameters", {"J9": 1.0})}
+    for what, (group, change) in cases.items():
+        spec = yaml.safe_load(yaml.safe_dump(base))
+        spec["plant"].setdefault(group, {}).update(change)
+        path = write(tmp_path / f"{group}.yaml", spec)
+        check = cosim("check", path)
+        assert check.returncode == 1, (what, check.stdout, check.stderr)
+        run = cosim("run", path, "--out", tmp_path / f"out_{group}", "--no-figures")
+        assert run.returncode == 2 and not (tmp_path / f"out_{group}").exists(), (what, run.stdout[-300:], run.stderr)
+        first = check.stdout.strip().splitlines()[0]
+        assert run.stderr.strip().removeprefix("cosim run: error: ").startswith(first), (what, run.stderr, first)

@@ -30,7 +30,10 @@ def test_the_site_builds_strictly_with_every_key_and_command(tmp_path):
                                cwd=ROOT, capture_output=True, text=True, env={"NO_MKDOCS_2_WARNING": "1",
                                                                               "PATH": "/usr/bin:/bin"})
     assert completed.returncode == 0, completed.stderr
+    published = {p.name for p in (tmp_path / "site").rglob("*")}
+    assert "__pycache__" not in published and "hooks.py" not in published  # the site, nothing of its build
     keys = (tmp_path / "site" / "reference" / "scenario-keys" / "index.html").read_text()
+    assert "stylesheets/extra.css" in keys  # keys whole in the first column, not broken mid-word
     for model in schema_models():
         for name, field in model.model_fields.items():
             assert f"<code>{field.alias or name}</code>" in keys, (model.__name__, name)

@@ -320,3 +320,30 @@ def test_an_estimator_that_cannot_be_exported_is_a_clear_error(tmp_path):
     assert completed.returncode == 2 and "only NEKF and MNEKF" in completed.stderr
     completed = cosim("export-ssp", TEST4, "-o", tmp_path / "t4.ssp")
     assert completed.returncode == 2 and "load_torque' is of type steps; an SSP has no signal sources" in completed.stderr
+
+
+def test_an_export_replaces_only_a_file_cosim_wrote(exported, tmp_path):
+    """-o names a file that is there: replaced if cosim wrote it (every FMU and SSP it writes
+    says so in its description), refused with one line if not, the file untouched."""
+    from cosim.written import written_by_cosim
+
+    for name in ("native", "python", "ssp_native", "ssp_python"):
+        assert written_by_cosim(exported[name]), name
+    assert all(written_by_cosim(fmu) for fmu in (ROOT / "fmus").glob("*.fmu"))
+    ours = tmp_path / "again.fmu"
+    ours.write_bytes(exported["native"].read_bytes())
+    replaced = cosim("export-estimator", TEST4, "-o", ours)
+    assert replaced.returncode == 0, replaced.stderr
+    theirs = {tmp_path / "mine.fmu": ("export-estimator", TEST4, "-o"), tmp_path / "mine.ssp": ("export-ssp", STEP, "-o"),
+              tmp_path / "system.fmu": ("export-system", TEST4, "-o"),
+              tmp_path / "plant.fmu": ("build-fmu", "--model", "TwoMassDrive.Plant", "--modelica-path",
+                                       ROOT / "modelica", "--output")}
+    vendor = next((ROOT / "tests" / "data" / "thirdparty-fmus").rglob("*.fmu"))  # an FMU of another tool
+    for path, command in theirs.items():
+        path.write_bytes(vendor.read_bytes() if path.suffix == ".fmu" else b"mine\n")
+        before = path.read_bytes()
+        refused = cosim(*command, path)
+        assert refused.returncode == 2 and refused.stderr.count("\n") == 1, refused.stderr
+        assert "the file is there and cosim did not write it" in refused.stderr
+        assert path.read_bytes() == before
+    assert not written_by_cosim(tmp_path / "mine.ssp") and not written_by_cosim(tmp_path / "nothing.fmu")

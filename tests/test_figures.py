@@ -38,7 +38,7 @@ def test_figure4_shows_the_convergence_and_the_truth(test4):
     ax = fig.axes[0]
     low, high = ax.get_ylim()
     assert low < 2.0 < high  # the truth, 2 T2N, on the axis
-    assert any(line.get_label() == "true T2" for line in ax.get_lines())
+    assert any(line.get_label() == "true" for line in ax.get_lines())
     # the settled curves fill a visible part of the axis: with limits from all the data the
     # fused curve's settling (1.83 .. 2.05 T2N) was 0.2 % of a 0 .. 100 axis
     assert visible(ax, columns["time"], columns["MNEKF.T2"] / T2N) > 0.2

@@ -55,3 +55,12 @@ def test_a_missing_or_broken_file_is_a_one_line_error(tmp_path):
     for path, needle in ((tmp_path / "none.fmu", "no such FMU file"), (broken, "not a readable FMU")):
         completed = cosim("info", path)
         assert completed.returncode == 2 and needle in completed.stderr and "Traceback" not in completed.stderr
+
+
+def test_a_scenario_or_a_folder_is_named_for_what_it_is():
+    for argument, expected in (("test4", "test4: a scenario, not an FMU; `cosim check test4`"),
+                               (ROOT / "scenarios" / "test4.yaml", "a scenario, not an FMU"),
+                               (ROOT / "fmus", "expected an FMU file, this is a folder")):
+        completed = cosim("info", argument)
+        message = completed.stderr.strip()
+        assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message

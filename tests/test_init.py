@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import sys
 
@@ -59,3 +61,38 @@ def test_the_command_line_writes_a_folder_and_finds_templates_by_name(tmp_path):
     assert "identify_recording" in shipped_scenarios()
     unknown = cosim("run", "tset4")
     assert unknown.returncode == 2 and "tset4" in unknown.stderr
+
+
+@pytest.mark.parametrize("folder, expected", [("", r"folder '': expected the name of the folder to write"),
+                                              ("afile.txt", r"afile\.txt: expected a folder .* it is a file")])
+def test_init_into_no_folder_or_a_file_is_one_line_and_writes_nothing(tmp_path, folder, expected):
+    (tmp_path / "afile.txt").write_text("mine\n")
+    completed = subprocess.run([sys.executable, "-m", "cosim.cli", "init", folder], capture_output=True, text=True,
+                               cwd=tmp_path)
+    assert completed.returncode == 2 and completed.stderr.count("\n") == 1, completed.stderr
+    assert re.search(expected, completed.stderr), completed.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile.txt"]
+    assert (tmp_path / "afile.txt").read_text() == "mine\n"
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,
+                    reason="mounting a read-only file system needs root (CI runs as root)")
+def test_init_on_a_read_only_file_system_is_one_line(tmp_path):
+    disk = tmp_path / "ro"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1M", "tmpfs", str(disk)], capture_output=True)
+    assert mounted.returncode == 0, mounted.stderr
+    try:
+        completed = subprocess.run([sys.executable, "-m", "cosim.cli", "init", str(disk / "work")],
+                                   capture_output=True, text=True)
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+    assert completed.returncode == 2 and completed.stderr.count("\n") == 1, completed.stderr
+    assert "cannot be written (Read-only file system)" in completed.stderr
+
+
+def test_a_missing_extra_is_installed_the_way_this_copy_was():
+    """From the clone the editable install's extra (the wheel's own is checked by .ci/check_wheel.py)."""
+    from cosim.shipped import install_extra
+
+    assert install_extra("export") == 'pip install -e ".[export]"'

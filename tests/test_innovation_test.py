@@ -128,6 +128,7 @@ def test_the_right_shaft_passes(tmp_path, drive, T2_factor):
     assert result.identified[0].endswith("the model fits the data (innovation test)")
 
 
+@pytest.mark.heavy
 def test_no_false_alarm_on_the_right_shaft_over_profiles_noise_and_loads(tmp_path):
     """54 recordings whose model fits (both controllers, all three profiles, gentle ones too,
     speed noise 1e-4 to 1e-2 pu, T2 0.5, 2 and 6.5 T2N): the test passes on every one. (Measured

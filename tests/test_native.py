@@ -54,6 +54,7 @@ def agree(make, me, w1, what: str):
     return reference
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("discretisation", ["euler", "substeps", "zoh"])
 def test_native_equals_numpy_on_the_papers_data_with_resets_and_clipping(paper_data, discretisation):
     resets = (Reset(2.0, (1, 3)), Reset(6.0, (2,)))

@@ -255,6 +255,25 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
     assert not out.with_name("out.lock").exists() and not list(tmp_path.glob(".out.writing-*"))
 
 
+def test_an_interrupted_run_leaves_a_complete_earlier_result_as_it_was(tmp_path):
+    """SIGTERM in the loop into a folder that holds a complete result: that result stays byte
+    for byte, the partial run goes to OUT.incomplete, and the run says so."""
+    out = tmp_path / "out"
+    assert cosim("run", write(tmp_path / "small.yaml", base_scenario(duration=0.5)), "--out", out).returncode == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    process = start_run(long_scenario(tmp_path, 600.0), out)
+    wait_for_lock(out, process)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGTERM)
+    stdout, stderr = process.communicate(timeout=300)
+    assert process.returncode == 1, stderr
+    assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    aside = tmp_path / "out.incomplete"
+    status = json.loads((aside / "run.json").read_text())
+    assert status["complete"] is False and "interrupted" in status["stopped"]["message"]
+    assert f"results in {aside} (the complete earlier results in {out} are kept)" in stdout
+
+
 def test_an_interruption_while_writing_keeps_the_recording_and_goes_on_up(tmp_path, monkeypatch):
     """Ctrl-C or SIGTERM while the outputs are written: the run is kept as incomplete, and the
     interruption reaches the caller (a sweep stops, `cosim run` exits 130), not an error."""

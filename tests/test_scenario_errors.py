@@ -5,8 +5,12 @@ midway keeps its partial results."""
 from __future__ import annotations
 
 import json
+import os
 import re
+import subprocess
+import sys
 
+import numpy as np
 import pytest
 import yaml
 
@@ -207,7 +211,7 @@ def bad_inputs(tmp_path):
                   "refers to the item that contains it"))
     bomb = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
         f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join(['*' + chr(97 + i)] * 10)}]\n" for i in range(7))
-    cases.append(("a YAML alias bomb", ["run", write(tmp_path / "bomb.yaml", text + bomb)], "more than 200000 values"))
+    cases.append(("a YAML alias bomb", ["run", write(tmp_path / "bomb.yaml", text + bomb)], "holds more than 200,000 values"))
     study = write(tmp_path / "study.yaml", {"name": "s", "base": str(write(tmp_path / "b.yaml", good)),
                                             "axes": {"noise.seed": [1, 2]}})
     cases.append(("an unreachable scheduler", ["sweep", study, "--out", tmp_path / "sw", "--scheduler",
@@ -257,6 +261,28 @@ def newcomer_cases(tmp_path, good: dict, study):
                   "plant.parameters.T2: expected a load time constant from"))
     cases.append(("a step of 1e300 s", ["run", scenario("step", step=1e300)], "step: Input should be less than or "
                                                                               "equal to 1"))
+    long_key = tmp_path / "long_key.yaml"
+    long_key.write_text((ROOT / "scenarios" / "test4.yaml").read_text().replace("../fmus/", f"{ROOT}/fmus/")
+                        + "unknwn: [" + ",".join(["0"] * 300_000) + "]\n")
+    cases.append(("an unknown key of 300 000 values", ["run", long_key], "holds more than 200,000 values, where a "
+                                                                            "scenario has hundreds: a long table"))
+    cases.append(("plant.mechanics naming J1 twice", ["run", ROOT / "scenarios" / "vendor_si.yaml", "--set",
+                                                     "plant.mechanics.T2=J1"],
+                  "plant.mechanics: T2 and T1 both name 'J1'; expected a parameter of its own"))
+    fifo, loop, folder_arg = tmp_path / "fifo.yaml", tmp_path / "cycle_a.yaml", tmp_path / "a_folder"
+    os.mkfifo(fifo)
+    loop.symlink_to(tmp_path / "cycle_b.yaml")
+    (tmp_path / "cycle_b.yaml").symlink_to(loop)
+    folder_arg.mkdir()
+    huge = tmp_path / "huge.yaml"
+    huge.write_text("name: huge\nvalues: [" + ", ".join(["0.5"] * 400_000) + "]\n")
+    for what, argument, expected in (("a FIFO", fifo, "this is a device, pipe or socket"),
+                                     ("/dev/zero", "/dev/zero", "this is a device, pipe or socket"),
+                                     ("a link that loops", loop, "cannot be read (Too many levels of symbolic links)"),
+                                     ("a folder", folder_arg, "expected a scenario file, this is a folder"),
+                                     ("-", "-", "not from standard input"),
+                                     ("a 1.9 MiB YAML file", huge, "expected a YAML file of at most 1 MiB, it has 1.9")):
+        cases.append((f"the scenario is {what}", ["run", argument], expected))
     fmu = ["export-estimator", ROOT / "scenarios" / "test4.yaml", "-o"]
     cases.append(("export-estimator -o ''", [*fmu, ""], "expected the .fmu file to write"))
     folder = tmp_path / "DIR"
@@ -285,6 +311,39 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
         assert len(message.splitlines()) == 1 and "Traceback" not in message and "internal error" not in message, \
             (what, message)
         assert expected in message, (what, message)
+
+
+@pytest.mark.parametrize("out, expected", [("/", "not the root of the file system"),
+                                          ("a" * 300, "cannot be used (File name too long)")],
+                         ids=["the root", "a name too long"])
+def test_an_out_that_cannot_hold_results_is_one_line(tmp_path, out, expected):
+    completed = cosim("run", ROOT / "scenarios" / "test4.yaml", "--no-figures", "--out", out, cwd=tmp_path)
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_terminal_that_cannot_take_the_output_is_no_internal_error(tmp_path):
+    """An ASCII terminal gets the table's Δ escaped; a standard output that fails (/dev/full)
+    is one line, after the results were written; a deleted current folder is one line."""
+    test4 = ROOT / "scenarios" / "test4.yaml"
+    ascii_run = subprocess.run([sys.executable, "-m", "cosim.cli", "run", test4, "--no-figures", "--out", tmp_path / "a"],
+                               capture_output=True, env=dict(os.environ, PYTHONIOENCODING="ascii"))
+    assert ascii_run.returncode == 0, ascii_run.stderr
+    assert ascii_run.stdout.decode("ascii").split()[0] == "\\u0394w1"
+    with open("/dev/full", "w") as full:
+        failed = subprocess.run([sys.executable, "-m", "cosim.cli", "run", test4, "--no-figures", "--out",
+                                 tmp_path / "b"], stdout=full, stderr=subprocess.PIPE, text=True)
+    assert failed.returncode == 2 and failed.stderr == ("cosim run: error: its output cannot be written "
+                                                        "(No space left on device)\n"), failed.stderr
+    assert json.loads((tmp_path / "b" / "run.json").read_text())["complete"]
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    script = (f"import os, sys; os.chdir({str(gone)!r}); os.rmdir({str(gone)!r}); "
+              f"from cosim.cli import main; sys.exit(main(['run', {str(test4)!r}]))")
+    orphan = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert orphan.returncode == 2 and orphan.stderr == ("cosim: error: the current folder no longer exists; cd into "
+                                                        "one that does\n"), orphan.stderr
 
 
 def test_the_default_scenarios_are_found_from_any_directory(tmp_path):
@@ -322,3 +381,105 @@ def test_a_misspelt_R_and_a_mapping_without_source_name_their_keys(tmp_path):
     spec = base_scenario(connections=[{"to": "plant.T2"}])
     with pytest.raises(ScenarioError, match=r"connections\[0\]\.from: required key is missing"):
         load_scenario(write(tmp_path / "c.yaml", spec))
+
+
+@pytest.mark.parametrize("change, expected", [
+    ("gap", "the recording's times are 0.005 s apart but for 1 step: a gap of 1.005 s from row 800 (3.995 s) to "
+            "row 801"),
+    ("jitter", "the recording's sample time jitters: "),
+    ("another grid", "expected the recording's sample time, 0.01 s"),
+], ids=["a 1 s gap", "10 % jitter", "logged at 10 ms"])
+def test_a_bench_log_off_its_grid_says_how(tmp_path, change, expected):
+    """The shipped bench log with its time column changed as loggers change it: each says
+    what is wrong with the times and where, at the scenario's step."""
+    import pandas as pd
+
+    log = pd.read_csv(ROOT / "scenarios" / "data" / "bench_log.csv")
+    t = log["t_s"].to_numpy().copy()
+    if change == "gap":
+        t[800:] += 1.0
+    elif change == "jitter":
+        t = t + np.random.default_rng(1).uniform(-0.05, 0.05, len(t)) * 0.005
+    else:
+        t = 2 * t
+    log["t_s"] = t
+    log.to_csv(tmp_path / "log.csv", index=False)
+    scenario = yaml.safe_load((ROOT / "scenarios" / "identify_recording.yaml").read_text())
+    scenario["plant"]["recording"] = str(tmp_path / "log.csv")
+    scenario["duration"] = 6.0
+    completed = cosim("run", write(tmp_path / "s.yaml", scenario), "--out", tmp_path / "out", "--no-figures")
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1 and "step: " + expected in message, message
+
+
+def test_a_bench_log_with_epoch_time_stamps_replays_as_from_zero(tmp_path):
+    """Times near 10^9 s resolve 1.2e-7 s: the grid is there, within what the column can say."""
+    import pandas as pd
+
+    log = pd.read_csv(ROOT / "scenarios" / "data" / "bench_log.csv")
+    scenario = yaml.safe_load((ROOT / "scenarios" / "identify_recording.yaml").read_text())
+    results = {}
+    for offset in (0.0, 1.7e9):
+        shifted = log.assign(t_s=log["t_s"] + offset)
+        shifted.to_csv(tmp_path / f"log{offset:g}.csv", index=False, float_format="%.17g")
+        scenario["plant"]["recording"] = str(tmp_path / f"log{offset:g}.csv")
+        out = tmp_path / f"out{offset:g}"
+        completed = cosim("run", write(tmp_path / f"s{offset:g}.yaml", scenario), "--out", out, "--no-figures")
+        assert completed.returncode == 0, completed.stderr
+        results[offset] = json.loads((out / "metrics.json").read_text())["absolute"]
+    assert results[1.7e9] == results[0.0]
+
+
+def _bench_log_scenario(tmp_path, name: str, write_log) -> Path:
+    """identify_recording on the shipped bench log as ``write_log(log, path)`` writes it."""
+    import pandas as pd
+
+    log = pd.read_csv(ROOT / "scenarios" / "data" / "bench_log.csv")
+    write_log(log, tmp_path / name)
+    scenario = yaml.safe_load((ROOT / "scenarios" / "identify_recording.yaml").read_text())
+    scenario["plant"]["recording"] = str(tmp_path / name)
+    return write(tmp_path / f"{name}.yaml", scenario)
+
+
+def test_a_bench_log_separated_by_semicolons_or_tabs_or_with_a_text_column_replays_the_same(tmp_path):
+    writers = {"comma.csv": lambda log, path: log.to_csv(path, index=False),
+               "semicolon.csv": lambda log, path: log.to_csv(path, sep=";", index=False),
+               "tab.csv": lambda log, path: log.to_csv(path, sep="\t", index=False),
+               "note.csv": lambda log, path: log.assign(note="bench 2").to_csv(path, index=False)}
+    metrics = {}
+    for name, writer in writers.items():
+        out = tmp_path / f"out_{name}"
+        completed = cosim("run", _bench_log_scenario(tmp_path, name, writer), "--out", out, "--no-figures")
+        assert completed.returncode == 0, completed.stderr
+        metrics[name] = (out / "metrics.json").read_text()
+    assert len(set(metrics.values())) == 1
+
+
+def test_a_bench_log_that_is_not_numbers_says_where(tmp_path):
+    import scipy.io
+
+    def units(log, path):
+        log.to_csv(path, index=False)
+        lines = path.read_text().splitlines()
+        path.write_text("\n".join([lines[0], "s,pu,pu,pu,pu,pu", *lines[1:]]) + "\n")
+
+    def matrix(log, path):
+        scipy.io.savemat(path, {"t_s": log["t_s"].to_numpy(), "torque_ref_pu": log["torque_ref_pu"].to_numpy(),
+                                "speed_motor_pu": np.vstack([log["speed_motor_pu"], log["speed_load_pu"]])})
+
+    cases = {"units.csv": (units, "column 't_s' (role time): row 1 of the data is not a number ('s') (a units row "
+                                  "under the header? remove it)"),
+             "text.csv": (lambda log, path: log.assign(torque_ref_pu=log["torque_ref_pu"].astype(object).where(
+                              log.index != 5, "ovf")).to_csv(path, index=False),
+                          "column 'torque_ref_pu' (role me): row 6 of the data is not a number ('ovf')"),
+             "text.mat": (lambda log, path: log.to_csv(path, index=False),
+                          "not a MAT file that scipy can read"),
+             "matrix.mat": (matrix, "column 'speed_motor_pu' (role w1): a 2 × 1601 matrix; expected one variable per "
+                                    "signal"),
+             "still.csv": (lambda log, path: log.assign(speed_motor_meas_pu=0.0).to_csv(path, index=False),
+                           "plant.columns.w1_measured: the speed column 'speed_motor_meas_pu' is 0 throughout the 1601 "
+                           "samples: the drive did not move in this log")}
+    for name, (writer, expected) in cases.items():
+        completed = cosim("run", _bench_log_scenario(tmp_path, name, writer), "--out", tmp_path / "out", "--no-figures")
+        message = completed.stderr.strip()
+        assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, (name, message)

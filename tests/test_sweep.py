@@ -305,3 +305,34 @@ def test_a_signal_stops_a_serial_sweep_on_the_cosimulation_path(tmp_path, signum
     assert process.returncode == 130 and "interrupted" in stderr, (process.returncode, stderr)
     rows = read(tmp_path / "out" / "sweep.csv")
     assert [(r["case"], r["status"]) for r in rows] == [("0", "ok")], rows  # the interrupted case is no failure
+
+
+@pytest.mark.parametrize("axes, expected", [
+    ({"noise.seed": {"from": 1, "to": 1000, "count": 1000}, "plant.parameters.T2": {"from": 0.1, "to": 1, "count": 1000}},
+     "axes: the study makes 1,000,000 cases (1,000 × 1,000); at most 100,000 in one study"),
+    ({"plant.parameters.T2": {"from": 0.1, "to": 1, "step": 1e-12}},
+     "axes.plant.parameters.T2: the step makes more than 100,000 values"),
+], ids=["a product of two long axes", "a step too fine"])
+def test_a_study_too_large_is_refused_before_a_case_is_made(tmp_path, axes, expected):
+    """Counted from the axes' sizes, not by making the cases (10^6 of them filled 8.8 GB)."""
+    write(tmp_path / "base.yaml", base_scenario())
+    study = write(tmp_path / "study.yaml", {"name": "big", "base": "base.yaml", "axes": axes})
+    completed = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--limit", "1", "--out",
+                                str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_study_whose_base_is_itself_or_another_study_is_one_line(tmp_path):
+    """Not every case failing with 'base: not a key of this kind of item'."""
+    itself = write(tmp_path / "itself.yaml", {"name": "itself", "base": "itself.yaml", "axes": {"noise.seed": [1, 2]}})
+    write(tmp_path / "base.yaml", base_scenario())
+    write(tmp_path / "inner.yaml", {"name": "inner", "base": "base.yaml", "axes": {"noise.seed": [1, 2]}})
+    outer = write(tmp_path / "outer.yaml", {"name": "outer", "base": "inner.yaml", "axes": {"noise.seed": [3]}})
+    for study, expected in ((itself, "base: expected the scenario the study runs, not the study's own file"),
+                            (outer, "base: expected a scenario file, inner.yaml is a study")):
+        completed = cosim("sweep", study, "--out", tmp_path / "out")
+        message = completed.stderr.strip()
+        assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message
+        assert not (tmp_path / "out").exists()

@@ -260,7 +260,8 @@ def test_check_reports_what_the_run_refuses_at_the_same_key(tmp_path):
         assert key in run_line and check.stdout.strip().splitlines() == [run_line], (what, run_line, check.stdout)
 
 
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind (CI installs it)")
+@pytest.mark.heavy
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind: apt-get install valgrind (as .ci/run does)")
 def test_a_pythonfmu_fmu_leaves_nothing_to_free_twice_at_exit(vendor_fmu):
     """PythonFMU's export library resets its static interpreter state once more at process exit,
     after the static's destructor ran (``cosim.fmi.cosimulation.release_embedded_python``):

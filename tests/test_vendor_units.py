@@ -54,8 +54,10 @@ def test_unit_mistakes_are_errors_at_their_key(tmp_path):
     with pytest.raises(ScenarioError, match=r"plant\.outputs\.w1: w1 <- 'omegaMotor': give either its scale or "
                                             r"plant\.base, not both"):
         run_scenario(VENDOR, ["plant.outputs.w1={source: omegaMotor, scale: 1/151.8}"], out=tmp_path / "b")
-    with pytest.raises(ScenarioError, match=r"plant\.outputs\.w1: w1 is per unit; 'omegaMotor' of SITwoInertias\.fmu "
-                                            r"is in rad/s: give plant\.base \(rated speed and torque\) or the mapping's scale"):
+    # every SI mapping without the drive's base is a problem; the run names the first as `cosim check` lists them
+    with pytest.raises(ScenarioError, match=r"plant\.inputs\.tauMotor: me is per unit; 'tauMotor' of SITwoInertias\.fmu "
+                                            r"is in N\.m: give plant\.base \(rated speed and torque\) or the mapping's "
+                                            r"scale \(and 4 more: `cosim check .*vendor_si\.yaml` lists them\)"):
         run_scenario(VENDOR, ["plant.base=null", "plant.mechanics={}", "estimators[0].filter={}",
                               "components[0].parameters={}"], out=tmp_path / "c")
     with pytest.raises(ScenarioError, match=r"plant\.mechanics\.T2: SITwoInertias\.fmu has no variable 'J3'"):

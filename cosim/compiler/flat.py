@@ -333,8 +333,10 @@ def load_flat_model(model_file: Path, model_name: str, roots: list[Path]) -> Fla
     try:
         import rumoca
     except ImportError as exc:  # pragma: no cover - depends on the extra
+        from ..shipped import install_extra
+
         raise ModelError(
-            "rumoca is not installed; install the 'modelica' extra: pip install -e '.[modelica]'"
+            f"rumoca is not installed; install the 'modelica' extra: {install_extra('modelica')}"
         ) from exc
     try:
         session = rumoca.Session(roots=[str(r) for r in roots])

@@ -53,7 +53,9 @@ def build_python(settings: EstimatorSettings, output: Path, identifier: str = "M
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:
-        raise ExportError("the Python estimator FMU needs pythonfmu: pip install -e \".[export]\"") from None
+        from ..shipped import install_extra
+
+        raise ExportError(f"the Python estimator FMU needs pythonfmu: {install_extra('export')}") from None
     module, source = slave_source(settings, identifier)
     output = Path(output)
     with tempfile.TemporaryDirectory() as work:

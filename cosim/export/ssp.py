@@ -115,7 +115,10 @@ def build_system(scenario, base: Path, estimator_fmu: Path, estimator_name: str)
 
 
 def ssd_xml(scenario, system: _System) -> str:
-    root = ET.Element(_q("ssd:SystemStructureDescription"), {"version": "1.0", "name": scenario.name})
+    from .. import __version__
+
+    root = ET.Element(_q("ssd:SystemStructureDescription"),
+                      {"version": "1.0", "name": scenario.name, "generationTool": f"mnekf-cosim {__version__} (cosim export-ssp)"})
     top = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name})
     elements = ET.SubElement(top, _q("ssd:Elements"))
     for name, component in system.components.items():

@@ -89,7 +89,9 @@ def export_system(scenario, document, external: list[str], output: Path, identif
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:
-        raise ExportError("the system FMU needs pythonfmu: pip install -e \".[export]\"") from None
+        from ..shipped import install_extra
+
+        raise ExportError(f"the system FMU needs pythonfmu: {install_extra('export')}") from None
     data, files = resources_scenario(scenario, document, external)
     external = [name for name, spec in data["signals"].items() if spec["type"] == "external"]
     identifier = identifier or (Path(output).stem if Path(output).stem.isidentifier() else "CosimSystem")

@@ -40,12 +40,14 @@ class Recording:
     def read(cls, path: Path, names: dict[str, str]) -> "Recording":
         """Read a CSV or MAT file; ``names`` maps roles to column names. A role given in
         ``names``, and the required ``time``, ``me``, ``w1``, must exist (MissingColumn)."""
-        table = read_table(Path(path))
+        table, unusable = read_table(Path(path))
         columns = {}
         for role in ROLES:
             column = names.get(role, role)
             if column in table:
                 columns[role] = table[column]
+            elif column in unusable and (role in names or role in REQUIRED):
+                raise ValueError(f"column {column!r} (role {role}): {unusable[column]}")
             elif role in names or role in REQUIRED:
                 raise MissingColumn(role, column, list(table))
         lengths = {len(v) for v in columns.values()}
@@ -58,7 +60,7 @@ class Recording:
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:  # a gap or an overflow in a log: said where, not replayed as a number
                 raise ValueError(f"column {names.get(role, role)!r} has a value that is not a finite number "
-                                 f"(row {bad[0] + 1} of the data, {values[bad[0]]!r})")
+                                 f"(row {bad[0] + 1} of the data, {float(values[bad[0]])!r})")
         back = np.flatnonzero(np.diff(columns["time"]) <= 0)
         if back.size:
             k = back[0]
@@ -68,22 +70,56 @@ class Recording:
         return cls(columns)
 
 
-def read_table(path: Path) -> dict[str, np.ndarray]:
-    """Every numeric column of a recording by name."""
+def read_table(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Every numeric column of a recording by name, and why each other column is not one (a
+    cell of text, a matrix), for the columns a scenario maps to say so."""
     if path.suffix.lower() != ".mat":
-        import pandas as pd
-
-        frame = pd.read_csv(path)
-        return {str(c).strip(): frame[c].to_numpy(dtype=float) for c in frame.columns}
+        return _csv(path)
     import scipy.io
 
-    raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+    try:
+        raw = scipy.io.loadmat(path, squeeze_me=True, struct_as_record=False)
+    except NotImplementedError:  # scipy reads MAT files up to version 7, not 7.3 (HDF5)
+        raise ValueError("a MATLAB 7.3 (HDF5) file, which scipy cannot read: save it with save(..., '-v7')") from None
+    except (ValueError, TypeError, OSError) as exc:
+        raise ValueError(f"not a MAT file that scipy can read ({exc}); a CSV file is read under a .csv name") from None
     variables = {k: v for k, v in raw.items() if not k.startswith("__")}
     for value in variables.values():
         if hasattr(value, "X") and hasattr(value, "Y"):
-            return _controldesk(value)
-    return {k: np.asarray(v, dtype=float).reshape(-1) for k, v in variables.items()
-            if isinstance(v, np.ndarray) and v.dtype.kind in "fiu"}
+            return _controldesk(value), {}
+    table, unusable = {}, {}
+    for name, value in variables.items():
+        if not (isinstance(value, np.ndarray) and value.dtype.kind in "fiu"):
+            continue
+        if value.ndim > 1 and sorted(value.shape)[-2] > 1:  # a vector stored as a row or a column is one
+            unusable[name] = (f"a {' × '.join(map(str, value.shape))} matrix; expected one variable per signal "
+                              "(a vector)")
+        else:
+            table[name] = np.asarray(value, dtype=float).reshape(-1)
+    return table, unusable
+
+
+def _csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """A CSV file with a header row, separated by commas, semicolons or tabs (the one its header
+    uses most)."""
+    import pandas as pd
+
+    with open(path, encoding="utf-8", errors="replace") as handle:
+        header = handle.readline()
+    separator = max((",", ";", "\t"), key=header.count)
+    frame = pd.read_csv(path, sep=separator)
+    table, unusable = {}, {}
+    for column in frame.columns:
+        name = str(column).strip()
+        values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float)
+        text = np.flatnonzero(frame[column].notna().to_numpy() & np.isnan(values))
+        if not text.size:  # (an empty cell is NaN, and said as not finite where the column is used)
+            table[name] = values
+            continue
+        k = int(text[0])
+        units = " (a units row under the header? remove it)" if k == 0 and text.size == 1 else ""
+        unusable[name] = f"row {k + 1} of the data is not a number ({frame[column].iloc[k]!r}){units}"
+    return table, unusable
 
 
 def _controldesk(record) -> dict[str, np.ndarray]:

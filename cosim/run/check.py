@@ -167,6 +167,25 @@ class _Checker:
                                                           else ""))
 
 
+class BindingError(ScenarioError):
+    """A scenario whose FMU bindings `cosim check` refuses: `cosim run` refuses it too. Its
+    text is the first problem (each already with its file:line and key), and how many more."""
+
+    def __init__(self, problems: list[str], source: str):
+        text = problems[0] + (f" (and {len(problems) - 1} more: `cosim check {source}` lists them)"
+                              if len(problems) > 1 else "")
+        Exception.__init__(self, text)
+        self.file, self.key, self.line, self.message = str(source), None, None, text
+        self.problems = problems
+
+
+def refuse_bad_bindings(scenario, document) -> None:
+    """Raise BindingError with the problems `cosim check` finds in the model descriptions."""
+    problems = _Checker(scenario, document).run()
+    if problems:
+        raise BindingError(problems, document.file)
+
+
 def check_scenario(path, overrides=()) -> list[str]:
     """Every problem of the scenario's FMU bindings, one line each (empty: all resolve).
 

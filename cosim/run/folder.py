@@ -62,6 +62,9 @@ def status_of(folder: Path) -> dict | None:
 class ResultsFolder:
     def __init__(self, target: Path, force: bool = False, reads: Iterable[Path] = ()):
         self.target = Path(target).absolute()
+        if not self.target.name:  # "/": a results folder is replaced whole, and its lock sits beside it
+            raise ResultsFolderError(f"--out {target}: expected a folder of its own for the results, not the root of "
+                                     "the file system")
         self.force = force
         self.reads = [Path(p).resolve() for p in reads]
         self.lock = self.target.with_name(self.target.name + ".lock")
@@ -69,7 +72,10 @@ class ResultsFolder:
         self._locked = False
 
     def __enter__(self) -> "ResultsFolder":
-        self._check_target()
+        try:
+            self._check_target()
+        except OSError as exc:  # a name too long for the file system, a folder that cannot be read
+            raise ResultsFolderError(f"--out {self.target}: cannot be used ({exc.strerror or exc})") from None
         try:
             self.target.parent.mkdir(parents=True, exist_ok=True)
             self._acquire()

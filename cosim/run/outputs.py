@@ -51,6 +51,7 @@ class RunResult:
     problems: list[str]
     columns: dict[str, np.ndarray] | None  # None for runs too long to hold in memory
     identified: list[str] = field(default_factory=list)  # "NAME: T2 = ... s ± ... % (2σ)"
+    kept: Path | None = None  # a complete earlier result this incomplete run did not replace
 
     def table(self) -> str:
         if not self.absolute:
@@ -68,7 +69,9 @@ class RunResult:
         state = "complete" if self.complete else f"INCOMPLETE, stopped at sample {self.stop.sample}: {self.stop.message}"
         simulated = max(self.samples - 1, 0) * self.scenario.step
         return "\n".join([*self.identified, f"{self.scenario.name}: {self.samples} samples ({simulated:.3f} s simulated) "
-                                              f"in {self.wall_time:.2f} s, {state}; results in {self.folder}"])
+                                              f"in {self.wall_time:.2f} s, {state}; results in {self.folder}"
+                                              + (f" (the complete earlier results in {self.kept} are kept)"
+                                                 if self.kept else "")])
 
 
 @dataclass

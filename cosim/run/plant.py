@@ -198,11 +198,47 @@ def recording_stage(scenario: Scenario, document: Document, base: Path) -> Recor
         raise document.error(("plant", "recording"), f"expected at least two samples in {path.name}, it has {len(times)}")
     if len(times) < N:
         raise document.error(("duration",), f"expected at most {(len(times) - 1) * Ts:g} s, the length of the recording")
-    steps = np.diff(times[:N])
-    if len(steps) and np.abs(steps - Ts).max() > 1e-6 * Ts + 1e-12:
-        raise document.error(("step",), f"expected the recording's sample time, {np.median(steps):g} s")
+    problem = sample_time_problem(times[:N], Ts)
+    if problem:
+        raise document.error(("step",), problem)
+    role = "w1_measured" if "w1_measured" in recording.columns else "w1"
+    seen = recording.columns[role][:N]
+    if scenario.estimators and seen.min() == seen.max():  # nothing to identify, and no noise to read R off
+        column = plant.columns.get(role, role)
+        raise document.error(("plant", "columns", role), f"the speed column {column!r} is {seen[0]:g} throughout the "
+                             f"{N} samples: the drive did not move in this log, so nothing can be identified; check "
+                             "that the column is the motor's speed")
     true_T2 = plant.T2 if plant.T2 is not None else (scenario.truth.T2 if isinstance(scenario.truth.T2, float) else math.nan)
     return RecordingStage(recording, true_T2, {"recording": str(path)})
+
+
+def sample_time_problem(times: np.ndarray, Ts: float) -> str | None:
+    """Why a recording's ``times`` are not a grid of ``step`` = ``Ts`` (None if they are).
+
+    A step may differ from ``Ts`` by 10^-6 of it plus what the time column can resolve: two
+    float64 readings near ``t`` each carry up to half an ulp of ``t`` (a logger's epoch time
+    stamps, 10^9 s, resolve 1.2e-7 s). Rows are counted in the data, the first row 1.
+    """
+    steps = np.diff(times)
+    resolution = float(np.spacing(np.abs(times).max()))
+    if resolution > 0.01 * Ts:
+        return (f"expected times that resolve the step: near {np.abs(times).max():.3g} s a float64 resolves only "
+                f"{resolution:.2g} s; subtract the first time stamp in the log")
+    off = np.flatnonzero(np.abs(steps - Ts) > 1e-6 * Ts + 2 * resolution)
+    if not off.size:
+        return None
+    k = int(off[np.argmax(np.abs(steps[off] - Ts))])  # the worst step: from row k + 1 to row k + 2
+    typical = float(np.median(steps))
+    scatter = float(np.median(np.abs(steps - typical)))
+    if 2 * off.size > len(steps) and abs(typical - Ts) > 3 * scatter:  # another grid, not a jitter
+        return f"expected the recording's sample time, {typical:g} s"
+    if off.size <= max(3, len(steps) // 1000) and 2 * off.size < len(steps):
+        return (f"the recording's times are {Ts:g} s apart but for {off.size} step{'s' if off.size > 1 else ''}: a "
+                f"gap of {steps[k]:g} s from row {k + 1} ({times[k]:g} s) to row {k + 2}; replay the part before "
+                "or after it (a run needs one sample time)")
+    spread = float(np.abs(steps[off] - Ts).max() / Ts)
+    return (f"the recording's sample time jitters: {off.size} of {len(steps)} steps differ from {Ts:g} s, by up to "
+            f"{100 * spread:.3g} % (from row {k + 1}, {times[k]:g} s); resample the log onto a fixed {Ts:g} s grid")
 
 
 def fmu_stage(scenario: Scenario, document: Document, base: Path, bus: Bus, estimates: set[str]) -> FmuStage:

@@ -88,8 +88,10 @@ def show_settled(ax, time: np.ndarray, curves: list[np.ndarray], truth: np.ndarr
     everything = np.concatenate([np.asarray(c, dtype=float) for c in curves]) if curves else np.array([])
     everything = everything[np.isfinite(everything)]
     if everything.size and (everything.max() > limits[1] or everything.min() < limits[0]):
+        # on a white ground above the curves: the clipped start-up spike runs through this corner
         ax.text(0.01, 0.97, f"start-up off the axis: {everything.min():.3g} … {everything.max():.3g}",
-                transform=ax.transAxes, fontsize=7, va="top", color="0.35")
+                transform=ax.transAxes, fontsize=7, va="top", color="0.35", zorder=10,
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.9, "pad": 1.5})
 
 
 def mark_changes(ax, changes, followed=()) -> None:
@@ -104,7 +106,7 @@ def mark_changes(ax, changes, followed=()) -> None:
 
 def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[str], T2N: float, changes=(),
                  followed=()):
-    """Five panels: reference, the estimator and each of its members (a matplotlib Figure);
+    """Five panels: the true values, the estimator and each of its members (a matplotlib Figure);
     ``changes`` the times (s) of detected changes and ``followed`` of small changes followed,
     marked on the T2 panel."""
     from matplotlib.figure import Figure
@@ -120,7 +122,9 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
             key = f"{member}.{variable}"
             if key in columns:
                 curves.append(columns[key][::step] * scale)
-                ax.plot(time[::step], curves[-1], lw=0.8, alpha=0.8, color=member_color(i),
+                # each later member drawn thinner over the earlier: where they agree, every one shows
+                width = 0.7 + 1.1 * (len(members) - 1 - i) / max(len(members) - 1, 1)
+                ax.plot(time[::step], curves[-1], lw=width, alpha=0.8, color=member_color(i),
                         label=member.split(".")[-1])
         if f"{estimator}.{variable}" in columns:
             curves.append(columns[f"{estimator}.{variable}"][::step] * scale)
@@ -128,7 +132,7 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
         truth = None
         if variable in columns and not np.all(np.isnan(columns[variable])):
             truth = columns[variable][::step] * scale
-            ax.plot(time[::step], truth, lw=1.0, color="k", ls="--", label="true" if variable == "T2" else "reference")
+            ax.plot(time[::step], truth, lw=1.0, color="k", ls="--", label="true")  # as Figure 4 names it
         show_settled(ax, time[::step], curves, truth)
         if variable == "T2":
             mark_changes(ax, changes, followed)
@@ -145,7 +149,7 @@ def draw_figure3(columns: dict[str, np.ndarray], estimator: str, members: list[s
         own = [(h, name) for h, name in zip(*axes[-1].get_legend_handles_labels()) if name not in names]
         axes[-1].legend(*zip(*own), loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{estimator}: estimates against the reference", y=0.99)
+    fig.suptitle(f"{estimator}: estimates against the true values", y=0.99)
     # fixed margins: tight_layout would draw the figure twice, which is most of its cost
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.05, top=0.94 - 0.016 * rows, hspace=0.12)
     return fig
@@ -179,7 +183,7 @@ def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[
         time, T2 = T2_true
         step = _stride(len(time))
         truth = T2[::step] / T2N
-        ax.plot(time[::step], truth, color="k", ls="--", lw=1.0, label="true T2")
+        ax.plot(time[::step], truth, color="k", ls="--", lw=1.0, label="true")
     if runs and all(len(t) == len(times[0]) and np.array_equal(t, times[0]) for t in times):
         show_settled(ax, times[0], curves, truth)
     elif runs:  # runs of other lengths: the settled part of each

@@ -8,6 +8,7 @@ import time as clock
 from pathlib import Path
 
 from ..scenario import Document, Scenario, load_scenario
+from .check import refuse_bad_bindings
 from .estimators import build_estimators, close_estimators
 from .figures import FigureProcess
 from .loop import Simulation, Stop
@@ -38,7 +39,9 @@ def results_folder(scenario: Scenario, document: Document, out=None) -> Path:
 
 def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, figures=None,
                force: bool = False, figure_process: FigureProcess | None = None) -> RunResult:
-    """Run a loaded scenario into its results folder (see :mod:`cosim.run.folder`)."""
+    """Run a loaded scenario into its results folder (see :mod:`cosim.run.folder`); a scenario
+    `cosim check` refuses is refused (:class:`~cosim.run.check.BindingError`) before anything runs."""
+    refuse_bad_bindings(scenario, document)
     estimators = build_estimators(scenario, document)
     try:
         with ResultsFolder(results_folder(scenario, document, out), force, files_read(scenario, document)) as folder:
@@ -84,7 +87,11 @@ def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figu
         raise ResultsFolderError(f"writing failed: {exc}; what was recorded is kept in "
                                  f"{target / '.timeseries.raw'}{kept}") from None
     remove(raw)  # only once every output exists
-    return dataclasses.replace(result, folder=folder.publish())
+    if result.complete:
+        return dataclasses.replace(result, folder=folder.publish())
+    # a stopped or interrupted run: never in the place of a complete earlier result
+    published = folder.publish_incomplete()
+    return dataclasses.replace(result, folder=published, kept=folder.target if published != folder.target else None)
 
 
 def _keep_failed(folder: ResultsFolder, scenario, recorded: Recorded, reason: str, rows: int) -> tuple[Path, str]:

@@ -391,6 +391,18 @@ class FmuPlant(_FmuSpec):
             return {k: _mapping(v) for k, v in value.items()}
         return value
 
+    @field_validator("mechanics")
+    @classmethod
+    def _one_parameter_each(cls, value):
+        # a drive has two inertias and a shaft: T2 on the motor's J1 would make the truth T1
+        named: dict[str, str] = {}
+        for quantity, parameter in value.items():
+            if parameter.source in named:
+                raise ValueError(f"{quantity} and {named[parameter.source]} both name {parameter.source!r}; "
+                                 "expected a parameter of its own for each of T1, T2 and Tc")
+            named[parameter.source] = quantity
+        return value
+
 
 class FmuComponent(_FmuSpec):
     """A further FMU on the signal bus, e.g. a controller FMU beside a vendor's plant FMU.

@@ -8,6 +8,7 @@ line of each key path on the way.
 from __future__ import annotations
 
 import re
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -82,7 +83,9 @@ class _Builder(yaml.constructor.SafeConstructor):
         self.values += 1
         if self.values > MAX_VALUES:
             raise ScenarioError(self.file, format_path(path) or None, node.start_mark.line + 1,
-                                f"expands to more than {MAX_VALUES} values (YAML aliases repeated?)")
+                                f"holds more than {MAX_VALUES:,} values, where a scenario has hundreds: a long "
+                                "table belongs in a CSV file that a signal or a recording names (or YAML aliases "
+                                "repeat one item many times)")
         if id(node) in self.active:
             raise ScenarioError(self.file, format_path(path) or None, node.start_mark.line + 1,
                                 "a YAML alias refers to the item that contains it")
@@ -145,11 +148,33 @@ def parse_yaml(text: str, file: str) -> Document:
     return Document(data=data, file=file, lines=builder.lines)
 
 
+# The largest scenario or study file read: parsing and locating every key costs about 4 s a MiB,
+# and a longer table belongs in the CSV or MAT file a signal or a recording names.
+MAX_DOCUMENT_BYTES = 1 << 20
+
+
 def load_document(path: Path) -> Document:
+    """The YAML file at ``path`` with the line of every key; a path that is no regular file of
+    at most ``MAX_DOCUMENT_BYTES`` is a one-line error before anything is read."""
+    if str(path) == "-":
+        raise ScenarioError(path, None, None, "a scenario is read from its file, not from standard input; give "
+                                              "the file's name")
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        info = Path(path).stat()
     except FileNotFoundError:
         raise ScenarioError(path, None, None, "no such file") from None
+    except OSError as exc:  # a symbolic link that loops, a name too long
+        raise ScenarioError(path, None, None, f"cannot be read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise ScenarioError(path, None, None, "expected a scenario file, this is a folder")
+    if not stat.S_ISREG(info.st_mode):
+        raise ScenarioError(path, None, None, "expected a scenario file, this is a device, pipe or socket")
+    if info.st_size > MAX_DOCUMENT_BYTES:
+        raise ScenarioError(path, None, None, f"expected a YAML file of at most {MAX_DOCUMENT_BYTES >> 20} MiB, "
+                                              f"it has {info.st_size / 2**20:.1f} MiB; put long tables in a CSV file "
+                                              "that a signal or a recording names")
+    try:
+        text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(path, None, None, f"cannot be read: {exc}") from None
     return parse_yaml(text, str(path))

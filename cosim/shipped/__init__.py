@@ -26,6 +26,13 @@ def shipped_root() -> Path:
     return Path(__file__).resolve().parent
 
 
+def install_extra(extra: str) -> str:
+    """The command that installs the optional dependencies ``extra``: from the clone, or of the
+    installed package."""
+    clone = shipped_root() != Path(__file__).resolve().parent
+    return f"pip install -e \".[{extra}]\"" if clone else f"pip install \"mnekf-cosim[{extra}]\""
+
+
 def scenarios_dir() -> Path:
     return shipped_root() / "scenarios"
 
@@ -101,6 +108,8 @@ def init_folder(folder: Path, template: str) -> list[Path]:
     returns the files written. Refuses to replace any file that is there already."""
     if template not in TEMPLATES:
         raise InitError(f"--template: expected one of {', '.join(TEMPLATES)}, got {template!r}")
+    if folder.exists() and not folder.is_dir():
+        raise InitError(f"{folder}: expected a folder to write the template into, it is a file")
     spec, root = TEMPLATES[template], shipped_root()
     plan: dict[Path, Path | str] = {}
     for name in spec.scenarios:
@@ -115,13 +124,19 @@ def init_folder(folder: Path, template: str) -> list[Path]:
     existing = [str(path) for path in plan if path.exists()]
     if existing:
         raise InitError(f"{folder}: would replace {', '.join(existing)}; choose an empty or new folder")
+    written: list[Path] = []
     for target, source in plan.items():
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if isinstance(source, Path):
-            shutil.copyfile(source, target)
-        else:
-            target.write_text(source)
-    return list(plan)
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(source, Path):
+                shutil.copyfile(source, target)
+            else:
+                target.write_text(source)
+        except OSError as exc:
+            kept = f"; written before it: {', '.join(map(str, written))}" if written else ""
+            raise InitError(f"{target}: cannot be written ({exc.strerror or exc}){kept}") from None
+        written.append(target)
+    return written
 
 
 def _readme(template: str, spec: Template) -> str:

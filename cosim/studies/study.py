@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import itertools
+import math
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +32,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..scenario import Document, Scenario, load_document, parse_key, set_value, validate
+from ..scenario import Document, Scenario, ScenarioError, load_document, parse_key, set_value, validate
 from ..scenario.locate import scenario_error
 
 
@@ -39,10 +40,15 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
 
+# The most cases one study may plan: each case is a row of sweep.csv and a plan held in memory
+# before the first runs (the claims map, the largest shipped study, has 4608).
+MAX_CASES = 100_000
+
+
 class RangeAxis(_Strict):
     start: float = Field(alias="from", allow_inf_nan=False)
     stop: float = Field(alias="to", allow_inf_nan=False)
-    count: Annotated[int, Field(ge=1, le=100_000)] | None = None
+    count: Annotated[int, Field(ge=1, le=MAX_CASES)] | None = None
     step: Annotated[float, Field(gt=0)] | None = None
     unit: Literal["T2N"] | None = None
 
@@ -52,6 +58,8 @@ class RangeAxis(_Strict):
             raise ValueError("give either count or step")
         if self.stop < self.start:
             raise ValueError("'to' must not be below 'from'")
+        if self.step is not None and (self.stop - self.start) / self.step >= MAX_CASES:
+            raise ValueError(f"the step makes more than {MAX_CASES:,} values; at most {MAX_CASES:,} in one study")
         return self
 
     def values(self) -> list:
@@ -111,8 +119,36 @@ def load_study(path: str | Path) -> tuple[Study, Document]:
     base = Path(document.file).resolve().parent / study.base
     if not base.exists():
         raise document.error(("base",), f"expected an existing scenario file, {base} not found")
+    if base.resolve() == Path(document.file).resolve():
+        raise document.error(("base",), "expected the scenario the study runs, not the study's own file")
+    if _is_study(base):
+        raise document.error(("base",), f"expected a scenario file, {base.name} is a study (it has a base and axes "
+                                        "or cases); a study runs a scenario")
+    _refuse_too_many(study, document)
     _refuse_duplicates(study, document)
     return study, document
+
+
+def _is_study(path: Path) -> bool:
+    try:
+        data = load_document(path).data
+    except ScenarioError:
+        return False  # the scenario's own errors are said where it is loaded
+    return isinstance(data, dict) and "base" in data and ("axes" in data or "cases" in data)
+
+
+def _refuse_too_many(study: Study, document: Document) -> None:
+    """The cases counted before any is made: a product of long axes would fill the memory
+    before the first case runs."""
+    sizes = [axis.count if isinstance(axis, RangeAxis) and axis.count else
+             len(axis.values() if isinstance(axis, RangeAxis) else axis) for axis in study.axes.values()]
+    total = (math.prod(sizes) if sizes else 0) + len(study.cases)
+    if total > MAX_CASES:
+        product = " × ".join(f"{size:,}" for size in sizes)
+        raise document.error(("axes",) if sizes else ("cases",),
+                             f"the study makes {total:,} cases ({product or 'cases'}"
+                             f"{f' + {len(study.cases):,} cases' if sizes and study.cases else ''}); at most "
+                             f"{MAX_CASES:,} in one study: coarsen an axis or split the study")
 
 
 def _canonical(value) -> str:
