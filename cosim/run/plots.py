@@ -173,11 +173,16 @@ def draw_figure4(runs: list[tuple[str, np.ndarray, np.ndarray]], T2_true: tuple[
     fig = Figure(figsize=(8, 4.5))
     ax = fig.subplots()
     curves, times = [], []
+    others = [label for label, _, _ in runs if label != fused]
     for label, time, T2 in runs:
         step = _stride(len(time))
         curves.append(T2[::step] / T2N)
         times.append(time[::step])
-        ax.plot(times[-1], curves[-1], lw=1.1, label=label, color=label_color(label, fused))
+        if label == fused:  # on top of its members, as in Figure 3
+            width, order = 1.3, 3
+        else:  # each later run thinner over the earlier: where they agree, every one shows
+            width, order = 0.7 + 1.1 * (len(others) - 1 - others.index(label)) / max(len(others) - 1, 1), 2
+        ax.plot(times[-1], curves[-1], lw=width, zorder=order, label=label, color=label_color(label, fused))
     truth = None
     if T2_true is not None:
         time, T2 = T2_true
