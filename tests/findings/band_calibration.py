@@ -89,4 +89,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from published import recorded
+
+    with recorded(__file__):
+        main()

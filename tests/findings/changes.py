@@ -341,4 +341,7 @@ def reported(c) -> bool:
 
 
 if __name__ == "__main__":
-    main()
+    from published import recorded
+
+    with recorded(__file__):
+        main()

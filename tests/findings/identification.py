@@ -370,13 +370,16 @@ if __name__ == "__main__":
     args = parser.parse_args()
     if args.walk_inv_T2 is not None and not (args.joint_seeds or args.joint_gentle):
         parser.error("--walk-inv-T2 goes with --joint-seeds or --joint-gentle")
-    if args.joint_search:
-        joint_search()
-    elif args.joint_seeds:
-        joint_seeds(walk_of_inv_T2(args.walk_inv_T2, joint=True))
-    elif args.joint_gentle:
-        joint_gentle(walk_of_inv_T2(args.walk_inv_T2, joint=True))
-    elif args.bench:
-        bench_table()
-    else:
-        main()
+    from published import recorded
+
+    with recorded(__file__):
+        if args.joint_search:
+            joint_search()
+        elif args.joint_seeds:
+            joint_seeds(walk_of_inv_T2(args.walk_inv_T2, joint=True))
+        elif args.joint_gentle:
+            joint_gentle(walk_of_inv_T2(args.walk_inv_T2, joint=True))
+        elif args.bench:
+            bench_table()
+        else:
+            main()

@@ -177,7 +177,10 @@ def first_convergence_table(runs: int = 240) -> None:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--first-convergence"]:
-        first_convergence_table()
-    else:
-        main()
+    from published import recorded
+
+    with recorded(__file__):
+        if sys.argv[1:] == ["--first-convergence"]:
+            first_convergence_table()
+        else:
+            main()

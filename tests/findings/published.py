@@ -1,0 +1,235 @@
+"""What the findings scripts last printed, kept where the docs can quote it, and the check that they do.
+
+    python tests/findings/identification.py --bench   # any findings command writes docs/findings/<name>.{md,json}
+    python tests/findings/published.py                # copies those tables into the docs' marked blocks,
+                                                      # lists every quoted figure that no longer matches
+
+Each findings script runs its ``main`` inside :func:`recorded`: what it prints still goes to the
+terminal, and when the command finishes (not when it fails or is interrupted: an earlier complete
+record is never replaced by a partial one) it is written to ``docs/findings/<name>.md`` as printed
+and to ``docs/findings/<name>.json`` parsed — the command, the commit it ran at, each Markdown table
+as a header and rows of cells, and every other printed line as a note. ``<name>`` is the script's
+name and its arguments, e.g. ``changes--joint``.
+
+The README and the docs quote those records through markers, HTML comments that neither GitHub
+nor the site shows:
+
+- a whole table, copied by this command and compared by ``tests/test_published_figures.py``::
+
+      <!-- findings changes--joint t1 -->
+      | change of T2 | runs | ... |
+      <!-- /findings -->
+
+- a figure in a sentence, ``<!-- findings NAME ITEM -->quoted text<!-- /findings -->`` where ITEM
+  is ``tN`` (table N), ``tN | ROW`` (its row whose first cell is ROW), ``tN | ROW | COLUMN`` (the
+  cell under the header that starts with COLUMN) or ``nN`` (the N-th note line). The quoted text
+  passes when every number in it is one of the numbers of that item; a figure that the script
+  no longer prints fails the test with the file, the line and what the record says.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+FINDINGS = ROOT / "docs" / "findings"
+QUOTING = ("README.md", "docs")  # where figures are quoted: the README and every page under docs/
+
+MARKER = re.compile(r"<!-- findings (?P<name>[\w.+-]+) (?P<item>[^>]*?) -->(?P<text>.*?)<!-- /findings -->", re.S)
+NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def record_name(script: str, argv: list[str]) -> str:
+    """The record's name: the script's stem and its arguments, ``changes.py --joint`` -> ``changes--joint``."""
+    return Path(script).stem + "".join("-" + re.sub(r"[^\w.+-]", "_", a) for a in argv)
+
+
+@contextlib.contextmanager
+def recorded(script: str, argv: list[str] | None = None):
+    """Print as usual; when the block completes, write what was printed as the command's record."""
+    argv = sys.argv[1:] if argv is None else argv
+    printed = io.StringIO()
+    tee = _Tee(sys.stdout, printed)
+    with contextlib.redirect_stdout(tee):
+        yield
+    command = " ".join(["python", str(Path(script).resolve().relative_to(ROOT)), *argv])
+    write_record(record_name(script, argv), command, printed.getvalue())
+
+
+class _Tee(io.TextIOBase):
+    def __init__(self, *streams):
+        self.streams = streams
+
+    def write(self, text: str) -> int:
+        for stream in self.streams:
+            stream.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        for stream in self.streams:
+            stream.flush()
+
+
+def write_record(name: str, command: str, printed: str) -> None:
+    """Write ``docs/findings/<name>.md`` (as printed) and ``.json`` (parsed), each whole or not at all."""
+    FINDINGS.mkdir(exist_ok=True)
+    record = {"command": command, "commit": _commit(), **parse(printed)}
+    markdown = f"<!-- written by `{command}` at {record['commit']}; do not edit -->\n\n{printed.strip()}\n"
+    for suffix, text in ((".md", markdown), (".json", json.dumps(record, indent=1, ensure_ascii=False) + "\n")):
+        target = FINDINGS / f"{name}{suffix}"
+        staging = target.with_suffix(suffix + ".partial")
+        staging.write_text(text, encoding="utf-8")
+        os.replace(staging, target)
+
+
+def _commit() -> str:
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
+    commit = git("rev-parse", "--short", "HEAD") or "unknown"
+    return commit + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def parse(printed: str) -> dict:
+    """Markdown tables as header and rows of cells; every other non-empty line as a note."""
+    tables, notes, rows = [], [], None
+    for line in printed.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if rows is None:
+                rows = [cells]
+            elif not set("".join(cells)) <= set("-: "):
+                rows.append(cells)
+            continue
+        if rows is not None:
+            tables.append({"header": rows[0], "rows": rows[1:]})
+            rows = None
+        if line.strip():
+            notes.append(line.strip())
+    if rows is not None:
+        tables.append({"header": rows[0], "rows": rows[1:]})
+    return {"tables": tables, "notes": notes}
+
+
+def render_table(table: dict) -> str:
+    """A recorded table as the Markdown the script printed."""
+    def row(cells):
+        return "| " + " | ".join(cells) + " |"
+
+    return "\n".join([row(table["header"]), "|" + "---|" * len(table["header"]), *map(row, table["rows"])])
+
+
+class Stale(Exception):
+    """A quoted figure or table that is not what its record says."""
+
+
+@dataclass(frozen=True)
+class Quote:
+    path: Path
+    line: int
+    name: str
+    item: str
+    text: str
+
+    def where(self) -> str:
+        return f"{self.path.relative_to(ROOT)}:{self.line}: <!-- findings {self.name} {self.item} -->"
+
+    def expected(self) -> str:
+        """What the record holds for this marker (the table's Markdown, or the item's text)."""
+        path = FINDINGS / f"{self.name}.json"
+        if not path.is_file():
+            raise Stale(f"{self.where()}: no record {path.relative_to(ROOT)}; run the findings command that writes it")
+        record = json.loads(path.read_text(encoding="utf-8"))
+        parts = [p.strip() for p in self.item.split("|")]
+        kind, index = parts[0][:1], parts[0][1:]
+        items = record["tables"] if kind == "t" else record["notes"] if kind == "n" else None
+        if items is None or not index.isdigit() or not 1 <= int(index) <= len(items):
+            raise Stale(f"{self.where()}: expected t1..t{len(record['tables'])} or n1..n{len(record['notes'])} "
+                        f"of {record['command']}")
+        item = items[int(index) - 1]
+        if kind == "n":
+            return item
+        if len(parts) == 1:
+            return render_table(item)
+        rows = [r for r in item["rows"] if r[0] == parts[1]]
+        if not rows:
+            raise Stale(f"{self.where()}: no row {parts[1]!r}; the rows are {[r[0] for r in item['rows']]}")
+        if len(parts) == 2:
+            return " | ".join(rows[0])
+        columns = [i for i, h in enumerate(item["header"]) if h.startswith(parts[2])]
+        if len(columns) != 1:
+            raise Stale(f"{self.where()}: {len(columns)} columns start with {parts[2]!r}; the header is "
+                        f"{item['header']}")
+        return rows[0][columns[0]]
+
+    def check(self) -> None:
+        expected = self.expected()
+        if self.is_table():
+            if self.text.strip() != expected:
+                raise Stale(f"{self.where()}: the table is not what {self.name}.md holds; "
+                            "run python tests/findings/published.py")
+            return
+        have = set(numbers(expected))
+        missing = [n for n in numbers(self.text) if n not in have]
+        if missing or not numbers(self.text):
+            raise Stale(f"{self.where()}: quotes {self.text.strip()!r}, the record has {expected!r}")
+
+    def is_table(self) -> bool:
+        return "|" not in self.item and self.item.startswith("t")
+
+
+def numbers(text: str) -> list[str]:
+    """The numbers of a text, signs and the typographic minus left aside, so "−0.4 %" matches "-0.4"."""
+    return NUMBER.findall(text.replace("\u2212", "-"))
+
+
+def quotes() -> list[Quote]:
+    """Every marker in the README and the docs (the records themselves left aside)."""
+    files = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").rglob("*.md") if FINDINGS not in p.parents)]
+    found = []
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        for m in MARKER.finditer(text):
+            found.append(Quote(path, text.count("\n", 0, m.start()) + 1, m["name"], m["item"].strip(), m["text"]))
+    return found
+
+
+def sync() -> list[str]:
+    """Copy every recorded table into its marked block; return the quoted figures that are stale."""
+    stale = []
+    for path in {q.path for q in quotes()}:
+        text = path.read_text(encoding="utf-8")
+
+        def replace(m):
+            quote = Quote(path, 0, m["name"], m["item"].strip(), m["text"])
+            if not quote.is_table():
+                return m[0]
+            try:
+                table = quote.expected()
+            except Stale:
+                return m[0]
+            return f"<!-- findings {m['name']} {m['item'].strip()} -->\n{table}\n<!-- /findings -->"
+
+        new = MARKER.sub(replace, text)
+        if new != text:
+            path.write_text(new, encoding="utf-8")
+    for quote in quotes():
+        try:
+            quote.check()
+        except Stale as error:
+            stale.append(str(error))
+    return stale
+
+
+if __name__ == "__main__":
+    problems = sync()
+    print("\n".join(problems) or "every quoted figure is what its record says")
+    sys.exit(1 if problems else 0)
