@@ -4,6 +4,7 @@ docs_dir: docs
 exclude_docs: |
   hooks.py
   __pycache__/
+  findings/
 theme:
   name: material
   features: [navigation.sections, content.code.copy]

@@ -118,8 +118,14 @@ def staircase(t: float) -> float:
     return value
 
 
+def steady_load(t: float) -> float:
+    """A load switched on (0.5 pu) at 0.5 s and then held: one step, for the false load steps."""
+    return 0.5 if t >= 0.5 else 0.0
+
+
 PROFILES["trapezoid"] = (trapezoid, on_off_load)
 PROFILES["staircase"] = (staircase, on_off_load)
+PROFILES["steady"] = (reference, steady_load)  # the brisk reversals over a load that steps once
 
 
 @lru_cache(maxsize=32)

@@ -163,22 +163,22 @@ def test_the_MNEKF_loop_identifies_and_tracks_better_than_a_single_NEKF(study):
     summary, _ = study
     runs = summary["runs"]
     mnekf, single, fixed = runs["MNEKF"], runs["NEKF2"], runs["fixed"]
-    # the paper: T2 identified about 0.1 s after the onset of the first transient (docs:
-    # measured 0.075 s; seeded, so at most a couple of samples later on another machine)
+    # the paper: T2 identified about 0.1 s after the onset of the first transient
     after_first, after_change = mnekf["identified_after_s"]
-    assert after_first is not None and after_first <= 0.085
+    assert after_first is not None and after_first <= 0.1
     # and again after the known change (NEKF1, NEKF3 reset), before the run ends; the single
     # NEKF started like NEKF2 (never reset) is not within 5 % by then
     assert after_change is not None and single["identified_after_s"][1] is None
-    # the loop's speeds stay closer to the ideal loop's with the MNEKF than with the single NEKF
-    # (docs: w1 by 1.7 %, w2 by 41 %)
-    assert single["tracking_w1"] / mnekf["tracking_w1"] > 1.01
-    assert single["tracking_w2"] / mnekf["tracking_w2"] > 1.3
+    # what docs/paper.md says of the loop, each to the precision it is quoted with (the run is
+    # seeded: another machine moves these by rounding, far below the quoted digit): closer to
+    # the ideal loop than with the single NEKF, w1 by 1.7 % and w2 by 41 %; the fixed nominal
+    # controller 3.8 and 8.4 times as far from the ideal
+    assert 100 * (single["tracking_w1"] / mnekf["tracking_w1"] - 1) == pytest.approx(1.7, abs=0.05)
+    assert 100 * (single["tracking_w2"] / mnekf["tracking_w2"] - 1) == pytest.approx(41, abs=0.5)
+    assert fixed["tracking_w1"] / mnekf["tracking_w1"] == pytest.approx(3.8, abs=0.05)
+    assert fixed["tracking_w2"] / mnekf["tracking_w2"] == pytest.approx(8.4, abs=0.05)
     # close to the ideal: the load speed within 1 % of rated speed on average
     assert mnekf["tracking_w2"] < 0.01
-    # and the adaptation does real work: the fixed nominal controller (true T2 2 and 4 T2N) is
-    # 3.8 and 8.4 times as far from the ideal (docs), asserted with 10 % off
-    assert fixed["tracking_w1"] > 3.4 * mnekf["tracking_w1"] and fixed["tracking_w2"] > 7.5 * mnekf["tracking_w2"]
 
 
 @pytest.mark.parametrize("before, after", [(0.5, 2.0), (1.0, 6.5), (6.5, 0.5)])

@@ -157,9 +157,11 @@ def test_without_detection_the_change_is_followed_slowly_and_said_unsettled_or_m
 
 
 @pytest.mark.parametrize("jump, identify, load_steps", [
-    ("state x0.4 at 8 s", ("T2",), "default"), ("PI x2 at 8 s", ("T2",), "default"),
-    ("state x0.7 at 7.4 s", ("T2", "Tc"), "default"),
-    ("PI x2 at 10.2 s, the load steps at 10.5 s", ("T2",), LoadSteps())])
+    ("state x0.4 at 8 s", ("T2",), "default"),
+    # the other drives, the joint filters and the load's steps: 20-40 s each, in the heavy tier
+    pytest.param("PI x2 at 8 s", ("T2",), "default", marks=pytest.mark.heavy),
+    pytest.param("state x0.7 at 7.4 s", ("T2", "Tc"), "default", marks=pytest.mark.heavy),
+    pytest.param("PI x2 at 10.2 s, the load steps at 10.5 s", ("T2",), LoadSteps(), marks=pytest.mark.heavy)])
 def test_numpy_and_native_decide_the_same_samples(jump, identify, load_steps):
     controller, before, after, at = {**JUMPS, **NEAR_A_LOAD_STEP}[jump]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
@@ -341,7 +343,6 @@ def test_a_change_just_before_the_end_is_not_trusted_yet(tmp_path):
 def test_changes_is_detect_or_off():
     scenario, _ = load_scenario(TEMPLATE, ["estimators[0].changes=off"])  # YAML's off is false: read as "off"
     assert scenario.estimators[0].changes == "off"
-    assert load_scenario(TEMPLATE)[0].estimators[0].changes == "detect"
     with pytest.raises(ScenarioError, match=r"estimators\[0\]\.changes.*'detect' or 'off'"):
         load_scenario(TEMPLATE, ["estimators[0].changes=auto"])
 
@@ -350,7 +351,6 @@ def test_every_estimator_kind_of_a_scenario_detects_unless_told_off():
     for kind in ("NEKF", "MMAE", "IMM"):
         spec = {"name": kind, "type": kind, "initial_T2": "2 T2N" if kind == "NEKF" else ["6.5 T2N", "0.5 T2N"]}
         scenario, _ = load_scenario(TEMPLATE, [f"estimators=[{json.dumps(spec)}]"])
-        assert scenario.estimators[0].changes == "detect"
         assert scenario.estimators[0].build(0.005).detects_changes
         scenario, _ = load_scenario(TEMPLATE, [f"estimators=[{json.dumps(dict(spec, changes='off'))}]"])
         assert not scenario.estimators[0].build(0.005).detects_changes

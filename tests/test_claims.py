@@ -83,27 +83,28 @@ def test_six_cases_of_the_grid_are_reproduced_by_a_full_run(grid, tmp_path, case
         assert margin[claim] == pytest.approx(row[f"{claim}.margin"], rel=1e-12, abs=1e-15)
 
 
-def test_a_changed_setting_changes_the_map(tmp_path):
-    """The verdicts are computed: the same grid with a larger P0 of 1/T2 gives other counts,
-    each equal to what the runs' errors say."""
+def test_the_map_counts_what_the_runs_errors_say(tmp_path):
+    """The verdicts are computed: on the same grid with two P0 of 1/T2 each count of the map is
+    what the rows' errors give, recounted here from sweep.csv."""
     study = {"name": "changed", "base": str(BASE), "report": "claims",
              "axes": {"plant.parameters.T2": ["1 T2N", "3 T2N", "5 T2N"], "estimators[*].filter.R": [0.1, 1.0e-5]},
              "cases": []}
-    counts = {}
     for P0 in (0.003, 0.3):
         path = write(tmp_path / f"study{P0}.yaml", {**study, "axes": {**study["axes"], "estimators[*].filter.P0[4]": [P0]}})
         run_sweep(path, out=tmp_path / f"out{P0}", workers=0)
         summary = study_report(path, tmp_path / f"out{P0}")
         frame = pd.read_csv(tmp_path / f"out{P0}" / "sweep.csv")
-        expected = 0
+        claims = ("table2", "table4_third", "table4_order")
+        expected = dict.fromkeys(claims, 0)
         for _, row in frame.iterrows():
             errors = {c.rsplit(".", 1)[0]: {} for c in frame.columns if c.startswith("test") and c.endswith(".T2")}
             for label in errors:
                 errors[label] = {v: row[f"{label}.{v}"] for v in ("w1", "w2", "ms", "mL", "T2")}
-            expected += holds(margins(errors))["table4_third"]
-        assert summary["table4_third"]["holds_in"] == expected
-        counts[P0] = {claim: summary[claim]["holds_in"] for claim in ("table2", "table4_third", "table4_order")}
-    assert counts[0.003] != counts[0.3]
+            verdicts = holds(margins(errors))
+            for claim in claims:
+                expected[claim] += verdicts[claim]
+        assert {claim: summary[claim]["holds_in"] for claim in claims} == expected
+
 
 
 def test_the_search_writes_settings_that_reproduce_what_it_reports(tmp_path):

@@ -20,8 +20,9 @@ def schema_models():
 
 def test_every_scenario_key_has_a_description():
     """The reference page is generated from these: a key without one would be a blank cell."""
-    missing = [f"{m.__name__}.{name}" for m in schema_models() for name in m.model_fields
-               if not schema.key_descriptions(m).get(name, "").strip()]
+    described = {m: schema.key_descriptions(m) for m in schema_models()}
+    missing = [f"{m.__name__}.{name}" for m in described for name in m.model_fields
+               if not described[m].get(name, "").strip()]
     assert not missing, f"give these schema fields an attribute docstring: {missing}"
 
 
@@ -31,7 +32,12 @@ def test_the_site_builds_strictly_with_every_key_and_command(tmp_path):
                                                                               "PATH": "/usr/bin:/bin"})
     assert completed.returncode == 0, completed.stderr
     published = {p.name for p in (tmp_path / "site").rglob("*")}
-    assert "__pycache__" not in published and "hooks.py" not in published  # the site, nothing of its build
+    # the site, nothing of its build and not the findings' records (the pages include them)
+    assert not published & {"__pycache__", "hooks.py", "findings"}
+    roles = re.compile(r":(?:class|func|meth|mod|attr|data|obj|exc):`")  # Sphinx roles the pages would show as typed
+    raw = [f"{page.relative_to(tmp_path)}: {m[0]}" for page in (tmp_path / "site").rglob("*.html")
+           for m in [roles.search(page.read_text())] if m]
+    assert not raw, raw
     keys = (tmp_path / "site" / "reference" / "scenario-keys" / "index.html").read_text()
     assert "stylesheets/extra.css" in keys  # keys whole in the first column, not broken mid-word
     for model in schema_models():

@@ -209,21 +209,23 @@ def test_baselines_share_the_interface_and_keep_their_weights_alive():
         assert run.T2[0] == pytest.approx(np.mean(initial), rel=1e-12)
 
 
-def test_the_fused_T2_std_is_that_of_the_weighted_sum_of_correlated_members():
-    """fused_T2_std against sampled member errors: the standard deviation of sum_i a_i T2_i
-    when the members' errors are fully correlated (members that saw the same data), and an
-    upper bound on it when they are less so."""
+def test_the_fused_T2_std_bounds_the_weighted_sum_of_members_however_correlated():
+    """fused_T2_std is sqrt(a^T C a) for the members' covariance C = diag(s) R diag(s) at full
+    correlation (R = 1 1^T: members that saw the same data), and above it for every other
+    correlation R (Cauchy-Schwarz): the band is never narrower than the fused estimate's spread."""
     from estimators import fused_T2_std
 
-    std, weights = np.array([0.01, 0.02, 0.05]), np.array([0.2, 0.5, 0.3])
     rng = np.random.default_rng(4)
-    common = rng.normal(size=400_000)
-    fused = weights @ (std[:, None] * common[None, :])
-    # the sampled standard deviation of 4e5 samples is within 0.5 % (4.5 of its own deviations)
-    assert fused_T2_std(std, weights) == pytest.approx(fused.std(), rel=5e-3)
-    correlation = np.full((3, 3), 0.5) + 0.5 * np.eye(3)
-    errors = rng.multivariate_normal(np.zeros(3), correlation * np.outer(std, std), size=400_000)
-    assert (errors @ weights).std() < fused_T2_std(std, weights)
+    for _ in range(200):
+        n = int(rng.integers(1, 7))
+        std, weights = rng.uniform(1e-3, 0.1, n), rng.dirichlet(np.ones(n))
+        full = np.sqrt(weights @ np.outer(std, std) @ weights)
+        assert fused_T2_std(std, weights) == pytest.approx(full, rel=1e-12)
+        factor = rng.normal(size=(n, n))
+        correlation = factor @ factor.T + 1e-9 * np.eye(n)
+        correlation /= np.sqrt(np.outer(np.diag(correlation), np.diag(correlation)))
+        spread = np.sqrt(weights @ (correlation * np.outer(std, std)) @ weights)
+        assert spread <= fused_T2_std(std, weights) * (1 + 1e-12)
     assert fused_T2_std(std[:1], [1.0]) == std[0]  # one member: its own
 
 

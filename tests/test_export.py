@@ -180,7 +180,9 @@ def jacobi_reference(ssp: Path, folder: Path) -> np.ndarray:
 def test_libcosim_and_ecos_reproduce_the_jacobi_loop_from_the_ssp_and_their_apis(exported, tmp_path, kind):
     ssp = exported[f"ssp_{kind}"]
     reference = jacobi_reference(ssp, tmp_path / "ssp")
-    assert reference[-1, 1] != reference[0, 1]  # the estimator identified something
+    # the comparison has the power to see a master that steps the estimator one sample early or
+    # late (Gauss-Seidel instead of Jacobi): that shifts the rows by far more than its bound
+    assert scale_error(reference[1:], reference[:-1]) > 1e3 * 1e-9
     resources = tmp_path / "ssp" / "resources"
     components = {"plant": resources / "TwoMassDrive.fmu", "MNEKF": next(resources.glob("MNEKF*.fmu"))}
     initial = {"plant": {"T2": 0.406, "wRef": 1.0, "mL": 0.5}}

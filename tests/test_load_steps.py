@@ -83,9 +83,13 @@ def test_the_settings_are_validated():
         FilterConfig(load_steps="on")
 
 
-def test_by_default_only_a_joint_identification_finds_load_steps():
-    """Identifying T2 alone keeps the random walk (its tables were measured so); with the shaft
-    identified the load-step test is on, and None turns it off."""
-    assert FilterConfig().load_steps is None
-    assert FilterConfig(identify=("T2", "Tc")).load_steps == LoadSteps()
-    assert FilterConfig(identify=("T2", "Tc"), load_steps=None).load_steps is None
+@pytest.mark.parametrize("controller, T2_factor", [("state", 0.7), ("pi", 0.7), ("state", 4.0), ("pi", 4.0)])
+def test_steps_found_where_the_load_is_held_leave_T2_within_two_percent(controller, T2_factor):
+    """Where the load steps once and is then held, the test finds steps that are not there, most
+    right after a speed reversal (the table of ``tests/findings/identification.py --steady-load``,
+    seeds 5-8). What the docs claim of a joint identification still holds with them, on a seed
+    that table does not use: T2 within 2 % from 4 s."""
+    d, y = drive(T2_factor * T2N, 8.0, 1e-3, 9, controller, "steady")
+    estimator = joint_estimator(y)
+    T2 = np.array([estimator.step(d.me[k], y[k]).T2 for k in range(len(y))])
+    assert np.abs(T2[d.time >= 4.0] / (T2_factor * T2N) - 1).max() <= 0.02

@@ -68,14 +68,17 @@ def test_the_fusion_is_eq_11_to_14_on_members_run_as_separate_filters(data):
                             ("weights", "T2"))
     assert scale_error(fused.weights, weights) <= bounds["weights"]
     assert scale_error(fused.T2, T2) <= bounds["T2"]
-    assert not np.allclose(weights, 1 / 3, atol=1e-3)  # the members were told apart at some samples
+    # the comparison tells Eq. 11-13 from equal weights: the plain mean of the members is far outside the bound
+    assert scale_error(fused.T2, np.stack([m.T2 for m in members], axis=1).mean(axis=1)) > 100 * bounds["T2"]
 
 
 def test_equal_filters_keep_equal_weights(data):
     d, y = data
     trajectory = MNEKF(CONFIG, np.array([2.0, 2.0, 5.0]) * T2N).run(d.me, y)
+    assert np.array_equal(trajectory.members[:, 0], trajectory.members[:, 1])
     assert np.array_equal(trajectory.weights[:, 0], trajectory.weights[:, 1])
-    assert not np.allclose(trajectory.weights[:, 0], trajectory.weights[:, 2])
+    # and not because the weights stay put: the third member's differs after the first sample
+    assert np.all(trajectory.weights[1:, 0] != trajectory.weights[1:, 2])
 
 
 def test_filter_with_smaller_error_gains_weight(data):

@@ -332,12 +332,34 @@ def small_disk(tmp_path, size):
     subprocess.run(["umount", str(disk)], check=True)
 
 
+def cosim_on_a_disk_that_fills(*args) -> subprocess.CompletedProcess:
+    """``cosim`` where the disk had room when the run was checked (cosim.run.runner.check_room)
+    and is filled during it, as by another writer: the check is told of a free terabyte."""
+    script = ("import collections, sys; import cosim.run.runner as runner; "
+              "usage = collections.namedtuple('usage', 'total used free')(2**40, 0, 2**40); "
+              "runner.shutil = type('shutil', (), {'disk_usage': staticmethod(lambda path: usage)}); "
+              "from cosim.cli import main; sys.exit(main(sys.argv[1:]))")
+    return subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True)
+
+
+@ROOT_ONLY
+@pytest.mark.parametrize("size", ["1M"])
+def test_a_run_whose_files_cannot_fit_is_refused_before_its_first_step(tmp_path, small_disk):
+    scenario = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
+    completed = cosim("run", scenario, "--out", small_disk / "out")
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1, message
+    assert "the run's files may take up to" in message and "(12,001 samples x" in message, message
+    assert f"and {small_disk} has 0.0 GB free: shorten duration, raise step" in message, message
+    assert list(small_disk.iterdir()) == []  # nothing begun: no folder, no lock, no staging
+
+
 @ROOT_ONLY
 @FULL_WHEN
 def test_a_full_disk_is_a_clear_error_and_leaves_no_folder_that_looks_complete(tmp_path, small_disk):
     disk = small_disk
     scenario = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
-    completed = cosim("run", scenario, "--out", disk / "out")
+    completed = cosim_on_a_disk_that_fills("run", scenario, "--out", disk / "out")
     message = completed.stderr.strip()
     assert completed.returncode == 2 and len(message.splitlines()) == 1, message
     assert "No space left" in message and "Traceback" not in message
@@ -355,7 +377,7 @@ def test_a_full_disk_leaves_the_complete_earlier_result_untouched(tmp_path, smal
     assert cosim("run", small, "--out", disk / "out").returncode == 0
     before = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
     big = write(tmp_path / "big.yaml", base_scenario(duration=60.0, outputs={"figures": False, "formats": ["csv"]}))
-    completed = cosim("run", big, "--out", disk / "out")
+    completed = cosim_on_a_disk_that_fills("run", big, "--out", disk / "out")
     assert completed.returncode == 2 and "No space left" in completed.stderr, completed.stderr
     assert "earlier results" in completed.stderr and "Traceback" not in completed.stderr
     after = {p.relative_to(disk): p.read_bytes() for p in (disk / "out").rglob("*") if p.is_file()}
@@ -365,3 +387,22 @@ def test_a_full_disk_leaves_the_complete_earlier_result_untouched(tmp_path, smal
     status = aside / "run.json"
     assert not status.exists() or json.loads(status.read_text())["complete"] is False
     assert not (disk / "out.lock").exists() and not list(disk.glob(".out.*"))
+
+
+def test_the_room_a_run_is_refused_for_bounds_what_it_writes(tmp_path):
+    """check_room's estimate (cosim.run.runner.BYTES_PER_VALUE) is an upper bound of the files a
+    run leaves, so that a refusal never stops a run that would have fitted by much, and a run
+    whose files cannot fit is refused before its first step, saying how much and where."""
+    from cosim.run.folder import ResultsFolderError
+    from cosim.run.runner import BYTES_PER_COLUMN, BYTES_PER_VALUE, check_room
+
+    result = run_scenario(ROOT / "scenarios" / "test4.yaml", ["duration=2.0"], out=tmp_path / "run", figures=False)
+    samples, columns = result.scenario.samples, len(result.columns)
+    for fmt, name in (("csv", "timeseries.csv"), ("mat", "timeseries.mat")):
+        written = (tmp_path / "run" / name).stat().st_size
+        bound = columns * (samples * BYTES_PER_VALUE[fmt] + BYTES_PER_COLUMN)
+        # the CSV's values take 20-25 characters (17 digits and an exponent or a point), MAT's 8 bytes
+        assert 0.6 * bound <= written <= bound, (fmt, written, bound)
+    with pytest.raises(ResultsFolderError, match=r"up to .* GB \(401 samples x 10,000,000 columns in csv, mat\) and "
+                                                 r".* GB free: shorten duration"):
+        check_room(result.scenario, 10_000_000, tmp_path)

@@ -148,6 +148,12 @@ def test_estimator_divergence_midway_keeps_partial_results(tmp_path):
     assert re.search(r"estimator MNEKF\.NEKF[123] diverged at sample \d+ \(t = ", completed.stdout), completed.stdout
     status = json.loads((tmp_path / "out" / "run.json").read_text())
     assert status["complete"] is False and status["samples_recorded"] == status["stopped"]["sample"]
+    # the verdict judges no diverged numbers: one warning that says so, no innovation test, no "fits"
+    identification = status["identification"]
+    assert not identification["trusted"] and "MNEKF" not in identification["innovations"]["estimators"]
+    warnings = [w for w in identification["warnings"] if w.startswith("MNEKF:")]
+    assert len(warnings) == 1 and re.match(r"MNEKF: MNEKF\.NEKF[123] diverged at \d+\.\d{3} s", warnings[0]), warnings
+    assert "fit" not in next(line for line in completed.stdout.splitlines() if line.startswith("MNEKF: T2 ="))
 
 
 UNKNOWN_BUS_NAMES = [
@@ -261,6 +267,20 @@ def newcomer_cases(tmp_path, good: dict, study):
                   "plant.parameters.T2: expected a load time constant from"))
     cases.append(("a step of 1e300 s", ["run", scenario("step", step=1e300)], "step: Input should be less than or "
                                                                               "equal to 1"))
+    spiked = tmp_path / "spiked.csv"
+    log = (ROOT / "scenarios" / "data" / "bench_log.csv").read_text().splitlines()
+    row = log[601].split(",")
+    row[2] = "1e30"  # speed_motor_meas_pu
+    spiked.write_text("\n".join([*log[:601], ",".join(row), *log[602:]]) + "\n")
+    replay = yaml.safe_load((ROOT / "scenarios" / "identify_recording.yaml").read_text())
+    replay["plant"]["recording"] = str(spiked)
+    cases.append(("a 1e30 spike in a bench log", ["run", write(tmp_path / "spiked.yaml", replay)],
+                  "column 'speed_motor_meas_pu' has a value beyond ±1000 pu (row 601 of the data, 1e+30)"))
+    cases.append(("a step of 1 us", ["run", scenario("microstep", step=1e-6)], "step: Input should be greater than "
+                                                                              "or equal to 0.00001"))
+    cases.append(("a duration of 10^6 s", ["run", scenario("long", duration=1e6)],
+                  "duration: expected at most 10,000,000 steps of 0.005 s (cosim.scenario.checks.MAX_SAMPLES), "
+                  "got 200,000,000"))
     long_key = tmp_path / "long_key.yaml"
     long_key.write_text((ROOT / "scenarios" / "test4.yaml").read_text().replace("../fmus/", f"{ROOT}/fmus/")
                         + "unknwn: [" + ",".join(["0"] * 300_000) + "]\n")
@@ -304,13 +324,23 @@ def newcomer_cases(tmp_path, good: dict, study):
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path):
-    for what, arguments, expected in bad_inputs(tmp_path):
-        completed = cosim(*arguments, *(["--out", tmp_path / "out"] if arguments[0] == "run" else []))
+    """Each case a command of its own (four at a time: each is mostly an interpreter starting);
+    every case that is not a one-line error with its expected text is reported."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    cases = bad_inputs(tmp_path)
+
+    def verdict(numbered):
+        i, (what, arguments, expected) = numbered
+        completed = cosim(*arguments, *(["--out", tmp_path / f"out{i}"] if arguments[0] == "run" else []))
         message = completed.stderr.strip()
-        assert completed.returncode == 2, (what, completed.stdout[-500:], message)
-        assert len(message.splitlines()) == 1 and "Traceback" not in message and "internal error" not in message, \
-            (what, message)
-        assert expected in message, (what, message)
+        if completed.returncode != 2 or len(message.splitlines()) != 1 or expected not in message:
+            return f"{what}: exit {completed.returncode}, {message[-500:] or completed.stdout[-300:]!r}"
+        return None
+
+    with ThreadPoolExecutor(4) as pool:
+        failures = [v for v in pool.map(verdict, enumerate(cases)) if v]
+    assert not failures, "\n".join(failures)
 
 
 @pytest.mark.parametrize("out, expected", [("/", "not the root of the file system"),

@@ -336,3 +336,36 @@ def test_a_study_whose_base_is_itself_or_another_study_is_one_line(tmp_path):
         message = completed.stderr.strip()
         assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message
         assert not (tmp_path / "out").exists()
+
+
+def test_a_sweep_interrupted_while_simulating_keeps_every_finished_wave_and_resumes(tmp_path, monkeypatch):
+    """On the replay path the trajectories go in waves (sweep.WAVE_TRAJECTORIES): an interruption
+    while the second wave is simulated keeps the rows of the first, and the rerun simulates only
+    the trajectories of the cases still missing."""
+    import cosim.studies.sweep as sweep
+
+    base = base_scenario(duration=0.1)
+    write(tmp_path / "base.yaml", base)
+    trajectories = sweep.WAVE_TRAJECTORIES + 6
+    study = write(tmp_path / "study.yaml", {"name": "waves", "base": "base.yaml", "axes": {
+        "plant.parameters.T2": {"from": 0.2, "to": 2.0, "count": trajectories}}})
+    simulated, real = [], sweep.simulate_trajectory
+
+    def interrupted_at(calls):
+        def simulate(*args, **kwargs):
+            if len(simulated) == calls:
+                raise KeyboardInterrupt
+            simulated.append(args[1])
+            return real(*args, **kwargs)
+        return simulate
+
+    monkeypatch.setattr(sweep, "simulate_trajectory", interrupted_at(sweep.WAVE_TRAJECTORIES + 3))
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(study, out=tmp_path / "out", workers=0)
+    rows = read(tmp_path / "out" / "sweep.csv")
+    assert len(rows) == sweep.WAVE_TRAJECTORIES and {r["status"] for r in rows} == {"ok"}
+    simulated.clear()
+    monkeypatch.setattr(sweep, "simulate_trajectory", interrupted_at(-1))
+    result = run_sweep(study, out=tmp_path / "out", workers=0)
+    assert (result.skipped, result.executed, result.failed) == (sweep.WAVE_TRAJECTORIES, 6, 0)
+    assert len(simulated) == 6 and len(read(tmp_path / "out" / "sweep.csv")) == trajectories

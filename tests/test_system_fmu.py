@@ -101,8 +101,9 @@ def test_a_host_step_of_several_samples_gives_the_row_of_the_last(built):
         finally:
             system.close()
     single, double = rows[1].to_numpy(), rows[2].to_numpy()
-    assert np.ptp(single[:, list(rows[1].columns).index("w1")]) > 0.1  # the drive accelerates: rows differ
     assert np.array_equal(double, single[1::2][: len(double)], equal_nan=True)
+    # not the row of the host step's first sample: the drive accelerates, so that one differs
+    assert not np.array_equal(double, single[0::2][: len(double)], equal_nan=True)
 
 
 def container_reference(path: Path, signals: dict, steps: int) -> np.ndarray:

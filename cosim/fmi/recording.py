@@ -37,9 +37,10 @@ class Recording:
     columns: dict[str, np.ndarray]
 
     @classmethod
-    def read(cls, path: Path, names: dict[str, str]) -> "Recording":
+    def read(cls, path: Path, names: dict[str, str], limit: float = np.inf) -> "Recording":
         """Read a CSV or MAT file; ``names`` maps roles to column names. A role given in
-        ``names``, and the required ``time``, ``me``, ``w1``, must exist (MissingColumn)."""
+        ``names``, and the required ``time``, ``me``, ``w1``, must exist (MissingColumn). A
+        signal (every role but ``time`` and ``T2``) beyond ``±limit`` is an error at its row."""
         table, unusable = read_table(Path(path))
         columns = {}
         for role in ROLES:
@@ -61,6 +62,12 @@ class Recording:
             if bad.size:  # a gap or an overflow in a log: said where, not replayed as a number
                 raise ValueError(f"column {names.get(role, role)!r} has a value that is not a finite number "
                                  f"(row {bad[0] + 1} of the data, {float(values[bad[0]])!r})")
+        for role, values in columns.items():
+            beyond = np.flatnonzero(np.abs(values) > limit) if role not in ("time", "T2") else ()
+            if len(beyond):  # a spike of a logger, or a column in other units than pu
+                raise ValueError(f"column {names.get(role, role)!r} has a value beyond ±{limit:g} pu (row "
+                                 f"{beyond[0] + 1} of the data, {float(values[beyond[0]]):.6g}): expected per-unit "
+                                 "signals; remove the spike, or convert the column to pu")
         back = np.flatnonzero(np.diff(columns["time"]) <= 0)
         if back.size:
             k = back[0]

@@ -47,6 +47,7 @@ class Stop:
     time: float
     message: str
     interrupted: bool = False  # by the user (Ctrl-C, SIGTERM), not by the run itself
+    diverged: str | None = None  # the label of the filter that diverged (``MNEKF.NEKF1``), if one did
 
 
 class Simulation:
@@ -71,7 +72,7 @@ class Simulation:
             except PlantFailure as failure:
                 return Stop(failure.sample, failure.time, str(failure))
             except FilterDivergedError as exc:
-                return Stop(exc.sample, exc.time, f"estimator {exc}")
+                return Stop(exc.sample, exc.time, f"estimator {exc}", diverged=exc.filter)
         return None
 
     def _execute(self, recorder, chunk: int) -> None:

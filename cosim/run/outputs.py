@@ -287,8 +287,10 @@ class OutputWriter:
         weights = {label: sample[-1, index[f"{label}.weight"]] for label in labels if f"{label}.weight" in index}
         truth = float(sample[-1, index["T2"]]) if "T2" in index else None
         Tc = {e.name: float(sample[-1, index[f"{e.name}.Tc"]]) for e in self.estimators if f"{e.name}.Tc" in index}
-        return identify(sample[:, index["time"]], T2, weights, self.estimators, Tc).with_inertia(
+        result = identify(sample[:, index["time"]], T2, weights, self.estimators, Tc).with_inertia(
             recorded.plant_info.get("base")).with_truth(truth, (recorded.plant_info.get("mechanics") or {}).get("Tc"))
+        stop = recorded.stop
+        return result.diverged(stop.diverged, stop.time) if stop is not None and stop.diverged else result
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> dict:
         metrics = {

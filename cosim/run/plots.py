@@ -35,6 +35,9 @@ def label_color(label: str, fused: str | None = None) -> str | None:
     return None
 
 
+PNG_DPI = 135  # 8 in x 135 = 1080 px, the width of report.html's column (70rem less its padding)
+
+
 def subplots(figsize: tuple[float, float], *args, **kwargs):
     """``(figure, axes)`` like pyplot's ``subplots``, on a bare matplotlib Figure: no pyplot
     state, no interactive backend, and half the import (figures are files, never windows)."""
@@ -223,7 +226,8 @@ def save_figure(fig, stem: Path, formats=FORMATS) -> list[Path]:
     paths = []
     for fmt in formats:
         path = stem.with_suffix(f".{fmt}")
-        # PNG: light compression (the files are twice as large, the encoding several times faster)
-        fig.savefig(path, dpi=100, pil_kwargs={"compress_level": 1}) if fmt == "png" else fig.savefig(path)
+        # PNG: light compression (the files are twice as large, the encoding several times faster);
+        # PNG_DPI makes an 8-inch figure as wide as the report's column, which shows it at full width
+        fig.savefig(path, dpi=PNG_DPI, pil_kwargs={"compress_level": 1}) if fmt == "png" else fig.savefig(path)
         paths.append(path)
     return paths

@@ -4,6 +4,7 @@ write the results folder (:mod:`cosim.run.outputs`)."""
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import time as clock
 from pathlib import Path
 
@@ -46,9 +47,31 @@ def run_loaded(scenario: Scenario, document: Document, out=None, progress=None, 
     try:
         with ResultsFolder(results_folder(scenario, document, out), force, files_read(scenario, document)) as folder:
             simulation = Simulation(scenario, document, estimators, progress=progress)
+            check_room(scenario, len(simulation.layout.columns), folder.staging.parent)
             return _run(scenario, document, simulation, estimators, folder, figures, figure_process)
     finally:
         close_estimators(estimators)
+
+
+# The most a value of one column takes on disk while a run is written: the raw recording (8 bytes)
+# and beside it, at the end, each time-series file: CSV "%.17g" text (a sign, 17 digits, the point,
+# "e-308" and the separator: 25), MAT and Parquet (8, before compression); and per column and file
+# its name and headers (a MAT variable's: its tag, dimensions and name, under 256 bytes).
+BYTES_PER_VALUE = {"raw": 8, "csv": 25, "mat": 8, "parquet": 8}
+BYTES_PER_COLUMN = 256
+
+
+def check_room(scenario: Scenario, columns: int, where: Path) -> None:
+    """Refuse a run whose files could not fit on the disk of ``where``, before its first step."""
+    formats = scenario.outputs.formats
+    each = BYTES_PER_VALUE["raw"] + sum(BYTES_PER_VALUE[f] for f in formats)
+    needed = columns * (scenario.samples * each + BYTES_PER_COLUMN * (1 + len(formats)))
+    free = shutil.disk_usage(where).free
+    if needed > free:
+        raise ResultsFolderError(
+            f"the run's files may take up to {needed / 1e9:.1f} GB ({scenario.samples:,} samples x {columns:,} columns "
+            f"in {', '.join(formats) or 'the raw recording'}) and {where} has "
+            f"{free / 1e9:.1f} GB free: shorten duration, raise step, or record fewer formats (outputs.formats)")
 
 
 def _run(scenario, document, simulation, estimators, folder: ResultsFolder, figures,

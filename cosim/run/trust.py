@@ -130,6 +130,20 @@ class Identification:
                     estimate["error_percent"] = 100 * (estimate[key] / truth - 1)
         return self
 
+    def diverged(self, label: str, time: float) -> "Identification":
+        """The verdict on an estimator one of whose filters (``label``) diverged at ``time``: one
+        warning in the place of its checks, which would judge numbers that are no estimate, and
+        no innovation test."""
+        name = next((n for n in self.estimates if label == n or label.startswith(n + ".")), None)
+        if name is None:
+            return self
+        self.warnings = [w for w in self.warnings if not w.startswith(f"{name}:")]
+        self.warnings.append(f"{name}: {label} diverged at {time:.3f} s, so the run stopped there and its T2 is no "
+                             "identification; look at the measurement just before (a spike, a jump of the logger) "
+                             "and at R and P0")
+        self.innovations.pop(name, None)
+        return self
+
     def as_json(self) -> dict:
         tested = [figures["consistent"] for figures in self.innovations.values()]
         innovations = {"consistent": all(tested) if tested else None, "estimators": self.innovations}
@@ -149,7 +163,7 @@ class Identification:
         out = []
         for name, estimate in self.estimates.items():
             std = estimate["T2_std"]
-            band = "" if std is None else f" ± {200 * std / estimate['T2']:.1f} % (2σ)"
+            band = "" if std is None else f" ± {percent(200 * std / estimate['T2'])} % (2σ)"
             inertia = f", load inertia {estimate['J_load_kg_m2']:#.4g} kg·m²" if "J_load_kg_m2" in estimate else ""
             truth = (f"; true {estimate['true_T2']:.4g} s: {estimate['error_percent']:+.1f} %"
                      if "true_T2" in estimate else "")
@@ -177,12 +191,18 @@ class Identification:
         if estimate is None:
             return ""
         std = estimate["Tc_std"]
-        band = "" if std is None else f" ± {200 * std / estimate['Tc']:.1f} % (2σ)"
+        band = "" if std is None else f" ± {percent(200 * std / estimate['Tc'])} % (2σ)"
         stiffness = (f", shaft stiffness {estimate['stiffness_N_m_per_rad']:#.4g} N·m/rad"
                      if "stiffness_N_m_per_rad" in estimate else "")
         truth = (f"; true {estimate['true_Tc']:.4g} s: {estimate['error_percent']:+.1f} %"
                  if "true_Tc" in estimate else "")
         return f"; Tc = {estimate['Tc']:#.4g} s{band}{stiffness}{truth}"
+
+
+def percent(value: float, digits: int = 1) -> str:
+    """A percentage as the summary prints it: ``2.6``, and beyond 1000 % two significant digits
+    (``3.7e+29``), a number nobody reads digit by digit."""
+    return f"{value:.{digits}f}" if abs(value) < 1000 else f"{value:.2g}"
 
 
 def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, float], estimators,
@@ -226,10 +246,10 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
         left = estimator.information_left()
         if left is not None and np.all(np.isfinite(left)) and left.min() > DETERMINED:
             found.append(f"{estimator.name}: the data did not determine T2: the variance of 1/T2 is still "
-                         f"{100 * left.min():.0f} % of its prior (P0) at the end, so T2 is the initial guess, "
+                         f"{percent(100 * left.min(), 0)} % of its prior (P0) at the end, so T2 is the initial guess, "
                          "not an identification; excite the drive with speed changes under torque")
         if std is not None and 2 * std > UNCERTAIN * final:
-            found.append(f"{estimator.name}: the data determine T2 only to ± {200 * std / final:.0f} % (2σ of the "
+            found.append(f"{estimator.name}: the data determine T2 only to ± {percent(200 * std / final, 0)} % (2σ of the "
                          "filters' covariances): the identification is not to be trusted; "
                          "excite the drive with brisker or more speed changes"
                          + (", or record longer (a change of the load being followed at the end widens it too)"

@@ -18,12 +18,20 @@ def check_semantics(scenario: Scenario, document: Document) -> None:
     _check_recorded_noise(scenario, document)
 
 
+# 10 million samples: 14 h at the paper's 5 ms, ten times the longest run the benchmarks time
+# (an hour); its files take about 4 GB per 10 columns. A count beyond it is a step or a duration
+# typed wrong far more often than a run anyone meant.
+MAX_SAMPLES = 10_000_000
+
+
 def _check_duration(scenario: Scenario, document: Document) -> None:
     samples = scenario.duration / scenario.step
     if abs(samples - round(samples)) > 1e-9 * max(1.0, samples):
         raise document.error(("duration",), f"expected a multiple of step = {scenario.step} s, got {scenario.duration}")
-    if round(samples) > 100_000_000:
-        raise document.error(("duration",), f"expected at most 100 000 000 steps, got {round(samples)}")
+    if round(samples) > MAX_SAMPLES:
+        raise document.error(("duration",), f"expected at most {MAX_SAMPLES:,} steps of {scenario.step:g} s "
+                                            f"(cosim.scenario.checks.MAX_SAMPLES), got {round(samples):,}: "
+                                            "check step and duration, or split the run")
 
 
 def _check_estimators(scenario: Scenario, document: Document) -> None:

@@ -21,7 +21,7 @@ from pathlib import Path
 from estimators import EstimatorConfigError, measurement_noise_variance
 
 from ..fmi.recording import MissingColumn, Recording
-from .schema import PLANT_PARAMETERS, Scenario
+from .schema import DEFAULT_OUTPUT_LIMIT, PLANT_PARAMETERS, Scenario
 from .source import Document
 
 # R for a co-simulation without measurement noise: (1e-4 pu)^2, the resolution of a good
@@ -106,7 +106,8 @@ def read_recording(scenario: Scenario, document: Document) -> Recording:
         found = "is a folder" if path.is_dir() else "not found"
         raise document.error(("plant", "recording"), f"expected an existing CSV or MAT file, {path} {found}")
     try:
-        return Recording.read(path, recording_columns(scenario))
+        # the limit an FMU's outputs are held to: beyond it a logged value is no drive's
+        return Recording.read(path, recording_columns(scenario), limit=DEFAULT_OUTPUT_LIMIT)
     except MissingColumn as exc:
         raise document.error(("plant", "columns", exc.role) if exc.role in scenario.plant.columns else ("plant", "columns"),
                              f"{exc} ({path.name})") from None

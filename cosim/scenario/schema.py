@@ -822,8 +822,10 @@ class Scenario(Strict):
     """One line on what the run is."""
     T2N: PositiveFloat = DEFAULT_T2N
     """Nominal load time constant (s); time constants may be written `3 T2N`."""
-    # at most 1 s: the shaft's resonance of a two-mass drive lies at tens of Hz (the paper's Ts is 5 ms)
-    step: Annotated[PositiveFloat, Field(le=1.0)] = 0.005
+    # at most 1 s: the shaft's resonance of a two-mass drive lies at tens of Hz (the paper's Ts is 5 ms);
+    # at least 10 us: a drive's fastest loop, the current loop, samples at 8-20 kHz (a microsecond
+    # step is a unit typed wrong, and millions of samples for a few seconds)
+    step: Annotated[PositiveFloat, Field(ge=1e-5, le=1.0)] = 0.005
     """The communication step Ts (s)."""
     duration: PositiveFloat | None = None  # required with an FMU plant; a recording's length if left out
     """Run length (s), a multiple of `step`; with a recording, left out: all of it."""

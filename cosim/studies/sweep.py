@@ -458,15 +458,43 @@ def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
     return sum(s.samples for s in trajectories) * SECONDS_PER_SAMPLE + replayed * SECONDS_PER_REPLAYED_FILTER_SAMPLE
 
 
+# The replay path goes in waves of this many distinct trajectories: a wave's replays run (and
+# its rows are written) while the next wave is simulated, so that an interrupted sweep keeps the
+# rows of every finished wave and at most two waves of trajectories wait in memory (a 6 s
+# trajectory is about 0.5 MiB). 64 is the replay's batch of runs (:func:`_replay_tasks`).
+WAVE_TRAJECTORIES = 64
+
+
 def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> str:
     """Simulate each distinct trajectory once, then replay every estimator on all of its
     trajectories in batches of up to 64 runs (several settings on the same trajectories to a
-    task, :func:`_replay_tasks`); a case is emitted when all its estimators are in."""
+    task, :func:`_replay_tasks`); a case is emitted when all its estimators are in. The
+    trajectories go in waves of :data:`WAVE_TRAJECTORIES`, the next simulated while the
+    last is replayed."""
     groups: dict[str, list[Case]] = {}
     for case in cases:
         groups.setdefault(todo.trajectory_of(case.index), []).append(case)
     keep = replayed_columns(spec for c in cases for spec in todo.valid[c.index].estimators)
-    trajectories = _simulate_groups(pool, base_file, groups, emit, keep)
+    keys = list(groups)
+    waves = [{key: groups[key] for key in keys[start:start + WAVE_TRAJECTORIES]}
+             for start in range(0, len(keys), WAVE_TRAJECTORIES)]
+    simulating = _submit_simulations(pool, base_file, waves[0], keep) if waves else {}
+    simulated = runs = passes = tasks = 0
+    for number, wave in enumerate(waves):
+        trajectories = _simulated(pool, simulating, wave, emit)
+        if number + 1 < len(waves):
+            simulating = _submit_simulations(pool, base_file, waves[number + 1], keep)
+        counts = _replay_wave(pool, base_file, todo, wave, trajectories, emit)
+        simulated, runs, passes, tasks = simulated + len(trajectories), runs + counts[0], passes + counts[1], \
+            tasks + counts[2]
+    return (f"replay path: {simulated} plant trajectories simulated once, {runs} estimator runs replayed in "
+            f"{passes} batched passes ({tasks} tasks)")
+
+
+def _replay_wave(pool, base_file: Path, todo: Plan, groups: dict[str, list[Case]], trajectories: dict,
+                 emit) -> tuple[int, int, int]:
+    """Replay the estimators of one wave's cases on its simulated trajectories and emit each
+    case; returns (estimator runs, batched passes, tasks)."""
     batches: dict[tuple, list[Case]] = {}
     for key in trajectories:
         for case in groups[key]:
@@ -477,7 +505,7 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
                 batches.setdefault((spec_json, scenario.step, scenario.T2N, scenario.samples), []).append(case)
     results = {case.index: {} for key in trajectories for case in groups[key]}
     outstanding = {index: len(todo.valid[index].estimators) for index in results}
-    by_index = {c.index: c for c in cases}
+    by_index = {c.index: c for key in trajectories for c in groups[key]}
     for index, count in list(outstanding.items()):
         if count == 0:
             emit(by_index[index], "ok", "replay", "", {})
@@ -485,7 +513,7 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
     for (step, T2N, keys), group in _replay_tasks(batches, todo):
         data = [trajectories[key] for key in keys]
         submitted[pool.submit(replay_estimators, [spec_json for spec_json, _ in group], step, T2N,
-                              str(base_file.parent), data, pure=False)] = [chunk for _, chunk in group]
+                              str(base_file.parent), data, pure=False, priority=1)] = [chunk for _, chunk in group]
 
     def failed(case: Case, message: str) -> None:
         if outstanding.pop(case.index, None) is not None:
@@ -511,10 +539,7 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
                 if outstanding[case.index] == 0:
                     outstanding.pop(case.index)
                     emit(by_index[case.index], "ok", "replay", "", results.pop(case.index))
-    passes = sum(len(chunks) for chunks in submitted.values())
-    return (f"replay path: {len(trajectories)} plant trajectories simulated once, "
-            f"{sum(len(m) for m in batches.values())} estimator runs replayed in {passes} batched passes "
-            f"({len(submitted)} tasks)")
+    return sum(len(m) for m in batches.values()), sum(len(chunks) for chunks in submitted.values()), len(submitted)
 
 
 def _replay_tasks(batches: dict[tuple, list[Case]], todo: Plan) -> list[tuple[tuple, list[tuple[str, list[Case]]]]]:
@@ -534,12 +559,16 @@ def _replay_tasks(batches: dict[tuple, list[Case]], todo: Plan) -> list[tuple[tu
             for start in range(0, len(chunks), per_task)]
 
 
-def _simulate_groups(pool, base_file: Path, groups: dict[str, list[Case]], emit, keep: list[str]) -> dict:
+def _submit_simulations(pool, base_file: Path, groups: dict[str, list[Case]], keep: list[str]) -> dict:
+    """One simulation task per trajectory of ``groups``: future -> trajectory key."""
+    return {pool.submit(simulate_trajectory, str(base_file), members[0].values, keep, pure=False): key
+            for key, members in groups.items()}
+
+
+def _simulated(pool, futures: dict, groups: dict[str, list[Case]], emit) -> dict:
     """The trajectory of each group, as the argument the replays are given (a future on a
     cluster: the trajectory stays on its worker); a plant that fails makes its cases rows
     with the error."""
-    futures = {pool.submit(simulate_trajectory, str(base_file), members[0].values, keep, pure=False): key
-               for key, members in groups.items()}
     trajectories: dict[str, object] = {}
     for future in pool.as_completed(list(futures)):
         key = futures[future]

@@ -6,6 +6,7 @@
     python tests/findings/identification.py --joint-gentle   # identify: [T2, Tc] on the gentle profiles (1-2 min)
     python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-6   # either, with another walk of 1/T2
     python tests/findings/identification.py --bench          # the bench plant, one effect at a time (2 min)
+    python tests/findings/identification.py --steady-load    # load steps found where the load is held (1 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -229,6 +230,49 @@ def joint_seeds(Q=None) -> None:
           f"{int(np.sum(trusted & (np.abs(final) > band)))} of them outside their band.")
 
 
+STEADY_T2, STEADY_SEEDS = (0.7, 1.0, 2.5, 4.0), (5, 6, 7, 8)
+
+
+def steady_load_run(args) -> tuple[np.ndarray, float, float]:
+    """One run of ``--steady-load``: the times of the load steps found after the true one (any
+    member), T2's largest error from 4 s and its final error."""
+    controller, T2_factor, seed = args
+    d, y = drive(T2_factor * T2N, DURATION, NOISE, seed, controller, "steady")
+    estimator = MNEKF(FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc")),
+                      [x * T2N for x in INITIAL_T2])
+    found, T2 = np.zeros(len(y), bool), np.zeros(len(y))
+    window = estimator.config.load_steps.window
+    for k in range(len(y)):
+        T2[k] = estimator.step(d.me[k], y[k]).T2
+        found[k] = (estimator.load_step_state()["found"] != 0).any()
+    error = T2 / (T2_factor * T2N) - 1
+    false = d.time[found & (d.time > 0.5 + window * estimator.config.Ts)]
+    return false, float(np.abs(error[d.time >= 4.0]).max()), float(error[-1])
+
+
+def steady_load() -> None:
+    """``--steady-load``: the load-step test where the load steps once (0.5 pu at 0.5 s) and is
+    then held, both brisk drives' reversals, identify: [T2, Tc], seeds 5-8: how many load steps
+    the filters find that are not there, when, and what T2 ends at."""
+    cases = [(c, f, s) for c in ("state", "pi") for f in STEADY_T2 for s in STEADY_SEEDS]
+    with ProcessPoolExecutor(2) as pool:
+        runs = dict(zip(cases, pool.map(steady_load_run, cases)))
+    print(f"A load that steps once at 0.5 s and is then held, speed reversals every 1.5 s from 0.05 s, "
+          f"identify: [T2, Tc], {len(STEADY_SEEDS)} noise seeds per row")
+    print()
+    print("| drive | true T2 [T2N] | runs with a step found that is not there | found within 0.3 s after a reversal | "
+          "found from 2 s | T2 from 4 s: worst | final error of T2: worst |")
+    print("|---|---|---|---|---|---|---|")
+    for controller in ("state", "pi"):
+        for f in STEADY_T2:
+            rows = [runs[(controller, f, s)] for s in STEADY_SEEDS]
+            times = np.concatenate([r[0] for r in rows])
+            since = (times - 0.05) % 1.5  # time since the last reversal
+            print(f"| {controller} | {f:g} | {sum(len(r[0]) > 0 for r in rows)} of {len(rows)} | "
+                  f"{int(np.sum(since <= 0.3))} of {len(times)} | {int(np.sum(times >= 2.0))} | "
+                  f"{100 * max(r[1] for r in rows):.1f} % | {100 * max(abs(r[2]) for r in rows):.1f} % |")
+
+
 GENTLE_T2 = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.5)
 
 
@@ -362,7 +406,7 @@ if __name__ == "__main__":
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
-    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench"):
+    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load"):
         mode.add_argument(flag, action="store_true")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
@@ -381,5 +425,7 @@ if __name__ == "__main__":
             joint_gentle(walk_of_inv_T2(args.walk_inv_T2, joint=True))
         elif args.bench:
             bench_table()
+        elif args.steady_load:
+            steady_load()
         else:
             main()

@@ -21,9 +21,10 @@ nor the site shows:
       <!-- /findings -->
 
 - a figure in a sentence, ``<!-- findings NAME ITEM -->quoted text<!-- /findings -->`` where ITEM
-  is ``tN`` (table N), ``tN | ROW`` (its row whose first cell is ROW), ``tN | ROW | COLUMN`` (the
-  cell under the header that starts with COLUMN) or ``nN`` (the N-th note line). The quoted text
-  passes when every number in it is one of the numbers of that item; a figure that the script
+  is ``tN`` (table N), ``tN | ROW`` (its row whose first cell is ROW, or whose first cells joined
+  by ", " are), ``tN | ROW | COLUMN`` (the cell under the header that starts with COLUMN) or
+  ``nN`` (the N-th note line). The quoted text passes when every number in it is one of the
+  numbers of that item at the precision quoted (118.6 may be quoted "119"); a figure the script
   no longer prints fails the test with the file, the line and what the record says.
 """
 
@@ -32,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import re
 import subprocess
@@ -49,7 +51,7 @@ NUMBER = re.compile(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?")
 
 def record_name(script: str, argv: list[str]) -> str:
     """The record's name: the script's stem and its arguments, ``changes.py --joint`` -> ``changes--joint``."""
-    return Path(script).stem + "".join("-" + re.sub(r"[^\w.+-]", "_", a) for a in argv)
+    return Path(script).stem + "".join(re.sub(r"[^\w.+-]", "_", a if a.startswith("-") else "-" + a) for a in argv)
 
 
 @contextlib.contextmanager
@@ -83,11 +85,19 @@ def write_record(name: str, command: str, printed: str) -> None:
     FINDINGS.mkdir(exist_ok=True)
     record = {"command": command, "commit": _commit(), **parse(printed)}
     markdown = f"<!-- written by `{command}` at {record['commit']}; do not edit -->\n\n{printed.strip()}\n"
-    for suffix, text in ((".md", markdown), (".json", json.dumps(record, indent=1, ensure_ascii=False) + "\n")):
+    for suffix, text in ((".md", markdown), (".json", as_json(record))):
         target = FINDINGS / f"{name}{suffix}"
         staging = target.with_suffix(suffix + ".partial")
         staging.write_text(text, encoding="utf-8")
         os.replace(staging, target)
+
+
+def as_json(record: dict) -> str:
+    """The record as JSON with each header and row on one line (a diff shows the cells that moved)."""
+    text = json.dumps(record, indent=1, ensure_ascii=False)
+    strings = r'"(?:[^"\\]|\\.)*"'
+    return re.sub(rf"\[\s*\n\s*({strings}(?:,\s*\n\s*{strings})*)\s*\n\s*\]",
+                  lambda m: "[" + re.sub(r",\s*\n\s*", ", ", m[1]) + "]", text) + "\n"
 
 
 def _commit() -> str:
@@ -146,7 +156,8 @@ class Quote:
         """What the record holds for this marker (the table's Markdown, or the item's text)."""
         path = FINDINGS / f"{self.name}.json"
         if not path.is_file():
-            raise Stale(f"{self.where()}: no record {path.relative_to(ROOT)}; run the findings command that writes it")
+            raise Stale(f"{self.where()}: no record {path.name} in docs/findings; run the findings command that "
+                        "writes it")
         record = json.loads(path.read_text(encoding="utf-8"))
         parts = [p.strip() for p in self.item.split("|")]
         kind, index = parts[0][:1], parts[0][1:]
@@ -159,7 +170,8 @@ class Quote:
             return item
         if len(parts) == 1:
             return render_table(item)
-        rows = [r for r in item["rows"] if r[0] == parts[1]]
+        # a row by its first cell, or by its first cells joined with ", " where the first repeats
+        rows = [r for r in item["rows"] if any(", ".join(r[:n]) == parts[1] for n in range(1, len(r) + 1))]
         if not rows:
             raise Stale(f"{self.where()}: no row {parts[1]!r}; the rows are {[r[0] for r in item['rows']]}")
         if len(parts) == 2:
@@ -177,13 +189,23 @@ class Quote:
                 raise Stale(f"{self.where()}: the table is not what {self.name}.md holds; "
                             "run python tests/findings/published.py")
             return
-        have = set(numbers(expected))
-        missing = [n for n in numbers(self.text) if n not in have]
+        have = [float(n) for n in numbers(expected)]
+        missing = [n for n in numbers(self.text) if not any(rounds_to(x, n) for x in have)]
         if missing or not numbers(self.text):
-            raise Stale(f"{self.where()}: quotes {self.text.strip()!r}, the record has {expected!r}")
+            shown = expected if len(expected) < 300 else expected[:300] + " ..."
+            raise Stale(f"{self.where()}: quotes {self.text.strip()!r}, the record has {shown!r}")
 
     def is_table(self) -> bool:
-        return "|" not in self.item and self.item.startswith("t")
+        """A block that copies a whole table (its text a Markdown table), not a figure in a sentence."""
+        return self.text.strip().startswith("|")
+
+
+def rounds_to(value: float, quoted: str) -> bool:
+    """Whether ``value`` is ``quoted`` at the precision it is quoted with (118.6 is "119", not "118")."""
+    if "e" in quoted:
+        return math.isclose(value, float(quoted), rel_tol=1e-9)
+    half = 0.5 * 10.0 ** -len(quoted.partition(".")[2])
+    return abs(value - float(quoted)) <= half * (1 + 1e-9)
 
 
 def numbers(text: str) -> list[str]:
