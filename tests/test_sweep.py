@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import json
+import os
 import signal
 import subprocess
 import sys
@@ -369,3 +371,57 @@ def test_a_sweep_interrupted_while_simulating_keeps_every_finished_wave_and_resu
     result = run_sweep(study, out=tmp_path / "out", workers=0)
     assert (result.skipped, result.executed, result.failed) == (sweep.WAVE_TRAJECTORIES, 6, 0)
     assert len(simulated) == 6 and len(read(tmp_path / "out" / "sweep.csv")) == trajectories
+
+
+@pytest.mark.heavy
+def test_a_lost_scheduler_is_an_interruption_that_keeps_the_finished_cases(tmp_path):
+    """A real scheduler and worker processes; the scheduler killed while cases run: exit 130 and
+    one line, no case marked failed for it, and a rerun runs only the cases still missing."""
+    base = base_scenario(duration=600.0)  # seconds of work a case: some still running at the kill
+    write(tmp_path / "base.yaml", base)
+    study = write(tmp_path / "study.yaml", {"name": "lost", "base": "base.yaml", "outputs": {"timeseries": True},
+                                            "axes": {"noise.seed": [1, 2, 3, 4, 5, 6]}})
+    scheduler_file = tmp_path / "scheduler.json"
+    dask_cli = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    scheduler = subprocess.Popen([*dask_cli, "--scheduler-file", scheduler_file, "--no-dashboard", "--port", "0"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists():
+            assert time.monotonic() < deadline and scheduler.poll() is None
+            time.sleep(0.1)
+        time.sleep(0.5)  # written, then read whole
+        address = json.loads(scheduler_file.read_text())["address"]
+        # in a session of its own: its worker processes outlive a lost scheduler, and are ended with it
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                   scheduler_file, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        sweep = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out", str(tmp_path / "out"),
+                                  "--scheduler", address], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while len((tmp_path / "out" / "sweep.csv").read_text().splitlines() if (tmp_path / "out" / "sweep.csv").exists()
+                  else []) < 2:  # the header and a first case
+            assert sweep.poll() is None and time.monotonic() < deadline + 120, sweep.communicate()
+            time.sleep(0.1)
+        scheduler.kill()
+        _, stderr = sweep.communicate(timeout=120)
+    finally:
+        scheduler.kill()
+        if worker is not None:
+            os.killpg(worker.pid, signal.SIGKILL)
+        for process in (scheduler, worker):
+            if process is not None:
+                process.wait()
+        gone = time.monotonic() + 30
+        while worker is not None and time.monotonic() < gone:  # its worker processes too
+            try:
+                os.killpg(worker.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+    assert sweep.returncode == 130 and "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith("cosim sweep: interrupted (the Dask scheduler was lost: "), stderr
+    rows = read(tmp_path / "out" / "sweep.csv")
+    assert rows and {r["status"] for r in rows} == {"ok"} and len(rows) < 6, rows
+    rerun = run_sweep(study, out=tmp_path / "out", workers=0)
+    assert (rerun.skipped, rerun.executed, rerun.failed) == (len(rows), 6 - len(rows), 0)

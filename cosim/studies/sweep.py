@@ -44,6 +44,11 @@ class SweepError(Exception):
     """The sweep cannot run as asked; the message says why."""
 
 
+class ClusterLost(KeyboardInterrupt):
+    """The Dask scheduler went away under the sweep: an interruption like Ctrl-C (the finished
+    cases stay in the ledger, a rerun resumes), not a failure of the cases it was running."""
+
+
 # -- work done in the workers ---------------------------------------------------------
 
 _BASES: dict[tuple, Document] = {}
@@ -260,6 +265,9 @@ class _Serial:
     def as_completed(self, futures):
         return iter(futures)
 
+    def check(self, future) -> None:
+        """Nothing to lose: the tasks run here."""
+
     def close(self):
         pass
 
@@ -286,8 +294,17 @@ class _Done:
 class _Dask:
     """A Dask client (and the local cluster it started, if any) with the pool interface."""
 
-    def __init__(self, client, cluster=None):
-        self.client, self.cluster = client, cluster
+    def __init__(self, client, cluster=None, where: str = "the local cluster", quiet: bool = False):
+        self.client, self.cluster, self.where = client, cluster, where
+        # quiet: a lost scheduler is said once, as an interruption (ClusterLost), not by the
+        # client's reconnection attempts logged with their tracebacks (until close)
+        # (Dask configures some of its loggers, distributed.client among them, each with a level of its own)
+        self._levels = {}
+        if quiet:
+            for name in ["distributed", *(n for n in logging.root.manager.loggerDict if n.startswith("distributed."))]:
+                logger = logging.getLogger(name)
+                self._levels[logger] = logger.level
+                logger.setLevel(logging.CRITICAL)
 
     def submit(self, function, *args, **kwargs):
         return self.client.submit(function, *args, **kwargs)
@@ -305,10 +322,21 @@ class _Dask:
 
         return as_completed(futures, loop=self.client.loop)
 
+    def check(self, future) -> None:
+        """Raise :class:`ClusterLost` where ``future`` ended because the scheduler went away: the
+        sweep cancels none of its futures, so a cancelled one is Dask's "scheduler-connection-lost"."""
+        if future.status == "cancelled":
+            raise ClusterLost(f"(the Dask scheduler was lost: {self.where}); the finished cases are kept, "
+                              "run the same command again to resume")
+
     def close(self):
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        try:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        finally:
+            for logger, level in self._levels.items():
+                logger.setLevel(level)
 
 
 # Without --workers, a study whose work is estimated below a local cluster's start-up
@@ -337,9 +365,10 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
     if scheduler:
         _check_address(scheduler)
         try:
-            return _Dask(Client(scheduler, set_as_default=False, timeout="10s")), f"Dask scheduler {scheduler}"
+            client = Client(scheduler, set_as_default=False, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc})") from None
+        return _Dask(client, where=scheduler, quiet=True), f"Dask scheduler {scheduler}"
     import dask
 
     count = worker_count(workers)
@@ -520,6 +549,7 @@ def _replay_wave(pool, base_file: Path, todo: Plan, groups: dict[str, list[Case]
             emit(case, "error", "replay", f"estimator: {message}")
 
     for future in pool.as_completed(list(submitted)):
+        pool.check(future)
         chunks = submitted[future]
         try:
             per_setting = future.result()
@@ -571,6 +601,7 @@ def _simulated(pool, futures: dict, groups: dict[str, list[Case]], emit) -> dict
     with the error."""
     trajectories: dict[str, object] = {}
     for future in pool.as_completed(list(futures)):
+        pool.check(future)
         key = futures[future]
         error = pool.failure(future)
         if error is None:
@@ -587,6 +618,7 @@ def _cosim_path(pool, base_file: Path, cases: list[Case], timeseries_folder: Pat
         target = str(timeseries_folder / f"case{case.index:05d}") if timeseries_folder else None
         futures[pool.submit(cosimulate_case, str(base_file), case.values, target, pure=False)] = case
     for future in pool.as_completed(list(futures)):
+        pool.check(future)
         case = futures[future]
         try:
             emit(case, "ok", "cosim", "", future.result())
