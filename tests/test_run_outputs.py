@@ -240,14 +240,21 @@ def test_the_staging_folders_of_killed_runs_are_removed_and_live_ones_kept(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == sorted([alive.name, other.name])
 
 
-def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
-    out = tmp_path / "out"
+def terminated_run(tmp_path, out) -> tuple[str, str]:
+    """A 600 s run into ``out`` sent SIGTERM a second after it began writing: its stdout and
+    stderr (returncode 1 asserted)."""
     process = start_run(long_scenario(tmp_path, 600.0), out)
     wait_for_lock(out, process)
     time.sleep(1.0)
     process.send_signal(signal.SIGTERM)
     stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 1, stderr
+    return stdout, stderr
+
+
+def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
+    out = tmp_path / "out"
+    stdout, stderr = terminated_run(tmp_path, out)
     status = json.loads((out / "run.json").read_text())
     assert status["complete"] is False and "interrupted" in status["stopped"]["message"]
     assert len(pd.read_csv(out / "timeseries.csv")) == status["samples_recorded"] > 0
@@ -261,12 +268,7 @@ def test_an_interrupted_run_leaves_a_complete_earlier_result_as_it_was(tmp_path)
     out = tmp_path / "out"
     assert cosim("run", write(tmp_path / "small.yaml", base_scenario(duration=0.5)), "--out", out).returncode == 0
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    process = start_run(long_scenario(tmp_path, 600.0), out)
-    wait_for_lock(out, process)
-    time.sleep(1.0)
-    process.send_signal(signal.SIGTERM)
-    stdout, stderr = process.communicate(timeout=300)
-    assert process.returncode == 1, stderr
+    stdout, stderr = terminated_run(tmp_path, out)
     assert {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
     aside = tmp_path / "out.incomplete"
     status = json.loads((aside / "run.json").read_text())
