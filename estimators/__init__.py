@@ -13,6 +13,7 @@ from .base import MultipleModelEstimator, Reset, sample_at
 from .baselines import IMM, MMAE
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
+from .input_search import InputSearch
 from .load_steps import LoadSteps
 from .mnekf import MNEKF, SecondLayer
 from .nekf import NEKF
@@ -33,6 +34,7 @@ __all__ = [
     "FilterConfig",
     "FilterDivergedError",
     "IMM",
+    "InputSearch",
     "LoadSteps",
     "MEMBER_FIELDS",
     "MMAE",

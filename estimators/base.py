@@ -13,8 +13,9 @@ the kernel's ``mnekf_sample``):
    change test's signatures through it, the load-step test (:mod:`estimators.load_steps`),
    which may correct a filter and hands the step to the change test as a nuisance;
 4. the second layer's weights and the fused estimate (Eq. 11-14), recorded;
-5. the prediction with ``u = me(k)`` and the load-step test's walk of the load, both tests'
-   signatures through it, the check of every filter.
+5. the prediction with ``u = me(k)`` (or what a measurement delay, a current loop and an
+   averaged speed make of it, :mod:`estimators.inputs`) and the load-step test's walk of the
+   load, both tests' signatures through it, the check of every filter.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from .changes import ChangeDetection, ChangeDetector, ChangeRecord
 from .consistency import monitor_for
 from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
+from .inputs import applied_torque, torque_state
 from .load_steps import LoadStepTest, leave_out_step
 from .native import resolve_backend
 from .reporting import Reporting, shaft_std
@@ -47,7 +49,8 @@ def sample_at(time: float, Ts: float) -> int:
 @dataclass(frozen=True)
 class Reset:
     """Reset the listed members (1-based, ``NEKF1`` is 1) at ``time`` (s): at the first
-    sample at or after it (:func:`sample_at`)."""
+    sample at or after it (:func:`sample_at`), or with a measurement delay of ``d`` samples
+    (``FilterConfig.delay``) ``d`` samples after that, when the change reaches the filters."""
 
     time: float
     filters: tuple[int, ...]
@@ -65,6 +68,7 @@ class RunState:
     extra: dict = field(default_factory=dict)
     detector: ChangeDetector | None = None
     loads: LoadStepTest | None = None
+    inputs: dict | None = None  # what the torque the filters take is made with (estimators.inputs), or None
 
 
 class MultipleModelEstimator(ChangeRecord, Reporting):
@@ -186,6 +190,20 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         arrays = self._native.state["loads"] if self._native is not None else self._online.loads.arrays
         return {name: array.copy() for name, array in arrays.items()}
 
+    def sample_log_likelihood(self) -> float:
+        """The log-likelihood of the last online sample's innovations under the filters' own
+        model, weighted by the second layer: ``sum_j w_j (-1/2) (log(2 pi S_j) + nu_j^2 / S_j)``
+        (0 before the first sample). What :mod:`estimators.input_search` compares candidates by."""
+        if self.samples_done == 0:
+            return 0.0
+        if self._native is not None:
+            bank = self._native.arrays
+            nu, S, weights = bank["innovation"], bank["S"], self._native.record.arrays["weights"][0]
+        else:
+            bank = self._online.bank
+            nu, S, weights = bank.innovation, bank.innovation_variance, self._last.weights
+        return float(-0.5 * np.dot(weights, np.log(2 * np.pi * S) + nu * nu / S))
+
     def innovation_test(self):
         if self._native is not None:
             self._native.sync_monitor()
@@ -201,7 +219,9 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             filters = list(reset.filters)
             if not filters or any(not isinstance(f, (int, np.integer)) or not 1 <= f <= self.n for f in filters):
                 raise EstimatorConfigError("resets.filters", f"filter numbers between 1 and {self.n}", reset.filters)
-            sample = sample_at(reset.time, self.config.Ts)
+            # with a measurement delay the filters are d samples behind: the change a reset answers
+            # reaches them d samples after its time
+            sample = sample_at(reset.time, self.config.Ts) + self.config.delay
             schedule.setdefault(sample, []).extend(f - 1 for f in filters)
         return {k: np.array(sorted(set(v))) for k, v in schedule.items()}
 
@@ -239,7 +259,8 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         detector = ChangeDetector(self.change_detection, config, self.n, runs) if detecting else None
         loads = (None if config.load_steps is None else
                  LoadStepTest(config.load_steps, runs * self.n, config, detecting))
-        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs), detector=detector, loads=loads)
+        return RunState(bank=bank, runs=runs, scores=self._initial_scores(runs), detector=detector, loads=loads,
+                        inputs=torque_state(config, runs))
 
     def _advance(self, state: RunState, sample: int, u: np.ndarray, y: np.ndarray):
         """One sample of every run (the module docstring): returns the record of the sample's
@@ -291,7 +312,8 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         )
         self._before_predict(state, weights)
         walk = None if loads is None else loads.walk(bank.P, config.Q[ML, ML])
-        bank.predict(u[0] if runs == 1 else np.repeat(u, n), walk)
+        torque = applied_torque(config, state.inputs, sample, u)
+        bank.predict(torque[0] if runs == 1 else np.repeat(torque, n), walk)
         if loads is not None:
             loads.through_prediction(sample, bank.F, bank.x)
         if detector is not None:

@@ -103,6 +103,15 @@ DEFAULT_R = CONSTANTS.value("R")
 DEFAULT_Q_JOINT = tuple(CONSTANTS.value(f"Q.{s}") for s in ("w1", "w2", "ms_joint", "mL", "inv_T2", "psi"))
 DEFAULT_P0_JOINT = DEFAULT_P0 + (CONSTANTS.value("P0.psi"),)
 IDENTIFIABLE = (("T2",), ("T2", "Tc"))
+# the longest measurement delay (samples) the filters pair with an older torque: 5 s at 5 ms,
+# far beyond a logger's or a fieldbus's few samples (each sample of it is a real of state)
+MAX_DELAY = 1000
+# the slowest current loop the filters model (s): a torque bandwidth of 1.6 Hz is no current loop
+# but a mechanical effect the model would have to carry
+MAX_TORQUE_LAG = 0.1
+# how the measured speed relates to the motor's: its value at the sample, or its mean over the
+# sample before (an encoder's count difference)
+SPEEDS = ("sampled", "averaged")
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,6 +159,24 @@ class FilterConfig:
         ``[lo, hi]`` (s) of the shaft's time constant with ``identify=("T2", "Tc")``: psi
         is clipped into ``[(1/T1 + 1/T2_max)/hi, (1/T1 + 1/T2_min)/lo]``, the resonances
         those bounds allow with any T2 inside its own. Default 0.1 ms to 0.1 s.
+    delay
+        whole samples ``d`` by which the measurement lags the torque: ``y(k) = w1(k - d)``
+        (a logger or fieldbus that delivers an older speed, a speed computed a sample
+        late). The filters then pair ``y(k)`` with ``me(k - d)``, which makes Eq. 4
+        exact again: at sample ``k`` they estimate the drive's state at ``k - d`` (for
+        the first ``d`` samples the first torque, as a logger's buffer starts full),
+        and the resets of ``resets`` take effect ``d`` samples later. Default 0
+        (:mod:`estimators.inputs`).
+    torque_lag
+        the time constant ``Tq`` (s) of the current loop between the torque command the
+        filters are given and the motor's torque, ``Tq dm/dt = me - m``: the filters take
+        the lagged torque's mean over each sample (:mod:`estimators.inputs`). Default 0:
+        the torque is the command.
+    speed
+        ``"sampled"`` (default): ``y(k)`` is the motor speed at ``t_k``; ``"averaged"``: its mean
+        over the sample before, ``[t_k-1, t_k]``, as an incremental encoder's count difference
+        over the sample measures it. The filters then take the mean of the torques of two
+        samples (:mod:`estimators.inputs`).
 
     Notes
     -----
@@ -194,6 +221,9 @@ class FilterConfig:
     identify: tuple[str, ...] = ("T2",)
     Tc_bounds: tuple[float, float] = (1e-4, 0.1)
     load_steps: LoadSteps | str | None = "default"
+    delay: int = 0
+    torque_lag: float = 0.0
+    speed: str = "sampled"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -236,6 +266,16 @@ class FilterConfig:
         if joint and not Tc_lo <= self.Tc <= Tc_hi:
             raise EstimatorConfigError("Tc", f"a time inside Tc_bounds [{Tc_lo:g}, {Tc_hi:g}] s", self.Tc)
         set_(self, "Tc_bounds", (Tc_lo, Tc_hi))
+        if (isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer))
+                or not 0 <= self.delay <= MAX_DELAY):
+            raise EstimatorConfigError("delay", f"a whole number of samples in 0 ... {MAX_DELAY}", self.delay)
+        set_(self, "delay", int(self.delay))
+        if self.speed not in SPEEDS:
+            raise EstimatorConfigError("speed", f"one of {', '.join(SPEEDS)}", self.speed)
+        set_(self, "torque_lag", positive("torque_lag", self.torque_lag, allow_zero=True))
+        if self.torque_lag > MAX_TORQUE_LAG:
+            raise EstimatorConfigError("torque_lag", f"a time constant in 0 ... {MAX_TORQUE_LAG:g} s (a current loop's)",
+                                       self.torque_lag)
         set_(self, "Q", _readonly(self.Q))
         set_(self, "P0", _readonly(self.P0))
         from .load_steps import LoadSteps  # it validates with this module's helpers
@@ -244,6 +284,12 @@ class FilterConfig:
             set_(self, "load_steps", LoadSteps() if joint else None)
         elif self.load_steps is not None and not isinstance(self.load_steps, LoadSteps):
             raise EstimatorConfigError("load_steps", "'default', None or a LoadSteps", self.load_steps)
+
+    @property
+    def adjusts_torque(self) -> bool:
+        """Whether the filters take another torque than the logged one (a delay, a current loop
+        or an averaged speed, :mod:`estimators.inputs`)."""
+        return bool(self.delay or self.torque_lag or self.speed == "averaged")
 
     @property
     def joint(self) -> bool:

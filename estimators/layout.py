@@ -17,7 +17,8 @@ as doubles up to 2^53). A shape is a tuple of dimension names, resolved per inst
 Dimensions: ``filters`` (runs x members, run-major), ``runs``, ``members``, ``states`` (5, or 6
 with the shaft identified), ``slots`` (hypotheses followed at once), ``columns`` (jump and
 nuisance columns a hypothesis can hold), ``ring`` (samples kept of each hypothesis' projections),
-``fit_window`` (the load-step test's NIS kept), ``window`` (the innovation test's window).
+``fit_window`` (the load-step test's NIS kept), ``window`` (the innovation test's window),
+``delay`` (samples the measurement lags the torque).
 """
 
 from __future__ import annotations
@@ -116,6 +117,13 @@ STRUCTS = {s.name: s for s in (
                Array("step", ("filters",), 0.0, "the size of the step found (pu), the filter corrected by it"),
                Array("ambiguous", ("filters",), 0.0, "1 where that step could not be told from a jump of 1/T2"),
                Array("found_slot", ("filters",), -1.0, "the slot of the hypothesis that found it"),
+           )),
+    Struct("mnekf_inputs", "The torque the filters take (estimators/inputs.py): per run the last `delay` torques, for a "
+           "measurement `delay` samples late, a current loop's torque, and the last torque, for an averaged speed.",
+           ("runs", "delay"), (
+               Array("past", ("runs", "delay"), 0.0, "oldest first: the next prediction's torque is the first"),
+               Array("lagged", ("runs",), 0.0, "the current loop's torque at the start of the next sample"),
+               Array("previous", ("runs",), 0.0, "the last sample's torque, for a speed averaged over the sample"),
            )),
     Struct("mnekf_window", "The innovation test's window (estimators/consistency.py), filled a row a sample.",
            ("window", "members"), (

@@ -181,6 +181,11 @@ class Reporting:
         """
         return None
 
+    def input_search(self) -> dict | None:
+        """What the data chose of the torque the filters take (:class:`~estimators.InputSearch`:
+        a delay, a current loop), or None where they were declared."""
+        return None
+
     def close(self) -> None:
         """Release what the estimator holds outside Python's memory (nothing, here)."""
 

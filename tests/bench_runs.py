@@ -20,13 +20,27 @@ T2N, T1 = 0.203, 0.203
 OFF = {"Tq": 0, "Fc": 0, "Fv": 0, "phi_b": 0, "ripple": 0}
 ENCODER = "{{encoder: {{counts_per_rev: {counts}, speed_base_rpm: 1500, angle: phi1}}, delay: {delay}}}"
 
-# effect -> (size label, the scenario's --set lines) at two sizes
+# what makes the template's filters ignore a sensor the scenario declares (they take its encoder
+# and delay, estimators.inputs)
+NOT_TOLD = {"speed": "estimators[0].filter.speed=sampled", "delay": "estimators[0].filter.delay=0"}
+
+# effect -> (size label, the scenario's --set lines) at two sizes; an encoder or a delay the
+# sensor declares is taken by the filters, a current loop only where they are told
+# (filter.torque_lag)
 EFFECTS = {
     "none": [("", [])],
     "encoder": [("8192 counts/rev", ["sensors.w1=" + ENCODER.format(counts=8192, delay=0)]),
                 ("2048 counts/rev", ["sensors.w1=" + ENCODER.format(counts=2048, delay=0)])],
+    "encoder, filters not told": [
+        ("8192 counts/rev", ["sensors.w1=" + ENCODER.format(counts=8192, delay=0), NOT_TOLD["speed"]]),
+        ("2048 counts/rev", ["sensors.w1=" + ENCODER.format(counts=2048, delay=0), NOT_TOLD["speed"]])],
     "delay": [("1 sample", ["sensors.w1={delay: 1}"]), ("2 samples", ["sensors.w1={delay: 2}"])],
+    "delay, filters not told": [("1 sample", ["sensors.w1={delay: 1}", NOT_TOLD["delay"]]),
+                                ("2 samples", ["sensors.w1={delay: 2}", NOT_TOLD["delay"]])],
     "current loop": [("Tq 1 ms", ["plant.parameters.Tq=0.001"]), ("Tq 3 ms", ["plant.parameters.Tq=0.003"])],
+    "current loop, filters told": [
+        ("Tq 1 ms", ["plant.parameters.Tq=0.001", "estimators[0].filter.torque_lag=0.001"]),
+        ("Tq 3 ms", ["plant.parameters.Tq=0.003", "estimators[0].filter.torque_lag=0.003"])],
     "T1 below the filters'": [("-8 %", [f"plant.parameters.T1={0.92 * T1}"]),
                               ("-15 %", [f"plant.parameters.T1={0.85 * T1}"])],
     "friction": [("Fc 0.02, Fv 0.01", ["plant.parameters.Fc=0.02", "plant.parameters.Fv=0.01"]),
@@ -69,13 +83,14 @@ class Case:
             sets.append(f"plant.events=[{{time: {at}, set: {{T2: {self.T2 * factor * T2N}}}}}]")
         return sets
 
-    def run(self) -> dict:
-        """The run through ``cosim.run.run_scenario``: the estimator's T2 trajectory and the truth,
-        the detections, and the end-of-run verdict (run.json's identification)."""
+    def run(self, extra: list[str] = ()) -> dict:
+        """The run through ``cosim.run.run_scenario`` (``extra``: more ``--set`` lines): the
+        estimator's T2 trajectory and the truth, the detections, and the end-of-run verdict
+        (run.json's identification)."""
         from cosim.run import run_scenario
 
         with tempfile.TemporaryDirectory() as folder:
-            result = run_scenario(BENCH, self.settings(), out=Path(folder) / "run", figures=False)
+            result = run_scenario(BENCH, [*self.settings(), *extra], out=Path(folder) / "run", figures=False)
             identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
         columns = result.columns
         return {"time": columns["time"], "T2": columns["MNEKF.T2"], "truth": columns["T2"],

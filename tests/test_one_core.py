@@ -62,10 +62,10 @@ def test_the_estimator_fmus_state_is_the_layout():
                                  error_floor=1e-12, posterior=True, discretisation="zoh", substeps=10,
                                  T2_bounds=(0.02, 20.0), Q=tuple(np.diag(config.Q)), P0=tuple(np.diag(config.P0)),
                                  initial_T2=(3.0, 1.0, 0.2), joint=True, initial_Tc=(0.0026,) * 3,
-                                 changes=ChangeDetection(), load_steps=LoadSteps())
+                                 changes=ChangeDetection(), load_steps=LoadSteps(), delay=2)
     _, constants, total = variables(settings)
     parts = state_parts(settings)
-    assert [p[0] for p in parts] == ["mnekf_bank", "mnekf_detector", "mnekf_loads"]
+    assert [p[0] for p in parts] == ["mnekf_bank", "mnekf_detector", "mnekf_loads", "mnekf_inputs"]
     position = constants[state_constant(parts[0][1], "x")]
     for struct, prefix, dims in parts:
         for path, _, shape in layout.leaves(struct, dims):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
+from scenario_support import write
 from cosim.run import run_scenario
 from cosim.scenario import ScenarioError
 
@@ -82,6 +83,28 @@ def test_R_auto_counts_the_sensors_noise_and_the_encoders_quantization(tmp_path)
                                                    "speed_base_rpm: 1500}}}", "noise.std={w1: 0.001}"])
     quantum = 2 * math.pi / (8192 * TS * 2 * math.pi * 1500 / 60)
     assert scenario.estimators[0].filter.R == pytest.approx(0.001**2 + 0.002**2 + quantum**2 / 6, rel=1e-12)
+
+
+def test_R_auto_on_an_encoders_recording_is_at_least_its_quantization(tmp_path):
+    """A recorded count difference at a steady speed varies by whole quanta or not at all: the
+    noise read off it may be nothing, the quantization is there all the same."""
+    from cosim.scenario import load_scenario
+
+    counts = 2048
+    encoder = f"{{counts_per_rev: {counts}, speed_base_rpm: 1500}}"
+    columns, _ = run(tmp_path, f"sensors={{w1: {{encoder: {encoder}}}}}",
+                     "signals.speed_reference={type: constant, value: 0.5}", "signals.load_torque={type: constant, value: 0}")
+    log = tmp_path / "log.csv"
+    keep = ("time", "me", "w1_measured")
+    log.write_text("time,me,w1\n" + "\n".join(",".join(repr(float(columns[c][k])) for c in keep)
+                                              for k in range(len(columns["time"]))))
+    document = {"name": "log", "step": TS, "plant": {"recording": "log.csv"},
+                "sensors": {"w1": {"encoder": {"counts_per_rev": counts, "speed_base_rpm": 1500}}},
+                "estimators": [{"name": "MNEKF", "type": "MNEKF", "initial_T2": ["6.5 T2N", "2 T2N", "0.5 T2N"]}]}
+    scenario, _ = load_scenario(write(tmp_path / "log.yaml", document))
+    quantum = 2 * math.pi / (counts * TS * 2 * math.pi * 1500 / 60)
+    assert scenario.estimators[0].filter.R >= quantum**2 / 6 * (1 - 1e-12)
+    assert scenario.estimators[0].filter.speed == "averaged"
 
 
 def test_a_recording_declares_its_sensor_and_nothing_is_applied(tmp_path):

@@ -11,6 +11,8 @@ parameters (fixed, the scenario's values as start values)
     ``Ts`` (the FMU's only communication step), ``T1``, ``Tc``, ``R``, ``gamma``, ``beta``,
     ``error_floor``, ``posterior`` (1: Eq. 11's error from the updated estimate, 0: the
     innovation), ``discretisation`` (0 euler, 1 substeps, 2 zoh), ``substeps``,
+    ``torque_lag`` (s, the current loop's time constant: the filters take the lagged
+    torque's mean over each sample, :mod:`estimators.inputs`),
     ``T2_min``, ``T2_max`` (the clipping interval of T2), ``Q[1..5]``, ``P0[1..5]``
     (diagonals), ``NEKFi.T2_initial``; with the shaft identified (``identify: [T2, Tc]``,
     fixed at export) ``Q[6]``, ``P0[6]`` (of psi, the squared resonance), ``Tc_min``,
@@ -36,8 +38,12 @@ outputs (after each step: the estimate of the sample the step started with)
     ``load_steps.armed_below`` and ``load_steps.fit_max``, its window and fit window fixed at
     export (they size its state).
 
-The number of members is fixed at export. A single NEKF is exported as a one-member
-MNEKF, which computes the same estimate.
+The number of members is fixed at export, and so are how ``w1`` was measured (``speed``: its
+mean over the sample before, an encoder's, or its value at the sample) and a measurement delay
+(``delay``, samples the ``w1`` input lags ``me``, from the scenario's sensors; it sizes the
+state): the FMU pairs each ``w1`` with the ``me`` of ``delay`` samples before, its outputs are
+then the estimate of that earlier sample, and a reset input takes effect at the sample it
+rises. A single NEKF is exported as a one-member MNEKF, which computes the same estimate.
 """
 
 from __future__ import annotations
@@ -54,6 +60,7 @@ import numpy as np
 import estimators.native as native
 from estimators import ChangeDetection, FilterConfig, LoadSteps, estimate_fields, member_fields
 from estimators.changes import detector_dims
+from estimators.config import MAX_TORQUE_LAG
 from estimators.layout import STRUCTS, Nested, leaves
 from estimators.load_steps import loads_dims
 from estimators.results import block_size
@@ -108,12 +115,21 @@ class EstimatorSettings:
     initial_Tc: tuple[float, ...] = ()
     changes: ChangeDetection | None = None  # change detection, or none
     load_steps: LoadSteps | None = None  # the load-step test, or the load's random walk throughout
+    delay: int = 0  # samples the measured w1 lags me (estimators.FilterConfig.delay); sizes the state
+    torque_lag: float = 0.0  # the current loop's time constant (s, estimators.FilterConfig.torque_lag)
+    speed: str = "sampled"  # "averaged": w1 is the speed's mean over the sample before (FilterConfig.speed)
 
     @classmethod
     def from_spec(cls, spec, Ts: float) -> "EstimatorSettings":
         if spec.type not in ("MNEKF", "NEKF"):
             raise ExportError(f"estimator {spec.name!r} is an {spec.type}: only NEKF and MNEKF estimators "
                               "are exported (the MMAE and IMM second layers exist in numpy only)")
+        delays, lags = spec.filter.candidates()
+        if delays is not None or lags is not None:
+            which = " and ".join(k for k, v in (("delay", delays), ("torque_lag", lags)) if v is not None)
+            raise ExportError(f"estimator {spec.name!r} leaves its {which} to the data (auto): an exported estimator "
+                              f"takes them as declared; run the scenario once, and give the {which} its run.json "
+                              "found (identification.T2.<name>.searched) in the filter settings")
         config = spec.config(Ts)
         for name, matrix in (("Q", config.Q), ("P0", config.P0)):
             if np.any(matrix != np.diag(np.diag(matrix))):
@@ -132,7 +148,8 @@ class EstimatorSettings:
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
             initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
             initial_Tc=initial_Tc if config.joint else (),
-            changes=spec.detection(), load_steps=config.load_steps,
+            changes=spec.detection(), load_steps=config.load_steps, delay=config.delay,
+            torque_lag=config.torque_lag, speed=config.speed,
         )
 
     @property
@@ -170,6 +187,8 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
     add("discretisation", "fixed", float(DISCRETISATION_CODES[s.discretisation]), "1",
         "0 euler (Eq. 9), 1 substeps, 2 zoh (exact zero-order hold)", 0.0, "VR_DISCRETISATION")
     add("substeps", "fixed", float(s.substeps), "1", "Euler sub-steps per Ts (discretisation 1)", 1.0, "VR_SUBSTEPS")
+    add("torque_lag", "fixed", s.torque_lag, "s", "time constant of the current loop between me and the motor's "
+        "torque, 0 none (the filters take the lagged torque's mean over each sample)", 0.0, "VR_TORQUE_LAG")
     add("T2_min", "fixed", s.T2_bounds[0], "s", "the estimates of T2 are clipped into [T2_min, T2_max]", 0.0,
         "VR_T2_MIN")
     add("T2_max", "fixed", s.T2_bounds[1], "s", "", 0.0, "VR_T2_MAX")
@@ -251,12 +270,15 @@ def state_parts(settings: EstimatorSettings) -> list[tuple[str, str, dict]]:
     prefix of its value-reference constants and its dimensions."""
     n, s = settings.n, settings.states
     config = FilterConfig(T1=settings.T1, Tc=settings.Tc, Ts=settings.Ts, identify=("T2", "Tc") if settings.joint
-                          else ("T2",), load_steps=settings.load_steps, Tc_bounds=settings.Tc_bounds)
+                          else ("T2",), load_steps=settings.load_steps, Tc_bounds=settings.Tc_bounds,
+                          delay=settings.delay, torque_lag=settings.torque_lag, speed=settings.speed)
     parts = [("mnekf_bank", "BANK", {"filters": n, "states": s})]
     if settings.changes is not None:
         parts.append(("mnekf_detector", "DETECTOR", detector_dims(settings.changes, config, n, 1)))
     if settings.load_steps is not None:
         parts.append(("mnekf_loads", "LOADS", loads_dims(settings.load_steps, n, s, settings.changes is not None)))
+    # always: the torque_lag parameter may be set to more than 0 at run time
+    parts.append(("mnekf_inputs", "INPUTS", {"runs": 1, "delay": settings.delay}))
     return parts
 
 
@@ -268,7 +290,7 @@ def state_constant(prefix: str, path: str) -> str:
 def _state_c(settings: EstimatorSettings) -> list[str]:
     """The generated C that binds the kernel's state structs onto the FMU's reals and starts
     every array at its declared initial value."""
-    fields = {"BANK": "bank", "DETECTOR": "detector", "LOADS": "loads"}
+    fields = {"BANK": "bank", "DETECTOR": "detector", "LOADS": "loads", "INPUTS": "inputs"}
     bind, start = [], []
     for struct, prefix, dims in state_parts(settings):
         target = f"e->{fields[prefix]}"
@@ -306,6 +328,9 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         f"#define N_X {settings.states} /* the filters' states: 6 with the shaft identified */",
         f"#define N_REALS {total}",
         "#define N_STATES 0",
+        f"#define MEASUREMENT_DELAY {settings.delay} /* samples w1 lags me: each w1 is paired with the me of its sample */",
+        f"#define MAX_TORQUE_LAG {c_double(MAX_TORQUE_LAG)} /* s, estimators.config.MAX_TORQUE_LAG */",
+        f"#define SPEED_AVERAGED {int(settings.speed == 'averaged')} /* 1: w1 is the mean over the sample before */",
     ]
     if settings.changes is not None:
         counts = settings.changes.samples(settings.Ts)

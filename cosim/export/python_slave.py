@@ -32,7 +32,8 @@ class EstimatorSlave(Fmi2Slave):
             "Ts": s["Ts"], "T1": s["T1"], "Tc": s["Tc"], "R": s["R"], "gamma": s["gamma"], "beta": s["beta"],
             "error_floor": s["error_floor"], "posterior": 1.0 if s["posterior"] else 0.0,
             "discretisation": float({"euler": 0, "substeps": 1, "zoh": 2}[s["discretisation"]]),
-            "substeps": float(s["substeps"]), "T2_min": s["T2_bounds"][0], "T2_max": s["T2_bounds"][1],
+            "substeps": float(s["substeps"]), "torque_lag": s["torque_lag"], "T2_min": s["T2_bounds"][0],
+            "T2_max": s["T2_bounds"][1],
         }
         self.values.update({f"Q[{i + 1}]": v for i, v in enumerate(s["Q"])})
         self.values.update({f"P0[{i + 1}]": v for i, v in enumerate(s["P0"])})
@@ -83,7 +84,8 @@ class EstimatorSlave(Fmi2Slave):
         config = FilterConfig(T1=v["T1"], Tc=v["Tc"], Ts=v["Ts"], R=v["R"],
                               Q=[v[f"Q[{i + 1}]"] for i in range(5)], P0=[v[f"P0[{i + 1}]"] for i in range(5)],
                               discretisation=CODES[int(v["discretisation"])], substeps=int(v["substeps"]),
-                              inv_T2_bounds=(1.0 / v["T2_max"], 1.0 / v["T2_min"]))
+                              inv_T2_bounds=(1.0 / v["T2_max"], 1.0 / v["T2_min"]),
+                              delay=self.SETTINGS["delay"], torque_lag=v["torque_lag"], speed=self.SETTINGS["speed"])
         initial = [v[f"NEKF{i + 1}.T2_initial"] for i in range(self.n)]
         layer = SecondLayer(gamma=v["gamma"], beta=v["beta"],
                             error_source="posterior" if v["posterior"] > 0.5 else "prior", error_floor=v["error_floor"])

@@ -53,6 +53,7 @@ import numpy as np
 
 from estimators import fused_T2_std
 from estimators.consistency import WINDOW
+from estimators.input_search import LEAD
 from estimators.provenance import Constant, Constants
 
 CONSTANTS = Constants(
@@ -92,7 +93,9 @@ REOPENINGS_APART = CONSTANTS.value("REOPENINGS_APART")
 class Identification:
     """The end-of-run verdict: ``warnings`` (sentences) and, per estimator, its final
     ``T2`` (s) with ``T2_std`` (s; None when the estimator publishes no covariance) and,
-    identifying T2 alone, ``given_Tc`` and ``T2_per_Tc`` (what the band rests on); the
+    identifying T2 alone, ``given_Tc`` and ``T2_per_Tc`` (what the band rests on), and
+    ``speed``, ``delay_samples`` and ``torque_lag_s`` (how the filters took the data,
+    ``searched`` where the data chose); the
     figures of its innovation test (``innovations``; absent when it was not made); ``shaft``:
     the final ``Tc`` with ``Tc_std`` of the estimators that identify it."""
 
@@ -172,7 +175,8 @@ class Identification:
                    else "; the model does NOT fit the data (innovation test)")
             given = (f"; given Tc = {estimate['given_Tc']:.4g} s (T2 moves {estimate['T2_per_Tc']:.1f} % per % of "
                      "error in Tc)" if "given_Tc" in estimate else "")
-            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._shaft_text(name)}{fit}")
+            out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._inputs_text(name)}"
+                       f"{self._shaft_text(name)}{fit}")
             out += [f"{name}: a change of the load detected at {c['time']:.3f} s (from {c['onset']:.3f} s): "
                     f"T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
                     + ("" if len(c["corrections"]) == 1 else
@@ -183,6 +187,27 @@ class Identification:
                     f"covariance of 1/T2 re-opened): T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
                     for c in self.followed.get(name, [])]
         return out
+
+    def _inputs_text(self, name: str) -> str:
+        """``; the speed averaged over each sample (an encoder), 2 samples late (delay: auto,
+        found); the torque 1.9 ms behind its command (torque_lag)`` where the filters took an
+        encoder's speed, a delay or a current loop, else empty."""
+        estimate = self.estimates[name]
+        searched = estimate.get("searched", {})
+        delay, lag = estimate.get("delay_samples", 0), estimate.get("torque_lag_s", 0.0)
+        parts = ["averaged over each sample (an encoder)"] if estimate.get("speed") == "averaged" else []
+        late = f"{delay} sample{'s' * (delay != 1)} late"
+        if len(searched.get("delays", ())) > 1:
+            parts.append(f"{late} (delay: auto, {'found' if searched['delay_margin'] >= LEAD else 'not determined'})")
+        elif delay:
+            parts.append(f"{late} (delay)")
+        text = f"; the speed {', '.join(parts)}" if parts else ""
+        searched_lag = len(searched.get("torque_lags", ())) > 1
+        if lag:
+            text += f"; the torque {1e3 * lag:.2g} ms behind its command (torque_lag{': auto, found' * searched_lag})"
+        elif searched_lag:
+            text += "; no current loop found (torque_lag: auto)"
+        return text
 
     def _shaft_text(self, name: str) -> str:
         """``; Tc = 0.002600 s ± 0.8 % (2σ), stiffness ... N·m/rad; true ...`` for an estimator
@@ -224,7 +249,8 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
             continue
         final = float(fused[-1])
         std = _final_std(estimator, weights)
-        result.estimates[estimator.name] = {"T2": final, "T2_std": std, **_given_shaft(estimator, final)}
+        result.estimates[estimator.name] = {"T2": final, "T2_std": std, **_given_shaft(estimator, final),
+                                            **_measurement(estimator)}
         found = result.warnings
         span = (fused[tail].max() - fused[tail].min()) / final
         drift = _trend(time[tail], fused[tail]) * window / final
@@ -243,6 +269,7 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
             found.append(f"{estimator.name}: its members disagree, {worst} ends {100 * spread[worst]:+.0f} % from the "
                          f"fused T2: the identification is not to be trusted")
         _innovation_check(estimator, weights, result)
+        _search_check(estimator, found)
         left = estimator.information_left()
         if left is not None and np.all(np.isfinite(left)) and left.min() > DETERMINED:
             found.append(f"{estimator.name}: the data did not determine T2: the variance of 1/T2 is still "
@@ -336,6 +363,44 @@ def followed_changes(reopenings, chained, time: np.ndarray, fused: np.ndarray, b
             found.append({"time": first.time, "T2_before": first.T2_before, "T2_after": after,
                           "reopenings": [r.time for r in group]})
     return found
+
+
+def _measurement(estimator) -> dict:
+    """How the filters took the data: ``delay_samples``, the samples by which they paired each
+    speed with an older torque (``FilterConfig.delay``), and ``torque_lag_s``, the current loop
+    they put between the torque command and the motor (``FilterConfig.torque_lag``), ``speed``
+    (``sampled`` or ``averaged``, ``FilterConfig.speed``); where the data chose them (``auto``,
+    :class:`estimators.InputSearch`), ``searched``: what was tried and how clearly the data
+    chose (the lag refined between the candidates)."""
+    config = getattr(estimator, "config", None)
+    if config is None:
+        return {}
+    out = {"delay_samples": config.delay, "torque_lag_s": config.torque_lag, "speed": config.speed}
+    searched = estimator.input_search()
+    if searched is not None:
+        out["searched"] = searched
+        if searched.get("torque_lag_refined") is not None:
+            out["torque_lag_s"] = searched["torque_lag_refined"]
+    return out
+
+
+def _search_check(estimator, found: list[str]) -> None:
+    """A delay the data did not choose: the best candidate of another delay within the lead
+    (``estimators.input_search.LEAD``); a lag at the slow edge of the candidates."""
+    searched = estimator.input_search()
+    if searched is None:
+        return
+    margin = searched["delay_margin"]
+    if margin is not None and margin < LEAD:
+        found.append(f"{estimator.name}: the data do not tell the speed's delay: {searched['delay']} samples is only "
+                     f"{margin:.1f} ahead of another in log-likelihood (at least {LEAD:.1f} decides), so T2 rests on a "
+                     f"delay nobody determined; declare the delay your logger adds (sensors.<y>.delay) or record "
+                     "more speed changes")
+    lags = searched["torque_lags"]
+    if len(lags) > 1 and searched["torque_lag"] == max(lags):
+        found.append(f"{estimator.name}: the current loop is at least as slow as the slowest lag tried "
+                     f"({1e3 * max(lags):g} ms), so T2 rests on a lag the search could not reach; give filter.torque_lag "
+                     "from the drive's torque bandwidth")
 
 
 def _given_shaft(estimator, T2: float) -> dict:

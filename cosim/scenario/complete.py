@@ -1,8 +1,11 @@
 """What a scenario leaves to the data: settings filled in from the run's own noise and files.
 
-After validation, two kinds of value may still be open:
+After validation, these values may still be open:
 
 - ``duration`` left out with a recording: the whole recording, ``(rows - 1) * step``;
+- ``delay: sensor`` in an estimator's filter: the samples its measured speed lags its torque,
+  from the sensors (:func:`declared_delay`); ``speed: sensor``: ``averaged`` where the sensors
+  declare an encoder on its speed, else ``sampled``;
 - ``R: auto`` in an estimator's filter: the variance of the noise on its ``y``. In a
   co-simulation that is the declared ``noise.std`` of that signal squared, with what its
   sensor adds (:func:`sensor_variance`; a noise-free co-simulation gets ``NOISE_FREE_R``); on a
@@ -39,13 +42,20 @@ def complete(scenario: Scenario, document: Document) -> Scenario:
                                                 "only a recording may leave it out, to replay all of it")
         rows = len(recording.columns["time"])
         scenario = scenario.model_copy(update={"duration": max(rows - 1, 1) * scenario.step})
-    if not any(_auto_R(e) for e in scenario.estimators):
+    if not any(_auto_R(e) or _from_sensors(e) for e in scenario.estimators):
         return scenario
     estimators = []
     for i, spec in enumerate(scenario.estimators):
+        resolved = {}
         if _auto_R(spec):
-            R = _noise_variance(scenario, document, recording, i, spec.inputs.y)
-            spec = spec.model_copy(update={"filter": spec.filter.model_copy(update={"R": R})})
+            resolved["R"] = _noise_variance(scenario, document, recording, i, spec.inputs.y)
+        if getattr(getattr(spec, "filter", None), "delay", None) == "sensor":
+            resolved["delay"] = declared_delay(scenario, document, spec.inputs)
+        if getattr(getattr(spec, "filter", None), "speed", None) == "sensor":
+            sensor = scenario.sensors.get(spec.inputs.y)
+            resolved["speed"] = "averaged" if sensor is not None and sensor.encoder is not None else "sampled"
+        if resolved:
+            spec = spec.model_copy(update={"filter": spec.filter.model_copy(update=resolved)})
         estimators.append(spec)
     return scenario.model_copy(update={"estimators": estimators})
 
@@ -97,6 +107,27 @@ def _plant_time_constants(scenario: Scenario, document: Document) -> Scenario:
 def _auto_R(spec) -> bool:
     """An in-process estimator whose R is left to the data (an estimator FMU has no filter spec)."""
     return getattr(getattr(spec, "filter", None), "R", None) == "auto"
+
+
+def _from_sensors(spec) -> bool:
+    """An in-process estimator that takes its measurement delay or its speed's kind from the
+    sensors (``delay: sensor``, ``speed: sensor``)."""
+    return "sensor" in (getattr(getattr(spec, "filter", None), "delay", None),
+                        getattr(getattr(spec, "filter", None), "speed", None))
+
+
+def declared_delay(scenario: Scenario, document: Document, inputs) -> int:
+    """The samples by which an estimator's measured ``y`` lags its torque ``u``, as the
+    scenario's sensors declare them: ``sensors.<y>.delay - sensors.<u>.delay``. A torque later
+    than the speed would need the filters to see the future: an error at the torque's key."""
+    lag = {name: scenario.sensors[name].delay if name in scenario.sensors else 0 for name in (inputs.u, inputs.y)}
+    delay = lag[inputs.y] - lag[inputs.u]
+    if delay < 0:
+        raise document.error(("sensors", inputs.u, "delay"),
+                             f"expected at most the delay of {inputs.y!r} ({lag[inputs.y]} samples): the filters "
+                             f"pair each speed with the torque of its own sample, which would come {-delay} "
+                             f"sample{'s' * (delay < -1)} after the speed")
+    return delay
 
 
 def read_recording(scenario: Scenario, document: Document) -> Recording:
@@ -153,8 +184,11 @@ def _noise_variance(scenario: Scenario, document: Document, recording: Recording
                              f"recording does not have")
     samples = recording.columns[role][: scenario.samples]
     added = declared if scenario.noise.add_to_recording else 0.0
+    # a count difference varies by whole quanta: where the speed is steady for a while the
+    # differences read off may be all zero, but the quantization is there (sensor_variance)
+    quantized = sensor_variance(scenario, y) if scenario.sensors.get(y) is not None else 0.0
     try:
-        return measurement_noise_variance(samples) + added
+        return max(measurement_noise_variance(samples), quantized) + added
     except EstimatorConfigError as exc:  # too short a recording to read its noise off
         raise document.error(("estimators", i, "filter", "R"), f"R: auto cannot be used: {exc}; give R "
                                                                "as a number") from None

@@ -39,7 +39,10 @@ from pydantic import (
 
 import numpy as np
 
-from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, LoadSteps, Reset, SecondLayer
+from estimators import (IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, InputSearch, LoadSteps, Reset,
+                        SecondLayer)
+from estimators.config import MAX_DELAY, MAX_TORQUE_LAG
+from estimators.input_search import DELAYS, LAGS
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -504,12 +507,36 @@ class FilterSpec(Strict):
     `estimators.load_steps`), `walk` (the random walk of `Q` throughout), or `auto`: `steps` with
     `identify: [T2, Tc]`, `walk` with T2 alone (the setting its tables were measured with)."""
 
-    def config(self, Ts: float, identify=("T2",)) -> FilterConfig:
+    delay: Annotated[int, Field(ge=0, le=MAX_DELAY)] | Literal["sensor", "auto"] = "sensor"
+    """Samples by which the measured speed lags the torque; `sensor`: what `sensors:` declares (the
+    delay of the speed's sensor less the torque's); `auto`: found from the data, 0-3 samples
+    (`estimators.input_search`). The filters pair each speed with the torque of its sample."""
+    torque_lag: Annotated[float, Field(ge=0, le=MAX_TORQUE_LAG, allow_inf_nan=False)] | Literal["auto"] = 0.0
+    """The current loop's time constant (s) between the torque `me` and the motor's torque, 0 none, or `auto`:
+    found from the data, 0.5-8 ms; the filters take the lagged torque's mean over each sample (`estimators.inputs`)."""
+
+    speed: Literal["sensor", "sampled", "averaged"] = "sensor"
+    """How the measured speed relates to the motor's: `sampled` (its value at the sample), `averaged` (its mean
+    over the sample before, an encoder's count difference), or `sensor`: `averaged` where `sensors:` declares
+    an encoder on it, else `sampled`."""
+
+    def candidates(self) -> tuple[tuple[int, ...] | None, tuple[float, ...] | None]:
+        """The delays and the lags the data choose from (``auto``), None for a declared one."""
+        return (DELAYS if self.delay == "auto" else None), (LAGS if self.torque_lag == "auto" else None)
+
+    def config(self, Ts: float, identify=("T2",), delay: int | None = None,
+               torque_lag: float | None = None) -> FilterConfig:
         """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
-        ``R: auto`` has been resolved when the scenario was loaded (:mod:`cosim.scenario.complete`).
-        Q and P0 left out are the defaults for what is identified (``identify``)."""
-        if "auto" in (self.R,) or "plant" in (self.T1, self.Tc):
-            raise ValueError("R: auto and T1/Tc: plant are resolved when the scenario is loaded")
+        ``R: auto``, ``delay: sensor`` and ``speed: sensor`` have been resolved when the
+        scenario was loaded (:mod:`cosim.scenario.complete`); ``delay`` and ``torque_lag``
+        give one candidate's where they are ``auto``. Q and P0 left out are the defaults for
+        what is identified (``identify``)."""
+        delay = self.delay if delay is None else delay
+        torque_lag = self.torque_lag if torque_lag is None else torque_lag
+        if ("auto" in (self.R, delay, torque_lag) or "plant" in (self.T1, self.Tc)
+                or "sensor" in (delay, self.speed)):
+            raise ValueError("R: auto, T1/Tc: plant, delay and speed: sensor are resolved when the scenario is "
+                             "loaded, delay and torque_lag: auto by the estimator's search")
         return FilterConfig(
             T1=self.T1,
             Tc=self.Tc,
@@ -523,6 +550,9 @@ class FilterSpec(Strict):
             identify=tuple(identify),
             Tc_bounds=tuple(self.Tc_bounds),
             load_steps={"auto": "default", "steps": LoadSteps(), "walk": None}[self.load],
+            delay=delay,
+            torque_lag=torque_lag,
+            speed=self.speed,
         )
 
 
@@ -567,9 +597,10 @@ class _EstimatorBase(Strict):
     """`detect`: a change of the load nobody announces is detected from the innovations and the
     filters are corrected at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
 
-    def config(self, Ts: float) -> FilterConfig:
-        """The filters' settings with what this estimator identifies."""
-        return self.filter.config(Ts, self.identify)
+    def config(self, Ts: float, delay: int | None = None, torque_lag: float | None = None) -> FilterConfig:
+        """The filters' settings with what this estimator identifies (``delay``, ``torque_lag``:
+        one candidate's where the filter spec leaves them to the data, ``auto``)."""
+        return self.filter.config(Ts, self.identify, delay, torque_lag)
 
     def detection(self) -> ChangeDetection | None:
         """The change detection's settings (the defaults), or None with `changes: off`."""
@@ -581,11 +612,21 @@ class _EstimatorBase(Strict):
         return len(self.initial_T2) if isinstance(self.initial_T2, list) else 1
 
     def build(self, Ts: float, base: Path | None = None):
-        """The estimator this spec describes, stepping every ``Ts`` seconds (files relative to ``base``).
+        """The estimator this spec describes, stepping every ``Ts`` seconds (files relative to ``base``):
+        with ``delay: auto`` or ``torque_lag: auto`` an :class:`~estimators.InputSearch` over
+        the candidates.
 
         Raises :class:`~estimators.EstimatorConfigError` for values only the estimators
         can judge (definiteness of Q and P0, bounds of the initial T2 ...).
         """
+        delays, lags = self.filter.candidates()
+        if delays is None and lags is None:
+            return self._make(self.config(Ts))
+        return InputSearch(lambda d, q: self._make(self.config(Ts, d, q)), delays or [self.filter.delay],
+                           lags or [self.filter.torque_lag], name=self.name)
+
+    def _make(self, config: FilterConfig):
+        """The estimator of this spec on the filters' settings ``config``."""
         raise NotImplementedError
 
 
@@ -608,8 +649,8 @@ class NekfSpec(_EstimatorBase):
     def _seconds(cls, value, info: ValidationInfo):
         return resolve_time_constant(value, _T2N(info))
 
-    def build(self, Ts: float, base: Path | None = None) -> NEKF:
-        return NEKF(self.config(Ts), self.initial_T2, name=self.name, backend=self.backend,
+    def _make(self, config: FilterConfig) -> NEKF:
+        return NEKF(config, self.initial_T2, name=self.name, backend=self.backend,
                     initial_Tc=self.initial_Tc, changes=self.detection())
 
 
@@ -642,10 +683,10 @@ class MnekfSpec(_BankSpec):
     error_floor: PositiveFloat = 1e-12
     """Added to the accumulated error before it is inverted (Eq. 12)."""
 
-    def build(self, Ts: float, base: Path | None = None) -> MNEKF:
+    def _make(self, config: FilterConfig) -> MNEKF:
         layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
                             error_floor=self.error_floor)
-        return MNEKF(self.config(Ts), self.initial_T2, layer=layer, resets=self.schedule(),
+        return MNEKF(config, self.initial_T2, layer=layer, resets=self.schedule(),
                      name=self.name, backend=self.backend, initial_Tc=self.initial_Tc, changes=self.detection())
 
 
@@ -655,8 +696,8 @@ class MmaeSpec(_BankSpec):
     weight_floor: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-3
     """Smallest weight a member keeps."""
 
-    def build(self, Ts: float, base: Path | None = None) -> MMAE:
-        return MMAE(self.config(Ts), self.initial_T2, weight_floor=self.weight_floor,
+    def _make(self, config: FilterConfig) -> MMAE:
+        return MMAE(config, self.initial_T2, weight_floor=self.weight_floor,
                     resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc,
                     changes=self.detection())
 
@@ -667,8 +708,8 @@ class ImmSpec(_BankSpec):
     transition: Annotated[float, Field(gt=0, le=1)] | list[list[Finite]] = 0.98
     """Probability per sample of switching to another member."""
 
-    def build(self, Ts: float, base: Path | None = None) -> IMM:
-        return IMM(self.config(Ts), self.initial_T2, transition=self.transition,
+    def _make(self, config: FilterConfig) -> IMM:
+        return IMM(config, self.initial_T2, transition=self.transition,
                    resets=self.schedule(), name=self.name, backend=self.backend, initial_Tc=self.initial_Tc,
                    changes=self.detection())
 
@@ -754,8 +795,8 @@ class SensorSpec(Strict):
 
     encoder: EncoderSpec | None = None
     """An incremental encoder: the mean speed over the sample, quantized by the count."""
-    delay: Annotated[int, Field(ge=0, le=1000)] = 0
-    """Samples by which the measurement lags the signal."""
+    delay: Annotated[int, Field(ge=0, le=MAX_DELAY)] = 0
+    """Samples by which the measurement lags the signal (the filters pair a late speed with the torque of its sample)."""
     noise: Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)] = 0.0
     """White noise (pu, standard deviation) on the reading, besides `noise.std`."""
 

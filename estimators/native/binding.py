@@ -68,6 +68,7 @@ def filter_struct(config: FilterConfig):
     f.psi_lo, f.psi_hi = config.psi_bounds
     f.discretisation = DISCRETISATION_CODES[config.discretisation]
     f.substeps = int(config.substeps)
+    f.delay, f.torque_lag, f.averaged = config.delay, config.torque_lag, int(config.speed == "averaged")
     return f
 
 

@@ -878,6 +878,41 @@ static void reset_due(mnekf_estimator *e)
     }
 }
 
+/* The torque the prediction of run r takes (estimators/inputs.py, applied_torque): u itself;
+ * with a delay d the torque of d samples before, from the line e->inputs.past; with a current
+ * loop of time constant Tq the mean over the sample of the torque lagging it; for a speed
+ * averaged over the sample, the mean of that and the last sample's. The first sample fills
+ * the line with its own torque and starts the lag and the mean there. */
+static double applied_torque(mnekf_estimator *e, int r, double u)
+{
+    const mnekf_filter *f = e->filter;
+    const int d = f->delay;
+    double torque = u;
+    if (d) {
+        double *past = e->inputs.past + (long)d * r;
+        if (e->sample == 0)
+            for (int j = 0; j < d; j++) past[j] = torque;
+        torque = past[0];
+        memmove(past, past + 1, sizeof(double) * (size_t)(d - 1));
+        past[d - 1] = u;
+    }
+    if (f->torque_lag > 0.0) {
+        double *lagged = e->inputs.lagged + r;
+        if (e->sample == 0) *lagged = torque;
+        const double a = exp(-f->Ts / f->torque_lag), offset = *lagged - torque;
+        *lagged = torque + offset * a;
+        torque = torque + offset * (f->torque_lag / f->Ts * (1.0 - a));
+    }
+    if (f->averaged) {
+        double *previous = e->inputs.previous + r;
+        if (e->sample == 0) *previous = torque;
+        const double mean = 0.5 * (*previous + torque);
+        *previous = torque;
+        torque = mean;
+    }
+    return torque;
+}
+
 int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mnekf_record *out)
 {
     const mnekf_filter *f = e->filter;
@@ -896,8 +931,10 @@ int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mne
         if (e->load_steps) load_after_update(e, i);
     }
     for (int r = 0; r < e->runs; r++) weigh_and_record(e, r, y[r], out);
+    double torque = 0.0;
     for (int i = 0; i < m; i++) {
-        predict_filter(f, b, i, u[i / n], e->load_steps ? load_walk(e, i) : f->Q[AT(ML, ML)]);
+        if (i % n == 0) torque = applied_torque(e, i / n, u[i / n]);
+        predict_filter(f, b, i, torque, e->load_steps ? load_walk(e, i) : f->Q[AT(ML, ML)]);
         if (e->load_steps) load_through_prediction(e, i);
         if (e->detection) glr_through_prediction(&e->detector.glr, i, b->F + (long)ns * ns * i);
     }

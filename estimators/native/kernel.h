@@ -5,7 +5,7 @@
  * State [w1, w2, ms, mL, 1/T2] (5 states, Eq. 4), or with the shaft identified too
  * [w1, w2, ms, mL, 1/T2, psi] (6, psi = (1/T1 + 1/T2)/Tc the squared shaft resonance); input
  * me, measurement w1, per unit. The state structs (mnekf_bank, mnekf_glr, mnekf_detector,
- * mnekf_loads, mnekf_window) are generated from estimators/layout.py into layout.h. */
+ * mnekf_loads, mnekf_inputs, mnekf_window) are generated from estimators/layout.py into layout.h. */
 #ifndef MNEKF_KERNEL_H
 #define MNEKF_KERNEL_H
 
@@ -30,6 +30,9 @@ typedef struct {
     double psi_lo, psi_hi; /* and psi into [psi_lo, psi_hi] (6 states) */
     int discretisation;  /* MNEKF_EULER (Eq. 9), MNEKF_SUBSTEPS or MNEKF_ZOH */
     int substeps;
+    int delay;           /* samples the measurement lags the torque: y(k) is paired with u(k - delay) */
+    double torque_lag;   /* the current loop's time constant (s), 0 none (estimators/inputs.py) */
+    int averaged;        /* 1: y is the speed's mean over the sample before (an encoder), 0: at the sample */
 } mnekf_filter;
 
 /* The second layer (Eq. 11-13): Delta = decay Delta + gain |e|, a_n = 1 / (Delta_n + floor);
@@ -72,8 +75,9 @@ typedef struct {
 } mnekf_resets;
 
 /* An estimator of `runs` runs of `members` members: its settings (detection and load_steps
- * NULL where off), its state (the layout's structs; detector and loads unused where off),
- * its reset schedule, the next sample's index. */
+ * NULL where off), its state (the layout's structs; detector and loads unused where off,
+ * inputs unused where the logged torque is taken as it is), its reset schedule, the next
+ * sample's index. */
 typedef struct {
     const mnekf_filter *filter;
     const mnekf_layer *layer;
@@ -83,6 +87,7 @@ typedef struct {
     mnekf_bank bank;
     mnekf_detector detector;
     mnekf_loads loads;
+    mnekf_inputs inputs;
     mnekf_resets resets;
     long sample;
     long found_at;  /* the last sample at which a filter found a load step, -1 none */
@@ -99,9 +104,10 @@ typedef struct {
 /* One sample of every run (estimators/base.py, MultipleModelEstimator._advance): the resets
  * due; the change test on the prior, which may correct a run's members; the update with y
  * (one per run), the change test's signatures through it, the load-step test; the second
- * layer, its record in out; the prediction with u (one per run), both tests' signatures
- * through it; the check. Returns MNEKF_OK or the reason of a divergence (filter in e->failed);
- * e->sample advances on success. */
+ * layer, its record in out; the prediction with u (one per run; what a delay, a current loop
+ * and an averaged speed make of it, from e->inputs), both tests' signatures through it; the
+ * check. Returns MNEKF_OK or the reason of a divergence (filter in e->failed); e->sample
+ * advances on success. */
 int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mnekf_record *out);
 
 /* A replay of N samples: u, y (N, runs); record the first sample's, advanced by one sample

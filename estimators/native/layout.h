@@ -66,6 +66,16 @@ typedef struct {
     double *found_slot; /* (filters): the slot of the hypothesis that found it */
 } mnekf_loads;
 
+/* The torque the filters take (estimators/inputs.py): per run the last `delay` torques, for a
+ * measurement `delay` samples late, a current loop's torque, and the last torque, for an
+ * averaged speed. */
+typedef struct {
+    int runs, delay;
+    double *past; /* (runs, delay): oldest first: the next prediction's torque is the first */
+    double *lagged; /* (runs): the current loop's torque at the start of the next sample */
+    double *previous; /* (runs): the last sample's torque, for a speed averaged over the sample */
+} mnekf_inputs;
+
 /* The innovation test's window (estimators/consistency.py), filled a row a sample. */
 typedef struct {
     int window, members;

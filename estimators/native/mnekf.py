@@ -61,6 +61,10 @@ class NativeMNEKF:
             kept["loads"], loads = state_struct("mnekf_loads", dims)
             target.loads = loads[0]
             kept["structs"].append(loads)
+        if config.adjusts_torque:
+            kept["inputs"], inputs = state_struct("mnekf_inputs", {"runs": runs, "delay": config.delay})
+            target.inputs = inputs[0]
+            kept["structs"].append(inputs)
         target.resets.count, target.resets.next = len(self.reset_samples), 0
         target.resets.samples = ffi.cast("int *", ffi.from_buffer(self.reset_samples))
         target.resets.masks = ffi.cast("unsigned char *", ffi.from_buffer(self.reset_masks))

@@ -7,6 +7,7 @@
     python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-6   # either, with another walk of 1/T2
     python tests/findings/identification.py --bench          # the bench plant, one effect at a time (2 min)
     python tests/findings/identification.py --steady-load    # load steps found where the load is held (1 min)
+    python tests/findings/identification.py --input-search   # delay: auto and torque_lag: auto on the bench (3 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -401,12 +402,60 @@ def bench_table() -> None:
     print("Reasons the runs not trusted give: " + "; ".join(f"{kind} ({n})" for kind, n in counts.items() if n) + ".")
 
 
+SEARCH_DELAYS, SEARCH_LAGS = (0, 1, 2, 3), (0.0, 0.0007, 0.0015, 0.0024, 0.0042)  # lags none of the candidates
+SEARCH = ["estimators[0].filter.delay=auto", "estimators[0].filter.torque_lag=auto"]
+SEARCH_ENCODER = ("sensors.w1={encoder: {counts_per_rev: 8192, speed_base_rpm: 1500, angle: phi1}, delay: "
+                  "{delay}}}")
+
+
+def search_cell(args) -> tuple:
+    """One bench run with ``delay: auto`` and ``torque_lag: auto``: the speed ``delay`` samples
+    late (from an encoder where ``encoder``), a current loop of ``Tq``; the delay and the lag
+    found, the largest error of T2 from 4 s, whether the run trusts itself."""
+    from bench_runs import Case
+
+    delay, Tq, controller, T2, encoder = args
+    sensor = SEARCH_ENCODER.replace("{delay}", str(delay)) if encoder else f"sensors.w1={{delay: {delay}}}"
+    run = Case("none", 0, controller, T2).run(extra=[sensor, f"plant.parameters.Tq={Tq}", *SEARCH])
+    estimate = run["identification"]["T2"]["MNEKF"]
+    error = np.abs(run["T2"] / run["truth"] - 1)[run["time"] >= 4.0].max()
+    return estimate["delay_samples"], estimate["torque_lag_s"], float(error), not run["identification"]["warnings"]
+
+
+def search_table() -> None:
+    """``--input-search``: ``delay: auto`` and ``torque_lag: auto`` on the bench plant."""
+    from bench_runs import CONTROLLERS, T2_RANGE
+
+    rows = [(d, q, False) for d in SEARCH_DELAYS for q in SEARCH_LAGS] + [(1, 0.001, True), (1, 0.003, True)]
+    cases = [(d, q, c, T2, e) for d, q, e in rows for c in CONTROLLERS for T2 in T2_RANGE]
+    with ProcessPoolExecutor(2) as pool:
+        cells = dict(zip(cases, pool.map(search_cell, cases)))
+    print(f"On the bench plant, the speed late and a current loop, the estimator told neither (delay: auto, "
+          f"torque_lag: auto; T2 {', '.join(f'{t:g}' for t in T2_RANGE)} T2N under each controller, white speed "
+          "noise 1e-3 pu; the last two rows with the speed from an 8192-count encoder, which the sensor declares): "
+          "the delay found right, the lag found (min ... max), the largest error of T2 from 4 s, the runs trusted")
+    print()
+    print("| speed | delay | current loop | delay found | lag found | largest error from 4 s | trusted |")
+    print("|---|---|---|---|---|---|---|")
+    for d, q, e in rows:
+        runs = [cells[(d, q, c, T2, e)] for c in CONTROLLERS for T2 in T2_RANGE]
+        lags = [1e3 * r[1] for r in runs]
+        print(f"| {'encoder' if e else 'sampled'} | {d} | {1e3 * q:g} ms | {sum(r[0] == d for r in runs)} of "
+              f"{len(runs)} | {min(lags):.2f} … {max(lags):.2f} ms | {100 * max(r[2] for r in runs):.1f} % | "
+              f"{sum(r[3] for r in runs)} of {len(runs)} |")
+    wrong = [(c, 1e3 * cells[c][1]) for c in cases if c[1] and abs(cells[c][1] / c[1] - 1) > 0.2]
+    print()
+    print(f"Lags found more than 20 % off: {len(wrong)} of {sum(1 for c in cases if c[1])}"
+          + ("" if not wrong else " (" + "; ".join(f"{1e3 * c[1]:g} ms under the {c[2]} controller at {c[3]:g} T2N: "
+                                                   f"{lag:.2f} ms" for c, lag in wrong) + ")") + ".")
+
+
 if __name__ == "__main__":
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
-    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load"):
+    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load", "--input-search"):
         mode.add_argument(flag, action="store_true")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
@@ -427,5 +476,7 @@ if __name__ == "__main__":
             bench_table()
         elif args.steady_load:
             steady_load()
+        elif args.input_search:
+            search_table()
         else:
             main()

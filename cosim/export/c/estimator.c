@@ -37,6 +37,9 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
 #endif
     f->discretisation = (int)r[VR_DISCRETISATION];
     f->substeps = (int)r[VR_SUBSTEPS];
+    f->delay = MEASUREMENT_DELAY;
+    f->torque_lag = r[VR_TORQUE_LAG];
+    f->averaged = SPEED_AVERAGED;
     {
         const double beta = r[VR_BETA], gamma = r[VR_GAMMA], Ts = r[VR_SAMPLE_TIME];
         const double decay = beta > 0.0 ? exp(-beta * Ts) : 1.0;
@@ -128,6 +131,9 @@ static int model_initialize(double *r, char *message, size_t size)
                         r[VR_DISCRETISATION]), 0;
     if (!whole(r[VR_SUBSTEPS]) || r[VR_SUBSTEPS] < 1 || r[VR_SUBSTEPS] > 1000)
         return snprintf(message, size, "substeps = %g: expected a whole number from 1 to 1000", r[VR_SUBSTEPS]), 0;
+    if (!(r[VR_TORQUE_LAG] >= 0.0 && r[VR_TORQUE_LAG] <= MAX_TORQUE_LAG))
+        return snprintf(message, size, "torque_lag = %g s: expected a time constant from 0 to %g s", r[VR_TORQUE_LAG],
+                        MAX_TORQUE_LAG), 0;
 #if N_X > 5
     if (!(0.0 < r[VR_TC_MIN] && r[VR_TC_MIN] < r[VR_TC_MAX])) return snprintf(message, size, "0 < Tc_min < Tc_max is required"), 0;
     if ((int)r[VR_DISCRETISATION] != 2)
