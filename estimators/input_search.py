@@ -15,7 +15,8 @@ right one's at each of them. What the estimator publishes at sample ``k`` (its e
 columns, change detections, innovation test, band) is the leader's: the candidate with the
 largest ``L_c``, which hands the lead on only when another's ``L_c`` exceeds its own by
 :data:`LEAD` (so that the published estimates do not flicker between two candidates the data
-cannot yet tell apart).
+cannot yet tell apart). A candidate whose filters diverge (a wrong delay may) is dropped and
+the others go on.
 
 At the end (:meth:`InputSearch.input_search`): the leader's delay, and the lag refined between the
 grid's points by the parabola of ``L`` over ``log Tq`` through the best lag and its two
@@ -34,7 +35,7 @@ from typing import Callable
 import numpy as np
 
 from .changes import REOPENED
-from .errors import EstimatorConfigError
+from .errors import EstimatorConfigError, FilterDivergedError
 from .provenance import Constant, Constants
 from .results import ESTIMATE_PARTS, Trajectory
 
@@ -70,6 +71,7 @@ class InputSearch:
         self.name = name
         self.scores = np.zeros(len(self.candidates))
         self.leader = 0
+        self.diverged: list[int] = []  # candidates whose filters diverged: no longer stepped, never leaders
 
     @property
     def chosen(self):
@@ -82,16 +84,34 @@ class InputSearch:
             raise AttributeError(attribute)
         return getattr(self.estimators[self.leader], attribute)
 
+    def _each(self, step: Callable[[int], object]) -> list:
+        """``step(i)`` for every candidate still stepped; one whose filters diverge is dropped
+        (the others go on: a wrong delay may well diverge), the error raised when none is left."""
+        out = [None] * len(self.estimators)
+        for i in range(len(self.estimators)):
+            if i in self.diverged:
+                continue
+            try:
+                out[i] = step(i)
+            except FilterDivergedError:
+                self.diverged.append(i)
+                self.scores[i] = -np.inf
+                if len(self.diverged) == len(self.estimators):
+                    raise
+        return out
+
     def _scored(self) -> None:
         """Add the last sample's log-likelihoods and hand the lead on (the module docstring)."""
-        self.scores += [e.sample_log_likelihood() for e in self.estimators]
+        for i, estimator in enumerate(self.estimators):
+            if i not in self.diverged:
+                self.scores[i] += estimator.sample_log_likelihood()
         best = int(np.argmax(self.scores))
-        if self.scores[best] > self.scores[self.leader] + LEAD:
+        if self.leader in self.diverged or self.scores[best] > self.scores[self.leader] + LEAD:
             self.leader = best
 
     def step(self, u: float, y: float):
         """One sample of every candidate; the leader's estimate."""
-        estimates = [e.step(u, y) for e in self.estimators]
+        estimates = self._each(lambda i: self.estimators[i].step(u, y))
         self._scored()
         return estimates[self.leader]
 
@@ -104,8 +124,7 @@ class InputSearch:
         writers = [e.row_writer(b) for e, b in zip(self.estimators, buffers)]
 
         def write(u: float, y: float) -> None:
-            for writer in writers:
-                writer(u, y)
+            self._each(lambda i: writers[i](u, y))
             self._scored()
             out[:] = buffers[self.leader]
 
@@ -156,10 +175,11 @@ class InputSearch:
     def input_search(self) -> dict:
         """What the data said: the ``delay`` and ``torque_lag`` (s) of the leader, the lag
         refined between the candidates (``torque_lag_refined``) where lags were searched, the
-        candidates, and ``delay_margin`` (None where one delay was tried)."""
+        candidates, ``delay_margin`` (None where one delay was tried) and the candidates that
+        ``diverged`` (``[delay, lag]`` each)."""
         delay, lag = self.candidates[self.leader]
         out = {"delay": delay, "torque_lag": lag, "delays": list(self.delays), "torque_lags": list(self.lags),
-               "delay_margin": None}
+               "delay_margin": None, "diverged": [list(self.candidates[i]) for i in self.diverged]}
         others = [s for (d, _), s in zip(self.candidates, self.scores) if d != delay]
         if others:
             out["delay_margin"] = float(self.scores[self.leader] - max(others))

@@ -15,6 +15,10 @@
 #  - sensors.w1: an incremental encoder of 2048 lines counted on all four edges (8192 counts a
 #    revolution) at 1500 rpm rated, differenced over each 5 ms sample, and read one sample late
 #    (a logger or a fieldbus that delivers the speed of the sample before).
+# The filters take what sensors.w1 declares (the encoder's mean speed over the sample, the
+# sample of delay: estimators.inputs); the current loop they are not told of here. Tell them
+# with filter.torque_lag: 0.001 under the estimator, or let them find it (torque_lag: auto; a
+# delay you do not know: filter.delay: auto; "Identifying your drive" in the docs).
 # What to change for your own bench: the plant's parameters as measured (or the datasheet's),
 # the encoder's counts and the rated speed, the delay your logger adds.
 name: bench

@@ -40,8 +40,7 @@ def test_the_search_publishes_the_likeliest_candidate_and_replays_as_it_steps():
         leaders.append(online.leader)
     assert online.candidates[online.leader] == (2, 0.0) and online.config.delay == 2
     # from the last hand-over on, what it publishes is that candidate's own run
-    since = len(leaders) - leaders[::-1].index(leaders[0] if len(set(leaders)) == 1 else leaders[-1]) \
-        if len(set(leaders)) == 1 else max(k for k in range(1, len(leaders)) if leaders[k] != leaders[k - 1])
+    since = max([k for k in range(1, len(leaders)) if leaders[k] != leaders[k - 1]], default=0)
     alone = make(2, 0.0).run(d.me, y)
     np.testing.assert_array_equal([e.T2 for e in estimates][since:], alone.T2[since:])
     # a replay is the same search, sample by sample
@@ -54,6 +53,18 @@ def test_the_search_publishes_the_likeliest_candidate_and_replays_as_it_steps():
     assert replayed.samples_done == 0  # the replay left its online state alone
     found = online.input_search()
     assert found["delay"] == 2 and found["delay_margin"] > 0
+
+
+def test_a_candidate_whose_filters_diverge_is_dropped_and_the_others_go_on():
+    """A torque of 1e300 at the last sample reaches only the candidate without a delay (the
+    others pair that sample's speed with older torques): it diverges, the search goes on."""
+    d, w1 = synthetic.drive(2 * T2N, 2.0, 1e-3, 3, "pi", "staircase")
+    me = d.me.copy()
+    me[-1] = 1e300
+    online, _ = search()
+    estimates = [online.step(u, v) for u, v in zip(me, late(w1, 1))]
+    assert online.input_search()["diverged"] == [[0, 0.0]]
+    assert online.candidates[online.leader] != (0, 0.0) and np.isfinite(estimates[-1].T2)
 
 
 def test_a_run_that_cannot_tell_the_delays_apart_says_so(tmp_path):

@@ -404,8 +404,7 @@ def bench_table() -> None:
 
 SEARCH_DELAYS, SEARCH_LAGS = (0, 1, 2, 3), (0.0, 0.0007, 0.0015, 0.0024, 0.0042)  # lags none of the candidates
 SEARCH = ["estimators[0].filter.delay=auto", "estimators[0].filter.torque_lag=auto"]
-SEARCH_ENCODER = ("sensors.w1={encoder: {counts_per_rev: 8192, speed_base_rpm: 1500, angle: phi1}, delay: "
-                  "{delay}}}")
+SEARCH_ENCODER = "sensors.w1={encoder: {counts_per_rev: 8192, speed_base_rpm: 1500, angle: phi1}, delay: DELAY}"
 
 
 def search_cell(args) -> tuple:
@@ -415,7 +414,7 @@ def search_cell(args) -> tuple:
     from bench_runs import Case
 
     delay, Tq, controller, T2, encoder = args
-    sensor = SEARCH_ENCODER.replace("{delay}", str(delay)) if encoder else f"sensors.w1={{delay: {delay}}}"
+    sensor = SEARCH_ENCODER.replace("DELAY", str(delay)) if encoder else f"sensors.w1={{delay: {delay}}}"
     run = Case("none", 0, controller, T2).run(extra=[sensor, f"plant.parameters.Tq={Tq}", *SEARCH])
     estimate = run["identification"]["T2"]["MNEKF"]
     error = np.abs(run["T2"] / run["truth"] - 1)[run["time"] >= 4.0].max()
