@@ -454,7 +454,9 @@ def _innovation_check(estimator, weights: dict[str, float], result: Identificati
         "(or one that changed during the run), not to be trusted; "
         + ("check the filter's T1 against the drive, " if estimator.joint else
            "identify the shaft too (identify: [T2, Tc]) or check the filter's T1 and Tc against the drive, ")
-        + "R against the speed noise, and the torque signal's unit, sign and delay")
+        + "R against the speed noise, the torque signal's unit and sign, and how the speed is measured and the "
+          "torque applied (declare an encoder and a delay under sensors:, a current loop as filter.torque_lag, "
+          "or let the data find them: filter.delay: auto, filter.torque_lag: auto)")
 
 
 def band_std(member_std, weights) -> float | None:

@@ -16,7 +16,10 @@ n = 1, 3, 6, 12 members, microseconds per sample (median of R repeats after a wa
 - the joint identification (``identify: [T2, Tc]``, six states, zoh) against the T2-only
   step, both through the public API, native, and their ratio;
 - the step with change detection (``changes: detect``, the default of the scenarios'
-  estimators) against the step without, both through the public API, native, zoh.
+  estimators) against the step without, both through the public API, native, zoh;
+- the step with an encoder's speed and a delay of 2 samples (``estimators.inputs``) against the
+  T2-only step, and the search of ``delay: auto`` (4 candidates) and of both ``auto`` (40),
+  through the public API, native, zoh.
 """
 
 from __future__ import annotations
@@ -135,6 +138,29 @@ def detection_figures(u, y, repeats: int, sizes=(1, 3, 6)) -> dict:
                 online_step_us(config, initial_T2(n), u, y, "native", repeats, ChangeDetection())) for n in sizes}
 
 
+def input_figures(u, y, repeats: int, sizes=(1, 3, 6)) -> dict:
+    """``{n: (T2-only µs, encoder and delay 2 µs, delay: auto µs, both auto µs)}`` per step through
+    the public API, native, zoh."""
+    from estimators import InputSearch
+    from estimators.input_search import DELAYS, LAGS
+
+    def searched(n, lags):
+        def make(delay, lag):
+            return MNEKF(FilterConfig(delay=delay, torque_lag=lag), initial_T2(n), backend="native")
+
+        def online():
+            search = InputSearch(make, DELAYS, lags, name="MNEKF")
+            for k in range(len(u)):
+                search.step(u[k], y[k])
+
+        return median_time(online, len(u), repeats) * 1e6
+
+    plain, late = FilterConfig(), FilterConfig(speed="averaged", delay=2)
+    return {n: (online_step_us(plain, initial_T2(n), u, y, "native", repeats),
+                online_step_us(late, initial_T2(n), u, y, "native", repeats),
+                searched(n, (0.0,)), searched(n, LAGS)) for n in sizes}
+
+
 def online_step_us(config: FilterConfig, initial, u, y, backend: str, repeats: int, changes=None) -> float:
     """µs per ``MNEKF.step`` through the public API (a fresh estimator each repeat)."""
     def online():
@@ -205,6 +231,10 @@ def main() -> None:
     print(f"{'n':>3} {'off':>8} {'detect':>8} {'ratio':>6}")
     for n, (off, on) in detection_figures(u, y, args.repeats).items():
         print(f"{n:>3} {off:8.2f} {on:8.2f} {on / off:6.2f}")
+    print("\nthe torque the filters take (estimators.inputs), MNEKF.step through the API, native, zoh, µs per sample")
+    print(f"{'n':>3} {'T2 only':>8} {'encoder, delay 2':>17} {'ratio':>6} {'delay: auto':>12} {'both auto':>10}")
+    for n, (alone, late, delay, both) in input_figures(u, y, args.repeats).items():
+        print(f"{n:>3} {alone:8.2f} {late:17.2f} {late / alone:6.2f} {delay:12.1f} {both:10.1f}")
 
 
 if __name__ == "__main__":

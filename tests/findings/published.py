@@ -105,7 +105,9 @@ def _commit() -> str:
         return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
 
     commit = git("rev-parse", "--short", "HEAD") or "unknown"
-    return commit + ("+changes" if git("status", "--porcelain", "--untracked-files=no") else "")
+    # the records are what the commands write, not what they run: another fresh record is no change
+    changed = git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)docs/findings")
+    return commit + ("+changes" if changed else "")
 
 
 def parse(printed: str) -> dict:
