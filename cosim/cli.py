@@ -548,7 +548,7 @@ def _add_claims(commands) -> None:
     claims.add_argument("study", nargs="?", default="scenarios/claims.yaml",
                         help="claims study file (default scenarios/claims.yaml)")
     claims.add_argument("--out", help="results folder (default results/<study name>/)")
-    claims.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    claims.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler: its address or scheduler file")
     claims.add_argument("--workers", type=_count("workers", 0), help="worker processes of the local cluster")
     claims.add_argument("--no-search", dest="search", action="store_false", help="the map only, no searches")
     claims.add_argument("--budget", type=_count("budget", 1), default=12,
@@ -566,7 +566,8 @@ def _add_sweep(commands) -> None:
     )
     sweep.add_argument("study", help="study YAML file")
     sweep.add_argument("--out", help="results folder (default results/<study name>/)")
-    sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786, or the "
+                       "scheduler file dask scheduler --scheduler-file wrote")
     sweep.add_argument("--workers", type=_count("workers", 0), help="worker processes of the local cluster (default: one per core, "
                        "or serial when the study is smaller than a cluster's start-up; 0: serial)")
     sweep.add_argument("--limit", type=_count("limit", 1), help="run at most this many of the missing cases, then stop")
@@ -592,7 +593,7 @@ def _add_design(commands) -> None:
     plan.add_argument("--grid", type=int, default=25,
                       help="true T2 values over the interval, at least 2 (default %(default)s)")
     plan.add_argument("--workers", type=_count("workers", 0), help="local Dask workers (default: cores; 0: serial)")
-    plan.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    plan.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler: its address or scheduler file")
     plan.add_argument("--out", default="results/design", help="output folder (default %(default)s)")
     plan.set_defaults(handler=_design)
 

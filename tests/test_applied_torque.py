@@ -241,6 +241,7 @@ DECLARED = {
 UNDECLARED = ["estimators[0].filter.delay=0", "estimators[0].filter.torque_lag=0", "estimators[0].filter.speed=sampled"]
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("effect", DECLARED)
 def test_on_the_bench_a_declared_effect_identifies_as_well_as_none(effect):
     """The bench plant with the speed from an encoder, 1 or 2 samples late, or a current loop of
@@ -259,6 +260,7 @@ def test_on_the_bench_a_declared_effect_identifies_as_well_as_none(effect):
             assert run["identification"]["trusted"], (controller, T2, run["identification"]["warnings"])
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("effect", DECLARED)
 def test_on_the_bench_an_undeclared_effect_is_not_trusted_when_wrong(effect):
     """The same runs with the filters told of no encoder, no delay and no current loop: a run

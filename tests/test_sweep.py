@@ -5,14 +5,17 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import yaml
 
+from conftest import ROOT
 from cosim.studies.sweep import run_sweep
 from scenario_support import base_scenario, cosim, write
 
@@ -159,10 +162,6 @@ def test_replay_and_full_cosimulation_give_identical_metrics(tmp_path, study):
 
 def test_design_recommends_from_a_sweep(tmp_path):
     """`cosim design` on a small sweep over [1, 5] T2N: the table, the choice and its reason."""
-    import json
-
-    from conftest import ROOT
-
     completed = cosim("design", "--interval", "1", "5", "--max-error", "10", "--max-filters", "3",
                       "--search-up-to", "4", "--grid", "3", "--workers", "0",
                       "--base", ROOT / "scenarios" / "test1.yaml", "--out", tmp_path / "design")
@@ -371,6 +370,70 @@ def test_a_sweep_interrupted_while_simulating_keeps_every_finished_wave_and_resu
     result = run_sweep(study, out=tmp_path / "out", workers=0)
     assert (result.skipped, result.executed, result.failed) == (sweep.WAVE_TRAJECTORIES, 6, 0)
     assert len(simulated) == 6 and len(read(tmp_path / "out" / "sweep.csv")) == trajectories
+
+
+def docs_block(marker: str) -> str:
+    """The fenced block after ``<!-- cluster: MARKER -->`` in docs/studies.md."""
+    text = (ROOT / "docs" / "studies.md").read_text()
+    match = re.search(rf"<!-- cluster: {marker} -->\s*```\w*\n(.*?)```", text, re.S)
+    assert match, marker
+    return match[1]
+
+
+@pytest.mark.heavy
+def test_the_docs_cluster_commands_run_as_written_and_give_the_serial_results(tmp_path):
+    """docs/studies.md, "On a cluster": its Dask configuration and its three commands, on one
+    machine: the sweep's results byte for byte those of a serial run, and the workers started
+    without MALLOC_TRIM_THRESHOLD_."""
+    from distributed import Client
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    write(shared / "base.yaml", base_scenario(duration=1.0))
+    study = {"name": "cluster", "base": "base.yaml", "axes": {"plant.parameters.T2": [0.3, 0.6, 0.9],
+                                                              "estimators[0].gamma": [5e4, 1e5]}}
+    write(shared / "study.yaml", study)
+    config = tmp_path / "dask-config"
+    config.mkdir()
+    (config / "distributed.yaml").write_text(docs_block("dask configuration"))
+    env = dict(os.environ, SHARED=str(shared), DASK_CONFIG=str(config),
+               PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
+    lines = [line.split("#")[0].strip() for line in docs_block("by hand").splitlines() if line.strip()]
+    assert len(lines) == 3 and lines[0].endswith("&") and lines[1].endswith("&")
+    started = []
+    try:
+        for line in lines[:2]:  # each in a session of its own, ended with its processes
+            started.append(subprocess.Popen(["bash", "-c", "exec " + line.rstrip("&").strip()], env=env,
+                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                            start_new_session=True))
+            deadline = time.monotonic() + 60
+            while line is lines[0] and not (shared / "scheduler.json").exists():
+                assert time.monotonic() < deadline and started[0].poll() is None
+                time.sleep(0.1)
+        time.sleep(0.5)  # the file written, then read whole
+        with Client(scheduler_file=str(shared / "scheduler.json"), timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+            environ = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+        assert list(environ.values()) == [None, None], environ
+        completed = subprocess.run(["bash", "-c", lines[2]], env=env, capture_output=True, text=True, timeout=600)
+    finally:
+        for process in started:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert completed.returncode == 0 and "Traceback" not in completed.stderr, completed.stderr
+    assert "Dask scheduler" in json.loads((shared / "out" / "sweep.json").read_text())["how"]
+    run_sweep(shared / "study.yaml", out=tmp_path / "serial", workers=0)
+    assert (shared / "out" / "sweep.csv").read_bytes() == (tmp_path / "serial" / "sweep.csv").read_bytes()
+
+
+def test_a_scheduler_file_that_is_none_is_one_line(tmp_path):
+    study = write(tmp_path / "study.yaml", {"name": "s", "base": "base.yaml", "axes": {"noise.seed": [1]}})
+    write(tmp_path / "base.yaml", base_scenario(duration=0.1))
+    (tmp_path / "scheduler.json").write_text('{"type": "Scheduler"}')
+    completed = cosim("sweep", study, "--scheduler", tmp_path / "scheduler.json", "--out", tmp_path / "out")
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1, message
+    assert "expected a scheduler file as dask scheduler --scheduler-file writes it" in message
 
 
 @pytest.mark.heavy

@@ -363,7 +363,7 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        _check_address(scheduler)
+        scheduler = scheduler_address(scheduler)
         try:
             client = Client(scheduler, set_as_default=False, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
@@ -372,16 +372,9 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
     import dask
 
     count = worker_count(workers)
-    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_ set, which fixes glibc's mmap
-    # threshold at 128 KiB: every replay's trajectory arrays (tens of MB) were then mapped,
-    # faulted in and unmapped again task after task, 22 of the claims map's 98 worker
-    # CPU-seconds (tests/benchmarks/bench_sweep.py --cpu). Without it glibc keeps the freed
-    # blocks for the next task; the workers peak at 200 MiB on the claims map.
-    environ = {k: v for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
-               if k != "MALLOC_TRIM_THRESHOLD_"}
     # CRITICAL: at shutdown a worker's last heartbeat may find the scheduler gone and log the
     # closed connection with a traceback; a task's failure still reaches us through its future.
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+    with dask.config.set(WORKER_CONFIG):
         cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.CRITICAL)
     return _Dask(Client(cluster, set_as_default=False), cluster), f"Dask LocalCluster, {count} worker processes"
@@ -392,6 +385,16 @@ def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math
 # 256 MiB each keeps room for the scheduler and the machine's own work.
 MEMORY_PER_WORKER = 256 * 2**20
 WORKERS_PER_CORE = 4  # a case is CPU-bound: more processes than this per core only wait
+
+
+# Dask starts its workers with MALLOC_TRIM_THRESHOLD_ set, which fixes glibc's mmap threshold
+# at 128 KiB: every replay's trajectory arrays (tens of MB) were then mapped, faulted in and
+# unmapped again task after task, 22 of the claims map's 98 worker CPU-seconds
+# (tests/benchmarks/bench_sweep.py --cpu). Without it glibc keeps the freed blocks for the next
+# task; the workers peak at 200 MiB on the claims map. None unsets it (a configuration merges
+# with Dask's defaults: a key left out keeps its default); the docs give the same for a cluster
+# of one's own ("Studies", on a cluster).
+WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 def worker_count(requested: int | None) -> int:
@@ -415,19 +418,33 @@ def worker_count(requested: int | None) -> int:
     return requested
 
 
-def _check_address(scheduler: str) -> None:
-    """A scheduler address Dask can parse (``tcp://host:port`` or ``host:port``), said at once:
-    a Client given a bad one fails only after its timeout, with a traceback at exit."""
+def scheduler_address(scheduler: str) -> str:
+    """The address of ``--scheduler``: an address Dask can parse (``tcp://host:port`` or
+    ``host:port``), or the scheduler file ``dask scheduler --scheduler-file`` wrote (its
+    ``address``: on a shared filesystem, what a batch job's workers and the client meet by).
+    Said at once: a Client given a bad address fails only after its timeout, with a traceback
+    at exit."""
     from distributed.comm import parse_address
     from distributed.comm.addressing import parse_host_port
 
+    path = Path(scheduler).expanduser()
+    if path.is_file():
+        try:
+            address = json.loads(path.read_text())["address"]
+        except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: expected a scheduler file as dask scheduler --scheduler-file "
+                             f"writes it, with its address ({type(exc).__name__}: {exc})") from None
+        if not isinstance(address, str):
+            raise SweepError(f"--scheduler {scheduler}: expected the scheduler's address in the file, got {address!r}")
+        return scheduler_address(address)
     try:
         protocol, location = parse_address(scheduler)
         if protocol in ("tcp", "tls"):
             parse_host_port(location)
     except (ValueError, TypeError) as exc:
         raise SweepError(f"--scheduler {scheduler}: expected a Dask scheduler address such as "
-                         f"tcp://127.0.0.1:8786 ({exc})") from None
+                         f"tcp://127.0.0.1:8786, or the file dask scheduler --scheduler-file wrote ({exc})") from None
+    return scheduler
 
 
 def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: str | None = None,
