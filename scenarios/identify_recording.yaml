@@ -22,6 +22,12 @@
 #  - noise: a recording's measurements carry their own noise; none is added unless you set
 #    noise.add_to_recording: true (to study a noisier sensor).
 #  - T2N, and filter T1/Tc when your motor and shaft differ from 0.203 s and 0.0026 s.
+#  - how the speed was measured and the torque applied, for the filters to take into account:
+#    sensors: {w1: {encoder: {counts_per_rev: 8192, speed_base_rpm: 1500}, delay: 1}} for a speed
+#    from an encoder's counts that the logger holds a sample late; filter: {torque_lag: 0.001}
+#    under the estimator for a current loop of 1 ms between me and the motor's torque. Not
+#    known: filter: {delay: auto, torque_lag: auto} finds them from the data (see "Identifying
+#    your drive"; declare an encoder all the same, its half sample looks like a lag).
 name: identify_recording
 description: "Identification of T2 from a bench log with the default filter settings"
 T2N: 0.203

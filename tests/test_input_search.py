@@ -81,6 +81,17 @@ def test_a_run_that_cannot_tell_the_delays_apart_says_so(tmp_path):
     assert verdict["T2"]["MNEKF"]["searched"]["delay_margin"] < np.log(100)
 
 
+@pytest.mark.parametrize("setting, expected", [
+    ("estimators[0].filter.delay=autoo", "expected a whole number of samples, 'sensor' or 'auto', got 'autoo' "
+                                         "(did you mean 'auto'?)"),
+    ("estimators[0].filter.torque_lag=aut", "expected a time constant in s or 'auto', got 'aut' (did you mean 'auto'?)"),
+])
+def test_a_misspelt_auto_is_named_with_the_choices(tmp_path, setting, expected):
+    completed = cosim("run", TEMPLATE, "--set", setting, "--out", tmp_path / "run")
+    message = completed.stderr.strip()
+    assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message
+
+
 def test_an_estimator_that_searches_is_not_exported(tmp_path):
     document = yaml.safe_load(TEMPLATE.read_text())
     document["estimators"][0].setdefault("filter", {})["torque_lag"] = "auto"

@@ -396,7 +396,10 @@ def test_the_docs_cluster_commands_run_as_written_and_give_the_serial_results(tm
     config = tmp_path / "dask-config"
     config.mkdir()
     (config / "distributed.yaml").write_text(docs_block("dask configuration"))
-    env = dict(os.environ, SHARED=str(shared), DASK_CONFIG=str(config),
+    # a shell's environment: a LocalCluster of another test in this process set Dask's defaults
+    # into os.environ (its nanny does, before it spawns), which a worker would inherit
+    shell = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    env = dict(shell, SHARED=str(shared), DASK_CONFIG=str(config),
                PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
     lines = [line.split("#")[0].strip() for line in docs_block("by hand").splitlines() if line.strip()]
     assert len(lines) == 3 and lines[0].endswith("&") and lines[1].endswith("&")
@@ -424,6 +427,31 @@ def test_the_docs_cluster_commands_run_as_written_and_give_the_serial_results(tm
     assert "Dask scheduler" in json.loads((shared / "out" / "sweep.json").read_text())["how"]
     run_sweep(shared / "study.yaml", out=tmp_path / "serial", workers=0)
     assert (shared / "out" / "sweep.csv").read_bytes() == (tmp_path / "serial" / "sweep.csv").read_bytes()
+
+
+def test_a_case_whose_folder_another_process_writes_gets_no_row_and_the_rerun_runs_it(tmp_path):
+    """The workers of an earlier sweep can outlive its scheduler and still write their case
+    folders: such a case is not this sweep's failure and not done. Here a live process (a
+    sleep) holds case 1's lock."""
+    write(tmp_path / "base.yaml", base_scenario(duration=0.2))
+    study = write(tmp_path / "study.yaml", {"name": "busy", "base": "base.yaml", "outputs": {"timeseries": True},
+                                            "axes": {"noise.seed": [1, 2, 3]}})
+    cases = tmp_path / "out"  # where the cases' folders go (case00000 ...)
+    cases.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        (cases / "case00001.lock").write_text(str(holder.pid))
+        completed = cosim("sweep", study, "--out", tmp_path / "out", "--workers", "0")
+    finally:
+        holder.kill()
+        holder.wait()
+    message = completed.stderr.strip().splitlines()[-1]  # after the progress line
+    assert completed.returncode == 2 and "Traceback" not in completed.stderr, completed.stderr
+    assert message.startswith("cosim sweep: error: 1 of 3 cases not run: another process is writing their folders")
+    rows = read(tmp_path / "out" / "sweep.csv")
+    assert sorted(r["noise.seed"] for r in rows) == ["1", "3"] and {r["status"] for r in rows} == {"ok"}
+    rerun = run_sweep(study, out=tmp_path / "out", workers=0)  # the holder gone: its lock is stale
+    assert (rerun.skipped, rerun.executed, rerun.failed) == (2, 1, 0)
 
 
 def test_a_scheduler_file_that_is_none_is_one_line(tmp_path):

@@ -33,6 +33,10 @@ class ResultsFolderError(Exception):
     """The results folder cannot be used; the message says why."""
 
 
+class FolderBusy(ResultsFolderError):
+    """Another live process is writing the results folder: not this run's fault, nor lasting."""
+
+
 # What the output writer puts into a results folder (cosim.run.outputs); anything else is
 # the user's.
 OURS = frozenset({"run.json", "metrics.json", "metrics.csv", "scenario.resolved.yaml", "timeseries.csv",
@@ -131,7 +135,7 @@ class ResultsFolder:
                 except (OSError, ValueError):
                     owner = 0
                 if owner and owner != os.getpid() and _alive(owner):
-                    raise ResultsFolderError(f"--out {self.target}: another cosim run (process {owner}) is writing "
+                    raise FolderBusy(f"--out {self.target}: another cosim run (process {owner}) is writing "
                                              "this folder; wait for it or choose another --out") from None
                 self.lock.unlink(missing_ok=True)  # left by a run that was killed
                 continue

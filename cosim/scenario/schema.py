@@ -475,6 +475,25 @@ def _variance_or_auto(value):
     return value
 
 
+def _words_or_number(words: tuple[str, ...], what: str):
+    """A validator for a number or one of ``words``: a word misspelt is named with the choices
+    (the union's own error would only say it is no number)."""
+    def check(value):
+        if isinstance(value, str) and value.strip() not in words:
+            try:
+                return float(value)
+            except ValueError:
+                import difflib
+
+                close = difflib.get_close_matches(value.strip(), words, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                choices = ", ".join([what, *map(repr, words)])
+                choices = " or ".join(choices.rsplit(", ", 1))
+                raise ValueError(f"expected {choices}, got {value!r}{hint}") from None
+        return value
+    return check
+
+
 class FilterSpec(Strict):
     """The filters' settings; the defaults are for identification (see :class:`estimators.FilterConfig`).
 
@@ -507,11 +526,13 @@ class FilterSpec(Strict):
     `estimators.load_steps`), `walk` (the random walk of `Q` throughout), or `auto`: `steps` with
     `identify: [T2, Tc]`, `walk` with T2 alone (the setting its tables were measured with)."""
 
-    delay: Annotated[int, Field(ge=0, le=MAX_DELAY)] | Literal["sensor", "auto"] = "sensor"
+    delay: Annotated[Annotated[int, Field(ge=0, le=MAX_DELAY)] | Literal["sensor", "auto"],
+                     BeforeValidator(_words_or_number(("sensor", "auto"), "a whole number of samples"))] = "sensor"
     """Samples by which the measured speed lags the torque; `sensor`: what `sensors:` declares (the
     delay of the speed's sensor less the torque's); `auto`: found from the data, 0-3 samples
     (`estimators.input_search`). The filters pair each speed with the torque of its sample."""
-    torque_lag: Annotated[float, Field(ge=0, le=MAX_TORQUE_LAG, allow_inf_nan=False)] | Literal["auto"] = 0.0
+    torque_lag: Annotated[Annotated[float, Field(ge=0, le=MAX_TORQUE_LAG, allow_inf_nan=False)] | Literal["auto"],
+                          BeforeValidator(_words_or_number(("auto",), "a time constant in s"))] = 0.0
     """The current loop's time constant (s) between the torque `me` and the motor's torque, 0 none, or `auto`:
     found from the data, 0.5-8 ms; the filters take the lagged torque's mean over each sample (`estimators.inputs`)."""
 

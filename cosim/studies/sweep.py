@@ -44,6 +44,16 @@ class SweepError(Exception):
     """The sweep cannot run as asked; the message says why."""
 
 
+class SweepBusy(SweepError):
+    """Cases not run because another process is writing their folders; the others' rows kept."""
+
+    def __init__(self, busy: int, cases: int):
+        super().__init__(f"{busy} of {cases} cases not run: another process is writing their folders (the workers of "
+                         "an earlier sweep still running, or a second sweep into the same --out); the other cases' "
+                         "rows are kept, rerun once it has finished")
+        self.busy = busy
+
+
 class ClusterLost(KeyboardInterrupt):
     """The Dask scheduler went away under the sweep: an interruption like Ctrl-C (the finished
     cases stay in the ledger, a rerun resumes), not a failure of the cases it was running."""
@@ -630,7 +640,12 @@ def _simulated(pool, futures: dict, groups: dict[str, list[Case]], emit) -> dict
 
 
 def _cosim_path(pool, base_file: Path, cases: list[Case], timeseries_folder: Path | None, emit) -> str:
-    futures = {}
+    """Every case a full co-simulation. A case whose folder another live process is writing
+    (the workers of an earlier sweep that outlived its scheduler, a second sweep into the same
+    folder) gets no row: its error is not the case's, and a rerun runs it."""
+    from ..run.folder import FolderBusy
+
+    futures, busy = {}, []
     for case in cases:
         target = str(timeseries_folder / f"case{case.index:05d}") if timeseries_folder else None
         futures[pool.submit(cosimulate_case, str(base_file), case.values, target, pure=False)] = case
@@ -639,6 +654,10 @@ def _cosim_path(pool, base_file: Path, cases: list[Case], timeseries_folder: Pat
         case = futures[future]
         try:
             emit(case, "ok", "cosim", "", future.result())
+        except FolderBusy:
+            busy.append(case)
         except Exception as exc:
             emit(case, "error", "cosim", str(exc))
+    if busy:
+        raise SweepBusy(len(busy), len(cases))
     return f"co-simulation path: {len(cases)} full runs"
