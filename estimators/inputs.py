@@ -7,7 +7,7 @@ Eq. 4's zero-order hold assumes that the torque ``me(k)`` of sample ``k`` acts o
 are undone on the torque's side, where they are exact or nearly so, before the filters see it:
 
 - **a measurement delay** of ``d`` samples (``FilterConfig.delay``): ``y(k) = w1(k - d)``.
-  The prediction of sample ``k`` takes ``me(k - d)`` from a line of the last ``d`` torques,
+  The prediction of sample ``k`` takes ``me(k - d)`` from a ring of the last ``d`` torques,
   which pairs each speed with the torque of its own sample: Eq. 4 holds again, exactly, and
   the estimate of sample ``k`` is the drive's state at ``k - d``;
 - **a current loop** of time constant ``Tq`` (``FilterConfig.torque_lag``): the motor's torque
@@ -68,9 +68,9 @@ def applied_torque(config, state: dict[str, np.ndarray] | None, sample: int, u: 
         past = state["past"]
         if sample == 0:
             past[:] = torque[:, None]
-        oldest = past[:, 0].copy()
-        past[:, :-1] = past[:, 1:]
-        past[:, -1] = torque
+        slot = sample % config.delay  # a ring: the slot of sample k - d is that of sample k
+        oldest = past[:, slot].copy()
+        past[:, slot] = torque
         torque = oldest
     if config.torque_lag:
         lagged = state["lagged"]

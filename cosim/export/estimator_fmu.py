@@ -71,7 +71,7 @@ from ..compiler.model_description import FmuDescription, build_description_xml, 
 
 NATIVE_DIR = Path(native.__file__).resolve().parent  # the kernel's C sources, installed with the package
 ESTIMATOR_C = Path(__file__).resolve().parent / "c" / "estimator.c"
-KERNEL_FILES = ("kernel.c", "kernel.h", "layout.h", "constants.h", "zoh_closed_form.h")
+KERNEL_FILES = ("kernel.c", "kernel.h", "layout.h", "real.h", "constants.h", "zoh_closed_form.h")
 SOURCE_FILE = "all.c"
 DISCRETISATION_CODES = {"euler": 0, "substeps": 1, "zoh": 2}
 

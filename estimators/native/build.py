@@ -29,6 +29,8 @@ def declarations() -> str:
     guards and includes."""
     text = (HERE / "layout.h").read_text() + (HERE / "kernel.h").read_text()
     text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    # the extension's number type is real.h's default (the arrays it hands over are float64)
+    text = "typedef double mnekf_real;\n" + text
     return "\n".join(line for line in text.splitlines()
                      if not line.startswith("#") or re.match(r"#define \w+ \d+$", line))
 

@@ -41,6 +41,7 @@ is the same matrix (evaluated at ``Tc = (1/T1 + theta)/psi``); its derivatives a
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -191,11 +192,13 @@ def c_source(single, joint) -> str:
                 return f"({product})" if expr.exp > 0 else f"(1.0/({product}))"
             return super()._print_Pow(expr)
 
-    text = Printer().doprint
+    def text(expression) -> str:
+        # the functions of the kernel's number type (real.h)
+        return re.sub(r"\b(sqrt|sin|cos)\(", r"mnekf_\1(", Printer().doprint(expression))
 
     def body(names, blocks):
         replacements, reduced = _cse(*blocks)
-        lines = [f"    const double {symbol} = {text(expression)};" for symbol, expression in replacements]
+        lines = [f"    const mnekf_real {symbol} = {text(expression)};" for symbol, expression in replacements]
         for name, block in zip(names, reduced):
             for index, expression in enumerate(block):
                 lines.append(f"    {name}[{index}] = {text(expression)};")
@@ -209,19 +212,20 @@ def c_source(single, joint) -> str:
         "#ifndef MNEKF_ZOH_CLOSED_FORM_H",
         "#define MNEKF_ZOH_CLOSED_FORM_H",
         "",
-        "#include <math.h>",
+        '#include "real.h"',
         "",
-        "static void zoh_blocks(double theta, double T1, double Tc, double t, double phi[15], double dphi[15])",
+        "static void zoh_blocks(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_real t, mnekf_real phi[15],",
+        "                       mnekf_real dphi[15])",
         "{",
-        "    const double w = sqrt((1.0 / T1 + theta) / Tc);",
+        "    const mnekf_real w = mnekf_sqrt((1.0 / T1 + theta) / Tc);",
         *body(("phi", "dphi"), single),
         "}",
         "",
-        "static void zoh_blocks_joint(double theta, double psi, double T1, double t, double phi[15],",
-        "                             double dphi_theta[15], double dphi_psi[15])",
+        "static void zoh_blocks_joint(mnekf_real theta, mnekf_real psi, mnekf_real T1, mnekf_real t, mnekf_real phi[15],",
+        "                             mnekf_real dphi_theta[15], mnekf_real dphi_psi[15])",
         "{",
-        "    const double w = sqrt(psi);",
-        "    const double Tc = (1.0 / T1 + theta) / psi;",
+        "    const mnekf_real w = mnekf_sqrt(psi);",
+        "    const mnekf_real Tc = (1.0 / T1 + theta) / psi;",
         *body(("phi", "dphi_theta", "dphi_psi"), joint),
         "}",
         "",

@@ -26,7 +26,7 @@ enum { W1 = 0, W2 = 1, MS = 2, ML = 3, INV_T2 = 4, PSI = 5 };
 #endif
 #define AT(r, c) ((r) * ns + (c))
 
-static double clip(double value, double lo, double hi)
+static mnekf_real clip(mnekf_real value, mnekf_real lo, mnekf_real hi)
 {
     /* comparisons are false for NaN: a NaN passes through and is caught by the check */
     if (value < lo) value = lo;
@@ -34,37 +34,37 @@ static double clip(double value, double lo, double hi)
     return value;
 }
 
-PER_SIZE void clip_parameters(const mnekf_filter *f, double *x, int ns)
+PER_SIZE void clip_parameters(const mnekf_filter *f, mnekf_real *x, int ns)
 {
     x[INV_T2] = clip(x[INV_T2], f->lo, f->hi);
     if (ns > PSI) x[PSI] = clip(x[PSI], f->psi_lo, f->psi_hi);
 }
 
-PER_SIZE void symmetrise(double *P, int ns)
+PER_SIZE void symmetrise(mnekf_real *P, int ns)
 {
-    double out[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    mnekf_real out[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++)
             out[AT(r, c)] = (P[AT(r, c)] + P[AT(c, r)]) * 0.5;
-    memcpy(P, out, (size_t)(ns * ns) * sizeof(double));
+    memcpy(P, out, (size_t)(ns * ns) * sizeof(mnekf_real));
 }
 
 /* Measurement update with C = [1 0 0 0 0 ...], Joseph form without its products by 0 and 1
  * (see FilterBank.update): A = P - K p^T, P = A + (R K - A e1) K^T, p = row 0 of P. */
-PER_SIZE void update_n(const mnekf_filter *f, double *x, double *P, double y, double *innovation, double *S,
-                            double *K, int ns)
+PER_SIZE void update_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real y, mnekf_real *innovation, mnekf_real *S,
+                            mnekf_real *K, int ns)
 {
-    double p[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    mnekf_real p[MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     for (int j = 0; j < ns; j++) p[j] = P[AT(W1, j)];
-    const double s = p[W1] + f->R;
+    const mnekf_real s = p[W1] + f->R;
     for (int j = 0; j < ns; j++) K[j] = p[j] / s;
-    const double nu = y - x[W1];
+    const mnekf_real nu = y - x[W1];
     for (int j = 0; j < ns; j++) x[j] += K[j] * nu;
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++)
             A[AT(r, c)] = P[AT(r, c)] - K[r] * p[c];
     for (int r = 0; r < ns; r++) {
-        const double g = f->R * K[r] - A[AT(r, W1)];
+        const mnekf_real g = f->R * K[r] - A[AT(r, W1)];
         for (int c = 0; c < ns; c++)
             P[AT(r, c)] = A[AT(r, c)] + g * K[c];
     }
@@ -74,37 +74,37 @@ PER_SIZE void update_n(const mnekf_filter *f, double *x, double *P, double y, do
     *S = s;
 }
 
-static void update_one(const mnekf_filter *f, double *x, double *P, double y, double *innovation, double *S,
-                       double *K)
+static void update_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real y, mnekf_real *innovation, mnekf_real *S,
+                       mnekf_real *K)
 {
     if (f->states == 6) update_n(f, x, P, y, innovation, S, K, 6);
     else update_n(f, x, P, y, innovation, S, K, 5);
 }
 
 /* One Euler step of h (Eq. 8-9): x <- x + h f(x, u), F = I + h J(x). Five states only. */
-static void euler(const mnekf_filter *f, double *x, double u, double h, double *F)
+static void euler(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real h, mnekf_real *F)
 {
     const int ns = 5;
-    memset(F, 0, 25 * sizeof(double));
+    memset(F, 0, 25 * sizeof(mnekf_real));
     for (int i = 0; i < 5; i++) F[AT(i, i)] = 1.0;
     F[AT(W1, MS)] = -h / f->T1;
     F[AT(MS, W1)] = h / f->Tc;
     F[AT(MS, W2)] = -h / f->Tc;
-    const double theta = x[INV_T2], ms = x[MS];
+    const mnekf_real theta = x[INV_T2], ms = x[MS];
     F[AT(W2, MS)] = h * theta;
     F[AT(W2, ML)] = -F[AT(W2, MS)];
     F[AT(W2, INV_T2)] = h * (ms - x[ML]);
-    const double w1 = x[W1], w2 = x[W2];
+    const mnekf_real w1 = x[W1], w2 = x[W2];
     x[W1] = w1 + (h / f->T1) * (u - ms);
     x[W2] = w2 + F[AT(W2, INV_T2)] * theta;
     x[MS] = ms + (h / f->Tc) * (w1 - w2);
 }
 
-PER_SIZE void matmul(const double *A, const double *B, double *out, int ns)
+PER_SIZE void matmul(const mnekf_real *A, const mnekf_real *B, mnekf_real *out, int ns)
 {
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++) {
-            double sum = 0.0;
+            mnekf_real sum = 0.0;
             for (int k = 0; k < ns; k++) sum += A[AT(r, k)] * B[AT(k, c)];
             out[AT(r, c)] = sum;
         }
@@ -113,16 +113,16 @@ PER_SIZE void matmul(const double *A, const double *B, double *out, int ns)
 /* Exact zero-order hold: z = [w1, w2, ms, mL, me], rows w1..ms of expm(M Ts) z, and the
  * Jacobian with the column d expm(M Ts)/d theta z for 1/T2 (and d expm(M Ts)/d psi z for
  * psi, with 6 states). */
-PER_SIZE void zoh(const mnekf_filter *f, double *x, double u, double *F, int ns)
+PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real *F, int ns)
 {
-    double phi[15], dphi[15], dpsi[15];
+    mnekf_real phi[15], dphi[15], dpsi[15];
     if (ns > PSI) zoh_blocks_joint(x[INV_T2], x[PSI], f->T1, f->Ts, phi, dphi, dpsi);
     else zoh_blocks(x[INV_T2], f->T1, f->Tc, f->Ts, phi, dphi);
-    const double z[5] = {x[W1], x[W2], x[MS], x[ML], u};
-    memset(F, 0, (size_t)(ns * ns) * sizeof(double));
-    double next[3];
+    const mnekf_real z[5] = {x[W1], x[W2], x[MS], x[ML], u};
+    memset(F, 0, (size_t)(ns * ns) * sizeof(mnekf_real));
+    mnekf_real next[3];
     for (int r = 0; r < 3; r++) {
-        double sum = 0.0, dsum = 0.0;
+        mnekf_real sum = 0.0, dsum = 0.0;
         for (int j = 0; j < 5; j++) {
             sum += phi[r * 5 + j] * z[j];
             dsum += dphi[r * 5 + j] * z[j];
@@ -131,7 +131,7 @@ PER_SIZE void zoh(const mnekf_filter *f, double *x, double u, double *F, int ns)
         for (int c = 0; c < 4; c++) F[AT(r, c)] = phi[r * 5 + c];
         F[AT(r, INV_T2)] = dsum;
         if (ns > PSI) {
-            double psum = 0.0;
+            mnekf_real psum = 0.0;
             for (int j = 0; j < 5; j++) psum += dpsi[r * 5 + j] * z[j];
             F[AT(r, PSI)] = psum;
         }
@@ -141,13 +141,13 @@ PER_SIZE void zoh(const mnekf_filter *f, double *x, double u, double *F, int ns)
 }
 
 /* The discrete step x <- f_d(x, u) and its Jacobian F (TwoMassModel.transition). */
-PER_SIZE void transition(const mnekf_filter *f, double *x, double u, double *F, int ns)
+PER_SIZE void transition(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real *F, int ns)
 {
     if (f->discretisation == MNEKF_ZOH) {
         zoh(f, x, u, F, ns);
     } else if (f->discretisation == MNEKF_SUBSTEPS) {
-        const double h = f->Ts / f->substeps;
-        double Fs[25], chained[25];
+        const mnekf_real h = f->Ts / (mnekf_real)f->substeps;
+        mnekf_real Fs[25], chained[25];
         euler(f, x, u, h, F);
         for (int s = 1; s < f->substeps; s++) {
             euler(f, x, u, h, Fs);
@@ -161,15 +161,15 @@ PER_SIZE void transition(const mnekf_filter *f, double *x, double u, double *F, 
 
 /* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + Q, symmetrised, parameters clipped;
  * Q[mL, mL] is q_load (the load-step test's walk for this filter), F the Jacobian used. */
-PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, double q_load, double *F, int ns)
+PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load, mnekf_real *F, int ns)
 {
-    double T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
-    double Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    mnekf_real Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     transition(f, x, u, F, ns);
     matmul(F, P, T, ns);
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++) {
-            double sum = 0.0;
+            mnekf_real sum = 0.0;
             for (int k = 0; k < ns; k++) sum += T[AT(r, k)] * F[AT(c, k)];
             Pn[AT(r, c)] = sum;
         }
@@ -178,7 +178,7 @@ PER_SIZE void predict_n(const mnekf_filter *f, double *x, double *P, double u, d
     clip_parameters(f, x, ns);
 }
 
-static void predict_one(const mnekf_filter *f, double *x, double *P, double u, double q_load, double *F)
+static void predict_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load, mnekf_real *F)
 {
     if (f->states == 6) predict_n(f, x, P, u, q_load, F, 6);
     else predict_n(f, x, P, u, q_load, F, 5);
@@ -190,27 +190,27 @@ static void predict_one(const mnekf_filter *f, double *x, double *P, double u, d
 #define X_OF(b, i) ((b)->x + (long)(b)->states * (i))
 #define P_OF(b, i) ((b)->P + (long)(b)->states * (b)->states * (i))
 
-static void update_filter(const mnekf_filter *f, mnekf_bank *b, int i, double y)
+static void update_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real y)
 {
     update_one(f, X_OF(b, i), P_OF(b, i), y, b->innovation + i, b->S + i, b->K + (long)b->states * i);
 }
 
-static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, double u, double q_load)
+static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real u, mnekf_real q_load)
 {
     predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, b->F + (long)b->states * b->states * i);
 }
 
 /* The Cholesky factorisation exists exactly for positive definite matrices. */
-PER_SIZE int positive_definite(const double *A, int ns)
+PER_SIZE int positive_definite(const mnekf_real *A, int ns)
 {
-    double L[MNEKF_MAX_STATES * MNEKF_MAX_STATES] = {0};
+    mnekf_real L[MNEKF_MAX_STATES * MNEKF_MAX_STATES] = {0};
     for (int j = 0; j < ns; j++) {
-        double d = A[AT(j, j)];
+        mnekf_real d = A[AT(j, j)];
         for (int k = 0; k < j; k++) d -= L[AT(j, k)] * L[AT(j, k)];
         if (!(d > 0.0)) return 0;
-        L[AT(j, j)] = sqrt(d);
+        L[AT(j, j)] = mnekf_sqrt(d);
         for (int i = j + 1; i < ns; i++) {
-            double v = A[AT(i, j)];
+            mnekf_real v = A[AT(i, j)];
             for (int k = 0; k < j; k++) v -= L[AT(i, k)] * L[AT(j, k)];
             L[AT(i, j)] = v / L[AT(j, j)];
         }
@@ -218,7 +218,7 @@ PER_SIZE int positive_definite(const double *A, int ns)
     return 1;
 }
 
-PER_SIZE int check_n(const double *x, const double *P, int ns)
+PER_SIZE int check_n(const mnekf_real *x, const mnekf_real *P, int ns)
 {
     for (int i = 0; i < ns; i++)
         if (!isfinite(x[i])) return MNEKF_NOT_FINITE;
@@ -246,17 +246,17 @@ static void reset_filter(const mnekf_filter *f, mnekf_bank *b, int i)
 {
     const int ns = f->states;
     for (int j = INV_T2; j < ns; j++) X_OF(b, i)[j] = b->x0[(long)ns * i + j];
-    memcpy(P_OF(b, i), f->P0, (size_t)(ns * ns) * sizeof(double));
+    memcpy(P_OF(b, i), f->P0, (size_t)(ns * ns) * sizeof(mnekf_real));
 }
 
-void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const double *y)
+void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *y)
 {
     for (int i = 0; i < b->filters; i++) update_filter(f, b, i, y[i]);
 }
 
-void mnekf_bank_predict(const mnekf_filter *f, mnekf_bank *b, const double *u, const double *q_load)
+void mnekf_bank_predict(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *u, const mnekf_real *q_load)
 {
-    const double q = f->Q[f->states * ML + ML];
+    const mnekf_real q = f->Q[f->states * ML + ML];
     for (int i = 0; i < b->filters; i++) predict_filter(f, b, i, u[i], q_load ? q_load[i] : q);
 }
 
@@ -280,10 +280,10 @@ void mnekf_bank_reset(const mnekf_filter *f, mnekf_bank *b, const unsigned char 
 static void glr_clear_slot(const mnekf_glr *g, int i, int h)
 {
     const long C = g->columns;
-    memset(G_D(g, i, h), 0, (size_t)(C * g->states) * sizeof(double));
-    memset(G_A(g, i, h), 0, (size_t)C * sizeof(double));
-    memset(G_APPLIED(g, i, h), 0, (size_t)C * sizeof(double));
-    memset(G_J(g, i, h), 0, (size_t)(C * C) * sizeof(double));
+    memset(G_D(g, i, h), 0, (size_t)(C * g->states) * sizeof(mnekf_real));
+    memset(G_A(g, i, h), 0, (size_t)C * sizeof(mnekf_real));
+    memset(G_APPLIED(g, i, h), 0, (size_t)C * sizeof(mnekf_real));
+    memset(G_J(g, i, h), 0, (size_t)(C * C) * sizeof(mnekf_real));
     g->used[SLOT(g, i, h)] = 0.0;
     g->onset[SLOT(g, i, h)] = -1.0;
 }
@@ -302,42 +302,42 @@ static int glr_following(const mnekf_glr *g, int i)
 }
 
 /* Hypothesis h of filter i begins at onset with the q columns of E (q x states). */
-static void glr_begin(const mnekf_glr *g, int i, int h, const double *E, int q, long onset)
+static void glr_begin(const mnekf_glr *g, int i, int h, const mnekf_real *E, int q, long onset)
 {
     glr_clear_slot(g, i, h);
-    memcpy(G_D(g, i, h), E, (size_t)(q * g->states) * sizeof(double));
-    g->used[SLOT(g, i, h)] = (double)q;
-    g->onset[SLOT(g, i, h)] = (double)onset;
+    memcpy(G_D(g, i, h), E, (size_t)(q * g->states) * sizeof(mnekf_real));
+    g->used[SLOT(g, i, h)] = (mnekf_real)q;
+    g->onset[SLOT(g, i, h)] = (mnekf_real)onset;
 }
 
 /* The sums on the prior innovation eps (variance S) of filter i, the corrections already
  * applied added back; the projections kept in the ring (SignatureBank.accumulate). */
-static void glr_accumulate(const mnekf_glr *g, int i, long sample, double eps, double S)
+static void glr_accumulate(const mnekf_glr *g, int i, long sample, mnekf_real eps, mnekf_real S)
 {
     const int C = g->columns, ns = g->states;
     const long t = g->ring ? sample % g->ring : 0;
     for (int h = 0; h < g->slots; h++) {
-        double *kept = g->ring ? G_RHO(g, i, t, h) : NULL;
+        mnekf_real *kept = g->ring ? G_RHO(g, i, t, h) : NULL;
         const int q = (int)g->used[SLOT(g, i, h)];
         if (g->onset[SLOT(g, i, h)] < 0.0) {
-            if (kept) memset(kept, 0, (size_t)C * sizeof(double));
+            if (kept) memset(kept, 0, (size_t)C * sizeof(mnekf_real));
             continue;
         }
-        const double *D = G_D(g, i, h), *applied = G_APPLIED(g, i, h);
-        double *a = G_A(g, i, h), *J = G_J(g, i, h), rho[MNEKF_MAX_COLUMNS];
-        double restored = eps;
+        const mnekf_real *D = G_D(g, i, h), *applied = G_APPLIED(g, i, h);
+        mnekf_real *a = G_A(g, i, h), *J = G_J(g, i, h), rho[MNEKF_MAX_COLUMNS];
+        mnekf_real restored = eps;
         for (int c = 0; c < q; c++) {
             rho[c] = D[c * ns + W1];
             restored = restored + rho[c] * applied[c];
         }
-        const double w = restored / S;
+        const mnekf_real w = restored / S;
         for (int c = 0; c < q; c++) {
             a[c] += rho[c] * w;
             for (int d = 0; d < q; d++) J[c * C + d] += rho[c] * rho[d] / S;
         }
         if (kept) {
-            memset(kept, 0, (size_t)C * sizeof(double));
-            memcpy(kept, rho, (size_t)q * sizeof(double));
+            memset(kept, 0, (size_t)C * sizeof(mnekf_real));
+            memcpy(kept, rho, (size_t)q * sizeof(mnekf_real));
         }
     }
     if (g->ring) {
@@ -347,15 +347,15 @@ static void glr_accumulate(const mnekf_glr *g, int i, long sample, double eps, d
 }
 
 /* D <- (I - K C) D for filter i's hypotheses. */
-static void glr_through_update(const mnekf_glr *g, int i, const double *K)
+static void glr_through_update(const mnekf_glr *g, int i, const mnekf_real *K)
 {
     const int ns = g->states;
     for (int h = 0; h < g->slots; h++) {
         if (g->onset[SLOT(g, i, h)] < 0.0) continue;
-        double *D = G_D(g, i, h);
+        mnekf_real *D = G_D(g, i, h);
         const int q = (int)g->used[SLOT(g, i, h)];
         for (int c = 0; c < q; c++) {
-            const double rho = D[c * ns + W1];
+            const mnekf_real rho = D[c * ns + W1];
             for (int j = 0; j < ns; j++) D[c * ns + j] -= K[j] * rho;
         }
     }
@@ -364,16 +364,16 @@ static void glr_through_update(const mnekf_glr *g, int i, const double *K)
 /* D <- F D for filter i's hypotheses. Rows mL.. of F are unit rows (random walks, every
  * discretisation): those entries of D stay as they are, exactly what the product gives; the
  * others are summed in the order of the states, as the numpy reference sums them. */
-static void glr_through_prediction(const mnekf_glr *g, int i, const double *F)
+static void glr_through_prediction(const mnekf_glr *g, int i, const mnekf_real *F)
 {
     const int ns = g->states;
     for (int h = 0; h < g->slots; h++) {
         if (g->onset[SLOT(g, i, h)] < 0.0) continue;
-        double *D = G_D(g, i, h);
+        mnekf_real *D = G_D(g, i, h);
         const int q = (int)g->used[SLOT(g, i, h)];
         for (int c = 0; c < q; c++) {
-            double v[MNEKF_MAX_STATES], *d = D + c * ns;
-            memcpy(v, d, (size_t)ns * sizeof(double));
+            mnekf_real v[MNEKF_MAX_STATES], *d = D + c * ns;
+            memcpy(v, d, (size_t)ns * sizeof(mnekf_real));
             for (int r = 0; r < ML; r++) d[r] = F[AT(r, 0)] * v[0];
             for (int k = 1; k < ns; k++)
                 for (int r = 0; r < ML; r++) d[r] += F[AT(r, k)] * v[k];
@@ -384,18 +384,18 @@ static void glr_through_prediction(const mnekf_glr *g, int i, const double *F)
 /* J = L diag(d) L^T and y = L^-1 a of a q x q information matrix in the column order p (its
  * leading dimension C), Crout's order as glr._ldl: a pivot not positive leaves its column out. */
 typedef struct {
-    double L[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS], d[MNEKF_MAX_COLUMNS], y[MNEKF_MAX_COLUMNS];
+    mnekf_real L[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS], d[MNEKF_MAX_COLUMNS], y[MNEKF_MAX_COLUMNS];
 } ldl_factor;
 
-static void ldl(const double *J, const double *a, int C, const int *p, int q, ldl_factor *out)
+static void ldl(const mnekf_real *J, const mnekf_real *a, int C, const int *p, int q, ldl_factor *out)
 {
-    double W[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
+    mnekf_real W[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
     const int M = MNEKF_MAX_COLUMNS;
     for (int j = 0; j < q; j++) {
-        double dj = J[p[j] * C + p[j]], yj = a[p[j]];
+        mnekf_real dj = J[p[j] * C + p[j]], yj = a[p[j]];
         out->L[j * M + j] = 1.0;
         for (int k = 0; k < j; k++) {
-            double w = J[p[j] * C + p[k]];
+            mnekf_real w = J[p[j] * C + p[k]];
             for (int m = 0; m < k; m++) w = w - out->L[k * M + m] * W[j * M + m];
             W[j * M + k] = w;
             out->L[j * M + k] = out->d[k] > 0.0 ? w / out->d[k] : 0.0;
@@ -409,7 +409,7 @@ static void ldl(const double *J, const double *a, int C, const int *p, int q, ld
 
 /* lambda of column `tested` of hypothesis h of filter i, every other column in use a
  * nuisance (SignatureBank.statistic); 0 for a free slot. */
-static double glr_statistic(const mnekf_glr *g, int i, int h, int tested)
+static mnekf_real glr_statistic(const mnekf_glr *g, int i, int h, int tested)
 {
     const int q = (int)g->used[SLOT(g, i, h)];
     if (q <= tested) return 0.0;
@@ -419,35 +419,35 @@ static double glr_statistic(const mnekf_glr *g, int i, int h, int tested)
     p[n] = tested;
     ldl_factor f;
     ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
-    const double y = f.y[q - 1], d = f.d[q - 1];
+    const mnekf_real y = f.y[q - 1], d = f.d[q - 1];
     return d > 0.0 ? y * y / d : 0.0;
 }
 
 /* The jumps beta = J^-1 a and their covariance J^-1 (q x q, leading dimension
  * MNEKF_MAX_COLUMNS) of hypothesis h of filter i (SignatureBank.estimate); returns q. */
-static int glr_estimate(const mnekf_glr *g, int i, int h, double *beta, double *cov)
+static int glr_estimate(const mnekf_glr *g, int i, int h, mnekf_real *beta, mnekf_real *cov)
 {
     const int q = (int)g->used[SLOT(g, i, h)], M = MNEKF_MAX_COLUMNS;
     int p[MNEKF_MAX_COLUMNS] = {0};
     for (int c = 0; c < q; c++) p[c] = c;
     ldl_factor f;
     ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
-    double inv_d[MNEKF_MAX_COLUMNS], G[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS] = {0};
+    mnekf_real inv_d[MNEKF_MAX_COLUMNS], G[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS] = {0};
     for (int k = 0; k < q; k++) inv_d[k] = f.d[k] > 0.0 ? 1.0 / f.d[k] : 0.0;
     for (int j = 0; j < q; j++) { /* G = L^-1 */
         G[j * M + j] = 1.0;
         for (int r = j + 1; r < q; r++) {
-            double s = 0.0;
+            mnekf_real s = 0.0;
             for (int k = j; k < r; k++) s = s + f.L[r * M + k] * G[k * M + j];
             G[r * M + j] = -s;
         }
     }
     for (int r = 0; r < q; r++) {
-        double b = 0.0;
+        mnekf_real b = 0.0;
         for (int k = r; k < q; k++) b = b + G[k * M + r] * (f.y[k] * inv_d[k]);
         beta[r] = b;
         for (int c = 0; c < q; c++) {
-            double v = 0.0;
+            mnekf_real v = 0.0;
             for (int k = r > c ? r : c; k < q; k++) v = v + G[k * M + r] * (inv_d[k] * G[k * M + c]);
             cov[r * M + c] = v;
         }
@@ -459,10 +459,10 @@ static int glr_estimate(const mnekf_glr *g, int i, int h, double *beta, double *
  * onset, the sample it was found at, its projections kept (ring entries, stride apart), and
  * the age a hypothesis must have had at its onset to take it. */
 typedef struct {
-    const double *D;
-    double applied;
+    const mnekf_real *D;
+    mnekf_real applied;
     long onset, sample;
-    const double *rho;
+    const mnekf_real *rho;
     long stride;
     long min_age;
 } glr_column;
@@ -474,20 +474,20 @@ static void glr_add_column(const mnekf_glr *g, int i, const glr_column *col)
 {
     const int C = g->columns, ns = g->states;
     for (int h = 0; h < g->slots; h++) {
-        const double onset = g->onset[SLOT(g, i, h)];
-        if (onset < 0.0 || (double)col->onset - onset < (double)col->min_age) continue;
+        const mnekf_real onset = g->onset[SLOT(g, i, h)];
+        if (onset < 0.0 || (mnekf_real)col->onset - onset < (mnekf_real)col->min_age) continue;
         const int c = (int)g->used[SLOT(g, i, h)];
         if (c == C) {
             glr_clear_slot(g, i, h);
             continue;
         }
-        double *a = G_A(g, i, h), *J = G_J(g, i, h);
-        const double *applied = G_APPLIED(g, i, h);
+        mnekf_real *a = G_A(g, i, h), *J = G_J(g, i, h);
+        const mnekf_real *applied = G_APPLIED(g, i, h);
         for (long k = (long)onset > col->onset ? (long)onset : col->onset; k <= col->sample; k++) {
             const long t = k % g->ring;
-            double *rho = G_RHO(g, i, t, h);
-            const double r_new = col->rho[t * col->stride], S = g->S[(long)i * g->ring + t];
-            double restored = g->eps[(long)i * g->ring + t];
+            mnekf_real *rho = G_RHO(g, i, t, h);
+            const mnekf_real r_new = col->rho[t * col->stride], S = g->S[(long)i * g->ring + t];
+            mnekf_real restored = g->eps[(long)i * g->ring + t];
             for (int j = 0; j < c; j++) restored = restored + rho[j] * applied[j];
             a[c] += r_new * (restored / S);
             for (int j = 0; j < c; j++) {
@@ -497,18 +497,18 @@ static void glr_add_column(const mnekf_glr *g, int i, const glr_column *col)
             J[c * C + c] += r_new * r_new / S;
             rho[c] = r_new;
         }
-        memcpy(G_D(g, i, h) + c * ns, col->D, (size_t)ns * sizeof(double));
+        memcpy(G_D(g, i, h) + c * ns, col->D, (size_t)ns * sizeof(mnekf_real));
         G_APPLIED(g, i, h)[c] = col->applied;
-        g->used[SLOT(g, i, h)] = (double)(c + 1);
+        g->used[SLOT(g, i, h)] = (mnekf_real)(c + 1);
     }
 }
 
 /* The direction of a jump of 1/T2 at filter i's state (two_mass_model.theta_jump): psi =
  * (1/T1 + theta)/Tc moves with theta at a fixed shaft. */
-static void theta_jump(const mnekf_estimator *e, int i, double *E)
+static void theta_jump(const mnekf_estimator *e, int i, mnekf_real *E)
 {
     const mnekf_filter *f = e->filter;
-    const double *x = X_OF(&e->bank, i);
+    const mnekf_real *x = X_OF(&e->bank, i);
     E[INV_T2] = 1.0;
     if (f->states > PSI) E[PSI] = x[PSI] / (1.0 / f->T1 + x[INV_T2]);
 }
@@ -524,12 +524,12 @@ static void detect_clear(mnekf_estimator *e, int r)
 }
 
 /* Hypothesis h of run r: the onset the run's members follow it from, -1 none. */
-static double detect_start(const mnekf_estimator *e, int r, int h)
+static mnekf_real detect_start(const mnekf_estimator *e, int r, int h)
 {
     const mnekf_glr *g = &e->detector.glr;
-    double start = -1.0;
+    mnekf_real start = -1.0;
     for (int j = 0; j < e->members; j++) {
-        const double onset = g->onset[SLOT(g, e->members * r + j, h)];
+        const mnekf_real onset = g->onset[SLOT(g, e->members * r + j, h)];
         if (onset > start) start = onset;
     }
     return start;
@@ -542,7 +542,7 @@ static void detect_begin(mnekf_estimator *e, int r, int h)
     const int ns = f->states;
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
-        double E[2 * MNEKF_MAX_STATES] = {0};
+        mnekf_real E[2 * MNEKF_MAX_STATES] = {0};
         theta_jump(e, i, E + THETA * ns);
         E[ns + ML] = 1.0;
         glr_begin(&e->detector.glr, i, h, E, 2, e->sample);
@@ -552,9 +552,9 @@ static void detect_begin(mnekf_estimator *e, int r, int h)
 }
 
 /* Member i's estimated jump of 1/T2 at hypothesis h, nu D[1/T2]. */
-static double jump_of_theta(const mnekf_glr *g, int i, int h)
+static mnekf_real jump_of_theta(const mnekf_glr *g, int i, int h)
 {
-    double beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
+    mnekf_real beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
     glr_estimate(g, i, h, beta, cov);
     return G_D(g, i, h)[THETA * g->states + INV_T2] * beta[THETA];
 }
@@ -562,15 +562,15 @@ static double jump_of_theta(const mnekf_glr *g, int i, int h)
 /* Whether hypothesis h of run r is old enough, not confounded with an ambiguous load step, and
  * its every jump of 1/T2 within reopen_within of the member's 1/T2 (a large change is for the
  * test to call). */
-static int detect_small(const mnekf_estimator *e, int r, int h, double start)
+static int detect_small(const mnekf_estimator *e, int r, int h, mnekf_real start)
 {
     const mnekf_glr *g = &e->detector.glr;
-    if ((double)e->sample - start < (double)e->detection->reopen_after
+    if ((mnekf_real)e->sample - start < (mnekf_real)e->detection->reopen_after
         || e->detector.confounded[(long)r * e->detector.slots + h] != 0.0)
         return 0;
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
-        if (fabs(jump_of_theta(g, i, h)) > e->detection->reopen_within * X_OF(&e->bank, i)[INV_T2]) return 0;
+        if (mnekf_fabs(jump_of_theta(g, i, h)) > e->detection->reopen_within * X_OF(&e->bank, i)[INV_T2]) return 0;
     }
     return 1;
 }
@@ -581,56 +581,56 @@ static void detect_reopen(mnekf_estimator *e, int r, int h)
     const int ns = e->bank.states;
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
-        const double step = jump_of_theta(&e->detector.glr, i, h);
+        const mnekf_real step = jump_of_theta(&e->detector.glr, i, h);
         P_OF(&e->bank, i)[AT(INV_T2, INV_T2)] += step * step;
     }
 }
 
 /* Each member of run r takes hypothesis h's estimate of the jumps, less what it was already
  * corrected by (ChangeDetector._correct). */
-static void detect_correct(mnekf_estimator *e, int r, int h, double start)
+static void detect_correct(mnekf_estimator *e, int r, int h, mnekf_real start)
 {
     const mnekf_glr *g = &e->detector.glr;
     const int ns = e->bank.states, M = MNEKF_MAX_COLUMNS;
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
-        double beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
+        mnekf_real beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
         const int q = (int)g->used[SLOT(g, i, h)];
         if (q == 0) continue;
         glr_estimate(g, i, h, beta, cov);
-        const double *D = G_D(g, i, h), *applied = G_APPLIED(g, i, h);
-        double *x = X_OF(&e->bank, i), *P = P_OF(&e->bank, i);
-        double G[MNEKF_MAX_COLUMNS * MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+        const mnekf_real *D = G_D(g, i, h), *applied = G_APPLIED(g, i, h);
+        mnekf_real *x = X_OF(&e->bank, i), *P = P_OF(&e->bank, i);
+        mnekf_real G[MNEKF_MAX_COLUMNS * MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
         for (int p = 0; p < ns; p++) {
-            double step = 0.0;
+            mnekf_real step = 0.0;
             for (int c = 0; c < q; c++) step = step + D[c * ns + p] * (beta[c] - applied[c]);
             x[p] += step;
         }
         for (int c = 0; c < q; c++) /* J^-1 D, row by row */
             for (int p = 0; p < ns; p++) {
-                double v = 0.0;
+                mnekf_real v = 0.0;
                 for (int d = 0; d < q; d++) v = v + cov[c * M + d] * D[d * ns + p];
                 G[c * ns + p] = v;
             }
         for (int p = 0; p < ns; p++)
             for (int k = 0; k < ns; k++) {
-                double v = 0.0;
+                mnekf_real v = 0.0;
                 for (int c = 0; c < q; c++) v = v + G[c * ns + p] * D[c * ns + k];
                 A[AT(p, k)] = MNEKF_WIDEN * v;
             }
         for (int p = 0; p < ns; p++)
             for (int k = 0; k < ns; k++) P[AT(p, k)] += 0.5 * (A[AT(p, k)] + A[AT(k, p)]);
-        const double moved = MNEKF_FREE * D[THETA * ns + INV_T2] * beta[THETA];
+        const mnekf_real moved = MNEKF_FREE * D[THETA * ns + INV_T2] * beta[THETA];
         P[AT(INV_T2, INV_T2)] += moved * moved;
         clip_parameters(e->filter, x, ns);
     }
     e->detector.T2_before[r] = e->detector.start_T2[(long)r * e->detector.slots + h];
-    e->detector.detected[r] = (double)e->sample - start + 1.0;
+    e->detector.detected[r] = (mnekf_real)e->sample - start + 1.0;
 }
 
 /* Run r's test on its members' prior with the run's measurement y (ChangeDetector.before_update):
  * a run that detects a change is corrected. */
-static void detect_run(mnekf_estimator *e, int r, double y)
+static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
 {
     const mnekf_detection *d = e->detection;
     mnekf_detector *det = &e->detector;
@@ -652,17 +652,17 @@ static void detect_run(mnekf_estimator *e, int r, double y)
     if (sample % d->spacing == 0) detect_begin(e, r, (int)((sample / d->spacing) % det->slots));
     for (int j = 0; j < n; j++) {
         const int i = n * r + j;
-        const double *P = P_OF(&e->bank, i);
+        const mnekf_real *P = P_OF(&e->bank, i);
         glr_accumulate(g, i, sample, y - X_OF(&e->bank, i)[W1], P[AT(W1, W1)] + e->filter->R);
     }
     int best = -1;
-    double level = 0.0, best_start = -1.0;
+    mnekf_real level = 0.0, best_start = -1.0;
     for (int h = 0; h < det->slots; h++) {
-        const double start = detect_start(e, r, h);
-        if (start < 0.0 || (double)sample - start < (double)d->settle) continue;
-        double least = 0.0;
+        const mnekf_real start = detect_start(e, r, h);
+        if (start < 0.0 || (mnekf_real)sample - start < (mnekf_real)d->settle) continue;
+        mnekf_real least = 0.0;
         for (int j = 0; j < n; j++) {
-            const double v = glr_statistic(g, n * r + j, h, THETA);
+            const mnekf_real v = glr_statistic(g, n * r + j, h, THETA);
             if (j == 0 || v < least) least = v;
         }
         if (least > level) {
@@ -673,10 +673,10 @@ static void detect_run(mnekf_estimator *e, int r, double y)
     }
     det->level[r] = level;
     if (best >= 0 && level > d->threshold) {
-        const int near = det->last[r] >= 0.0 && (double)sample - det->last[r] < (double)d->confirm;
+        const int near = det->last[r] >= 0.0 && (mnekf_real)sample - det->last[r] < (mnekf_real)d->confirm;
         det->chain[r] = near ? det->chain[r] + 1.0 : 1.0;
-        det->last[r] = (double)sample;
-        if (det->chain[r] > (double)d->repeats) {
+        det->last[r] = (mnekf_real)sample;
+        if (det->chain[r] > (mnekf_real)d->repeats) {
             det->stopped[r] = 1.0; /* the corrections did not make the model fit: a misfit, no change */
             det->detected[r] = MNEKF_STOPPED;
         } else {
@@ -686,8 +686,8 @@ static void detect_run(mnekf_estimator *e, int r, double y)
         return;
     }
     if (best >= 0 && level > d->reopen && detect_small(e, r, best, best_start)) {
-        if (det->seen[r] < 0.0) det->seen[r] = (double)sample;
-        if ((double)sample - det->seen[r] >= (double)d->reopen_hold) {
+        if (det->seen[r] < 0.0) det->seen[r] = (mnekf_real)sample;
+        if ((mnekf_real)sample - det->seen[r] >= (mnekf_real)d->reopen_hold) {
             detect_reopen(e, r, best);
             det->T2_before[r] = det->start_T2[(long)r * det->slots + best];
             det->detected[r] = MNEKF_REOPENED;
@@ -724,41 +724,41 @@ static void load_after_update(mnekf_estimator *e, int i)
     mnekf_bank *b = &e->bank;
     const int ns = b->states;
     const long sample = e->sample;
-    const double eps = b->innovation[i], S = b->S[i];
+    const mnekf_real eps = b->innovation[i], S = b->S[i];
     glr_accumulate(g, i, sample, eps, S);
     glr_through_update(g, i, b->K + (long)ns * i);
-    double *kept = L->nis + (long)i * s->fit_window + sample % s->fit_window;
-    const double nis = eps * eps / S;
+    mnekf_real *kept = L->nis + (long)i * s->fit_window + sample % s->fit_window;
+    const mnekf_real nis = eps * eps / S;
     L->total[i] += nis - *kept;
     *kept = nis;
-    if (L->seen[i] < (double)s->fit_window) L->seen[i] += 1.0;
+    if (L->seen[i] < (mnekf_real)s->fit_window) L->seen[i] += 1.0;
     int best = -1;
-    double level = 0.0;
+    mnekf_real level = 0.0;
     if (L->armed[i] != 0.0)
         for (int h = 0; h < g->slots; h++) {
-            const double onset = g->onset[SLOT(g, i, h)], J = G_J(g, i, h)[STEP * g->columns + STEP],
+            const mnekf_real onset = g->onset[SLOT(g, i, h)], J = G_J(g, i, h)[STEP * g->columns + STEP],
                          a = G_A(g, i, h)[STEP];
-            if (!(onset >= 0.0) || L->fitted[SLOT(g, i, h)] == 0.0 || (double)sample - onset < (double)s->settle
+            if (!(onset >= 0.0) || L->fitted[SLOT(g, i, h)] == 0.0 || (mnekf_real)sample - onset < (mnekf_real)s->settle
                 || !(J > 0.0))
                 continue;
-            const double lambda = a * a / J;
+            const mnekf_real lambda = a * a / J;
             if (lambda > level) {
                 level = lambda;
                 best = h;
             }
         }
     L->found[i] = best >= 0 && level > s->threshold;
-    L->found_slot[i] = L->found[i] != 0.0 ? (double)best : -1.0;
+    L->found_slot[i] = L->found[i] != 0.0 ? (mnekf_real)best : -1.0;
     if (L->found[i] == 0.0) return;
     e->found_at = sample;
     const int C = g->columns;
-    const double *d = G_D(g, i, best), *Jh = G_J(g, i, best), J = Jh[STEP * C + STEP], mu = G_A(g, i, best)[STEP] / J;
-    const double r2 = Jh[RIVAL * C + RIVAL] > 0.0 ? Jh[STEP * C + RIVAL] * Jh[STEP * C + RIVAL]
+    const mnekf_real *d = G_D(g, i, best), *Jh = G_J(g, i, best), J = Jh[STEP * C + STEP], mu = G_A(g, i, best)[STEP] / J;
+    const mnekf_real r2 = Jh[RIVAL * C + RIVAL] > 0.0 ? Jh[STEP * C + RIVAL] * Jh[STEP * C + RIVAL]
                                                      / (Jh[STEP * C + STEP] * Jh[RIVAL * C + RIVAL]) : 0.0;
-    double *x = X_OF(b, i), *P = P_OF(b, i);
+    mnekf_real *x = X_OF(b, i), *P = P_OF(b, i);
     L->ambiguous[i] = r2 > MNEKF_AMBIGUOUS_R2;
     if (L->ambiguous[i] != 0.0) { /* hedged: the data after it decide */
-        const double size = mu * mu + 1.0 / J;
+        const mnekf_real size = mu * mu + 1.0 / J;
         L->step[i] = 0.0;
         for (int r = 0; r < ns; r++)
             for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] * size;
@@ -782,11 +782,11 @@ static void load_after_update(mnekf_estimator *e, int i)
 
 /* Whether filter i's test arms (its variances of 1/T2, and psi, below armed_below of P0),
  * then its random walk of the load for the prediction (LoadStepTest.walk). */
-static double load_walk(const mnekf_estimator *e, int i)
+static mnekf_real load_walk(const mnekf_estimator *e, int i)
 {
     const mnekf_filter *f = e->filter;
     const int ns = f->states;
-    const double below = e->load_steps->armed_below, *P = P_OF(&e->bank, i);
+    const mnekf_real below = e->load_steps->armed_below, *P = P_OF(&e->bank, i);
     int armed = P[AT(INV_T2, INV_T2)] < below * f->P0[AT(INV_T2, INV_T2)];
     if (ns > PSI) armed = armed && P[AT(PSI, PSI)] < below * f->P0[AT(PSI, PSI)];
     if (armed) e->loads.armed[i] = 1.0;
@@ -801,56 +801,56 @@ static void load_through_prediction(mnekf_estimator *e, int i)
     mnekf_loads *L = &e->loads;
     const int ns = e->bank.states, slot = (int)((e->sample + 1) % s->window);
     glr_through_prediction(&L->glr, i, e->bank.F + (long)ns * ns * i);
-    double E[2 * MNEKF_MAX_STATES] = {0};
+    mnekf_real E[2 * MNEKF_MAX_STATES] = {0};
     E[STEP * ns + ML] = 1.0;
     theta_jump(e, i, E + RIVAL * ns);
     glr_begin(&L->glr, i, slot, E, 2, e->sample + 1);
-    L->fitted[SLOT(&L->glr, i, slot)] = L->seen[i] >= (double)s->fit_window
-                                        && L->total[i] / s->fit_window <= s->fit_max;
+    L->fitted[SLOT(&L->glr, i, slot)] = L->seen[i] >= (mnekf_real)s->fit_window
+                                        && L->total[i] / (mnekf_real)s->fit_window <= s->fit_max;
 }
 
 static void load_reset(mnekf_loads *L, const mnekf_load_steps *s, int i)
 {
     glr_clear(&L->glr, i);
-    memset(L->nis + (long)i * s->fit_window, 0, (size_t)s->fit_window * sizeof(double));
+    memset(L->nis + (long)i * s->fit_window, 0, (size_t)s->fit_window * sizeof(mnekf_real));
     L->seen[i] = L->armed[i] = L->total[i] = 0.0;
 }
 
 /* -- the second layer and the record (Eq. 11-14) ----------------------------------- */
 
-static void weigh_and_record(const mnekf_estimator *e, int r, double y, const mnekf_record *out)
+static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, const mnekf_record *out)
 {
     const mnekf_filter *f = e->filter;
     const mnekf_layer *l = e->layer;
     const int ns = f->states, n = e->members;
     const mnekf_bank *b = &e->bank;
-    const double *x = X_OF(b, n * r), *innovation = b->innovation + n * r;
-    double *scores = b->scores + n * r;
-    double *weights = out->weights + r * n; /* first the inverse errors, then normalised */
-    double total = 0.0;
+    const mnekf_real *x = X_OF(b, n * r), *innovation = b->innovation + n * r;
+    mnekf_real *scores = b->scores + n * r;
+    mnekf_real *weights = out->weights + r * n; /* first the inverse errors, then normalised */
+    mnekf_real total = 0.0;
     for (int i = 0; i < n; i++) {
-        const double error = l->posterior ? y - x[ns * i + W1] : innovation[i];
-        scores[i] = l->decay * scores[i] + l->gain * fabs(error);
+        const mnekf_real error = l->posterior ? y - x[ns * i + W1] : innovation[i];
+        scores[i] = l->decay * scores[i] + l->gain * mnekf_fabs(error);
         weights[i] = 1.0 / (scores[i] + l->floor);
         total += weights[i];
     }
     for (int i = 0; i < n; i++) weights[i] /= total;
-    double *fused = out->x + ns * r;
-    double T2 = 0.0;
+    mnekf_real *fused = out->x + ns * r;
+    mnekf_real T2 = 0.0;
     for (int j = 0; j < ns; j++) {
-        double sum = 0.0;
+        mnekf_real sum = 0.0;
         for (int i = 0; i < n; i++) sum += weights[i] * x[ns * i + j];
         fused[j] = sum;
     }
     for (int i = 0; i < n; i++) T2 += weights[i] / x[ns * i + INV_T2];
     fused[INV_T2] = 1.0 / T2; /* the fused state carries 1/T2 of the fused T2 (Eq. 14 fuses T2) */
     if (ns > PSI) { /* and psi of the fused Tc = sum a_i Tc_i (Eq. 14 applied to Tc) */
-        double Tc = 0.0;
+        mnekf_real Tc = 0.0;
         for (int i = 0; i < n; i++) Tc += weights[i] * ((1.0 / f->T1 + x[ns * i + INV_T2]) / x[ns * i + PSI]);
         fused[PSI] = (1.0 / f->T1 + fused[INV_T2]) / Tc;
     }
     out->T2[r] = T2;
-    memcpy(out->members + ns * n * r, x, (size_t)(ns * n) * sizeof(double));
+    memcpy(out->members + ns * n * r, x, (size_t)(ns * n) * sizeof(mnekf_real));
     for (int i = 0; i < n; i++) {
         for (int j = 0; j < ns; j++) out->P_diag[ns * (n * r + i) + j] = P_OF(b, n * r + i)[AT(j, j)];
         out->scores[n * r + i] = scores[i];
@@ -879,41 +879,41 @@ static void reset_due(mnekf_estimator *e)
 }
 
 /* The torque the prediction of run r takes (estimators/inputs.py, applied_torque): u itself;
- * with a delay d the torque of d samples before, from the line e->inputs.past; with a current
+ * with a delay d the torque of d samples before, from the ring e->inputs.past; with a current
  * loop of time constant Tq the mean over the sample of the torque lagging it; for a speed
  * averaged over the sample, the mean of that and the last sample's. The first sample fills
  * the line with its own torque and starts the lag and the mean there. */
-static double applied_torque(mnekf_estimator *e, int r, double u)
+static mnekf_real applied_torque(mnekf_estimator *e, int r, mnekf_real u)
 {
     const mnekf_filter *f = e->filter;
     const int d = f->delay;
-    double torque = u;
+    mnekf_real torque = u;
     if (d) {
-        double *past = e->inputs.past + (long)d * r;
+        mnekf_real *past = e->inputs.past + (long)d * r;
         if (e->sample == 0)
             for (int j = 0; j < d; j++) past[j] = torque;
-        torque = past[0];
-        memmove(past, past + 1, sizeof(double) * (size_t)(d - 1));
-        past[d - 1] = u;
+        const long slot = e->sample % d; /* a ring: the slot of sample k - d is that of sample k */
+        torque = past[slot];
+        past[slot] = u;
     }
     if (f->torque_lag > 0.0) {
-        double *lagged = e->inputs.lagged + r;
+        mnekf_real *lagged = e->inputs.lagged + r;
         if (e->sample == 0) *lagged = torque;
-        const double a = exp(-f->Ts / f->torque_lag), offset = *lagged - torque;
+        const mnekf_real a = mnekf_exp(-f->Ts / f->torque_lag), offset = *lagged - torque;
         *lagged = torque + offset * a;
         torque = torque + offset * (f->torque_lag / f->Ts * (1.0 - a));
     }
     if (f->averaged) {
-        double *previous = e->inputs.previous + r;
+        mnekf_real *previous = e->inputs.previous + r;
         if (e->sample == 0) *previous = torque;
-        const double mean = 0.5 * (*previous + torque);
+        const mnekf_real mean = 0.5 * (*previous + torque);
         *previous = torque;
         torque = mean;
     }
     return torque;
 }
 
-int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mnekf_record *out)
+int mnekf_sample(mnekf_estimator *e, const mnekf_real *u, const mnekf_real *y, const mnekf_record *out)
 {
     const mnekf_filter *f = e->filter;
     mnekf_bank *b = &e->bank;
@@ -931,7 +931,7 @@ int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mne
         if (e->load_steps) load_after_update(e, i);
     }
     for (int r = 0; r < e->runs; r++) weigh_and_record(e, r, y[r], out);
-    double torque = 0.0;
+    mnekf_real torque = 0.0;
     for (int i = 0; i < m; i++) {
         if (i % n == 0) torque = applied_torque(e, i / n, u[i / n]);
         predict_filter(f, b, i, torque, e->load_steps ? load_walk(e, i) : f->Q[AT(ML, ML)]);
@@ -977,7 +977,7 @@ void mnekf_reset(mnekf_estimator *e, const unsigned char *mask)
     if (e->detection) detect_clear(e, 0);
 }
 
-int mnekf_online_step(mnekf_online *s, double u, double y)
+int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y)
 {
     mnekf_estimator *e = &s->estimator;
     const int status = mnekf_sample(e, &u, &y, &s->record);
@@ -993,15 +993,15 @@ int mnekf_online_step(mnekf_online *s, double u, double y)
     return MNEKF_WINDOW_FULL;
 }
 
-void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, double *out)
+void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mnekf_real *out)
 {
     const int ns = f->states, joint = ns > PSI, fused = 5 + joint, member_columns = 7 + joint;
     for (int j = 0; j < 4; j++) out[j] = record->x[j];
     out[4] = record->T2[0];
     if (joint) out[5] = (1.0 / f->T1 + record->x[INV_T2]) / record->x[PSI];
     for (int i = 0; i < n; i++) {
-        const double *state = record->members + ns * i;
-        double *member = out + fused + member_columns * i;
+        const mnekf_real *state = record->members + ns * i;
+        mnekf_real *member = out + fused + member_columns * i;
         for (int j = 0; j < 4; j++) member[j] = state[j];
         member[4] = 1.0 / state[INV_T2];
         if (joint) member[5] = (1.0 / f->T1 + state[INV_T2]) / state[PSI];
@@ -1010,7 +1010,7 @@ void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, dou
     }
 }
 
-int mnekf_online_row(mnekf_online *s, double u, double y, double *out)
+int mnekf_online_row(mnekf_online *s, mnekf_real u, mnekf_real y, mnekf_real *out)
 {
     const int status = mnekf_online_step(s, u, y);
     if (status != MNEKF_OK && status != MNEKF_WINDOW_FULL) return status;

@@ -4,7 +4,8 @@
  *
  * State [w1, w2, ms, mL, 1/T2] (5 states, Eq. 4), or with the shaft identified too
  * [w1, w2, ms, mL, 1/T2, psi] (6, psi = (1/T1 + 1/T2)/Tc the squared shaft resonance); input
- * me, measurement w1, per unit. The state structs (mnekf_bank, mnekf_glr, mnekf_detector,
+ * me, measurement w1, per unit; every number of the number type mnekf_real (real.h: double,
+ * or float where MNEKF_FLOAT is defined). The state structs (mnekf_bank, mnekf_glr, mnekf_detector,
  * mnekf_loads, mnekf_inputs, mnekf_window) are generated from estimators/layout.py into layout.h. */
 #ifndef MNEKF_KERNEL_H
 #define MNEKF_KERNEL_H
@@ -22,16 +23,16 @@ enum { MNEKF_WINDOW_FULL = -1 };
 /* The filters' settings (estimators.FilterConfig). */
 typedef struct {
     int states;          /* 5 (T2 identified) or 6 (T2 and the shaft; MNEKF_ZOH only) */
-    double T1, Tc, Ts;   /* known time constants and the sampling time (s); Tc unused with 6 states */
-    double R;            /* variance of the w1 measurement */
-    double Q[36];        /* process noise covariance, states x states row-major */
-    double P0[36];       /* initial covariance, also the covariance after a reset */
-    double lo, hi;       /* 1/T2 is clipped into [lo, hi] after every update and prediction */
-    double psi_lo, psi_hi; /* and psi into [psi_lo, psi_hi] (6 states) */
+    mnekf_real T1, Tc, Ts;   /* known time constants and the sampling time (s); Tc unused with 6 states */
+    mnekf_real R;            /* variance of the w1 measurement */
+    mnekf_real Q[36];        /* process noise covariance, states x states row-major */
+    mnekf_real P0[36];       /* initial covariance, also the covariance after a reset */
+    mnekf_real lo, hi;       /* 1/T2 is clipped into [lo, hi] after every update and prediction */
+    mnekf_real psi_lo, psi_hi; /* and psi into [psi_lo, psi_hi] (6 states) */
     int discretisation;  /* MNEKF_EULER (Eq. 9), MNEKF_SUBSTEPS or MNEKF_ZOH */
     int substeps;
     int delay;           /* samples the measurement lags the torque: y(k) is paired with u(k - delay) */
-    double torque_lag;   /* the current loop's time constant (s), 0 none (estimators/inputs.py) */
+    mnekf_real torque_lag;   /* the current loop's time constant (s), 0 none (estimators/inputs.py) */
     int averaged;        /* 1: y is the speed's mean over the sample before (an encoder), 0: at the sample */
 } mnekf_filter;
 
@@ -39,24 +40,24 @@ typedef struct {
  * the error y - w1(k|k) (posterior 1) or the innovation (0). An NEKF: decay = gain = 0,
  * floor 1 (weight 1, score 0). */
 typedef struct {
-    double decay, gain, floor;
+    mnekf_real decay, gain, floor;
     int posterior;
 } mnekf_layer;
 
 /* The change test's settings (estimators.ChangeDetection, durations in samples). */
 typedef struct {
-    double threshold, armed_level; /* the GLR level; armed once a member's P[1/T2] < armed_level */
+    mnekf_real threshold, armed_level; /* the GLR level; armed once a member's P[1/T2] < armed_level */
     int spacing;            /* a hypothesis begins at every sample that is a multiple of this */
     int settle;             /* a hypothesis detects once it is this many samples old */
     int confirm, repeats;   /* a chain of more than `repeats` detections `confirm` apart or less: a misfit */
-    double reopen, reopen_within; /* a small change: lambda above reopen, every jump within reopen_within of 1/T2 */
+    mnekf_real reopen, reopen_within; /* a small change: lambda above reopen, every jump within reopen_within of 1/T2 */
     int reopen_after;       /* ... of a best hypothesis at least this many samples old */
     int reopen_hold;        /* ... seen so at every sample for this many samples */
 } mnekf_detection;
 
 /* The load-step test's settings (estimators.LoadSteps). */
 typedef struct {
-    double walk, threshold, armed_below, fit_max;
+    mnekf_real walk, threshold, armed_below, fit_max;
     int window, settle, fit_window;
 } mnekf_load_steps;
 
@@ -64,7 +65,7 @@ typedef struct {
  * first): x (runs, s), T2 (runs), members and P_diag (runs, n, s), weights, scores and
  * innovations (runs, n). */
 typedef struct {
-    double *x, *T2, *members, *P_diag, *weights, *scores, *innovations;
+    mnekf_real *x, *T2, *members, *P_diag, *weights, *scores, *innovations;
 } mnekf_record;
 
 /* Announced resets: at samples[i] (ascending) the members with masks[n i + j] != 0 of every run. */
@@ -108,15 +109,15 @@ typedef struct {
  * and an averaged speed make of it, from e->inputs), both tests' signatures through it; the
  * check. Returns MNEKF_OK or the reason of a divergence (filter in e->failed); e->sample
  * advances on success. */
-int mnekf_sample(mnekf_estimator *e, const double *u, const double *y, const mnekf_record *out);
+int mnekf_sample(mnekf_estimator *e, const mnekf_real *u, const mnekf_real *y, const mnekf_record *out);
 
 /* A replay of N samples: u, y (N, runs); record the first sample's, advanced by one sample
  * per step; changes (N, runs) the change test's decisions (NULL without it). */
 typedef struct {
     int N;
-    const double *u, *y;
+    const mnekf_real *u, *y;
     mnekf_record record;
-    double *changes;
+    mnekf_real *changes;
 } mnekf_series;
 
 /* mnekf_sample over a series; returns the samples done (N, or the failing sample), the reason
@@ -139,26 +140,26 @@ typedef struct {
     int filled;
 } mnekf_online;
 
-int mnekf_online_step(mnekf_online *s, double u, double y);
+int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y);
 
 /* One sample's record (runs = 1) in the column layout of the estimators' reports
  * (estimators/reporting.py): fused w1 w2 ms mL T2 [Tc], then for each of the first n members
  * w1 w2 ms mL T2 [Tc] weight score (a member's T2 is 1/x[4], its Tc (1/T1 + x[4])/x[5]; Tc
  * with 6 states). */
-void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, double *out);
+void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mnekf_real *out);
 
 /* mnekf_online_step, then (when it succeeded) the sample's columns into out: those of
  * mnekf_columns and, with change detection, one more: mnekf_change_flag of the sample's
  * decision. Returns what mnekf_online_step returned. */
-int mnekf_online_row(mnekf_online *s, double u, double y, double *out);
+int mnekf_online_row(mnekf_online *s, mnekf_real u, mnekf_real y, mnekf_real *out);
 
 /* The first layer alone, for the second layers that stay numpy (MMAE, IMM): the update with
  * y (one per filter; innovation, S and K into the bank), the prediction with u (one per
  * filter; q_load one per filter in place of Q[mL, mL], or NULL; F into the bank), the check
  * (the first filter whose state or covariance is not finite or whose covariance is not
  * positive definite, or -1; *reason says which), the reset of the filters with mask[i] != 0. */
-void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const double *y);
-void mnekf_bank_predict(const mnekf_filter *f, mnekf_bank *b, const double *u, const double *q_load);
+void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *y);
+void mnekf_bank_predict(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *u, const mnekf_real *q_load);
 int mnekf_bank_check(const mnekf_filter *f, const mnekf_bank *b, int *reason);
 void mnekf_bank_reset(const mnekf_filter *f, mnekf_bank *b, const unsigned char *mask);
 
