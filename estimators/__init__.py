@@ -4,7 +4,8 @@ native C kernel of :mod:`estimators.native`).
 Symbols follow Wróbel, Śleszycki and Majdański, *Multi-Layer Nonlinear Extended Kalman
 Filters for Two-Mass Drive System Parameters Identification*, Energies 2026, 19, 28:
 state ``[w1, w2, ms, mL, 1/T2]``, input ``me``, measurement ``w1``, per unit; with the
-shaft identified too (``FilterConfig(identify=("T2", "Tc"))``) ``[w1, w2, ms, mL, 1/T2, psi]``.
+shaft identified too (``FilterConfig(identify=("T2", "Tc"))``) ``[w1, w2, ms, mL, 1/T2, psi]``,
+and with the motor's T1 (``identify=("T1", "T2", ...)``) ``1/T1`` last.
 """
 
 from .bank import FilterBank

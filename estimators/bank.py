@@ -3,7 +3,7 @@
 The first layer of the MNEKF (and of the baselines) is ``n`` extended Kalman filters
 that share the model, ``Q``, ``R`` and ``P0`` and differ in their initial state. The
 bank holds their states as an ``(n, s)`` array and their covariances as ``(n, s, s)``
-(``s`` = 5, or 6 with the shaft identified)
+(``s`` = 5, one more with the shaft identified, one more with T1)
 and advances them with batched numpy operations, never a Python loop over filters.
 
 Per sample ``k`` (measurement ``y = w1(k)``, input ``u = me(k)`` held until ``k+1``):
@@ -64,6 +64,7 @@ class FilterBank:
         )
         self._lo, self._hi = (float(v) for v in config.inv_T2_bounds)
         self._psi_bounds = config.psi_bounds if config.joint else None
+        self._inv_T1_bounds = config.inv_T1_bounds if config.motor else None
         self.innovation = np.zeros(self.n)
         self.innovation_variance = np.ones(self.n)
         self.K = np.zeros((self.n, config.states))
@@ -124,9 +125,13 @@ class FilterBank:
             psi = self.x[:, PSI]
             np.maximum(psi, self._psi_bounds[0], out=psi)
             np.minimum(psi, self._psi_bounds[1], out=psi)
+        if self._inv_T1_bounds is not None:
+            eta = self.x[:, -1]
+            np.maximum(eta, self._inv_T1_bounds[0], out=eta)
+            np.minimum(eta, self._inv_T1_bounds[1], out=eta)
 
     def reset(self, indices) -> None:
-        """Put the selected filters' identified parameters (``1/T2``, and psi with the shaft
+        """Put the selected filters' identified parameters (``1/T2``, and psi and 1/T1 where
         identified) back to their initial values and ``P`` to ``P0``."""
         indices = np.asarray(indices, dtype=int)
         self.x[indices, INV_T2:] = self.initial_states[indices, INV_T2:]

@@ -161,11 +161,18 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         x = self._posterior()[0]
         started = self.samples_done > 0
         parameters = slice(INV_T2, None)
+        k = self.config.states - INV_T2
         if started:
             block = self.covariances[:, parameters, parameters] - self.config.Q[parameters, parameters]
         else:
-            block = np.broadcast_to(self.config.P0[parameters, parameters], (self.n, 2, 2))
+            block = np.broadcast_to(self.config.P0[parameters, parameters], (self.n, k, k))
         return shaft_std(self.config.T1, x[:, parameters], block)
+
+    def member_T1_std(self) -> np.ndarray | None:
+        if not self.config.motor:
+            return None
+        x, P_diag = self._posterior()
+        return np.sqrt(P_diag[:, -1]) / x[:, -1] ** 2
 
     def information_left(self) -> np.ndarray:
         return self._posterior()[1][:, INV_T2] / self.config.P0[INV_T2, INV_T2]
@@ -297,10 +304,12 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         fused = (weights[:, None, :] @ members)[:, 0, :]
         T2 = (weights / members[..., INV_T2]).sum(axis=1)  # Eq. (14) applied to T2
         fused[:, INV_T2] = 1.0 / T2  # so that the fused state is [w1, w2, ms, mL, 1/T2_M]
+        model = config.model
+        if config.motor:  # 1/T1 of the fused T1, Eq. (14) applied to T1
+            fused[:, -1] = 1.0 / (weights / members[..., -1]).sum(axis=1)
         if config.joint:  # and psi of the fused Tc, Eq. (14) applied to Tc
-            inv_T1 = 1.0 / config.T1
-            Tc = (weights * ((inv_T1 + members[..., INV_T2]) / members[..., PSI])).sum(axis=1)
-            fused[:, PSI] = (inv_T1 + fused[:, INV_T2]) / Tc
+            Tc = (weights * model.shaft_time_constant(members)).sum(axis=1)
+            fused[:, PSI] = (model.inverse_T1(fused) + fused[:, INV_T2]) / Tc
         record = (
             fused,
             T2,

@@ -81,7 +81,7 @@ from .errors import EstimatorConfigError
 from .glr import SignatureBank
 from .layout import allocate
 from .provenance import Constant, Constants
-from .two_mass_model import INV_T2, ML, theta_jump
+from .two_mass_model import INV_T2, ML
 
 CONSTANTS = Constants(
     Constant("threshold", 80.0, "1", "tuned",
@@ -307,7 +307,7 @@ class ChangeDetector:
         filters = np.repeat(armed, self.n)
         s = self.config.states
         directions = np.zeros((int(filters.sum()), 2, s))
-        directions[:, THETA_COLUMN] = theta_jump(x[filters], self.config.T1 if self.config.joint else None)
+        directions[:, THETA_COLUMN] = self.config.model.theta_jump(x[filters])
         directions[:, 1, ML] = 1.0
         self.bank.begin(filters, j, directions, sample)
         self.start_T2[armed, j] = self.T2_last[armed]

@@ -13,7 +13,7 @@ import numpy as np
 
 from .errors import EstimatorConfigError
 from .provenance import Constant, Constants
-from .two_mass_model import DISCRETISATIONS, N_STATES, TwoMassModel
+from .two_mass_model import DISCRETISATIONS, INV_T2, N_STATES, PSI, TwoMassModel
 
 
 def positive(name: str, value, *, allow_zero: bool = False) -> float:
@@ -33,7 +33,7 @@ def covariance(name: str, value, *, definite: bool, states: int = N_STATES) -> n
     expected = (f"a symmetric {kind} {states}x{states} matrix or {states} "
                 f"{'positive' if definite else 'non-negative'} variances")
     if states > N_STATES:
-        expected += " (identify: [T2, Tc] adds the shaft's resonance psi to the state)"
+        expected += " (identify: Tc adds the shaft's resonance psi to the state, T1 its 1/T1 at the end)"
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -56,13 +56,14 @@ def covariance(name: str, value, *, definite: bool, states: int = N_STATES) -> n
 
 
 def state_vector(name: str, value, states: int = N_STATES) -> np.ndarray:
-    names = "[w1, w2, ms, mL, 1/T2" + (", psi]" if states > N_STATES else "]")
+    names = "[w1, w2, ms, mL, 1/T2" + (", ...]" if states > N_STATES else "]")
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise EstimatorConfigError(name, f"{states} numbers {names}", value) from None
     if array.shape != (states,) or not np.all(np.isfinite(array)) or np.any(array[4:] <= 0):
-        raise EstimatorConfigError(name, f"{states} finite numbers {names} with 1/T2{' and psi' * (states > 5)} > 0",
+        rest = " and the rest" * (states > N_STATES)
+        raise EstimatorConfigError(name, f"{states} finite numbers {names} with 1/T2{rest} > 0",
                                    value)
     return array
 
@@ -82,6 +83,8 @@ CONSTANTS = Constants(
              "checked on --joint-seeds and --joint-gentle (docs)"),
     Constant("Q.psi", 1e-2, "rad^4/s^4 per sample", "tuned", "on tests/synthetic.py's drives: keeps psi open "
              "without letting it drift"),
+    Constant("Q.inv_T1", 1e-7, "1/s^2 per sample", "derived", "as Q.inv_T2: a motor's inertia does not change, "
+             "the walk only keeps 1/T1 open"),
     Constant("P0.w1", 1.0, "pu^2", "derived", "from a drive at rest: 1 pu of doubt"),
     Constant("P0.w2", 1.0, "pu^2", "derived", "as P0.w1, from a drive at rest"),
     Constant("P0.ms", 1.0, "pu^2", "derived", "as P0.w1, from a drive at rest"),
@@ -92,6 +95,8 @@ CONSTANTS = Constants(
              "within about two standard deviations (5 1/s)"),
     Constant("P0.psi", 2e6, "rad^4/s^4", "derived", "from the range: a shaft 0.6-1.6x the assumed within about two "
              "standard deviations (1400 rad^2/s^2)"),
+    Constant("P0.inv_T1", 0.0625, "(1/T1)^2 relative", "derived", "from the range: a T1 0.7-2x the assumed "
+             "within about two standard deviations of 1/T1 (0.25/T1)"),
     Constant("R", 1e-6, "pu^2", "derived", "from a speed noise of 0.001 pu; give the variance of your measurement "
              "(measurement_noise_variance reads it off the data)"),
 )
@@ -102,7 +107,9 @@ DEFAULT_R = CONSTANTS.value("R")
 # with the shaft identified (identify: [T2, Tc]): the state gains psi, the squared resonance
 DEFAULT_Q_JOINT = tuple(CONSTANTS.value(f"Q.{s}") for s in ("w1", "w2", "ms_joint", "mL", "inv_T2", "psi"))
 DEFAULT_P0_JOINT = DEFAULT_P0 + (CONSTANTS.value("P0.psi"),)
-IDENTIFIABLE = (("T2",), ("T2", "Tc"))
+# what may be identified, in this order: T2 always, with the motor's T1 and the shaft's Tc
+IDENTIFIABLE = (("T2",), ("T2", "Tc"), ("T1", "T2"), ("T1", "T2", "Tc"))
+PARAMETERS = ("T1", "T2", "Tc")
 # the longest measurement delay (samples) the filters pair with an older torque: 5 s at 5 ms,
 # far beyond a logger's or a fieldbus's few samples (each sample of it is a real of state)
 MAX_DELAY = 1000
@@ -148,17 +155,24 @@ class FilterConfig:
         projection; the covariance is left as it is), so that a transient of the filter
         cannot produce a negative or absurd inertia. Default: T2 between 0.02 s and 20 s.
     identify
-        ``("T2",)`` (default: T1 and Tc known) or ``("T2", "Tc")``: the shaft's time
-        constant is identified as well, starting from ``Tc`` (needs ``discretisation="zoh"``).
+        ``("T2",)`` (default: T1 and Tc known), or T2 with the shaft's ``"Tc"``, the motor's
+        ``"T1"`` or both, in any order (kept as ``("T1", "T2", "Tc")`` orders them): each is
+        identified as well, starting from ``Tc`` and ``T1`` (needs ``discretisation="zoh"``).
     load_steps
         the load torque's model: ``"default"`` (a :class:`~estimators.load_steps.LoadSteps`
-        with the shaft identified, None with T2 alone), None (the random walk of ``Q``
+        with the shaft or T1 identified, None with T2 alone: a load free to walk takes up the
+        torque an inertia being identified explains), None (the random walk of ``Q``
         throughout) or a :class:`~estimators.load_steps.LoadSteps`: nearly constant between
         steps found in the innovations (:mod:`estimators.load_steps`).
     Tc_bounds
         ``[lo, hi]`` (s) of the shaft's time constant with ``identify=("T2", "Tc")``: psi
         is clipped into ``[(1/T1 + 1/T2_max)/hi, (1/T1 + 1/T2_min)/lo]``, the resonances
         those bounds allow with any T2 inside its own. Default 0.1 ms to 0.1 s.
+    T1_bounds
+        ``[lo, hi]`` (s) of the motor's time constant where it is identified: 1/T1 is clipped
+        into ``[1/hi, 1/lo]``. Default None: half to twice the assumed ``T1``, which a motor's
+        datasheet and the coupling's inertia rarely miss by more; wider bounds let a filter
+        on data that cannot tell T1 from the shaft run to a soft shaft and a heavy motor.
     delay
         whole samples ``d`` by which the measurement lags the torque: ``y(k) = w1(k - d)``
         (a logger or fieldbus that delivers an older speed, a speed computed a sample
@@ -207,6 +221,11 @@ class FilterConfig:
     rad^2/s^2, about half its value for T2 = 2 T2N, so that a shaft 0.6-1.6x the assumed
     one is within about two standard deviations, and its random walk keeps it open
     without letting it drift.
+
+    With T1 identified the state ends with ``1/T1`` (:mod:`estimators.two_mass_model`),
+    starting from the assumed ``T1`` with a standard deviation of ``0.25/T1`` (a T1 0.7-2x the
+    assumed within about two standard deviations) and a walk of 1e-7 (1/s)^2 a sample, as
+    1/T2's: a motor's inertia does not change.
     """
 
     T1: float = 0.203
@@ -220,6 +239,7 @@ class FilterConfig:
     inv_T2_bounds: tuple[float, float] = (0.05, 50.0)
     identify: tuple[str, ...] = ("T2",)
     Tc_bounds: tuple[float, float] = (1e-4, 0.1)
+    T1_bounds: tuple[float, float] | None = None  # None: [T1/2, 2 T1]
     load_steps: LoadSteps | str | None = "default"
     delay: int = 0
     torque_lag: float = 0.0
@@ -229,23 +249,19 @@ class FilterConfig:
         set_ = object.__setattr__
         for name in ("T1", "Tc", "Ts"):
             set_(self, name, positive(name, getattr(self, name)))
-        try:
-            identify = tuple(self.identify)
-        except TypeError:
-            identify = None
-        if identify not in IDENTIFIABLE or isinstance(self.identify, str):
-            raise EstimatorConfigError("identify", "[T2] or [T2, Tc]", self.identify)
-        set_(self, "identify", identify)
-        joint = self.joint
-        if joint and self.discretisation != "zoh":
-            raise EstimatorConfigError("discretisation", "zoh with identify [T2, Tc] (the joint model is the "
-                                       "exact zero-order hold only)", self.discretisation)
+        set_(self, "identify", _identify(self.identify))
+        joint, motor = self.joint, self.motor
+        if (joint or motor) and self.discretisation != "zoh":
+            raise EstimatorConfigError("discretisation", f"zoh with identify [{', '.join(self.identify)}] (identifying "
+                                       "T1 or Tc needs the exact zero-order hold)", self.discretisation)
         states = self.states
         set_(self, "R", positive("R", self.R))
-        set_(self, "Q", covariance("Q", np.diag(DEFAULT_Q_JOINT if joint else DEFAULT_Q) if self.Q is None else self.Q,
-                                   definite=False, states=states))
-        set_(self, "P0", covariance("P0", np.diag(DEFAULT_P0_JOINT if joint else DEFAULT_P0) if self.P0 is None
-                                    else self.P0, definite=True, states=states))
+        Q, P0 = list(DEFAULT_Q_JOINT if joint else DEFAULT_Q), list(DEFAULT_P0_JOINT if joint else DEFAULT_P0)
+        if motor:  # 1/T1 last, its initial doubt relative to the assumed T1
+            Q.append(CONSTANTS.value("Q.inv_T1"))
+            P0.append(CONSTANTS.value("P0.inv_T1") / self.T1**2)
+        set_(self, "Q", covariance("Q", np.diag(Q) if self.Q is None else self.Q, definite=False, states=states))
+        set_(self, "P0", covariance("P0", np.diag(P0) if self.P0 is None else self.P0, definite=True, states=states))
         if self.discretisation not in DISCRETISATIONS:
             raise EstimatorConfigError("discretisation", f"one of {', '.join(DISCRETISATIONS)}", self.discretisation)
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
@@ -266,6 +282,17 @@ class FilterConfig:
         if joint and not Tc_lo <= self.Tc <= Tc_hi:
             raise EstimatorConfigError("Tc", f"a time inside Tc_bounds [{Tc_lo:g}, {Tc_hi:g}] s", self.Tc)
         set_(self, "Tc_bounds", (Tc_lo, Tc_hi))
+        if self.T1_bounds is None:
+            set_(self, "T1_bounds", (0.5 * self.T1, 2.0 * self.T1))
+        try:
+            T1_lo, T1_hi = (float(v) for v in self.T1_bounds)
+        except (TypeError, ValueError):
+            raise EstimatorConfigError("T1_bounds", "two times [lo, hi] (s) with 0 < lo < hi", self.T1_bounds) from None
+        if not (0 < T1_lo < T1_hi < np.inf):
+            raise EstimatorConfigError("T1_bounds", "two times [lo, hi] (s) with 0 < lo < hi", self.T1_bounds)
+        if motor and not T1_lo <= self.T1 <= T1_hi:
+            raise EstimatorConfigError("T1", f"a time inside T1_bounds [{T1_lo:g}, {T1_hi:g}] s", self.T1)
+        set_(self, "T1_bounds", (T1_lo, T1_hi))
         if (isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer))
                 or not 0 <= self.delay <= MAX_DELAY):
             raise EstimatorConfigError("delay", f"a whole number of samples in 0 ... {MAX_DELAY}", self.delay)
@@ -281,9 +308,12 @@ class FilterConfig:
         from .load_steps import LoadSteps  # it validates with this module's helpers
 
         if isinstance(self.load_steps, str) and self.load_steps == "default":
-            set_(self, "load_steps", LoadSteps() if joint else None)
+            set_(self, "load_steps", LoadSteps() if joint or motor else None)
         elif self.load_steps is not None and not isinstance(self.load_steps, LoadSteps):
             raise EstimatorConfigError("load_steps", "'default', None or a LoadSteps", self.load_steps)
+        # made once: the estimators ask for it at every sample
+        set_(self, "_model", TwoMassModel(self.T1, self.Tc, self.Ts, self.discretisation, int(self.substeps), joint,
+                                          motor))
 
     @property
     def adjusts_torque(self) -> bool:
@@ -297,29 +327,46 @@ class FilterConfig:
         return "Tc" in self.identify
 
     @property
+    def motor(self) -> bool:
+        """Whether the motor's T1 is identified with T2."""
+        return "T1" in self.identify
+
+    @property
     def states(self) -> int:
-        """The length of the filters' state: 5, or 6 with the shaft identified."""
-        return N_STATES + int(self.joint)
+        """The length of the filters' state: 5, one more with the shaft identified (psi), one
+        more with T1 (1/T1, last)."""
+        return N_STATES + int(self.joint) + int(self.motor)
+
+    @property
+    def inv_T1_bounds(self) -> tuple[float, float]:
+        """The interval 1/T1 is clipped into (1/s) where T1 is identified, from ``T1_bounds``."""
+        return 1.0 / self.T1_bounds[1], 1.0 / self.T1_bounds[0]
 
     @property
     def psi_bounds(self) -> tuple[float, float]:
-        """The interval psi is clipped into (rad^2/s^2), from ``Tc_bounds`` and ``inv_T2_bounds``."""
+        """The interval psi is clipped into (rad^2/s^2), from ``Tc_bounds`` and ``inv_T2_bounds``
+        (and ``T1_bounds`` where T1 is identified)."""
         lo, hi = self.inv_T2_bounds
+        eta_lo, eta_hi = self.inv_T1_bounds if self.motor else (1.0 / self.T1, 1.0 / self.T1)
         Tc_lo, Tc_hi = self.Tc_bounds
-        return (1.0 / self.T1 + lo) / Tc_hi, (1.0 / self.T1 + hi) / Tc_lo
+        return (eta_lo + lo) / Tc_hi, (eta_hi + hi) / Tc_lo
 
     def clip(self, x: np.ndarray) -> np.ndarray:
-        """``x`` ``(..., s)`` with 1/T2 (and psi) clipped into their bounds (in place; returned)."""
+        """``x`` ``(..., s)`` with 1/T2 (and psi, 1/T1) clipped into their bounds (in place; returned)."""
         lo, hi = self.inv_T2_bounds
-        x[..., 4] = np.minimum(np.maximum(x[..., 4], lo), hi)
+        x[..., INV_T2] = np.minimum(np.maximum(x[..., INV_T2], lo), hi)
         if self.joint:
             lo, hi = self.psi_bounds
-            x[..., 5] = np.minimum(np.maximum(x[..., 5], lo), hi)
+            x[..., PSI] = np.minimum(np.maximum(x[..., PSI], lo), hi)
+        if self.motor:
+            lo, hi = self.inv_T1_bounds
+            x[..., -1] = np.minimum(np.maximum(x[..., -1], lo), hi)
         return x
 
     @property
     def model(self) -> TwoMassModel:
-        return TwoMassModel(self.T1, self.Tc, self.Ts, self.discretisation, int(self.substeps), self.joint)
+        """The filters' model of the drive (:class:`~estimators.two_mass_model.TwoMassModel`)."""
+        return self._model
 
 
 def initial_states(config: FilterConfig, initial_T2, initial_Tc=None) -> np.ndarray:
@@ -338,12 +385,30 @@ def initial_states(config: FilterConfig, initial_T2, initial_Tc=None) -> np.ndar
             "initial_T2", f"values inside the bounds [{1 / hi:g}, {1 / lo:g}] s set by inv_T2_bounds", initial_T2
         )
     states = np.zeros((values.size, config.states))
-    states[:, 4] = 1.0 / values
+    states[:, INV_T2] = 1.0 / values
     if initial_Tc is not None and not config.joint:
-        raise EstimatorConfigError("initial_Tc", "no initial Tc unless identify is [T2, Tc]", initial_Tc)
+        raise EstimatorConfigError("initial_Tc", "no initial Tc unless identify has Tc", initial_Tc)
+    if config.motor:
+        states[:, -1] = 1.0 / config.T1
     if config.joint:
-        states[:, 5] = (1.0 / config.T1 + states[:, 4]) / _initial_Tc(config, initial_Tc, values.size)
+        states[:, PSI] = (1.0 / config.T1 + states[:, INV_T2]) / _initial_Tc(config, initial_Tc, values.size)
     return states
+
+
+def _identify(value) -> tuple[str, ...]:
+    """``identify`` in the order of :data:`PARAMETERS`: T2, with any of T1 and Tc."""
+    expected = "T2 with any of T1 and Tc, each once: [T2], [T2, Tc], [T1, T2] or [T1, T2, Tc]"
+    try:
+        names = list(value)
+    except TypeError:
+        raise EstimatorConfigError("identify", expected, value) from None
+    if isinstance(value, str) or not all(isinstance(n, str) and n in PARAMETERS for n in names) \
+            or len(set(names)) != len(names):
+        raise EstimatorConfigError("identify", expected, value)
+    ordered = tuple(n for n in PARAMETERS if n in names)
+    if ordered not in IDENTIFIABLE:
+        raise EstimatorConfigError("identify", expected, value)
+    return ordered
 
 
 def _initial_Tc(config: FilterConfig, initial_Tc, members: int) -> np.ndarray:

@@ -32,8 +32,8 @@ decide; the change test takes it as a nuisance only of hypotheses already settle
 
 Two guards keep a filter whose model does not fit from taking its misfit for load steps:
 
-- the test is *armed* once the filter's variance of 1/T2 (and of psi, with the shaft
-  identified) is below ``armed_below`` of P0; until then the load keeps the default walk;
+- the test is *armed* once the filter's variances of 1/T2 (and of psi and 1/T1, where
+  identified) are below ``armed_below`` of P0; until then the load keeps the default walk;
 - a hypothesis may only detect where the filter fitted the data before its onset: the mean
   normalised innovation squared over the ``fit_window`` samples before it at most
   ``fit_max`` (1 where the model fits; a filter still converging, or with a wrong shaft, rings
@@ -53,7 +53,7 @@ from .errors import EstimatorConfigError
 from .glr import SignatureBank
 from .layout import allocate
 from .provenance import Constant, Constants
-from .two_mass_model import INV_T2, ML, PSI, theta_jump
+from .two_mass_model import INV_T2, ML
 
 CONSTANTS = Constants(
     Constant("walk", 1e-5, "pu^2 per sample", "tuned", "on the joint identification's search of "
@@ -89,7 +89,7 @@ class LoadSteps:
         a hypothesis is followed for ``window`` samples and may detect once it is ``settle``
         samples old.
     armed_below
-        the test arms once the variance of 1/T2 (and psi) is below this fraction of P0.
+        the test arms once the variances of 1/T2 (and psi, 1/T1) are below this fraction of P0.
     fit_window, fit_max
         a hypothesis may detect only if the mean NIS over the ``fit_window`` samples before its
         onset was at most ``fit_max``.
@@ -142,10 +142,10 @@ class LoadStepTest:
         for name, array in self.arrays.items():
             if not name.startswith("glr."):
                 setattr(self, name, array)
-        parameters = [INV_T2, PSI] if config.joint else [INV_T2]
+        parameters = list(range(INV_T2, config.states))  # 1/T2, and psi and 1/T1 where identified
         self._arming = settings.armed_below * np.diag(config.P0)[parameters]
         self._parameters = parameters
-        self._T1 = config.T1 if config.joint else None
+        self._model = config.model
 
     def after_update(self, sample: int, eps: np.ndarray, S: np.ndarray, K: np.ndarray, x: np.ndarray,
                      P: np.ndarray, clip, on_found=None) -> None:
@@ -199,7 +199,7 @@ class LoadStepTest:
 
     def walk(self, P: np.ndarray, Q_load: float) -> np.ndarray:
         """Each filter's random walk of the load torque for the next prediction, the filters
-        whose variances of 1/T2 (and psi) fell below ``armed_below`` of P0 armed first."""
+        whose variances of 1/T2 (and psi, 1/T1) fell below ``armed_below`` of P0 armed first."""
         variances = P[:, self._parameters, self._parameters]
         self.armed[np.all(variances < self._arming, axis=1)] = 1.0
         return np.where(self.armed != 0, self.settings.walk, Q_load)
@@ -212,7 +212,7 @@ class LoadStepTest:
         bank.through_prediction(F)
         direction = np.zeros((bank.dims["filters"], 2, bank.dims["states"]))
         direction[:, STEP, ML] = 1.0
-        direction[:, THETA] = theta_jump(x, self._T1)
+        direction[:, THETA] = self._model.theta_jump(x)
         slot = (sample + 1) % s.window
         bank.begin(slice(None), slot, direction, sample + 1)
         self.fitted[:, slot] = (self.seen >= s.fit_window) & (self.total / s.fit_window <= s.fit_max)

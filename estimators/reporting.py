@@ -16,7 +16,9 @@ re-opened the covariance of 1/T2 for a small change not called, else 0.
 Every ``T2`` column is a load time constant in seconds: the fused one is Eq. (14)
 applied to T2, a member's is ``1/x[4]`` of that member. With the shaft identified
 (``identify: [T2, Tc]``) a ``Tc`` column (s) follows every ``T2`` column: a member's is
-``(1/T1 + x[4])/x[5]``, the fused one Eq. (14) applied to Tc.
+``(1/T1 + x[4])/x[5]``, the fused one Eq. (14) applied to Tc. With the motor identified
+(``identify: [T1, T2]``, ``[T1, T2, Tc]``) a ``T1`` column (s) follows those: a member's is
+``1/x[-1]``, the fused one Eq. (14) applied to T1 (and the ``1/T1`` in Tc is the state's).
 """
 
 from __future__ import annotations
@@ -31,15 +33,30 @@ ESTIMATE_FIELDS = ("w1", "w2", "ms", "mL", "T2")
 MEMBER_FIELDS = ("w1", "w2", "ms", "mL", "T2", "weight", "score")
 
 
-def estimate_fields(joint: bool) -> tuple[str, ...]:
-    """The fused estimate's fields: :data:`ESTIMATE_FIELDS`, with ``Tc`` after ``T2`` when the
-    shaft is identified."""
-    return ESTIMATE_FIELDS + ("Tc",) if joint else ESTIMATE_FIELDS
+def identified_fields(identify) -> tuple[str, ...]:
+    """The identified parameters' fields besides T2, in the order of the state: ``Tc`` (psi),
+    then ``T1`` (1/T1)."""
+    return tuple(f for f in ("Tc", "T1") if f in identify)
 
 
-def member_fields(joint: bool) -> tuple[str, ...]:
-    """A member's fields: :data:`MEMBER_FIELDS`, with ``Tc`` after ``T2`` when the shaft is identified."""
-    return MEMBER_FIELDS[:5] + ("Tc",) + MEMBER_FIELDS[5:] if joint else MEMBER_FIELDS
+def estimate_fields(identify) -> tuple[str, ...]:
+    """The fused estimate's fields for ``identify`` (``FilterConfig.identify``):
+    :data:`ESTIMATE_FIELDS`, with ``Tc`` and ``T1`` after ``T2`` where they are identified."""
+    return ESTIMATE_FIELDS + identified_fields(identify)
+
+
+def member_fields(identify) -> tuple[str, ...]:
+    """A member's fields: :data:`MEMBER_FIELDS`, with ``Tc`` and ``T1`` after ``T2`` where they are
+    identified."""
+    return MEMBER_FIELDS[:5] + identified_fields(identify) + MEMBER_FIELDS[5:]
+
+
+def parameter_values(x: np.ndarray, identify, T1: float) -> list[np.ndarray]:
+    """The values of :func:`identified_fields` at states ``x`` ``(..., s)``, ``T1`` the assumed
+    one (where the state has no 1/T1): ``Tc = (1/T1 + x[4])/x[5]``, ``T1 = 1/x[-1]``."""
+    inverse_T1 = x[..., -1] if "T1" in identify else 1.0 / T1
+    values = [(inverse_T1 + x[..., INV_T2]) / x[..., PSI]] if "Tc" in identify else []
+    return values + ([1.0 / x[..., -1]] if "T1" in identify else [])
 
 
 def fused_T2_std(member_std: np.ndarray, weights: np.ndarray) -> float:
@@ -68,31 +85,43 @@ def fused_T2_std(member_std: np.ndarray, weights: np.ndarray) -> float:
 
 def shaft_std(T1: float, parameters: np.ndarray, block: np.ndarray) -> np.ndarray:
     """Each member's standard deviation of ``Tc = (1/T1 + theta)/psi`` (s) by the delta method
-    on the posterior covariance ``block`` ``(n, 2, 2)`` of ``parameters = [theta, psi]``
-    ``(n, 2)`` (``theta = 1/T2``): ``var(Tc) = g C g^T`` with ``g = [1/psi, -(1/T1 + theta)/psi^2]``.
+    on the posterior covariance ``block`` ``(n, k, k)`` of ``parameters`` ``(n, k)``, the
+    state's ``[theta, psi]`` (``theta = 1/T2``, T1 the assumed one) or, with the motor
+    identified, ``[theta, psi, eta]`` (``eta = 1/T1``): ``var(Tc) = g C g^T`` with
+    ``g = [1/psi, -(1/T1 + theta)/psi^2 (, 1/psi)]``.
 
     A multiple-model estimator passes ``P(k+1|k) - Q`` there: the rows of the transition's
-    Jacobian for those two states are unit rows (random walks), so the prediction adds
+    Jacobian for those states are unit rows (random walks), so the prediction adds
     exactly ``Q`` to the posterior ``P(k|k)`` in that block."""
     theta, psi = parameters[:, 0], parameters[:, 1]
-    g = np.stack([1.0 / psi, -(1.0 / T1 + theta) / psi**2], axis=-1)
+    motor = parameters.shape[1] == 3
+    inverse_T1 = parameters[:, 2] if motor else 1.0 / T1
+    g = [1.0 / psi, -(inverse_T1 + theta) / psi**2] + ([1.0 / psi] if motor else [])
+    g = np.stack(g, axis=-1)
     return np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", g, block, g), 0.0))
 
 
 class Reporting:
     """Mixin of the estimators: ``name`` and ``member_labels`` make the columns (and
-    ``config.joint``: whether a Tc column follows every T2 column)."""
+    ``identified``: whether Tc and T1 columns follow every T2 column)."""
 
     name: str
 
     @property
+    def identified(self) -> tuple[str, ...]:
+        """What the estimator identifies: ``("T2",)``, with ``"T1"`` and ``"Tc"`` where it
+        identifies them too (``FilterConfig.identify``)."""
+        return self.config.identify
+
+    @property
     def joint(self) -> bool:
         """Whether the estimator identifies the shaft (Tc) as well as T2."""
-        return self.config.joint
+        return "Tc" in self.identified
 
     @property
     def assumed_T1(self) -> float:
-        """The motor time constant of the filters' model (s): ``Tc = (1/T1 + x[4])/x[5]``."""
+        """The motor time constant of the filters' model (s), where the state has no 1/T1:
+        ``Tc = (1/T1 + x[4])/x[5]``; where it has, 1/T1's initial value."""
         return self.config.T1
 
     @property
@@ -112,29 +141,28 @@ class Reporting:
 
     @property
     def columns(self) -> list[str]:
-        joint = self.joint
-        fused = [f"{self.name}.{f}" for f in estimate_fields(joint)]
+        identify = self.identified
+        fused = [f"{self.name}.{f}" for f in estimate_fields(identify)]
         change = [f"{self.name}.change"] if self.detects_changes else []
-        return fused + [f"{m}.{f}" for m in self.member_labels for f in member_fields(joint)] + change
+        return fused + [f"{m}.{f}" for m in self.member_labels for f in member_fields(identify)] + change
 
     def write_row(self, estimate: Estimate, out: np.ndarray) -> None:
         """Write ``estimate`` into ``out``, a float view of ``len(self.columns)`` values (the
         arithmetic of the kernel's ``mnekf_columns``)."""
-        joint = self.joint
+        identify, T1 = self.identified, self.assumed_T1
+        extra = len(identified_fields(identify))
         out[0:4] = estimate.x[:4]
         out[4] = estimate.T2
-        if joint:
-            out[5] = (1.0 / self.assumed_T1 + estimate.x[INV_T2]) / estimate.x[PSI]
-        fused, width = len(estimate_fields(joint)), len(member_fields(joint))
+        out[5:5 + extra] = parameter_values(estimate.x, identify, T1)
+        fused, width = 5 + extra, len(member_fields(identify))
         for m in range(len(self.member_labels)):
             start = fused + m * width
             member = estimate.members[m]
             out[start:start + 4] = member[:4]
             out[start + 4] = 1.0 / member[INV_T2]
-            if joint:
-                out[start + 5] = (1.0 / self.assumed_T1 + member[INV_T2]) / member[PSI]
-            out[start + 5 + joint] = estimate.weights[m]
-            out[start + 6 + joint] = estimate.scores[m]
+            out[start + 5:start + 5 + extra] = parameter_values(member, identify, T1)
+            out[start + 5 + extra] = estimate.weights[m]
+            out[start + 6 + extra] = estimate.scores[m]
         if self.detects_changes:
             out[-1] = self.change_flag
 
@@ -162,6 +190,12 @@ class Reporting:
         """Each member's standard deviation of Tc (s) at the last sample, ``(n,)``, from its
         posterior covariance of ``[1/T2, psi]`` (:func:`shaft_std`); ``None`` unless the
         estimator identifies the shaft and publishes its covariance."""
+        return None
+
+    def member_T1_std(self) -> np.ndarray | None:
+        """Each member's standard deviation of T1 (s) at the last sample, ``(n,)``, by the delta
+        method on its posterior variance of ``eta = 1/T1``: ``sqrt(P[eta, eta]) / eta**2``;
+        ``None`` unless the estimator identifies T1 and publishes its covariance."""
         return None
 
     def innovation_test(self):
@@ -200,18 +234,17 @@ class Reporting:
         ``(N,)``; of a batched replay with ``run=None``, ``(N, R)``: every run at once."""
         pick = (lambda a: a) if run is None else (lambda a: a[:, run])
         x, T2, members = pick(trajectory.x), pick(trajectory.T2), pick(trajectory.members)
-        joint = self.joint
+        identify, T1 = self.identified, self.assumed_T1
         out = {f"{self.name}.{f}": x[..., i] for i, f in enumerate(ESTIMATE_FIELDS[:4])}
         out[f"{self.name}.T2"] = T2
-        if joint:
-            out[f"{self.name}.Tc"] = (1.0 / self.assumed_T1 + x[..., INV_T2]) / x[..., PSI]
+        out.update(zip((f"{self.name}.{f}" for f in identified_fields(identify)), parameter_values(x, identify, T1)))
         weights, scores = pick(trajectory.weights), pick(trajectory.scores)
         for m, label in enumerate(self.member_labels):
             for i, f in enumerate(ESTIMATE_FIELDS[:4]):
                 out[f"{label}.{f}"] = members[..., m, i]
             out[f"{label}.T2"] = 1.0 / members[..., m, INV_T2]
-            if joint:
-                out[f"{label}.Tc"] = (1.0 / self.assumed_T1 + members[..., m, INV_T2]) / members[..., m, PSI]
+            out.update(zip((f"{label}.{f}" for f in identified_fields(identify)),
+                           parameter_values(members[..., m, :], identify, T1)))
             out[f"{label}.weight"] = weights[..., m]
             out[f"{label}.score"] = scores[..., m]
         if self.detects_changes:

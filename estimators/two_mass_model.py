@@ -24,6 +24,14 @@ state its estimate and that of 1/T2 are strongly correlated through the product
 ``(1/T1 + 1/T2)/Tc`` (the documentation's "The estimators" has the comparison). Joint
 identification uses the exact zero-order hold.
 
+With the motor's time constant identified as well (``motor``, ``identify: [T1, T2]`` or
+``[T1, T2, Tc]``) the last entry of the state is ``eta = 1/T1``, a random walk like 1/T2, and
+``T1`` is only its initial value. ``1/T1`` rather than ``T1`` because it multiplies the torque
+in the motor's equation, as ``1/T2`` multiplies the shaft torque in the load's: the transfer
+from ``me`` to ``w1`` fixes the total inertia, the resonance and the anti-resonance, and so
+all three time constants, where the data make the shaft ring (the documentation's
+"Identifying the motor too" has where they do not). It too needs the exact zero-order hold.
+
 Three discretisations of the step ``x(k) -> x(k+1)`` over ``Ts`` with ``u`` held:
 
 ``euler`` (the paper's, Eq. 8-9)
@@ -45,28 +53,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .zoh_closed_form import zoh_blocks, zoh_blocks_joint
+from .zoh_closed_form import zoh_blocks, zoh_blocks_joint, zoh_blocks_joint_T1, zoh_blocks_T1
 
-W1, W2, MS, ML, INV_T2, PSI = range(6)
-N_STATES = 5  # the state identifying T2; N_STATES + 1 with the shaft (``TwoMassModel.states``)
+W1, W2, MS, ML, INV_T2, PSI = range(6)  # eta = 1/T1, where identified, is the last entry
+N_STATES = 5  # the state identifying T2; one more with the shaft, one more with T1 (``TwoMassModel.states``)
 DISCRETISATIONS = ("euler", "substeps", "zoh")
-
-
-def theta_jump(x: np.ndarray, T1: float | None) -> np.ndarray:
-    """The direction in the state of a jump of ``theta = 1/T2`` at states ``x`` ``(..., s)``:
-    ``e_theta``, and with the shaft identified (``T1`` given) ``e_psi psi / (1/T1 + theta)``
-    besides, since ``psi = (1/T1 + theta)/Tc`` moves with theta at a fixed shaft."""
-    direction = np.zeros_like(x)
-    direction[..., INV_T2] = 1.0
-    if T1 is not None:
-        direction[..., PSI] = x[..., PSI] / (1.0 / T1 + x[..., INV_T2])
-    return direction
 
 
 @dataclass(frozen=True)
 class TwoMassModel:
     """The known parameters of the filters' model (per unit, seconds); ``joint``: the
-    shaft is identified too (the state carries ``psi``, ``Tc`` is only its initial value)."""
+    shaft is identified too (the state carries ``psi``, ``Tc`` is only its initial value);
+    ``motor``: T1 is identified too (the state ends with ``eta = 1/T1``, ``T1`` is only its
+    initial value)."""
 
     T1: float
     Tc: float
@@ -74,15 +73,35 @@ class TwoMassModel:
     discretisation: str = "euler"
     substeps: int = 10
     joint: bool = False
+    motor: bool = False
 
     @property
     def states(self) -> int:
-        """The length of the state: 5, or 6 with the shaft identified."""
-        return N_STATES + int(self.joint)
+        """The length of the state: 5, one more with the shaft identified, one more with T1."""
+        return N_STATES + int(self.joint) + int(self.motor)
+
+    @property
+    def inv_T1_at(self) -> int | None:
+        """Where ``eta = 1/T1`` is in the state (the last entry), None where T1 is known."""
+        return self.states - 1 if self.motor else None
+
+    def inverse_T1(self, x: np.ndarray):
+        """``1/T1`` of states ``(..., s)``: the state's eta, or the known one."""
+        return x[..., self.states - 1] if self.motor else 1.0 / self.T1
 
     def shaft_time_constant(self, x: np.ndarray) -> np.ndarray:
-        """``Tc = (1/T1 + 1/T2)/psi`` of states ``(..., 6)``."""
-        return (1.0 / self.T1 + x[..., INV_T2]) / x[..., PSI]
+        """``Tc = (1/T1 + 1/T2)/psi`` of states with the shaft identified."""
+        return (self.inverse_T1(x) + x[..., INV_T2]) / x[..., PSI]
+
+    def theta_jump(self, x: np.ndarray) -> np.ndarray:
+        """The direction in the state of a jump of ``theta = 1/T2`` at states ``x`` ``(..., s)``:
+        ``e_theta``, and with the shaft identified ``e_psi psi / (1/T1 + theta)`` besides, since
+        ``psi = (1/T1 + theta)/Tc`` moves with theta at a fixed shaft (T1 held)."""
+        direction = np.zeros_like(x)
+        direction[..., INV_T2] = 1.0
+        if self.joint:
+            direction[..., PSI] = x[..., PSI] / (self.inverse_T1(x) + x[..., INV_T2])
+        return direction
 
     def derivative(self, x: np.ndarray, u) -> np.ndarray:
         """Right-hand side ``f(x, u)`` of the continuous extended model (Eq. 5)."""
@@ -142,7 +161,14 @@ class TwoMassModel:
     def _zoh(self, x, u):
         batch = x.shape[:-1]
         theta = x[..., INV_T2]
-        if self.joint:
+        deta = None
+        if self.motor:
+            T1 = 1.0 / x[..., self.inv_T1_at]
+            if self.joint:
+                phi, dphi, dpsi, deta = zoh_blocks_joint_T1(theta, x[..., PSI], T1, self.Ts)
+            else:
+                phi, dphi, deta = zoh_blocks_T1(theta, T1, self.Tc, self.Ts)
+        elif self.joint:
             phi, dphi, dpsi = zoh_blocks_joint(theta, x[..., PSI], self.T1, self.Ts)
         else:
             phi, dphi = zoh_blocks(theta, self.T1, self.Tc, self.Ts)
@@ -156,6 +182,8 @@ class TwoMassModel:
         F[..., :3, INV_T2] = np.einsum("...ij,...j->...i", dphi, z)
         if self.joint:
             F[..., :3, PSI] = np.einsum("...ij,...j->...i", dpsi, z)
+        if deta is not None:
+            F[..., :3, self.inv_T1_at] = np.einsum("...ij,...j->...i", deta, z)
         for i in range(ML, self.states):
             F[..., i, i] = 1.0
         return new, F

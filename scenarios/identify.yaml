@@ -41,6 +41,7 @@ estimators:
     initial_T2: [6.5 T2N, 2 T2N, 0.5 T2N]   # span the loads you expect
     # identify: [T2, Tc]      # the shaft's Tc too, where it is not known to a few percent (what
     #                         # each costs in T2's error: docs, "Identifying your drive")
+    # identify: [T1, T2, Tc]  # the motor's T1 too, where the datasheet leaves out the coupling
 outputs:
   formats: [csv]
   figures: true

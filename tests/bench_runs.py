@@ -85,8 +85,8 @@ class Case:
 
     def run(self, extra: list[str] = ()) -> dict:
         """The run through ``cosim.run.run_scenario`` (``extra``: more ``--set`` lines): the
-        estimator's T2 trajectory and the truth, the detections, and the end-of-run verdict
-        (run.json's identification)."""
+        estimator's T2 trajectory (and T1, Tc where it identifies them) and the truth, the
+        detections, and the end-of-run verdict (run.json's identification)."""
         from cosim.run import run_scenario
 
         with tempfile.TemporaryDirectory() as folder:
@@ -94,4 +94,5 @@ class Case:
             identification = json.loads((Path(folder) / "run" / "run.json").read_text())["identification"]
         columns = result.columns
         return {"time": columns["time"], "T2": columns["MNEKF.T2"], "truth": columns["T2"],
-                "change": columns.get("MNEKF.change"), "identification": identification}
+                "change": columns.get("MNEKF.change"), "identification": identification,
+                **{key: columns[f"MNEKF.{key}"] for key in ("T1", "Tc") if f"MNEKF.{key}" in columns}}

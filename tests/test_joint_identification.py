@@ -157,7 +157,7 @@ def test_the_summary_and_the_columns_carry_Tc_with_its_band(tmp_path):
 
 
 @pytest.mark.parametrize("change, words", [
-    ("estimators[0].identify=[Tc]", "expected [T2] or [T2, Tc]"),
+    ("estimators[0].identify=[Tc]", "expected T2 with any of T1 and Tc"),
     ("estimators[0].filter.Q=[1e-8, 1e-8, 1e-4, 1e-3, 1e-6]", "6 non-negative variances"),
     ("estimators[0].filter.discretisation=euler", "zoh with identify [T2, Tc]"),
     ("estimators[0].initial_Tc=[0.002, 0.003]", "3 shaft time constants"),

@@ -16,13 +16,16 @@ parameters (fixed, the scenario's values as start values)
     ``T2_min``, ``T2_max`` (the clipping interval of T2), ``Q[1..5]``, ``P0[1..5]``
     (diagonals), ``NEKFi.T2_initial``; with the shaft identified (``identify: [T2, Tc]``,
     fixed at export) ``Q[6]``, ``P0[6]`` (of psi, the squared resonance), ``Tc_min``,
-    ``Tc_max`` and ``NEKFi.Tc_initial``, and ``Tc`` is the assumed value of no member;
+    ``Tc_max`` and ``NEKFi.Tc_initial``, and ``Tc`` is the assumed value of no member; with
+    T1 identified (``identify: [T1, T2]`` or ``[T1, T2, Tc]``, fixed at export) a last ``Q``
+    and ``P0`` (of 1/T1), ``T1_min`` and ``T1_max``, and ``T1`` is where every member starts;
 inputs
     ``me``, ``w1`` (per unit; the sample at the start of the step), ``NEKFi.reset`` (a
     rising edge above 0.5 resets member i);
 outputs (after each step: the estimate of the sample the step started with)
     ``fused.w1 .. fused.T2``, and per member ``NEKFi.w1 .. NEKFi.T2``, ``NEKFi.weight``,
-    ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2;
+    ``NEKFi.score``; with the shaft identified ``fused.Tc`` and ``NEKFi.Tc`` (s) after each T2,
+    with T1 identified ``fused.T1`` and ``NEKFi.T1`` (s) after those;
     with change detection (``changes: detect``, fixed at export, :mod:`estimators.changes`)
     ``change`` (1 at a sample that detected a change of the load and corrected the members,
     -1 at one that re-opened the covariance of 1/T2 for a small change it did not call),
@@ -112,6 +115,8 @@ class EstimatorSettings:
     initial_T2: tuple[float, ...]
     joint: bool = False
     Tc_bounds: tuple[float, float] = (1e-4, 0.1)
+    motor: bool = False  # T1 identified too
+    T1_bounds: tuple[float, float] = (0.1015, 0.406)
     initial_Tc: tuple[float, ...] = ()
     changes: ChangeDetection | None = None  # change detection, or none
     load_steps: LoadSteps | None = None  # the load-step test, or the load's random walk throughout
@@ -147,6 +152,7 @@ class EstimatorSettings:
             discretisation=config.discretisation, substeps=int(config.substeps), T2_bounds=(1 / hi, 1 / lo),
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
             initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
+            motor=config.motor, T1_bounds=config.T1_bounds,
             initial_Tc=initial_Tc if config.joint else (),
             changes=spec.detection(), load_steps=config.load_steps, delay=config.delay,
             torque_lag=config.torque_lag, speed=config.speed,
@@ -157,8 +163,13 @@ class EstimatorSettings:
         return len(self.initial_T2)
 
     @property
+    def identify(self) -> tuple[str, ...]:
+        """What the exported filters identify (``FilterConfig.identify``)."""
+        return ("T1",) * self.motor + ("T2",) + ("Tc",) * self.joint
+
+    @property
     def states(self) -> int:
-        return 6 if self.joint else 5
+        return 5 + int(self.joint) + int(self.motor)
 
 
 def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dict[str, int], int]:
@@ -196,7 +207,11 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
         add("Tc_min", "fixed", s.Tc_bounds[0], "s", "the shaft's time constant is kept inside [Tc_min, Tc_max] "
             "(through its resonance psi)", 0.0, "VR_TC_MIN")
         add("Tc_max", "fixed", s.Tc_bounds[1], "s", "", 0.0, "VR_TC_MAX")
-    states = ("w1", "w2", "ms", "mL", "1/T2", "psi = (1/T1 + 1/T2)/Tc")
+    if s.motor:
+        add("T1_min", "fixed", s.T1_bounds[0], "s", "the motor's time constant is kept inside [T1_min, T1_max] "
+            "(through 1/T1)", 0.0, "VR_T1_MIN")
+        add("T1_max", "fixed", s.T1_bounds[1], "s", "", 0.0, "VR_T1_MAX")
+    states = ("w1", "w2", "ms", "mL", "1/T2") + ("psi = (1/T1 + 1/T2)/Tc",) * s.joint + ("1/T1",) * s.motor
     for i, value in enumerate(s.Q):
         add(f"Q[{i + 1}]", "fixed", value, None, f"process noise variance of {states[i]}", 0.0,
             "VR_Q" if i == 0 else None)
@@ -214,12 +229,12 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
     for i in range(s.n):
         add(f"NEKF{i + 1}.reset", "input", 0.0, "1", f"a rising edge above 0.5 resets member {i + 1}",
             constant="VR_RESET" if i == 0 else None)
-    for field in estimate_fields(s.joint):
-        add(f"fused.{field}", "output", None, "s" if field in ("T2", "Tc") else "1",
+    for field in estimate_fields(s.identify):
+        add(f"fused.{field}", "output", None, "s" if field in ("T1", "T2", "Tc") else "1",
             f"fused estimate of {field} (Eq. 14)", constant="VR_OUTPUTS" if field == "w1" else None)
     for i in range(s.n):
-        for field in member_fields(s.joint):
-            add(f"NEKF{i + 1}.{field}", "output", None, "s" if field in ("T2", "Tc") else "1",
+        for field in member_fields(s.identify):
+            add(f"NEKF{i + 1}.{field}", "output", None, "s" if field in ("T1", "T2", "Tc") else "1",
                 f"member {i + 1}: {field}")
     n, states = s.n, s.states
     sizes = [("VR_BLOCK", block_size(n, states)), ("VR_RESET_PREVIOUS", n), ("VR_SAMPLE", 1)]
@@ -249,7 +264,7 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("walk", ls.walk, "1", "the load torque's random walk once the test is armed (pu^2 per sample)"),
                 ("threshold", ls.threshold, "1", "the GLR level of a load step"),
                 ("settle", float(ls.settle), "1", "a hypothesised step detects once it is this many samples old"),
-                ("armed_below", ls.armed_below, "1", "the test arms once P(1/T2) and P(psi) < armed_below P0"),
+                ("armed_below", ls.armed_below, "1", "the test arms once P(1/T2), P(psi) and P(1/T1) < armed_below P0"),
                 ("fit_max", ls.fit_max, "1", "a step is found only where the mean NIS before it was at most this")):
             add(f"load_steps.{name}", "fixed", value, unit, text, 0.0, f"VR_LOADS_{name.upper()}")
     internal = len(out)
@@ -269,8 +284,8 @@ def state_parts(settings: EstimatorSettings) -> list[tuple[str, str, dict]]:
     """The kernel's state structs of the estimator (:mod:`estimators.layout`), each with the
     prefix of its value-reference constants and its dimensions."""
     n, s = settings.n, settings.states
-    config = FilterConfig(T1=settings.T1, Tc=settings.Tc, Ts=settings.Ts, identify=("T2", "Tc") if settings.joint
-                          else ("T2",), load_steps=settings.load_steps, Tc_bounds=settings.Tc_bounds,
+    config = FilterConfig(T1=settings.T1, Tc=settings.Tc, Ts=settings.Ts, identify=settings.identify,
+                          load_steps=settings.load_steps, Tc_bounds=settings.Tc_bounds, T1_bounds=settings.T1_bounds,
                           delay=settings.delay, torque_lag=settings.torque_lag, speed=settings.speed)
     parts = [("mnekf_bank", "BANK", {"filters": n, "states": s})]
     if settings.changes is not None:
@@ -325,7 +340,9 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         f'#define MODEL_GUID "{guid}"',
         "#define MODEL_DISCRETE 1",
         f"#define N_MEMBERS {settings.n}",
-        f"#define N_X {settings.states} /* the filters' states: 6 with the shaft identified */",
+        f"#define N_X {settings.states} /* the filters' states: 5, one more with the shaft identified, one with T1 */",
+        f"#define SHAFT_IDENTIFIED {int(settings.joint)} /* psi at index 5 */",
+        f"#define MOTOR_IDENTIFIED {int(settings.motor)} /* 1/T1 last */",
         f"#define N_REALS {total}",
         "#define N_STATES 0",
         f"#define MEASUREMENT_DELAY {settings.delay} /* samples w1 lags me: each w1 is paired with the me of its sample */",
@@ -394,7 +411,7 @@ def generate_sources(settings: EstimatorSettings, identifier: str = "MNEKF") -> 
     description = model_description_xml(FmuDescription(
         model_name=f"{identifier}Estimator", identifier=identifier, guid=placeholder,
         description=f"{settings.name}: MNEKF of {settings.n} NEKFs (Wrobel et al., Energies 2026), native kernel"
-                    + (", T2 and the shaft's Tc identified" if settings.joint else ""),
+                    + (f", {', '.join(settings.identify)} identified" if settings.joint or settings.motor else ""),
         generation_tool=_generation_tool(), layout=published, experiment={"Interval": settings.Ts},
         source_file=SOURCE_FILE, variable_step=False,
         # a sampled estimator: its outputs change in doStep, none follows an input directly

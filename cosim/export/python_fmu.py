@@ -44,9 +44,10 @@ def slave_source(settings: EstimatorSettings, identifier: str) -> tuple[str, str
 
 def build_python(settings: EstimatorSettings, output: Path, identifier: str = "MNEKF") -> Path:
     """Write the Python-driven estimator FMU (needs pythonfmu: ``pip install -e ".[export]"``)."""
-    if settings.joint:
-        raise ExportError(f"estimator {settings.name!r} identifies the shaft (identify: [T2, Tc]): the Python-driven "
-                          "FMU identifies T2 only; export the native one (--kind native)")
+    if settings.joint or settings.motor:
+        raise ExportError(f"estimator {settings.name!r} identifies {' and '.join(settings.identify)} (identify: "
+                          f"[{', '.join(settings.identify)}]): the Python-driven FMU identifies T2 only; export the "
+                          "native one (--kind native)")
     if settings.changes is not None:
         raise ExportError(f"estimator {settings.name!r} detects changes of the load (changes: detect): the "
                           "Python-driven FMU does not; export the native one (--kind native) or set changes: off")

@@ -50,15 +50,15 @@ class FmuEstimator(Reporting):
         self.n = 0
         while f"NEKF{self.n + 1}.T2" in variables:
             self.n += 1
-        self._joint = "fused.Tc" in variables
+        self._identified = ("T1",) * ("fused.T1" in variables) + ("T2",) + ("Tc",) * ("fused.Tc" in variables)
         self._detects = "change" in variables
-        fused = [f"fused.{f}" for f in estimate_fields(self._joint)]
-        members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in member_fields(self._joint)]
+        fused = [f"fused.{f}" for f in estimate_fields(self._identified)]
+        members = [f"NEKF{i + 1}.{f}" for i in range(self.n) for f in member_fields(self._identified)]
         change = ["change"] * self._detects  # after the members' columns, as the estimators' .change
         wanted = ["me", "w1", "Ts", *fused, *members, *change, *(f"NEKF{i + 1}.reset" for i in range(self.n))]
         if self._detects:
             wanted += ["change_onset", "change_T2_before"]
-        if self._joint:
+        if self.joint:
             wanted.append("T1")
         missing = [v for v in wanted if v not in variables]
         if missing or self.n == 0:
@@ -83,7 +83,7 @@ class FmuEstimator(Reporting):
         self.changes: list[Change] = []  # read off the FMU's change outputs
         self.reopenings: list[Reopening] = []  # likewise (change = -1)
         self.detection_stopped = None  # the FMU does not publish a stop
-        self._T1 = float(self.runtime.get(self.runtime.references(["T1"], "parameter"))[0]) if self._joint else None
+        self._T1 = float(self.runtime.get(self.runtime.references(["T1"], "parameter"))[0]) if self.joint else None
         # how the FMU chains its detections (a third-party FMU without the parameter: the default's)
         confirm = (float(self.runtime.get(self.runtime.references(["changes.confirm"], "parameter"))[0])
                    if "changes.confirm" in variables else ChangeDetection().confirm)
@@ -99,8 +99,8 @@ class FmuEstimator(Reporting):
         return [f"{self.name}.NEKF{i + 1}" for i in range(self.n)]
 
     @property
-    def joint(self) -> bool:
-        return self._joint
+    def identified(self) -> tuple[str, ...]:
+        return self._identified
 
     @property
     def detects_changes(self) -> bool:
@@ -151,17 +151,20 @@ class FmuEstimator(Reporting):
 
     def step(self, u: float, y: float) -> Estimate:
         values = np.asarray(self._advance(u, y))
-        joint = int(self._joint)
-        fused, members = values[:5 + joint], values[5 + joint:5 + joint + self.n * (7 + joint)].reshape(self.n, 7 + joint)
+        joint, motor = int(self.joint), int("T1" in self._identified)
+        extra = joint + motor
+        width = 7 + extra  # a member's columns
+        fused, members = values[:5 + extra], values[5 + extra:5 + extra + self.n * width].reshape(self.n, width)
 
-        def state(columns):  # the columns' T2 (and Tc) as the state's 1/T2 (and psi)
+        def state(columns):  # the columns' T2 (Tc, T1) as the state's 1/T2 (psi, 1/T1)
             theta = 1.0 / columns[..., 4:5]
-            parts = [columns[..., :4], theta] + ([(1.0 / self._T1 + theta) / columns[..., 5:6]] if joint else [])
-            return np.concatenate(parts, axis=-1)
+            inverse_T1 = 1.0 / columns[..., 5 + extra - 1:5 + extra] if motor else 1.0 / self._T1
+            parts = [columns[..., :4], theta] + ([(inverse_T1 + theta) / columns[..., 5:6]] if joint else [])
+            return np.concatenate(parts + ([inverse_T1] if motor else []), axis=-1)
 
         nan = np.full(self.n, math.nan)
-        return Estimate(state(fused), float(fused[4]), state(members), np.full((self.n, 5 + joint), math.nan),
-                        members[:, 5 + joint].copy(), members[:, 6 + joint].copy(), nan)
+        return Estimate(state(fused), float(fused[4]), state(members), np.full((self.n, 5 + extra), math.nan),
+                        members[:, 5 + extra].copy(), members[:, 6 + extra].copy(), nan)
 
     def run(self, u, y) -> Trajectory:
         """Replay ``(N,)`` arrays (or ``(N, R)``, run after run) on a fresh instance of the FMU."""

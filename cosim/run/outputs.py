@@ -176,8 +176,8 @@ def mechanics_warnings(estimators, plant_info: dict) -> list[str]:
         config = getattr(estimator, "config", None)
         for name in ("T1", "Tc"):
             truth = plant.get(name)
-            if config is None or truth is None or not np.isfinite(truth) or (name == "Tc" and config.joint):
-                continue  # an identified Tc is compared with the plant's as an estimate
+            if config is None or truth is None or not np.isfinite(truth) or name in config.identify:
+                continue  # an identified T1 or Tc is compared with the plant's as an estimate
             ours = getattr(config, name)
             if abs(ours / truth - 1) > PLANT_MISMATCH:
                 found.append(f"{estimator.name}: the filters' {name} = {ours:.4g} s differs from the plant's "
@@ -287,8 +287,10 @@ class OutputWriter:
         weights = {label: sample[-1, index[f"{label}.weight"]] for label in labels if f"{label}.weight" in index}
         truth = float(sample[-1, index["T2"]]) if "T2" in index else None
         Tc = {e.name: float(sample[-1, index[f"{e.name}.Tc"]]) for e in self.estimators if f"{e.name}.Tc" in index}
-        result = identify(sample[:, index["time"]], T2, weights, self.estimators, Tc).with_inertia(
-            recorded.plant_info.get("base")).with_truth(truth, (recorded.plant_info.get("mechanics") or {}).get("Tc"))
+        T1 = {e.name: sample[:, index[f"{e.name}.T1"]] for e in self.estimators if f"{e.name}.T1" in index}
+        mechanics = recorded.plant_info.get("mechanics") or {}
+        result = identify(sample[:, index["time"]], T2, weights, self.estimators, Tc, T1).with_inertia(
+            recorded.plant_info.get("base")).with_truth(truth, mechanics.get("Tc"), mechanics.get("T1"))
         stop = recorded.stop
         return result.diverged(stop.diverged, stop.time) if stop is not None and stop.diverged else result
 

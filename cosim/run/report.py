@@ -116,20 +116,31 @@ def _identification(identification: dict) -> list[str]:
         rows.append(f"<tr><td>{html.escape(name)}</td><td>{estimate['T2']:.4g}</td><td>{band}</td>"
                     f"<td>{true_cell}</td><td>{error_cell}</td><td>{fit}</td></tr>")
     rows.append("</table>")
-    return rows + _shaft(identification.get("Tc") or {})
+    return rows + _shaft(identification.get("Tc") or {}) + _motor(identification.get("T1") or {})
 
 
 def _shaft(estimates: dict) -> list[str]:
     """The table of the shaft's Tc, for the estimators that identify it (``identify: [T2, Tc]``)."""
+    return _parameter_table(estimates, "Tc", ("stiffness [N·m/rad]", "stiffness_N_m_per_rad"))
+
+
+def _motor(estimates: dict) -> list[str]:
+    """The table of the motor's T1, for the estimators that identify it (``identify: [T1, T2]``)."""
+    return _parameter_table(estimates, "T1", ("motor inertia [kg·m²]", "J_motor_kg_m2"))
+
+
+def _parameter_table(estimates: dict, key: str, si: tuple[str, str]) -> list[str]:
+    """An identified parameter's table: its final value, its band, its value in SI units (where
+    the plant has a base), the truth and the error."""
     if not estimates:
         return []
-    rows = ["<table><tr><th>estimator</th><th>Tc [s]</th><th>±2σ [%]</th><th>stiffness [N·m/rad]</th>"
-            "<th>true Tc [s]</th><th>error [%]</th></tr>"]
+    rows = [f"<table><tr><th>estimator</th><th>{key} [s]</th><th>±2σ [%]</th><th>{si[0]}</th>"
+            f"<th>true {key} [s]</th><th>error [%]</th></tr>"]
     for name, estimate in estimates.items():
-        Tc, std, truth = estimate["Tc"], estimate.get("Tc_std"), estimate.get("true_Tc")
-        stiffness = estimate.get("stiffness_N_m_per_rad")
-        cells = [f"{Tc:.4g}", "—" if std is None else f"{200 * std / Tc:.1f}",
-                 "—" if stiffness is None else f"{stiffness:.4g}", "—" if truth is None else f"{truth:.4g}",
+        value, std, truth = estimate[key], estimate.get(f"{key}_std"), estimate.get(f"true_{key}")
+        converted = estimate.get(si[1])
+        cells = [f"{value:.4g}", "—" if std is None else f"{200 * std / value:.1f}",
+                 "—" if converted is None else f"{converted:.4g}", "—" if truth is None else f"{truth:.4g}",
                  "—" if truth is None else f"{estimate['error_percent']:+.2f}"]
         rows.append(f"<tr><td>{html.escape(name)}</td>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     rows.append("</table>")

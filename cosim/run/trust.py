@@ -97,36 +97,41 @@ class Identification:
     ``speed``, ``delay_samples`` and ``torque_lag_s`` (how the filters took the data,
     ``searched`` where the data chose); the
     figures of its innovation test (``innovations``; absent when it was not made); ``shaft``:
-    the final ``Tc`` with ``Tc_std`` of the estimators that identify it."""
+    the final ``Tc`` with ``Tc_std`` of the estimators that identify it; ``motor``: the final
+    ``T1`` with ``T1_std`` of those that identify T1."""
 
     warnings: list[str] = field(default_factory=list)
     estimates: dict[str, dict] = field(default_factory=dict)
     innovations: dict[str, dict] = field(default_factory=dict)
     shaft: dict[str, dict] = field(default_factory=dict)  # Tc of the estimators that identify it
+    motor: dict[str, dict] = field(default_factory=dict)  # T1 of the estimators that identify it
     changes: dict[str, list[dict]] = field(default_factory=dict)  # of the estimators that detect them
     followed: dict[str, list[dict]] = field(default_factory=dict)  # small changes seen, not called, T2 moved
 
     def with_inertia(self, base: dict | None) -> "Identification":
-        """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²), and an
-        identified Tc as the shaft stiffness ``c = M_N / (Tc w_N)`` (N·m/rad), on a drive with
-        a base (``plant.base``)."""
+        """Each estimate's T2 also as the load inertia ``J = T2 M_N / w_N`` (kg·m²), an
+        identified T1 as the motor's, and an identified Tc as the shaft stiffness
+        ``c = M_N / (Tc w_N)`` (N·m/rad), on a drive with a base (``plant.base``)."""
         if base:
             scale = base["torque"] / base["speed"]
-            for estimate in self.estimates.values():
-                estimate["J_load_kg_m2"] = estimate["T2"] * scale
-                std = estimate["T2_std"]
-                estimate["J_load_std_kg_m2"] = None if std is None else std * scale
+            for estimates, key, name in ((self.estimates, "T2", "load"), (self.motor, "T1", "motor")):
+                for estimate in estimates.values():
+                    estimate[f"J_{name}_kg_m2"] = estimate[key] * scale
+                    std = estimate[f"{key}_std"]
+                    estimate[f"J_{name}_std_kg_m2"] = None if std is None else std * scale
             for estimate in self.shaft.values():
                 estimate["stiffness_N_m_per_rad"] = scale / estimate["Tc"]
                 std = estimate["Tc_std"]  # the delta method: dc/dTc = -c/Tc
                 estimate["stiffness_std_N_m_per_rad"] = None if std is None else scale * std / estimate["Tc"] ** 2
         return self
 
-    def with_truth(self, true_T2: float | None, true_Tc: float | None = None) -> "Identification":
-        """Each estimate's error against the true T2 (and an identified Tc against the true
-        Tc) at the end, where the scenario knows it (a simulated plant, or a recording with a
-        truth): ``true_T2`` (s), ``error_percent``."""
-        for estimates, key, truth in ((self.estimates, "T2", true_T2), (self.shaft, "Tc", true_Tc)):
+    def with_truth(self, true_T2: float | None, true_Tc: float | None = None,
+                   true_T1: float | None = None) -> "Identification":
+        """Each estimate's error against the true T2 (and an identified Tc or T1 against the
+        true one) at the end, where the scenario knows it (a simulated plant, or a recording
+        with a truth): ``true_T2`` (s), ``error_percent``."""
+        for estimates, key, truth in ((self.estimates, "T2", true_T2), (self.shaft, "Tc", true_Tc),
+                                      (self.motor, "T1", true_T1)):
             if truth is not None and np.isfinite(truth) and truth > 0:
                 for estimate in estimates.values():
                     estimate[f"true_{key}"] = float(truth)
@@ -154,6 +159,8 @@ class Identification:
                "innovations": innovations}
         if self.shaft:
             out["Tc"] = self.shaft
+        if self.motor:
+            out["T1"] = self.motor
         if self.changes:
             out["changes"] = self.changes
         if any(self.followed.values()):
@@ -176,7 +183,7 @@ class Identification:
             given = (f"; given Tc = {estimate['given_Tc']:.4g} s (T2 moves {estimate['T2_per_Tc']:.1f} % per % of "
                      "error in Tc)" if "given_Tc" in estimate else "")
             out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._inputs_text(name)}"
-                       f"{self._shaft_text(name)}{fit}")
+                       f"{self._shaft_text(name)}{self._motor_text(name)}{fit}")
             out += [f"{name}: a change of the load detected at {c['time']:.3f} s (from {c['onset']:.3f} s): "
                     f"T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
                     + ("" if len(c["corrections"]) == 1 else
@@ -224,6 +231,20 @@ class Identification:
         return f"; Tc = {estimate['Tc']:#.4g} s{band}{stiffness}{truth}"
 
 
+    def _motor_text(self, name: str) -> str:
+        """``; T1 = 0.2030 s ± 0.8 % (2σ), motor inertia ... kg·m²; true ...`` for an estimator
+        that identifies T1, else empty."""
+        estimate = self.motor.get(name)
+        if estimate is None:
+            return ""
+        std = estimate["T1_std"]
+        band = "" if std is None else f" ± {percent(200 * std / estimate['T1'])} % (2σ)"
+        inertia = f", motor inertia {estimate['J_motor_kg_m2']:#.4g} kg·m²" if "J_motor_kg_m2" in estimate else ""
+        truth = (f"; true {estimate['true_T1']:.4g} s: {estimate['error_percent']:+.1f} %"
+                 if "true_T1" in estimate else "")
+        return f"; T1 = {estimate['T1']:#.4g} s{band}{inertia}{truth}"
+
+
 def percent(value: float, digits: int = 1) -> str:
     """A percentage as the summary prints it: ``2.6``, and beyond 1000 % two significant digits
     (``3.7e+29``), a number nobody reads digit by digit."""
@@ -231,12 +252,13 @@ def percent(value: float, digits: int = 1) -> str:
 
 
 def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, float], estimators,
-             Tc: dict[str, float] | None = None) -> Identification:
+             Tc: dict[str, float] | None = None, T1: dict[str, np.ndarray] | None = None) -> Identification:
     """The checks for each estimator.
 
     ``T2`` maps ``label -> T2 trajectory`` on ``time`` (the fused and the members'),
     ``weights`` maps a member's label to its final weight, ``Tc`` an estimator's name to its
-    final fused Tc (s) where it identifies the shaft.
+    final fused Tc (s) where it identifies the shaft, ``T1`` to its fused T1 trajectory on
+    ``time`` where it identifies the motor's (which must have settled, as T2).
     """
     result = Identification()
     if len(time) < 2:
@@ -283,6 +305,8 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                             if estimator.detects_changes else ""))
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
+        if T1 and estimator.name in T1:
+            _motor_check(estimator, time[tail], T1[estimator.name][tail], weights, result)
         if estimator.detects_changes:
             chained = estimator.change_chains()
             result.changes[estimator.name] = changes_found(chained, time, fused)
@@ -420,6 +444,27 @@ def _shaft_check(estimator, Tc: float, weights: dict[str, float], result: Identi
         result.warnings.append(f"{estimator.name}: the data determine the shaft's Tc only to ± {200 * std / Tc:.0f} % "
                                "(2σ of the filters' covariances): not to be trusted; torque steps that make the "
                                "shaft ring (brisk speed changes, load steps) determine it")
+
+
+def _motor_check(estimator, time: np.ndarray, trajectory: np.ndarray, weights: dict[str, float],
+                 result: Identification) -> None:
+    """The final T1 with its band, and the checks T2 has: determined, and settled over the
+    last window (``time``, ``trajectory``), its trend within DRIFT_JOINT of its band."""
+    T1 = float(trajectory[-1])
+    std = band_std(estimator.member_T1_std(), [weights[m] for m in estimator.member_labels] or [1.0])
+    result.motor[estimator.name] = {"T1": T1, "T1_std": std}
+    window = time[-1] - time[0]
+    span = (trajectory.max() - trajectory.min()) / T1
+    drift = _trend(time, trajectory) * window / T1
+    if span > SETTLED_SPAN or (std is not None and drift > DRIFT_JOINT * std / T1):
+        result.warnings.append(f"{estimator.name}: the motor's T1 has not settled, it still moves by "
+                               f"{100 * max(span, drift):.1f} % over the last {window:g} s (its band ± "
+                               f"{'—' if std is None else f'{200 * std / T1:.1f}'} % is 2σ): not to be trusted yet; "
+                               "record longer, with speed changes under torque and load steps")
+    if std is not None and 2 * std > UNCERTAIN * T1:
+        result.warnings.append(f"{estimator.name}: the data determine the motor's T1 only to ± {200 * std / T1:.0f} % "
+                               "(2σ of the filters' covariances): not to be trusted; speed changes under torque and "
+                               "load steps determine it")
 
 
 def _leading_member(estimator, weights: dict[str, float]) -> int:

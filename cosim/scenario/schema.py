@@ -507,12 +507,13 @@ class FilterSpec(Strict):
     Tc: PositiveFloat | Literal["plant"] = 0.0026
     """The shaft's time constant the filters assume (s), or `plant`."""
     Q: list[Finite] | list[list[Finite]] | None = None
-    """Process noise: 5 variances or a 5x5 matrix (6 with `identify: [T2, Tc]`); left out, the defaults of
-    `estimators.FilterConfig` for what is identified."""
+    """Process noise: 5 variances or a 5x5 matrix, one more for each of Tc and T1 identified (psi, then 1/T1);
+    left out, the defaults of `estimators.FilterConfig` for what is identified."""
     R: Annotated[PositiveFloat | Literal["auto"], BeforeValidator(_variance_or_auto)] = "auto"
     """Variance of the speed measurement (pu²), or `auto`: from the declared noise or read off the recording."""
     P0: list[Finite] | list[list[Finite]] | None = None
-    """Initial covariance: 5 variances or a 5x5 matrix (6 with `identify: [T2, Tc]`); left out, the defaults."""
+    """Initial covariance: 5 variances or a 5x5 matrix, one more for each of Tc and T1 identified; left out, the
+    defaults."""
     discretisation: Literal["euler", "substeps", "zoh"] = "zoh"
     """`zoh` (exact zero-order hold), `euler` (the paper's Eq. 9) or `substeps`."""
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
@@ -521,10 +522,13 @@ class FilterSpec(Strict):
     """`[lo, hi]` (1/s): 1/T2 is kept inside after every update and prediction."""
     Tc_bounds: tuple[PositiveFloat, PositiveFloat] = (1e-4, 0.1)
     """`[lo, hi]` (s): with `identify: [T2, Tc]`, the shaft's time constant the filters may reach."""
+    T1_bounds: tuple[PositiveFloat, PositiveFloat] | None = None
+    """`[lo, hi]` (s): with T1 identified, the motor's time constant the filters may reach; left out, half to
+    twice `T1`."""
     load: Literal["auto", "steps", "walk"] = "auto"
     """The load torque's model: `steps` (nearly constant between steps found in the innovations,
-    `estimators.load_steps`), `walk` (the random walk of `Q` throughout), or `auto`: `steps` with
-    `identify: [T2, Tc]`, `walk` with T2 alone (the setting its tables were measured with)."""
+    `estimators.load_steps`), `walk` (the random walk of `Q` throughout), or `auto`: `steps` where
+    Tc or T1 is identified, `walk` with T2 alone (the setting its tables were measured with)."""
 
     delay: Annotated[Annotated[int, Field(ge=0, le=MAX_DELAY)] | Literal["sensor", "auto"],
                      BeforeValidator(_words_or_number(("sensor", "auto"), "a whole number of samples"))] = "sensor"
@@ -570,6 +574,7 @@ class FilterSpec(Strict):
             inv_T2_bounds=tuple(self.inv_T2_bounds),
             identify=tuple(identify),
             Tc_bounds=tuple(self.Tc_bounds),
+            T1_bounds=None if self.T1_bounds is None else tuple(self.T1_bounds),
             load_steps={"auto": "default", "steps": LoadSteps(), "walk": None}[self.load],
             delay=delay,
             torque_lag=torque_lag,
@@ -592,8 +597,9 @@ class ResetSpec(Strict):
 
 
 def _identifiable(value: list[str]) -> list[str]:
-    if value not in (["T2"], ["T2", "Tc"]):
-        raise ValueError(f"expected [T2] or [T2, Tc], got {value}")
+    if "T2" not in value or len(set(value)) != len(value):
+        raise ValueError(f"expected T2 with any of T1 and Tc, each once ([T2], [T2, Tc], [T1, T2] or "
+                         f"[T1, T2, Tc]), got {value}")
     return value
 
 
@@ -612,8 +618,9 @@ class _EstimatorBase(Strict):
     # the native kernel when it is built (auto), required (native), or the numpy reference
     backend: Literal["auto", "native", "numpy"] = "auto"
     """`auto` (the native kernel when built), `native` or `numpy`."""
-    identify: Annotated[list[Literal["T2", "Tc"]], AfterValidator(_identifiable)] = ["T2"]
-    """`[T2]` (T1 and Tc known) or `[T2, Tc]`: the shaft's time constant is identified too (Tc columns, its band)."""
+    identify: Annotated[list[Literal["T1", "T2", "Tc"]], AfterValidator(_identifiable)] = ["T2"]
+    """`[T2]` (T1 and Tc known), or T2 with the shaft's `Tc`, the motor's `T1` or both (`[T1, T2, Tc]`): each
+    identified too, from `filter.Tc` and `filter.T1` (its columns, its band)."""
     changes: Annotated[Literal["detect", "off"], BeforeValidator(_yaml_switch)] = "detect"
     """`detect`: a change of the load nobody announces is detected from the innovations and the
     filters are corrected at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""

@@ -58,7 +58,7 @@ def state_struct(struct: str, dims: dict, arrays: dict | None = None):
 def filter_struct(config: FilterConfig):
     """The kernel's ``mnekf_filter`` for a :class:`FilterConfig`."""
     f = ffi.new("mnekf_filter *")
-    f.states = config.states
+    f.states, f.joint, f.motor = config.states, int(config.joint), int(config.motor)
     f.T1, f.Tc, f.Ts, f.R = config.T1, config.Tc, config.Ts, config.R
     for i, value in enumerate(np.asarray(config.Q, dtype=float).reshape(-1)):
         f.Q[i] = value
@@ -66,6 +66,7 @@ def filter_struct(config: FilterConfig):
         f.P0[i] = value
     f.lo, f.hi = config.inv_T2_bounds
     f.psi_lo, f.psi_hi = config.psi_bounds
+    f.eta_lo, f.eta_hi = config.inv_T1_bounds
     f.discretisation = DISCRETISATION_CODES[config.discretisation]
     f.substeps = int(config.substeps)
     f.delay, f.torque_lag, f.averaged = config.delay, config.torque_lag, int(config.speed == "averaged")

@@ -6,9 +6,9 @@
  * second layer, and the one per-sample sequence, mnekf_sample (estimators/base.py), which the
  * online step, the replay and the estimator FMU all call.
  *
- * Every function works on filters of ns = f->states states (5, or 6 with the shaft
- * identified); the per-filter functions are inline and called with a literal ns, so that
- * each size gets loops of a known length. */
+ * Every function works on filters of ns = f->states states (5; one more, psi, with the shaft
+ * identified; one more, 1/T1, last, with the motor identified); the per-filter functions are
+ * inline and called with a literal ns, so that each size gets loops of a known length. */
 #include <math.h>
 #include <string.h>
 
@@ -17,7 +17,7 @@
 #include "zoh_closed_form.h"
 
 enum { W1 = 0, W2 = 1, MS = 2, ML = 3, INV_T2 = 4, PSI = 5 };
-/* the per-filter functions are inlined into their 5- and 6-state callers, so that each gets
+/* the per-filter functions are inlined into their 5-, 6- and 7-state callers, so that each gets
  * loops of constant length (an ns known only at run time costs 10-15 % of a step) */
 #if defined(__GNUC__) || defined(__clang__)
 #define PER_SIZE static inline __attribute__((always_inline))
@@ -34,10 +34,17 @@ static mnekf_real clip(mnekf_real value, mnekf_real lo, mnekf_real hi)
     return value;
 }
 
+/* 1/T1 of filter state x: the state's last entry where the motor is identified, else the known one */
+static mnekf_real inverse_T1(const mnekf_filter *f, const mnekf_real *x)
+{
+    return f->motor ? x[f->states - 1] : 1.0 / f->T1;
+}
+
 PER_SIZE void clip_parameters(const mnekf_filter *f, mnekf_real *x, int ns)
 {
     x[INV_T2] = clip(x[INV_T2], f->lo, f->hi);
-    if (ns > PSI) x[PSI] = clip(x[PSI], f->psi_lo, f->psi_hi);
+    if (f->joint) x[PSI] = clip(x[PSI], f->psi_lo, f->psi_hi);
+    if (f->motor) x[ns - 1] = clip(x[ns - 1], f->eta_lo, f->eta_hi);
 }
 
 PER_SIZE void symmetrise(mnekf_real *P, int ns)
@@ -77,7 +84,8 @@ PER_SIZE void update_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnek
 static void update_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real y, mnekf_real *innovation, mnekf_real *S,
                        mnekf_real *K)
 {
-    if (f->states == 6) update_n(f, x, P, y, innovation, S, K, 6);
+    if (f->states == 7) update_n(f, x, P, y, innovation, S, K, 7);
+    else if (f->states == 6) update_n(f, x, P, y, innovation, S, K, 6);
     else update_n(f, x, P, y, innovation, S, K, 5);
 }
 
@@ -112,12 +120,19 @@ PER_SIZE void matmul(const mnekf_real *A, const mnekf_real *B, mnekf_real *out, 
 
 /* Exact zero-order hold: z = [w1, w2, ms, mL, me], rows w1..ms of expm(M Ts) z, and the
  * Jacobian with the column d expm(M Ts)/d theta z for 1/T2 (and d expm(M Ts)/d psi z for
- * psi, with 6 states). */
+ * psi with the shaft identified, d expm(M Ts)/d eta z for 1/T1 with the motor). */
 PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real *F, int ns)
 {
-    mnekf_real phi[15], dphi[15], dpsi[15];
-    if (ns > PSI) zoh_blocks_joint(x[INV_T2], x[PSI], f->T1, f->Ts, phi, dphi, dpsi);
-    else zoh_blocks(x[INV_T2], f->T1, f->Tc, f->Ts, phi, dphi);
+    mnekf_real phi[15], dphi[15], dpsi[15], deta[15];
+    if (f->motor) {
+        const mnekf_real T1 = 1.0 / x[ns - 1];
+        if (f->joint) zoh_blocks_joint_T1(x[INV_T2], x[PSI], T1, f->Ts, phi, dphi, dpsi, deta);
+        else zoh_blocks_T1(x[INV_T2], T1, f->Tc, f->Ts, phi, dphi, deta);
+    } else if (f->joint) {
+        zoh_blocks_joint(x[INV_T2], x[PSI], f->T1, f->Ts, phi, dphi, dpsi);
+    } else {
+        zoh_blocks(x[INV_T2], f->T1, f->Tc, f->Ts, phi, dphi);
+    }
     const mnekf_real z[5] = {x[W1], x[W2], x[MS], x[ML], u};
     memset(F, 0, (size_t)(ns * ns) * sizeof(mnekf_real));
     mnekf_real next[3];
@@ -130,10 +145,15 @@ PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real
         next[r] = sum;
         for (int c = 0; c < 4; c++) F[AT(r, c)] = phi[r * 5 + c];
         F[AT(r, INV_T2)] = dsum;
-        if (ns > PSI) {
+        if (f->joint) {
             mnekf_real psum = 0.0;
             for (int j = 0; j < 5; j++) psum += dpsi[r * 5 + j] * z[j];
             F[AT(r, PSI)] = psum;
+        }
+        if (f->motor) {
+            mnekf_real esum = 0.0;
+            for (int j = 0; j < 5; j++) esum += deta[r * 5 + j] * z[j];
+            F[AT(r, ns - 1)] = esum;
         }
     }
     for (int i = ML; i < ns; i++) F[AT(i, i)] = 1.0;
@@ -180,7 +200,8 @@ PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mne
 
 static void predict_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load, mnekf_real *F)
 {
-    if (f->states == 6) predict_n(f, x, P, u, q_load, F, 6);
+    if (f->states == 7) predict_n(f, x, P, u, q_load, F, 7);
+    else if (f->states == 6) predict_n(f, x, P, u, q_load, F, 6);
     else predict_n(f, x, P, u, q_load, F, 5);
 }
 
@@ -231,7 +252,9 @@ int mnekf_bank_check(const mnekf_filter *f, const mnekf_bank *b, int *reason)
 {
     (void)f;
     for (int i = 0; i < b->filters; i++) {
-        const int status = b->states == 6 ? check_n(X_OF(b, i), P_OF(b, i), 6) : check_n(X_OF(b, i), P_OF(b, i), 5);
+        const int status = b->states == 7   ? check_n(X_OF(b, i), P_OF(b, i), 7)
+                           : b->states == 6 ? check_n(X_OF(b, i), P_OF(b, i), 6)
+                                            : check_n(X_OF(b, i), P_OF(b, i), 5);
         if (status != MNEKF_OK) {
             *reason = status;
             return i;
@@ -241,7 +264,7 @@ int mnekf_bank_check(const mnekf_filter *f, const mnekf_bank *b, int *reason)
     return -1;
 }
 
-/* Filter i back to its initial parameters (1/T2, and psi) and P0. */
+/* Filter i back to its initial parameters (1/T2, and psi and 1/T1 where identified) and P0. */
 static void reset_filter(const mnekf_filter *f, mnekf_bank *b, int i)
 {
     const int ns = f->states;
@@ -503,14 +526,14 @@ static void glr_add_column(const mnekf_glr *g, int i, const glr_column *col)
     }
 }
 
-/* The direction of a jump of 1/T2 at filter i's state (two_mass_model.theta_jump): psi =
+/* The direction of a jump of 1/T2 at filter i's state (TwoMassModel.theta_jump): psi =
  * (1/T1 + theta)/Tc moves with theta at a fixed shaft. */
 static void theta_jump(const mnekf_estimator *e, int i, mnekf_real *E)
 {
     const mnekf_filter *f = e->filter;
     const mnekf_real *x = X_OF(&e->bank, i);
     E[INV_T2] = 1.0;
-    if (f->states > PSI) E[PSI] = x[PSI] / (1.0 / f->T1 + x[INV_T2]);
+    if (f->joint) E[PSI] = x[PSI] / (inverse_T1(f, x) + x[INV_T2]);
 }
 
 /* -- the change test (estimators/changes.py) -------------------------------------- */
@@ -780,15 +803,15 @@ static void load_after_update(mnekf_estimator *e, int i)
     glr_clear(g, i);
 }
 
-/* Whether filter i's test arms (its variances of 1/T2, and psi, below armed_below of P0),
+/* Whether filter i's test arms (its variances of 1/T2, psi and 1/T1 below armed_below of P0),
  * then its random walk of the load for the prediction (LoadStepTest.walk). */
 static mnekf_real load_walk(const mnekf_estimator *e, int i)
 {
     const mnekf_filter *f = e->filter;
     const int ns = f->states;
     const mnekf_real below = e->load_steps->armed_below, *P = P_OF(&e->bank, i);
-    int armed = P[AT(INV_T2, INV_T2)] < below * f->P0[AT(INV_T2, INV_T2)];
-    if (ns > PSI) armed = armed && P[AT(PSI, PSI)] < below * f->P0[AT(PSI, PSI)];
+    int armed = 1;
+    for (int j = INV_T2; j < ns; j++) armed = armed && P[AT(j, j)] < below * f->P0[AT(j, j)];
     if (armed) e->loads.armed[i] = 1.0;
     return e->loads.armed[i] != 0.0 ? e->load_steps->walk : f->Q[AT(ML, ML)];
 }
@@ -844,10 +867,16 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
     }
     for (int i = 0; i < n; i++) T2 += weights[i] / x[ns * i + INV_T2];
     fused[INV_T2] = 1.0 / T2; /* the fused state carries 1/T2 of the fused T2 (Eq. 14 fuses T2) */
-    if (ns > PSI) { /* and psi of the fused Tc = sum a_i Tc_i (Eq. 14 applied to Tc) */
+    if (f->motor) { /* 1/T1 of the fused T1 = sum a_i T1_i */
+        mnekf_real T1 = 0.0;
+        for (int i = 0; i < n; i++) T1 += weights[i] / x[ns * i + ns - 1];
+        fused[ns - 1] = 1.0 / T1;
+    }
+    if (f->joint) { /* and psi of the fused Tc = sum a_i Tc_i (Eq. 14 applied to Tc) */
         mnekf_real Tc = 0.0;
-        for (int i = 0; i < n; i++) Tc += weights[i] * ((1.0 / f->T1 + x[ns * i + INV_T2]) / x[ns * i + PSI]);
-        fused[PSI] = (1.0 / f->T1 + fused[INV_T2]) / Tc;
+        for (int i = 0; i < n; i++)
+            Tc += weights[i] * ((inverse_T1(f, x + ns * i) + x[ns * i + INV_T2]) / x[ns * i + PSI]);
+        fused[PSI] = (inverse_T1(f, fused) + fused[INV_T2]) / Tc;
     }
     out->T2[r] = T2;
     memcpy(out->members + ns * n * r, x, (size_t)(ns * n) * sizeof(mnekf_real));
@@ -993,20 +1022,30 @@ int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y)
     return MNEKF_WINDOW_FULL;
 }
 
+/* After T2, the identified parameters' columns of state x (reporting.parameter_values): Tc
+ * = (1/T1 + x[4])/x[5] with the shaft identified, T1 = 1/x[-1] with the motor; how many. */
+static int parameter_columns(const mnekf_filter *f, const mnekf_real *x, mnekf_real *out)
+{
+    int k = 0;
+    if (f->joint) out[k++] = (inverse_T1(f, x) + x[INV_T2]) / x[PSI];
+    if (f->motor) out[k++] = 1.0 / x[f->states - 1];
+    return k;
+}
+
 void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mnekf_real *out)
 {
-    const int ns = f->states, joint = ns > PSI, fused = 5 + joint, member_columns = 7 + joint;
+    const int ns = f->states, extra = f->joint + f->motor, fused = 5 + extra, member_columns = 7 + extra;
     for (int j = 0; j < 4; j++) out[j] = record->x[j];
     out[4] = record->T2[0];
-    if (joint) out[5] = (1.0 / f->T1 + record->x[INV_T2]) / record->x[PSI];
+    parameter_columns(f, record->x, out + 5);
     for (int i = 0; i < n; i++) {
         const mnekf_real *state = record->members + ns * i;
         mnekf_real *member = out + fused + member_columns * i;
         for (int j = 0; j < 4; j++) member[j] = state[j];
         member[4] = 1.0 / state[INV_T2];
-        if (joint) member[5] = (1.0 / f->T1 + state[INV_T2]) / state[PSI];
-        member[5 + joint] = record->weights[i];
-        member[6 + joint] = record->scores[i];
+        parameter_columns(f, state, member + 5);
+        member[5 + extra] = record->weights[i];
+        member[6 + extra] = record->scores[i];
     }
 }
 
@@ -1017,8 +1056,8 @@ int mnekf_online_row(mnekf_online *s, mnekf_real u, mnekf_real y, mnekf_real *ou
     const mnekf_estimator *e = &s->estimator;
     mnekf_columns(e->filter, s->published, &s->record, out);
     if (e->detection) {
-        const int joint = e->filter->states > PSI;
-        out[5 + joint + (7 + joint) * s->published] = mnekf_change_flag(e->detector.detected[0]);
+        const int extra = e->filter->joint + e->filter->motor;
+        out[5 + extra + (7 + extra) * s->published] = mnekf_change_flag(e->detector.detected[0]);
     }
     return status;
 }

@@ -12,7 +12,7 @@
 
 #include "layout.h"
 
-#define MNEKF_MAX_STATES 6
+#define MNEKF_MAX_STATES 7
 #define MNEKF_MAX_COLUMNS 8
 
 enum { MNEKF_EULER = 0, MNEKF_SUBSTEPS = 1, MNEKF_ZOH = 2 };
@@ -22,13 +22,16 @@ enum { MNEKF_WINDOW_FULL = -1 };
 
 /* The filters' settings (estimators.FilterConfig). */
 typedef struct {
-    int states;          /* 5 (T2 identified) or 6 (T2 and the shaft; MNEKF_ZOH only) */
-    mnekf_real T1, Tc, Ts;   /* known time constants and the sampling time (s); Tc unused with 6 states */
+    int states;          /* 5 + joint + motor */
+    int joint;           /* 1: the shaft is identified, psi at index 5 (MNEKF_ZOH only) */
+    int motor;           /* 1: T1 is identified, 1/T1 the last entry (MNEKF_ZOH only) */
+    mnekf_real T1, Tc, Ts;   /* known time constants and the sampling time (s); where identified their initial values */
     mnekf_real R;            /* variance of the w1 measurement */
-    mnekf_real Q[36];        /* process noise covariance, states x states row-major */
-    mnekf_real P0[36];       /* initial covariance, also the covariance after a reset */
+    mnekf_real Q[MNEKF_MAX_STATES * MNEKF_MAX_STATES];  /* process noise covariance, states x states row-major */
+    mnekf_real P0[MNEKF_MAX_STATES * MNEKF_MAX_STATES]; /* initial covariance, also the covariance after a reset */
     mnekf_real lo, hi;       /* 1/T2 is clipped into [lo, hi] after every update and prediction */
-    mnekf_real psi_lo, psi_hi; /* and psi into [psi_lo, psi_hi] (6 states) */
+    mnekf_real psi_lo, psi_hi; /* and psi into [psi_lo, psi_hi] (joint) */
+    mnekf_real eta_lo, eta_hi; /* and 1/T1 into [eta_lo, eta_hi] (motor) */
     int discretisation;  /* MNEKF_EULER (Eq. 9), MNEKF_SUBSTEPS or MNEKF_ZOH */
     int substeps;
     int delay;           /* samples the measurement lags the torque: y(k) is paired with u(k - delay) */

@@ -8,6 +8,7 @@
     python tests/findings/identification.py --bench          # the bench plant, one effect at a time (2 min)
     python tests/findings/identification.py --steady-load    # load steps found where the load is held (1 min)
     python tests/findings/identification.py --input-search   # delay: auto and torque_lag: auto on the bench (3 min)
+    python tests/findings/identification.py --motor          # identify: [T1, T2, Tc] and [T1, T2] on the bench (1 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -449,12 +450,84 @@ def search_table() -> None:
                                                    f"{lag:.2f} ms" for c, lag in wrong) + ")") + ".")
 
 
+MOTOR_T1, MOTOR_TC = (0.85, 1.15), (0.6, 1.6)  # the bench's T1 and Tc as fractions of what the filters assume
+
+
+def motor_cell(args) -> tuple:
+    """One bench run whose motor (T1) and shaft (Tc) are ``T1_factor`` and ``Tc_factor`` of what
+    the filters assume, identifying ``identify`` (``load``: the filters' load model): the
+    largest errors of T2, T1 and Tc from 6 s (None where not identified), the final errors of
+    T2 and T1, T2's band (2σ), whether trusted."""
+    from bench_runs import T1, Case
+
+    identify, load, controller, T2, T1_factor, Tc_factor = args
+    run = Case("none", 0, controller, T2).run(extra=[f"plant.parameters.T1={T1_factor * T1}",
+                                                      f"plant.parameters.Tc={Tc_factor * 0.0026}",
+                                                      f"estimators[0].identify=[{', '.join(identify)}]",
+                                                      f"estimators[0].filter.load={load}"])
+    late = run["time"] >= 6.0
+    truth = {"T2": run["truth"][late], "T1": T1_factor * T1, "Tc": Tc_factor * 0.0026}
+    errors = [float(np.abs(run[key][late] / truth[key] - 1).max()) if key in run else None
+              for key in ("T2", "T1", "Tc")]
+    verdict = run["identification"]
+    estimate = verdict["T2"]["MNEKF"]
+    T1_final = verdict["T1"]["MNEKF"]["error_percent"] / 100 if "T1" in verdict else None
+    return (*errors, estimate["error_percent"] / 100, T1_final, 2 * estimate["T2_std"] / estimate["T2"],
+            not verdict["warnings"])
+
+
+def motor_table() -> None:
+    """``--motor``: ``identify: [T1, T2, Tc]`` and ``[T1, T2]`` on the bench plant with a motor
+    and a shaft the filters were not told, beside ``[T2, Tc]`` and ``[T2]`` on the same runs;
+    and ``[T1, T2]`` with the load a random walk (``filter.load: walk``), the default before."""
+    from bench_runs import CONTROLLERS, T2_RANGE
+
+    modes = [(("T1", "T2", "Tc"), "auto", ("T2", "Tc"), MOTOR_TC), (("T1", "T2"), "auto", ("T2",), (1.0,)),
+             (("T1", "T2"), "walk", ("T2",), (1.0,))]
+    cases = {(identify, load, c, T2, t1, tc) for new, load, old, shafts in modes for identify, load in
+             ((new, load), (old, "auto")) for c in CONTROLLERS for T2 in T2_RANGE for t1 in MOTOR_T1 for tc in shafts}
+    cases = sorted(cases)
+    with ProcessPoolExecutor(2) as pool:
+        cells = dict(zip(cases, pool.map(motor_cell, cases)))
+    percent = lambda v: "—" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+    for new, load, old, shafts in modes:
+        print(f"On the bench plant, the template's estimator with identify: [{', '.join(new)}], filter.load: {load} "
+              f"(and, for comparison, [{', '.join(old)}], which takes T1 as given) on drives whose T1 is "
+              f"{' or '.join(f'{t:g}' for t in MOTOR_T1)}x and Tc {' or '.join(f'{t:g}' for t in shafts)}x what the "
+              "filters assume, white speed noise 1e-3 pu, 8 s: the largest errors from 6 s, the final errors of T2 "
+              "(against its band, 2σ) and of T1, and the verdict")
+        print()
+        print(f"| controller | T2 | T1 | Tc | [{', '.join(old)}]: T2 from 6 s / trusted | T2 from 6 s | T1 from 6 s | "
+              "Tc from 6 s | T2 at the end / band | T1 at the end | trusted |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        runs = []
+        for c in CONTROLLERS:
+            for T2 in T2_RANGE:
+                for t1 in MOTOR_T1:
+                    for tc in shafts:
+                        a, b = cells[(old, "auto", c, T2, t1, tc)], cells[(new, load, c, T2, t1, tc)]
+                        runs.append(b)
+                        print(f"| {c} | {T2:g} T2N | {t1:g}x | {tc:g}x | {percent(a[0])} / {'yes' if a[6] else 'no'} | "
+                              f"{percent(b[0])} | {percent(b[1])} | {percent(b[2])} | {100 * b[3]:+.1f} % / "
+                              f"± {100 * b[5]:.1f} % | {100 * b[4]:+.1f} % | {'yes' if b[6] else 'no'} |")
+        trusted = [r for r in runs if r[6]]
+        within = sum(r[0] < 0.02 and r[1] < 0.02 and (r[2] is None or r[2] < 0.03) for r in trusted)
+        print()
+        print(f"[{', '.join(new)}], load {load}: {len(trusted)} of {len(runs)} runs trusted; of those, T2 and T1 within "
+              f"2 %{' and Tc within 3 %' if 'Tc' in new else ''} from 6 s: {within}; trusted with T2's final error "
+              f"outside its band: {sum(abs(r[3]) > r[5] for r in trusted)}; trusted more than 5 % off at the end: "
+              f"{sum(abs(r[3]) > 0.05 for r in trusted)} in T2, {sum(abs(r[4]) > 0.05 for r in trusted)} in T1 (the "
+              f"largest {100 * max(abs(r[4]) for r in trusted):.1f} %).")
+        print()
+
+
 if __name__ == "__main__":
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
-    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load", "--input-search"):
+    for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load", "--input-search",
+                 "--motor"):
         mode.add_argument(flag, action="store_true")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
@@ -477,5 +550,7 @@ if __name__ == "__main__":
             steady_load()
         elif args.input_search:
             search_table()
+        elif args.motor:
+            motor_table()
         else:
             main()

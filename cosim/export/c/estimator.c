@@ -21,6 +21,8 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
     int i;
     memset(f, 0, sizeof *f);
     f->states = N_X;
+    f->joint = SHAFT_IDENTIFIED;
+    f->motor = MOTOR_IDENTIFIED;
     f->T1 = r[VR_T1];
     f->Tc = r[VR_TC];
     f->Ts = r[VR_SAMPLE_TIME];
@@ -31,9 +33,18 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
     }
     f->lo = 1.0 / r[VR_T2_MAX];
     f->hi = 1.0 / r[VR_T2_MIN];
-#if N_X > 5 /* estimators.FilterConfig.psi_bounds */
+#if MOTOR_IDENTIFIED /* estimators.FilterConfig.inv_T1_bounds */
+    f->eta_lo = 1.0 / r[VR_T1_MAX];
+    f->eta_hi = 1.0 / r[VR_T1_MIN];
+#endif
+#if SHAFT_IDENTIFIED /* estimators.FilterConfig.psi_bounds */
+#if MOTOR_IDENTIFIED
+    f->psi_lo = (f->eta_lo + f->lo) / r[VR_TC_MAX];
+    f->psi_hi = (f->eta_hi + f->hi) / r[VR_TC_MIN];
+#else
     f->psi_lo = (1.0 / f->T1 + f->lo) / r[VR_TC_MAX];
     f->psi_hi = (1.0 / f->T1 + f->hi) / r[VR_TC_MIN];
+#endif
 #endif
     f->discretisation = (int)r[VR_DISCRETISATION];
     f->substeps = (int)r[VR_SUBSTEPS];
@@ -97,8 +108,8 @@ static void load_settings(const double *r, mnekf_load_steps *settings)
 }
 #endif
 
-/* The outputs are the estimator's columns: fused w1 w2 ms mL T2 [Tc], then per member
- * w1 w2 ms mL T2 [Tc] weight score (estimators/reporting.py), then with change detection
+/* The outputs are the estimator's columns: fused w1 w2 ms mL T2 [Tc] [T1], then per member
+ * w1 w2 ms mL T2 [Tc] [T1] weight score (estimators/reporting.py), then with change detection
  * change, change_onset, change_T2_before. */
 static void publish(double *r)
 {
@@ -134,7 +145,14 @@ static int model_initialize(double *r, char *message, size_t size)
     if (!(r[VR_TORQUE_LAG] >= 0.0 && r[VR_TORQUE_LAG] <= MAX_TORQUE_LAG))
         return snprintf(message, size, "torque_lag = %g s: expected a time constant from 0 to %g s", r[VR_TORQUE_LAG],
                         MAX_TORQUE_LAG), 0;
-#if N_X > 5
+#if MOTOR_IDENTIFIED
+    if (!(0.0 < r[VR_T1_MIN] && r[VR_T1_MIN] <= r[VR_T1] && r[VR_T1] <= r[VR_T1_MAX]))
+        return snprintf(message, size, "0 < T1_min <= T1 <= T1_max is required"), 0;
+    if ((int)r[VR_DISCRETISATION] != 2)
+        return snprintf(message, size, "discretisation = %g: T1 is identified with 2 (zoh) only",
+                        r[VR_DISCRETISATION]), 0;
+#endif
+#if SHAFT_IDENTIFIED
     if (!(0.0 < r[VR_TC_MIN] && r[VR_TC_MIN] < r[VR_TC_MAX])) return snprintf(message, size, "0 < Tc_min < Tc_max is required"), 0;
     if ((int)r[VR_DISCRETISATION] != 2)
         return snprintf(message, size, "discretisation = %g: the shaft is identified with 2 (zoh) only",
@@ -189,7 +207,10 @@ static int model_initialize(double *r, char *message, size_t size)
             const double theta = 1.0 / r[VR_T2_INITIAL + i];
             int j;
             r[VR_BANK_X0 + N_X * i + 4] = theta;
-#if N_X > 5 /* psi = (1/T1 + 1/T2)/Tc, estimators.initial_states */
+#if MOTOR_IDENTIFIED /* 1/T1 last, estimators.initial_states */
+            r[VR_BANK_X0 + N_X * i + N_X - 1] = 1.0 / r[VR_T1];
+#endif
+#if SHAFT_IDENTIFIED /* psi = (1/T1 + 1/T2)/Tc, estimators.initial_states */
             r[VR_BANK_X0 + N_X * i + 5] = (1.0 / r[VR_T1] + theta) / r[VR_TC_INITIAL + i];
             Tc_sum += r[VR_TC_INITIAL + i] / N;
 #endif
@@ -203,7 +224,10 @@ static int model_initialize(double *r, char *message, size_t size)
         }
         record.T2[0] = T2_sum; /* before the first sample: equal weights, Eq. (14) */
         record.x[4] = 1.0 / T2_sum;
-#if N_X > 5
+#if MOTOR_IDENTIFIED
+        record.x[N_X - 1] = 1.0 / r[VR_T1];
+#endif
+#if SHAFT_IDENTIFIED
         record.x[5] = (1.0 / r[VR_T1] + record.x[4]) / Tc_sum;
 #else
         (void)Tc_sum;
