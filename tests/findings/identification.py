@@ -55,6 +55,13 @@ T2N, true Tc 0.6, 1 and 1.6x the assumed, noise seeds 5 and 6; the template's MN
 online and judged as ``cosim.run.trust`` judges it): how many runs are trusted and, among
 those, how their final errors compare with the band they report.
 
+With ``--motor``: the bench plant (``tests/bench_runs.py``, every effect off, both controllers,
+true T2 0.5-4 T2N) with a motor 0.85 or 1.15x and a shaft 0.6 or 1.6x what the filters
+assume, replayed with ``identify: [T1, T2, Tc]``, with ``[T1, T2]`` on the filters' shaft, and
+``[T1, T2]`` with the load a random walk; beside each run the same drive identified taking T1
+as given. Per run the largest errors of T2, T1 and Tc from 6 s, the final errors, T2's band
+and the verdict.
+
 The last line: how the band compares with the errors where the model fits, over 96 seeded
 runs (true T2 drawn from 0.7-5 T2N, the two brisk drives alternating, 6 s each): the share
 of runs whose final error lies inside the reported 2 sigma, and the median ratio of the
