@@ -16,7 +16,7 @@ from .config import FilterConfig, initial_states
 from .errors import EstimatorConfigError, FilterDivergedError
 from .input_search import InputSearch
 from .load_steps import LoadSteps
-from .mnekf import MNEKF, SecondLayer
+from .mnekf import MNEKF, LostMembers, SecondLayer
 from .nekf import NEKF
 from .noise import measurement_noise_variance
 from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, estimate_fields, fused_T2_std, member_fields
@@ -47,6 +47,7 @@ __all__ = [
     "Reporting",
     "Reset",
     "STOPPED",
+    "LostMembers",
     "SecondLayer",
     "Trajectory",
     "TwoMassModel",

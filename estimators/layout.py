@@ -72,6 +72,9 @@ STRUCTS = {s.name: s for s in (
                Array("K", ("filters", "states"), 0.0, "the last update's gain"),
                Array("F", ("filters", "states", "states"), 0.0, "the last prediction's Jacobian"),
                Array("scores", ("filters",), 0.0, "the second layer's scores (Eq. 11; an NEKF keeps 0)"),
+               Array("likelihood", ("filters",), 0.0, "the second layer's leaky innovation log-likelihood "
+                     "(estimators.mnekf.LostMembers)"),
+               Array("held", ("filters",), 0.0, "1 where the last sample held the member's weight at zero (lost)"),
            )),
     Struct("mnekf_glr", "A bank of GLR hypotheses on the signatures of jumps (estimators/glr.py): per filter "
            "`slots` hypotheses of up to `columns` columns; the projections of the last `ring` samples kept "

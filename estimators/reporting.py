@@ -198,6 +198,11 @@ class Reporting:
         ``None`` unless the estimator identifies T1 and publishes its covariance."""
         return None
 
+    def held_members(self) -> list[str]:
+        """The members whose weight the last sample held at zero, left behind by the data
+        (:class:`~estimators.mnekf.LostMembers`); none for an estimator without the rule."""
+        return []
+
     def innovation_test(self):
         """The :class:`~estimators.consistency.InnovationTest` of the online run so far (the
         second half of it), or ``None``: too short a run, or an estimator that does not

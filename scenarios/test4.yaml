@@ -36,6 +36,7 @@ estimators:
   - name: MNEKF
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 0.5 T2N, 3.5 T2N]
     gamma: 1.0e5
     beta: 10

@@ -100,6 +100,21 @@ def derived_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], f
     return {field: ROUNDINGS_PER_STEP * max(sensitivity[field], walk) for field in fields}
 
 
+def column_bounds(estimator_factory: Callable[[], object], inputs: tuple[np.ndarray, ...]) -> dict[str, float]:
+    """:func:`derived_bounds` of each of an estimator's columns (``Reporting.trajectory_columns``
+    of the reference's replay), each on its own scale: what a column sampled online may differ
+    by between two implementations."""
+    from types import SimpleNamespace
+
+    columns = estimator_factory().columns
+
+    def run(*args):
+        estimator = estimator_factory()
+        return SimpleNamespace(**estimator.trajectory_columns(estimator.run(*args)))
+
+    return derived_bounds(run, inputs, [c for c in columns if not c.endswith(".change")])
+
+
 def assert_agree(got, expected, bounds: dict[str, float], what: str) -> None:
     """Every field of ``got`` within its bound of ``expected`` (on the field's scale)."""
     for field, bound in bounds.items():

@@ -314,7 +314,7 @@ def test_an_estimator_that_cannot_be_exported_is_a_clear_error(tmp_path):
     for spec in [scenario["plant"], *scenario.get("components", [])]:
         spec["fmu"] = str((TEST4.parent / spec["fmu"]).resolve())
     scenario["estimators"][0]["type"] = "IMM"
-    for key in ("gamma", "beta", "changes"):  # the MNEKF's own keys
+    for key in ("gamma", "beta", "changes", "lost_members"):  # the MNEKF's own keys
         scenario["estimators"][0].pop(key)
     path = tmp_path / "imm.yaml"
     path.write_text(yaml.safe_dump(scenario))

@@ -23,7 +23,7 @@ from cosim.scenario import load_scenario
 from estimators import MNEKF, NEKF, EstimatorConfigError, FilterConfig, Reset, measurement_noise_variance
 from estimators.native import available as native_available
 from estimators.zoh_closed_form import zoh_blocks_joint_T1, zoh_blocks_T1
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds, scale_error
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, column_bounds, derived_bounds, scale_error
 from scenario_support import cosim, write
 import synthetic
 from synthetic import T2N, TC
@@ -116,11 +116,9 @@ def test_numpy_and_native_agree_with_T1_identified(kind, identify):
     rows = {b: online_rows(e, d.me, y) for b, e in estimators.items()}
     columns = estimators["native"].columns
     assert f"{kind}.T1" in columns
+    per_column = column_bounds(lambda: build("numpy"), (d.me, y))
     for j, column in enumerate(columns):
-        field = "T2" if column.endswith((".T2", ".Tc", ".T1")) else "weights" if column.endswith(".weight") else "x"
-        if column.endswith(".score"):
-            field = "innovations"
-        assert scale_error(rows["native"][:, j], rows["numpy"][:, j]) <= max(bounds[field], bounds["members"]), column
+        assert scale_error(rows["native"][:, j], rows["numpy"][:, j]) <= per_column[column], column
     tolerance = max(bounds["P_diag"], bounds["members"])
     assert estimators["native"].member_T1_std() == pytest.approx(estimators["numpy"].member_T1_std(), rel=tolerance)
     if joint:

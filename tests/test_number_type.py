@@ -26,7 +26,7 @@ CORTEX_M = {  # name -> flags: the FPU and the number type it computes in
     "M7 double": ["-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard"],
     "M7 float": ["-mcpu=cortex-m7", "-mfpu=fpv5-d16", "-mfloat-abi=hard", *FLOAT],
 }
-MATHS = {"double": {"sqrt", "sin", "cos", "exp"}, "float": {"sqrtf", "sinf", "cosf", "expf"}}
+MATHS = {"double": {"sqrt", "sin", "cos", "exp", "log"}, "float": {"sqrtf", "sinf", "cosf", "expf", "logf"}}
 
 
 @pytest.mark.parametrize("number", ["double", "float"])

@@ -61,7 +61,8 @@ from pathlib import Path
 import numpy as np
 
 import estimators.native as native
-from estimators import ChangeDetection, FilterConfig, LoadSteps, estimate_fields, member_fields
+from estimators import ChangeDetection, FilterConfig, LoadSteps, LostMembers, estimate_fields, member_fields
+from estimators.mnekf import lost_members_of
 from estimators.changes import detector_dims
 from estimators.config import MAX_TORQUE_LAG
 from estimators.layout import STRUCTS, Nested, leaves
@@ -119,6 +120,7 @@ class EstimatorSettings:
     T1_bounds: tuple[float, float] = (0.1015, 0.406)
     initial_Tc: tuple[float, ...] = ()
     changes: ChangeDetection | None = None  # change detection, or none
+    lost_members: LostMembers | None = None  # members the data left behind held at weight 0, or Eq. 12-13 as is
     load_steps: LoadSteps | None = None  # the load-step test, or the load's random walk throughout
     delay: int = 0  # samples the measured w1 lags me (estimators.FilterConfig.delay); sizes the state
     torque_lag: float = 0.0  # the current loop's time constant (s, estimators.FilterConfig.torque_lag)
@@ -148,6 +150,7 @@ class EstimatorSettings:
             name=spec.name, Ts=Ts, T1=config.T1, Tc=config.Tc, R=config.R,
             gamma=spec.gamma if mnekf else 1e5, beta=spec.beta if mnekf else 10.0,
             error_floor=spec.error_floor if mnekf else 1e-12,
+            lost_members=lost_members_of(spec.layer(), config) if mnekf else None,
             posterior=(spec.error_source == "posterior") if mnekf else True,
             discretisation=config.discretisation, substeps=int(config.substeps), T2_bounds=(1 / hi, 1 / lo),
             Q=tuple(float(v) for v in config.Q.diagonal()), P0=tuple(float(v) for v in config.P0.diagonal()),
@@ -258,6 +261,14 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("reopen_within", c.reopen_within, "1", "... whose every jump of 1/T2 is within this fraction of it"),
                 ("reopen_hold", c.reopen_hold, "s", "... seen so at every sample for this long")):
             add(f"changes.{name}", "fixed", value, unit, text, 0.0, f"VR_CHANGES_{name.upper()}")
+    if s.lost_members is not None:
+        lm = s.lost_members
+        for name, value, unit, text in (
+                ("window", lm.window, "s", "a member's innovation log-likelihood is kept over about this long"),
+                ("margin", lm.margin, "1", "a member is lost where the best is more likely by more than exp(margin)"),
+                ("spread", lm.spread, "1", "... its T2 (Tc, T1) more than this fraction from the best's"),
+                ("converged", lm.converged, "1", "... once the best's P(1/T2) is below this fraction of P0")):
+            add(f"lost_members.{name}", "fixed", value, unit, text, 0.0, f"VR_LOST_{name.upper()}")
     if s.load_steps is not None:
         ls = s.load_steps
         for name, value, unit, text in (
@@ -349,6 +360,8 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
         f"#define MAX_TORQUE_LAG {c_double(MAX_TORQUE_LAG)} /* s, estimators.config.MAX_TORQUE_LAG */",
         f"#define SPEED_AVERAGED {int(settings.speed == 'averaged')} /* 1: w1 is the mean over the sample before */",
     ]
+    if settings.lost_members is not None:
+        lines.append("#define LOST_MEMBERS 1 /* members the data left behind held at weight 0 */")
     if settings.changes is not None:
         counts = settings.changes.samples(settings.Ts)
         lines += ["#define CHANGE_DETECTION 1", f"#define SPACING_SAMPLES {counts['spacing']}",

@@ -78,7 +78,7 @@ class EstimatorSlave(Fmi2Slave):
             raise ValueError(message) from None
 
     def _build(self):
-        from estimators import MNEKF, FilterConfig, SecondLayer
+        from estimators import MNEKF, FilterConfig, LostMembers, SecondLayer
 
         v = self.values
         config = FilterConfig(T1=v["T1"], Tc=v["Tc"], Ts=v["Ts"], R=v["R"],
@@ -87,8 +87,10 @@ class EstimatorSlave(Fmi2Slave):
                               inv_T2_bounds=(1.0 / v["T2_max"], 1.0 / v["T2_min"]),
                               delay=self.SETTINGS["delay"], torque_lag=v["torque_lag"], speed=self.SETTINGS["speed"])
         initial = [v[f"NEKF{i + 1}.T2_initial"] for i in range(self.n)]
+        lost = self.SETTINGS["lost_members"]  # fixed at export
         layer = SecondLayer(gamma=v["gamma"], beta=v["beta"],
-                            error_source="posterior" if v["posterior"] > 0.5 else "prior", error_floor=v["error_floor"])
+                            error_source="posterior" if v["posterior"] > 0.5 else "prior", error_floor=v["error_floor"],
+                            lost_members=lost and LostMembers(**lost))
         self.estimator = MNEKF(config, initial, layer=layer, name=self.SETTINGS["name"])
         self.write = self.estimator.row_writer(self.out)
         self._initial_outputs()

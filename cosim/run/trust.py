@@ -18,7 +18,10 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   drifts, and its band describes where it is, not where it is going;
 - **members disagree**: a member's final T2 differs from the fused one by more than
   ``MEMBER_SPREAD``. Members that all saw the same data and still disagree have not
-  converged, whatever their fusion says;
+  converged, whatever their fusion says. A member the data left behind, its weight held at
+  zero at the end (``estimators.mnekf.LostMembers``), is said in its own words: the fused T2
+  leaves it out, but that the data admitted another explanation is a reason to doubt the
+  members that found this one (on the bench's light loads they had not converged either);
 - **no information in the data**: no member's variance of 1/T2 fell below ``DETERMINED``
   of its prior P0 (:meth:`estimators.Reporting.information_left`): a run without speed
   changes under torque leaves every filter at its prior, and a fused estimate that looks
@@ -182,8 +185,10 @@ class Identification:
                    else "; the model does NOT fit the data (innovation test)")
             given = (f"; given Tc = {estimate['given_Tc']:.4g} s (T2 moves {estimate['T2_per_Tc']:.1f} % per % of "
                      "error in Tc)" if "given_Tc" in estimate else "")
+            held = ("; left out, the data having left them behind: " + ", ".join(estimate["held"])
+                    if estimate.get("held") else "")
             out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._inputs_text(name)}"
-                       f"{self._shaft_text(name)}{self._motor_text(name)}{fit}")
+                       f"{self._shaft_text(name)}{self._motor_text(name)}{held}{fit}")
             out += [f"{name}: a change of the load detected at {c['time']:.3f} s (from {c['onset']:.3f} s): "
                     f"T2 {c['T2_before']:#.4g} s -> {c['T2_after']:#.4g} s"
                     + ("" if len(c["corrections"]) == 1 else
@@ -284,7 +289,13 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                          f"{window:g} s, more than {limit:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
                          "it is still following a change (of the load, too small to be detected?), and the "
                          "identification is not to be trusted yet; record longer")
-        members = [label for label in estimator.labels if label != estimator.name and label in T2]
+        held = estimator.held_members()  # left behind by the data, weight 0: not part of the fused T2
+        if held:
+            result.estimates[estimator.name]["held"] = held
+            found.append(f"{estimator.name}: {', '.join(held)} ended far from the member the data prefer and was left "
+                         "out of the fused T2 (its weight held at zero): the data admitted another explanation, so the "
+                         "identification is not to be trusted; record longer, with brisk speed changes and load steps")
+        members = [label for label in estimator.labels if label != estimator.name and label in T2 and label not in held]
         spread = {label: T2[label][-1] / final - 1 for label in members}
         worst = max(spread, key=lambda label: abs(spread[label]), default=None)
         if worst is not None and abs(spread[worst]) > MEMBER_SPREAD:

@@ -39,8 +39,8 @@ from pydantic import (
 
 import numpy as np
 
-from estimators import (IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, InputSearch, LoadSteps, Reset,
-                        SecondLayer)
+from estimators import (IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, InputSearch, LoadSteps, LostMembers,
+                        Reset, SecondLayer)
 from estimators.config import MAX_DELAY, MAX_TORQUE_LAG
 from estimators.input_search import DELAYS, LAGS
 
@@ -608,6 +608,11 @@ def _yaml_switch(value):
     return {False: "off", True: "detect"}.get(value, value) if isinstance(value, bool) else value
 
 
+def _yaml_switch_hold(value):
+    """As :func:`_yaml_switch`, for ``hold``/``off``."""
+    return {False: "off", True: "hold"}.get(value, value) if isinstance(value, bool) else value
+
+
 class _EstimatorBase(Strict):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z][A-Za-z0-9_]*$")]
     """The estimator's name: its columns are `NAME.w1` ... `NAME.T2`."""
@@ -710,10 +715,20 @@ class MnekfSpec(_BankSpec):
     """`posterior` (y - w1(k|k)) or `prior` (the innovation) as Eq. (11)'s error."""
     error_floor: PositiveFloat = 1e-12
     """Added to the accumulated error before it is inverted (Eq. 12)."""
+    lost_members: Annotated[Literal["hold", "off"], BeforeValidator(_yaml_switch_hold)] = "hold"
+    """`hold`: where T1 or Tc is identified, a member the data have left behind (far from the member whose
+    innovations are likeliest, once that one converged, and 100 times less likely) gets weight 0 while it is
+    (`estimators.mnekf.LostMembers`); `off`:
+    Eq. (12-13) as the paper has them (its tests 1-4)."""
+
+    def layer(self) -> SecondLayer:
+        """The second layer these keys describe."""
+        return SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
+                           error_floor=self.error_floor,
+                           lost_members=LostMembers() if self.lost_members == "hold" else None)
 
     def _make(self, config: FilterConfig) -> MNEKF:
-        layer = SecondLayer(gamma=self.gamma, beta=self.beta, error_source=self.error_source,
-                            error_floor=self.error_floor)
+        layer = self.layer()
         return MNEKF(config, self.initial_T2, layer=layer, resets=self.schedule(),
                      name=self.name, backend=self.backend, initial_Tc=self.initial_Tc, changes=self.detection())
 

@@ -67,7 +67,7 @@ def step_cost(base: Path, n: int, low: float, high: float, samples: int = 1500) 
     scenario, _ = load_scenario(base)
     spec = scenario.estimators[0]
     config = spec.config(scenario.step)
-    estimator = MNEKF(config, np.array(initial_sets(low, high, n)) * scenario.T2N)
+    estimator = MNEKF(config, np.array(initial_sets(low, high, n)) * scenario.T2N, layer=spec.layer())
     rng = np.random.default_rng(0)
     u = np.repeat(rng.uniform(-2, 2, samples // 50 + 1), 50)[:samples]
     y = np.cumsum(rng.normal(0, 0.01, samples))

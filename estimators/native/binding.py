@@ -73,10 +73,15 @@ def filter_struct(config: FilterConfig):
     return f
 
 
-def layer_struct(decay: float, gain: float, floor: float, posterior: bool):
-    """The kernel's ``mnekf_layer`` (Eq. 11-13)."""
+def layer_struct(decay: float, gain: float, floor: float, posterior: bool, lost=None,
+                 likelihood_decay: float | None = None):
+    """The kernel's ``mnekf_layer`` (Eq. 11-13; ``lost`` a :class:`~estimators.mnekf.LostMembers`
+    or None, ``likelihood_decay`` its ``exp(-Ts/window)``)."""
     layer = ffi.new("mnekf_layer *")
     layer.decay, layer.gain, layer.floor, layer.posterior = decay, gain, floor, int(posterior)
+    if lost is not None:
+        layer.hold, layer.likelihood_decay = 1, likelihood_decay
+        layer.margin, layer.spread, layer.converged = lost.margin, lost.spread, lost.converged
     return layer
 
 

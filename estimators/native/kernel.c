@@ -841,6 +841,51 @@ static void load_reset(mnekf_loads *L, const mnekf_load_steps *s, int i)
 
 /* -- the second layer and the record (Eq. 11-14) ----------------------------------- */
 
+/* Whether member i of a run is more than l->spread from member b in T2 (or Tc, T1 where
+ * identified); x the run's posterior states (estimators.mnekf.hold_lost). */
+static int far_from(const mnekf_filter *f, const mnekf_layer *l, const mnekf_real *x, int i, int b)
+{
+    const int ns = f->states;
+    const mnekf_real *xi = x + ns * i, *xb = x + ns * b;
+    int far = mnekf_fabs((1.0 / xi[INV_T2]) / (1.0 / xb[INV_T2]) - 1.0) > l->spread;
+    if (f->joint) {
+        const mnekf_real Tci = (inverse_T1(f, xi) + xi[INV_T2]) / xi[PSI], Tcb = (inverse_T1(f, xb) + xb[INV_T2]) / xb[PSI];
+        far = far || mnekf_fabs(Tci / Tcb - 1.0) > l->spread;
+    }
+    if (f->motor) far = far || mnekf_fabs((1.0 / xi[ns - 1]) / (1.0 / xb[ns - 1]) - 1.0) > l->spread;
+    return far;
+}
+
+/* Run r's members left behind by the data (estimators.mnekf.LostMembers): each member's leaky
+ * innovation log-likelihood, and, once the likeliest has converged, the weights of those less
+ * likely than it by more than the margin and far from it held at zero, the others renormalised. */
+static void hold_lost(const mnekf_estimator *e, int r, mnekf_real *weights)
+{
+    const mnekf_filter *f = e->filter;
+    const mnekf_layer *l = e->layer;
+    const int ns = f->states, n = e->members;
+    const mnekf_bank *b = &e->bank;
+    const mnekf_real *x = X_OF(b, n * r), *nu = b->innovation + n * r, *S = b->S + n * r;
+    mnekf_real *likelihood = b->likelihood + n * r, *held = b->held + n * r;
+    int best = 0, any = 0;
+    for (int i = 0; i < n; i++) {
+        likelihood[i] = l->likelihood_decay * likelihood[i] - 0.5 * (nu[i] * nu[i] / S[i] + mnekf_log(S[i]));
+        if (likelihood[i] > likelihood[best]) best = i;
+    }
+    const int converged = P_OF(b, n * r + best)[AT(INV_T2, INV_T2)] < l->converged * f->P0[AT(INV_T2, INV_T2)];
+    for (int i = 0; i < n; i++) {
+        held[i] = (converged && likelihood[best] - likelihood[i] > l->margin && far_from(f, l, x, i, best)) ? 1.0 : 0.0;
+        any = any || held[i] != 0.0;
+    }
+    if (!any) return;
+    mnekf_real total = 0.0;
+    for (int i = 0; i < n; i++) {
+        if (held[i] != 0.0) weights[i] = 0.0;
+        total += weights[i];
+    }
+    for (int i = 0; i < n; i++) weights[i] /= total;
+}
+
 static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, const mnekf_record *out)
 {
     const mnekf_filter *f = e->filter;
@@ -858,6 +903,7 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
         total += weights[i];
     }
     for (int i = 0; i < n; i++) weights[i] /= total;
+    if (l->hold) hold_lost(e, r, weights);
     mnekf_real *fused = out->x + ns * r;
     mnekf_real T2 = 0.0;
     for (int j = 0; j < ns; j++) {

@@ -41,10 +41,13 @@ typedef struct {
 
 /* The second layer (Eq. 11-13): Delta = decay Delta + gain |e|, a_n = 1 / (Delta_n + floor);
  * the error y - w1(k|k) (posterior 1) or the innovation (0). An NEKF: decay = gain = 0,
- * floor 1 (weight 1, score 0). */
+ * floor 1 (weight 1, score 0), hold 0. With hold, a member the data left behind gets weight 0
+ * (hold_lost in kernel.c). */
 typedef struct {
     mnekf_real decay, gain, floor;
     int posterior;
+    int hold;                /* 1: members left behind get weight 0 (estimators.mnekf.LostMembers) */
+    mnekf_real likelihood_decay, margin, spread, converged; /* its settings; converged a fraction of P0 */
 } mnekf_layer;
 
 /* The change test's settings (estimators.ChangeDetection, durations in samples). */

@@ -17,6 +17,8 @@ typedef struct {
     mnekf_real *K; /* (filters, states): the last update's gain */
     mnekf_real *F; /* (filters, states, states): the last prediction's Jacobian */
     mnekf_real *scores; /* (filters): the second layer's scores (Eq. 11; an NEKF keeps 0) */
+    mnekf_real *likelihood; /* (filters): the second layer's leaky innovation log-likelihood (estimators.mnekf.LostMembers) */
+    mnekf_real *held; /* (filters): 1 where the last sample held the member's weight at zero (lost) */
 } mnekf_bank;
 
 /* A bank of GLR hypotheses on the signatures of jumps (estimators/glr.py): per filter `slots`

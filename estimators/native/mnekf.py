@@ -24,7 +24,8 @@ class NativeMNEKF:
         self.n = estimator.n
         config = estimator.config
         self.filter = filter_struct(config)
-        self.layer = layer_struct(layer["decay"], layer["gain"], layer["floor"], layer["posterior"])
+        self.layer = layer_struct(layer["decay"], layer["gain"], layer["floor"], layer["posterior"],
+                                  layer.get("lost"), layer.get("likelihood_decay"))
         detection = estimator.change_detection
         self.detection = ffi.NULL if detection is None else detection_struct(detection, config)
         self.load_steps = ffi.NULL if config.load_steps is None else load_steps_struct(config.load_steps)

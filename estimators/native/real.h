@@ -13,6 +13,7 @@ typedef float mnekf_real;
 #define mnekf_sin sinf
 #define mnekf_cos cosf
 #define mnekf_exp expf
+#define mnekf_log logf
 #define mnekf_fabs fabsf
 #else
 typedef double mnekf_real;
@@ -20,6 +21,7 @@ typedef double mnekf_real;
 #define mnekf_sin sin
 #define mnekf_cos cos
 #define mnekf_exp exp
+#define mnekf_log log
 #define mnekf_fabs fabs
 #endif
 

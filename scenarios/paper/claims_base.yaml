@@ -23,6 +23,7 @@ estimators:
   - name: test1
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -34,6 +35,7 @@ estimators:
   - name: test2
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 0.5 T2N, 5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -45,6 +47,7 @@ estimators:
   - name: test3
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 0.5 T2N, 2 T2N]
     gamma: 1.0e5
     beta: 10
@@ -56,6 +59,7 @@ estimators:
   - name: test4
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 0.5 T2N, 3.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -67,6 +71,7 @@ estimators:
   - name: n4
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 4.5 T2N, 2.5 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -78,6 +83,7 @@ estimators:
   - name: n5
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 5 T2N, 3.5 T2N, 2 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10
@@ -89,6 +95,7 @@ estimators:
   - name: n6
     type: MNEKF
     changes: off    # the paper's set-up: every change of the load is announced (resets)
+    lost_members: off  # and Eq. (12-13) as the paper has them: no member's weight held
     initial_T2: [6.5 T2N, 5.3 T2N, 4.1 T2N, 2.9 T2N, 1.7 T2N, 0.5 T2N]
     gamma: 1.0e5
     beta: 10

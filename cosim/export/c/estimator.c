@@ -59,6 +59,13 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
     }
     l->floor = r[VR_ERROR_FLOOR];
     l->posterior = r[VR_POSTERIOR] > 0.5;
+#ifdef LOST_MEMBERS /* estimators.mnekf.LostMembers */
+    l->hold = 1;
+    l->likelihood_decay = exp(-r[VR_SAMPLE_TIME] / r[VR_LOST_WINDOW]);
+    l->margin = r[VR_LOST_MARGIN];
+    l->spread = r[VR_LOST_SPREAD];
+    l->converged = r[VR_LOST_CONVERGED];
+#endif
 }
 
 static mnekf_record record_in(double *r)
@@ -186,6 +193,12 @@ static int model_initialize(double *r, char *message, size_t size)
                                        "0 < reopen <= threshold, reopen_after > 0, reopen_within > 0, reopen_hold >= 0 and "
                                        "0 < settle < the window (%g s) are required",
                         HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME]), 0;
+#endif
+#ifdef LOST_MEMBERS
+    if (!(r[VR_LOST_WINDOW] > 0.0) || !(r[VR_LOST_MARGIN] > 0.0) || !(r[VR_LOST_SPREAD] > 0.0)
+        || !(0.0 < r[VR_LOST_CONVERGED] && r[VR_LOST_CONVERGED] < 1.0))
+        return snprintf(message, size, "lost_members: window > 0, margin > 0, spread > 0 and 0 < converged < 1 are "
+                                       "required"), 0;
 #endif
 #ifdef LOAD_STEPS
     if (!(r[VR_LOADS_WALK] > 0.0) || !(r[VR_LOADS_THRESHOLD] > 0.0) || !(r[VR_LOADS_FIT_MAX] > 0.0)
