@@ -201,14 +201,7 @@ def test_the_estimator_fmu_with_an_encoder_a_delay_and_a_current_loop_equals_the
     expected = online_rows(spec.build(loaded.step), me, y)
     stepper = Stepper(fmu, "late")
     assert stepper.get(["torque_lag"]) == [0.003]
-    got = np.zeros((len(y), len(stepper.outputs)))
-    try:
-        for k in range(len(y)):
-            stepper.set({"me": me[k], "w1": y[k]})
-            stepper.fmu.doStep(k * TS, TS)
-            got[k] = stepper.get(stepper.outputs)
-    finally:
-        stepper.close()
+    got = stepper.replay(me, y, TS)
     got = got[:, :expected.shape[1]]  # the estimator's columns (the template detects changes: .change last)
     numpy_spec = spec.model_copy(update={"backend": "numpy"})
     assert_fmu_rounds_like_the_kernel(got, expected, lambda u, v: numpy_spec.build(loaded.step).run(u, v), (me, y),

@@ -401,14 +401,7 @@ def stepped_like_the_kernel(scenario, fmu, d, y):
     expected = online_rows(spec.build(loaded.step), d.me, y)
     stepper = Stepper(fmu, "detect")
     assert stepper.outputs[-3:] == ["change", "change_onset", "change_T2_before"]
-    got = np.zeros((len(y), len(stepper.outputs)))
-    try:
-        for k in range(len(y)):
-            stepper.set({"me": d.me[k], "w1": y[k]})
-            stepper.fmu.doStep(k * synthetic.TS, synthetic.TS)
-            got[k] = stepper.get(stepper.outputs)
-    finally:
-        stepper.close()
+    got = stepper.replay(d.me, y, synthetic.TS)
     columns = got[:, :expected.shape[1]]  # the estimator's columns, .change last; then onset, T2 before
     np.testing.assert_array_equal(columns[:, -1], expected[:, -1])  # the same samples detected
     numpy_spec = spec.model_copy(update={"backend": "numpy"})

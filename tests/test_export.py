@@ -95,6 +95,19 @@ class Stepper:
     def get(self, names) -> list[float]:
         return self.fmu.getReal([self.refs[n] for n in names])
 
+    def replay(self, me, w1, Ts: float) -> np.ndarray:
+        """Every output after each of ``len(me)`` steps of ``Ts``, the sample's ``me`` and ``w1`` set
+        before its step, ``(N, outputs)``; the instance is closed after it."""
+        got = np.zeros((len(me), len(self.outputs)))
+        try:
+            for k in range(len(me)):
+                self.set({"me": me[k], "w1": w1[k]})
+                self.fmu.doStep(k * Ts, Ts)
+                got[k] = self.get(self.outputs)
+        finally:
+            self.close()
+        return got
+
     def close(self) -> None:
         self.fmu.terminate()
         self.fmu.freeInstance()
@@ -118,14 +131,7 @@ def test_stepped_by_fmpy_the_fmu_equals_the_in_process_estimator(exported, test4
     stepper = Stepper(exported[kind], "estimator")
     assert stepper.outputs == [f"fused.{c.split('.', 1)[1]}" if c.count(".") == 1 else c.split(".", 1)[1]
                                for c in columns]
-    got = np.zeros_like(expected)
-    try:
-        for k in range(len(me)):
-            stepper.set({"me": me[k], "w1": w1[k]})
-            stepper.fmu.doStep(k * TS, TS)
-            got[k] = stepper.get(stepper.outputs)
-    finally:
-        stepper.close()
+    got = stepper.replay(me, w1, TS)
     assert scale_error(got, expected) <= 1e-12
 
 

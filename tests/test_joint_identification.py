@@ -191,14 +191,7 @@ def test_the_joint_estimator_fmu_equals_the_in_process_estimator(tmp_path):
     expected = online_rows(spec.build(loaded.step), d.me, y)
     stepper = Stepper(fmu, "joint")
     assert "fused.Tc" in stepper.outputs and "NEKF3.Tc" in stepper.outputs
-    got = np.zeros((len(y), len(stepper.outputs)))
-    try:
-        for k in range(len(y)):
-            stepper.set({"me": d.me[k], "w1": y[k]})
-            stepper.fmu.doStep(k * TS, TS)
-            got[k] = stepper.get(stepper.outputs)
-    finally:
-        stepper.close()
+    got = stepper.replay(d.me, y, TS)
     got = got[:, :expected.shape[1]]  # the estimator's columns (the template detects changes: .change last)
     numpy_spec = spec.model_copy(update={"backend": "numpy"})
     assert_fmu_rounds_like_the_kernel(got, expected, lambda u, v: numpy_spec.build(loaded.step).run(u, v), (d.me, y),

@@ -147,14 +147,7 @@ def test_the_estimator_fmu_holds_as_the_in_process_estimator(tmp_path):
     assert (expected[:, weights] == 0).any()  # the rule acts on this recording
     stepper = Stepper(fmu, "lost")
     assert {"lost_members.window", "lost_members.margin", "lost_members.spread"} <= set(stepper.refs)
-    got = np.zeros((len(y), len(stepper.outputs)))
-    try:
-        for k in range(len(y)):
-            stepper.set({"me": d.me[k], "w1": y[k]})
-            stepper.fmu.doStep(k * TS, TS)
-            got[k] = stepper.get(stepper.outputs)
-    finally:
-        stepper.close()
+    got = stepper.replay(d.me, y, TS)
     numpy_spec = spec.model_copy(update={"backend": "numpy"})
     assert_fmu_rounds_like_the_kernel(got[:, :expected.shape[1]], expected,
                                       lambda u, v: numpy_spec.build(loaded.step).run(u, v), (d.me, y), stepper.outputs)

@@ -174,14 +174,7 @@ def test_the_estimator_fmu_with_T1_equals_the_in_process_estimator(tmp_path):
     expected = online_rows(spec.build(loaded.step), d.me, y)
     stepper = Stepper(fmu, "motor")
     assert {"fused.T1", "NEKF3.T1", "T1_min", "T1_max", "Q[7]"} <= set(stepper.refs)
-    got = np.zeros((len(y), len(stepper.outputs)))
-    try:
-        for k in range(len(y)):
-            stepper.set({"me": d.me[k], "w1": y[k]})
-            stepper.fmu.doStep(k * TS, TS)
-            got[k] = stepper.get(stepper.outputs)
-    finally:
-        stepper.close()
+    got = stepper.replay(d.me, y, TS)
     got = got[:, :expected.shape[1]]
     numpy_spec = spec.model_copy(update={"backend": "numpy"})
     assert_fmu_rounds_like_the_kernel(got, expected, lambda u, v: numpy_spec.build(loaded.step).run(u, v), (d.me, y),
