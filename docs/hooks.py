@@ -26,6 +26,7 @@ CONSTANT_MODULES = {
     "estimators.mnekf": "The MNEKF's second layer (`SecondLayer`)",
     "estimators.changes": "The change test (`ChangeDetection`)",
     "estimators.load_steps": "The load-step test (`LoadSteps`)",
+    "estimators.opening": "The opened walk of the parameters (`WalkOpening`)",
     "estimators.consistency": "The innovation test",
     "cosim.run.trust": "The end-of-run trust checks",
 }

@@ -19,6 +19,7 @@ from .load_steps import LoadSteps
 from .mnekf import MNEKF, LostMembers, SecondLayer
 from .nekf import NEKF
 from .noise import measurement_noise_variance
+from .opening import WalkOpening
 from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, estimate_fields, fused_T2_std, member_fields
 from .results import ESTIMATE_PARTS, Estimate, Trajectory
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
@@ -48,6 +49,7 @@ __all__ = [
     "Reset",
     "STOPPED",
     "LostMembers",
+    "WalkOpening",
     "SecondLayer",
     "Trajectory",
     "TwoMassModel",

@@ -16,7 +16,7 @@ update (the measurement is the scalar ``y = C x``, ``C = [1, 0, 0, 0, 0]``)::
 prediction (Eq. 8-10)::
 
     x(k+1|k) = f_d(x(k|k), u(k)),   F = d f_d / d x at x(k|k)
-    P(k+1|k) = F P F^T + Q
+    P(k+1|k) = F P F^T + Q     (D Q D while the walk is opened, :mod:`estimators.opening`)
 
 Both covariance updates are symmetrised, ``P = (P + P^T)/2``, so that round-off cannot
 make ``P`` drift away from symmetry. After each of them ``1/T2`` is clipped into the
@@ -29,6 +29,7 @@ import numpy as np
 
 from .config import FilterConfig
 from .errors import FilterDivergedError
+from .opening import advance_age, excess_predict, excess_update, opened_Q, walk_scale
 from .two_mass_model import INV_T2, ML, PSI, W1
 
 
@@ -65,6 +66,11 @@ class FilterBank:
         self._lo, self._hi = (float(v) for v in config.inv_T2_bounds)
         self._psi_bounds = config.psi_bounds if config.joint else None
         self._inv_T1_bounds = config.inv_T1_bounds if config.motor else None
+        self._opening = config.opening
+        self._open_samples = None if config.opening is None else config.opening.samples(config.Ts)
+        self.age = np.full(self.n, -1.0)  # the opening's clock (estimators.opening)
+        self.walk = np.ones(self.n)  # the factor g of the last prediction's walk of 1/T2
+        self.E = None if config.opening is None else np.zeros_like(self.P)  # the opening's part of P
         self.innovation = np.zeros(self.n)
         self.innovation_variance = np.ones(self.n)
         self.K = np.zeros((self.n, config.states))
@@ -95,6 +101,8 @@ class FilterBank:
         P *= 0.5
         self.P = P
         self._clip()
+        if self.E is not None:
+            self.E = excess_update(self.E, K)
         self.innovation = innovation
         self.innovation_variance = S
         self.K = K
@@ -103,19 +111,35 @@ class FilterBank:
         """Propagate every filter over one Ts with the input ``u`` held (Eq. 8-10); ``q_load``
         (one per filter) in place of ``Q[mL, mL]`` where the load-step test set each filter's
         random walk of the load (:mod:`estimators.load_steps`)."""
+        opening = self._opening
+        if opening is not None:  # the walk of 1/T2 by the members' age, from the posterior P
+            advance_age(opening, self.age, self.P[:, INV_T2, INV_T2], self.config.P0[INV_T2, INV_T2])
+            self.walk = walk_scale(opening, self._open_samples, self.age)
+            self.age[self.age >= 0] += 1.0
         self.x, F = self.model.transition(self.x, u, self._F)
         P = F @ self.P @ F.transpose(0, 2, 1)
         P += P.transpose(0, 2, 1)
         P *= 0.5
-        if q_load is None:
+        if q_load is None and opening is None:
             P += self._Q
         else:
             Q = np.broadcast_to(self._Q, P.shape).copy()
-            Q[:, ML, ML] = q_load
-            P += Q
+            if q_load is not None:
+                Q[:, ML, ML] = q_load
+            if opening is None:
+                P += Q
+            else:
+                opened = opened_Q(Q, self.walk)
+                P += opened
+                self.E = excess_predict(self.E, F, Q, opened)
         self.P = P
         self.F = F
         self._clip()
+
+    def band(self) -> np.ndarray:
+        """The covariances the reported bands come from, ``(n, s, s)``: ``P`` less the opening's part
+        (:mod:`estimators.opening`), ``P`` itself without an opening."""
+        return self.P if self.E is None else self.P - self.E
 
     def _clip(self) -> None:
         theta = self.x[:, INV_T2]
@@ -132,10 +156,14 @@ class FilterBank:
 
     def reset(self, indices) -> None:
         """Put the selected filters' identified parameters (``1/T2``, and psi and 1/T1 where
-        identified) back to their initial values and ``P`` to ``P0``."""
+        identified) back to their initial values, ``P`` to ``P0`` and the opening's age to its
+        start."""
         indices = np.asarray(indices, dtype=int)
         self.x[indices, INV_T2:] = self.initial_states[indices, INV_T2:]
         self.P[indices] = self.config.P0
+        self.age[indices] = -1.0
+        if self.E is not None:
+            self.E[indices] = 0.0
 
     def check(self, sample: int) -> None:
         """Raise :class:`FilterDivergedError` for the first filter whose state or covariance

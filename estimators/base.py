@@ -143,6 +143,15 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             return self._native.arrays["P"].copy()
         return self._online.bank.P.copy()
 
+    @property
+    def band_covariances(self) -> np.ndarray:
+        """The covariances the online members' bands come from ``(n, s, s)`` (at k+1|k): P less the
+        opening's part (:mod:`estimators.opening`), a copy."""
+        if self._native is not None:
+            arrays = self._native.arrays
+            return arrays["P"] - arrays["E"] if self.config.opening is not None else arrays["P"].copy()
+        return self._online.bank.band().copy()
+
     def _posterior(self) -> tuple[np.ndarray, np.ndarray]:
         """The members' ``x(k|k)`` and ``diag P(k|k)`` at the last online sample, ``(n, s)``
         each (before the first sample: the initial states and P0)."""
@@ -162,8 +171,8 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         started = self.samples_done > 0
         parameters = slice(INV_T2, None)
         k = self.config.states - INV_T2
-        if started:
-            block = self.covariances[:, parameters, parameters] - self.config.Q[parameters, parameters]
+        if started:  # the band's P(k+1|k) less the walk of Q the prediction added (estimators.opening)
+            block = self.band_covariances[:, parameters, parameters] - self.config.Q[parameters, parameters]
         else:
             block = np.broadcast_to(self.config.P0[parameters, parameters], (self.n, k, k))
         return shaft_std(self.config.T1, x[:, parameters], block)
@@ -314,7 +323,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             fused,
             T2,
             members,
-            np.diagonal(bank.P, axis1=1, axis2=2).reshape(runs, n, states).copy(),
+            np.diagonal(bank.band(), axis1=1, axis2=2).reshape(runs, n, states).copy(),
             weights,
             state.scores,
             bank.innovation.reshape(runs, n),

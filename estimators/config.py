@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import EstimatorConfigError
+from .opening import WalkOpening
 from .provenance import Constant, Constants
 from .two_mass_model import DISCRETISATIONS, INV_T2, N_STATES, PSI, TwoMassModel
 
@@ -191,6 +192,12 @@ class FilterConfig:
         over the sample before, ``[t_k-1, t_k]``, as an incremental encoder's count difference
         over the sample measures it. The filters then take the mean of the torques of two
         samples (:mod:`estimators.inputs`).
+    opening
+        the random walk of 1/T2 while a member is young: ``"default"`` (a
+        :class:`~estimators.opening.WalkOpening` with the shaft or T1 identified, None with T2
+        alone), None (the walk of ``Q`` throughout) or a
+        :class:`~estimators.opening.WalkOpening`: widened for its first ``seconds`` of data,
+        then narrowed back to ``Q``'s over as long again (:mod:`estimators.opening`).
 
     Notes
     -----
@@ -244,6 +251,7 @@ class FilterConfig:
     delay: int = 0
     torque_lag: float = 0.0
     speed: str = "sampled"
+    opening: WalkOpening | str | None = "default"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -307,6 +315,10 @@ class FilterConfig:
         set_(self, "P0", _readonly(self.P0))
         from .load_steps import LoadSteps  # it validates with this module's helpers
 
+        if isinstance(self.opening, str) and self.opening == "default":
+            set_(self, "opening", WalkOpening() if joint or motor else None)
+        elif self.opening is not None and not isinstance(self.opening, WalkOpening):
+            raise EstimatorConfigError("opening", "'default', None or a WalkOpening", self.opening)
         if isinstance(self.load_steps, str) and self.load_steps == "default":
             set_(self, "load_steps", LoadSteps() if joint or motor else None)
         elif self.load_steps is not None and not isinstance(self.load_steps, LoadSteps):

@@ -75,6 +75,11 @@ STRUCTS = {s.name: s for s in (
                Array("likelihood", ("filters",), 0.0, "the second layer's leaky innovation log-likelihood "
                      "(estimators.mnekf.LostMembers)"),
                Array("held", ("filters",), 0.0, "1 where the last sample held the member's weight at zero (lost)"),
+               Array("age", ("filters",), -1.0, "predictions since the data first informed 1/T2, -1 not yet "
+                     "(estimators.opening)"),
+               Array("walk", ("filters",), 1.0, "the factor g the last prediction widened the walk of 1/T2 by"),
+               Array("E", ("filters", "states", "states"), 0.0, "the opening's part of P: P less the covariance of "
+                     "the errors under Q's walk, the band's (estimators.opening)"),
            )),
     Struct("mnekf_glr", "A bank of GLR hypotheses on the signatures of jumps (estimators/glr.py): per filter "
            "`slots` hypotheses of up to `columns` columns; the projections of the last `ring` samples kept "

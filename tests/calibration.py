@@ -30,12 +30,20 @@ INITIAL_T2 = (6.5, 2.0, 0.5)
 
 def walk_of_inv_T2(walk: float | None, joint: bool) -> list[float] | None:
     """The default process noise's diagonal (T2 alone or, ``joint``, with the shaft) with
-    ``walk`` as the random walk of 1/T2, for the findings' trials; None: the defaults."""
+    ``walk`` as the random walk of 1/T2, for the findings' trials of a constant walk (they take
+    it with :func:`trial_walk`, or ``filter.walk: constant``); None: the defaults."""
     if walk is None:
         return None
     Q = list(DEFAULT_Q_JOINT if joint else DEFAULT_Q)
     Q[INV_T2] = walk
     return Q
+
+
+def trial_walk(Q) -> dict:
+    """``FilterConfig``'s keywords for a trial's process noise (its diagonal ``Q``, from
+    :func:`walk_of_inv_T2`): that Q with its walk of 1/T2 constant (no opening,
+    ``estimators.opening``: the trial is of that walk); none for None, the defaults."""
+    return {} if Q is None else {"Q": np.diag(Q), "opening": None}
 
 
 def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None, load: str = "auto") -> np.ndarray:
@@ -64,8 +72,8 @@ def one_run(seed: int, i: int, joint: bool, Q=None, load: str = "auto") -> np.nd
     Tc = rng.uniform(0.6, 1.6) * TC if joint else TC
     controller, profile = DRIVES[i % 2]
     data, measured = drive(T2, 6.0, 1e-3, seed + i, controller, profile, Tc)
-    config = FilterConfig(R=measurement_noise_variance(measured), identify=identified,
-                          Q=None if Q is None else np.diag(Q), load_steps=LOAD_MODELS[load])
+    config = FilterConfig(R=measurement_noise_variance(measured), identify=identified, **trial_walk(Q),
+                          load_steps=LOAD_MODELS[load])
     estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
     online = judged_online(estimator, data.time, data.me, measured)
     out, weights = online.recorded[-1], online.weights

@@ -11,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calibration import coverage, study
+from calibration import coverage, study, walk_of_inv_T2
 from cosim.run.trust import UNCERTAIN
+from estimators.config import CONSTANTS
 
 SEED = 7000  # not the calibration study's 5000
 # a statement about the band over seeded drives, not about one build's rounding: CI's second
@@ -31,19 +32,30 @@ def joint_runs():
 
 @JOINT_RUNS
 @pytest.mark.parametrize("parameter, columns", [("T2", (0, 1)), ("Tc", (2, 3))])
-def test_with_the_shaft_identified_the_band_is_calibrated(joint_runs, parameter, columns):
-    """The issue's calibration: over the seeded set the 2σ band holds the final error of T2,
-    and of Tc, in 90-98 % of the trusted runs (the calibration study: 96.0 % and 94.4 %); and
-    never too narrow on either drive, the state-controlled and the PI drive each at least 90 %
-    (a share over both can hide a biased drive: before the load's steps were found the PI
-    drive's band held 82 % of T2 at light load)."""
+def test_with_the_shaft_identified_the_band_is_never_too_narrow(joint_runs, parameter, columns):
+    """Over the seeded set the 2σ band holds the final error of T2, and of Tc, in at least 90 % of
+    the trusted runs, on either drive alone too (a share over both can hide a biased drive: before
+    the load's steps were found the PI drive's band held 82 % of T2 at light load); Tc's is
+    calibrated, at most 98 % (the calibration study, docs). T2's holds more: its walk is opened
+    while the filters converge (estimators.opening), which leaves smaller final errors and the
+    band as wide as before (the next test), as T2 alone's is conservative."""
     trusted = joint_runs[:, 4] == 1.0
     assert trusted.sum() >= 0.85 * len(joint_runs)  # the calibration study trusts 92 %
     errors, std = joint_runs[trusted, columns[0]], joint_runs[trusted, columns[1]]
-    assert 0.90 <= coverage(errors, std) <= 0.98
+    assert 0.90 <= coverage(errors, std) <= (0.98 if parameter == "Tc" else 1.0)
     for drive in (0, 1):
         kept = trusted & (joint_runs[:, 6] == drive)
         assert coverage(joint_runs[kept, columns[0]], joint_runs[kept, columns[1]]) >= 0.90, drive
+
+
+@JOINT_RUNS
+def test_the_opened_walk_leaves_the_band_as_wide_as_qs_walk(joint_runs):
+    """The band is the errors' covariance under Q's walk (estimators.opening), so on these 6 s
+    runs, whose opening ended 2 s before, T2's median band is within 10 % of the one the walk of
+    Q throughout gives on the same recordings (not narrower: its part of P has not all decayed)."""
+    constant = study(200, SEED, joint=True, Q=walk_of_inv_T2(CONSTANTS.value("Q.inv_T2"), joint=True))
+    ratio = np.median(joint_runs[:, 1]) / np.median(constant[:, 1])
+    assert 1.0 <= ratio <= 1.10, ratio
 
 
 @JOINT_RUNS

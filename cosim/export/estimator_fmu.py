@@ -39,7 +39,9 @@ outputs (after each step: the estimate of the sample the step started with)
     (:mod:`estimators.load_steps`, the default with the shaft identified) the parameters
     ``load_steps.walk``, ``load_steps.threshold``, ``load_steps.settle`` (samples),
     ``load_steps.armed_below`` and ``load_steps.fit_max``, its window and fit window fixed at
-    export (they size its state).
+    export (they size its state); with the walk of 1/T2 opened (:mod:`estimators.opening`, the
+    default with the shaft or T1 identified) ``opening.factor``, ``opening.seconds`` (s) and
+    ``opening.informed``.
 
 The number of members is fixed at export, and so are how ``w1`` was measured (``speed``: its
 mean over the sample before, an encoder's, or its value at the sample) and a measurement delay
@@ -61,7 +63,8 @@ from pathlib import Path
 import numpy as np
 
 import estimators.native as native
-from estimators import ChangeDetection, FilterConfig, LoadSteps, LostMembers, estimate_fields, member_fields
+from estimators import (ChangeDetection, FilterConfig, LoadSteps, LostMembers, WalkOpening, estimate_fields,
+                        member_fields)
 from estimators.mnekf import lost_members_of
 from estimators.changes import detector_dims
 from estimators.config import MAX_TORQUE_LAG
@@ -122,6 +125,7 @@ class EstimatorSettings:
     changes: ChangeDetection | None = None  # change detection, or none
     lost_members: LostMembers | None = None  # members the data left behind held at weight 0, or Eq. 12-13 as is
     load_steps: LoadSteps | None = None  # the load-step test, or the load's random walk throughout
+    opening: WalkOpening | None = None  # the walk of 1/T2 widened while a member is young, or Q's throughout
     delay: int = 0  # samples the measured w1 lags me (estimators.FilterConfig.delay); sizes the state
     torque_lag: float = 0.0  # the current loop's time constant (s, estimators.FilterConfig.torque_lag)
     speed: str = "sampled"  # "averaged": w1 is the speed's mean over the sample before (FilterConfig.speed)
@@ -157,7 +161,7 @@ class EstimatorSettings:
             initial_T2=initial_T2, joint=config.joint, Tc_bounds=config.Tc_bounds,
             motor=config.motor, T1_bounds=config.T1_bounds,
             initial_Tc=initial_Tc if config.joint else (),
-            changes=spec.detection(), load_steps=config.load_steps, delay=config.delay,
+            changes=spec.detection(), load_steps=config.load_steps, opening=config.opening, delay=config.delay,
             torque_lag=config.torque_lag, speed=config.speed,
         )
 
@@ -269,6 +273,13 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("spread", lm.spread, "1", "... its T2 (Tc, T1) more than this fraction from the best's"),
                 ("converged", lm.converged, "1", "... once the best's P(1/T2) is below this fraction of P0")):
             add(f"lost_members.{name}", "fixed", value, unit, text, 0.0, f"VR_LOST_{name.upper()}")
+    if s.opening is not None:
+        o = s.opening
+        for name, value, unit, text in (
+                ("factor", o.factor, "1", "the random walk of 1/T2 widened by this while a member is young"),
+                ("seconds", o.seconds, "s", "... for this long, then narrowed back to Q over as long again"),
+                ("informed", o.informed, "1", "... from when P(1/T2) first fell below this fraction of P0")):
+            add(f"opening.{name}", "fixed", value, unit, text, 0.0, f"VR_OPENING_{name.upper()}")
     if s.load_steps is not None:
         ls = s.load_steps
         for name, value, unit, text in (
@@ -362,6 +373,8 @@ def _model_c(settings: EstimatorSettings, published, constants, total: int, guid
     ]
     if settings.lost_members is not None:
         lines.append("#define LOST_MEMBERS 1 /* members the data left behind held at weight 0 */")
+    if settings.opening is not None:
+        lines.append("#define OPENING 1 /* the walk of 1/T2 widened while a member is young */")
     if settings.changes is not None:
         counts = settings.changes.samples(settings.Ts)
         lines += ["#define CHANGE_DETECTION 1", f"#define SPACING_SAMPLES {counts['spacing']}",

@@ -1,9 +1,9 @@
 """Where in the YAML a pydantic error is, and what to tell the user about it.
 
 pydantic reports a location such as ``("estimators", 0, "MNEKF", "filter", "R")``: the
-names of discriminated-union members (``MNEKF``, ``fmu`` ...) are part of it but are no
+names of union members (``MNEKF``, ``fmu``, ``OpeningSpec`` ...) are part of it but are no
 keys of the document. They are read off the schema itself (every ``type: Literal[...]``
-field and every plant ``kind``), so adding a signal or an estimator type needs no list
+field, every plant ``kind`` and every model's name), so adding a signal or an estimator type needs no list
 kept by hand here.
 """
 
@@ -31,9 +31,11 @@ def _schema_models() -> list[type[BaseModel]]:
 
 
 def union_tags() -> set[str]:
-    """The tags of the schema's discriminated unions: ``type`` literals and plant kinds."""
+    """The tags of the schema's unions: ``type`` literals, plant kinds, and the names of the
+    models a plain union tries (a setting that is a word or a mapping, ``filter.walk``)."""
     tags = set()
     for model in _schema_models():
+        tags.add(model.__name__)
         field = model.model_fields.get("type")
         if field is not None and typing.get_origin(field.annotation) is typing.Literal:
             tags.update(typing.get_args(field.annotation))

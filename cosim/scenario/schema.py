@@ -40,7 +40,7 @@ from pydantic import (
 import numpy as np
 
 from estimators import (IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, InputSearch, LoadSteps, LostMembers,
-                        Reset, SecondLayer)
+                        Reset, SecondLayer, WalkOpening)
 from estimators.config import MAX_DELAY, MAX_TORQUE_LAG
 from estimators.input_search import DELAYS, LAGS
 
@@ -494,6 +494,29 @@ def _words_or_number(words: tuple[str, ...], what: str):
     return check
 
 
+def _words_or_mapping(words: tuple[str, ...], what: str):
+    """A validator for a mapping or one of ``words``: a word misspelt is named with the choices."""
+    def check(value):
+        if isinstance(value, str) and value.strip() not in words:
+            import difflib
+
+            close = difflib.get_close_matches(value.strip(), words, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(f"expected {', '.join(map(repr, words))} or {what}, got {value!r}{hint}")
+        return value
+    return check
+
+
+class OpeningSpec(Strict):
+    """The random walk of 1/T2 widened while a member is young (`estimators.opening`)."""
+
+    factor: Annotated[float, BeforeValidator(_not_a_boolean), Field(gt=1, allow_inf_nan=False)] = \
+        WalkOpening.factor
+    """The walk at first, as a multiple of Q's (> 1)."""
+    seconds: PositiveFloat = WalkOpening.seconds
+    """How long it stays widened from when the data first inform T2, and then takes to narrow back to Q's (s)."""
+
+
 class FilterSpec(Strict):
     """The filters' settings; the defaults are for identification (see :class:`estimators.FilterConfig`).
 
@@ -529,6 +552,11 @@ class FilterSpec(Strict):
     """The load torque's model: `steps` (nearly constant between steps found in the innovations,
     `estimators.load_steps`), `walk` (the random walk of `Q` throughout), or `auto`: `steps` where
     Tc or T1 is identified, `walk` with T2 alone (the setting its tables were measured with)."""
+    walk: Annotated[Literal["auto", "opening", "constant"] | OpeningSpec,
+                    BeforeValidator(_words_or_mapping(("auto", "opening", "constant"), "the opening's settings"))] = "auto"
+    """The random walk of 1/T2: `opening` (ten times Q's for a member's first 2 s of data, then back to Q's over
+    2 s more, `estimators.opening`; `{factor: 10, seconds: 2}` to set them), `constant` (Q's throughout), or
+    `auto`: `opening` where Tc or T1 is identified, `constant` with T2 alone (there Q's walk converges as fast)."""
 
     delay: Annotated[Annotated[int, Field(ge=0, le=MAX_DELAY)] | Literal["sensor", "auto"],
                      BeforeValidator(_words_or_number(("sensor", "auto"), "a whole number of samples"))] = "sensor"
@@ -544,6 +572,12 @@ class FilterSpec(Strict):
     """How the measured speed relates to the motor's: `sampled` (its value at the sample), `averaged` (its mean
     over the sample before, an encoder's count difference), or `sensor`: `averaged` where `sensors:` declares
     an encoder on it, else `sampled`."""
+
+    def opening(self) -> WalkOpening | str | None:
+        """``FilterConfig.opening`` of ``walk``."""
+        if isinstance(self.walk, OpeningSpec):
+            return WalkOpening(factor=self.walk.factor, seconds=self.walk.seconds)
+        return {"auto": "default", "opening": WalkOpening(), "constant": None}[self.walk]
 
     def candidates(self) -> tuple[tuple[int, ...] | None, tuple[float, ...] | None]:
         """The delays and the lags the data choose from (``auto``), None for a declared one."""
@@ -576,6 +610,7 @@ class FilterSpec(Strict):
             Tc_bounds=tuple(self.Tc_bounds),
             T1_bounds=None if self.T1_bounds is None else tuple(self.T1_bounds),
             load_steps={"auto": "default", "steps": LoadSteps(), "walk": None}[self.load],
+            opening=self.opening(),
             delay=delay,
             torque_lag=torque_lag,
             speed=self.speed,

@@ -25,6 +25,8 @@ class NativeFilterBank(FilterBank):
         self._reason = ffi.new("int *")
         self._arrays, self._bank = state_struct("mnekf_bank", {"filters": self.n, "states": config.states})
         self._arrays["x0"][:] = self.initial_states
+        self.age, self.walk = self._arrays["age"], self._arrays["walk"]  # the kernel advances them in place
+        self.E = None if config.opening is None else self._arrays["E"]
 
     def _point(self, **fresh) -> None:
         """Hand the current ``x`` and ``P`` (and the ``fresh`` output arrays) to the struct."""

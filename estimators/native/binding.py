@@ -70,6 +70,10 @@ def filter_struct(config: FilterConfig):
     f.discretisation = DISCRETISATION_CODES[config.discretisation]
     f.substeps = int(config.substeps)
     f.delay, f.torque_lag, f.averaged = config.delay, config.torque_lag, int(config.speed == "averaged")
+    opening = config.opening
+    f.open_factor = 0.0 if opening is None else opening.factor
+    f.open_informed = 0.0 if opening is None else opening.informed
+    f.open_samples = 1 if opening is None else opening.samples(config.Ts)
     return f
 
 

@@ -179,9 +179,11 @@ PER_SIZE void transition(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mne
     }
 }
 
-/* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + Q, symmetrised, parameters clipped;
- * Q[mL, mL] is q_load (the load-step test's walk for this filter), F the Jacobian used. */
-PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load, mnekf_real *F, int ns)
+/* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + D Q D, symmetrised, parameters clipped;
+ * Q[mL, mL] is q_load (the load-step test's walk for this filter), D the opening's sqrt(g) at
+ * 1/T2's row and column (1 elsewhere), F the Jacobian used. */
+PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load,
+                        mnekf_real open, mnekf_real *F, int ns)
 {
     mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     mnekf_real Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
@@ -194,15 +196,66 @@ PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mne
             Pn[AT(r, c)] = sum;
         }
     symmetrise(Pn, ns);
-    for (int i = 0; i < ns * ns; i++) P[i] = Pn[i] + (i == AT(ML, ML) ? q_load : f->Q[i]);
+    for (int r = 0; r < ns; r++)
+        for (int c = 0; c < ns; c++) {
+            const int i = AT(r, c);
+            mnekf_real q = i == AT(ML, ML) ? q_load : f->Q[i];
+            if (open != 1.0) { /* row's factor, then column's: estimators.opening.opened_Q */
+                if (r == INV_T2) q *= open;
+                if (c == INV_T2) q *= open;
+            }
+            P[i] = Pn[i] + q;
+        }
     clip_parameters(f, x, ns);
 }
 
-static void predict_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load, mnekf_real *F)
+static void predict_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load,
+                        mnekf_real open, mnekf_real *F)
 {
-    if (f->states == 7) predict_n(f, x, P, u, q_load, F, 7);
-    else if (f->states == 6) predict_n(f, x, P, u, q_load, F, 6);
-    else predict_n(f, x, P, u, q_load, F, 5);
+    if (f->states == 7) predict_n(f, x, P, u, q_load, open, F, 7);
+    else if (f->states == 6) predict_n(f, x, P, u, q_load, open, F, 6);
+    else predict_n(f, x, P, u, q_load, open, F, 5);
+}
+
+/* The opening's part of P (estimators.opening.excess_update): E <- (I - K C) E (I - K C)^T, as the
+ * Joseph update of update_n with R = 0. */
+PER_SIZE void excess_update_n(mnekf_real *E, const mnekf_real *K, int ns)
+{
+    mnekf_real A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    for (int r = 0; r < ns; r++)
+        for (int c = 0; c < ns; c++)
+            A[AT(r, c)] = E[AT(r, c)] - K[r] * E[AT(W1, c)];
+    for (int r = 0; r < ns; r++) {
+        const mnekf_real g = -A[AT(r, W1)];
+        for (int c = 0; c < ns; c++)
+            E[AT(r, c)] = A[AT(r, c)] + g * K[c];
+    }
+    symmetrise(E, ns);
+}
+
+/* ... and its prediction (estimators.opening.excess_predict): E <- F E F^T, symmetrised, plus
+ * D Q D - Q, the walk of 1/T2 the opening adds (open = sqrt(g) at 1/T2's row and column). */
+PER_SIZE void excess_predict_n(const mnekf_filter *f, mnekf_real *E, const mnekf_real *F, mnekf_real open, int ns)
+{
+    mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    mnekf_real En[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
+    matmul(F, E, T, ns);
+    for (int r = 0; r < ns; r++)
+        for (int c = 0; c < ns; c++) {
+            mnekf_real sum = 0.0;
+            for (int k = 0; k < ns; k++) sum += T[AT(r, k)] * F[AT(c, k)];
+            En[AT(r, c)] = sum;
+        }
+    symmetrise(En, ns);
+    for (int r = 0; r < ns; r++)
+        for (int c = 0; c < ns; c++) {
+            const int i = AT(r, c);
+            const mnekf_real q = f->Q[i];
+            mnekf_real opened = q;
+            if (r == INV_T2) opened *= open;
+            if (c == INV_T2) opened *= open;
+            E[i] = En[i] + (opened - q);
+        }
 }
 
 /* -- the first layer ------------------------------------------------------------ */
@@ -211,14 +264,48 @@ static void predict_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mne
 #define X_OF(b, i) ((b)->x + (long)(b)->states * (i))
 #define P_OF(b, i) ((b)->P + (long)(b)->states * (b)->states * (i))
 
+#define E_OF(b, i) ((b)->E + (long)(b)->states * (b)->states * (i))
+
 static void update_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real y)
 {
-    update_one(f, X_OF(b, i), P_OF(b, i), y, b->innovation + i, b->S + i, b->K + (long)b->states * i);
+    mnekf_real *K = b->K + (long)b->states * i;
+    update_one(f, X_OF(b, i), P_OF(b, i), y, b->innovation + i, b->S + i, K);
+    if (f->open_factor > 1.0) {
+        if (f->states == 7) excess_update_n(E_OF(b, i), K, 7);
+        else if (f->states == 6) excess_update_n(E_OF(b, i), K, 6);
+        else excess_update_n(E_OF(b, i), K, 5);
+    }
+}
+
+/* The opening of filter i's walk of 1/T2 for this prediction (estimators.opening: advance_age, walk_scale):
+ * its age starts once the posterior P[1/T2] is below open_informed of P0, g from the age into
+ * b->walk, the age one more; returns sqrt(g), 1 without an opening (open_factor 1 or less, as a
+ * zeroed struct has it). */
+static mnekf_real open_walk(const mnekf_filter *f, mnekf_bank *b, int i)
+{
+    if (!(f->open_factor > 1.0)) return 1.0;
+    const int ns = f->states, theta = AT(INV_T2, INV_T2);
+    mnekf_real age = b->age[i];
+    if (age < 0.0 && P_OF(b, i)[theta] < f->open_informed * f->P0[theta]) age = 0.0;
+    const mnekf_real N = (mnekf_real)f->open_samples;
+    const mnekf_real g = age < N ? f->open_factor
+                         : age < 2 * N ? f->open_factor - (f->open_factor - 1.0) * (age - N) / N
+                                       : 1.0;
+    b->walk[i] = g;
+    b->age[i] = age < 0.0 ? age : age + 1.0;
+    return mnekf_sqrt(g);
 }
 
 static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real u, mnekf_real q_load)
 {
-    predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, b->F + (long)b->states * b->states * i);
+    const mnekf_real open = open_walk(f, b, i);
+    mnekf_real *F = b->F + (long)b->states * b->states * i;
+    predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, open, F);
+    if (f->open_factor > 1.0) {
+        if (f->states == 7) excess_predict_n(f, E_OF(b, i), F, open, 7);
+        else if (f->states == 6) excess_predict_n(f, E_OF(b, i), F, open, 6);
+        else excess_predict_n(f, E_OF(b, i), F, open, 5);
+    }
 }
 
 /* The Cholesky factorisation exists exactly for positive definite matrices. */
@@ -270,6 +357,8 @@ static void reset_filter(const mnekf_filter *f, mnekf_bank *b, int i)
     const int ns = f->states;
     for (int j = INV_T2; j < ns; j++) X_OF(b, i)[j] = b->x0[(long)ns * i + j];
     memcpy(P_OF(b, i), f->P0, (size_t)(ns * ns) * sizeof(mnekf_real));
+    b->age[i] = -1.0; /* the opening starts again, with no part of P yet */
+    memset(E_OF(b, i), 0, (size_t)(ns * ns) * sizeof(mnekf_real));
 }
 
 void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *y)
@@ -890,7 +979,7 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
 {
     const mnekf_filter *f = e->filter;
     const mnekf_layer *l = e->layer;
-    const int ns = f->states, n = e->members;
+    const int ns = f->states, n = e->members, opened = f->open_factor > 1.0;
     const mnekf_bank *b = &e->bank;
     const mnekf_real *x = X_OF(b, n * r), *innovation = b->innovation + n * r;
     mnekf_real *scores = b->scores + n * r;
@@ -927,7 +1016,9 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
     out->T2[r] = T2;
     memcpy(out->members + ns * n * r, x, (size_t)(ns * n) * sizeof(mnekf_real));
     for (int i = 0; i < n; i++) {
-        for (int j = 0; j < ns; j++) out->P_diag[ns * (n * r + i) + j] = P_OF(b, n * r + i)[AT(j, j)];
+        for (int j = 0; j < ns; j++) /* the band's: P less the opening's part (estimators.opening) */
+            out->P_diag[ns * (n * r + i) + j] = opened ? P_OF(b, n * r + i)[AT(j, j)] - E_OF(b, n * r + i)[AT(j, j)]
+                                                       : P_OF(b, n * r + i)[AT(j, j)];
         out->scores[n * r + i] = scores[i];
         out->innovations[n * r + i] = innovation[i];
     }

@@ -37,6 +37,9 @@ typedef struct {
     int delay;           /* samples the measurement lags the torque: y(k) is paired with u(k - delay) */
     mnekf_real torque_lag;   /* the current loop's time constant (s), 0 none (estimators/inputs.py) */
     int averaged;        /* 1: y is the speed's mean over the sample before (an encoder), 0: at the sample */
+    mnekf_real open_factor;   /* 1/T2's walk widened by this while a member is young, 1 or less none */
+    mnekf_real open_informed; /* ... its age starting once P[1/T2] < open_informed P0[1/T2] */
+    int open_samples;         /* ... for this many samples, then narrowed back to Q over as many (estimators/opening.py) */
 } mnekf_filter;
 
 /* The second layer (Eq. 11-13): Delta = decay Delta + gain |e|, a_n = 1 / (Delta_n + floor);

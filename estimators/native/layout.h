@@ -19,6 +19,9 @@ typedef struct {
     mnekf_real *scores; /* (filters): the second layer's scores (Eq. 11; an NEKF keeps 0) */
     mnekf_real *likelihood; /* (filters): the second layer's leaky innovation log-likelihood (estimators.mnekf.LostMembers) */
     mnekf_real *held; /* (filters): 1 where the last sample held the member's weight at zero (lost) */
+    mnekf_real *age; /* (filters): predictions since the data first informed 1/T2, -1 not yet (estimators.opening) */
+    mnekf_real *walk; /* (filters): the factor g the last prediction widened the walk of 1/T2 by */
+    mnekf_real *E; /* (filters, states, states): the opening's part of P: P less the covariance of the errors under Q's walk, the band's (estimators.opening) */
 } mnekf_bank;
 
 /* A bank of GLR hypotheses on the signatures of jumps (estimators/glr.py): per filter `slots`

@@ -51,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
 from synthetic import T2N, T2_at, drive  # noqa: E402
-from calibration import LOAD_MODELS, coverage, judged_online, walk_of_inv_T2  # noqa: E402
+from calibration import LOAD_MODELS, coverage, judged_online, trial_walk, walk_of_inv_T2  # noqa: E402
 
 SEED = 9000
 DURATION, NOISE = 16.0, 1e-3
@@ -76,9 +76,8 @@ class Trial:
 
     def estimator(self, y: np.ndarray):
         """The trial's estimator, R read off the measurement ``y``, ``changes: detect``."""
-        Q = walk_of_inv_T2(self.walk, self.joint)
         config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if self.joint else ("T2",),
-                              Q=None if Q is None else np.diag(Q), load_steps=LOAD_MODELS[self.load])
+                              **trial_walk(walk_of_inv_T2(self.walk, self.joint)), load_steps=LOAD_MODELS[self.load])
         if self.kind == "NEKF":
             return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
         return KINDS[self.kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())

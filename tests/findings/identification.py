@@ -86,7 +86,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cosim.run import run_scenario  # noqa: E402
 from cosim.run.trust import UNCERTAIN  # noqa: E402
 from estimators import MNEKF, FilterConfig, fused_T2_std, measurement_noise_variance  # noqa: E402
-from calibration import walk_of_inv_T2  # noqa: E402
+from calibration import trial_walk, walk_of_inv_T2  # noqa: E402
+from estimators.config import CONSTANTS  # noqa: E402
+from estimators.two_mass_model import INV_T2  # noqa: E402
 from synthetic import T2N, TC, bench_log, drive  # noqa: E402
 
 TEMPLATE = Path(__file__).resolve().parents[2] / "scenarios" / "identify_recording.yaml"
@@ -153,6 +155,7 @@ def wrong_shaft(controller: str, profile: str, T2_factor: float, Tc_factor: floa
 
 
 JOINT = "estimators[0].identify=[T2, Tc]"
+CONSTANT_WALK = "estimators[0].filter.walk=constant"
 # the random walks of a joint identification tried one at a time (the defaults, estimators.config:
 # 1e-8, 1e-8, 1e-5, 1e-3, 1e-7, 1e-2 for w1, w2, ms, mL, 1/T2, psi)
 JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-6": (4, 1e-6), "1/T2: 3e-6": (4, 3e-6),
@@ -162,8 +165,12 @@ JOINT_SEARCH = {"the defaults": None, "1/T2: 1e-8": (4, 1e-8), "1/T2: 1e-6": (4,
 
 
 def Q_setting(Q) -> list[str]:
-    """The template's ``--set`` of the filters' Q (its diagonal ``Q``; None: the defaults, nothing set)."""
-    return [] if Q is None else [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]"]
+    """The template's ``--set`` of the filters' Q (its diagonal ``Q``; None: the defaults, nothing
+    set); where it changes the walk of 1/T2, that walk constant (the trial is of that walk)."""
+    if Q is None:
+        return []
+    constant = [CONSTANT_WALK] if Q[INV_T2] != CONSTANTS.value("Q.inv_T2") else []
+    return [f"estimators[0].filter.Q=[{', '.join(f'{q:g}' for q in Q)}]", *constant]
 
 
 def joint_search_cell(args) -> tuple[float, float]:
@@ -292,7 +299,7 @@ def joint_gentle_run(args) -> tuple[float, float]:
 
     controller, T2_factor, Tc_factor, seed, Q = args
     d, y = drive(T2_factor * T2N, DURATION, NOISE, seed, controller, "trapezoid", Tc_factor * TC)
-    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), Q=None if Q is None else np.diag(Q))
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), **trial_walk(Q))
     estimator = MNEKF(config, [x * T2N for x in INITIAL_T2])
     online = judged_online(estimator, d.time, d.me, y)
     T2 = online.recorded[-1, online.column["MNEKF.T2"]]
@@ -528,13 +535,126 @@ def motor_table() -> None:
         print()
 
 
+# the walks of 1/T2 compared: constant at 1e-6 (the default before the band calibration), at 1e-7
+# (Q's default), and the opening (estimators.opening) held for these seconds, then narrowed over as long
+OPENING_SECONDS = (0.5, 1.0, 2.0, 3.0)
+OPENING_T2 = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+OPENING_TC = (0.6, 1.0, 1.6)
+
+
+def walks(joint: bool) -> dict[str, list[str]]:
+    """The settings of the walk compared (the template's ``--set``), by label."""
+    out = {"constant 1e-6": Q_setting(walk_of_inv_T2(1e-6, joint)), "constant 1e-7": [CONSTANT_WALK]}
+    out.update({f"opening {t:g} + {t:g} s": [f"estimators[0].filter.walk={{seconds: {t:g}}}"] for t in OPENING_SECONDS})
+    return out
+
+
+def opening_bench_cell(args) -> tuple:
+    """One bench run of ``--opening-search``: the largest errors of T2 from 0.7 s (0.5 s after the
+    first transient) and from 2 s, of Tc from 2 s, the final error and 2 sigma of T2, trusted."""
+    from bench_runs import Case
+
+    controller, T2, Tc, change = args
+    run = Case("none", 0, controller, T2).run([JOINT, f"plant.parameters.Tc={Tc * TC}", *change])
+    error, time = run["T2"] / run["truth"] - 1, run["time"]
+    Tc_error = run["Tc"] / (Tc * TC) - 1
+    estimate = run["identification"]["T2"]["MNEKF"]
+    return (float(np.abs(error[time >= 0.7]).max()), float(np.abs(error[time >= 2.0]).max()),
+            float(np.abs(Tc_error[time >= 2.0]).max()), float(error[-1]), 2 * estimate["T2_std"] / estimate["T2"],
+            not run["identification"]["warnings"])
+
+
+def opening_table(cells: dict, settings: dict, runs: list, joint: bool = True, reference: str = "constant 1e-6") -> None:
+    """The rows of ``--opening-search`` and ``--opening-check``: per setting of the walk, over the
+    runs, the largest errors, the runs whose largest error from the first transient exceeds the
+    reference's by more than 0.1 point, the bands and the runs trusted (Tc's errors ``joint``)."""
+    print("| walk of 1/T2 | T2 from the first transient: worst / median | worse than with 1e-6 (by > 0.1 "
+          "point) | T2 from 2 s: worst / median | Tc from 2 s: worst / median | final error of T2: RMS | 2σ of T2 at "
+          "the end: median | runs trusted |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label in settings:
+        rows = np.array([cells[(*run, label)] for run in runs])
+        base = np.array([cells[(*run, reference)] for run in runs])
+        worse = int(np.sum(np.round(100 * rows[:, 0], 1) > np.round(100 * base[:, 0], 1) + 0.1 + 1e-9))
+        shaft = f"{100 * rows[:, 2].max():.1f} / {100 * np.median(rows[:, 2]):.1f} %" if joint else "—"
+        print(f"| {label} | {100 * rows[:, 0].max():.1f} / {100 * np.median(rows[:, 0]):.1f} % | "
+              f"{'—' if label == reference else worse} | {100 * rows[:, 1].max():.1f} / {100 * np.median(rows[:, 1]):.1f} % "
+              f"| {shaft} | {100 * np.sqrt(np.mean(rows[:, 3] ** 2)):.2f} % | {100 * np.median(rows[:, 4]):.2f} % | "
+              f"{int(rows[:, 5].sum())} of {len(rows)} |")
+
+
+def opening_search() -> None:
+    """``--opening-search``: the walk's opening over several durations, identifying T2 and Tc, on
+    the runs its duration was chosen on: the bench plant, and the independent simulator's
+    recordings of the first and third tables' drives with the noise seeds :data:`SEARCH_SEEDS`."""
+    from bench_runs import CONTROLLERS
+
+    settings = walks(joint=True)
+    runs = [(c, T2, Tc) for c in CONTROLLERS for T2 in OPENING_T2 for Tc in OPENING_TC]
+    cases = [(*run, label) for run in runs for label in settings]
+    with ProcessPoolExecutor(2) as pool:
+        cells = dict(zip(cases, pool.map(opening_bench_cell, [(*run, settings[label]) for *run, label in cases])))
+    print(f"On the bench plant, identify: [T2, Tc], {len(runs)} runs (both controllers, T2 "
+          f"{', '.join(f'{t:g}' for t in OPENING_T2)} T2N, Tc {', '.join(f'{t:g}' for t in OPENING_TC)}x the "
+          "assumed, 8 s, white speed noise 1e-3 pu), each with the walks below:")
+    print()
+    opening_table(cells, settings, runs)
+    print()
+    synthetic_opening_table(True, settings, SEARCH_SEEDS)
+
+
+def opening_check_cell(args) -> tuple:
+    """One synthetic recording of ``--opening-check`` replayed with the template (noise ``seed``):
+    as :func:`opening_bench_cell`, from 0.5 s after the profile's first transient."""
+    profile, T2_factor, Tc_factor, seed, joint, change = args
+    controller, reference, first = PROFILES[profile]
+    columns, identification = template_run(controller, reference, T2_factor, Tc_factor,
+                                           [JOINT] * joint + list(change), seed)
+    time, error = columns["time"], columns["MNEKF.T2"] / (T2_factor * T2N) - 1
+    Tc_error = columns["MNEKF.Tc"] / (Tc_factor * TC) - 1 if joint else np.zeros_like(error)
+    estimate = identification["T2"]["MNEKF"]
+    return (float(np.abs(error[time >= first + 0.5]).max()), float(np.abs(error[time >= 2.0]).max()),
+            float(np.abs(Tc_error[time >= 2.0]).max()), float(error[-1]), 2 * estimate["T2_std"] / estimate["T2"],
+            not identification["warnings"])
+
+
+SEARCH_SEEDS, CHECK_SEEDS = (5, 6, 7, 8), (9, 10, 11, 12)
+
+
+def synthetic_opening_table(joint: bool, settings: dict, seeds) -> None:
+    """:func:`opening_table` over the independent simulator's recordings of the four profiles with
+    the noise ``seeds``: identifying T2 and Tc (``joint``; true T2 1, 2.5, 4 T2N, Tc 0.6, 1, 1.6x) or
+    T2 alone (the first table's T2, the filters' shaft)."""
+    runs = ([(p, f, g, s) for p in PROFILES for f in WRONG_SHAFT_T2 for g in SEED_TC_FACTORS for s in seeds] if joint
+            else [(p, f, 1.0, s) for p in PROFILES for f in TRUE_T2 for s in seeds])
+    cases = [(*run, label) for run in runs for label in settings]
+    with ProcessPoolExecutor(2) as pool:
+        cells = dict(zip(cases, pool.map(opening_check_cell, [(*run, joint, settings[label]) for *run, label in cases])))
+    print(f"identify: [{'T2, Tc' if joint else 'T2'}]: {len(runs)} recordings of the independent simulator (the four "
+          f"profiles, noise seeds {', '.join(map(str, seeds))}), replayed with the template and the walks below:")
+    print()
+    opening_table(cells, settings, runs, joint)
+    print()
+
+
+def opening_check() -> None:
+    """``--opening-check``: the default walk against 1/T2's walk at 1e-6 on recordings it was not
+    chosen on (the independent simulator's, the noise seeds :data:`CHECK_SEEDS`), cell for cell:
+    identifying T2 and Tc, and T2 alone (where ``walk: auto`` keeps Q's walk)."""
+    joint = {k: v for k, v in walks(joint=True).items() if k in ("constant 1e-6", "constant 1e-7")}
+    joint["the default (opening 2 + 2 s)"] = []
+    synthetic_opening_table(True, joint, CHECK_SEEDS)
+    synthetic_opening_table(False, {"constant 1e-6": walks(joint=False)["constant 1e-6"],
+                                    "the default (constant 1e-7)": []}, CHECK_SEEDS)
+
+
 if __name__ == "__main__":
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
     for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load", "--input-search",
-                 "--motor"):
+                 "--motor", "--opening-search", "--opening-check"):
         mode.add_argument(flag, action="store_true")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
@@ -559,5 +679,9 @@ if __name__ == "__main__":
             search_table()
         elif args.motor:
             motor_table()
+        elif args.opening_search:
+            opening_search()
+        elif args.opening_check:
+            opening_check()
         else:
             main()

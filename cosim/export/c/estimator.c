@@ -51,6 +51,12 @@ static void filter_settings(const double *r, mnekf_filter *f, mnekf_layer *l)
     f->delay = MEASUREMENT_DELAY;
     f->torque_lag = r[VR_TORQUE_LAG];
     f->averaged = SPEED_AVERAGED;
+#ifdef OPENING /* estimators.opening.WalkOpening */
+    f->open_factor = r[VR_OPENING_FACTOR];
+    f->open_informed = r[VR_OPENING_INFORMED];
+    f->open_samples = (int)ceil(r[VR_OPENING_SECONDS] / r[VR_SAMPLE_TIME] - 1e-9);
+    if (f->open_samples < 1) f->open_samples = 1;
+#endif
     {
         const double beta = r[VR_BETA], gamma = r[VR_GAMMA], Ts = r[VR_SAMPLE_TIME];
         const double decay = beta > 0.0 ? exp(-beta * Ts) : 1.0;
@@ -199,6 +205,11 @@ static int model_initialize(double *r, char *message, size_t size)
         || !(0.0 < r[VR_LOST_CONVERGED] && r[VR_LOST_CONVERGED] < 1.0))
         return snprintf(message, size, "lost_members: window > 0, margin > 0, spread > 0 and 0 < converged < 1 are "
                                        "required"), 0;
+#endif
+#ifdef OPENING
+    if (!(r[VR_OPENING_FACTOR] > 1.0) || !(r[VR_OPENING_SECONDS] > 0.0)
+        || !(0.0 < r[VR_OPENING_INFORMED] && r[VR_OPENING_INFORMED] < 1.0))
+        return snprintf(message, size, "opening: factor > 1, seconds > 0 and 0 < informed < 1 are required"), 0;
 #endif
 #ifdef LOAD_STEPS
     if (!(r[VR_LOADS_WALK] > 0.0) || !(r[VR_LOADS_THRESHOLD] > 0.0) || !(r[VR_LOADS_FIT_MAX] > 0.0)
