@@ -4,11 +4,13 @@
     python tests/findings/identification.py --joint-search   # the random walks tried for the third (5 min)
     python tests/findings/identification.py --joint-seeds    # the third table's drives over 20 noise seeds (1-2 min)
     python tests/findings/identification.py --joint-gentle   # identify: [T2, Tc] on the gentle profiles (1-2 min)
-    python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-6   # either, with another walk of 1/T2
+    python tests/findings/identification.py --joint-seeds --walk-inv-T2 1e-6   # either, another walk of 1/T2 (constant)
     python tests/findings/identification.py --bench          # the bench plant, one effect at a time (2 min)
     python tests/findings/identification.py --steady-load    # load steps found where the load is held (1 min)
     python tests/findings/identification.py --input-search   # delay: auto and torque_lag: auto on the bench (3 min)
     python tests/findings/identification.py --motor          # identify: [T1, T2, Tc] and [T1, T2] on the bench (1 min)
+    python tests/findings/identification.py --opening-search # the walk of 1/T2 opened, over its duration (2 min)
+    python tests/findings/identification.py --opening-check  # the chosen opening on other seeds (2 min)
 
 Four bench-like runs from the independent simulator ``tests/synthetic.py`` (scipy RK45 at
 rtol 1e-10, the torque held over each sample), speed noise 1e-3 pu, 8 s each, replayed
@@ -61,6 +63,18 @@ assume, replayed with ``identify: [T1, T2, Tc]``, with ``[T1, T2]`` on the filte
 ``[T1, T2]`` with the load a random walk; beside each run the same drive identified taking T1
 as given. Per run the largest errors of T2, T1 and Tc from 6 s, the final errors, T2's band
 and the verdict.
+
+With ``--opening-search``: identifying T2 and Tc, the walk of 1/T2 at 1e-6 throughout (the
+default before the band was calibrated), at Q's 1e-7 throughout (``filter.walk: constant``) and
+opened (``estimators.opening``) for 0.5-3 s and narrowed over as long again, on the runs the
+opening's duration was chosen on: the bench plant (both controllers, T2 0.5-4 T2N, Tc 0.6, 1
+and 1.6x) and the independent simulator's recordings of the four profiles (T2 1, 2.5 and 4
+T2N, the same shafts, noise seeds 5-8), through the template. Per walk: T2's largest error from
+0.5 s after the first transient (worst and median over the runs) and how many runs it leaves
+worse than the walk of 1e-6 by more than 0.1 point, the largest errors of T2 and Tc from 2 s,
+the RMS final error, the median final band and the runs trusted. With ``--opening-check``: the
+default against 1e-6 and 1e-7 throughout on the seeds 9-12, identifying T2 and Tc, and T2 alone
+(the first table's T2) against 1e-6.
 
 The last line: how the band compares with the errors where the model fits, over 96 seeded
 runs (true T2 drawn from 0.7-5 T2N, the two brisk drives alternating, 6 s each): the share
