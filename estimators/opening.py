@@ -21,8 +21,7 @@ before the band was calibrated for ``seconds`` of data, then narrows back to Q o
 again, so that the first convergence is that walk's and a run longer than ``2 seconds`` plus the
 covariance's relaxation reports the band Q gives. ``D Q D`` keeps ``Q`` positive semidefinite
 whatever its off-diagonal entries; with the diagonal Q of the defaults it scales 1/T2's
-variance by ``g``. The walks of psi and 1/T1 stay Q's (opening psi's too made the first
-convergence worse than 1/T2's walk of 1e-6 alone on some drives).
+variance by ``g``. The walks of psi and 1/T1 stay Q's.
 
 The band is not this walk's. Were T2 to walk as the opened Q says, P would be its error's
 covariance; but the walk is opened to converge, not because T2 moves faster while a member is
@@ -42,8 +41,8 @@ Default where T1 or Tc is identified (:class:`~estimators.config.FilterConfig`
 ``opening="default"``); with T2 alone the walk of Q converges as fast as 1e-6 did (the
 identification table's first convergence cell for cell) and the opening would only widen the
 band of short runs. The numpy reference is :func:`advance_age`, :func:`walk_scale` and
-:func:`opened_Q`; the kernel's ``open_walk`` and ``predict_n`` do the same arithmetic in the same
-order.
+:func:`opened_Q`, :func:`excess_update` and :func:`excess_predict`; the kernel's ``open_walk``,
+``predict_n`` and ``excess_*_n`` do the same arithmetic in the same order.
 """
 
 from __future__ import annotations

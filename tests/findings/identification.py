@@ -9,6 +9,7 @@
     python tests/findings/identification.py --steady-load    # load steps found where the load is held (1 min)
     python tests/findings/identification.py --input-search   # delay: auto and torque_lag: auto on the bench (3 min)
     python tests/findings/identification.py --motor          # identify: [T1, T2, Tc] and [T1, T2] on the bench (1 min)
+    python tests/findings/identification.py --motor-seeds    # its ringing drives over 10 noise seeds (1 min)
     python tests/findings/identification.py --opening-search # the walk of 1/T2 opened, over its duration (2 min)
     python tests/findings/identification.py --opening-check  # the chosen opening on other seeds (2 min)
 
@@ -504,6 +505,62 @@ def motor_cell(args) -> tuple:
             not verdict["warnings"])
 
 
+# the drives whose profile makes the shaft ring (the docs: T1, T2 and Tc separated, read off the
+# --motor table, whose noise is the bench's seed 7), and the other noise seeds they are checked over
+RINGING = [("PI", T2) for T2 in (0.5, 1.0, 2.0, 4.0)] + [("state", 4.0)]
+MOTOR_SEEDS = range(8, 18)
+
+
+def motor_seed_cell(args) -> tuple:
+    """:func:`motor_cell` of ``identify: [T1, T2, Tc]`` with the noise ``seed``."""
+    controller, T2, T1_factor, Tc_factor, seed = args
+    from bench_runs import T1, Case
+
+    run = Case("none", 0, controller, T2).run(extra=[f"plant.parameters.T1={T1_factor * T1}",
+                                                      f"plant.parameters.Tc={Tc_factor * 0.0026}",
+                                                      "estimators[0].identify=[T1, T2, Tc]", f"noise.seed={seed}"])
+    late = run["time"] >= 6.0
+    truth = {"T2": run["truth"][late], "T1": T1_factor * T1, "Tc": Tc_factor * 0.0026}
+    errors = [float(np.abs(run[key][late] / truth[key] - 1).max()) for key in ("T2", "T1", "Tc")]
+    return (*errors, not run["identification"]["warnings"])
+
+
+def motor_seeds() -> None:
+    """``--motor-seeds``: the first ``--motor`` table's ringing drives over the noise seeds
+    :data:`MOTOR_SEEDS`, identify: [T1, T2, Tc]: how often T1 and T2 stay within 2 % and Tc
+    within 3 % from 6 s, and how often a run outside that is trusted."""
+    cases = [(c, T2, t1, tc, seed) for c, T2 in RINGING for t1 in MOTOR_T1 for tc in MOTOR_TC for seed in MOTOR_SEEDS]
+    with ProcessPoolExecutor(2) as pool:
+        cells = dict(zip(cases, pool.map(motor_seed_cell, cases)))
+    print(f"On the bench plant, identify: [T1, T2, Tc], the drives whose profile makes the shaft ring, T1 and Tc "
+          f"off as in the --motor table, over the noise seeds {MOTOR_SEEDS.start}-{MOTOR_SEEDS.stop - 1}: the "
+          "largest errors from 6 s (median / worst over the seeds), the runs within the aim (T1 and T2 within 2 %, "
+          "Tc within 3 %), the runs trusted, and the runs trusted outside the aim")
+    print()
+    print("| controller | T2 | T1 | Tc | T2 from 6 s | T1 from 6 s | Tc from 6 s | within the aim | trusted | "
+          "trusted, outside the aim |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    every = []
+    for c, T2 in RINGING:
+        for t1 in MOTOR_T1:
+            for tc in MOTOR_TC:
+                runs = np.array([cells[(c, T2, t1, tc, seed)] for seed in MOTOR_SEEDS])
+                every.append(runs)
+                within = (runs[:, 0] < 0.02) & (runs[:, 1] < 0.02) & (runs[:, 2] < 0.03)
+                trusted = runs[:, 3] == 1.0
+                spans = " | ".join(f"{100 * np.median(runs[:, j]):.1f} / {100 * runs[:, j].max():.1f} %" for j in range(3))
+                print(f"| {c} | {T2:g} T2N | {t1:g}x | {tc:g}x | {spans} | {int(within.sum())} of {len(runs)} | "
+                      f"{int(trusted.sum())} | {int(np.sum(trusted & ~within))} |")
+    runs = np.concatenate(every)
+    within = (runs[:, 0] < 0.02) & (runs[:, 1] < 0.02) & (runs[:, 2] < 0.03)
+    trusted = runs[:, 3] == 1.0
+    print()
+    print(f"{int(within.sum())} of {len(runs)} runs within the aim; {int(trusted.sum())} trusted, "
+          f"{int(np.sum(trusted & ~within))} of them outside it (the largest errors of those from 6 s: "
+          f"{100 * runs[trusted & ~within, 0].max(initial=0):.1f} % in T2, {100 * runs[trusted & ~within, 1].max(initial=0):.1f} % "
+          f"in T1, {100 * runs[trusted & ~within, 2].max(initial=0):.1f} % in Tc).")
+
+
 def motor_table() -> None:
     """``--motor``: ``identify: [T1, T2, Tc]`` and ``[T1, T2]`` on the bench plant with a motor
     and a shaft the filters were not told, beside ``[T2, Tc]`` and ``[T2]`` on the same runs;
@@ -668,7 +725,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
     for flag in ("--joint-search", "--joint-seeds", "--joint-gentle", "--bench", "--steady-load", "--input-search",
-                 "--motor", "--opening-search", "--opening-check"):
+                 "--motor", "--motor-seeds", "--opening-search", "--opening-check"):
         mode.add_argument(flag, action="store_true")
     parser.add_argument("--walk-inv-T2", type=float, default=None,
                         help="with --joint-seeds or --joint-gentle: the joint filters' random walk of 1/T2 (Q, per "
@@ -693,6 +750,8 @@ if __name__ == "__main__":
             search_table()
         elif args.motor:
             motor_table()
+        elif args.motor_seeds:
+            motor_seeds()
         elif args.opening_search:
             opening_search()
         elif args.opening_check:
