@@ -344,10 +344,13 @@ def _exporting(args: argparse.Namespace, export) -> int:
 
     suffix = ".ssp" if args.command == "export-ssp" else ".fmu"
     output = Path(args.output)
-    if not args.output.strip() or output.suffix.lower() != suffix or output.is_dir():
+    folder = getattr(args, "kind", None) == "embedded"  # C sources into a folder (export.embedded checks it)
+    if not args.output.strip():
+        raise UserError(f"-o {args.output!r}: expected the {'folder' if folder else suffix + ' file'} to write")
+    if not folder and (output.suffix.lower() != suffix or output.is_dir()):
         raise UserError(f"-o {args.output!r}: expected the {suffix} file to write (a name ending in {suffix}"
                         f"{', not a folder' if output.is_dir() else ''})")
-    if foreign_file(output):
+    if not folder and foreign_file(output):
         raise UserError(f"-o {args.output}: the file is there and cosim did not write it; choose another name or "
                         "move it away")
     try:
@@ -359,7 +362,8 @@ def _exporting(args: argparse.Namespace, export) -> int:
         raise UserError(exc.one_line()) from None
     except OSError as exc:
         raise UserError(f"-o {args.output}: {exc.strerror or exc}") from None
-    what = {"export-estimator": f"{scenario.name}'s {args.kind} estimator FMU",
+    what = {"export-estimator": f"{scenario.name}'s {args.kind} estimator "
+                                + (f"in C ({args.precision}), for a controller" if folder else "FMU"),
             "export-ssp": f"the system of {scenario.name} with its {args.kind} estimator FMU",
             "export-system": f"{scenario.name} as one {args.kind} FMU"}[args.command]
     print(f"wrote {path}: {what}")
@@ -369,7 +373,8 @@ def _exporting(args: argparse.Namespace, export) -> int:
 def _export_estimator(args: argparse.Namespace) -> int:
     from .export import export_estimator
 
-    return _exporting(args, lambda scenario, _: export_estimator(scenario, args.estimator, args.kind, Path(args.output)))
+    return _exporting(args, lambda scenario, _: export_estimator(scenario, args.estimator, args.kind, Path(args.output),
+                                                                 args.precision))
 
 
 def _export_system(args: argparse.Namespace) -> int:
@@ -602,15 +607,21 @@ def _add_export_estimator(commands) -> None:
     """``cosim export-estimator``."""
     export = commands.add_parser(
         "export-estimator",
-        help="write a scenario's estimator as an FMI 2.0 Co-Simulation FMU",
+        help="write a scenario's estimator as an FMI 2.0 Co-Simulation FMU, or as C for a controller",
         description="The scenario's NEKF/MNEKF as an FMU for other FMI tools: 'native' (the C kernel over the "
-        "project's FMI framework, no Python at run time) or 'python' (pythonfmu, this package's estimator).",
+        "project's FMI framework, no Python at run time) or 'python' (pythonfmu, this package's estimator); or "
+        "'embedded': C sources for a drive's controller (static storage, one init/step/read API), in the number "
+        "type --precision names.",
     )
     export.add_argument("scenario", help="scenario YAML file")
     export.add_argument("--estimator", help="the estimator's name (default: the scenario's first)")
-    export.add_argument("--kind", choices=("native", "python"), default="native", help="default %(default)s")
+    export.add_argument("--kind", choices=("native", "python", "embedded"), default="native",
+                        help="default %(default)s")
+    export.add_argument("--precision", choices=("float", "double"),
+                        help="embedded only: float (a single-precision FPU, e.g. Cortex-M4F) or double")
     export.add_argument("-o", "--output", required=True,
-                        help="FMU file to write (a file there is replaced only if cosim wrote it)")
+                        help="FMU file to write (a file there is replaced only if cosim wrote it); with --kind "
+                             "embedded the folder (new, empty, or an earlier export)")
     export.set_defaults(handler=_export_estimator)
 
 

@@ -258,6 +258,17 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         runs natively and the second layer stays numpy."""
         return None
 
+    def kernel_image(self):
+        """This estimator as the native kernel holds it at sample 0
+        (:class:`estimators.native.mnekf.KernelImage`), or None where the kernel cannot step it
+        whole (a second layer that exists in numpy only, or no kernel built)."""
+        from . import native
+
+        if not native.available():
+            return None
+        engine = self._native if self._native is not None else self._native_engine()
+        return None if engine is None else engine.image()
+
     # -- stepping --------------------------------------------------------------
 
     @property

@@ -39,6 +39,7 @@ class Array:
     shape: tuple[str, ...]
     initial: float
     doc: str
+    sample: bool = False  # holds sample numbers (-1 none): what a shift of the time origin moves
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,7 @@ STRUCTS = {s.name: s for s in (
                Array("applied", ("filters", "slots", "columns"), 0.0,
                      "the part of each column's jump the filter was already corrected by"),
                Array("used", ("filters", "slots"), 0.0, "columns in use (0: the slot is free)"),
-               Array("onset", ("filters", "slots"), -1.0, "the hypothesis' onset sample, -1 none"),
+               Array("onset", ("filters", "slots"), -1.0, "the hypothesis' onset sample, -1 none", sample=True),
                Array("rho", ("filters", "ring", "slots", "columns"), 0.0, "rho = C D of the last ring samples"),
                Array("eps", ("filters", "ring"), 0.0, "the innovations of the last ring samples"),
                Array("S", ("filters", "ring"), 1.0, "their variances"),
@@ -103,13 +104,14 @@ STRUCTS = {s.name: s for s in (
                Array("confounded", ("runs", "slots"), 0.0,
                      "1 where a hypothesis spans an ambiguous load step (no re-opening)"),
                Array("T2_last", ("runs",), 0.0, "the fused T2 of the last sample"),
-               Array("last", ("runs",), -1.0, "the sample of the last detection, -1 none"),
+               Array("last", ("runs",), -1.0, "the sample of the last detection, -1 none", sample=True),
                Array("chain", ("runs",), 0.0, "detections in a row, each within `confirm` of the one before"),
                Array("detected", ("runs",), 0.0,
                      "the last sample's decision: samples since the onset + 1, 0, STOPPED or REOPENED"),
                Array("stopped", ("runs",), 0.0, "1 once the detection stopped (a misfit)"),
                Array("T2_before", ("runs",), 0.0, "the fused T2 at the onset of the last change or re-opening"),
-               Array("seen", ("runs",), -1.0, "since when a small change is seen at every sample, -1 none"),
+               Array("seen", ("runs",), -1.0, "since when a small change is seen at every sample, -1 none",
+                     sample=True),
                Array("level", ("runs",), 0.0,
                      "the last sample's largest settled statistic (for its null distribution)"),
            )),

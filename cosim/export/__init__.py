@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .estimator_fmu import EstimatorSettings, ExportError, build_native
 
-KINDS = ("native", "python")
+KINDS = ("native", "python", "embedded")
 
 
 def scenario_estimator(scenario, name: str | None):
@@ -22,11 +22,21 @@ def scenario_estimator(scenario, name: str | None):
     raise ExportError(f"no estimator {name!r}; the scenario has {', '.join(s.name for s in scenario.estimators)}")
 
 
-def export_estimator(scenario, name: str | None, kind: str, output: Path) -> Path:
-    """Write the scenario's estimator as an FMU of ``kind`` (native or python) to ``output``."""
+def export_estimator(scenario, name: str | None, kind: str, output: Path, precision: str | None = None) -> Path:
+    """Write the scenario's estimator as an FMU of ``kind`` (native or python) to ``output``, or
+    as C sources for a controller (embedded, in ``precision``) into the folder ``output``."""
     if kind not in KINDS:
         raise ExportError(f"--kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+    if (precision is not None) != (kind == "embedded"):
+        raise ExportError("--precision: expected with --kind embedded (float or double), and only there"
+                          if precision is not None else
+                          "--kind embedded: expected --precision float (a single-precision FPU, e.g. Cortex-M4F) or "
+                          "--precision double (a double-precision FPU, e.g. Cortex-M7)")
     spec = scenario_estimator(scenario, name)
+    if kind == "embedded":
+        from .embedded import export_embedded
+
+        return export_embedded(spec, scenario.step, precision, Path(output))
     settings = EstimatorSettings.from_spec(spec, scenario.step)
     identifier = Path(output).stem if Path(output).stem.isidentifier() else spec.name
     if kind == "native":

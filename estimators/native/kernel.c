@@ -6,7 +6,7 @@
  * second layer, and the one per-sample sequence, mnekf_sample (estimators/base.py), which the
  * online step, the replay and the estimator FMU all call.
  *
- * Every function works on filters of ns = f->states states (5; one more, psi, with the shaft
+ * Every function works on filters of ns = STATES(f) states (5; one more, psi, with the shaft
  * identified; one more, 1/T1, last, with the motor identified); the per-filter functions are
  * inline and called with a literal ns, so that each size gets loops of a known length. */
 #include <math.h>
@@ -26,6 +26,66 @@ enum { W1 = 0, W2 = 1, MS = 2, ML = 3, INV_T2 = 4, PSI = 5 };
 #endif
 #define AT(r, c) ((r) * ns + (c))
 
+/* The settings a build may fix (the embedded export, cosim/export/embedded.py, defines
+ * MNEKF_FIXED_* from its scenario): each a constant there, so that what the scenario does
+ * not use is compiled out and the loops get their length; otherwise read from the settings
+ * at run time, as the Python extension and the estimator FMU do. */
+#ifdef MNEKF_FIXED_JOINT
+#define JOINT(f) ((void)(f), MNEKF_FIXED_JOINT)
+#else
+#define JOINT(f) ((f)->joint)
+#endif
+#ifdef MNEKF_FIXED_MOTOR
+#define MOTOR(f) ((void)(f), MNEKF_FIXED_MOTOR)
+#else
+#define MOTOR(f) ((f)->motor)
+#endif
+#if defined(MNEKF_FIXED_JOINT) && defined(MNEKF_FIXED_MOTOR)
+#define STATES(f) ((void)(f), 5 + MNEKF_FIXED_JOINT + MNEKF_FIXED_MOTOR)
+#else
+#define STATES(f) ((f)->states)
+#endif
+#ifdef MNEKF_FIXED_DISCRETISATION
+#define DISCRETISATION(f) ((void)(f), MNEKF_FIXED_DISCRETISATION)
+#else
+#define DISCRETISATION(f) ((f)->discretisation)
+#endif
+#ifdef MNEKF_FIXED_OPENED /* the walk of 1/T2 opened (open_factor > 1) */
+#define OPENED(f) ((void)(f), MNEKF_FIXED_OPENED)
+#else
+#define OPENED(f) ((f)->open_factor > 1.0)
+#endif
+#ifdef MNEKF_FIXED_DELAY
+#define DELAY(f) ((void)(f), MNEKF_FIXED_DELAY)
+#else
+#define DELAY(f) ((f)->delay)
+#endif
+#ifdef MNEKF_FIXED_LAGGED /* a current loop (torque_lag > 0) */
+#define LAGGED(f) ((void)(f), MNEKF_FIXED_LAGGED)
+#else
+#define LAGGED(f) ((f)->torque_lag > 0.0)
+#endif
+#ifdef MNEKF_FIXED_AVERAGED
+#define AVERAGED(f) ((void)(f), MNEKF_FIXED_AVERAGED)
+#else
+#define AVERAGED(f) ((f)->averaged)
+#endif
+#ifdef MNEKF_FIXED_HOLDING /* members left behind held at weight 0 */
+#define HOLDING(l) ((void)(l), MNEKF_FIXED_HOLDING)
+#else
+#define HOLDING(l) ((l)->hold)
+#endif
+#ifdef MNEKF_FIXED_DETECTING /* the change test */
+#define DETECTING(e) ((void)(e), MNEKF_FIXED_DETECTING)
+#else
+#define DETECTING(e) ((e)->detection != 0)
+#endif
+#ifdef MNEKF_FIXED_LOAD_STEPS /* the load-step test */
+#define STEP_TEST(e) ((void)(e), MNEKF_FIXED_LOAD_STEPS)
+#else
+#define STEP_TEST(e) ((e)->load_steps != 0)
+#endif
+
 static mnekf_real clip(mnekf_real value, mnekf_real lo, mnekf_real hi)
 {
     /* comparisons are false for NaN: a NaN passes through and is caught by the check */
@@ -37,23 +97,23 @@ static mnekf_real clip(mnekf_real value, mnekf_real lo, mnekf_real hi)
 /* 1/T1 of filter state x: the state's last entry where the motor is identified, else the known one */
 static mnekf_real inverse_T1(const mnekf_filter *f, const mnekf_real *x)
 {
-    return f->motor ? x[f->states - 1] : 1.0 / f->T1;
+    return MOTOR(f) ? x[STATES(f) - 1] : 1.0 / f->T1;
 }
 
 PER_SIZE void clip_parameters(const mnekf_filter *f, mnekf_real *x, int ns)
 {
     x[INV_T2] = clip(x[INV_T2], f->lo, f->hi);
-    if (f->joint) x[PSI] = clip(x[PSI], f->psi_lo, f->psi_hi);
-    if (f->motor) x[ns - 1] = clip(x[ns - 1], f->eta_lo, f->eta_hi);
+    if (JOINT(f)) x[PSI] = clip(x[PSI], f->psi_lo, f->psi_hi);
+    if (MOTOR(f)) x[ns - 1] = clip(x[ns - 1], f->eta_lo, f->eta_hi);
 }
 
+/* P <- (P + P^T) / 2, in place: the sum is the same either way round, and a diagonal entry's
+ * (x + x) / 2 is x. */
 PER_SIZE void symmetrise(mnekf_real *P, int ns)
 {
-    mnekf_real out[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     for (int r = 0; r < ns; r++)
-        for (int c = 0; c < ns; c++)
-            out[AT(r, c)] = (P[AT(r, c)] + P[AT(c, r)]) * 0.5;
-    memcpy(P, out, (size_t)(ns * ns) * sizeof(mnekf_real));
+        for (int c = r + 1; c < ns; c++)
+            P[AT(r, c)] = P[AT(c, r)] = (P[AT(r, c)] + P[AT(c, r)]) * 0.5;
 }
 
 /* Measurement update with C = [1 0 0 0 0 ...], Joseph form without its products by 0 and 1
@@ -84,8 +144,8 @@ PER_SIZE void update_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnek
 static void update_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real y, mnekf_real *innovation, mnekf_real *S,
                        mnekf_real *K)
 {
-    if (f->states == 7) update_n(f, x, P, y, innovation, S, K, 7);
-    else if (f->states == 6) update_n(f, x, P, y, innovation, S, K, 6);
+    if (STATES(f) == 7) update_n(f, x, P, y, innovation, S, K, 7);
+    else if (STATES(f) == 6) update_n(f, x, P, y, innovation, S, K, 6);
     else update_n(f, x, P, y, innovation, S, K, 5);
 }
 
@@ -124,17 +184,16 @@ PER_SIZE void matmul(const mnekf_real *A, const mnekf_real *B, mnekf_real *out, 
 PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real *F, int ns)
 {
     mnekf_real phi[15], dphi[15], dpsi[15], deta[15];
-    if (f->motor) {
+    if (MOTOR(f)) {
         const mnekf_real T1 = 1.0 / x[ns - 1];
-        if (f->joint) zoh_blocks_joint_T1(x[INV_T2], x[PSI], T1, f->Ts, phi, dphi, dpsi, deta);
+        if (JOINT(f)) zoh_blocks_joint_T1(x[INV_T2], x[PSI], T1, f->Ts, phi, dphi, dpsi, deta);
         else zoh_blocks_T1(x[INV_T2], T1, f->Tc, f->Ts, phi, dphi, deta);
-    } else if (f->joint) {
+    } else if (JOINT(f)) {
         zoh_blocks_joint(x[INV_T2], x[PSI], f->T1, f->Ts, phi, dphi, dpsi);
     } else {
         zoh_blocks(x[INV_T2], f->T1, f->Tc, f->Ts, phi, dphi);
     }
     const mnekf_real z[5] = {x[W1], x[W2], x[MS], x[ML], u};
-    memset(F, 0, (size_t)(ns * ns) * sizeof(mnekf_real));
     mnekf_real next[3];
     for (int r = 0; r < 3; r++) {
         mnekf_real sum = 0.0, dsum = 0.0;
@@ -145,27 +204,28 @@ PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real
         next[r] = sum;
         for (int c = 0; c < 4; c++) F[AT(r, c)] = phi[r * 5 + c];
         F[AT(r, INV_T2)] = dsum;
-        if (f->joint) {
+        if (JOINT(f)) {
             mnekf_real psum = 0.0;
             for (int j = 0; j < 5; j++) psum += dpsi[r * 5 + j] * z[j];
             F[AT(r, PSI)] = psum;
         }
-        if (f->motor) {
+        if (MOTOR(f)) {
             mnekf_real esum = 0.0;
             for (int j = 0; j < 5; j++) esum += deta[r * 5 + j] * z[j];
             F[AT(r, ns - 1)] = esum;
         }
     }
-    for (int i = ML; i < ns; i++) F[AT(i, i)] = 1.0;
+    for (int r = ML; r < ns; r++) /* the rows of w1, w2 and ms are whole; the others the identity's */
+        for (int c = 0; c < ns; c++) F[AT(r, c)] = r == c ? 1.0 : 0.0;
     for (int r = 0; r < 3; r++) x[r] = next[r];
 }
 
 /* The discrete step x <- f_d(x, u) and its Jacobian F (TwoMassModel.transition). */
 PER_SIZE void transition(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real *F, int ns)
 {
-    if (f->discretisation == MNEKF_ZOH) {
+    if (DISCRETISATION(f) == MNEKF_ZOH) {
         zoh(f, x, u, F, ns);
-    } else if (f->discretisation == MNEKF_SUBSTEPS) {
+    } else if (DISCRETISATION(f) == MNEKF_SUBSTEPS) {
         const mnekf_real h = f->Ts / (mnekf_real)f->substeps;
         mnekf_real Fs[25], chained[25];
         euler(f, x, u, h, F);
@@ -179,23 +239,40 @@ PER_SIZE void transition(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mne
     }
 }
 
+/* out <- F A F^T, symmetrised, for a Jacobian F whose rows from mL on are the identity's (every
+ * discretisation's: only w1, w2 and ms move with the other states). The products by those
+ * rows' zeros and ones are left out: for finite values that is the full product's every bit. */
+PER_SIZE void congruence(const mnekf_real *F, const mnekf_real *A, mnekf_real *out, int ns)
+{
+    mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES]; /* F A */
+    for (int r = 0; r < ML; r++)
+        for (int c = 0; c < ns; c++) {
+            mnekf_real sum = 0.0;
+            for (int k = 0; k < ns; k++) sum += F[AT(r, k)] * A[AT(k, c)];
+            T[AT(r, c)] = sum;
+        }
+    for (int r = ML; r < ns; r++)
+        for (int c = 0; c < ns; c++) T[AT(r, c)] = A[AT(r, c)];
+    for (int r = 0; r < ns; r++) {
+        for (int c = 0; c < ML; c++) {
+            mnekf_real sum = 0.0;
+            for (int k = 0; k < ns; k++) sum += T[AT(r, k)] * F[AT(c, k)];
+            out[AT(r, c)] = sum;
+        }
+        for (int c = ML; c < ns; c++) out[AT(r, c)] = T[AT(r, c)];
+    }
+    symmetrise(out, ns);
+}
+
 /* Prediction (Eq. 8-10): x <- f_d(x, u), P <- F P F^T + D Q D, symmetrised, parameters clipped;
  * Q[mL, mL] is q_load (the load-step test's walk for this filter), D the opening's sqrt(g) at
  * 1/T2's row and column (1 elsewhere), F the Jacobian used. */
 PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load,
                         mnekf_real open, mnekf_real *F, int ns)
 {
-    mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     mnekf_real Pn[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     transition(f, x, u, F, ns);
-    matmul(F, P, T, ns);
-    for (int r = 0; r < ns; r++)
-        for (int c = 0; c < ns; c++) {
-            mnekf_real sum = 0.0;
-            for (int k = 0; k < ns; k++) sum += T[AT(r, k)] * F[AT(c, k)];
-            Pn[AT(r, c)] = sum;
-        }
-    symmetrise(Pn, ns);
+    congruence(F, P, Pn, ns);
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++) {
             const int i = AT(r, c);
@@ -212,8 +289,8 @@ PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mne
 static void predict_one(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mnekf_real u, mnekf_real q_load,
                         mnekf_real open, mnekf_real *F)
 {
-    if (f->states == 7) predict_n(f, x, P, u, q_load, open, F, 7);
-    else if (f->states == 6) predict_n(f, x, P, u, q_load, open, F, 6);
+    if (STATES(f) == 7) predict_n(f, x, P, u, q_load, open, F, 7);
+    else if (STATES(f) == 6) predict_n(f, x, P, u, q_load, open, F, 6);
     else predict_n(f, x, P, u, q_load, open, F, 5);
 }
 
@@ -237,16 +314,8 @@ PER_SIZE void excess_update_n(mnekf_real *E, const mnekf_real *K, int ns)
  * D Q D - Q, the walk of 1/T2 the opening adds (open = sqrt(g) at 1/T2's row and column). */
 PER_SIZE void excess_predict_n(const mnekf_filter *f, mnekf_real *E, const mnekf_real *F, mnekf_real open, int ns)
 {
-    mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
     mnekf_real En[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
-    matmul(F, E, T, ns);
-    for (int r = 0; r < ns; r++)
-        for (int c = 0; c < ns; c++) {
-            mnekf_real sum = 0.0;
-            for (int k = 0; k < ns; k++) sum += T[AT(r, k)] * F[AT(c, k)];
-            En[AT(r, c)] = sum;
-        }
-    symmetrise(En, ns);
+    congruence(F, E, En, ns);
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++) {
             const int i = AT(r, c);
@@ -270,21 +339,20 @@ static void update_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_rea
 {
     mnekf_real *K = b->K + (long)b->states * i;
     update_one(f, X_OF(b, i), P_OF(b, i), y, b->innovation + i, b->S + i, K);
-    if (f->open_factor > 1.0) {
-        if (f->states == 7) excess_update_n(E_OF(b, i), K, 7);
-        else if (f->states == 6) excess_update_n(E_OF(b, i), K, 6);
+    if (OPENED(f)) {
+        if (STATES(f) == 7) excess_update_n(E_OF(b, i), K, 7);
+        else if (STATES(f) == 6) excess_update_n(E_OF(b, i), K, 6);
         else excess_update_n(E_OF(b, i), K, 5);
     }
 }
 
 /* The opening of filter i's walk of 1/T2 for this prediction (estimators.opening: advance_age, walk_scale):
  * its age starts once the posterior P[1/T2] is below open_informed of P0, g from the age into
- * b->walk, the age one more; returns sqrt(g), 1 without an opening (open_factor 1 or less, as a
- * zeroed struct has it). */
+ * b->walk, the age one more; returns sqrt(g). Called only with an opening (OPENED: open_factor
+ * above 1, which a zeroed struct's is not). */
 static mnekf_real open_walk(const mnekf_filter *f, mnekf_bank *b, int i)
 {
-    if (!(f->open_factor > 1.0)) return 1.0;
-    const int ns = f->states, theta = AT(INV_T2, INV_T2);
+    const int ns = STATES(f), theta = AT(INV_T2, INV_T2);
     mnekf_real age = b->age[i];
     if (age < 0.0 && P_OF(b, i)[theta] < f->open_informed * f->P0[theta]) age = 0.0;
     const mnekf_real N = (mnekf_real)f->open_samples;
@@ -298,12 +366,12 @@ static mnekf_real open_walk(const mnekf_filter *f, mnekf_bank *b, int i)
 
 static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real u, mnekf_real q_load)
 {
-    const mnekf_real open = open_walk(f, b, i);
+    const mnekf_real open = OPENED(f) ? open_walk(f, b, i) : 1.0;
     mnekf_real *F = b->F + (long)b->states * b->states * i;
     predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, open, F);
-    if (f->open_factor > 1.0) {
-        if (f->states == 7) excess_predict_n(f, E_OF(b, i), F, open, 7);
-        else if (f->states == 6) excess_predict_n(f, E_OF(b, i), F, open, 6);
+    if (OPENED(f)) {
+        if (STATES(f) == 7) excess_predict_n(f, E_OF(b, i), F, open, 7);
+        else if (STATES(f) == 6) excess_predict_n(f, E_OF(b, i), F, open, 6);
         else excess_predict_n(f, E_OF(b, i), F, open, 5);
     }
 }
@@ -311,7 +379,7 @@ static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_re
 /* The Cholesky factorisation exists exactly for positive definite matrices. */
 PER_SIZE int positive_definite(const mnekf_real *A, int ns)
 {
-    mnekf_real L[MNEKF_MAX_STATES * MNEKF_MAX_STATES] = {0};
+    mnekf_real L[MNEKF_MAX_STATES * MNEKF_MAX_STATES]; /* each entry written before it is read */
     for (int j = 0; j < ns; j++) {
         mnekf_real d = A[AT(j, j)];
         for (int k = 0; k < j; k++) d -= L[AT(j, k)] * L[AT(j, k)];
@@ -337,10 +405,9 @@ PER_SIZE int check_n(const mnekf_real *x, const mnekf_real *P, int ns)
 
 int mnekf_bank_check(const mnekf_filter *f, const mnekf_bank *b, int *reason)
 {
-    (void)f;
     for (int i = 0; i < b->filters; i++) {
-        const int status = b->states == 7   ? check_n(X_OF(b, i), P_OF(b, i), 7)
-                           : b->states == 6 ? check_n(X_OF(b, i), P_OF(b, i), 6)
+        const int status = STATES(f) == 7   ? check_n(X_OF(b, i), P_OF(b, i), 7)
+                           : STATES(f) == 6 ? check_n(X_OF(b, i), P_OF(b, i), 6)
                                             : check_n(X_OF(b, i), P_OF(b, i), 5);
         if (status != MNEKF_OK) {
             *reason = status;
@@ -354,11 +421,13 @@ int mnekf_bank_check(const mnekf_filter *f, const mnekf_bank *b, int *reason)
 /* Filter i back to its initial parameters (1/T2, and psi and 1/T1 where identified) and P0. */
 static void reset_filter(const mnekf_filter *f, mnekf_bank *b, int i)
 {
-    const int ns = f->states;
+    const int ns = STATES(f);
     for (int j = INV_T2; j < ns; j++) X_OF(b, i)[j] = b->x0[(long)ns * i + j];
     memcpy(P_OF(b, i), f->P0, (size_t)(ns * ns) * sizeof(mnekf_real));
-    b->age[i] = -1.0; /* the opening starts again, with no part of P yet */
-    memset(E_OF(b, i), 0, (size_t)(ns * ns) * sizeof(mnekf_real));
+    if (OPENED(f)) { /* the opening starts again, with no part of P yet */
+        b->age[i] = -1.0;
+        memset(E_OF(b, i), 0, (size_t)(ns * ns) * sizeof(mnekf_real));
+    }
 }
 
 void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *y)
@@ -368,7 +437,7 @@ void mnekf_bank_update(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *y
 
 void mnekf_bank_predict(const mnekf_filter *f, mnekf_bank *b, const mnekf_real *u, const mnekf_real *q_load)
 {
-    const mnekf_real q = f->Q[f->states * ML + ML];
+    const mnekf_real q = f->Q[STATES(f) * ML + ML];
     for (int i = 0; i < b->filters; i++) predict_filter(f, b, i, u[i], q_load ? q_load[i] : q);
 }
 
@@ -622,7 +691,7 @@ static void theta_jump(const mnekf_estimator *e, int i, mnekf_real *E)
     const mnekf_filter *f = e->filter;
     const mnekf_real *x = X_OF(&e->bank, i);
     E[INV_T2] = 1.0;
-    if (f->joint) E[PSI] = x[PSI] / (inverse_T1(f, x) + x[INV_T2]);
+    if (JOINT(f)) E[PSI] = x[PSI] / (inverse_T1(f, x) + x[INV_T2]);
 }
 
 /* -- the change test (estimators/changes.py) -------------------------------------- */
@@ -651,7 +720,7 @@ static mnekf_real detect_start(const mnekf_estimator *e, int r, int h)
 static void detect_begin(mnekf_estimator *e, int r, int h)
 {
     const mnekf_filter *f = e->filter;
-    const int ns = f->states;
+    const int ns = STATES(f);
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
         mnekf_real E[2 * MNEKF_MAX_STATES] = {0};
@@ -881,7 +950,7 @@ static void load_after_update(mnekf_estimator *e, int i)
             for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] / J;
         clip_parameters(e->filter, x, ns);
     }
-    if (e->detection) {
+    if (DETECTING(e)) {
         const glr_column column = {d, L->step[i], (long)g->onset[SLOT(g, i, best)], sample,
                                    g->rho + ((long)i * g->ring * g->slots + best) * g->columns + STEP,
                                    (long)g->slots * g->columns,
@@ -897,7 +966,7 @@ static void load_after_update(mnekf_estimator *e, int i)
 static mnekf_real load_walk(const mnekf_estimator *e, int i)
 {
     const mnekf_filter *f = e->filter;
-    const int ns = f->states;
+    const int ns = STATES(f);
     const mnekf_real below = e->load_steps->armed_below, *P = P_OF(&e->bank, i);
     int armed = 1;
     for (int j = INV_T2; j < ns; j++) armed = armed && P[AT(j, j)] < below * f->P0[AT(j, j)];
@@ -934,14 +1003,14 @@ static void load_reset(mnekf_loads *L, const mnekf_load_steps *s, int i)
  * identified); x the run's posterior states (estimators.mnekf.hold_lost). */
 static int far_from(const mnekf_filter *f, const mnekf_layer *l, const mnekf_real *x, int i, int b)
 {
-    const int ns = f->states;
+    const int ns = STATES(f);
     const mnekf_real *xi = x + ns * i, *xb = x + ns * b;
     int far = mnekf_fabs((1.0 / xi[INV_T2]) / (1.0 / xb[INV_T2]) - 1.0) > l->spread;
-    if (f->joint) {
+    if (JOINT(f)) {
         const mnekf_real Tci = (inverse_T1(f, xi) + xi[INV_T2]) / xi[PSI], Tcb = (inverse_T1(f, xb) + xb[INV_T2]) / xb[PSI];
         far = far || mnekf_fabs(Tci / Tcb - 1.0) > l->spread;
     }
-    if (f->motor) far = far || mnekf_fabs((1.0 / xi[ns - 1]) / (1.0 / xb[ns - 1]) - 1.0) > l->spread;
+    if (MOTOR(f)) far = far || mnekf_fabs((1.0 / xi[ns - 1]) / (1.0 / xb[ns - 1]) - 1.0) > l->spread;
     return far;
 }
 
@@ -952,7 +1021,7 @@ static void hold_lost(const mnekf_estimator *e, int r, mnekf_real *weights)
 {
     const mnekf_filter *f = e->filter;
     const mnekf_layer *l = e->layer;
-    const int ns = f->states, n = e->members;
+    const int ns = STATES(f), n = e->members;
     const mnekf_bank *b = &e->bank;
     const mnekf_real *x = X_OF(b, n * r), *nu = b->innovation + n * r, *S = b->S + n * r;
     mnekf_real *likelihood = b->likelihood + n * r, *held = b->held + n * r;
@@ -979,7 +1048,7 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
 {
     const mnekf_filter *f = e->filter;
     const mnekf_layer *l = e->layer;
-    const int ns = f->states, n = e->members, opened = f->open_factor > 1.0;
+    const int ns = STATES(f), n = e->members, opened = OPENED(f);
     const mnekf_bank *b = &e->bank;
     const mnekf_real *x = X_OF(b, n * r), *innovation = b->innovation + n * r;
     mnekf_real *scores = b->scores + n * r;
@@ -992,7 +1061,7 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
         total += weights[i];
     }
     for (int i = 0; i < n; i++) weights[i] /= total;
-    if (l->hold) hold_lost(e, r, weights);
+    if (HOLDING(l)) hold_lost(e, r, weights);
     mnekf_real *fused = out->x + ns * r;
     mnekf_real T2 = 0.0;
     for (int j = 0; j < ns; j++) {
@@ -1002,12 +1071,12 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
     }
     for (int i = 0; i < n; i++) T2 += weights[i] / x[ns * i + INV_T2];
     fused[INV_T2] = 1.0 / T2; /* the fused state carries 1/T2 of the fused T2 (Eq. 14 fuses T2) */
-    if (f->motor) { /* 1/T1 of the fused T1 = sum a_i T1_i */
+    if (MOTOR(f)) { /* 1/T1 of the fused T1 = sum a_i T1_i */
         mnekf_real T1 = 0.0;
         for (int i = 0; i < n; i++) T1 += weights[i] / x[ns * i + ns - 1];
         fused[ns - 1] = 1.0 / T1;
     }
-    if (f->joint) { /* and psi of the fused Tc = sum a_i Tc_i (Eq. 14 applied to Tc) */
+    if (JOINT(f)) { /* and psi of the fused Tc = sum a_i Tc_i (Eq. 14 applied to Tc) */
         mnekf_real Tc = 0.0;
         for (int i = 0; i < n; i++)
             Tc += weights[i] * ((inverse_T1(f, x + ns * i) + x[ns * i + INV_T2]) / x[ns * i + PSI]);
@@ -1038,9 +1107,9 @@ static void reset_due(mnekf_estimator *e)
         for (int j = 0; j < e->members; j++)
             if (mask[j]) {
                 reset_filter(e->filter, &e->bank, e->members * r + j);
-                if (e->load_steps) load_reset(&e->loads, e->load_steps, e->members * r + j);
+                if (STEP_TEST(e)) load_reset(&e->loads, e->load_steps, e->members * r + j);
             }
-        if (e->detection) detect_clear(e, r);
+        if (DETECTING(e)) detect_clear(e, r);
     }
 }
 
@@ -1052,24 +1121,26 @@ static void reset_due(mnekf_estimator *e)
 static mnekf_real applied_torque(mnekf_estimator *e, int r, mnekf_real u)
 {
     const mnekf_filter *f = e->filter;
-    const int d = f->delay;
+    const int d = DELAY(f);
     mnekf_real torque = u;
     if (d) {
         mnekf_real *past = e->inputs.past + (long)d * r;
         if (e->sample == 0)
             for (int j = 0; j < d; j++) past[j] = torque;
-        const long slot = e->sample % d; /* a ring: the slot of sample k - d is that of sample k */
+        /* a ring: the slot of sample k - d is that of sample k (d > 0 here: the guard keeps a build
+         * with the delay fixed at 0 free of a division by zero) */
+        const long slot = e->sample % (d > 0 ? d : 1);
         torque = past[slot];
         past[slot] = u;
     }
-    if (f->torque_lag > 0.0) {
+    if (LAGGED(f)) {
         mnekf_real *lagged = e->inputs.lagged + r;
         if (e->sample == 0) *lagged = torque;
         const mnekf_real a = mnekf_exp(-f->Ts / f->torque_lag), offset = *lagged - torque;
         *lagged = torque + offset * a;
         torque = torque + offset * (f->torque_lag / f->Ts * (1.0 - a));
     }
-    if (f->averaged) {
+    if (AVERAGED(f)) {
         mnekf_real *previous = e->inputs.previous + r;
         if (e->sample == 0) *previous = torque;
         const mnekf_real mean = 0.5 * (*previous + torque);
@@ -1083,28 +1154,28 @@ int mnekf_sample(mnekf_estimator *e, const mnekf_real *u, const mnekf_real *y, c
 {
     const mnekf_filter *f = e->filter;
     mnekf_bank *b = &e->bank;
-    const int n = e->members, m = e->runs * n, ns = f->states;
+    const int n = e->members, m = e->runs * n, ns = STATES(f);
     reset_due(e);
-    if (e->detection)
+    if (DETECTING(e))
         for (int r = 0; r < e->runs; r++) {
             detect_run(e, r, y[r]);
-            if (e->load_steps && e->detector.detected[r] > 0.0) /* a corrected state: the load hypotheses' sums no longer hold */
+            if (STEP_TEST(e) && e->detector.detected[r] > 0.0) /* a corrected state: the load hypotheses' sums no longer hold */
                 for (int j = 0; j < n; j++) glr_clear(&e->loads.glr, n * r + j);
         }
     for (int i = 0; i < m; i++) {
         update_filter(f, b, i, y[i / n]);
-        if (e->detection) glr_through_update(&e->detector.glr, i, b->K + (long)ns * i);
-        if (e->load_steps) load_after_update(e, i);
+        if (DETECTING(e)) glr_through_update(&e->detector.glr, i, b->K + (long)ns * i);
+        if (STEP_TEST(e)) load_after_update(e, i);
     }
     for (int r = 0; r < e->runs; r++) weigh_and_record(e, r, y[r], out);
     mnekf_real torque = 0.0;
     for (int i = 0; i < m; i++) {
         if (i % n == 0) torque = applied_torque(e, i / n, u[i / n]);
-        predict_filter(f, b, i, torque, e->load_steps ? load_walk(e, i) : f->Q[AT(ML, ML)]);
-        if (e->load_steps) load_through_prediction(e, i);
-        if (e->detection) glr_through_prediction(&e->detector.glr, i, b->F + (long)ns * ns * i);
+        predict_filter(f, b, i, torque, STEP_TEST(e) ? load_walk(e, i) : f->Q[AT(ML, ML)]);
+        if (STEP_TEST(e)) load_through_prediction(e, i);
+        if (DETECTING(e)) glr_through_prediction(&e->detector.glr, i, b->F + (long)ns * ns * i);
     }
-    if (e->detection)
+    if (DETECTING(e))
         for (int r = 0; r < e->runs; r++) e->detector.T2_last[r] = out->T2[r];
     int reason;
     e->failed = mnekf_bank_check(f, b, &reason);
@@ -1114,7 +1185,7 @@ int mnekf_sample(mnekf_estimator *e, const mnekf_real *u, const mnekf_real *y, c
 
 int mnekf_run(mnekf_estimator *e, const mnekf_series *series, int *status)
 {
-    const int runs = e->runs, m = runs * e->members, ns = e->filter->states;
+    const int runs = e->runs, m = runs * e->members, ns = STATES(e->filter);
     mnekf_record at = series->record;
     *status = MNEKF_OK;
     for (int k = 0; k < series->N; k++) {
@@ -1138,9 +1209,9 @@ void mnekf_reset(mnekf_estimator *e, const unsigned char *mask)
     for (int j = 0; j < e->members; j++)
         if (mask[j]) {
             reset_filter(e->filter, &e->bank, j);
-            if (e->load_steps) load_reset(&e->loads, e->load_steps, j);
+            if (STEP_TEST(e)) load_reset(&e->loads, e->load_steps, j);
         }
-    if (e->detection) detect_clear(e, 0);
+    if (DETECTING(e)) detect_clear(e, 0);
 }
 
 int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y)
@@ -1164,14 +1235,14 @@ int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y)
 static int parameter_columns(const mnekf_filter *f, const mnekf_real *x, mnekf_real *out)
 {
     int k = 0;
-    if (f->joint) out[k++] = (inverse_T1(f, x) + x[INV_T2]) / x[PSI];
-    if (f->motor) out[k++] = 1.0 / x[f->states - 1];
+    if (JOINT(f)) out[k++] = (inverse_T1(f, x) + x[INV_T2]) / x[PSI];
+    if (MOTOR(f)) out[k++] = 1.0 / x[STATES(f) - 1];
     return k;
 }
 
 void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mnekf_real *out)
 {
-    const int ns = f->states, extra = f->joint + f->motor, fused = 5 + extra, member_columns = 7 + extra;
+    const int ns = STATES(f), extra = JOINT(f) + MOTOR(f), fused = 5 + extra, member_columns = 7 + extra;
     for (int j = 0; j < 4; j++) out[j] = record->x[j];
     out[4] = record->T2[0];
     parameter_columns(f, record->x, out + 5);
@@ -1186,15 +1257,20 @@ void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mne
     }
 }
 
+void mnekf_online_columns(const mnekf_online *s, mnekf_real *out)
+{
+    const mnekf_estimator *e = &s->estimator;
+    mnekf_columns(e->filter, s->published, &s->record, out);
+    if (DETECTING(e)) {
+        const int extra = JOINT(e->filter) + MOTOR(e->filter);
+        out[5 + extra + (7 + extra) * s->published] = mnekf_change_flag(e->detector.detected[0]);
+    }
+}
+
 int mnekf_online_row(mnekf_online *s, mnekf_real u, mnekf_real y, mnekf_real *out)
 {
     const int status = mnekf_online_step(s, u, y);
     if (status != MNEKF_OK && status != MNEKF_WINDOW_FULL) return status;
-    const mnekf_estimator *e = &s->estimator;
-    mnekf_columns(e->filter, s->published, &s->record, out);
-    if (e->detection) {
-        const int extra = e->filter->joint + e->filter->motor;
-        out[5 + extra + (7 + extra) * s->published] = mnekf_change_flag(e->detector.detected[0]);
-    }
+    mnekf_online_columns(s, out);
     return status;
 }

@@ -157,9 +157,12 @@ int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y);
  * with 6 states). */
 void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mnekf_real *out);
 
-/* mnekf_online_step, then (when it succeeded) the sample's columns into out: those of
- * mnekf_columns and, with change detection, one more: mnekf_change_flag of the sample's
- * decision. Returns what mnekf_online_step returned. */
+/* The last sample's columns into out: those of mnekf_columns and, with change detection, one
+ * more: mnekf_change_flag of the sample's decision. */
+void mnekf_online_columns(const mnekf_online *s, mnekf_real *out);
+
+/* mnekf_online_step, then (when it succeeded) mnekf_online_columns. Returns what
+ * mnekf_online_step returned. */
 int mnekf_online_row(mnekf_online *s, mnekf_real u, mnekf_real y, mnekf_real *out);
 
 /* The first layer alone, for the second layers that stay numpy (MMAE, IMM): the update with

@@ -4,6 +4,8 @@ from the one layout declaration (:mod:`estimators.layout`)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..changes import detector_dims
@@ -12,6 +14,20 @@ from ..load_steps import leave_out_step, loads_dims
 from ..results import ESTIMATE_PARTS, Estimate, Trajectory, estimates_from_blocks
 from .binding import (REASONS, Record, buffer, detection_struct, ffi, filter_struct, layer_struct, lib,
                       load_steps_struct, state_struct)
+
+
+@dataclass(frozen=True)
+class KernelImage:
+    """An estimator as the kernel holds it (:meth:`NativeMNEKF.image`): the settings structs
+    (cffi; ``detection`` and ``load_steps`` None where off), the state by struct name as
+    ``(dims, arrays by dotted path)``, and the members whose columns its row publishes."""
+
+    filter: object
+    layer: object
+    detection: object | None
+    load_steps: object | None
+    state: dict
+    published: int
 
 
 class NativeMNEKF:
@@ -43,27 +59,29 @@ class NativeMNEKF:
         arrays returned, by struct and path; kept alive by the caller), the reset schedule."""
         estimator, config = self.estimator, self.estimator.config
         s, n = self.states, self.n
-        bank, bank_struct = state_struct("mnekf_bank", {"filters": runs * n, "states": s})
+        dims = {"mnekf_bank": {"filters": runs * n, "states": s}}
+        bank, bank_struct = state_struct("mnekf_bank", dims["mnekf_bank"])
         bank["x"][:] = np.tile(estimator.initial_states, (runs, 1))
         bank["x0"][:] = bank["x"]
         bank["P"][:] = config.P0
-        kept = {"bank": bank, "structs": [bank_struct]}
+        kept = {"bank": bank, "structs": [bank_struct], "dims": dims}
         target.filter, target.layer = self.filter, self.layer
         target.detection, target.load_steps = self.detection, self.load_steps
         target.runs, target.members = runs, n
         target.bank = bank_struct[0]
         if estimator.change_detection is not None:
-            kept["detector"], detector = state_struct(
-                "mnekf_detector", detector_dims(estimator.change_detection, config, n, runs))
+            dims["mnekf_detector"] = detector_dims(estimator.change_detection, config, n, runs)
+            kept["detector"], detector = state_struct("mnekf_detector", dims["mnekf_detector"])
             target.detector = detector[0]
             kept["structs"].append(detector)
         if config.load_steps is not None:
-            dims = loads_dims(config.load_steps, runs * n, s, estimator.change_detection is not None)
-            kept["loads"], loads = state_struct("mnekf_loads", dims)
+            dims["mnekf_loads"] = loads_dims(config.load_steps, runs * n, s, estimator.change_detection is not None)
+            kept["loads"], loads = state_struct("mnekf_loads", dims["mnekf_loads"])
             target.loads = loads[0]
             kept["structs"].append(loads)
         if config.adjusts_torque:
-            kept["inputs"], inputs = state_struct("mnekf_inputs", {"runs": runs, "delay": config.delay})
+            dims["mnekf_inputs"] = {"runs": runs, "delay": config.delay}
+            kept["inputs"], inputs = state_struct("mnekf_inputs", dims["mnekf_inputs"])
             target.inputs = inputs[0]
             kept["structs"].append(inputs)
         target.resets.count, target.resets.next = len(self.reset_samples), 0
@@ -71,6 +89,17 @@ class NativeMNEKF:
         target.resets.masks = ffi.cast("unsigned char *", ffi.from_buffer(self.reset_masks))
         target.sample, target.found_at, target.failed = 0, -1, -1
         return kept
+
+    def image(self) -> "KernelImage":
+        """The kernel's view of this estimator at sample 0, one run: its settings structs and
+        its state's arrays at their start (what an embedded export writes as constants)."""
+        kept = self._estimator(ffi.new("mnekf_estimator *"), 1)
+        parts = {"mnekf_bank": "bank", "mnekf_detector": "detector", "mnekf_loads": "loads", "mnekf_inputs": "inputs"}
+        return KernelImage(filter=self.filter, layer=self.layer,
+                           detection=None if self.detection == ffi.NULL else self.detection,
+                           load_steps=None if self.load_steps == ffi.NULL else self.load_steps,
+                           state={struct: (dims, kept[parts[struct]]) for struct, dims in kept["dims"].items()},
+                           published=len(self.estimator.member_labels))
 
     # -- online -----------------------------------------------------------------
 
