@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from conftest import ROOT
-from cosim.export.embedded import compile_flags
+from cosim.export.embedded import COMPILE_FLAGS
 
 HARNESS = ROOT / "tests" / "c" / "cortex_m"
 ARM = shutil.which("arm-none-eabi-gcc")
@@ -53,7 +53,7 @@ def build(export: Path, target: str, me, w1, out: Path, bench: bool = False, ext
     machine, core, precision = TARGETS[target]
     out.mkdir(parents=True, exist_ok=True)
     (out / "input.h").write_text(input_header(me, w1, precision))
-    flags = ["-mthumb", *core, *compile_flags(precision), "-Wall", "-Wextra", "-Werror", "-ffunction-sections",
+    flags = ["-mthumb", *core, *COMPILE_FLAGS, "-Wall", "-Wextra", "-Werror", "-ffunction-sections",
              "-fdata-sections", *(["-DBENCH"] if bench else []), *extra, f"-I{export}", f"-I{HARNESS}", f"-I{out}"]
     objects = []
     for source in (HARNESS / "startup.c", HARNESS / "semihost.c", HARNESS / "harness.c", export / "mnekf_embedded.c"):

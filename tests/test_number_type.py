@@ -18,8 +18,9 @@ from conftest import ROOT
 NATIVE = ROOT / "estimators" / "native"
 KERNEL = NATIVE / "kernel.c"
 WARNINGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wdouble-promotion", "-Werror"]
-# a float kernel is compiled so: its literals single precision, no double arithmetic left
-FLOAT = ["-DMNEKF_FLOAT", "-fsingle-precision-constant"]
+# a float kernel is compiled so, with any C99 compiler: it has no double literal (real.h), so
+# no double arithmetic is left without -fsingle-precision-constant (GCC's alone)
+FLOAT = ["-DMNEKF_FLOAT"]
 ARM = shutil.which("arm-none-eabi-gcc")
 CORTEX_M = {  # name -> flags: the FPU and the number type it computes in
     "M4F float": ["-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", *FLOAT],

@@ -409,20 +409,19 @@ def _example_c(columns: list[str]) -> str:
         ""])
 
 
-def compile_flags(precision: str) -> list[str]:
-    """The flags the export is compiled with besides the target's: C99, no contraction into
-    fused multiply-adds (the kernel mirrors its reference operation by operation), and for
-    float, single-precision literals (the kernel's constants would be double otherwise)."""
-    return ["-std=c99", "-O3", "-ffp-contract=off", "-fno-math-errno",
-            *(["-fsingle-precision-constant"] if precision == "float" else [])]
+# The flags the export is compiled with besides the target's: C99, no contraction into fused
+# multiply-adds (the kernel mirrors its reference operation by operation), square roots without
+# errno (an instruction, not a library call). The same for either number type: the kernel has
+# no double literal (real.h).
+COMPILE_FLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fno-math-errno")
 
 
-def _makefile(precision: str) -> str:
+def _makefile() -> str:
     return "\n".join([
         "# The host example (make; ./example < samples.txt). In a firmware project, compile",
         "# mnekf_embedded.c alone (it includes the kernel) with the flags below and the target's.",
         "CC ?= cc",
-        f"MNEKF_CFLAGS = {' '.join(compile_flags(precision))}",
+        f"MNEKF_CFLAGS = {' '.join(COMPILE_FLAGS)}",
         "CFLAGS ?= -Wall -Wextra",
         "",
         "example: example.c mnekf_embedded.c mnekf_embedded.h mnekf_config.h mnekf_kernel.inc kernel.h layout.h "
@@ -445,7 +444,7 @@ def _readme(settings: EstimatorSettings, precision: str, storage: int, columns: 
         (s.delay > 0, f"a measurement delay of {s.delay} sample(s)"),
         (s.torque_lag > 0, f"a current loop of {s.torque_lag:g} s"),
         (s.speed == "averaged", "an encoder's speed (the mean over the sample)")) if on]
-    flags = " ".join(compile_flags(precision))
+    flags = " ".join(COMPILE_FLAGS)
     return "\n".join([
         f"# {s.name}: the estimator for a drive's controller ({precision})",
         "",
@@ -496,10 +495,7 @@ def _readme(settings: EstimatorSettings, precision: str, storage: int, columns: 
         "",
         "`-ffp-contract=off` keeps the rounding of cosim's estimator (its results are this export's",
         "to within rounding); contraction into fused multiply-adds is faster on an FPU that has",
-        "them and changes only the rounding."
-        + (" `-fsingle-precision-constant` (GCC) makes the kernel's constants float: without it they"
-           " are double, and a single-precision FPU leaves double arithmetic to slow library calls."
-           if precision == "float" else ""),
+        "them and changes only the rounding.",
         "",
         "`mnekf_embedded_reset(i)` puts member i back to its initial T2 (an announced change of the load).",
         "",
@@ -540,7 +536,7 @@ def generate(spec, Ts: float, precision: str) -> Export:
              "mnekf_embedded.h": _api_h(settings, columns, settings.n),
              "mnekf_embedded.c": source,
              "example.c": _example_c(columns),
-             "Makefile": _makefile(precision),
+             "Makefile": _makefile(),
              "README.md": _readme(settings, precision, storage, columns, version)}
     for name, original in KERNEL_SOURCES.items():
         files[name] = (NATIVE_DIR / original).read_text(encoding="utf-8")

@@ -3,8 +3,10 @@
 #ifndef MNEKF_CONSTANTS_H
 #define MNEKF_CONSTANTS_H
 
-#define MNEKF_WIDEN 4.0 /* estimators.changes.CONSTANTS["WIDEN"] */
-#define MNEKF_FREE 0.25 /* estimators.changes.CONSTANTS["FREE"] */
-#define MNEKF_AMBIGUOUS_R2 0.5 /* estimators.load_steps.CONSTANTS["AMBIGUOUS_R2"] */
+#include "real.h"
+
+#define MNEKF_WIDEN MNEKF_LITERAL(4.0) /* estimators.changes.CONSTANTS["WIDEN"] */
+#define MNEKF_FREE MNEKF_LITERAL(0.25) /* estimators.changes.CONSTANTS["FREE"] */
+#define MNEKF_AMBIGUOUS_R2 MNEKF_LITERAL(0.5) /* estimators.load_steps.CONSTANTS["AMBIGUOUS_R2"] */
 
 #endif

@@ -53,7 +53,7 @@ enum { W1 = 0, W2 = 1, MS = 2, ML = 3, INV_T2 = 4, PSI = 5 };
 #ifdef MNEKF_FIXED_OPENED /* the walk of 1/T2 opened (open_factor > 1) */
 #define OPENED(f) ((void)(f), MNEKF_FIXED_OPENED)
 #else
-#define OPENED(f) ((f)->open_factor > 1.0)
+#define OPENED(f) ((f)->open_factor > 1)
 #endif
 #ifdef MNEKF_FIXED_DELAY
 #define DELAY(f) ((void)(f), MNEKF_FIXED_DELAY)
@@ -63,7 +63,7 @@ enum { W1 = 0, W2 = 1, MS = 2, ML = 3, INV_T2 = 4, PSI = 5 };
 #ifdef MNEKF_FIXED_LAGGED /* a current loop (torque_lag > 0) */
 #define LAGGED(f) ((void)(f), MNEKF_FIXED_LAGGED)
 #else
-#define LAGGED(f) ((f)->torque_lag > 0.0)
+#define LAGGED(f) ((f)->torque_lag > 0)
 #endif
 #ifdef MNEKF_FIXED_AVERAGED
 #define AVERAGED(f) ((void)(f), MNEKF_FIXED_AVERAGED)
@@ -97,7 +97,7 @@ static mnekf_real clip(mnekf_real value, mnekf_real lo, mnekf_real hi)
 /* 1/T1 of filter state x: the state's last entry where the motor is identified, else the known one */
 static mnekf_real inverse_T1(const mnekf_filter *f, const mnekf_real *x)
 {
-    return MOTOR(f) ? x[STATES(f) - 1] : 1.0 / f->T1;
+    return MOTOR(f) ? x[STATES(f) - 1] : 1 / f->T1;
 }
 
 PER_SIZE void clip_parameters(const mnekf_filter *f, mnekf_real *x, int ns)
@@ -113,7 +113,7 @@ PER_SIZE void symmetrise(mnekf_real *P, int ns)
 {
     for (int r = 0; r < ns; r++)
         for (int c = r + 1; c < ns; c++)
-            P[AT(r, c)] = P[AT(c, r)] = (P[AT(r, c)] + P[AT(c, r)]) * 0.5;
+            P[AT(r, c)] = P[AT(c, r)] = (P[AT(r, c)] + P[AT(c, r)]) / 2;
 }
 
 /* Measurement update with C = [1 0 0 0 0 ...], Joseph form without its products by 0 and 1
@@ -154,7 +154,7 @@ static void euler(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real
 {
     const int ns = 5;
     memset(F, 0, 25 * sizeof(mnekf_real));
-    for (int i = 0; i < 5; i++) F[AT(i, i)] = 1.0;
+    for (int i = 0; i < 5; i++) F[AT(i, i)] = 1;
     F[AT(W1, MS)] = -h / f->T1;
     F[AT(MS, W1)] = h / f->Tc;
     F[AT(MS, W2)] = -h / f->Tc;
@@ -172,7 +172,7 @@ PER_SIZE void matmul(const mnekf_real *A, const mnekf_real *B, mnekf_real *out, 
 {
     for (int r = 0; r < ns; r++)
         for (int c = 0; c < ns; c++) {
-            mnekf_real sum = 0.0;
+            mnekf_real sum = 0;
             for (int k = 0; k < ns; k++) sum += A[AT(r, k)] * B[AT(k, c)];
             out[AT(r, c)] = sum;
         }
@@ -185,7 +185,7 @@ PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real
 {
     mnekf_real phi[15], dphi[15], dpsi[15], deta[15];
     if (MOTOR(f)) {
-        const mnekf_real T1 = 1.0 / x[ns - 1];
+        const mnekf_real T1 = 1 / x[ns - 1];
         if (JOINT(f)) zoh_blocks_joint_T1(x[INV_T2], x[PSI], T1, f->Ts, phi, dphi, dpsi, deta);
         else zoh_blocks_T1(x[INV_T2], T1, f->Tc, f->Ts, phi, dphi, deta);
     } else if (JOINT(f)) {
@@ -196,7 +196,7 @@ PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real
     const mnekf_real z[5] = {x[W1], x[W2], x[MS], x[ML], u};
     mnekf_real next[3];
     for (int r = 0; r < 3; r++) {
-        mnekf_real sum = 0.0, dsum = 0.0;
+        mnekf_real sum = 0, dsum = 0;
         for (int j = 0; j < 5; j++) {
             sum += phi[r * 5 + j] * z[j];
             dsum += dphi[r * 5 + j] * z[j];
@@ -205,18 +205,18 @@ PER_SIZE void zoh(const mnekf_filter *f, mnekf_real *x, mnekf_real u, mnekf_real
         for (int c = 0; c < 4; c++) F[AT(r, c)] = phi[r * 5 + c];
         F[AT(r, INV_T2)] = dsum;
         if (JOINT(f)) {
-            mnekf_real psum = 0.0;
+            mnekf_real psum = 0;
             for (int j = 0; j < 5; j++) psum += dpsi[r * 5 + j] * z[j];
             F[AT(r, PSI)] = psum;
         }
         if (MOTOR(f)) {
-            mnekf_real esum = 0.0;
+            mnekf_real esum = 0;
             for (int j = 0; j < 5; j++) esum += deta[r * 5 + j] * z[j];
             F[AT(r, ns - 1)] = esum;
         }
     }
     for (int r = ML; r < ns; r++) /* the rows of w1, w2 and ms are whole; the others the identity's */
-        for (int c = 0; c < ns; c++) F[AT(r, c)] = r == c ? 1.0 : 0.0;
+        for (int c = 0; c < ns; c++) F[AT(r, c)] = r == c ? 1 : 0;
     for (int r = 0; r < 3; r++) x[r] = next[r];
 }
 
@@ -247,7 +247,7 @@ PER_SIZE void congruence(const mnekf_real *F, const mnekf_real *A, mnekf_real *o
     mnekf_real T[MNEKF_MAX_STATES * MNEKF_MAX_STATES]; /* F A */
     for (int r = 0; r < ML; r++)
         for (int c = 0; c < ns; c++) {
-            mnekf_real sum = 0.0;
+            mnekf_real sum = 0;
             for (int k = 0; k < ns; k++) sum += F[AT(r, k)] * A[AT(k, c)];
             T[AT(r, c)] = sum;
         }
@@ -255,7 +255,7 @@ PER_SIZE void congruence(const mnekf_real *F, const mnekf_real *A, mnekf_real *o
         for (int c = 0; c < ns; c++) T[AT(r, c)] = A[AT(r, c)];
     for (int r = 0; r < ns; r++) {
         for (int c = 0; c < ML; c++) {
-            mnekf_real sum = 0.0;
+            mnekf_real sum = 0;
             for (int k = 0; k < ns; k++) sum += T[AT(r, k)] * F[AT(c, k)];
             out[AT(r, c)] = sum;
         }
@@ -277,7 +277,7 @@ PER_SIZE void predict_n(const mnekf_filter *f, mnekf_real *x, mnekf_real *P, mne
         for (int c = 0; c < ns; c++) {
             const int i = AT(r, c);
             mnekf_real q = i == AT(ML, ML) ? q_load : f->Q[i];
-            if (open != 1.0) { /* row's factor, then column's: estimators.opening.opened_Q */
+            if (open != 1) { /* row's factor, then column's: estimators.opening.opened_Q */
                 if (r == INV_T2) q *= open;
                 if (c == INV_T2) q *= open;
             }
@@ -354,19 +354,19 @@ static mnekf_real open_walk(const mnekf_filter *f, mnekf_bank *b, int i)
 {
     const int ns = STATES(f), theta = AT(INV_T2, INV_T2);
     mnekf_real age = b->age[i];
-    if (age < 0.0 && P_OF(b, i)[theta] < f->open_informed * f->P0[theta]) age = 0.0;
+    if (age < 0 && P_OF(b, i)[theta] < f->open_informed * f->P0[theta]) age = 0;
     const mnekf_real N = (mnekf_real)f->open_samples;
     const mnekf_real g = age < N ? f->open_factor
-                         : age < 2 * N ? f->open_factor - (f->open_factor - 1.0) * (age - N) / N
-                                       : 1.0;
+                         : age < 2 * N ? f->open_factor - (f->open_factor - 1) * (age - N) / N
+                                       : 1;
     b->walk[i] = g;
-    b->age[i] = age < 0.0 ? age : age + 1.0;
+    b->age[i] = age < 0 ? age : age + 1;
     return mnekf_sqrt(g);
 }
 
 static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real u, mnekf_real q_load)
 {
-    const mnekf_real open = OPENED(f) ? open_walk(f, b, i) : 1.0;
+    const mnekf_real open = OPENED(f) ? open_walk(f, b, i) : 1;
     mnekf_real *F = b->F + (long)b->states * b->states * i;
     predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, open, F);
     if (OPENED(f)) {
@@ -383,7 +383,7 @@ PER_SIZE int positive_definite(const mnekf_real *A, int ns)
     for (int j = 0; j < ns; j++) {
         mnekf_real d = A[AT(j, j)];
         for (int k = 0; k < j; k++) d -= L[AT(j, k)] * L[AT(j, k)];
-        if (!(d > 0.0)) return 0;
+        if (!(d > 0)) return 0;
         L[AT(j, j)] = mnekf_sqrt(d);
         for (int i = j + 1; i < ns; i++) {
             mnekf_real v = A[AT(i, j)];
@@ -425,7 +425,7 @@ static void reset_filter(const mnekf_filter *f, mnekf_bank *b, int i)
     for (int j = INV_T2; j < ns; j++) X_OF(b, i)[j] = b->x0[(long)ns * i + j];
     memcpy(P_OF(b, i), f->P0, (size_t)(ns * ns) * sizeof(mnekf_real));
     if (OPENED(f)) { /* the opening starts again, with no part of P yet */
-        b->age[i] = -1.0;
+        b->age[i] = -1;
         memset(E_OF(b, i), 0, (size_t)(ns * ns) * sizeof(mnekf_real));
     }
 }
@@ -465,8 +465,8 @@ static void glr_clear_slot(const mnekf_glr *g, int i, int h)
     memset(G_A(g, i, h), 0, (size_t)C * sizeof(mnekf_real));
     memset(G_APPLIED(g, i, h), 0, (size_t)C * sizeof(mnekf_real));
     memset(G_J(g, i, h), 0, (size_t)(C * C) * sizeof(mnekf_real));
-    g->used[SLOT(g, i, h)] = 0.0;
-    g->onset[SLOT(g, i, h)] = -1.0;
+    g->used[SLOT(g, i, h)] = 0;
+    g->onset[SLOT(g, i, h)] = -1;
 }
 
 /* Every hypothesis of filter i ends. */
@@ -478,7 +478,7 @@ static void glr_clear(const mnekf_glr *g, int i)
 static int glr_following(const mnekf_glr *g, int i)
 {
     for (int h = 0; h < g->slots; h++)
-        if (g->onset[SLOT(g, i, h)] >= 0.0) return 1;
+        if (g->onset[SLOT(g, i, h)] >= 0) return 1;
     return 0;
 }
 
@@ -500,7 +500,7 @@ static void glr_accumulate(const mnekf_glr *g, int i, long sample, mnekf_real ep
     for (int h = 0; h < g->slots; h++) {
         mnekf_real *kept = g->ring ? G_RHO(g, i, t, h) : NULL;
         const int q = (int)g->used[SLOT(g, i, h)];
-        if (g->onset[SLOT(g, i, h)] < 0.0) {
+        if (g->onset[SLOT(g, i, h)] < 0) {
             if (kept) memset(kept, 0, (size_t)C * sizeof(mnekf_real));
             continue;
         }
@@ -532,7 +532,7 @@ static void glr_through_update(const mnekf_glr *g, int i, const mnekf_real *K)
 {
     const int ns = g->states;
     for (int h = 0; h < g->slots; h++) {
-        if (g->onset[SLOT(g, i, h)] < 0.0) continue;
+        if (g->onset[SLOT(g, i, h)] < 0) continue;
         mnekf_real *D = G_D(g, i, h);
         const int q = (int)g->used[SLOT(g, i, h)];
         for (int c = 0; c < q; c++) {
@@ -549,7 +549,7 @@ static void glr_through_prediction(const mnekf_glr *g, int i, const mnekf_real *
 {
     const int ns = g->states;
     for (int h = 0; h < g->slots; h++) {
-        if (g->onset[SLOT(g, i, h)] < 0.0) continue;
+        if (g->onset[SLOT(g, i, h)] < 0) continue;
         mnekf_real *D = G_D(g, i, h);
         const int q = (int)g->used[SLOT(g, i, h)];
         for (int c = 0; c < q; c++) {
@@ -574,12 +574,12 @@ static void ldl(const mnekf_real *J, const mnekf_real *a, int C, const int *p, i
     const int M = MNEKF_MAX_COLUMNS;
     for (int j = 0; j < q; j++) {
         mnekf_real dj = J[p[j] * C + p[j]], yj = a[p[j]];
-        out->L[j * M + j] = 1.0;
+        out->L[j * M + j] = 1;
         for (int k = 0; k < j; k++) {
             mnekf_real w = J[p[j] * C + p[k]];
             for (int m = 0; m < k; m++) w = w - out->L[k * M + m] * W[j * M + m];
             W[j * M + k] = w;
-            out->L[j * M + k] = out->d[k] > 0.0 ? w / out->d[k] : 0.0;
+            out->L[j * M + k] = out->d[k] > 0 ? w / out->d[k] : 0;
             dj = dj - out->L[j * M + k] * w;
             yj = yj - out->L[j * M + k] * out->y[k];
         }
@@ -593,7 +593,7 @@ static void ldl(const mnekf_real *J, const mnekf_real *a, int C, const int *p, i
 static mnekf_real glr_statistic(const mnekf_glr *g, int i, int h, int tested)
 {
     const int q = (int)g->used[SLOT(g, i, h)];
-    if (q <= tested) return 0.0;
+    if (q <= tested) return 0;
     int p[MNEKF_MAX_COLUMNS] = {0}, n = 0;
     for (int c = 0; c < q; c++)
         if (c != tested) p[n++] = c;
@@ -601,7 +601,7 @@ static mnekf_real glr_statistic(const mnekf_glr *g, int i, int h, int tested)
     ldl_factor f;
     ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
     const mnekf_real y = f.y[q - 1], d = f.d[q - 1];
-    return d > 0.0 ? y * y / d : 0.0;
+    return d > 0 ? y * y / d : 0;
 }
 
 /* The jumps beta = J^-1 a and their covariance J^-1 (q x q, leading dimension
@@ -614,21 +614,21 @@ static int glr_estimate(const mnekf_glr *g, int i, int h, mnekf_real *beta, mnek
     ldl_factor f;
     ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
     mnekf_real inv_d[MNEKF_MAX_COLUMNS], G[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS] = {0};
-    for (int k = 0; k < q; k++) inv_d[k] = f.d[k] > 0.0 ? 1.0 / f.d[k] : 0.0;
+    for (int k = 0; k < q; k++) inv_d[k] = f.d[k] > 0 ? 1 / f.d[k] : 0;
     for (int j = 0; j < q; j++) { /* G = L^-1 */
-        G[j * M + j] = 1.0;
+        G[j * M + j] = 1;
         for (int r = j + 1; r < q; r++) {
-            mnekf_real s = 0.0;
+            mnekf_real s = 0;
             for (int k = j; k < r; k++) s = s + f.L[r * M + k] * G[k * M + j];
             G[r * M + j] = -s;
         }
     }
     for (int r = 0; r < q; r++) {
-        mnekf_real b = 0.0;
+        mnekf_real b = 0;
         for (int k = r; k < q; k++) b = b + G[k * M + r] * (f.y[k] * inv_d[k]);
         beta[r] = b;
         for (int c = 0; c < q; c++) {
-            mnekf_real v = 0.0;
+            mnekf_real v = 0;
             for (int k = r > c ? r : c; k < q; k++) v = v + G[k * M + r] * (inv_d[k] * G[k * M + c]);
             cov[r * M + c] = v;
         }
@@ -656,7 +656,7 @@ static void glr_add_column(const mnekf_glr *g, int i, const glr_column *col)
     const int C = g->columns, ns = g->states;
     for (int h = 0; h < g->slots; h++) {
         const mnekf_real onset = g->onset[SLOT(g, i, h)];
-        if (onset < 0.0 || (mnekf_real)col->onset - onset < (mnekf_real)col->min_age) continue;
+        if (onset < 0 || (mnekf_real)col->onset - onset < (mnekf_real)col->min_age) continue;
         const int c = (int)g->used[SLOT(g, i, h)];
         if (c == C) {
             glr_clear_slot(g, i, h);
@@ -690,7 +690,7 @@ static void theta_jump(const mnekf_estimator *e, int i, mnekf_real *E)
 {
     const mnekf_filter *f = e->filter;
     const mnekf_real *x = X_OF(&e->bank, i);
-    E[INV_T2] = 1.0;
+    E[INV_T2] = 1;
     if (JOINT(f)) E[PSI] = x[PSI] / (inverse_T1(f, x) + x[INV_T2]);
 }
 
@@ -701,14 +701,14 @@ static void theta_jump(const mnekf_estimator *e, int i, mnekf_real *E)
 static void detect_clear(mnekf_estimator *e, int r)
 {
     for (int j = 0; j < e->members; j++) glr_clear(&e->detector.glr, e->members * r + j);
-    e->detector.seen[r] = -1.0;
+    e->detector.seen[r] = -1;
 }
 
 /* Hypothesis h of run r: the onset the run's members follow it from, -1 none. */
 static mnekf_real detect_start(const mnekf_estimator *e, int r, int h)
 {
     const mnekf_glr *g = &e->detector.glr;
-    mnekf_real start = -1.0;
+    mnekf_real start = -1;
     for (int j = 0; j < e->members; j++) {
         const mnekf_real onset = g->onset[SLOT(g, e->members * r + j, h)];
         if (onset > start) start = onset;
@@ -725,11 +725,11 @@ static void detect_begin(mnekf_estimator *e, int r, int h)
         const int i = e->members * r + j;
         mnekf_real E[2 * MNEKF_MAX_STATES] = {0};
         theta_jump(e, i, E + THETA * ns);
-        E[ns + ML] = 1.0;
+        E[ns + ML] = 1;
         glr_begin(&e->detector.glr, i, h, E, 2, e->sample);
     }
     e->detector.start_T2[(long)r * e->detector.slots + h] = e->detector.T2_last[r];
-    e->detector.confounded[(long)r * e->detector.slots + h] = 0.0;
+    e->detector.confounded[(long)r * e->detector.slots + h] = 0;
 }
 
 /* Member i's estimated jump of 1/T2 at hypothesis h, nu D[1/T2]. */
@@ -747,7 +747,7 @@ static int detect_small(const mnekf_estimator *e, int r, int h, mnekf_real start
 {
     const mnekf_glr *g = &e->detector.glr;
     if ((mnekf_real)e->sample - start < (mnekf_real)e->detection->reopen_after
-        || e->detector.confounded[(long)r * e->detector.slots + h] != 0.0)
+        || e->detector.confounded[(long)r * e->detector.slots + h] != 0)
         return 0;
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
@@ -783,30 +783,30 @@ static void detect_correct(mnekf_estimator *e, int r, int h, mnekf_real start)
         mnekf_real *x = X_OF(&e->bank, i), *P = P_OF(&e->bank, i);
         mnekf_real G[MNEKF_MAX_COLUMNS * MNEKF_MAX_STATES], A[MNEKF_MAX_STATES * MNEKF_MAX_STATES];
         for (int p = 0; p < ns; p++) {
-            mnekf_real step = 0.0;
+            mnekf_real step = 0;
             for (int c = 0; c < q; c++) step = step + D[c * ns + p] * (beta[c] - applied[c]);
             x[p] += step;
         }
         for (int c = 0; c < q; c++) /* J^-1 D, row by row */
             for (int p = 0; p < ns; p++) {
-                mnekf_real v = 0.0;
+                mnekf_real v = 0;
                 for (int d = 0; d < q; d++) v = v + cov[c * M + d] * D[d * ns + p];
                 G[c * ns + p] = v;
             }
         for (int p = 0; p < ns; p++)
             for (int k = 0; k < ns; k++) {
-                mnekf_real v = 0.0;
+                mnekf_real v = 0;
                 for (int c = 0; c < q; c++) v = v + G[c * ns + p] * D[c * ns + k];
                 A[AT(p, k)] = MNEKF_WIDEN * v;
             }
         for (int p = 0; p < ns; p++)
-            for (int k = 0; k < ns; k++) P[AT(p, k)] += 0.5 * (A[AT(p, k)] + A[AT(k, p)]);
+            for (int k = 0; k < ns; k++) P[AT(p, k)] += (A[AT(p, k)] + A[AT(k, p)]) / 2;
         const mnekf_real moved = MNEKF_FREE * D[THETA * ns + INV_T2] * beta[THETA];
         P[AT(INV_T2, INV_T2)] += moved * moved;
         clip_parameters(e->filter, x, ns);
     }
     e->detector.T2_before[r] = e->detector.start_T2[(long)r * e->detector.slots + h];
-    e->detector.detected[r] = (mnekf_real)e->sample - start + 1.0;
+    e->detector.detected[r] = (mnekf_real)e->sample - start + 1;
 }
 
 /* Run r's test on its members' prior with the run's measurement y (ChangeDetector.before_update):
@@ -818,14 +818,14 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
     mnekf_glr *g = &det->glr;
     const int ns = e->bank.states, n = e->members;
     const long sample = e->sample;
-    det->detected[r] = 0.0;
-    det->level[r] = 0.0;
+    det->detected[r] = 0;
+    det->level[r] = 0;
     int armed = 0, following = 0;
     for (int j = 0; j < n; j++) {
         if (P_OF(&e->bank, n * r + j)[AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
         if (glr_following(g, n * r + j)) following = 1;
     }
-    if (det->stopped[r] != 0.0) armed = 0;
+    if (det->stopped[r] != 0) armed = 0;
     if (!armed) {
         if (following) detect_clear(e, r);
         return;
@@ -837,11 +837,11 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
         glr_accumulate(g, i, sample, y - X_OF(&e->bank, i)[W1], P[AT(W1, W1)] + e->filter->R);
     }
     int best = -1;
-    mnekf_real level = 0.0, best_start = -1.0;
+    mnekf_real level = 0, best_start = -1;
     for (int h = 0; h < det->slots; h++) {
         const mnekf_real start = detect_start(e, r, h);
-        if (start < 0.0 || (mnekf_real)sample - start < (mnekf_real)d->settle) continue;
-        mnekf_real least = 0.0;
+        if (start < 0 || (mnekf_real)sample - start < (mnekf_real)d->settle) continue;
+        mnekf_real least = 0;
         for (int j = 0; j < n; j++) {
             const mnekf_real v = glr_statistic(g, n * r + j, h, THETA);
             if (j == 0 || v < least) least = v;
@@ -854,11 +854,11 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
     }
     det->level[r] = level;
     if (best >= 0 && level > d->threshold) {
-        const int near = det->last[r] >= 0.0 && (mnekf_real)sample - det->last[r] < (mnekf_real)d->confirm;
-        det->chain[r] = near ? det->chain[r] + 1.0 : 1.0;
+        const int near = det->last[r] >= 0 && (mnekf_real)sample - det->last[r] < (mnekf_real)d->confirm;
+        det->chain[r] = near ? det->chain[r] + 1 : 1;
         det->last[r] = (mnekf_real)sample;
         if (det->chain[r] > (mnekf_real)d->repeats) {
-            det->stopped[r] = 1.0; /* the corrections did not make the model fit: a misfit, no change */
+            det->stopped[r] = 1; /* the corrections did not make the model fit: a misfit, no change */
             det->detected[r] = MNEKF_STOPPED;
         } else {
             detect_correct(e, r, best, best_start);
@@ -867,7 +867,7 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
         return;
     }
     if (best >= 0 && level > d->reopen && detect_small(e, r, best, best_start)) {
-        if (det->seen[r] < 0.0) det->seen[r] = (mnekf_real)sample;
+        if (det->seen[r] < 0) det->seen[r] = (mnekf_real)sample;
         if ((mnekf_real)sample - det->seen[r] >= (mnekf_real)d->reopen_hold) {
             detect_reopen(e, r, best);
             det->T2_before[r] = det->start_T2[(long)r * det->slots + best];
@@ -875,7 +875,7 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
             detect_clear(e, r);
         }
     } else {
-        det->seen[r] = -1.0;
+        det->seen[r] = -1;
     }
 }
 
@@ -886,7 +886,7 @@ static void detect_confounded(mnekf_estimator *e, int i)
     const mnekf_glr *g = &e->detector.glr;
     const int r = i / e->members;
     for (int h = 0; h < g->slots; h++)
-        if (g->onset[SLOT(g, i, h)] >= 0.0) e->detector.confounded[(long)r * g->slots + h] = 1.0;
+        if (g->onset[SLOT(g, i, h)] >= 0) e->detector.confounded[(long)r * g->slots + h] = 1;
 }
 
 /* -- the load-step test (estimators/load_steps.py) -------------------------------- */
@@ -912,15 +912,15 @@ static void load_after_update(mnekf_estimator *e, int i)
     const mnekf_real nis = eps * eps / S;
     L->total[i] += nis - *kept;
     *kept = nis;
-    if (L->seen[i] < (mnekf_real)s->fit_window) L->seen[i] += 1.0;
+    if (L->seen[i] < (mnekf_real)s->fit_window) L->seen[i] += 1;
     int best = -1;
-    mnekf_real level = 0.0;
-    if (L->armed[i] != 0.0)
+    mnekf_real level = 0;
+    if (L->armed[i] != 0)
         for (int h = 0; h < g->slots; h++) {
             const mnekf_real onset = g->onset[SLOT(g, i, h)], J = G_J(g, i, h)[STEP * g->columns + STEP],
                          a = G_A(g, i, h)[STEP];
-            if (!(onset >= 0.0) || L->fitted[SLOT(g, i, h)] == 0.0 || (mnekf_real)sample - onset < (mnekf_real)s->settle
-                || !(J > 0.0))
+            if (!(onset >= 0) || L->fitted[SLOT(g, i, h)] == 0 || (mnekf_real)sample - onset < (mnekf_real)s->settle
+                || !(J > 0))
                 continue;
             const mnekf_real lambda = a * a / J;
             if (lambda > level) {
@@ -929,18 +929,18 @@ static void load_after_update(mnekf_estimator *e, int i)
             }
         }
     L->found[i] = best >= 0 && level > s->threshold;
-    L->found_slot[i] = L->found[i] != 0.0 ? (mnekf_real)best : -1.0;
-    if (L->found[i] == 0.0) return;
+    L->found_slot[i] = L->found[i] != 0 ? (mnekf_real)best : -1;
+    if (L->found[i] == 0) return;
     e->found_at = sample;
     const int C = g->columns;
     const mnekf_real *d = G_D(g, i, best), *Jh = G_J(g, i, best), J = Jh[STEP * C + STEP], mu = G_A(g, i, best)[STEP] / J;
-    const mnekf_real r2 = Jh[RIVAL * C + RIVAL] > 0.0 ? Jh[STEP * C + RIVAL] * Jh[STEP * C + RIVAL]
-                                                     / (Jh[STEP * C + STEP] * Jh[RIVAL * C + RIVAL]) : 0.0;
+    const mnekf_real r2 = Jh[RIVAL * C + RIVAL] > 0 ? Jh[STEP * C + RIVAL] * Jh[STEP * C + RIVAL]
+                                                     / (Jh[STEP * C + STEP] * Jh[RIVAL * C + RIVAL]) : 0;
     mnekf_real *x = X_OF(b, i), *P = P_OF(b, i);
     L->ambiguous[i] = r2 > MNEKF_AMBIGUOUS_R2;
-    if (L->ambiguous[i] != 0.0) { /* hedged: the data after it decide */
-        const mnekf_real size = mu * mu + 1.0 / J;
-        L->step[i] = 0.0;
+    if (L->ambiguous[i] != 0) { /* hedged: the data after it decide */
+        const mnekf_real size = mu * mu + 1 / J;
+        L->step[i] = 0;
         for (int r = 0; r < ns; r++)
             for (int c = 0; c < ns; c++) P[AT(r, c)] += d[r] * d[c] * size;
     } else { /* Willsky and Jones: the state takes the step, the covariance its uncertainty */
@@ -954,8 +954,8 @@ static void load_after_update(mnekf_estimator *e, int i)
         const glr_column column = {d, L->step[i], (long)g->onset[SLOT(g, i, best)], sample,
                                    g->rho + ((long)i * g->ring * g->slots + best) * g->columns + STEP,
                                    (long)g->slots * g->columns,
-                                   L->ambiguous[i] != 0.0 ? (long)e->detection->settle : 0};
-        if (L->ambiguous[i] != 0.0) detect_confounded(e, i);
+                                   L->ambiguous[i] != 0 ? (long)e->detection->settle : 0};
+        if (L->ambiguous[i] != 0) detect_confounded(e, i);
         glr_add_column(&e->detector.glr, i, &column);
     }
     glr_clear(g, i);
@@ -970,8 +970,8 @@ static mnekf_real load_walk(const mnekf_estimator *e, int i)
     const mnekf_real below = e->load_steps->armed_below, *P = P_OF(&e->bank, i);
     int armed = 1;
     for (int j = INV_T2; j < ns; j++) armed = armed && P[AT(j, j)] < below * f->P0[AT(j, j)];
-    if (armed) e->loads.armed[i] = 1.0;
-    return e->loads.armed[i] != 0.0 ? e->load_steps->walk : f->Q[AT(ML, ML)];
+    if (armed) e->loads.armed[i] = 1;
+    return e->loads.armed[i] != 0 ? e->load_steps->walk : f->Q[AT(ML, ML)];
 }
 
 /* Filter i's signatures through the prediction, and a hypothesis of a step at the next
@@ -983,7 +983,7 @@ static void load_through_prediction(mnekf_estimator *e, int i)
     const int ns = e->bank.states, slot = (int)((e->sample + 1) % s->window);
     glr_through_prediction(&L->glr, i, e->bank.F + (long)ns * ns * i);
     mnekf_real E[2 * MNEKF_MAX_STATES] = {0};
-    E[STEP * ns + ML] = 1.0;
+    E[STEP * ns + ML] = 1;
     theta_jump(e, i, E + RIVAL * ns);
     glr_begin(&L->glr, i, slot, E, 2, e->sample + 1);
     L->fitted[SLOT(&L->glr, i, slot)] = L->seen[i] >= (mnekf_real)s->fit_window
@@ -994,7 +994,7 @@ static void load_reset(mnekf_loads *L, const mnekf_load_steps *s, int i)
 {
     glr_clear(&L->glr, i);
     memset(L->nis + (long)i * s->fit_window, 0, (size_t)s->fit_window * sizeof(mnekf_real));
-    L->seen[i] = L->armed[i] = L->total[i] = 0.0;
+    L->seen[i] = L->armed[i] = L->total[i] = 0;
 }
 
 /* -- the second layer and the record (Eq. 11-14) ----------------------------------- */
@@ -1005,12 +1005,12 @@ static int far_from(const mnekf_filter *f, const mnekf_layer *l, const mnekf_rea
 {
     const int ns = STATES(f);
     const mnekf_real *xi = x + ns * i, *xb = x + ns * b;
-    int far = mnekf_fabs((1.0 / xi[INV_T2]) / (1.0 / xb[INV_T2]) - 1.0) > l->spread;
+    int far = mnekf_fabs((1 / xi[INV_T2]) / (1 / xb[INV_T2]) - 1) > l->spread;
     if (JOINT(f)) {
         const mnekf_real Tci = (inverse_T1(f, xi) + xi[INV_T2]) / xi[PSI], Tcb = (inverse_T1(f, xb) + xb[INV_T2]) / xb[PSI];
-        far = far || mnekf_fabs(Tci / Tcb - 1.0) > l->spread;
+        far = far || mnekf_fabs(Tci / Tcb - 1) > l->spread;
     }
-    if (MOTOR(f)) far = far || mnekf_fabs((1.0 / xi[ns - 1]) / (1.0 / xb[ns - 1]) - 1.0) > l->spread;
+    if (MOTOR(f)) far = far || mnekf_fabs((1 / xi[ns - 1]) / (1 / xb[ns - 1]) - 1) > l->spread;
     return far;
 }
 
@@ -1027,18 +1027,18 @@ static void hold_lost(const mnekf_estimator *e, int r, mnekf_real *weights)
     mnekf_real *likelihood = b->likelihood + n * r, *held = b->held + n * r;
     int best = 0, any = 0;
     for (int i = 0; i < n; i++) {
-        likelihood[i] = l->likelihood_decay * likelihood[i] - 0.5 * (nu[i] * nu[i] / S[i] + mnekf_log(S[i]));
+        likelihood[i] = l->likelihood_decay * likelihood[i] - (nu[i] * nu[i] / S[i] + mnekf_log(S[i])) / 2;
         if (likelihood[i] > likelihood[best]) best = i;
     }
     const int converged = P_OF(b, n * r + best)[AT(INV_T2, INV_T2)] < l->converged * f->P0[AT(INV_T2, INV_T2)];
     for (int i = 0; i < n; i++) {
-        held[i] = (converged && likelihood[best] - likelihood[i] > l->margin && far_from(f, l, x, i, best)) ? 1.0 : 0.0;
-        any = any || held[i] != 0.0;
+        held[i] = (converged && likelihood[best] - likelihood[i] > l->margin && far_from(f, l, x, i, best)) ? 1 : 0;
+        any = any || held[i] != 0;
     }
     if (!any) return;
-    mnekf_real total = 0.0;
+    mnekf_real total = 0;
     for (int i = 0; i < n; i++) {
-        if (held[i] != 0.0) weights[i] = 0.0;
+        if (held[i] != 0) weights[i] = 0;
         total += weights[i];
     }
     for (int i = 0; i < n; i++) weights[i] /= total;
@@ -1053,31 +1053,31 @@ static void weigh_and_record(const mnekf_estimator *e, int r, mnekf_real y, cons
     const mnekf_real *x = X_OF(b, n * r), *innovation = b->innovation + n * r;
     mnekf_real *scores = b->scores + n * r;
     mnekf_real *weights = out->weights + r * n; /* first the inverse errors, then normalised */
-    mnekf_real total = 0.0;
+    mnekf_real total = 0;
     for (int i = 0; i < n; i++) {
         const mnekf_real error = l->posterior ? y - x[ns * i + W1] : innovation[i];
         scores[i] = l->decay * scores[i] + l->gain * mnekf_fabs(error);
-        weights[i] = 1.0 / (scores[i] + l->floor);
+        weights[i] = 1 / (scores[i] + l->floor);
         total += weights[i];
     }
     for (int i = 0; i < n; i++) weights[i] /= total;
     if (HOLDING(l)) hold_lost(e, r, weights);
     mnekf_real *fused = out->x + ns * r;
-    mnekf_real T2 = 0.0;
+    mnekf_real T2 = 0;
     for (int j = 0; j < ns; j++) {
-        mnekf_real sum = 0.0;
+        mnekf_real sum = 0;
         for (int i = 0; i < n; i++) sum += weights[i] * x[ns * i + j];
         fused[j] = sum;
     }
     for (int i = 0; i < n; i++) T2 += weights[i] / x[ns * i + INV_T2];
-    fused[INV_T2] = 1.0 / T2; /* the fused state carries 1/T2 of the fused T2 (Eq. 14 fuses T2) */
+    fused[INV_T2] = 1 / T2; /* the fused state carries 1/T2 of the fused T2 (Eq. 14 fuses T2) */
     if (MOTOR(f)) { /* 1/T1 of the fused T1 = sum a_i T1_i */
-        mnekf_real T1 = 0.0;
+        mnekf_real T1 = 0;
         for (int i = 0; i < n; i++) T1 += weights[i] / x[ns * i + ns - 1];
-        fused[ns - 1] = 1.0 / T1;
+        fused[ns - 1] = 1 / T1;
     }
     if (JOINT(f)) { /* and psi of the fused Tc = sum a_i Tc_i (Eq. 14 applied to Tc) */
-        mnekf_real Tc = 0.0;
+        mnekf_real Tc = 0;
         for (int i = 0; i < n; i++)
             Tc += weights[i] * ((inverse_T1(f, x + ns * i) + x[ns * i + INV_T2]) / x[ns * i + PSI]);
         fused[PSI] = (inverse_T1(f, fused) + fused[INV_T2]) / Tc;
@@ -1138,12 +1138,12 @@ static mnekf_real applied_torque(mnekf_estimator *e, int r, mnekf_real u)
         if (e->sample == 0) *lagged = torque;
         const mnekf_real a = mnekf_exp(-f->Ts / f->torque_lag), offset = *lagged - torque;
         *lagged = torque + offset * a;
-        torque = torque + offset * (f->torque_lag / f->Ts * (1.0 - a));
+        torque = torque + offset * (f->torque_lag / f->Ts * (1 - a));
     }
     if (AVERAGED(f)) {
         mnekf_real *previous = e->inputs.previous + r;
         if (e->sample == 0) *previous = torque;
-        const mnekf_real mean = 0.5 * (*previous + torque);
+        const mnekf_real mean = (*previous + torque) / 2;
         *previous = torque;
         torque = mean;
     }
@@ -1159,7 +1159,7 @@ int mnekf_sample(mnekf_estimator *e, const mnekf_real *u, const mnekf_real *y, c
     if (DETECTING(e))
         for (int r = 0; r < e->runs; r++) {
             detect_run(e, r, y[r]);
-            if (STEP_TEST(e) && e->detector.detected[r] > 0.0) /* a corrected state: the load hypotheses' sums no longer hold */
+            if (STEP_TEST(e) && e->detector.detected[r] > 0) /* a corrected state: the load hypotheses' sums no longer hold */
                 for (int j = 0; j < n; j++) glr_clear(&e->loads.glr, n * r + j);
         }
     for (int i = 0; i < m; i++) {
@@ -1168,7 +1168,7 @@ int mnekf_sample(mnekf_estimator *e, const mnekf_real *u, const mnekf_real *y, c
         if (STEP_TEST(e)) load_after_update(e, i);
     }
     for (int r = 0; r < e->runs; r++) weigh_and_record(e, r, y[r], out);
-    mnekf_real torque = 0.0;
+    mnekf_real torque = 0;
     for (int i = 0; i < m; i++) {
         if (i % n == 0) torque = applied_torque(e, i / n, u[i / n]);
         predict_filter(f, b, i, torque, STEP_TEST(e) ? load_walk(e, i) : f->Q[AT(ML, ML)]);
@@ -1236,7 +1236,7 @@ static int parameter_columns(const mnekf_filter *f, const mnekf_real *x, mnekf_r
 {
     int k = 0;
     if (JOINT(f)) out[k++] = (inverse_T1(f, x) + x[INV_T2]) / x[PSI];
-    if (MOTOR(f)) out[k++] = 1.0 / x[STATES(f) - 1];
+    if (MOTOR(f)) out[k++] = 1 / x[STATES(f) - 1];
     return k;
 }
 
@@ -1250,7 +1250,7 @@ void mnekf_columns(const mnekf_filter *f, int n, const mnekf_record *record, mne
         const mnekf_real *state = record->members + ns * i;
         mnekf_real *member = out + fused + member_columns * i;
         for (int j = 0; j < 4; j++) member[j] = state[j];
-        member[4] = 1.0 / state[INV_T2];
+        member[4] = 1 / state[INV_T2];
         parameter_columns(f, state, member + 5);
         member[5 + extra] = record->weights[i];
         member[6 + extra] = record->scores[i];

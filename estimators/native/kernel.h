@@ -105,11 +105,11 @@ typedef struct {
 } mnekf_estimator;
 
 /* The change test's decisions besides a detection's look-back (> 0) and nothing (0). */
-#define MNEKF_STOPPED (-1.0)
-#define MNEKF_REOPENED (-2.0)
+#define MNEKF_STOPPED (-1)
+#define MNEKF_REOPENED (-2)
 /* The .change column (and the estimator FMU's change output) of a decision: 1 a detected
  * change, -1 a re-opening for a small change, 0 otherwise (a stopped detection included). */
-#define mnekf_change_flag(detected) ((detected) > 0.0 ? 1.0 : (detected) == MNEKF_REOPENED ? -1.0 : 0.0)
+#define mnekf_change_flag(detected) ((detected) > 0 ? 1 : (detected) == MNEKF_REOPENED ? -1 : 0)
 
 /* One sample of every run (estimators/base.py, MultipleModelEstimator._advance): the resets
  * due; the change test on the prior, which may correct a run's members; the update with y

@@ -7,7 +7,11 @@
 
 #include <math.h>
 
+/* MNEKF_LITERAL(0.25): a floating literal of the number type (the kernel's literals are
+ * otherwise integers, or rationals of integers divided in the number type: no double literal
+ * makes a float expression double, with any compiler and without -fsingle-precision-constant). */
 #ifdef MNEKF_FLOAT
+#define MNEKF_LITERAL(x) x##f
 typedef float mnekf_real;
 #define mnekf_sqrt sqrtf
 #define mnekf_sin sinf
@@ -16,6 +20,7 @@ typedef float mnekf_real;
 #define mnekf_log logf
 #define mnekf_fabs fabsf
 #else
+#define MNEKF_LITERAL(x) x
 typedef double mnekf_real;
 #define mnekf_sqrt sqrt
 #define mnekf_sin sin

@@ -10,15 +10,15 @@
 static void zoh_blocks(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_real t,
     mnekf_real phi[15], mnekf_real dphi[15])
 {
-    const mnekf_real w = mnekf_sqrt((1.0 / T1 + theta) / Tc);
+    const mnekf_real w = mnekf_sqrt((1 / T1 + theta) / Tc);
     const mnekf_real c0 = (w*w);
     const mnekf_real c1 = T1*Tc;
     const mnekf_real c2 = c0*c1;
     const mnekf_real c3 = t*w;
     const mnekf_real c4 = mnekf_cos(c3);
     const mnekf_real c5 = c4 - 1;
-    const mnekf_real c6 = 1.0/T1;
-    const mnekf_real c7 = 1.0/Tc;
+    const mnekf_real c6 = 1/T1;
+    const mnekf_real c7 = 1/Tc;
     const mnekf_real c8 = c6*c7;
     const mnekf_real c9 = c8/c0;
     const mnekf_real c10 = c5*c9;
@@ -30,9 +30,9 @@ static void zoh_blocks(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_rea
     const mnekf_real c16 = -c12;
     const mnekf_real c17 = c15*(c16 + c3);
     const mnekf_real c18 = (T1*T1);
-    const mnekf_real c19 = 1.0/c18;
+    const mnekf_real c19 = 1/c18;
     const mnekf_real c20 = (w*w*w);
-    const mnekf_real c21 = 1.0/c20;
+    const mnekf_real c21 = 1/c20;
     const mnekf_real c22 = c19*c21*c7;
     const mnekf_real c23 = c17*c22;
     const mnekf_real c24 = c1*c20;
@@ -41,19 +41,19 @@ static void zoh_blocks(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_rea
     const mnekf_real c27 = c13*c7;
     const mnekf_real c28 = c12*c3;
     const mnekf_real c29 = (Tc*Tc);
-    const mnekf_real c30 = 1.0/c29;
+    const mnekf_real c30 = 1/c29;
     const mnekf_real c31 = c30*c6/(w*w*w*w);
-    const mnekf_real c32 = c31*((1.0/2.0)*c28 + c5);
+    const mnekf_real c32 = c31*(((mnekf_real)1/2)*c28 + c5);
     const mnekf_real c33 = c21*c8;
     const mnekf_real c34 = c3*c4;
-    const mnekf_real c35 = (1.0/2.0)*c16 + (1.0/2.0)*c34;
+    const mnekf_real c35 = ((mnekf_real)1/2)*c16 + ((mnekf_real)1/2)*c34;
     const mnekf_real c36 = c4*t;
     const mnekf_real c37 = -3*c12 + 2*c3 + c34;
     const mnekf_real c38 = (w*w*w*w*w);
     const mnekf_real c39 = c19*c30/c38;
-    const mnekf_real c40 = (1.0/2.0)*c39*(c12*c2 - c24*c36 + c37);
-    const mnekf_real c41 = (1.0/2.0)*c37;
-    const mnekf_real c42 = (1.0/2.0)*c31*(c12*c25 - c28 - 2*c4 + 2);
+    const mnekf_real c40 = ((mnekf_real)1/2)*c39*(c12*c2 - c24*c36 + c37);
+    const mnekf_real c41 = ((mnekf_real)1/2)*c37;
+    const mnekf_real c42 = ((mnekf_real)1/2)*c31*(c12*c25 - c28 - 2*c4 + 2);
     const mnekf_real c43 = c21*c30*c35;
     phi[0] = c9*(c2 + c5);
     phi[1] = c11;
@@ -77,12 +77,12 @@ static void zoh_blocks(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_rea
     dphi[4] = c39*c41;
     dphi[5] = c42;
     dphi[6] = -c42;
-    dphi[7] = (1.0/2.0)*c12*c33 + (1.0/2.0)*c13 - 1.0/2.0*c36*c9 + (1.0/2.0)*c36;
+    dphi[7] = ((mnekf_real)1/2)*c12*c33 + ((mnekf_real)1/2)*c13 - (mnekf_real)1/2*c36*c9 + ((mnekf_real)1/2)*c36;
     dphi[8] = -c39*((c15*c15)*c41 - 2*c17*c2 + c18*c29*c38*t);
     dphi[9] = c40;
     dphi[10] = c43;
     dphi[11] = -c43;
-    dphi[12] = -1.0/2.0*c27*t;
+    dphi[12] = -(mnekf_real)1/2*c27*t;
     dphi[13] = c42;
     dphi[14] = c32;
 }
@@ -91,15 +91,15 @@ static void zoh_blocks_joint(mnekf_real theta, mnekf_real psi, mnekf_real T1, mn
     mnekf_real phi[15], mnekf_real dphi_theta[15], mnekf_real dphi_psi[15])
 {
     const mnekf_real w = mnekf_sqrt(psi);
-    const mnekf_real Tc = (1.0 / T1 + theta) / psi;
+    const mnekf_real Tc = (1 / T1 + theta) / psi;
     const mnekf_real c0 = (w*w);
     const mnekf_real c1 = T1*Tc;
     const mnekf_real c2 = c0*c1;
     const mnekf_real c3 = t*w;
     const mnekf_real c4 = mnekf_cos(c3);
     const mnekf_real c5 = c4 - 1;
-    const mnekf_real c6 = 1.0/T1;
-    const mnekf_real c7 = 1.0/Tc;
+    const mnekf_real c6 = 1/T1;
+    const mnekf_real c7 = 1/Tc;
     const mnekf_real c8 = c6*c7;
     const mnekf_real c9 = c8/c0;
     const mnekf_real c10 = c5*c9;
@@ -112,9 +112,9 @@ static void zoh_blocks_joint(mnekf_real theta, mnekf_real psi, mnekf_real T1, mn
     const mnekf_real c17 = c16 + c3;
     const mnekf_real c18 = c15*c17;
     const mnekf_real c19 = (T1*T1);
-    const mnekf_real c20 = 1.0/c19;
+    const mnekf_real c20 = 1/c19;
     const mnekf_real c21 = (w*w*w);
-    const mnekf_real c22 = 1.0/c21;
+    const mnekf_real c22 = 1/c21;
     const mnekf_real c23 = c22*c7;
     const mnekf_real c24 = c20*c23;
     const mnekf_real c25 = c18*c24;
@@ -122,7 +122,7 @@ static void zoh_blocks_joint(mnekf_real theta, mnekf_real psi, mnekf_real T1, mn
     const mnekf_real c27 = -c10*c15;
     const mnekf_real c28 = c13*c7;
     const mnekf_real c29 = (Tc*Tc);
-    const mnekf_real c30 = 1.0/c29;
+    const mnekf_real c30 = 1/c29;
     const mnekf_real c31 = (w*w*w*w);
     const mnekf_real c32 = c30*c5*c6/c31;
     const mnekf_real c33 = -c32;
@@ -131,15 +131,15 @@ static void zoh_blocks_joint(mnekf_real theta, mnekf_real psi, mnekf_real T1, mn
     const mnekf_real c36 = c17*c35;
     const mnekf_real c37 = c12*c22;
     const mnekf_real c38 = c30*c37;
-    const mnekf_real c39 = (1.0/2.0)*t;
+    const mnekf_real c39 = ((mnekf_real)1/2)*t;
     const mnekf_real c40 = c37*c39*c8;
     const mnekf_real c41 = c3*c4;
-    const mnekf_real c42 = (1.0/2.0)*c16 + (1.0/2.0)*c41;
+    const mnekf_real c42 = ((mnekf_real)1/2)*c16 + ((mnekf_real)1/2)*c41;
     const mnekf_real c43 = c22*c42*c6;
     const mnekf_real c44 = c34*c42*c7;
     const mnekf_real c45 = c15*c44;
     const mnekf_real c46 = c15*c40;
-    const mnekf_real c47 = (1.0/2.0)*c23*(c12 + c41);
+    const mnekf_real c47 = ((mnekf_real)1/2)*c23*(c12 + c41);
     phi[0] = c9*(c2 + c5);
     phi[1] = c11;
     phi[2] = -c14;
@@ -190,15 +190,15 @@ static void zoh_blocks_joint(mnekf_real theta, mnekf_real psi, mnekf_real T1, mn
 static void zoh_blocks_T1(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_real t,
     mnekf_real phi[15], mnekf_real dphi[15], mnekf_real dphi_eta[15])
 {
-    const mnekf_real w = mnekf_sqrt((1.0 / T1 + theta) / Tc);
+    const mnekf_real w = mnekf_sqrt((1 / T1 + theta) / Tc);
     const mnekf_real c0 = (w*w);
     const mnekf_real c1 = T1*Tc;
     const mnekf_real c2 = c0*c1;
     const mnekf_real c3 = t*w;
     const mnekf_real c4 = mnekf_cos(c3);
     const mnekf_real c5 = c4 - 1;
-    const mnekf_real c6 = 1.0/T1;
-    const mnekf_real c7 = 1.0/Tc;
+    const mnekf_real c6 = 1/T1;
+    const mnekf_real c7 = 1/Tc;
     const mnekf_real c8 = c6*c7;
     const mnekf_real c9 = c8/c0;
     const mnekf_real c10 = c5*c9;
@@ -211,9 +211,9 @@ static void zoh_blocks_T1(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_
     const mnekf_real c17 = c16 + c3;
     const mnekf_real c18 = c15*c17;
     const mnekf_real c19 = (T1*T1);
-    const mnekf_real c20 = 1.0/c19;
+    const mnekf_real c20 = 1/c19;
     const mnekf_real c21 = (w*w*w);
-    const mnekf_real c22 = 1.0/c21;
+    const mnekf_real c22 = 1/c21;
     const mnekf_real c23 = c20*c22*c7;
     const mnekf_real c24 = c18*c23;
     const mnekf_real c25 = c1*c21;
@@ -222,15 +222,15 @@ static void zoh_blocks_T1(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_
     const mnekf_real c28 = 1 - c4;
     const mnekf_real c29 = c13*c7;
     const mnekf_real c30 = c12*c3;
-    const mnekf_real c31 = (1.0/2.0)*c30;
+    const mnekf_real c31 = ((mnekf_real)1/2)*c30;
     const mnekf_real c32 = (Tc*Tc);
-    const mnekf_real c33 = 1.0/c32;
+    const mnekf_real c33 = 1/c32;
     const mnekf_real c34 = c33*c6/(w*w*w*w);
     const mnekf_real c35 = c34*(c31 + c5);
     const mnekf_real c36 = c22*c8;
     const mnekf_real c37 = c3*c4;
     const mnekf_real c38 = c16 + c37;
-    const mnekf_real c39 = (1.0/2.0)*c38;
+    const mnekf_real c39 = ((mnekf_real)1/2)*c38;
     const mnekf_real c40 = c36*c39;
     const mnekf_real c41 = c4*t;
     const mnekf_real c42 = 2*c3;
@@ -239,17 +239,17 @@ static void zoh_blocks_T1(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_
     const mnekf_real c45 = c37 + c42 + c44;
     const mnekf_real c46 = (w*w*w*w*w);
     const mnekf_real c47 = c20*c33/c46;
-    const mnekf_real c48 = (1.0/2.0)*c47;
+    const mnekf_real c48 = ((mnekf_real)1/2)*c47;
     const mnekf_real c49 = c48*(c12*c2 - c25*c41 + c45);
-    const mnekf_real c50 = (1.0/2.0)*c45;
+    const mnekf_real c50 = ((mnekf_real)1/2)*c45;
     const mnekf_real c51 = 2*c4;
-    const mnekf_real c52 = (1.0/2.0)*c34;
+    const mnekf_real c52 = ((mnekf_real)1/2)*c34;
     const mnekf_real c53 = c52*(c12*c26 - c30 - c51 + 2);
     const mnekf_real c54 = 2*c2;
     const mnekf_real c55 = (c15*c15)*c50;
     const mnekf_real c56 = c22*c33*c39;
     const mnekf_real c57 = -c56;
-    const mnekf_real c58 = -1.0/2.0*c29*t;
+    const mnekf_real c58 = -(mnekf_real)1/2*c29*t;
     const mnekf_real c59 = c34*(c2*c5 + c28 - c31);
     const mnekf_real c60 = -c59;
     const mnekf_real c61 = 2*c12;
@@ -279,7 +279,7 @@ static void zoh_blocks_T1(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_
     dphi[4] = c47*c50;
     dphi[5] = c53;
     dphi[6] = -c53;
-    dphi[7] = (1.0/2.0)*c12*c36 + (1.0/2.0)*c13 - 1.0/2.0*c41*c9 + (1.0/2.0)*c41;
+    dphi[7] = ((mnekf_real)1/2)*c12*c36 + ((mnekf_real)1/2)*c13 - (mnekf_real)1/2*c41*c9 + ((mnekf_real)1/2)*c41;
     dphi[8] = -c47*(-c18*c54 + c19*c32*c46*t + c55);
     dphi[9] = c49;
     dphi[10] = c56;
@@ -289,7 +289,7 @@ static void zoh_blocks_T1(mnekf_real theta, mnekf_real T1, mnekf_real Tc, mnekf_
     dphi[14] = c35;
     dphi_eta[0] = c59;
     dphi_eta[1] = c60;
-    dphi_eta[2] = -1.0/2.0*c36*(c2*c61 + c38);
+    dphi_eta[2] = -(mnekf_real)1/2*c36*(c2*c61 + c38);
     dphi_eta[3] = -c64;
     dphi_eta[4] = c48*(c44 + c54*(c26 - c42 + c61) + c62 + c63);
     dphi_eta[5] = c65;
@@ -308,15 +308,15 @@ static void zoh_blocks_joint_T1(mnekf_real theta, mnekf_real psi, mnekf_real T1,
     mnekf_real phi[15], mnekf_real dphi_theta[15], mnekf_real dphi_psi[15], mnekf_real dphi_eta[15])
 {
     const mnekf_real w = mnekf_sqrt(psi);
-    const mnekf_real Tc = (1.0 / T1 + theta) / psi;
+    const mnekf_real Tc = (1 / T1 + theta) / psi;
     const mnekf_real c0 = (w*w);
     const mnekf_real c1 = T1*Tc;
     const mnekf_real c2 = c0*c1;
     const mnekf_real c3 = t*w;
     const mnekf_real c4 = mnekf_cos(c3);
     const mnekf_real c5 = c4 - 1;
-    const mnekf_real c6 = 1.0/T1;
-    const mnekf_real c7 = 1.0/Tc;
+    const mnekf_real c6 = 1/T1;
+    const mnekf_real c7 = 1/Tc;
     const mnekf_real c8 = c6*c7;
     const mnekf_real c9 = c8/c0;
     const mnekf_real c10 = c5*c9;
@@ -329,9 +329,9 @@ static void zoh_blocks_joint_T1(mnekf_real theta, mnekf_real psi, mnekf_real T1,
     const mnekf_real c17 = c16 + c3;
     const mnekf_real c18 = c15*c17;
     const mnekf_real c19 = (T1*T1);
-    const mnekf_real c20 = 1.0/c19;
+    const mnekf_real c20 = 1/c19;
     const mnekf_real c21 = (w*w*w);
-    const mnekf_real c22 = 1.0/c21;
+    const mnekf_real c22 = 1/c21;
     const mnekf_real c23 = c22*c7;
     const mnekf_real c24 = c20*c23;
     const mnekf_real c25 = c18*c24;
@@ -340,7 +340,7 @@ static void zoh_blocks_joint_T1(mnekf_real theta, mnekf_real psi, mnekf_real T1,
     const mnekf_real c28 = 1 - c4;
     const mnekf_real c29 = c13*c7;
     const mnekf_real c30 = (Tc*Tc);
-    const mnekf_real c31 = 1.0/c30;
+    const mnekf_real c31 = 1/c30;
     const mnekf_real c32 = (w*w*w*w);
     const mnekf_real c33 = c31*c6/c32;
     const mnekf_real c34 = c33*c5;
@@ -351,16 +351,16 @@ static void zoh_blocks_joint_T1(mnekf_real theta, mnekf_real psi, mnekf_real T1,
     const mnekf_real c39 = c12*c22;
     const mnekf_real c40 = c31*c39;
     const mnekf_real c41 = -c40;
-    const mnekf_real c42 = (1.0/2.0)*t;
+    const mnekf_real c42 = ((mnekf_real)1/2)*t;
     const mnekf_real c43 = c39*c42*c8;
     const mnekf_real c44 = c3*c4;
-    const mnekf_real c45 = (1.0/2.0)*c16 + (1.0/2.0)*c44;
+    const mnekf_real c45 = ((mnekf_real)1/2)*c16 + ((mnekf_real)1/2)*c44;
     const mnekf_real c46 = c22*c45*c6;
     const mnekf_real c47 = c36*c45*c7;
     const mnekf_real c48 = c15*c47;
     const mnekf_real c49 = c15*c43;
     const mnekf_real c50 = (c15*c15);
-    const mnekf_real c51 = (1.0/2.0)*c23*(c12 + c44);
+    const mnekf_real c51 = ((mnekf_real)1/2)*c23*(c12 + c44);
     const mnekf_real c52 = c33*(c2*c5 + c28);
     const mnekf_real c53 = -c52;
     const mnekf_real c54 = c38*c50;

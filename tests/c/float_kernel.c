@@ -25,7 +25,7 @@ int main(void)
     const mnekf_real q[NS] = {1e-8, 1e-8, 1e-4, 1e-3, 1e-7}, p0[NS] = {1.0, 1.0, 1.0, 0.01, 25.0};
     const mnekf_real initial[N] = {6.5 * T2N, 2.0 * T2N, 0.5 * T2N};
     /* Eq. 11, exact for a held error, in the kernel's number type */
-    const mnekf_real decay = mnekf_exp(-10 * 0.005), gain = 1e5 * (1 - decay) / 10;
+    const mnekf_real decay = mnekf_exp(-10 * MNEKF_LITERAL(0.005)), gain = MNEKF_LITERAL(1e5) * (1 - decay) / 10;
     mnekf_filter f = {.states = NS, .T1 = 0.203, .Tc = 0.0026, .Ts = 0.005, .R = 1e-6, .lo = 0.05, .hi = 50.0,
                       .discretisation = MNEKF_ZOH, .substeps = 1};
     mnekf_layer l = {.decay = decay, .gain = gain, .floor = 1e-12, .posterior = 1};
