@@ -40,10 +40,14 @@ enum { W1 = 0, W2 = 1, MS = 2, ML = 3, INV_T2 = 4, PSI = 5 };
 #else
 #define MOTOR(f) ((f)->motor)
 #endif
+/* STATES of the settings, SIZE of a state struct's states dimension (a bank's, a GLR bank's:
+ * the same number) */
 #if defined(MNEKF_FIXED_JOINT) && defined(MNEKF_FIXED_MOTOR)
 #define STATES(f) ((void)(f), 5 + MNEKF_FIXED_JOINT + MNEKF_FIXED_MOTOR)
+#define SIZE(s) ((void)(s), 5 + MNEKF_FIXED_JOINT + MNEKF_FIXED_MOTOR)
 #else
 #define STATES(f) ((f)->states)
+#define SIZE(s) ((s)->states)
 #endif
 #ifdef MNEKF_FIXED_DISCRETISATION
 #define DISCRETISATION(f) ((void)(f), MNEKF_FIXED_DISCRETISATION)
@@ -330,14 +334,14 @@ PER_SIZE void excess_predict_n(const mnekf_filter *f, mnekf_real *E, const mnekf
 /* -- the first layer ------------------------------------------------------------ */
 
 /* Filter i of a bank: its x, P, x0 and K, F. */
-#define X_OF(b, i) ((b)->x + (long)(b)->states * (i))
-#define P_OF(b, i) ((b)->P + (long)(b)->states * (b)->states * (i))
+#define X_OF(b, i) ((b)->x + (long)SIZE(b) * (i))
+#define P_OF(b, i) ((b)->P + (long)SIZE(b) * SIZE(b) * (i))
 
-#define E_OF(b, i) ((b)->E + (long)(b)->states * (b)->states * (i))
+#define E_OF(b, i) ((b)->E + (long)SIZE(b) * SIZE(b) * (i))
 
 static void update_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real y)
 {
-    mnekf_real *K = b->K + (long)b->states * i;
+    mnekf_real *K = b->K + (long)SIZE(b) * i;
     update_one(f, X_OF(b, i), P_OF(b, i), y, b->innovation + i, b->S + i, K);
     if (OPENED(f)) {
         if (STATES(f) == 7) excess_update_n(E_OF(b, i), K, 7);
@@ -367,7 +371,7 @@ static mnekf_real open_walk(const mnekf_filter *f, mnekf_bank *b, int i)
 static void predict_filter(const mnekf_filter *f, mnekf_bank *b, int i, mnekf_real u, mnekf_real q_load)
 {
     const mnekf_real open = OPENED(f) ? open_walk(f, b, i) : 1;
-    mnekf_real *F = b->F + (long)b->states * b->states * i;
+    mnekf_real *F = b->F + (long)SIZE(b) * SIZE(b) * i;
     predict_one(f, X_OF(b, i), P_OF(b, i), u, q_load, open, F);
     if (OPENED(f)) {
         if (STATES(f) == 7) excess_predict_n(f, E_OF(b, i), F, open, 7);
@@ -452,7 +456,7 @@ void mnekf_bank_reset(const mnekf_filter *f, mnekf_bank *b, const unsigned char 
 /* hypothesis h of filter i: D at (i slots + h) columns states, a and applied at (...) columns,
  * J at (...) columns^2; the ring's sample t: rho at ((i ring + t) slots + h) columns */
 #define SLOT(g, i, h) ((long)(i) * (g)->slots + (h))
-#define G_D(g, i, h) ((g)->D + SLOT(g, i, h) * (g)->columns * (g)->states)
+#define G_D(g, i, h) ((g)->D + SLOT(g, i, h) * (g)->columns * SIZE(g))
 #define G_A(g, i, h) ((g)->a + SLOT(g, i, h) * (g)->columns)
 #define G_APPLIED(g, i, h) ((g)->applied + SLOT(g, i, h) * (g)->columns)
 #define G_J(g, i, h) ((g)->J + SLOT(g, i, h) * (g)->columns * (g)->columns)
@@ -461,7 +465,7 @@ void mnekf_bank_reset(const mnekf_filter *f, mnekf_bank *b, const unsigned char 
 static void glr_clear_slot(const mnekf_glr *g, int i, int h)
 {
     const long C = g->columns;
-    memset(G_D(g, i, h), 0, (size_t)(C * g->states) * sizeof(mnekf_real));
+    memset(G_D(g, i, h), 0, (size_t)(C * SIZE(g)) * sizeof(mnekf_real));
     memset(G_A(g, i, h), 0, (size_t)C * sizeof(mnekf_real));
     memset(G_APPLIED(g, i, h), 0, (size_t)C * sizeof(mnekf_real));
     memset(G_J(g, i, h), 0, (size_t)(C * C) * sizeof(mnekf_real));
@@ -486,7 +490,7 @@ static int glr_following(const mnekf_glr *g, int i)
 static void glr_begin(const mnekf_glr *g, int i, int h, const mnekf_real *E, int q, long onset)
 {
     glr_clear_slot(g, i, h);
-    memcpy(G_D(g, i, h), E, (size_t)(q * g->states) * sizeof(mnekf_real));
+    memcpy(G_D(g, i, h), E, (size_t)(q * SIZE(g)) * sizeof(mnekf_real));
     g->used[SLOT(g, i, h)] = (mnekf_real)q;
     g->onset[SLOT(g, i, h)] = (mnekf_real)onset;
 }
@@ -495,7 +499,7 @@ static void glr_begin(const mnekf_glr *g, int i, int h, const mnekf_real *E, int
  * applied added back; the projections kept in the ring (SignatureBank.accumulate). */
 static void glr_accumulate(const mnekf_glr *g, int i, long sample, mnekf_real eps, mnekf_real S)
 {
-    const int C = g->columns, ns = g->states;
+    const int C = g->columns, ns = SIZE(g);
     const long t = g->ring ? sample % g->ring : 0;
     for (int h = 0; h < g->slots; h++) {
         mnekf_real *kept = g->ring ? G_RHO(g, i, t, h) : NULL;
@@ -530,7 +534,7 @@ static void glr_accumulate(const mnekf_glr *g, int i, long sample, mnekf_real ep
 /* D <- (I - K C) D for filter i's hypotheses. */
 static void glr_through_update(const mnekf_glr *g, int i, const mnekf_real *K)
 {
-    const int ns = g->states;
+    const int ns = SIZE(g);
     for (int h = 0; h < g->slots; h++) {
         if (g->onset[SLOT(g, i, h)] < 0) continue;
         mnekf_real *D = G_D(g, i, h);
@@ -547,14 +551,14 @@ static void glr_through_update(const mnekf_glr *g, int i, const mnekf_real *K)
  * others are summed in the order of the states, as the numpy reference sums them. */
 static void glr_through_prediction(const mnekf_glr *g, int i, const mnekf_real *F)
 {
-    const int ns = g->states;
+    const int ns = SIZE(g);
     for (int h = 0; h < g->slots; h++) {
         if (g->onset[SLOT(g, i, h)] < 0) continue;
         mnekf_real *D = G_D(g, i, h);
         const int q = (int)g->used[SLOT(g, i, h)];
         for (int c = 0; c < q; c++) {
             mnekf_real v[MNEKF_MAX_STATES], *d = D + c * ns;
-            memcpy(v, d, (size_t)ns * sizeof(mnekf_real));
+            for (int k = 0; k < ns; k++) v[k] = d[k]; /* a few values: no call to memcpy */
             for (int r = 0; r < ML; r++) d[r] = F[AT(r, 0)] * v[0];
             for (int k = 1; k < ns; k++)
                 for (int r = 0; r < ML; r++) d[r] += F[AT(r, k)] * v[k];
@@ -594,7 +598,7 @@ static mnekf_real glr_statistic(const mnekf_glr *g, int i, int h, int tested)
 {
     const int q = (int)g->used[SLOT(g, i, h)];
     if (q <= tested) return 0;
-    int p[MNEKF_MAX_COLUMNS] = {0}, n = 0;
+    int p[MNEKF_MAX_COLUMNS], n = 0; /* its first q entries written below, the only ones read */
     for (int c = 0; c < q; c++)
         if (c != tested) p[n++] = c;
     p[n] = tested;
@@ -613,7 +617,8 @@ static int glr_estimate(const mnekf_glr *g, int i, int h, mnekf_real *beta, mnek
     for (int c = 0; c < q; c++) p[c] = c;
     ldl_factor f;
     ldl(G_J(g, i, h), G_A(g, i, h), g->columns, p, q, &f);
-    mnekf_real inv_d[MNEKF_MAX_COLUMNS], G[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS] = {0};
+    /* G's entries on and below the diagonal are written before they are read, the others never read */
+    mnekf_real inv_d[MNEKF_MAX_COLUMNS], G[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
     for (int k = 0; k < q; k++) inv_d[k] = f.d[k] > 0 ? 1 / f.d[k] : 0;
     for (int j = 0; j < q; j++) { /* G = L^-1 */
         G[j * M + j] = 1;
@@ -653,7 +658,7 @@ typedef struct {
  * column free ends (SignatureBank.add_column). */
 static void glr_add_column(const mnekf_glr *g, int i, const glr_column *col)
 {
-    const int C = g->columns, ns = g->states;
+    const int C = g->columns, ns = SIZE(g);
     for (int h = 0; h < g->slots; h++) {
         const mnekf_real onset = g->onset[SLOT(g, i, h)];
         if (onset < 0 || (mnekf_real)col->onset - onset < (mnekf_real)col->min_age) continue;
@@ -737,7 +742,7 @@ static mnekf_real jump_of_theta(const mnekf_glr *g, int i, int h)
 {
     mnekf_real beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
     glr_estimate(g, i, h, beta, cov);
-    return G_D(g, i, h)[THETA * g->states + INV_T2] * beta[THETA];
+    return G_D(g, i, h)[THETA * SIZE(g) + INV_T2] * beta[THETA];
 }
 
 /* Whether hypothesis h of run r is old enough, not confounded with an ambiguous load step, and
@@ -759,7 +764,7 @@ static int detect_small(const mnekf_estimator *e, int r, int h, mnekf_real start
 /* Each member's P[1/T2] grows by the square of its jump of 1/T2. */
 static void detect_reopen(mnekf_estimator *e, int r, int h)
 {
-    const int ns = e->bank.states;
+    const int ns = SIZE(&e->bank);
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
         const mnekf_real step = jump_of_theta(&e->detector.glr, i, h);
@@ -772,7 +777,7 @@ static void detect_reopen(mnekf_estimator *e, int r, int h)
 static void detect_correct(mnekf_estimator *e, int r, int h, mnekf_real start)
 {
     const mnekf_glr *g = &e->detector.glr;
-    const int ns = e->bank.states, M = MNEKF_MAX_COLUMNS;
+    const int ns = SIZE(&e->bank), M = MNEKF_MAX_COLUMNS;
     for (int j = 0; j < e->members; j++) {
         const int i = e->members * r + j;
         mnekf_real beta[MNEKF_MAX_COLUMNS], cov[MNEKF_MAX_COLUMNS * MNEKF_MAX_COLUMNS];
@@ -816,7 +821,7 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
     const mnekf_detection *d = e->detection;
     mnekf_detector *det = &e->detector;
     mnekf_glr *g = &det->glr;
-    const int ns = e->bank.states, n = e->members;
+    const int ns = SIZE(&e->bank), n = e->members;
     const long sample = e->sample;
     det->detected[r] = 0;
     det->level[r] = 0;
@@ -903,7 +908,7 @@ static void load_after_update(mnekf_estimator *e, int i)
     mnekf_loads *L = &e->loads;
     const mnekf_glr *g = &L->glr;
     mnekf_bank *b = &e->bank;
-    const int ns = b->states;
+    const int ns = SIZE(b);
     const long sample = e->sample;
     const mnekf_real eps = b->innovation[i], S = b->S[i];
     glr_accumulate(g, i, sample, eps, S);
@@ -980,7 +985,7 @@ static void load_through_prediction(mnekf_estimator *e, int i)
 {
     const mnekf_load_steps *s = e->load_steps;
     mnekf_loads *L = &e->loads;
-    const int ns = e->bank.states, slot = (int)((e->sample + 1) % s->window);
+    const int ns = SIZE(&e->bank), slot = (int)((e->sample + 1) % s->window);
     glr_through_prediction(&L->glr, i, e->bank.F + (long)ns * ns * i);
     mnekf_real E[2 * MNEKF_MAX_STATES] = {0};
     E[STEP * ns + ML] = 1;
