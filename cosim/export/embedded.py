@@ -159,7 +159,7 @@ def _record_c(n: int, states: int) -> list[str]:
     for part in RECORD_PARTS:
         lines.append(f"    online.record.{part} = record + {offset};")
         offset += sizes[part]
-    lines.append(f"    memset(record, 0, sizeof record);")
+    lines.append("    memset(record, 0, sizeof record);")
     return lines
 
 
