@@ -313,9 +313,12 @@ def test_an_estimate_ending_at_its_clipping_bound_is_reported(tmp_path):
     path = write(tmp_path / "clip.yaml", scenario)
     completed = cosim("run", path, "--out", tmp_path / "out")
     assert completed.returncode == 0, completed.stderr
-    assert "clipping bound" in completed.stderr
+    assert "clipping bound 0.5 s" in completed.stderr  # 1 / 2.0, the upper bound of T2
     status = json.loads((tmp_path / "out" / "run.json").read_text())
-    assert any("NEKF: T2 ends at its clipping bound" in p for p in status["problems"])
+    assert any(p.startswith("NEKF: T2 was at its clipping bound") for p in status["problems"])
+    assert status["identification"]["trusted"] is False
+    assert "NEKF" not in status["identification"]["innovations"]["estimators"]  # no verdict on its fit
+    assert "the model fits" not in completed.stdout + completed.stderr
 
 
 ROOT_ONLY = pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0,

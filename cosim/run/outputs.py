@@ -223,7 +223,6 @@ class OutputWriter:
     def _write(self, recorded: Recorded, job: FigureJob | None, process: FigureProcess | None) -> RunResult:
         data = recorded.data
         problems = write_formats(self.folder, recorded.columns, data, self.scenario.outputs.formats)
-        problems += self._clipped(recorded)
         problems += self.identification.warnings
         problems += mechanics_warnings(self.estimators, recorded.plant_info)
         # The caller gets the columns in memory for runs of moderate size; a long run is read
@@ -250,29 +249,6 @@ class OutputWriter:
         (self.folder / "run.json").write_text(json.dumps(status, indent=2) + "\n")  # last: the run's seal
         return RunResult(self.scenario, self.folder, complete, recorded.stop, len(data), absolute, relative, reference,
                          recorded.wall_time, problems, columns, self.identification.lines())
-
-    def _clipped(self, recorded: Recorded) -> list[str]:
-        """An estimate of T2 that ends at its clipping bound did not converge inside the
-        physical interval (``inv_T2_bounds``): said, not passed as an identification."""
-        data = recorded.data
-        if not len(data):
-            return []
-        row = data.last_row()
-        index = {name: i for i, name in enumerate(recorded.columns)}
-        found = []
-        for estimator in self.estimators:
-            config = getattr(estimator, "config", None)
-            if config is None:
-                continue
-            lo, hi = config.inv_T2_bounds
-            for label in estimator.labels:
-                T2 = row[index[f"{label}.T2"]]
-                for bound in (1.0 / lo, 1.0 / hi):
-                    # within 0.1 %: the update of the last sample may move it off the bound a little
-                    if abs(T2 - bound) <= 1e-3 * bound:
-                        found.append(f"{label}: T2 ends at its clipping bound {bound:g} s (inv_T2_bounds): the "
-                                     "estimate is not an identification")
-        return found
 
     def _trust(self, recorded: Recorded) -> Identification:
         """The checks of :mod:`cosim.run.trust` on the estimates (every ``every``-th row of a

@@ -26,6 +26,10 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   of its prior P0 (:meth:`estimators.Reporting.information_left`): a run without speed
   changes under torque leaves every filter at its prior, and a fused estimate that looks
   precise (the members' spread is small when they all keep their start) is a guess;
+- **at a clipping bound**: the fused T2, or the member it leans on most, was within
+  ``AT_BOUND`` of one of the filters' bounds (``inv_T2_bounds``) over the window: the data
+  push it beyond, and a clipped estimate is no identification (that its model fits is then not
+  said; that it does not fit still is);
 - **not determined by the data**: two standard deviations of the fused T2 exceed
   ``UNCERTAIN`` of its value. The standard deviation is the filters' own: each member's
   posterior covariance of 1/T2 taken to T2 by the delta method, combined for the fused
@@ -76,6 +80,9 @@ CONSTANTS = Constants(
              "standard deviation (brisk speed changes bring it to 1e-4 and less)"),
     Constant("REOPENINGS_APART", 4.0, "s", "derived", "from the change test: a change followed in steps re-opens "
              "again about reopen_after + reopen_hold (1.1 s) later; 4 s groups such steps into one change"),
+    Constant("AT_BOUND", 1e-3, "1", "derived", "from the clipping: a prediction clipped onto a bound leaves the "
+             "estimate there, the next update moves it off by a fraction of its band (2 sigma of 1-15 % at the end "
+             "on the findings' runs): within 0.1 % of a bound is on it"),
 )
 SETTLING_WINDOW = CONSTANTS.value("SETTLING_WINDOW")  # s
 SETTLED_SPAN = CONSTANTS.value("SETTLED_SPAN")  # (max - min) / final of the fused T2 over the window
@@ -90,6 +97,7 @@ UNCERTAIN = CONSTANTS.value("UNCERTAIN")  # 2 sigma / T2 at the end
 DETERMINED = CONSTANTS.value("DETERMINED")
 # re-openings for small changes less than this apart (s) are one change being followed
 REOPENINGS_APART = CONSTANTS.value("REOPENINGS_APART")
+AT_BOUND = CONSTANTS.value("AT_BOUND")  # |T2 / bound - 1| at or below which a T2 is on its clipping bound
 
 
 @dataclass
@@ -296,12 +304,22 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                          "out of the fused T2 (its weight held at zero): the data admitted another explanation, so the "
                          "identification is not to be trusted; record longer, with brisk speed changes and load steps")
         members = [label for label in estimator.labels if label != estimator.name and label in T2 and label not in held]
+        # the fused T2 and the member it leans on most (one far from the data may wander to a bound unheeded)
+        leading = estimator.member_labels[_leading_member(estimator, weights)] if estimator.member_labels else None
+        clipped = _clip_check(estimator, {label: T2[label][tail] for label in (estimator.name, leading)
+                                          if label in T2 and label not in held}, window)
+        if clipped:
+            found.append(clipped)
         spread = {label: T2[label][-1] / final - 1 for label in members}
         worst = max(spread, key=lambda label: abs(spread[label]), default=None)
         if worst is not None and abs(spread[worst]) > MEMBER_SPREAD:
             found.append(f"{estimator.name}: its members disagree, {worst} ends {100 * spread[worst]:+.0f} % from the "
                          f"fused T2: the identification is not to be trusted")
         _innovation_check(estimator, weights, result)
+        if clipped and result.innovations.get(estimator.name, {}).get("consistent"):
+            # held at a bound, the estimate is no identification: that its model fits is not said
+            # (a misfit still is: it tells why)
+            result.innovations.pop(estimator.name)
         _search_check(estimator, found)
         left = estimator.information_left()
         if left is not None and np.all(np.isfinite(left)) and left.min() > DETERMINED:
@@ -325,6 +343,23 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                                                                None if std is None else 2 * std / final)
             _change_check(estimator, float(time[-1]), found)
     return result
+
+
+def _clip_check(estimator, tails: dict[str, np.ndarray], window: float) -> str | None:
+    """The finding where one of ``tails`` (T2 over the last window: the fused one's, the leading
+    member's) was on one of the filters' clipping bounds (``inv_T2_bounds``) there: the data
+    pushed it beyond."""
+    config = getattr(estimator, "config", None)
+    if config is None:
+        return None
+    lo, hi = config.inv_T2_bounds
+    for label, values in tails.items():
+        for bound in (1.0 / lo, 1.0 / hi):
+            if np.any(np.abs(values / bound - 1) <= AT_BOUND):
+                return (f"{estimator.name}: T2 was at its clipping bound {bound:g} s ({label}, within the last "
+                        f"{window:g} s; filter.inv_T2_bounds): the data push it beyond, so it is no identification; "
+                        "if the drive's T2 can lie there, widen inv_T2_bounds")
+    return None
 
 
 def _trend(time: np.ndarray, values: np.ndarray) -> float:
