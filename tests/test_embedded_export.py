@@ -232,6 +232,33 @@ def test_the_readme_states_the_static_storage_the_image_has(template_runs):
     assert stated <= bss <= stated + 512
 
 
+def test_a_cplusplus_firmware_calls_the_c_build(template_runs, tmp_path):
+    """The API has C linkage: a C++ file that includes the header links against the C object
+    and steps it."""
+    compiler = shutil.which("c++")
+    if compiler is None:
+        pytest.skip("the C++ check needs a C++ compiler: apt-get install g++ (as .ci/run does)")
+    folder = template_runs["exports"]["double"]
+    (tmp_path / "main.cpp").write_text(
+        '#include "mnekf_embedded.h"\n'
+        "int main() {\n"
+        "    mnekf_real columns[MNEKF_EMBEDDED_COLUMNS];\n"
+        "    int failed;\n"
+        "    mnekf_embedded_init();\n"
+        "    if (mnekf_embedded_step(0.1, 0.0, &failed) != MNEKF_OK) return 1;\n"
+        "    return mnekf_embedded_read(columns) && columns[MNEKF_EMBEDDED_T2] > 0 ? 0 : 1;\n"
+        "}\n")
+    objects = []
+    for command, source in ((["cc", "-std=c99"], folder / "mnekf_embedded.c"), ([compiler], tmp_path / "main.cpp")):
+        objects.append(tmp_path / (source.stem + ".o"))
+        completed = subprocess.run([*command, "-O2", "-Wall", "-Wextra", "-Werror", f"-I{folder}", "-c", source,
+                                    "-o", objects[-1]], capture_output=True, text=True)
+        assert completed.returncode == 0, completed.stderr
+    completed = subprocess.run([compiler, *objects, "-lm", "-o", tmp_path / "firmware"], capture_output=True, text=True)
+    assert completed.returncode == 0, completed.stderr
+    assert subprocess.run([tmp_path / "firmware"]).returncode == 0
+
+
 def test_an_export_replaces_only_an_earlier_export(tmp_path):
     folder = export(IDENTIFY, "float", tmp_path / "out")
     assert (folder / MARK).is_file()

@@ -262,6 +262,10 @@ def _api_h(settings: EstimatorSettings, columns: list[str], members: int) -> str
         "#ifndef MNEKF_EMBEDDED_H", "#define MNEKF_EMBEDDED_H", "",
         '#include "mnekf_config.h"', '#include "kernel.h" /* mnekf_real, MNEKF_OK and the reasons of a divergence */',
         "",
+        "#ifdef __cplusplus /* the API has C linkage: a C++ firmware calls the C build of mnekf_embedded.c */",
+        'extern "C" {',
+        "#endif",
+        "",
         f"#define MNEKF_EMBEDDED_MEMBERS {members}",
         f"#define MNEKF_EMBEDDED_TS {settings.Ts!r} /* s, the sampling time the estimator was made for */",
         f"#define MNEKF_EMBEDDED_COLUMNS {len(columns)}",
@@ -294,6 +298,10 @@ def _api_h(settings: EstimatorSettings, columns: list[str], members: int) -> str
         "/* Member i (0-based) back to its initial T2 and P0 at the next sample (an announced change",
         " * of the load, as the paper's reset scheme does). */",
         "void mnekf_embedded_reset(int member);",
+        "",
+        "#ifdef __cplusplus",
+        "}",
+        "#endif",
         "", "#endif", ""]
     return "\n".join(lines)
 
