@@ -45,3 +45,12 @@ def pytest_unconfigure(config):
     from fmu_support import release_loaded_pythonfmu
 
     release_loaded_pythonfmu()
+
+
+def pytest_collection_modifyitems(config, items):
+    """A heavy test is run only by .ci/run's numerics pass, which leaves out the numerics-free
+    ones: a test that were both would never run."""
+    both = [item.nodeid for item in items
+            if item.get_closest_marker("numerics_free") and item.get_closest_marker("heavy")]
+    if both:
+        raise pytest.UsageError("marked both heavy and numerics_free (CI would never run them): " + ", ".join(both))

@@ -32,6 +32,7 @@ core type changed and the C compiled with contraction into FMAs (``.ci/run``).
 from __future__ import annotations
 
 from contextlib import contextmanager
+from types import SimpleNamespace
 from typing import Callable, Iterable
 
 import numpy as np
@@ -74,9 +75,9 @@ def covariances_perturbed(rng: np.random.Generator):
         FilterBank.predict = predict
 
 
-def derived_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], fields: Iterable[str],
-                   seed: int = 0, repeats: int = 2) -> dict[str, float]:
-    """The bound of each field of ``run(*inputs)`` (see the module's docstring).
+def reference_and_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], fields: Iterable[str],
+                         seed: int = 0, repeats: int = 2) -> tuple[object, dict[str, float]]:
+    """``run(*inputs)`` and the bound of each of its ``fields`` (see the module's docstring).
 
     ``run`` is the reference implementation; it returns an object with the fields as
     attributes. ``repeats`` runs on perturbed inputs and one on perturbed covariances (seeded)
@@ -97,22 +98,40 @@ def derived_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], f
                                          scale_error(getattr(perturbed, field), getattr(reference, field)))
     steps = len(np.asarray(inputs[0]))
     walk = UNIT_ROUNDOFF * np.sqrt(steps)
-    return {field: ROUNDINGS_PER_STEP * max(sensitivity[field], walk) for field in fields}
+    return reference, {field: ROUNDINGS_PER_STEP * max(sensitivity[field], walk) for field in fields}
 
 
-def column_bounds(estimator_factory: Callable[[], object], inputs: tuple[np.ndarray, ...]) -> dict[str, float]:
-    """:func:`derived_bounds` of each of an estimator's columns (``Reporting.trajectory_columns``
-    of the reference's replay), each on its own scale: what a column sampled online may differ
-    by between two implementations."""
-    from types import SimpleNamespace
+def derived_bounds(run: Callable[..., object], inputs: tuple[np.ndarray, ...], fields: Iterable[str],
+                   seed: int = 0, repeats: int = 2) -> dict[str, float]:
+    """The bounds of :func:`reference_and_bounds`, without the reference."""
+    return reference_and_bounds(run, inputs, fields, seed, repeats)[1]
 
-    columns = estimator_factory().columns
+
+def estimator_bounds(estimator_factory: Callable[[], object], inputs: tuple[np.ndarray, ...],
+                     fields: Iterable[str] = ()) -> tuple[object, dict[str, float], dict[str, float]]:
+    """``(reference, bounds, column bounds)`` from one set of runs of the reference estimator
+    ``estimator_factory()`` on ``inputs``: its result, the bounds of the result's ``fields``,
+    and those of each of its columns (``Reporting.trajectory_columns`` of the run), each on
+    its own scale: what a column sampled online may differ by between two implementations."""
+    fields = tuple(fields)
+    columns = [c for c in estimator_factory().columns if not c.endswith(".change")]
 
     def run(*args):
         estimator = estimator_factory()
-        return SimpleNamespace(**estimator.trajectory_columns(estimator.run(*args)))
+        result = estimator.run(*args)
+        outcome = SimpleNamespace(result=result, **{f: getattr(result, f) for f in fields})
+        for column, values in estimator.trajectory_columns(result).items():
+            setattr(outcome, "column " + column, values)
+        return outcome
 
-    return derived_bounds(run, inputs, [c for c in columns if not c.endswith(".change")])
+    reference, bounds = reference_and_bounds(run, inputs, fields + tuple("column " + c for c in columns))
+    return (reference.result, {f: bounds[f] for f in fields},
+            {c: bounds["column " + c] for c in columns})
+
+
+def column_bounds(estimator_factory: Callable[[], object], inputs: tuple[np.ndarray, ...]) -> dict[str, float]:
+    """The column bounds of :func:`estimator_bounds`."""
+    return estimator_bounds(estimator_factory, inputs)[2]
 
 
 def assert_agree(got, expected, bounds: dict[str, float], what: str) -> None:

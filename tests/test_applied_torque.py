@@ -21,7 +21,7 @@ from estimators import MNEKF, ChangeDetection, EstimatorConfigError, FilterConfi
 from estimators.native import available as native_available
 from estimators.inputs import applied_torque, torque_state
 from estimators.results import ESTIMATE_PARTS
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, reference_and_bounds
 from scenario_support import cosim, write
 
 TEMPLATE = ROOT / "scenarios" / "identify.yaml"
@@ -153,8 +153,8 @@ def test_native_and_numpy_agree_with_a_delay_and_a_current_loop(drive, setup):
         return MNEKF(config, MEMBERS, backend=backend, changes=settings["changes"])
 
     fields = ("x", "T2", "members", "P_diag", "weights")
-    bounds = derived_bounds(lambda u, v: make("numpy").run(u, v), (me, y), fields)
-    assert_agree(make("native").run(me, y), make("numpy").run(me, y), bounds, setup)
+    reference, bounds = reference_and_bounds(lambda u, v: make("numpy").run(u, v), (me, y), fields)
+    assert_agree(make("native").run(me, y), reference, bounds, setup)
 
 
 def test_a_torque_later_than_the_speed_is_an_error_at_its_sensor(tmp_path):

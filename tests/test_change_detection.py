@@ -23,7 +23,7 @@ from cosim.scenario import ScenarioError, load_scenario
 from estimators import IMM, MMAE, MNEKF, NEKF, REOPENED, STOPPED, Change, ChangeDetection, FilterConfig, chains
 from estimators import EstimatorConfigError, LoadSteps, Reopening, measurement_noise_variance
 from estimators.native import available as native_available
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds, ulp_perturbed
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, reference_and_bounds, ulp_perturbed
 from scenario_support import cosim, write
 from test_joint_identification import online_rows
 import synthetic
@@ -166,10 +166,16 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify, load_steps):
     controller, before, after, at = {**JUMPS, **NEAR_A_LOAD_STEP}[jump]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
     config = FilterConfig(R=measurement_noise_variance(y), identify=identify, load_steps=load_steps)
+
+    def replay(backend, u=d.me, v=y):
+        return MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend).run(u, v)
+
+    # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
+    # test_native's replays), also through the signatures and the correction
     runs = {}
+    runs["numpy"], bounds = reference_and_bounds(lambda u, v: replay("numpy", u, v), (d.me, y), ("T2",))
+    runs["native"] = replay("native")
     for backend in ("numpy", "native"):
-        estimator = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)
-        runs[backend] = estimator.run(d.me, y)
         online = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend)
         T2 = np.array([online.step(u, m).T2 for u, m in zip(d.me, y)])
         np.testing.assert_array_equal(T2, runs[backend].T2)  # online and replay: one algorithm
@@ -179,11 +185,7 @@ def test_numpy_and_native_decide_the_same_samples(jump, identify, load_steps):
     np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
     detected = time_of(runs["native"].changes, config.Ts)
     assert len(detected) >= 1 and all(at <= t <= at + 2.5 for t in detected)
-    # the kernel mirrors the numpy arithmetic: round-off of the recursion only (as for
-    # test_native's replays), also through the signatures and the correction
-    reference = lambda u, v: MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(),  # noqa: E731
-                                   backend="numpy").run(u, v)
-    assert_agree(runs["native"], runs["numpy"], derived_bounds(reference, (d.me, y), ("T2",)), jump)
+    assert_agree(runs["native"], runs["numpy"], bounds, jump)
 
 
 EVERY_RECORDING = {**{name: (*jump, None) for name, jump in {**JUMPS, **SMALL_JUMPS}.items()},
@@ -204,14 +206,15 @@ def test_numpy_and_native_decide_the_same_samples_on_every_recording_of_these_te
     def replay(backend, u=d.me, v=y):
         return MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection(), backend=backend).run(u, v)
 
-    runs = {backend: replay(backend) for backend in ("numpy", "native")}
+    runs = {}
+    runs["numpy"], bounds = reference_and_bounds(lambda u, v: replay("numpy", u, v), (d.me, y), ("T2",))
+    runs["native"] = replay("native")
     np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
     assert (runs["native"].changes != 0).any()
     rng = np.random.default_rng(1)
     moved = replay("native", ulp_perturbed(d.me, rng), ulp_perturbed(y, rng))
     np.testing.assert_array_equal(moved.changes, runs["native"].changes)
-    assert_agree(runs["native"], runs["numpy"], derived_bounds(lambda u, v: replay("numpy", u, v), (d.me, y), ("T2",)),
-                 jump)
+    assert_agree(runs["native"], runs["numpy"], bounds, jump)
 
 
 def test_a_small_change_is_followed_because_the_covariance_is_reopened():
@@ -282,9 +285,11 @@ def test_a_single_NEKF_decides_the_same_samples_in_numpy_and_in_C_as_a_one_membe
     controller, before, after, at = JUMPS["PI x0.5 at 6.6 s"]
     d, y = synthetic.drive(before * T2N, DURATION, 1e-3, 5, controller, "reversals", change=(at, after * T2N))
     config = FilterConfig(R=measurement_noise_variance(y))
-    runs = {backend: KINDS["NEKF"](config, backend).run(d.me, y) for backend in ("numpy", "native")}
+    runs = {}
+    runs["numpy"], bounds = reference_and_bounds(lambda u, v: KINDS["NEKF"](config, "numpy").run(u, v), (d.me, y),
+                                                 ("T2",))
+    runs["native"] = KINDS["NEKF"](config, "native").run(d.me, y)
     np.testing.assert_array_equal(runs["numpy"].changes, runs["native"].changes)
-    bounds = derived_bounds(lambda u, v: KINDS["NEKF"](config, "numpy").run(u, v), (d.me, y), ("T2",))
     assert_agree(runs["native"], runs["numpy"], bounds, "NEKF")
     assert len(time_of(runs["native"].changes, config.Ts)) >= 1
     online = KINDS["NEKF"](config, "native")

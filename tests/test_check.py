@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import zipfile
 
+import pytest
+
 from conftest import ROOT
 from scenario_support import cosim, write
+
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
 
 FMUS = ROOT / "tests" / "data" / "thirdparty-fmus"
 

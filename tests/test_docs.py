@@ -7,10 +7,13 @@ import re
 import subprocess
 import sys
 
+import pytest
 from pydantic import BaseModel
 
 from conftest import ROOT
 import cosim.scenario.schema as schema
+
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
 
 
 def schema_models():

@@ -8,6 +8,10 @@ import json
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
+
 
 def test_importing_cosim_run_loads_no_plotting_mat_or_parquet_library():
     code = ("import json, sys; import cosim.run; from cosim.run import run_scenario, Simulation, RunResult; "

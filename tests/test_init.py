@@ -16,6 +16,8 @@ from conftest import ROOT
 from cosim.run import run_scenario
 from cosim.shipped import TEMPLATES, InitError, find_scenario, init_folder, shipped_scenarios
 
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
+
 
 @pytest.mark.parametrize("template", TEMPLATES)
 def test_a_template_folder_runs_and_gives_the_clones_numbers(tmp_path, template):

@@ -23,7 +23,7 @@ from cosim.scenario import load_scenario
 from estimators import MNEKF, NEKF, EstimatorConfigError, FilterConfig, Reset, measurement_noise_variance
 from estimators.native import available as native_available
 from estimators.zoh_closed_form import zoh_blocks_joint
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, column_bounds, derived_bounds, scale_error
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, estimator_bounds, scale_error
 from scenario_support import cosim, write
 import synthetic
 from synthetic import T2N, TC
@@ -73,14 +73,12 @@ def test_numpy_and_native_agree_on_the_joint_estimator(kind):
     # the bounds from the computation (numerics.py): the first transient of a filter that
     # starts with P0 = 2e6 on psi amplifies a one-ulp change of the data most
     fields = ("x", "T2", "members", "P_diag", "weights", "innovations")
-    bounds = derived_bounds(lambda u, v: build("numpy").run(u, v), (d.me, y), fields)
-    reference = build("numpy").run(d.me, y)
+    reference, bounds, per_column = estimator_bounds(lambda: build("numpy"), (d.me, y), fields)
     assert_agree(build("native").run(d.me, y), reference, bounds, f"joint {kind}")
     estimators = {b: build(b) for b in ("numpy", "native")}
     rows = {b: online_rows(e, d.me, y) for b, e in estimators.items()}  # online, through the master's row writer
     columns = estimators["native"].columns
     assert "MNEKF.Tc" in columns or "NEKF.Tc" in columns
-    per_column = column_bounds(lambda: build("numpy"), (d.me, y))
     for j, column in enumerate(columns):
         assert scale_error(rows["native"][:, j], rows["numpy"][:, j]) <= per_column[column], column
     assert estimators["native"].member_Tc_std() == pytest.approx(estimators["numpy"].member_Tc_std(),

@@ -20,7 +20,7 @@ from conftest import ROOT
 from cosim.scenario import load_scenario
 from estimators import MNEKF, FilterConfig, LostMembers, SecondLayer, measurement_noise_variance
 from estimators.native import available as native_available
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, reference_and_bounds
 from scenario_support import cosim, write
 import synthetic
 from synthetic import T2N, TC
@@ -70,8 +70,7 @@ def test_numpy_and_native_hold_the_same_members():
         return MNEKF(config, INITIAL, backend=backend)
 
     fields = ("x", "T2", "members", "P_diag", "weights", "innovations")
-    bounds = derived_bounds(lambda u, v: build("numpy").run(u, v), (d.me, y), fields)
-    reference = build("numpy").run(d.me, y)
+    reference, bounds = reference_and_bounds(lambda u, v: build("numpy").run(u, v), (d.me, y), fields)
     assert (reference.weights == 0).any()  # the rule acts on this recording
     assert_agree(build("native").run(d.me, y), reference, bounds, "lost members")
     online = {b: build(b) for b in ("numpy", "native")}

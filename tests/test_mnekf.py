@@ -7,7 +7,7 @@ import pytest
 
 from estimators import MNEKF, NEKF, FilterConfig, Reset, SecondLayer
 from estimators.mnekf import accumulate_errors, leaky_integral_coefficients, weights_from_errors
-from numerics import derived_bounds, scale_error
+from numerics import reference_and_bounds, scale_error
 from synthetic import T2N, simulate
 
 CONFIG = FilterConfig(R=4e-6)
@@ -63,9 +63,8 @@ def test_the_fusion_is_eq_11_to_14_on_members_run_as_separate_filters(data):
         weights.append(inverse / inverse.sum())
     weights = np.array(weights)
     T2 = (weights * np.stack([member.T2 for member in members], axis=1)).sum(axis=1)
-    fused = MNEKF(CONFIG, initial, backend="numpy").run(d.me, y)
-    bounds = derived_bounds(lambda u, z: MNEKF(CONFIG, initial, backend="numpy").run(u, z), (d.me, y),
-                            ("weights", "T2"))
+    fused, bounds = reference_and_bounds(lambda u, z: MNEKF(CONFIG, initial, backend="numpy").run(u, z), (d.me, y),
+                                         ("weights", "T2"))
     assert scale_error(fused.weights, weights) <= bounds["weights"]
     assert scale_error(fused.T2, T2) <= bounds["T2"]
     # the comparison tells Eq. 11-13 from equal weights: the plain mean of the members is far outside the bound

@@ -23,7 +23,7 @@ from cosim.scenario import load_scenario
 from estimators import MNEKF, NEKF, EstimatorConfigError, FilterConfig, Reset, measurement_noise_variance
 from estimators.native import available as native_available
 from estimators.zoh_closed_form import zoh_blocks_joint_T1, zoh_blocks_T1
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, column_bounds, derived_bounds, scale_error
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, estimator_bounds, scale_error
 from scenario_support import cosim, write
 import synthetic
 from synthetic import T2N, TC
@@ -108,15 +108,13 @@ def test_numpy_and_native_agree_with_T1_identified(kind, identify):
                      backend=backend, resets=(Reset(4.0, (1, 3)),))
 
     fields = ("x", "T2", "members", "P_diag", "weights", "innovations")
-    bounds = derived_bounds(lambda u, v: build("numpy").run(u, v), (d.me, y), fields)
-    reference = build("numpy").run(d.me, y)
+    reference, bounds, per_column = estimator_bounds(lambda: build("numpy"), (d.me, y), fields)
     assert reference.members.shape[-1] == 5 + joint + 1
     assert_agree(build("native").run(d.me, y), reference, bounds, f"{kind} {identify}")
     estimators = {b: build(b) for b in ("numpy", "native")}
     rows = {b: online_rows(e, d.me, y) for b, e in estimators.items()}
     columns = estimators["native"].columns
     assert f"{kind}.T1" in columns
-    per_column = column_bounds(lambda: build("numpy"), (d.me, y))
     for j, column in enumerate(columns):
         assert scale_error(rows["native"][:, j], rows["numpy"][:, j]) <= per_column[column], column
     tolerance = max(bounds["P_diag"], bounds["members"])

@@ -21,7 +21,7 @@ import pytest
 import estimators.native as native
 from estimators import IMM, MMAE, MNEKF, NEKF, FilterConfig, FilterDivergedError, Reset
 from conftest import ROOT, T2N, hiding
-from numerics import assert_agree, derived_bounds, scale_error
+from numerics import assert_agree, reference_and_bounds, scale_error
 
 # the module's fixtures are built once, in the worker that runs all of its tests (pytest-xdist)
 pytestmark = pytest.mark.xdist_group("native")
@@ -48,8 +48,7 @@ def paper_data():
 def agree(make, me, w1, what: str):
     """``make(backend)`` run on (me, w1) natively and in numpy agree within the derived
     bounds; returns the numpy run."""
-    reference = make("numpy").run(me, w1)
-    bounds = derived_bounds(lambda u, y: make("numpy").run(u, y), (me, w1), FIELDS)
+    reference, bounds = reference_and_bounds(lambda u, y: make("numpy").run(u, y), (me, w1), FIELDS)
     assert_agree(make("native").run(me, w1), reference, bounds, what)
     return reference
 
@@ -83,8 +82,7 @@ def test_online_native_equals_numpy_states_and_covariances(paper_data):
 
     # the bounds of the whole run hold at every sample of it (the errors of a field are
     # measured on the whole run's scale)
-    bounds = derived_bounds(lambda u, y: make("numpy").run(u, y), (me, w1), FIELDS)
-    whole = make("numpy").run(me, w1)
+    whole, bounds = reference_and_bounds(lambda u, y: make("numpy").run(u, y), (me, w1), FIELDS)
     pair = [make(b) for b in ("native", "numpy")]
     for k in range(len(me)):
         a, b = (estimator.step(me[k], w1[k]) for estimator in pair)
@@ -233,6 +231,8 @@ def test_a_run_records_its_backend(tmp_path):
                                     "NEKF": {"kind": "NEKF", "backend": "native"}}
 
 
+@pytest.mark.heavy  # 20 s of sympy; the layout and constants, which change with every feature, are checked by
+# tests/test_one_core.py in the default tier
 def test_the_generated_zoh_blocks_are_the_committed_ones():
     """numpy and C closed forms come from one sympy derivation: regenerating changes nothing."""
     pytest.importorskip("sympy")

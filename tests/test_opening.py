@@ -24,7 +24,7 @@ from estimators.config import initial_states
 from estimators.native import available as native_available
 from estimators.opening import opened_Q
 from estimators.reporting import shaft_std
-from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, derived_bounds
+from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, reference_and_bounds
 from scenario_support import cosim, write
 import synthetic
 from synthetic import T2N, TC
@@ -137,8 +137,8 @@ def test_numpy_and_native_open_the_same_walk():
         return MNEKF(config, INITIAL, backend=backend)
 
     fields = ("x", "T2", "members", "P_diag", "weights", "innovations")
-    bounds = derived_bounds(lambda u, v: build("numpy").run(u, v), (me, y), fields)
-    assert_agree(build("native").run(me, y), build("numpy").run(me, y), bounds, "opened walk")
+    reference, bounds = reference_and_bounds(lambda u, v: build("numpy").run(u, v), (me, y), fields)
+    assert_agree(build("native").run(me, y), reference, bounds, "opened walk")
     online = {b: build(b) for b in ("numpy", "native")}
     for k in range(len(y) // 2):  # stopped while the walk narrows (ages 400-800)
         for estimator in online.values():

@@ -6,8 +6,12 @@ import re
 
 from cosim import progress
 from cosim.progress import Progress
+import pytest
+
 from scenario_support import base_scenario, write
 from test_newcomer import cosim
+
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
 
 
 def test_a_terminal_gets_tqdms_bar(capsys):

@@ -15,6 +15,8 @@ sys.path.insert(0, str(ROOT / "tests" / "findings"))
 
 from published import FINDINGS, Quote, Stale, parse, quotes, render_table  # noqa: E402
 
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
+
 QUOTES = quotes()
 
 

@@ -17,6 +17,8 @@ from cosim.run import run_scenario
 import synthetic
 from synthetic import T2N, TC
 
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 

@@ -13,6 +13,8 @@ from conftest import ROOT
 from cosim.run import run_scenario
 from scenario_support import base_scenario, cosim, write
 
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
+
 
 def test_cosim_run_test4_writes_everything(tmp_path):
     completed = cosim("run", ROOT / "scenarios" / "test4.yaml", "--out", tmp_path / "test4")

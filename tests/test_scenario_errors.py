@@ -9,6 +9,7 @@ import os
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from cosim.scenario import load_scenario
 from cosim.scenario import ScenarioError
 from conftest import ROOT
 from scenario_support import base_scenario, cosim, write
+
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
 
 GOOD = yaml.safe_dump(base_scenario(), sort_keys=False)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
@@ -16,6 +17,8 @@ from cosim.scenario import validate
 from cosim.scenario import ScenarioError
 from cosim.scenario.source import parse_yaml
 from scenario_support import base_scenario
+
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
 
 BASE = base_scenario(duration=0.1)
 

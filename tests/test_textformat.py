@@ -19,6 +19,8 @@ import pytest
 from conftest import ROOT, hiding
 from cosim.run import textformat
 
+pytestmark = pytest.mark.numerics_free  # messages, files and documents: run once by .ci/run
+
 
 def test_the_extension_is_built():
     assert textformat.available(), "cosim.run.textformat._rows is not built (pip install -e . with a C compiler)"

@@ -121,12 +121,20 @@ class _Builder(yaml.constructor.SafeConstructor):
         return self.construct_object(node, deep=True)
 
 
+# libyaml's parser where PyYAML was built with it (its wheels are): the same nodes, marks and
+# resolver as the pure-Python one, five times faster on a long file.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+TOO_DEEP = "not valid YAML for a scenario: nested too deeply"
+
+
 def parse_yaml(text: str, file: str) -> Document:
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-    except RecursionError:
-        raise ScenarioError(file, None, None, "not valid YAML for a scenario: nested too deeply") from None
+        node = yaml.compose(text, Loader=_LOADER)
+    except RecursionError:  # the pure-Python parser, at Python's recursion limit
+        raise ScenarioError(file, None, None, TOO_DEEP) from None
     except yaml.YAMLError as exc:
+        if "maximum nesting depth" in str(getattr(exc, "problem", "")):  # libyaml's limit, 1000 levels
+            raise ScenarioError(file, None, None, TOO_DEEP) from None
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(file, None, mark.line + 1 if mark else None, f"not valid YAML: {problem}") from None
@@ -139,7 +147,7 @@ def parse_yaml(text: str, file: str) -> Document:
         mark = getattr(exc, "problem_mark", None)
         raise ScenarioError(file, None, mark.line + 1 if mark else None, f"not valid YAML: {exc}") from None
     except RecursionError:
-        raise ScenarioError(file, None, None, "not valid YAML for a scenario: nested too deeply") from None
+        raise ScenarioError(file, None, None, TOO_DEEP) from None
     except (ValueError, TypeError, OverflowError) as exc:
         raise ScenarioError(file, None, None, f"not valid YAML: {exc}") from None
     if not isinstance(data, dict):
@@ -148,7 +156,7 @@ def parse_yaml(text: str, file: str) -> Document:
     return Document(data=data, file=file, lines=builder.lines)
 
 
-# The largest scenario or study file read: parsing and locating every key costs about 4 s a MiB,
+# The largest scenario or study file read: parsing and locating every key costs about 1.3 s a MiB,
 # and a longer table belongs in the CSV or MAT file a signal or a recording names.
 MAX_DOCUMENT_BYTES = 1 << 20
 
