@@ -511,7 +511,9 @@ def test_a_lost_scheduler_is_an_interruption_that_keeps_the_finished_cases(tmp_p
                 break
             time.sleep(0.1)
     assert sweep.returncode == 130 and "Traceback" not in stderr, stderr
-    assert stderr.strip().splitlines()[-1].startswith("cosim sweep: interrupted (the Dask scheduler was lost: "), stderr
+    # lost as a case is cancelled, or as a finished case's result is fetched
+    assert re.match(r"cosim sweep: interrupted \(the (Dask scheduler|connection to the Dask cluster) was lost: ",
+                    stderr.strip().splitlines()[-1]), stderr
     rows = read(tmp_path / "out" / "sweep.csv")
     assert rows and {r["status"] for r in rows} == {"ok"} and len(rows) < 6, rows
     rerun = run_sweep(study, out=tmp_path / "out", workers=0)

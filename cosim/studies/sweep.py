@@ -272,6 +272,10 @@ class _Serial:
             return exc
         return None
 
+    def result(self, future):
+        """``future``'s result; the exception its task raised, raised here."""
+        return future.result()
+
     def as_completed(self, futures):
         return iter(futures)
 
@@ -326,6 +330,20 @@ class _Dask:
 
     def failure(self, future) -> BaseException | None:
         return future.exception() if future.status == "error" else None
+
+    def result(self, future):
+        """``future``'s result, fetched from the worker holding it; the exception its task
+        raised, raised here. A task that finished but whose result cannot be fetched (the
+        connection reset as the scheduler or that worker goes away) is the cluster lost, an
+        interruption, not a failure of the case: a rerun runs it again."""
+        if future.status != "finished":
+            return future.result()
+        try:
+            return future.result()
+        except Exception as exc:
+            raise ClusterLost(f"(the connection to the Dask cluster was lost: {self.where}, {type(exc).__name__} "
+                              "fetching a finished case); the finished cases are kept, run the same command again "
+                              "to resume") from exc
 
     def as_completed(self, futures):
         from dask.distributed import as_completed
@@ -579,7 +597,7 @@ def _replay_wave(pool, base_file: Path, todo: Plan, groups: dict[str, list[Case]
         pool.check(future)
         chunks = submitted[future]
         try:
-            per_setting = future.result()
+            per_setting = pool.result(future)
         except Exception as exc:  # the task itself failed (a worker lost): every case of its batches
             for case in (case for chunk in chunks for case in chunk):
                 failed(case, str(exc))
@@ -653,7 +671,7 @@ def _cosim_path(pool, base_file: Path, cases: list[Case], timeseries_folder: Pat
         pool.check(future)
         case = futures[future]
         try:
-            emit(case, "ok", "cosim", "", future.result())
+            emit(case, "ok", "cosim", "", pool.result(future))
         except FolderBusy:
             busy.append(case)
         except Exception as exc:
