@@ -105,7 +105,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         self.n = self.initial_states.shape[0]
         self.resets = self._validate_resets(resets)
         self.backend = resolve_backend(backend)
-        self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets)
+        self.innovation_monitor = monitor_for(self.n, config.Ts, restarts=self.resets, reach=self._span_reach())
         self._forget_changes()
         self._native = self._native_engine() if self.backend == "native" else None
         self._online = self._start(1) if self._native is None else None
@@ -224,6 +224,26 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
         if self._native is not None:
             self._native.sync_monitor()
         return self.innovation_monitor.result()
+
+    def innovation_untested(self) -> str | None:
+        if self._native is not None:
+            self._native.sync_monitor()
+        return self.innovation_monitor.untested()
+
+    def _span_reach(self) -> int:
+        """How many samples after its first sample a span left out of the innovation test can be
+        named: a load step at most the load-step test's window after its oldest onset; a change
+        at most the change test's window after its onset, and a chain of up to ``repeats`` + 1
+        changes, each within ``confirm`` of the next, is tested again at the last (with two
+        samples' margin for the sample a finding is reported on)."""
+        reach = 0
+        if self.config.load_steps is not None:
+            reach = self.config.load_steps.window
+        if self.change_detection is not None:
+            durations = self.change_detection.samples(self.config.Ts)
+            chain = (self.change_detection.repeats + 1) * durations["confirm"]
+            reach = max(reach, durations["hypotheses"] * durations["spacing"] + chain)
+        return reach + 2
 
     def _validate_resets(self, resets) -> dict[int, np.ndarray]:
         schedule: dict[int, list[int]] = {}

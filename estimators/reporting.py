@@ -209,6 +209,11 @@ class Reporting:
         publish its innovation variances (an estimator FMU)."""
         return None
 
+    def innovation_untested(self) -> str | None:
+        """Why :meth:`innovation_test` is ``None`` where the estimator makes the test (a
+        phrase: too short a run, or every window left out), else ``None``."""
+        return None
+
     def information_left(self) -> np.ndarray | None:
         """Each member's variance of ``1/T2`` after the last step as a fraction of its
         initial variance ``P0[4, 4]``, ``(n,)``; ``None`` for an estimator that does not

@@ -123,9 +123,18 @@ def steady_load(t: float) -> float:
     return 0.5 if t >= 0.5 else 0.0
 
 
+def frequent_load(t: float) -> float:
+    """A load stepping every 1.1 s from 0.5 s through 0.6, 0.2, 0.5, 0.1 and 0.4 pu: more load
+    steps than 1 s windows, each found by the filters and left out of the innovation test."""
+    if t < 0.5:
+        return 0.0
+    return (0.6, 0.2, 0.5, 0.1, 0.4)[int((t - 0.5) // 1.1) % 5]
+
+
 PROFILES["trapezoid"] = (trapezoid, on_off_load)
 PROFILES["staircase"] = (staircase, on_off_load)
 PROFILES["steady"] = (reference, steady_load)  # the brisk reversals over a load that steps once
+PROFILES["frequent"] = (reference, frequent_load)  # the brisk reversals over a load stepping every 1.1 s
 
 
 @lru_cache(maxsize=32)

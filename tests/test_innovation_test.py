@@ -17,7 +17,7 @@ import scipy.stats
 from conftest import ROOT
 from cosim.run import run_scenario
 from estimators import MNEKF, NEKF, FilterConfig
-from estimators.consistency import ALPHA, InnovationMonitor, chi2_mean_quantile
+from estimators.consistency import ALPHA, MIN_SAMPLES, InnovationMonitor, chi2_mean_quantile
 import synthetic
 from synthetic import T2N, TC
 
@@ -61,7 +61,7 @@ def test_larger_or_correlated_innovations_fail():
         ar[k] = 0.3 * ar[k - 1] + np.sqrt(1 - 0.09) * white[k]
     test = monitor_of(ar).result()
     assert test.correlation[0] == pytest.approx(0.3, abs=4 / np.sqrt(test.samples))
-    assert not test.consistent[0] and test.nis_worst[0] <= test.nis_bound  # the correlation alone says it
+    assert not test.consistent[0] and test.nis_worst[0] <= test.nis_bound[0]  # the correlation alone says it
 
 
 def test_the_span_tested_is_the_second_half_since_the_last_restart():
@@ -77,20 +77,79 @@ def test_the_span_tested_is_the_second_half_since_the_last_restart():
     assert InnovationMonitor(1, 200, 0.005).result() is None  # no window yet: no test
 
 
-def test_an_excluded_span_is_left_out_until_it_is_included_again():
+def test_an_excluded_span_is_left_out_sample_by_sample_until_it_is_included_again():
     """A detected change's span (onset to a second after the correction) is left out of the
-    test; a chain of detections found to be a misfit is tested again."""
-    monitor = InnovationMonitor(1, 200, 0.005)
+    test, the samples of its windows outside it kept; a chain of detections found to be a misfit
+    is tested again. The spans are named after the samples (``reach`` 1000)."""
+    monitor = InnovationMonitor(1, 200, 0.005, reach=1000)
     e = np.random.default_rng(3).normal(size=2400)
-    e[1500:1750] *= 4  # the misfit of a change until its correction (windows 7 and 8)
+    e[1500:1750] *= 4  # the misfit of a change until its correction (in windows 7 and 8)
     for value in e:
         monitor.add(np.array([value]), np.array([1.0]))
     assert not monitor.result().consistent[0]
     monitor.exclude(1700, 1500, 1750)
     test = monitor.result()
-    assert test.consistent[0] and test.windows == 4  # windows 6-11 tested, 7 and 8 left out
+    assert test.consistent[0] and (test.windows, test.samples) == (6, 1200 - 250)  # windows 6-11, less the span
+    # the sums from the samples themselves: what is left of windows 6-11, and the pairs of it
+    # with the sample before left in too (the first pairs with the window before's last)
+    kept = np.r_[1200:1500, 1750:2400]
+    assert test.nis_mean[0] == pytest.approx(np.mean(e[kept] ** 2), rel=1e-12)
+    pairs = kept[np.isin(kept - 1, np.r_[1199, kept])]
+    assert test.correlation[0] == pytest.approx(np.sum(e[pairs] * e[pairs - 1]) / np.sum(e[kept] ** 2), rel=1e-12)
     monitor.include(1700)
     assert not monitor.result().consistent[0]
+
+
+def test_a_window_with_too_few_samples_left_is_not_tested_and_the_bound_is_its_own():
+    """A window left with fewer than MIN_SAMPLES samples is dropped; one with more is tested
+    against the chi-squared bound of the samples it kept, so a short remnant of large
+    innovations is judged on its own degrees of freedom."""
+    monitor = InnovationMonitor(1, 200, 0.005, reach=2400)
+    e = np.random.default_rng(4).normal(size=2400)
+    for value in e:
+        monitor.add(np.array([value]), np.array([1.0]))
+    monitor.exclude(1, 1200, 1200 + 200 - (MIN_SAMPLES - 1))  # window 6 keeps MIN_SAMPLES - 1
+    monitor.exclude(2, 1400, 1400 + 200 - MIN_SAMPLES)  # window 7 keeps MIN_SAMPLES
+    test = monitor.result()
+    assert (test.windows, test.samples) == (5, 4 * 200 + MIN_SAMPLES)
+    nis = [np.mean(e[a:a + 200] ** 2) for a in (1600, 1800, 2000, 2200)] + [np.mean(e[1600 - MIN_SAMPLES:1600] ** 2)]
+    ratios = np.array(nis) / chi2_mean_quantile(1 - ALPHA / 5, np.array([200] * 4 + [MIN_SAMPLES]))
+    worst = int(np.argmax(ratios))
+    assert test.nis_worst[0] == pytest.approx(nis[worst], rel=1e-12)
+    assert test.nis_bound[0] == pytest.approx(chi2_mean_quantile(1 - ALPHA / 5, 200 if worst < 4 else MIN_SAMPLES))
+
+
+def test_spans_behind_the_reach_are_summed_and_forgotten():
+    """Windows more than ``reach`` samples old are kept as their sums only, the spans before
+    them dropped: an hour of 1 s windows holds a few numbers a window, and the figures are
+    those of a monitor that kept every sample."""
+    rng = np.random.default_rng(5)
+    e = rng.normal(size=(60_000, 2))
+    streaming, keeping = InnovationMonitor(2, 200, 0.005, reach=400), InnovationMonitor(2, 200, 0.005, reach=10 ** 9)
+    for k in range(len(e)):
+        for monitor in (streaming, keeping):
+            monitor.add(e[k], np.ones(2))
+            if k % 700 == 699:  # a load step found: its window of ten samples before it
+                monitor.exclude(-(k + 1), k - 10, k + 1)
+    assert len(streaming.excluded) <= 1 and len(streaming._recent) <= 3
+    a, b = streaming.result(), keeping.result()
+    for field in ("nis_worst", "nis_mean", "nis_bound", "correlation"):
+        np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=1e-12)
+    assert (a.windows, a.samples, a.correlation_bound) == (b.windows, b.samples, b.correlation_bound)
+
+
+def test_why_no_test_was_made_is_said():
+    short = InnovationMonitor(1, 200, 0.005)
+    for value in np.random.default_rng(6).normal(size=399):
+        short.add(np.array([value]), np.array([1.0]))
+    assert short.result() is None and short.untested().startswith("fewer than two 1 s windows")
+    covered = InnovationMonitor(1, 200, 0.005, reach=1000)
+    for value in np.random.default_rng(7).normal(size=1600):
+        covered.add(np.array([value]), np.array([1.0]))
+    assert covered.untested() is None
+    for start in range(800, 1650, 50):  # a load step every 0.25 s over the second half, 40 samples each
+        covered.exclude(-start, start - 40, start + 1)
+    assert covered.result() is None and covered.untested().startswith("every 1 s window of the second half")
 
 
 def recording(tmp_path, T2: float, Tc: float, controller: str, profile: str, seed: int = 5):

@@ -138,6 +138,46 @@ def test_the_same_recording_without_identify_Tc_is_not_trusted(tmp_path):
     assert f"given Tc = {TC:.4g} s (T2 moves" in result.identified[0]
 
 
+def frequent_steps(tmp_path, T2_factor: float, controller: str, *changes: str, gain: float = 1.0):
+    """The joint template on a recording whose load steps every 1.1 s (more steps than 1 s
+    windows: each found and left out of the innovation test), its torque column ``gain`` times
+    the torque applied."""
+    T2 = T2_factor * T2N
+    tmp_path.mkdir(exist_ok=True)
+    log = tmp_path / "log.csv"
+    frame = synthetic.bench_log(T2, 8.0, 1e-3, 5, controller=controller, profile="frequent")
+    frame["torque_ref_pu"] *= gain
+    frame.to_csv(log, index=False)
+    out = tmp_path / "run"
+    run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={T2}", JOINT, *changes], out=out, figures=False)
+    return json.loads((out / "run.json").read_text())["identification"]
+
+
+def test_with_a_load_step_every_second_the_joint_model_is_still_tested(tmp_path):
+    """Each load step found leaves its own samples out of the innovation test, not the windows
+    it touches: with a step every 1.1 s the right model is tested and trusted (before, no
+    window was left: the joint runs went untested)."""
+    right = frequent_steps(tmp_path, 1.0, "state")
+    test = right["innovations"]["estimators"]["MNEKF"]
+    assert test["consistent"] is True and test["windows"] >= 2 and right["trusted"] is True
+
+
+@pytest.mark.parametrize("controller", ["state", "pi"])
+@pytest.mark.parametrize("T2_factor", [1.0, 3.0])
+@pytest.mark.parametrize("wrong", ["T1 x1.05", "T1 x0.95", "gain x1.05", "gain x0.95"])
+def test_with_frequent_load_steps_a_wrong_motor_or_torque_is_said_not_to_fit(tmp_path, controller, T2_factor, wrong):
+    """The issue's joint runs trusted without a test: T1 or the torque's gain 5 % off, with the
+    load stepping every 1.1 s, under both controllers: the innovation test refuses each, with
+    its warning."""
+    what, factor = wrong.split(" x")
+    changes = [f"estimators[0].filter.T1={float(factor) * T1:.6g}"] if what == "T1" else []
+    identification = frequent_steps(tmp_path, T2_factor, controller, *changes,
+                                    gain=float(factor) if what == "gain" else 1.0)
+    assert identification["innovations"]["estimators"]["MNEKF"]["consistent"] is False
+    assert identification["trusted"] is False
+    assert any("the filters' model does not fit the data" in w for w in identification["warnings"])
+
+
 def test_the_summary_and_the_columns_carry_Tc_with_its_band(tmp_path):
     log = tmp_path / "log.csv"
     synthetic.bench_log(3 * T2N, 8.0, 1e-3, 5, Tc=0.8 * TC).to_csv(log, index=False)

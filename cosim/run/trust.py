@@ -524,6 +524,10 @@ def _leading_member(estimator, weights: dict[str, float]) -> int:
 def _innovation_check(estimator, weights: dict[str, float], result: Identification) -> None:
     test = estimator.innovation_test()
     if test is None:
+        reason = estimator.innovation_untested()
+        if reason is not None:
+            result.warnings.append(f"{estimator.name}: {reason}, so T2 is not to be trusted; record longer after the "
+                                   "last reset or change, with the load held for a second or more at a time")
         return
     member = _leading_member(estimator, weights)
     figures = test.figures(member)
