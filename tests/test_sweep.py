@@ -339,10 +339,13 @@ def test_a_study_whose_base_is_itself_or_another_study_is_one_line(tmp_path):
         assert not (tmp_path / "out").exists()
 
 
-def test_a_sweep_interrupted_while_simulating_keeps_every_finished_wave_and_resumes(tmp_path, monkeypatch):
+@pytest.mark.parametrize("stage", ["simulating", "replaying"])
+def test_a_sweep_interrupted_keeps_every_finished_wave_and_its_trajectories_and_resumes(tmp_path, monkeypatch,
+                                                                                      stage):
     """On the replay path the trajectories go in waves (sweep.WAVE_TRAJECTORIES): an interruption
-    while the second wave is simulated keeps the rows of the first, and the rerun simulates only
-    the trajectories of the cases still missing."""
+    in the second wave keeps the rows of the first and the trajectories of the second already
+    simulated; the rerun simulates only those it had not, and ends with the rows of a run never
+    interrupted, byte for byte, and no trajectory left in the sweep's folder."""
     import cosim.studies.sweep as sweep
 
     base = base_scenario(duration=0.1)
@@ -350,26 +353,55 @@ def test_a_sweep_interrupted_while_simulating_keeps_every_finished_wave_and_resu
     trajectories = sweep.WAVE_TRAJECTORIES + 6
     study = write(tmp_path / "study.yaml", {"name": "waves", "base": "base.yaml", "axes": {
         "plant.parameters.T2": {"from": 0.2, "to": 2.0, "count": trajectories}}})
-    simulated, real = [], sweep.simulate_trajectory
+    clean = run_sweep(study, out=tmp_path / "clean", workers=0)
+    simulated, real_simulate, real_replay = [], sweep.simulate_trajectory, sweep.replay_estimators
 
-    def interrupted_at(calls):
-        def simulate(*args, **kwargs):
-            if len(simulated) == calls:
-                raise KeyboardInterrupt
-            simulated.append(args[1])
-            return real(*args, **kwargs)
-        return simulate
+    def simulate(*args, **kwargs):
+        if stage == "simulating" and len(simulated) == sweep.WAVE_TRAJECTORIES + 3:
+            raise KeyboardInterrupt
+        simulated.append(args[1])
+        return real_simulate(*args, **kwargs)
 
-    monkeypatch.setattr(sweep, "simulate_trajectory", interrupted_at(sweep.WAVE_TRAJECTORIES + 3))
+    def replay(*args, **kwargs):  # the second wave's replay is interrupted
+        if stage == "replaying" and len(simulated) == trajectories:
+            raise KeyboardInterrupt
+        return real_replay(*args, **kwargs)
+
+    monkeypatch.setattr(sweep, "simulate_trajectory", simulate)
+    monkeypatch.setattr(sweep, "replay_estimators", replay)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(study, out=tmp_path / "out", workers=0)
     rows = read(tmp_path / "out" / "sweep.csv")
     assert len(rows) == sweep.WAVE_TRAJECTORIES and {r["status"] for r in rows} == {"ok"}
+    kept = 3 if stage == "simulating" else 6
+    assert len(list((tmp_path / "out" / sweep.TRAJECTORY_FOLDER).glob("*.npz"))) == kept
     simulated.clear()
-    monkeypatch.setattr(sweep, "simulate_trajectory", interrupted_at(-1))
+    stage = "done"
     result = run_sweep(study, out=tmp_path / "out", workers=0)
     assert (result.skipped, result.executed, result.failed) == (sweep.WAVE_TRAJECTORIES, 6, 0)
-    assert len(simulated) == 6 and len(read(tmp_path / "out" / "sweep.csv")) == trajectories
+    assert len(simulated) == 6 - kept and f"({kept} read back from an earlier run)" in result.detail
+    assert (tmp_path / "out" / "sweep.csv").read_bytes() == clean.csv.read_bytes()
+    assert not (tmp_path / "out" / sweep.TRAJECTORY_FOLDER).exists()
+    assert not (tmp_path / "clean" / sweep.TRAJECTORY_FOLDER).exists()
+
+
+def test_a_limited_sweep_keeps_the_trajectories_its_rerun_needs(tmp_path):
+    """Cases of one trajectory split by ``--limit``: its file stays for the rerun, which reads
+    it back; a file the project did not write keeps the folder."""
+    import cosim.studies.sweep as sweep
+
+    base = base_scenario(duration=0.1)
+    base["estimators"] = [{"name": "NEKF", "type": "NEKF", "filter": {"discretisation": "zoh", "R": 0.1}}]
+    write(tmp_path / "base.yaml", base)
+    study = write(tmp_path / "study.yaml", {"name": "split", "base": "base.yaml", "axes": {
+        "estimators[0].initial_T2": ["1 T2N", "2 T2N", "3 T2N"]}})
+    first = run_sweep(study, out=tmp_path / "out", workers=0, limit=2)
+    cache = tmp_path / "out" / sweep.TRAJECTORY_FOLDER
+    assert first.executed == 2 and len(list(cache.glob("*.npz"))) == 1
+    (cache / "notes.txt").write_text("mine")
+    second = run_sweep(study, out=tmp_path / "out", workers=0)
+    assert second.executed == 1 and "(1 read back from an earlier run)" in second.detail
+    assert [p.name for p in cache.iterdir()] == ["notes.txt"]
 
 
 def docs_block(marker: str) -> str:

@@ -15,18 +15,22 @@ bit). Tasks run on a Dask cluster: a ``LocalCluster`` with one single-threaded w
 process per core started by the command, or an existing scheduler (``--scheduler``).
 Rows are appended to ``sweep.csv`` as cases finish; a rerun skips the cases already
 there; a case that fails is a row with its error. At the end the file is rewritten in
-case order.
+case order. On the replay path a simulated trajectory waits in ``OUT/trajectories/`` until
+its cases are replayed, so that a rerun after an interruption does not simulate it again.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import logging
 import math
 import os
 import tempfile
 import time as clock
+import uuid
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,6 +103,29 @@ def simulate_trajectory(base_file: str, values: dict, keep: list[str] | None = N
     if stop is not None:
         raise RuntimeError(stop.message)
     return columns if keep is None else {name: columns[name] for name in keep if name in columns}
+
+
+def cached_trajectory(cache: str, base_file: str, values: dict, keep: list[str] | None = None) -> dict:
+    """:func:`simulate_trajectory`, kept in the file ``cache`` (in the sweep's folder) until its
+    cases are replayed, so that a sweep interrupted before then does not simulate it again.
+
+    The file is read back when present: ``.npy`` holds the arrays' bytes, so the replays see
+    the same bits. Otherwise the trajectory is simulated and written to a temporary name, then
+    renamed (a kill leaves no half-written file). A worker that does not see the cache's folder
+    (a cluster without a shared filesystem) simulates and keeps nothing."""
+    path = Path(cache)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return dict(zip(data["names"].tolist(), data["values"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        pass  # not written yet, or unreadable (then simulated again and rewritten)
+    columns = simulate_trajectory(base_file, values, keep)
+    if columns and path.parent.is_dir():
+        temporary = path.with_name(f"{path.name}.{uuid.uuid4().hex}{PARTIAL_SUFFIX}")
+        with open(temporary, "wb") as handle:
+            np.savez(handle, names=np.array(list(columns)), values=np.stack(list(columns.values())))
+        os.replace(temporary, path)
+    return columns
 
 
 @functools.cache
@@ -484,9 +511,8 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     csv_path = folder / "sweep.csv"
     columns = header(study, todo.labels)
     done, ledger_note = finished_cases(csv_path, columns)
-    pending = [c for c in todo.cases if c.case_id not in done]
-    if limit is not None:
-        pending = pending[:limit]
+    not_done = [c for c in todo.cases if c.case_id not in done]
+    pending = not_done if limit is None else not_done[:limit]
     use_replay = todo.open_loop and not study.outputs.timeseries
     started = clock.perf_counter()
     pool, where = (None, "") if not pending else _pool(scheduler, workers, _work_seconds(todo, pending, use_replay))
@@ -503,7 +529,10 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
             ledger.emit(case, "error", "-", todo.errors[case.index])
         runnable = [c for c in pending if c.index in todo.valid]
         if runnable and use_replay:
-            detail = _replay_path(pool, base_file, todo, runnable, ledger.emit)
+            later = [c for c in not_done[len(pending):] if c.index in todo.valid]  # left for a rerun by --limit
+            cache = TrajectoryCache(folder / TRAJECTORY_FOLDER, {todo.trajectory_of(c.index) for c in later})
+            detail = _replay_path(pool, base_file, todo, runnable, ledger.emit, cache)
+            cache.close()  # reached only when every wave is replayed: an interrupted sweep keeps its files
         elif runnable:
             detail = _cosim_path(pool, base_file, runnable, folder if study.outputs.timeseries else None, ledger.emit)
     finally:
@@ -539,12 +568,57 @@ def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
 WAVE_TRAJECTORIES = 64
 
 
-def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> str:
+# The folder of the sweep's folder where trajectories wait for their replays (TrajectoryCache),
+# and the suffix of a file being written there.
+TRAJECTORY_FOLDER = "trajectories"
+PARTIAL_SUFFIX = ".partial"
+
+
+class TrajectoryCache:
+    """The files of :func:`cached_trajectory` in ``folder``: one per trajectory (named by a
+    hash of its :func:`trajectory_key` and the columns kept), written by the task that
+    simulated it and removed once its wave is replayed, unless cases left for a rerun
+    (``--limit``) use it (``kept``)."""
+
+    def __init__(self, folder: Path, kept: set[str]):
+        self.folder, self.kept = folder, kept
+        folder.mkdir(exist_ok=True)
+        self.read_back = 0
+
+    def path(self, key: str, keep: list[str]) -> Path:
+        digest = hashlib.sha256(json.dumps([key, keep]).encode()).hexdigest()[:32]
+        return self.folder / f"{digest}.npz"
+
+    def claim(self, key: str, keep: list[str]) -> str:
+        """The file of trajectory ``key`` for a simulation task; counts it if already there."""
+        path = self.path(key, keep)
+        self.read_back += path.is_file()
+        return str(path)
+
+    def release(self, keys, keep: list[str]) -> None:
+        """The replays of ``keys`` are done: their files go, but for those kept for later."""
+        for key in keys:
+            if key not in self.kept:
+                self.path(key, keep).unlink(missing_ok=True)
+
+    def close(self) -> None:
+        """Every wave replayed: what tasks lost mid-write left goes too, and the folder once
+        empty (a file the project did not write keeps it)."""
+        for leftover in self.folder.glob(f"*.npz.*{PARTIAL_SUFFIX}"):
+            leftover.unlink(missing_ok=True)
+        try:
+            self.folder.rmdir()
+        except OSError:
+            pass  # trajectories kept for a rerun, or files of someone else's
+
+
+def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit, cache: TrajectoryCache) -> str:
     """Simulate each distinct trajectory once, then replay every estimator on all of its
     trajectories in batches of up to 64 runs (several settings on the same trajectories to a
     task, :func:`_replay_tasks`); a case is emitted when all its estimators are in. The
     trajectories go in waves of :data:`WAVE_TRAJECTORIES`, the next simulated while the
-    last is replayed."""
+    last is replayed; each waits in ``cache`` until its wave is replayed, so that a rerun
+    after an interruption reads it back instead of simulating it again."""
     groups: dict[str, list[Case]] = {}
     for case in cases:
         groups.setdefault(todo.trajectory_of(case.index), []).append(case)
@@ -552,17 +626,19 @@ def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit) -> 
     keys = list(groups)
     waves = [{key: groups[key] for key in keys[start:start + WAVE_TRAJECTORIES]}
              for start in range(0, len(keys), WAVE_TRAJECTORIES)]
-    simulating = _submit_simulations(pool, base_file, waves[0], keep) if waves else {}
+    simulating = _submit_simulations(pool, base_file, waves[0], keep, cache) if waves else {}
     simulated = runs = passes = tasks = 0
     for number, wave in enumerate(waves):
         trajectories = _simulated(pool, simulating, wave, emit)
         if number + 1 < len(waves):
-            simulating = _submit_simulations(pool, base_file, waves[number + 1], keep)
+            simulating = _submit_simulations(pool, base_file, waves[number + 1], keep, cache)
         counts = _replay_wave(pool, base_file, todo, wave, trajectories, emit)
+        cache.release(wave, keep)
         simulated, runs, passes, tasks = simulated + len(trajectories), runs + counts[0], passes + counts[1], \
             tasks + counts[2]
-    return (f"replay path: {simulated} plant trajectories simulated once, {runs} estimator runs replayed in "
-            f"{passes} batched passes ({tasks} tasks)")
+    read_back = f" ({cache.read_back} read back from an earlier run)" if cache.read_back else ""
+    return (f"replay path: {simulated} plant trajectories simulated once{read_back}, {runs} estimator runs "
+            f"replayed in {passes} batched passes ({tasks} tasks)")
 
 
 def _replay_wave(pool, base_file: Path, todo: Plan, groups: dict[str, list[Case]], trajectories: dict,
@@ -634,9 +710,11 @@ def _replay_tasks(batches: dict[tuple, list[Case]], todo: Plan) -> list[tuple[tu
             for start in range(0, len(chunks), per_task)]
 
 
-def _submit_simulations(pool, base_file: Path, groups: dict[str, list[Case]], keep: list[str]) -> dict:
+def _submit_simulations(pool, base_file: Path, groups: dict[str, list[Case]], keep: list[str],
+                        cache: TrajectoryCache) -> dict:
     """One simulation task per trajectory of ``groups``: future -> trajectory key."""
-    return {pool.submit(simulate_trajectory, str(base_file), members[0].values, keep, pure=False): key
+    return {pool.submit(cached_trajectory, cache.claim(key, keep), str(base_file), members[0].values, keep,
+                        pure=False): key
             for key, members in groups.items()}
 
 
