@@ -15,7 +15,6 @@ kernel links only the C library).
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile

@@ -8,6 +8,7 @@ failing later inside numpy.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from .errors import EstimatorConfigError
 from .opening import WalkOpening
 from .provenance import Constant, Constants
 from .two_mass_model import DISCRETISATIONS, INV_T2, N_STATES, PSI, TwoMassModel
+
+if TYPE_CHECKING:  # load_steps imports this module's helpers, so only the annotation names it here
+    from .load_steps import LoadSteps
 
 
 def positive(name: str, value, *, allow_zero: bool = False) -> float:
