@@ -260,6 +260,13 @@ def test_sigterm_stops_the_run_like_ctrl_c_and_keeps_what_it_recorded(tmp_path):
     status = json.loads((out / "run.json").read_text())
     assert status["complete"] is False and "interrupted" in status["stopped"]["message"]
     assert len(pd.read_csv(out / "timeseries.csv")) == status["samples_recorded"] > 0
+    # the checks saw part of the data: not trusted, and no "the model fits" said of it
+    identification = status["identification"]
+    assert not identification["trusted"] and identification["innovations"]["consistent"] is not True
+    assert any(w.startswith("MNEKF: the run stopped at ") and "(interrupted by the user)" in w
+               for w in identification["warnings"]), identification["warnings"]
+    line = next(line for line in stdout.splitlines() if line.startswith("MNEKF: T2 ="))
+    assert "the model fits" not in line, line
     assert not (out / ".timeseries.raw").exists()
     assert not out.with_name("out.lock").exists() and not list(tmp_path.glob(".out.writing-*"))
 
@@ -413,3 +420,26 @@ def test_the_room_a_run_is_refused_for_bounds_what_it_writes(tmp_path):
     with pytest.raises(ResultsFolderError, match=r"up to .* GB \(401 samples x 10,000,000 columns in csv, mat\) and "
                                                  r".* GB free: shorten duration"):
         check_room(result.scenario, 10_000_000, tmp_path)
+
+
+def test_a_stopped_run_is_not_trusted_and_a_diverged_estimator_says_only_that():
+    """Two estimators in a run that stopped when one's filter diverged: that one has one warning
+    in the place of its checks and no innovation test; the other was judged on part of the data,
+    so it is not trusted and its fit is not said, while a misfit still is."""
+    from cosim.run.trust import Identification
+
+    def judged(consistent_nekf: bool) -> Identification:
+        return Identification(warnings=["MNEKF: T2 has not settled", "NEKF: T2 has not settled"],
+                              estimates={"MNEKF": {"T2": 0.2, "T2_std": None}, "NEKF": {"T2": 0.2, "T2_std": None}},
+                              innovations={"MNEKF": {"consistent": True}, "NEKF": {"consistent": consistent_nekf}})
+
+    result = judged(True).stopped(3.25, "estimator MNEKF.NEKF2 diverged at sample 650", 12.0, diverged="MNEKF.NEKF2")
+    mnekf = [w for w in result.warnings if w.startswith("MNEKF:")]
+    assert mnekf == [w for w in mnekf if "MNEKF.NEKF2 diverged at 3.250 s" in w] and len(mnekf) == 1
+    assert any(w.startswith("NEKF: the run stopped at 3.250 s of 12 s (estimator MNEKF.NEKF2") for w in result.warnings)
+    assert "NEKF: T2 has not settled" in result.warnings  # its own findings stand
+    assert result.innovations == {} and not result.as_json()["trusted"]
+    assert all("fits the data" not in line for line in result.lines())
+    misfit = judged(False).stopped(3.25, "interrupted by the user", 12.0)
+    assert misfit.innovations == {"NEKF": {"consistent": False}}
+    assert any("NEKF: " in line and "does NOT fit" in line for line in misfit.lines())

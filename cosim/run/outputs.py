@@ -268,7 +268,7 @@ class OutputWriter:
         result = identify(sample[:, index["time"]], T2, weights, self.estimators, Tc, T1).with_inertia(
             recorded.plant_info.get("base")).with_truth(truth, mechanics.get("Tc"), mechanics.get("T1"))
         stop = recorded.stop
-        return result.diverged(stop.diverged, stop.time) if stop is not None and stop.diverged else result
+        return result if stop is None else result.stopped(stop.time, stop.message, self.scenario.duration, stop.diverged)
 
     def _metrics(self, absolute: dict, relative: dict, reference: str | None, samples: int, complete: bool) -> dict:
         metrics = {

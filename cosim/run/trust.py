@@ -44,6 +44,10 @@ end for the innovation test to see what followed it. A small change it saw but d
 re-opens the covariance of 1/T2 and the data then decide: where T2 then moved by more than
 its final band, ``run.json`` lists it too (``followed``), with the T2 before and after.
 
+A run that stopped before its planned end (interrupted, the plant failed) is not trusted: its
+checks judged part of the data only, and that its model fits is not said; one whose filter
+diverged gets that in the place of its checks (:meth:`Identification.stopped`).
+
 These are statements about the estimates alone, so they hold for recordings without a
 known truth as well. Each finding is a sentence for the run's summary and ``run.json``; the
 final T2 and its standard deviation go to ``run.json`` too, and for an estimator that
@@ -149,18 +153,28 @@ class Identification:
                     estimate["error_percent"] = 100 * (estimate[key] / truth - 1)
         return self
 
-    def diverged(self, label: str, time: float) -> "Identification":
-        """The verdict on an estimator one of whose filters (``label``) diverged at ``time``: one
-        warning in the place of its checks, which would judge numbers that are no estimate, and
-        no innovation test."""
-        name = next((n for n in self.estimates if label == n or label.startswith(n + ".")), None)
-        if name is None:
-            return self
-        self.warnings = [w for w in self.warnings if not w.startswith(f"{name}:")]
-        self.warnings.append(f"{name}: {label} diverged at {time:.3f} s, so the run stopped there and its T2 is no "
-                             "identification; look at the measurement just before (a spike, a jump of the logger) "
-                             "and at R and P0")
-        self.innovations.pop(name, None)
+    def stopped(self, time: float, reason: str, planned: float, diverged: str | None = None) -> "Identification":
+        """The verdict on a run that stopped at ``time`` (s) before its planned end (``planned``,
+        s) for ``reason``: the estimator one of whose filters (``diverged``, a label) diverged
+        gets one warning in the place of its checks, which would judge numbers that are no
+        estimate, and no innovation test; every other estimator's checks judged only the data
+        up to there, so it is not trusted either, and that its model fits is not said (a misfit
+        still is: it tells why)."""
+        owner = None if diverged is None else next(
+            (n for n in self.estimates if diverged == n or diverged.startswith(n + ".")), None)
+        for name in self.estimates:
+            if name == owner:
+                self.warnings = [w for w in self.warnings if not w.startswith(f"{name}:")]
+                self.warnings.append(f"{name}: {diverged} diverged at {time:.3f} s, so the run stopped there and its T2 "
+                                     "is no identification; look at the measurement just before (a spike, a jump of "
+                                     "the logger) and at R and P0")
+                self.innovations.pop(name, None)
+                continue
+            self.warnings.append(f"{name}: the run stopped at {time:.3f} s of {planned:g} s ({reason}), so its T2 is "
+                                 "judged on part of the data only and is not to be trusted; run the scenario to its "
+                                 "end (or shorten its duration to the data wanted)")
+            if self.innovations.get(name, {}).get("consistent"):
+                self.innovations.pop(name)
         return self
 
     def as_json(self) -> dict:
