@@ -46,15 +46,18 @@ def trial_walk(Q) -> dict:
     return {} if Q is None else {"Q": np.diag(Q), "opening": None}
 
 
-def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None, load: str = "auto") -> np.ndarray:
+def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None, load: str = "auto",
+          cut: float = 0.0) -> np.ndarray:
     """``(runs, 7)``: per run the final relative error and the reported relative standard
     deviation of T2, then of Tc (NaN without ``joint``), then 1.0 where the run trusts its
     identification (no warning of :func:`cosim.run.trust.identify`), else 0.0; then what the
     run was: its true T2 in T2N and its drive (the index into :data:`DRIVES`). Run ``i``
     depends on ``(seed, i)`` alone, so ``workers`` processes give the same rows. ``Q``: the
     filters' process noise (its diagonal) instead of the defaults, ``load`` the load's model as
-    the scenario key ``filter.load`` names it, for the findings' trials."""
-    cases = [(seed, i, joint, Q, load) for i in range(runs)]
+    the scenario key ``filter.load`` names it, for the findings' trials. With ``cut`` (s) an
+    eighth column: 1.0 where the same recording, its last ``cut`` seconds left out, is trusted
+    (a fresh estimator over the shorter log, as a user who stopped the logger earlier)."""
+    cases = [(seed, i, joint, Q, load, cut) for i in range(runs)]
     if workers <= 1:
         return np.array([one_run(*case) for case in cases])
     from concurrent.futures import ProcessPoolExecutor
@@ -63,10 +66,10 @@ def study(runs: int, seed: int, joint: bool, workers: int = 2, Q=None, load: str
         return np.array(list(pool.map(one_run, *zip(*cases), chunksize=max(1, runs // (4 * workers)))))
 
 
-def one_run(seed: int, i: int, joint: bool, Q=None, load: str = "auto") -> np.ndarray:
+def one_run(seed: int, i: int, joint: bool, Q=None, load: str = "auto", cut: float = 0.0) -> np.ndarray:
     """Run ``i`` of the study of ``seed`` (see :func:`study`)."""
     rng = np.random.default_rng([seed, i])
-    row = np.full(7, np.nan)
+    row = np.full(8 if cut else 7, np.nan)
     identified = ("T2", "Tc") if joint else ("T2",)
     T2 = rng.uniform(0.7, 5.0) * T2N
     Tc = rng.uniform(0.6, 1.6) * TC if joint else TC
@@ -76,6 +79,11 @@ def one_run(seed: int, i: int, joint: bool, Q=None, load: str = "auto") -> np.nd
                           load_steps=LOAD_MODELS[load])
     estimator = MNEKF(config, [f * T2N for f in INITIAL_T2])
     online = judged_online(estimator, data.time, data.me, measured)
+    if cut:
+        kept = len(measured) - round(cut / (data.time[1] - data.time[0]))
+        shorter = judged_online(MNEKF(config, [f * T2N for f in INITIAL_T2]), data.time[:kept], data.me[:kept],
+                                measured[:kept])
+        row[7] = float(not shorter.verdict.warnings)
     out, weights = online.recorded[-1], online.weights
     T2_std = band_std(estimator.member_T2_std(), list(weights.values()))
     row[:2] = out[4] / T2 - 1, T2_std / out[4]
@@ -83,7 +91,7 @@ def one_run(seed: int, i: int, joint: bool, Q=None, load: str = "auto") -> np.nd
         Tc_std = band_std(estimator.member_Tc_std(), list(weights.values()))
         row[2:4] = out[5] / Tc - 1, Tc_std / out[5]
     row[4] = float(not online.verdict.warnings)
-    row[5:] = T2 / T2N, i % 2
+    row[5:7] = T2 / T2N, i % 2
     return row
 
 

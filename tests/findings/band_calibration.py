@@ -2,6 +2,7 @@
 
     python tests/findings/band_calibration.py [--runs N]     # about 4 min for N = 600 on two cores
     python tests/findings/band_calibration.py --T2-only --walk-inv-T2 1e-8 --load steps   # a trial
+    python tests/findings/band_calibration.py --cut 1        # the verdict without the log's last second
 
 Seeded runs of ``tests/calibration.py`` (the independent simulator, true T2 0.7-5 T2N and,
 identifying the shaft, true Tc 0.6-1.6x the assumed; both brisk drives; 6 s; the
@@ -46,7 +47,11 @@ def main() -> None:
                         help="the filters' random walk of 1/T2 (Q, per sample) instead of the default")
     parser.add_argument("--load", choices=("auto", "steps", "walk"), default="auto",
                         help="the load's model (the scenario key filter.load) instead of the default")
+    parser.add_argument("--cut", type=float, default=None, metavar="SECONDS",
+                        help="instead: whether the verdict stays when the log's last SECONDS are left out")
     args = parser.parse_args()
+    if args.cut:
+        return cut_table(args)
     print("| identified | parameter | runs trusted | band holds (trusted runs) | median 2σ / RMS error | "
           "factor for 96 % |")
     print("|---|---|---|---|---|---|")
@@ -86,6 +91,21 @@ def main() -> None:
         print()
         print(f"Identifying T2 and Tc, the band of T2 scaled by the {worst[True]:.2f} its worst group needs holds "
               f"{100 * coverage(trusted[:, 0], worst[True] * trusted[:, 1]):.1f} % of the trusted runs.")
+
+
+def cut_table(args) -> None:
+    """``--cut``: the verdict of each run against that of the same recording with its last
+    ``--cut`` seconds left out (a fresh estimator over the shorter log). A settled, fitting run
+    should stay trusted; the issue asks that 95 % do."""
+    print(f"| identified | runs | trusted at 6 s | of those, trusted without the last {args.cut:g} s | "
+          f"trusted only without the last {args.cut:g} s |")
+    print("|---|---|---|---|---|")
+    for joint in ((True,) if args.joint_only else (False,) if args.T2_only else (False, True)):
+        rows = study(args.runs, SEED, joint, Q=walk_of_inv_T2(args.walk_inv_T2, joint), load=args.load, cut=args.cut)
+        whole, shorter = rows[:, 4] == 1.0, rows[:, 7] == 1.0
+        kept = (whole & shorter).sum()
+        print(f"| {'T2, Tc' if joint else 'T2'} | {len(rows)} | {whole.sum()} | {kept} "
+              f"({100 * kept / max(whole.sum(), 1):.1f} %) | {(shorter & ~whole).sum()} |")
 
 
 if __name__ == "__main__":
