@@ -309,10 +309,10 @@ def test_a_signal_stops_a_serial_sweep_on_the_cosimulation_path(tmp_path, signum
 
 
 @pytest.mark.parametrize("axes, expected", [
-    ({"noise.seed": {"from": 1, "to": 1000, "count": 1000}, "plant.parameters.T2": {"from": 0.1, "to": 1, "count": 1000}},
-     "axes: the study makes 1,000,000 cases (1,000 × 1,000); at most 100,000 in one study"),
+    ({"noise.seed": {"from": 1, "to": 3000, "count": 3000}, "plant.parameters.T2": {"from": 0.1, "to": 1, "count": 1000}},
+     "axes: the study makes 3,000,000 cases (3,000 × 1,000); at most 2,000,000 in one study"),
     ({"plant.parameters.T2": {"from": 0.1, "to": 1, "step": 1e-12}},
-     "axes.plant.parameters.T2: the step makes more than 100,000 values"),
+     "axes.plant.parameters.T2: the step makes more than 2,000,000 values"),
 ], ids=["a product of two long axes", "a step too fine"])
 def test_a_study_too_large_is_refused_before_a_case_is_made(tmp_path, axes, expected):
     """Counted from the axes' sizes, not by making the cases (10^6 of them filled 8.8 GB)."""
@@ -323,6 +323,121 @@ def test_a_study_too_large_is_refused_before_a_case_is_made(tmp_path, axes, expe
     message = completed.stderr.strip()
     assert completed.returncode == 2 and len(message.splitlines()) == 1 and expected in message, message
     assert not (tmp_path / "out").exists()
+
+
+# The client's resident memory a study of 10^6 cases may take when it starts (the studies
+# issue's acceptance 1): the interpreter with numpy, pydantic and fmpy is about 120 MiB of it.
+CLIENT_MEMORY_MIB = 500
+
+
+def test_a_study_of_a_million_cases_starts_and_resumes_with_a_small_client(tmp_path):
+    """No case is made before its turn: planned, started and resumed with --limit, the client
+    stays under the memory asked (its peak resident memory, Linux's VmHWM), and the rows are
+    the study's first cases in order."""
+    write(tmp_path / "base.yaml", base_scenario(duration=0.2))
+    study = write(tmp_path / "study.yaml", {"name": "million", "base": "base.yaml", "axes": {
+        "noise.seed": list(range(1, 1001)), "plant.parameters.T2": {"from": 0.5, "to": 6.5, "count": 1000, "unit": "T2N"}}})
+    # the peak of the process's own memory: VmHWM, the high-water mark of its address space
+    # (getrusage's ru_maxrss would count the memory of the parent it was forked from)
+    measured = ("import runpy, sys\n"
+                "sys.argv = ['cosim', *sys.argv[1:]]\n"
+                "try:\n    runpy.run_module('cosim.cli', run_name='__main__')\n"
+                "finally:\n    print([line for line in open('/proc/self/status') if line.startswith('VmHWM')][0],"
+                " file=sys.stderr)\n")
+    for run in range(2):
+        completed = subprocess.run([sys.executable, "-c", measured, "sweep", str(study), "--limit", "2", "--out",
+                                    str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+        assert completed.returncode == 0, completed.stderr
+        peak_mib = int(re.search(r"^VmHWM:\s+(\d+) kB$", completed.stderr, re.M)[1]) / 1024
+        assert peak_mib <= CLIENT_MEMORY_MIB, (run, peak_mib)
+        assert f"1000000 cases, {2 * run} already done, 2 run (0 failed)" in completed.stdout, completed.stdout
+    rows = read(tmp_path / "out" / "sweep.csv")
+    assert [(r["case"], r["status"], r["noise.seed"], r["plant.parameters.T2"]) for r in rows] == [
+        ("0", "ok", "1", "0.5 T2N"), ("1", "ok", "1", "0.506006 T2N"), ("2", "ok", "1", "0.512012 T2N"),
+        ("3", "ok", "1", "0.518018 T2N")]
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["cases"] == 10**6
+
+
+def test_the_columns_come_from_a_valid_case_of_every_estimator_setting(tmp_path):
+    """The ledger's columns are made before the cases: from the first valid case of each
+    combination of the estimator axes, past plant values that fail (the first T2 here), not
+    from a setting every case refuses (R = -1); an explicit case adds its own estimator."""
+    base = base_scenario(duration=0.2)
+    base["estimators"] = [{"name": "A", "type": "NEKF", "initial_T2": "2 T2N",
+                           "filter": {"discretisation": "zoh", "R": 0.1}}]
+    write(tmp_path / "base.yaml", base)
+    study = write(tmp_path / "study.yaml", {"name": "labels", "base": "base.yaml", "axes": {
+        "estimators[0].name": ["A", "B", "D"], "plant.parameters.T2": ["-1 T2N", "1 T2N"],
+        "estimators[0].filter.R": [0.1, -1]}, "cases": [{"estimators[0].name": "C"}]})
+    result = run_sweep(study, out=tmp_path / "out", workers=0)
+    with open(result.csv, newline="") as handle:
+        columns = next(csv.reader(handle))
+    assert [c for c in columns if c.endswith(".T2") and "." not in c[:-3]] == ["A.T2", "B.T2", "D.T2", "C.T2"]
+    rows = read(result.csv)
+    ok = [(r["estimators[0].name"], r["plant.parameters.T2"], r["estimators[0].filter.R"]) for r in rows
+          if r["status"] == "ok"]
+    assert ok == [("A", "1 T2N", "0.1"), ("B", "1 T2N", "0.1"), ("D", "1 T2N", "0.1"), ("C", "", "")], ok
+    assert all(r[f"{name}.T2"] for r in rows if r["status"] == "ok" for name in [r["estimators[0].name"] or "C"])
+    assert result.failed == 9 and len(rows) == 13
+
+
+def test_waves_that_split_a_trajectory_give_the_rows_of_whole_ones_on_a_cluster(tmp_path, study, monkeypatch):
+    """A trajectory with more cases than a wave holds (sweep.WAVE_CASES) is replayed over
+    several waves, simulated once; with one case a wave, on a 2-worker cluster, the rows are
+    the serial run's with its default waves, byte for byte."""
+    import cosim.studies.sweep as sweep
+
+    whole = run_sweep(study, out=tmp_path / "whole", workers=0)
+    monkeypatch.setattr(sweep, "WAVE_CASES", 1)
+    split = run_sweep(study, out=tmp_path / "split", workers=2)
+    assert "2 plant trajectories simulated once" in whole.detail and "2 plant trajectories simulated once" in split.detail
+    assert split.csv.read_bytes() == whole.csv.read_bytes()
+    assert not (tmp_path / "split" / sweep.TRAJECTORY_FOLDER).exists()
+
+
+def test_cosimulations_submitted_a_few_at_a_time_give_the_serial_rows(tmp_path, study, monkeypatch):
+    """The co-simulation path submits cases as places free up (sweep.COSIM_WINDOW): with one
+    at a time on a 2-worker cluster, the rows are the serial run's, byte for byte."""
+    import cosim.studies.sweep as sweep
+
+    spec = yaml.safe_load(study.read_text())
+    spec["outputs"] = {"timeseries": True}
+    cosim_study = write(study.parent / "study_cosim.yaml", spec)
+    serial = run_sweep(cosim_study, out=tmp_path / "serial", workers=0)
+    monkeypatch.setattr(sweep, "COSIM_WINDOW", 1)
+    windowed = run_sweep(cosim_study, out=tmp_path / "windowed", workers=2)
+    assert serial.path == windowed.path == "cosim" and "4 full runs" in windowed.detail
+    assert windowed.csv.read_bytes() == serial.csv.read_bytes()
+
+
+def test_the_ledger_is_sorted_row_by_row_keeping_each_cases_latest_row(tmp_path):
+    """The ledger's last rewrite reads its rows again where they lie: errors on several lines
+    and with quotes survive, the rows come in case order, a case's ok row wins over its
+    earlier error."""
+    from cosim.progress import Progress
+    from cosim.studies.ledger import Ledger
+    from cosim.studies.study import Case
+
+    columns = ["case", "case_id", "status", "path", "error", "x"]
+    ledger = Ledger(tmp_path / "sweep.csv", columns, Progress(4, "t", False))
+    cases = [Case(i, {"x": i}, f"{i:016x}") for i in range(3)]
+    ledger.emit(cases[2], "error", "-", 'the "plant"\nfailed,\r\nhere')
+    ledger.emit(cases[1], "error", "-", "first")
+    ledger.emit(cases[0], "ok", "replay")
+    ledger.emit(cases[1], "ok", "replay")
+    ledger.close()
+    assert [(r["case"], r["status"], r["error"]) for r in read(tmp_path / "sweep.csv")] == [
+        ("0", "ok", ""), ("1", "ok", ""), ("2", "error", 'the "plant"\nfailed,\r\nhere')]
+
+
+def test_a_ledger_whose_axis_was_reordered_finds_its_cases_where_they_went(tmp_path, study):
+    """A case is its values: with an axis's values given in another order, the rows already
+    there stand for the same cases at their new places, and none runs again."""
+    run_sweep(study, out=tmp_path / "out", workers=0)
+    spec = yaml.safe_load(study.read_text())
+    spec["axes"]["plant.parameters.T2"].reverse()
+    again = run_sweep(write(study, spec), out=tmp_path / "out", workers=0)
+    assert (again.skipped, again.executed) == (4, 2)  # the failing cases only, as for any rerun
 
 
 def test_a_study_whose_base_is_itself_or_another_study_is_one_line(tmp_path):

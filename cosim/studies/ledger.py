@@ -8,8 +8,12 @@ case order, a failed row replaced by a later success of the same case.
 from __future__ import annotations
 
 import csv
+import io
 import json
+from array import array
 from pathlib import Path
+
+import numpy as np
 
 from ..progress import Progress
 from ..run import metrics as metrics_module
@@ -23,38 +27,74 @@ def header(study: Study, labels: list[str]) -> list[str]:
     return list(FIXED_COLUMNS) + list(dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])) + metrics
 
 
-def finished_cases(csv_path: Path, columns: list[str]) -> tuple[dict[str, dict], str]:
-    """The rows with status ``ok`` of an existing ledger with this header, by case id, and
-    what was done to the file (empty when nothing).
+def finished_cases(csv_path: Path, columns: list[str]) -> tuple[tuple[list[int], list[str]], str]:
+    """The case numbers and ids of the rows with status ``ok`` of an existing ledger with this
+    header, and what was done to the file (empty when nothing). Read row by row: a ledger of
+    10⁶ rows costs its ids, not its text.
 
     A ledger with another header (another study, or this one with an axis added) cannot be
     continued: it is kept aside as ``sweep.csv.previous-N``, never deleted. A last line cut
     short (the sweep killed while writing it) is dropped: that case runs again.
     """
     if not csv_path.exists():
-        return {}, ""
+        return ([], []), ""
     with open(csv_path, newline="") as handle:
         old_header = next(csv.reader(handle), None)
     if old_header != columns:
         aside = _aside(csv_path)
-        return {}, f"{csv_path.name} had other columns (another study?): kept aside as {aside.name}"
-    text = csv_path.read_text(errors="replace")
+        return ([], []), f"{csv_path.name} had other columns (another study?): kept aside as {aside.name}"
     note = ""
-    if text and not text.endswith("\n"):  # killed in the middle of a row
-        csv_path.write_text(text[: text.rfind("\n") + 1])
+    if _cut_short(csv_path):  # killed in the middle of a row
         note = f"the last row of {csv_path.name} was cut short: dropped, its case runs again"
-    with open(csv_path, newline="", errors="replace") as handle:
-        rows = list(csv.reader(handle))[1:]
-    good = [row for row in rows if _well_formed(row, columns)]
-    if len(good) < len(rows):  # edited by hand, or another program wrote into it
+    numbers, ids, malformed = [], [], 0
+    for row in _rows(csv_path):
+        if not _well_formed(row, columns):  # edited by hand, or another program wrote into it
+            malformed += 1
+        elif row[2] == "ok":
+            numbers.append(int(row[0]))
+            ids.append(row[1])
+    if malformed:
         aside = _aside(csv_path, copy=True)
-        with open(csv_path, "w", newline="") as handle:
+        temporary = csv_path.with_suffix(".csv.part")
+        with open(temporary, "w", newline="") as handle:
             writer = csv.writer(handle)
             writer.writerow(columns)
-            writer.writerows(good)
-        note = "; ".join(filter(None, [note, f"{len(rows) - len(good)} malformed rows of {csv_path.name} dropped "
-                                             f"(the file as it was is kept as {aside.name}); a case they stood for runs again"]))
-    return {r["case_id"]: r for r in (dict(zip(columns, row)) for row in good) if r["status"] == "ok"}, note
+            writer.writerows(row for row in _rows(aside) if _well_formed(row, columns))
+        temporary.replace(csv_path)
+        note = "; ".join(filter(None, [note, f"{malformed} malformed rows of {csv_path.name} dropped (the file as it "
+                                             f"was is kept as {aside.name}); a case they stood for runs again"]))
+    return (numbers, ids), note
+
+
+def _rows(csv_path: Path):
+    """The rows of a ledger after its header, one at a time."""
+    with open(csv_path, newline="", errors="replace") as handle:
+        reader = csv.reader(handle)
+        next(reader, None)
+        yield from reader
+
+
+def _cut_short(csv_path: Path) -> bool:
+    """Drop a last line without its end (the sweep killed while writing it); whether there was one."""
+    with open(csv_path, "rb+") as handle:
+        end = handle.seek(0, 2)
+        if end == 0:
+            return False
+        handle.seek(end - 1)
+        if handle.read(1) == b"\n":
+            return False
+        position = end
+        while position > 0:  # back to the last line's end, a block at a time
+            start = max(0, position - 65536)
+            handle.seek(start)
+            block = handle.read(position - start)
+            newline = block.rfind(b"\n")
+            if newline >= 0:
+                handle.truncate(start + newline + 1)
+                return True
+            position = start
+        handle.truncate(0)
+        return True
 
 
 def _well_formed(row: list[str], columns: list[str]) -> bool:
@@ -113,16 +153,59 @@ class Ledger:
         self._rewrite_sorted()
 
     def _rewrite_sorted(self) -> None:
-        with open(self.csv_path, newline="") as handle:
-            rows = list(csv.DictReader(handle))
-        latest = {}
-        for row in rows:  # a case that failed before and succeeded now keeps the new row
-            if row["case_id"] not in latest or row["status"] == "ok":
-                latest[row["case_id"]] = row
-        ordered = sorted(latest.values(), key=lambda r: int(r["case"]))
-        temporary = self.csv_path.with_suffix(".csv.part")
-        with open(temporary, "w", newline="") as handle:
-            writer = csv.DictWriter(handle, fieldnames=self.columns)
-            writer.writeheader()
-            writer.writerows(ordered)
+        """The rows in case order, a case that failed before and succeeded now keeping its new
+        row (of one case's rows: the last with status ok, else the first). Each row is read
+        again where it lies in the file (:func:`_records`), so that the memory is a few numbers
+        per row, not the rows."""
+        numbers, ids, ok, starts, ends = array("q"), [], bytearray(), array("q"), array("q")
+        with open(self.csv_path, "rb") as handle:
+            records = _records(handle)
+            head = next(records, None)
+            for start, end, record in records:
+                number, case_id, status = record.split(b",", 3)[:3]
+                numbers.append(int(number))
+                ids.append(case_id)
+                ok.append(status == b"ok")
+                starts.append(start)
+                ends.append(end)
+            if head is None:
+                return
+            chosen = _latest(np.frombuffer(numbers, dtype=np.int64), np.array(ids, dtype=bytes),
+                             np.frombuffer(ok, dtype=bool))
+            temporary = self.csv_path.with_suffix(".csv.part")
+            with open(temporary, "w", newline="") as out:
+                writer = csv.writer(out)
+                writer.writerow(self.columns)
+                for i in chosen.tolist():  # parsed and written again: as the writer writes it, whatever an editor did
+                    handle.seek(starts[i])
+                    writer.writerows(csv.reader(io.StringIO(handle.read(ends[i] - starts[i]).decode(errors="replace"),
+                                                            newline="")))
         temporary.replace(self.csv_path)
+
+
+def _records(handle):
+    """``(start, end, bytes)`` of each record of a CSV file opened in binary: its lines up to
+    one that closes every quote opened (a quoted field may hold line ends; a quote in a field
+    is written twice, so a record ends where the count of quotes is even)."""
+    position, start, quotes, parts = 0, 0, 0, []
+    for line in handle:
+        parts.append(line)
+        quotes += line.count(b'"')
+        position += len(line)
+        if quotes % 2 == 0:
+            yield start, position, b"".join(parts)
+            start, quotes, parts = position, 0, []
+
+
+def _latest(numbers: np.ndarray, ids: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """The row kept of each case id (its last row with status ok, else its first), in case
+    order, cases of one number in the order their ids first appear."""
+    if not len(ids):
+        return np.zeros(0, dtype=np.int64)
+    position = np.arange(len(ids))
+    score = np.where(ok, len(ids) + position, -position)  # the last ok row, else the first row
+    by_id = np.lexsort((score, ids))
+    last_of_id = np.r_[ids[by_id][1:] != ids[by_id][:-1], True]
+    kept = by_id[last_of_id]
+    first_seen = np.lexsort((position, ids))[np.r_[True, ids[by_id][1:] != ids[by_id][:-1]]]
+    return kept[np.lexsort((first_seen, numbers[kept]))]

@@ -23,8 +23,9 @@ from __future__ import annotations
 import copy
 import hashlib
 import itertools
-import math
 import json
+import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -40,9 +41,9 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
 
-# The most cases one study may plan: each case is a row of sweep.csv and a plan held in memory
-# before the first runs (the claims map, the largest shipped study, has 4608).
-MAX_CASES = 100_000
+# The most cases one study may have: each is a row of sweep.csv and a few numbers on the
+# client while the sweep runs (CaseSpace makes a case only when its turn comes).
+MAX_CASES = 2_000_000
 
 
 class RangeAxis(_Strict):
@@ -157,32 +158,116 @@ def _canonical(value) -> str:
 
 def _refuse_duplicates(study: Study, document: Document) -> None:
     """A value given twice on an axis, or a case given twice, would be one case counted as
-    two (one row in sweep.csv for two runs announced): an error at its key."""
+    two (one row in sweep.csv for two runs announced): an error at its key. Found without
+    making the product's cases: with each axis's values distinct its combinations are, and an
+    explicit case repeats one of them only if it sets exactly the axes, each to one of its values."""
+    axis_values = {}
     for key, axis in study.axes.items():
-        values = axis.values() if isinstance(axis, RangeAxis) else list(axis)
         seen = set()
-        for value in values:
+        for value in axis.values() if isinstance(axis, RangeAxis) else list(axis):
             if _canonical(value) in seen:
                 raise document.error(("axes", key), f"the value {value!r} is given twice; each value once")
             seen.add(_canonical(value))
-    product = {case.case_id for case in expand(study.model_copy(update={"cases": []}))} if study.axes else set()
-    for i, case in enumerate(expand(study.model_copy(update={"axes": {}}))):
-        if case.case_id in product:
+        axis_values[key] = seen
+    explicit = set()
+    for i, case in enumerate(study.cases):
+        in_product = bool(axis_values) and set(case) == set(axis_values) and all(
+            _canonical(value) in axis_values[key] for key, value in case.items())
+        if in_product or _canonical(case) in explicit:
             raise document.error(("cases", i), "this case is given twice (it is also a case of the axes, "
                                  "or an earlier item of cases); each case once")
-        product.add(case.case_id)
+        explicit.add(_canonical(case))
 
 
-def expand(study: Study) -> list[Case]:
-    keys = list(study.axes)
-    value_lists = [axis.values() if isinstance(axis, RangeAxis) else list(axis) for axis in study.axes.values()]
-    combos = [dict(zip(keys, values)) for values in itertools.product(*value_lists)] if keys else []
-    combos += [dict(case) for case in study.cases]
-    cases = []
-    for i, values in enumerate(combos):
-        digest = hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
-        cases.append(Case(i, values, digest))
-    return cases
+def case_id(values: dict) -> str:
+    """A case's identity in the ledger: a hash of its values (the same values, the same case,
+    whatever its place in the study)."""
+    return hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+class CaseSpace(Sequence):
+    """The cases of a study, each made from its index when asked for: the cartesian product of
+    the axes (``itertools.product``'s order, the last axis fastest), then the explicit cases.
+
+    Nothing is held per case: a study of 10⁶ cases costs its axes' values. Case ``i`` of the
+    product has on axis ``k`` the value of index ``(i // stride_k) % size_k``, ``stride_k``
+    the product of the sizes of the axes after ``k``."""
+
+    def __init__(self, study: Study):
+        self.keys = list(study.axes)
+        self.axis_values = [axis.values() if isinstance(axis, RangeAxis) else list(axis)
+                            for axis in study.axes.values()]
+        self.sizes = [len(values) for values in self.axis_values]
+        self.product = math.prod(self.sizes) if self.keys else 0
+        self.strides = [math.prod(self.sizes[k + 1:]) for k in range(len(self.keys))]
+        self.explicit = [dict(case) for case in study.cases]
+
+    def __len__(self) -> int:
+        return self.product + len(self.explicit)
+
+    def values(self, index: int) -> dict[str, Any]:
+        if not 0 <= index < len(self):
+            raise IndexError(index)
+        if index >= self.product:
+            return dict(self.explicit[index - self.product])
+        return {key: values[(index // stride) % size] for key, values, stride, size
+                in zip(self.keys, self.axis_values, self.strides, self.sizes)}
+
+    def __getitem__(self, index: int) -> Case:
+        if index < 0:
+            index += len(self)
+        values = self.values(index)
+        return Case(index, values, case_id(values))
+
+    def done(self, numbers: list[int], ids: list[str]) -> np.ndarray:
+        """Which cases a ledger's finished rows (their case numbers and ids) stand for, as a
+        mask: a row counts for the case whose id it has, at its number, or, where the
+        study's values moved since (an axis reordered), wherever that id now is."""
+        mask = np.zeros(len(self), dtype=bool)
+        moved = []
+        for number, identity in zip(numbers, ids):
+            if 0 <= number < len(self) and self[number].case_id == identity:
+                mask[number] = True
+            else:
+                moved.append(identity)
+        if moved:  # every case's id, once
+            wanted = set(moved)
+            for index in range(len(self)):
+                if self[index].case_id in wanted:
+                    mask[index] = True
+        return mask
+
+    def digits(self, indices: np.ndarray, keys: list[str]) -> np.ndarray:
+        """For cases of the product (``indices`` below :attr:`product`), the number made of
+        their value indices on ``keys`` alone (mixed radix, in the axes' order): two cases
+        share it exactly when they share their values on those axes."""
+        number = np.zeros(len(indices), dtype=np.int64)
+        for key, stride, size in zip(self.keys, self.strides, self.sizes):
+            if key in keys:
+                number = number * size + (indices // stride) % size
+        return number
+
+    def combinations(self, keys: list[str]) -> int:
+        """How many distinct values :meth:`digits` takes on ``keys``."""
+        return math.prod(size for key, size in zip(self.keys, self.sizes) if key in keys)
+
+    def matching(self, keys: list[str], number: int) -> Iterator[int]:
+        """The indices, in order, of the product's cases whose :meth:`digits` on ``keys`` is
+        ``number``."""
+        start, free = 0, []
+        for key, stride, size in reversed(list(zip(self.keys, self.strides, self.sizes))):
+            if key in keys:
+                number, digit = divmod(number, size)
+                start += digit * stride
+            else:
+                free.append((stride, size))
+        free.reverse()
+        for digits in itertools.product(*(range(size) for _, size in free)):
+            yield start + sum(digit * stride for digit, (stride, _) in zip(digits, free))
+
+
+def expand(study: Study) -> CaseSpace:
+    return CaseSpace(study)
 
 
 def case_document(base: Document, case: Case) -> Document:
@@ -210,4 +295,4 @@ def case_scenario(base: Document, case: Case) -> tuple[Scenario, Document]:
     return validate(document), document
 
 
-__all__ = ["Case", "Study", "case_document", "case_scenario", "expand", "load_study"]
+__all__ = ["Case", "CaseSpace", "Study", "case_document", "case_id", "case_scenario", "expand", "load_study"]

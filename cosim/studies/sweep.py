@@ -31,6 +31,7 @@ import tempfile
 import time as clock
 import uuid
 import zipfile
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,10 +39,10 @@ import numpy as np
 
 from ..run import metrics as metrics_module
 from ..run.estimators import build_estimators, close_estimators
-from ..scenario import Document, ScenarioError, load_document
+from ..scenario import Document, ScenarioError, load_document, parse_key
 from ..progress import Progress
 from .ledger import Ledger, finished_cases, header
-from .study import Case, Study, case_scenario, expand, load_study
+from .study import Case, CaseSpace, Study, case_scenario, expand, load_study
 
 
 class SweepError(Exception):
@@ -214,53 +215,164 @@ def cosimulate_case(base_file: str, values: dict, timeseries: str | None) -> dic
 
 # -- planning --------------------------------------------------------------------------
 
+# The roots of the keys that leave a case's plant trajectory as it is (the trajectory is the
+# scenario without them, trajectory_key): cases that differ only there share one trajectory.
+SETTING_ROOTS = frozenset({"name", "description", "estimators", "outputs"})
+# The roots of the keys that decide the ledger's columns (the estimators' labels) and whether
+# an estimate feeds back into the plant (then every case is a co-simulation).
+DECIDING_ROOTS = SETTING_ROOTS | {"connections"}
+
+
+# The estimator settings a sweep remembers as built (their labels, or the error): a study of
+# more distinct settings builds one again when it comes back (a few ms), its memory bounded.
+BUILT_SETTINGS = 65_536
+
+
+def key_root(key: str | None):
+    """The first part of a scenario key (``estimators`` for ``estimators[0].filter.R``)."""
+    try:
+        return parse_key(key)[0] if key else None
+    except ValueError:
+        return None
+
+
+@dataclass(frozen=True)
+class _Refused:
+    """A setting whose estimators could not be built: the error, to raise again for every case of it."""
+
+    file: str | None
+    key: str | None
+    line: int | None
+    message: str
+
 
 @dataclass
 class Plan:
-    cases: list[Case]
-    valid: dict[int, object]  # case index -> Scenario
-    errors: dict[int, str]
-    labels: list[str]
-    open_loop: bool
-    trajectory_keys: dict[int, str] = field(default_factory=dict)  # filled by trajectory_of
+    """What a sweep knows before its first case runs, made without making every case.
 
-    def trajectory_of(self, index: int) -> str:
-        """The :func:`trajectory_key` of valid case ``index``, computed once (a scenario's
-        dump and JSON: thousands of cases ask several times each)."""
-        key = self.trajectory_keys.get(index)
-        if key is None:
-            key = self.trajectory_keys[index] = trajectory_key(self.valid[index])
-        return key
+    The estimators' labels (the ledger's columns), whether the loop is open and the columns
+    the replays read depend only on the keys under :data:`DECIDING_ROOTS`: they come from one
+    valid case per combination of the values of the axes that set them (the first valid case
+    of each combination; a combination refused at one of those keys is refused in all its
+    cases), and so do a case's mean samples and filters, for the work estimate. Every other
+    case is validated when its turn comes (:meth:`scenario`), its estimators built once per
+    distinct setting (the last :data:`BUILT_SETTINGS` remembered)."""
+
+    space: CaseSpace
+    base: Document
+    deciding: list[str]  # the axes under DECIDING_ROOTS
+    trajectory_axes: list[str]  # the others: the axes that change a plant trajectory
+    labels: list[str] = field(default_factory=list)
+    open_loop: bool = True
+    keep: list[str] = field(default_factory=list)  # the trajectory columns the replays read (replayed_columns)
+    samples: float = 0.0  # a valid case's samples, the mean over the combinations
+    filters: float = 0.0  # its filters (every estimator's members), the same
+    _built: dict = field(default_factory=dict)  # digest of (step, T2N, estimators) -> labels or error
+    _interned: dict = field(default_factory=dict)  # one tuple per distinct list of labels
+    _explicit: list[int] | None = None  # the trajectory number of each explicit case, past the product's
+
+    def scenario(self, case: Case):
+        """The case's validated scenario, its estimators built (each checks its own settings)
+        once per distinct setting; a case that cannot run raises :class:`ScenarioError`, and
+        so does one whose estimators' labels are not among the ledger's columns (possible only
+        where a combination's first cases were refused at a deciding key that another axis
+        makes valid: its numbers would have nowhere to go)."""
+        scenario, labels = self._checked(case)
+        missing = [label for label in labels if label not in self.labels]
+        if missing:
+            raise ScenarioError(self.base.file, None, None, f"the estimators {', '.join(missing)} are not among the "
+                                "sweep's columns (no case of their settings was valid when the sweep was planned): "
+                                "run this case in a study of its own")
+        return scenario
+
+    def _checked(self, case: Case):
+        scenario, document = case_scenario(self.base, case)
+        digest = hashlib.sha256(json.dumps([scenario.step, scenario.T2N, [spec.model_dump_json() for spec in
+                                                                          scenario.estimators]]).encode()).digest()
+        if digest not in self._built:  # built to check them, then closed
+            if len(self._built) >= BUILT_SETTINGS:
+                self._built.clear()
+            try:
+                estimators = build_estimators(scenario, document)
+            except ScenarioError as exc:
+                self._built[digest] = _Refused(exc.file, exc.key, exc.line, exc.message)
+            else:
+                close_estimators(estimators)
+                labels = tuple(label for estimator in estimators for label in estimator.labels)
+                self._built[digest] = self._interned.setdefault(labels, labels)
+        outcome = self._built[digest]
+        if isinstance(outcome, _Refused):
+            raise ScenarioError(outcome.file, outcome.key, outcome.line, outcome.message)
+        return scenario, outcome
+
+    def survey(self) -> None:
+        """Find the labels, the loop, the replays' columns and the mean case: for each
+        combination, its cases in order until one is valid or one is refused at a deciding key."""
+        def candidates():
+            for number in range(self.space.combinations(self.deciding) if self.space.product else 0):
+                yield self.space.matching(self.deciding, number)
+            explicit = {}
+            for index in range(self.space.product, len(self.space)):
+                values = self.space.values(index)
+                combination = _canonical({k: v for k, v in values.items() if key_root(k) in DECIDING_ROOTS})
+                explicit.setdefault(combination, []).append(index)
+            yield from explicit.values()
+
+        first_with: dict[tuple, int] = {}  # each distinct list of labels: the first case that has it
+        reads, found, samples, filters = set(), 0, 0, 0
+        for indices in candidates():
+            for index in indices:
+                try:
+                    scenario, labels = self._checked(self.space[index])
+                except ScenarioError as exc:
+                    if key_root(exc.key) in DECIDING_ROOTS:
+                        break
+                    continue
+                first_with[labels] = min(index, first_with.get(labels, index))
+                self.open_loop = self.open_loop and not scenario.connections
+                reads.update(replayed_columns(scenario.estimators))
+                found, samples = found + 1, samples + scenario.samples
+                filters += sum(spec.members for spec in scenario.estimators)
+                break
+        for labels in sorted(first_with, key=first_with.get):  # in case order
+            self.labels += [label for label in labels if label not in self.labels]
+        self.keep = sorted(reads)
+        self.samples, self.filters = (samples / found, filters / found) if found else (0.0, 0.0)
+
+    def trajectories(self, indices: np.ndarray) -> np.ndarray:
+        """A number per case naming its plant trajectory: cases with the same values on the
+        :attr:`trajectory_axes` share it (the product's cases: those values' mixed-radix
+        number; an explicit case: after them, one number per distinct set of such values)."""
+        numbers = self.space.digits(np.minimum(indices, max(self.space.product - 1, 0)), self.trajectory_axes)
+        explicit = np.flatnonzero(indices >= self.space.product)
+        if len(explicit):
+            if self._explicit is None:
+                first = self.space.combinations(self.trajectory_axes) if self.space.product else 0
+                seen: dict[str, int] = {}
+                self._explicit = [first + seen.setdefault(_canonical({
+                    k: v for k, v in case.items() if key_root(k) not in SETTING_ROOTS}), len(seen))
+                    for case in self.space.explicit]
+            numbers[explicit] = [self._explicit[int(indices[i]) - self.space.product] for i in explicit]
+        return numbers
+
+
+def _canonical(value) -> str:
+    return json.dumps(value, sort_keys=True, default=str)
 
 
 def plan(study: Study, document: Document) -> tuple[Path, Plan]:
     base_file = Path(document.file).resolve().parent / study.base
-    base = load_document(base_file)
-    cases = expand(study)
-    valid, errors, labels = {}, {}, []
-    open_loop = True
-    built: dict[tuple, list[str]] = {}  # the labels of estimators built once: cases share their settings
-    for case in cases:
-        try:
-            scenario, case_doc = case_scenario(base, case)
-            key = (scenario.step, scenario.T2N, tuple(spec.model_dump_json() for spec in scenario.estimators))
-            if key not in built:  # built to check them (each checks its own settings), then closed
-                estimators = build_estimators(scenario, case_doc)
-                close_estimators(estimators)
-                built[key] = [label for estimator in estimators for label in estimator.labels]
-        except ScenarioError as exc:
-            errors[case.index] = str(exc)
-            continue
-        valid[case.index] = scenario
-        if scenario.connections:
-            open_loop = False
-        labels += [label for label in built[key] if label not in labels]
-    return base_file, Plan(cases, valid, errors, labels, open_loop)
+    space = expand(study)
+    todo = Plan(space, load_document(base_file),
+                deciding=[key for key in space.keys if key_root(key) in DECIDING_ROOTS],
+                trajectory_axes=[key for key in space.keys if key_root(key) not in SETTING_ROOTS])
+    todo.survey()
+    return base_file, todo
 
 
 def trajectory_key(scenario) -> str:
     data = scenario.model_dump(mode="json", by_alias=True)
-    for key in ("name", "description", "estimators", "outputs"):
+    for key in SETTING_ROOTS:
         data.pop(key, None)
     return json.dumps(data, sort_keys=True)
 
@@ -305,6 +417,12 @@ class _Serial:
 
     def as_completed(self, futures):
         return iter(futures)
+
+    def stream(self, tasks, window: int):
+        """``(tag, future)`` per task of ``tasks`` (``(tag, function, args)``), as they complete;
+        here one after another, each made when the last is done."""
+        for tag, function, args in tasks:
+            yield tag, _Done(function, args)
 
     def check(self, future) -> None:
         """Nothing to lose: the tasks run here."""
@@ -376,6 +494,29 @@ class _Dask:
         from dask.distributed import as_completed
 
         return as_completed(futures, loop=self.client.loop)
+
+    def stream(self, tasks, window: int):
+        """``(tag, future)`` per task of ``tasks`` (``(tag, function, args)``), as they complete,
+        with at most ``window`` submitted and not yet handed back: a study of 10⁶ cases holds
+        ``window`` futures, not 10⁶, and each task is made (its case validated) only when a
+        place frees up."""
+        from dask.distributed import as_completed
+
+        tasks, tags = iter(tasks), {}
+        running = as_completed(loop=self.client.loop)
+
+        def submit_next() -> None:
+            for tag, function, args in tasks:
+                future = self.client.submit(function, *args, pure=False)
+                tags[future] = tag
+                running.add(future)
+                return
+
+        for _ in range(window):
+            submit_next()
+        for future in running:
+            yield tags.pop(future), future
+            submit_next()
 
     def check(self, future) -> None:
         """Raise :class:`ClusterLost` where ``future`` ended because the scheduler went away: the
@@ -510,12 +651,12 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     folder.mkdir(parents=True, exist_ok=True)
     csv_path = folder / "sweep.csv"
     columns = header(study, todo.labels)
-    done, ledger_note = finished_cases(csv_path, columns)
-    not_done = [c for c in todo.cases if c.case_id not in done]
+    finished, ledger_note = finished_cases(csv_path, columns)
+    not_done = np.flatnonzero(~todo.space.done(*finished))
     pending = not_done if limit is None else not_done[:limit]
     use_replay = todo.open_loop and not study.outputs.timeseries
     started = clock.perf_counter()
-    pool, where = (None, "") if not pending else _pool(scheduler, workers, _work_seconds(todo, pending, use_replay))
+    pool, where = (None, "") if not len(pending) else _pool(scheduler, workers, _work_seconds(todo, pending, use_replay))
     detail = ""
     try:
         # progress None: on a terminal one line kept up to date, else a line every few seconds
@@ -525,47 +666,55 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
             pool.close()
         raise
     try:
-        for case in [c for c in pending if c.index in todo.errors]:
-            ledger.emit(case, "error", "-", todo.errors[case.index])
-        runnable = [c for c in pending if c.index in todo.valid]
-        if runnable and use_replay:
-            later = [c for c in not_done[len(pending):] if c.index in todo.valid]  # left for a rerun by --limit
-            cache = TrajectoryCache(folder / TRAJECTORY_FOLDER, {todo.trajectory_of(c.index) for c in later})
-            detail = _replay_path(pool, base_file, todo, runnable, ledger.emit, cache)
+        if len(pending) and use_replay:
+            later = todo.trajectories(not_done[len(pending):])  # left for a rerun by --limit
+            cache = TrajectoryCache(folder / TRAJECTORY_FOLDER, set(np.intersect1d(later, todo.trajectories(pending))
+                                                                    .tolist()))
+            detail = _replay_path(pool, base_file, todo, pending, ledger.emit, cache)
             cache.close()  # reached only when every wave is replayed: an interrupted sweep keeps its files
-        elif runnable:
-            detail = _cosim_path(pool, base_file, runnable, folder if study.outputs.timeseries else None, ledger.emit)
+        elif len(pending):
+            detail = _cosim_path(pool, base_file, todo, pending, folder if study.outputs.timeseries else None,
+                                 ledger.emit)
     finally:
         if pool is not None:
             pool.close()
         ledger.close()
     wall = clock.perf_counter() - started
     path = "replay" if use_replay else "cosim"
-    result = SweepResult(folder, csv_path, len(todo.cases), len(done), len(pending), ledger.failed, path, wall,
+    already = len(todo.space) - len(not_done)
+    result = SweepResult(folder, csv_path, len(todo.space), already, len(pending), ledger.failed, path, wall,
                          "; ".join(filter(None, [ledger_note, where, detail])))
     (folder / "sweep.json").write_text(json.dumps({
-        "study": study.name, "base": str(base_file), "cases": len(todo.cases), "executed": len(pending), "already_done": len(done),
-        "failed": ledger.failed, "path": path, "how": result.detail, "wall_time_s": wall}, indent=2) + "\n")
+        "study": study.name, "base": str(base_file), "cases": len(todo.space), "executed": len(pending),
+        "already_done": already, "failed": ledger.failed, "path": path, "how": result.detail, "wall_time_s": wall},
+        indent=2) + "\n")
     return result
 
 
-def _work_seconds(todo: Plan, pending: list[Case], use_replay: bool) -> float:
-    """The estimated seconds of work of the pending cases: the co-simulated samples, and on
-    the replay path the distinct trajectories plus every filter's replayed samples."""
-    valid = [c.index for c in pending if c.index in todo.valid]
-    runs = [todo.valid[index] for index in valid]
+def _work_seconds(todo: Plan, pending: np.ndarray, use_replay: bool) -> float:
+    """The estimated seconds of work of the pending cases, each the mean case of the study
+    (:class:`Plan`): the co-simulated samples, and on the replay path the distinct
+    trajectories plus every filter's replayed samples."""
+    samples = len(pending) * todo.samples
     if not use_replay:
-        return sum(s.samples for s in runs) * SECONDS_PER_SAMPLE
-    trajectories = list({todo.trajectory_of(index): todo.valid[index] for index in valid}.values())
-    replayed = sum(s.samples * sum(e.members for e in s.estimators) for s in runs)
-    return sum(s.samples for s in trajectories) * SECONDS_PER_SAMPLE + replayed * SECONDS_PER_REPLAYED_FILTER_SAMPLE
+        return samples * SECONDS_PER_SAMPLE
+    trajectories = len(np.unique(todo.trajectories(pending)))
+    return trajectories * todo.samples * SECONDS_PER_SAMPLE + \
+        samples * todo.filters * SECONDS_PER_REPLAYED_FILTER_SAMPLE
 
 
-# The replay path goes in waves of this many distinct trajectories: a wave's replays run (and
-# its rows are written) while the next wave is simulated, so that an interrupted sweep keeps the
-# rows of every finished wave and at most two waves of trajectories wait in memory (a 6 s
-# trajectory is about 0.5 MiB). 64 is the replay's batch of runs (:func:`_replay_tasks`).
+# The replay path goes in waves of up to this many distinct trajectories and WAVE_CASES cases
+# (a trajectory with more cases is replayed over several waves): a wave's replays run (and its
+# rows are written) while the next wave is simulated, so that an interrupted sweep keeps the
+# rows of every finished wave and at most two waves wait in memory (a 6 s trajectory is about
+# 0.5 MiB). 64 is the replay's batch of runs (:func:`_replay_tasks`); 4096 cases, 64 settings
+# on each of 64 trajectories.
 WAVE_TRAJECTORIES = 64
+WAVE_CASES = 4096
+# The co-simulation path keeps at most this many cases submitted to the cluster and not yet
+# written (what the client holds of them: a future and its case), enough to keep hundreds of
+# workers busy.
+COSIM_WINDOW = 1024
 
 
 # The folder of the sweep's folder where trajectories wait for their replays (TrajectoryCache),
@@ -577,10 +726,10 @@ PARTIAL_SUFFIX = ".partial"
 class TrajectoryCache:
     """The files of :func:`cached_trajectory` in ``folder``: one per trajectory (named by a
     hash of its :func:`trajectory_key` and the columns kept), written by the task that
-    simulated it and removed once its wave is replayed, unless cases left for a rerun
-    (``--limit``) use it (``kept``)."""
+    simulated it and removed once its last cases are replayed, unless cases left for a rerun
+    (``--limit``) use it (``kept``: their :meth:`Plan.trajectories` numbers)."""
 
-    def __init__(self, folder: Path, kept: set[str]):
+    def __init__(self, folder: Path, kept: set[int]):
         self.folder, self.kept = folder, kept
         folder.mkdir(exist_ok=True)
         self.read_back = 0
@@ -595,11 +744,10 @@ class TrajectoryCache:
         self.read_back += path.is_file()
         return str(path)
 
-    def release(self, keys, keep: list[str]) -> None:
-        """The replays of ``keys`` are done: their files go, but for those kept for later."""
-        for key in keys:
-            if key not in self.kept:
-                self.path(key, keep).unlink(missing_ok=True)
+    def release(self, number: int, key: str, keep: list[str]) -> None:
+        """The replays of trajectory ``number`` (``key``) are done: its file goes, unless kept for later."""
+        if number not in self.kept:
+            self.path(key, keep).unlink(missing_ok=True)
 
     def close(self) -> None:
         """Every wave replayed: what tasks lost mid-write left goes too, and the folder once
@@ -612,142 +760,217 @@ class TrajectoryCache:
             pass  # trajectories kept for a rerun, or files of someone else's
 
 
-def _replay_path(pool, base_file: Path, todo: Plan, cases: list[Case], emit, cache: TrajectoryCache) -> str:
-    """Simulate each distinct trajectory once, then replay every estimator on all of its
-    trajectories in batches of up to 64 runs (several settings on the same trajectories to a
-    task, :func:`_replay_tasks`); a case is emitted when all its estimators are in. The
-    trajectories go in waves of :data:`WAVE_TRAJECTORIES`, the next simulated while the
-    last is replayed; each waits in ``cache`` until its wave is replayed, so that a rerun
-    after an interruption reads it back instead of simulating it again."""
-    groups: dict[str, list[Case]] = {}
-    for case in cases:
-        groups.setdefault(todo.trajectory_of(case.index), []).append(case)
-    keep = replayed_columns(spec for c in cases for spec in todo.valid[c.index].estimators)
-    keys = list(groups)
-    waves = [{key: groups[key] for key in keys[start:start + WAVE_TRAJECTORIES]}
-             for start in range(0, len(keys), WAVE_TRAJECTORIES)]
-    simulating = _submit_simulations(pool, base_file, waves[0], keep, cache) if waves else {}
-    simulated = runs = passes = tasks = 0
-    for number, wave in enumerate(waves):
-        trajectories = _simulated(pool, simulating, wave, emit)
-        if number + 1 < len(waves):
-            simulating = _submit_simulations(pool, base_file, waves[number + 1], keep, cache)
-        counts = _replay_wave(pool, base_file, todo, wave, trajectories, emit)
-        cache.release(wave, keep)
-        simulated, runs, passes, tasks = simulated + len(trajectories), runs + counts[0], passes + counts[1], \
-            tasks + counts[2]
-    read_back = f" ({cache.read_back} read back from an earlier run)" if cache.read_back else ""
-    return (f"replay path: {simulated} plant trajectories simulated once{read_back}, {runs} estimator runs "
-            f"replayed in {passes} batched passes ({tasks} tasks)")
+@dataclass
+class _Piece:
+    """Some of one trajectory's cases, replayed in one wave: per valid case, the batch key of
+    each of its estimators (:meth:`validate`); the trajectory's :func:`trajectory_key` (None
+    while none of them is valid); ``last`` when no later wave has cases of it."""
 
+    number: int
+    unchecked: deque[int]  # the indices of the cases not validated yet, in order
+    last: bool
+    key: str | None = None
+    cases: list[tuple[Case, list[tuple]]] = field(default_factory=list)
 
-def _replay_wave(pool, base_file: Path, todo: Plan, groups: dict[str, list[Case]], trajectories: dict,
-                 emit) -> tuple[int, int, int]:
-    """Replay the estimators of one wave's cases on its simulated trajectories and emit each
-    case; returns (estimator runs, batched passes, tasks)."""
-    batches: dict[tuple, list[Case]] = {}
-    for key in trajectories:
-        for case in groups[key]:
-            scenario = todo.valid[case.index]
+    def validate(self, todo: Plan, emit, strings: dict, until_valid: bool = False) -> None:
+        """Validate the cases not yet validated, or only up to the first valid one (what the
+        trajectory's simulation needs); those that cannot run are rows with their error. Each
+        valid case's estimators are keyed for the replay batches (runs of one batch must have
+        the same length: the samples are part of the key); ``strings`` interns the settings' JSON."""
+        while self.unchecked and not (until_valid and self.cases):
+            case = todo.space[self.unchecked.popleft()]
+            try:
+                scenario = todo.scenario(case)
+            except ScenarioError as exc:
+                emit(case, "error", "-", str(exc))
+                continue
+            self.key = trajectory_key(scenario) if self.key is None else self.key
+            keys = []
             for spec in scenario.estimators:
                 spec_json = json.dumps(spec.model_dump(mode="json", by_alias=True), sort_keys=True)
-                # runs of one batch must have the same length: the samples are part of the key
-                batches.setdefault((spec_json, scenario.step, scenario.T2N, scenario.samples), []).append(case)
-    results = {case.index: {} for key in trajectories for case in groups[key]}
-    outstanding = {index: len(todo.valid[index].estimators) for index in results}
-    by_index = {c.index: c for key in trajectories for c in groups[key]}
-    for index, count in list(outstanding.items()):
-        if count == 0:
-            emit(by_index[index], "ok", "replay", "", {})
-    submitted = {}
-    for (step, T2N, keys), group in _replay_tasks(batches, todo):
-        data = [trajectories[key] for key in keys]
-        submitted[pool.submit(replay_estimators, [spec_json for spec_json, _ in group], step, T2N,
-                              str(base_file.parent), data, pure=False, priority=1)] = [chunk for _, chunk in group]
+                keys.append((strings.setdefault(spec_json, spec_json), scenario.step, scenario.T2N, scenario.samples))
+            self.cases.append((case, keys))
 
-    def failed(case: Case, message: str) -> None:
-        if outstanding.pop(case.index, None) is not None:
+
+def _waves(numbers: np.ndarray, pending: np.ndarray):
+    """The pending cases cut into waves: lists of :class:`_Piece`, the trajectories in the
+    order of their first case, each one's cases in order."""
+    if not len(pending):
+        return
+    unique, first, inverse = np.unique(numbers, return_index=True, return_inverse=True)
+    rank = np.empty(len(unique), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(unique))
+    order = np.argsort(rank[inverse.ravel()], kind="stable")
+    ordered_numbers, ordered = numbers[order], pending[order]
+    starts = np.flatnonzero(np.r_[True, ordered_numbers[1:] != ordered_numbers[:-1]])
+    ends = np.r_[starts[1:], len(ordered)]
+    wave, size = [], 0
+    for start, end in zip(starts.tolist(), ends.tolist()):
+        for piece in range(start, end, WAVE_CASES):
+            stop = min(piece + WAVE_CASES, end)
+            if wave and (len(wave) == WAVE_TRAJECTORIES or size + stop - piece > WAVE_CASES):
+                yield wave
+                wave, size = [], 0
+            wave.append(_Piece(int(ordered_numbers[start]), deque(ordered[piece:stop].tolist()), stop == end))
+            size += stop - piece
+    yield wave
+
+
+def _replay_path(pool, base_file: Path, todo: Plan, pending: np.ndarray, emit, cache: TrajectoryCache) -> str:
+    """Simulate each distinct trajectory once, then replay every estimator on all of its
+    trajectories in batches of up to 64 runs (several settings on the same trajectories to a
+    task, :func:`_replay_tasks`); a case is emitted when all its estimators are in. The cases
+    go in waves (:func:`_waves`): a wave's replays are queued, then the next wave's
+    simulations behind them, and its cases validated here while the workers run. Each
+    trajectory waits in ``cache`` until its last cases are replayed, so that a rerun after an
+    interruption reads it back instead of simulating it again."""
+    keep = todo.keep
+    trajectories: dict[int, tuple[str, object]] = {}  # number -> (key, the replays' argument, or the plant's error)
+    waves = _waves(todo.trajectories(pending), pending)
+    counts = [0, 0, 0, 0]  # trajectories simulated, estimator runs, batched passes, tasks
+
+    def start(wave: list[_Piece]) -> tuple[list[_Piece], dict]:
+        """Submit the simulations a wave needs (each after its first valid case), then
+        validate its other cases while they run (the settings' JSON interned for the wave)."""
+        futures, strings = {}, {}
+        for piece in wave:
+            if piece.number in trajectories:  # simulated for an earlier wave
+                continue
+            piece.validate(todo, emit, strings, until_valid=True)
+            if piece.key is not None:
+                trajectories[piece.number] = (piece.key, None)
+                futures[pool.submit(cached_trajectory, cache.claim(piece.key, keep), str(base_file),
+                                    piece.cases[0][0].values, keep, pure=False)] = piece.number
+        for piece in wave:
+            piece.validate(todo, emit, strings)
+        return wave, futures
+
+    following = start(next(waves, []))
+    while following[0]:
+        pieces, futures = following
+        for future in pool.as_completed(list(futures)):
+            pool.check(future)
+            number = futures[future]
+            error = pool.failure(future)
+            trajectories[number] = (trajectories[number][0], pool.argument(future) if error is None else error)
+            counts[0] += error is None
+        for piece in pieces:  # a plant that failed: its cases are rows with the error
+            failure = trajectories.get(piece.number, (None, None))[1]
+            if isinstance(failure, BaseException):
+                for case, _ in piece.cases:
+                    emit(case, "error", "replay", f"plant: {failure}")
+        replays = _Replays.submit(pool, base_file, [p for p in pieces if p.cases and not isinstance(
+            trajectories[p.number][1], BaseException)], trajectories, emit)
+        following = start(next(waves, []))
+        counts[1:] = [a + b for a, b in zip(counts[1:], replays.collect(pool, emit))]
+        for piece in pieces:
+            if piece.last and piece.number in trajectories:
+                key, _ = trajectories.pop(piece.number)
+                cache.release(piece.number, key, keep)
+    read_back = f" ({cache.read_back} read back from an earlier run)" if cache.read_back else ""
+    return (f"replay path: {counts[0]} plant trajectories simulated once{read_back}, {counts[1]} estimator runs "
+            f"replayed in {counts[2]} batched passes ({counts[3]} tasks)")
+
+
+@dataclass
+class _Replays:
+    """The replay tasks of one wave, submitted, and what their cases wait for."""
+
+    submitted: dict  # future -> the chunks of cases of its settings
+    outstanding: dict[int, int]  # case index -> estimators not yet in
+    results: dict[int, dict]  # case index -> Eq. (15) of the estimators in
+    runs: int
+
+    @classmethod
+    def submit(cls, pool, base_file: Path, pieces: list[_Piece], trajectories: dict, emit) -> _Replays:
+        batches: dict[tuple, list[tuple[int, Case]]] = {}
+        outstanding, results = {}, {}
+        for piece in pieces:
+            for case, keys in piece.cases:
+                if not keys:
+                    emit(case, "ok", "replay", "", {})
+                    continue
+                outstanding[case.index], results[case.index] = len(keys), {}
+                for key in keys:
+                    batches.setdefault(key, []).append((piece.number, case))
+        submitted = {}
+        for (step, T2N, numbers), group in _replay_tasks(batches):
+            data = [trajectories[number][1] for number in numbers]
+            submitted[pool.submit(replay_estimators, [spec_json for spec_json, _ in group], step, T2N,
+                                  str(base_file.parent), data, pure=False, priority=1)] = [chunk for _, chunk in group]
+        return cls(submitted, outstanding, results, sum(len(m) for m in batches.values()))
+
+    def collect(self, pool, emit) -> tuple[int, int, int]:
+        """Emit each case as its estimators come in; returns (estimator runs, batched passes, tasks)."""
+        for future in pool.as_completed(list(self.submitted)):
+            pool.check(future)
+            chunks = self.submitted[future]
+            try:
+                per_setting = pool.result(future)
+            except Exception as exc:  # the task itself failed (a worker lost): every case of its batches
+                for case in (case for chunk in chunks for case in chunk):
+                    self._failed(case, str(exc), emit)
+                continue
+            for chunk, per_run in zip(chunks, per_setting):
+                for case, (ok, value) in zip(chunk, per_run):
+                    if not ok:
+                        self._failed(case, value, emit)
+                    elif case.index in self.outstanding:
+                        self.results[case.index].update(value)
+                        self.outstanding[case.index] -= 1
+                        if self.outstanding[case.index] == 0:
+                            self.outstanding.pop(case.index)
+                            emit(case, "ok", "replay", "", self.results.pop(case.index))
+        return self.runs, sum(len(chunks) for chunks in self.submitted.values()), len(self.submitted)
+
+    def _failed(self, case: Case, message: str, emit) -> None:
+        if self.outstanding.pop(case.index, None) is not None:
+            self.results.pop(case.index, None)
             emit(case, "error", "replay", f"estimator: {message}")
 
-    for future in pool.as_completed(list(submitted)):
-        pool.check(future)
-        chunks = submitted[future]
-        try:
-            per_setting = pool.result(future)
-        except Exception as exc:  # the task itself failed (a worker lost): every case of its batches
-            for case in (case for chunk in chunks for case in chunk):
-                failed(case, str(exc))
-            continue
-        for chunk, per_run in zip(chunks, per_setting):
-            for case, (ok, value) in zip(chunk, per_run):
-                if not ok:
-                    failed(case, value)
-                    continue
-                if case.index not in outstanding:
-                    continue
-                results[case.index].update(value)
-                outstanding[case.index] -= 1
-                if outstanding[case.index] == 0:
-                    outstanding.pop(case.index)
-                    emit(by_index[case.index], "ok", "replay", "", results.pop(case.index))
-    return sum(len(m) for m in batches.values()), sum(len(chunks) for chunks in submitted.values()), len(submitted)
 
-
-def _replay_tasks(batches: dict[tuple, list[Case]], todo: Plan) -> list[tuple[tuple, list[tuple[str, list[Case]]]]]:
-    """The batches (cases by estimator setting) cut into chunks of up to 64 runs, and the
-    chunks on the same trajectories grouped into tasks of up to :data:`SETTINGS_PER_TASK`
-    settings (fewer where the study would have fewer than :data:`MIN_REPLAY_TASKS` tasks):
-    ``((step, T2N, trajectory keys), [(setting, chunk), ...])`` per task."""
+def _replay_tasks(batches: dict[tuple, list[tuple[int, Case]]]) -> list[tuple[tuple, list[tuple[str, list[Case]]]]]:
+    """The batches (cases by estimator setting, each with its trajectory's number) cut into
+    chunks of up to 64 runs, and the chunks on the same trajectories grouped into tasks of up
+    to :data:`SETTINGS_PER_TASK` settings (fewer where the wave would have fewer than
+    :data:`MIN_REPLAY_TASKS` tasks): ``((step, T2N, trajectory numbers), [(setting, chunk), ...])``
+    per task."""
     on_trajectories: dict[tuple, list[tuple[str, list[Case]]]] = {}
     for (spec_json, step, T2N, _), members in batches.items():
         for start in range(0, len(members), 64):
             chunk = members[start:start + 64]
-            keys = tuple(todo.trajectory_of(c.index) for c in chunk)
-            on_trajectories.setdefault((step, T2N, keys), []).append((spec_json, chunk))
+            numbers = tuple(number for number, _ in chunk)
+            on_trajectories.setdefault((step, T2N, numbers), []).append((spec_json, [case for _, case in chunk]))
     replays = sum(len(chunks) for chunks in on_trajectories.values())
     per_task = max(1, min(SETTINGS_PER_TASK, replays // MIN_REPLAY_TASKS))
     return [(where, chunks[start:start + per_task]) for where, chunks in on_trajectories.items()
             for start in range(0, len(chunks), per_task)]
 
 
-def _submit_simulations(pool, base_file: Path, groups: dict[str, list[Case]], keep: list[str],
-                        cache: TrajectoryCache) -> dict:
-    """One simulation task per trajectory of ``groups``: future -> trajectory key."""
-    return {pool.submit(cached_trajectory, cache.claim(key, keep), str(base_file), members[0].values, keep,
-                        pure=False): key
-            for key, members in groups.items()}
-
-
-def _simulated(pool, futures: dict, groups: dict[str, list[Case]], emit) -> dict:
-    """The trajectory of each group, as the argument the replays are given (a future on a
-    cluster: the trajectory stays on its worker); a plant that fails makes its cases rows
-    with the error."""
-    trajectories: dict[str, object] = {}
-    for future in pool.as_completed(list(futures)):
-        pool.check(future)
-        key = futures[future]
-        error = pool.failure(future)
-        if error is None:
-            trajectories[key] = pool.argument(future)
-        else:
-            for case in groups[key]:
-                emit(case, "error", "replay", f"plant: {error}")
-    return {key: trajectories[key] for key in groups if key in trajectories}
-
-
-def _cosim_path(pool, base_file: Path, cases: list[Case], timeseries_folder: Path | None, emit) -> str:
-    """Every case a full co-simulation. A case whose folder another live process is writing
-    (the workers of an earlier sweep that outlived its scheduler, a second sweep into the same
-    folder) gets no row: its error is not the case's, and a rerun runs it."""
+def _cosim_path(pool, base_file: Path, todo: Plan, pending: np.ndarray, timeseries_folder: Path | None, emit) -> str:
+    """Every case a full co-simulation, made and submitted as places free up
+    (:data:`COSIM_WINDOW`). A case whose folder another live process is writing (the workers
+    of an earlier sweep that outlived its scheduler, a second sweep into the same folder) gets
+    no row: its error is not the case's, and a rerun runs it."""
     from ..run.folder import FolderBusy
 
-    futures, busy = {}, []
-    for case in cases:
-        target = str(timeseries_folder / f"case{case.index:05d}") if timeseries_folder else None
-        futures[pool.submit(cosimulate_case, str(base_file), case.values, target, pure=False)] = case
-    for future in pool.as_completed(list(futures)):
+    busy, runs = [], 0
+
+    def tasks():
+        nonlocal runs
+        for index in pending.tolist():
+            case = todo.space[index]
+            try:
+                todo.scenario(case)
+            except ScenarioError as exc:
+                emit(case, "error", "-", str(exc))
+                continue
+            runs += 1
+            target = str(timeseries_folder / f"case{case.index:05d}") if timeseries_folder else None
+            yield case, cosimulate_case, (str(base_file), case.values, target)
+
+    for case, future in pool.stream(tasks(), COSIM_WINDOW):
         pool.check(future)
-        case = futures[future]
         try:
             emit(case, "ok", "cosim", "", pool.result(future))
         except FolderBusy:
@@ -755,5 +978,5 @@ def _cosim_path(pool, base_file: Path, cases: list[Case], timeseries_folder: Pat
         except Exception as exc:
             emit(case, "error", "cosim", str(exc))
     if busy:
-        raise SweepBusy(len(busy), len(cases))
-    return f"co-simulation path: {len(cases)} full runs"
+        raise SweepBusy(len(busy), runs)
+    return f"co-simulation path: {runs} full runs"
