@@ -89,7 +89,6 @@ def test_settings_replayed_together_in_one_task_give_the_same_rows_and_a_failing
     monkeypatch.setattr(sweep, "SETTINGS_PER_TASK", 1)
     alone = run_sweep(study, out=tmp_path / "alone", workers=0)
     monkeypatch.setattr(sweep, "SETTINGS_PER_TASK", 8)
-    monkeypatch.setattr(sweep, "MIN_REPLAY_TASKS", 1)
     together = run_sweep(study, out=tmp_path / "together", workers=0)
     assert "5 batched passes (5 tasks)" in alone.detail and "5 batched passes (1 tasks)" in together.detail
     assert (tmp_path / "alone" / "sweep.csv").read_bytes() == (tmp_path / "together" / "sweep.csv").read_bytes()
@@ -98,6 +97,46 @@ def test_settings_replayed_together_in_one_task_give_the_same_rows_and_a_failing
     assert together.failed == 2 and all("1e+300" in r["estimators[0].filter.P0"] for r in failed), failed
     assert all(r["error"].startswith("estimator: ") and "diverged" in r["error"] for r in failed), failed
     assert all(r["MNEKF.T2"] for r in rows if r["status"] == "ok") and len(rows) == 10
+
+
+def test_replay_tasks_are_sized_from_the_cluster_and_the_work():
+    """The replays of a wave go to tasks of about sweep.MIN_TASK_SECONDS of estimated work (runs
+    x samples x members x SECONDS_PER_REPLAYED_FILTER_SAMPLE), at most SETTINGS_PER_TASK
+    settings: fewer settings where the wave would not give every worker a task, more where it
+    gives each more than TASKS_PER_WORKER; every chunk of runs in exactly one task, in order."""
+    import cosim.studies.sweep as sweep
+
+    def wave(settings, trajectories, samples, members):
+        return {(f"setting{k}", 0.005, 0.203, samples, members): [(n, (k, n)) for n in range(trajectories)]
+                for k in range(settings)}
+
+    def check(batches, workers):
+        tasks = sweep._replay_tasks(batches, workers)
+        assert [spec for _, group in tasks for spec, _ in group] == [spec for spec, *_ in batches]
+        assert all(len(group) <= sweep.SETTINGS_PER_TASK for _, group in tasks)
+        assert all(cases == [(int(spec[7:]), n) for n in where[2]] for where, group in tasks for spec, cases in group)
+        return [len(group) for _, group in tasks]
+
+    # the claims map's wave: 336 settings on 64 trajectories of 2400 samples, 4 members
+    chunk = 64 * 2400 * 4 * sweep.SECONDS_PER_REPLAYED_FILTER_SAMPLE
+    batches = wave(336, 64, 2400, 4)
+    work = 336 * chunk
+    assert check(batches, 2) == [sweep.SETTINGS_PER_TASK] * (336 // sweep.SETTINGS_PER_TASK)  # long tasks already
+    assert check(batches, 0) == check(batches, 1) == check(batches, 2)  # no worker known: as one
+    many = 100  # the wave's work shared over 100 workers is less than MIN_TASK_SECONDS each
+    assert work / many < sweep.MIN_TASK_SECONDS
+    per_task = check(batches, many)
+    assert all((k - 1) * chunk < work / many <= k * chunk for k in per_task[:-1])
+    assert many * 0.8 <= len(per_task) <= many
+    assert check(batches, 100_000) == [1] * 336  # one setting a task at most
+    # a small wave (the extended sweep's: 5 settings on 25 trajectories of 1200 samples, 3
+    # members): a task for each of two workers, where one long enough would leave one idle
+    assert 5 * 25 * 1200 * 3 * sweep.SECONDS_PER_REPLAYED_FILTER_SAMPLE < sweep.MIN_TASK_SECONDS
+    assert check(wave(5, 25, 1200, 3), 2) == [3, 2] and check(wave(5, 25, 1200, 3), 1) == [5]
+    # chunks on other trajectories never share a task
+    two = {**wave(3, 64, 2400, 4), **{(f"setting{k}", 0.005, 0.203, 2400, 4): [(n, (k, n)) for n in range(64, 100)]
+                                      for k in range(3, 6)}}
+    assert check(two, 1) == [3, 3]
 
 
 def test_a_run_that_diverges_in_a_batch_fails_alone_and_its_partners_keep_their_numbers(tmp_path):

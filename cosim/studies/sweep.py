@@ -424,6 +424,9 @@ class _Serial:
         for tag, function, args in tasks:
             yield tag, _Done(function, args)
 
+    def workers(self) -> int:
+        return 1
+
     def check(self, future) -> None:
         """Nothing to lose: the tasks run here."""
 
@@ -518,6 +521,14 @@ class _Dask:
             yield tags.pop(future), future
             submit_next()
 
+    def workers(self) -> int:
+        """The threads of the cluster's workers now (a cluster of one's own may still be
+        growing); 0 where the scheduler does not answer: the loss then shows in the futures."""
+        try:
+            return sum(self.client.nthreads().values())
+        except (OSError, TimeoutError):
+            return 0
+
     def check(self, future) -> None:
         """Raise :class:`ClusterLost` where ``future`` ended because the scheduler went away: the
         sweep cancels none of its futures, so a cancelled one is Dask's "scheduler-connection-lost"."""
@@ -544,12 +555,21 @@ SECONDS_PER_SAMPLE = 20e-6
 # "replay x64" column), more with the numpy reference: 0.4 µs is the conservative estimate.
 SECONDS_PER_REPLAYED_FILTER_SAMPLE = 0.4e-6
 CLUSTER_START_S = 2.0
-# Replays of one chunk of trajectories go to a task together, up to this many settings (each
-# task costs the scheduler some milliseconds: the claims map's 1 008 replays were 1 008 tasks),
-# but a study keeps at least MIN_REPLAY_TASKS tasks where it has that many replays, for the
-# workers to share.
+# Replays of one chunk of trajectories (up to 64 runs) go to a task together, up to this many
+# settings: each task's result lists every run's metrics, and a task of more settings gains
+# little once it is long (below).
 SETTINGS_PER_TASK = 8
-MIN_REPLAY_TASKS = 16
+# A replay task is made long enough that Dask's cost per task is a small share: the scheduler's
+# is up to about 1 ms a task (Dask's best practices aim at tasks of 100 ms), and the claims map
+# measured about 12 ms of client and scheduler CPU a task (13 CPU-s over 1,104 tasks, each
+# depending on up to 64 trajectories; docs, "Benchmarks"). 1 s of estimated work (at the
+# conservative SECONDS_PER_REPLAYED_FILTER_SAMPLE, 0.6 s at the kernel's measured speed) keeps
+# that near 2 %.
+MIN_TASK_SECONDS = 1.0
+# ... and short enough that a wave's replays make this many tasks for each worker of the
+# cluster (counted when the wave is submitted: a cluster that grows gets smaller tasks), so that
+# the workers share them evenly and a worker lost costs the others little.
+TASKS_PER_WORKER = 4
 
 
 def _pool(scheduler: str | None, workers: int | None, work_seconds: float = math.inf):
@@ -776,7 +796,8 @@ class _Piece:
         """Validate the cases not yet validated, or only up to the first valid one (what the
         trajectory's simulation needs); those that cannot run are rows with their error. Each
         valid case's estimators are keyed for the replay batches (runs of one batch must have
-        the same length: the samples are part of the key); ``strings`` interns the settings' JSON."""
+        the same length: the samples are part of the key; its members too, for the task's work
+        estimate); ``strings`` interns the settings' JSON."""
         while self.unchecked and not (until_valid and self.cases):
             case = todo.space[self.unchecked.popleft()]
             try:
@@ -788,7 +809,8 @@ class _Piece:
             keys = []
             for spec in scenario.estimators:
                 spec_json = json.dumps(spec.model_dump(mode="json", by_alias=True), sort_keys=True)
-                keys.append((strings.setdefault(spec_json, spec_json), scenario.step, scenario.T2N, scenario.samples))
+                keys.append((strings.setdefault(spec_json, spec_json), scenario.step, scenario.T2N, scenario.samples,
+                             spec.members))
             self.cases.append((case, keys))
 
 
@@ -894,7 +916,7 @@ class _Replays:
                 for key in keys:
                     batches.setdefault(key, []).append((piece.number, case))
         submitted = {}
-        for (step, T2N, numbers), group in _replay_tasks(batches):
+        for (step, T2N, numbers), group in _replay_tasks(batches, pool.workers()):
             data = [trajectories[number][1] for number in numbers]
             submitted[pool.submit(replay_estimators, [spec_json for spec_json, _ in group], step, T2N,
                                   str(base_file.parent), data, pure=False, priority=1)] = [chunk for _, chunk in group]
@@ -929,22 +951,41 @@ class _Replays:
             emit(case, "error", "replay", f"estimator: {message}")
 
 
-def _replay_tasks(batches: dict[tuple, list[tuple[int, Case]]]) -> list[tuple[tuple, list[tuple[str, list[Case]]]]]:
+def _replay_tasks(batches: dict[tuple, list[tuple[int, Case]]], workers: int
+                  ) -> list[tuple[tuple, list[tuple[str, list[Case]]]]]:
     """The batches (cases by estimator setting, each with its trajectory's number) cut into
-    chunks of up to 64 runs, and the chunks on the same trajectories grouped into tasks of up
-    to :data:`SETTINGS_PER_TASK` settings (fewer where the wave would have fewer than
-    :data:`MIN_REPLAY_TASKS` tasks): ``((step, T2N, trajectory numbers), [(setting, chunk), ...])``
-    per task."""
-    on_trajectories: dict[tuple, list[tuple[str, list[Case]]]] = {}
-    for (spec_json, step, T2N, _), members in batches.items():
-        for start in range(0, len(members), 64):
-            chunk = members[start:start + 64]
+    chunks of up to 64 runs, and the chunks on the same trajectories grouped into tasks:
+    ``((step, T2N, trajectory numbers), [(setting, chunk), ...])`` per task.
+
+    A chunk's work is estimated as runs x samples x members x
+    :data:`SECONDS_PER_REPLAYED_FILTER_SAMPLE`; the chunks on the same trajectories are added
+    to a task until it holds :data:`SETTINGS_PER_TASK` settings or reaches a target of
+    :data:`MIN_TASK_SECONDS` -- less where the wave's work would not then give each of the
+    ``workers`` a task, more where it would give each of them over :data:`TASKS_PER_WORKER`.
+    The grouping changes no result (each run is replayed alike in any batch; tested)."""
+    on_trajectories: dict[tuple, list[tuple[str, list[Case], float]]] = {}
+    for (spec_json, step, T2N, samples, members), runs in batches.items():
+        for start in range(0, len(runs), 64):
+            chunk = runs[start:start + 64]
             numbers = tuple(number for number, _ in chunk)
-            on_trajectories.setdefault((step, T2N, numbers), []).append((spec_json, [case for _, case in chunk]))
-    replays = sum(len(chunks) for chunks in on_trajectories.values())
-    per_task = max(1, min(SETTINGS_PER_TASK, replays // MIN_REPLAY_TASKS))
-    return [(where, chunks[start:start + per_task]) for where, chunks in on_trajectories.items()
-            for start in range(0, len(chunks), per_task)]
+            seconds = len(chunk) * samples * members * SECONDS_PER_REPLAYED_FILTER_SAMPLE
+            on_trajectories.setdefault((step, T2N, numbers), []).append((spec_json, [case for _, case in chunk],
+                                                                         seconds))
+    work = sum(seconds for chunks in on_trajectories.values() for *_, seconds in chunks)
+    workers = max(1, workers)
+    target = max(min(MIN_TASK_SECONDS, work / workers), work / (TASKS_PER_WORKER * workers))
+    tasks = []
+    for where, chunks in on_trajectories.items():
+        group, seconds = [], 0.0
+        for spec_json, cases, cost in chunks:
+            group.append((spec_json, cases))
+            seconds += cost
+            if seconds >= target or len(group) == SETTINGS_PER_TASK:
+                tasks.append((where, group))
+                group, seconds = [], 0.0
+        if group:
+            tasks.append((where, group))
+    return tasks
 
 
 def _cosim_path(pool, base_file: Path, todo: Plan, pending: np.ndarray, timeseries_folder: Path | None, emit) -> str:
