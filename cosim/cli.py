@@ -270,7 +270,7 @@ def _figure5_verdicts(folder: Path, formats, cases: tuple[int, int], reporter) -
 def _sweep_report(study, study_path, result, reporter) -> int:
     print(f"{study.name}: {result.total} cases, {result.skipped} already done, {result.executed} run "
           f"({result.failed} failed) in {result.wall_time:.2f} s; {result.detail}")
-    print(f"results: {result.csv}")
+    print(f"results: {result.results}")
     if study.report == "figure5" and result.executed + result.skipped > 0:
         finished = result.skipped + result.executed - result.failed
         partial = finished < result.total
@@ -567,7 +567,7 @@ def _add_sweep(commands) -> None:
         "sweep",
         help="run a study (a base scenario and axes) on Dask",
         description="Expand a study into cases and run them on a Dask cluster; results stream to "
-        "OUT/sweep.csv, a rerun resumes.",
+        "OUT/sweep.csv (Parquet parts in OUT/sweep/ above 100,000 cases: outputs.results), a rerun resumes.",
     )
     sweep.add_argument("study", help="study YAML file")
     sweep.add_argument("--out", help="results folder (default results/<study name>/)")
@@ -592,7 +592,7 @@ def _add_design(commands) -> None:
     plan.add_argument("--max-error", type=float, required=True, help="required mean ΔT2 (in T2N) over the interval")
     plan.add_argument("--max-filters", type=int, help="budget: at most this many filters")
     plan.add_argument("--max-us", type=float, help="budget: at most this many µs per MNEKF step (measured here)")
-    plan.add_argument("--sweep", help="read this sweep.csv instead of running the sweep")
+    plan.add_argument("--sweep", help="read this sweep.csv (or sweep/ folder of Parquet parts) instead of running the sweep")
     plan.add_argument("--base", default="scenarios/test1.yaml", help="base scenario (default %(default)s)")
     plan.add_argument("--search-up-to", type=int, default=6, help="largest n to try (default %(default)s)")
     plan.add_argument("--grid", type=int, default=25,

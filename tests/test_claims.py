@@ -119,3 +119,18 @@ def test_the_search_writes_settings_that_reproduce_what_it_reports(tmp_path):
         assert distance(result.absolute) == found["distance_to_paper_log10_rms"]
     assert first["paper_numbers"]["distance_to_paper_log10_rms"] <= first["all_claims"]["distance_to_paper_log10_rms"]
     assert np.isfinite(first["all_claims"]["margins"]["all"])
+
+
+def test_the_claims_map_from_parquet_parts_is_the_one_from_sweep_csv(grid, tmp_path):
+    """The report reads the sweep's rows from its Parquet parts as from its CSV: the same map."""
+    import yaml
+
+    _, summary, out = grid
+    spec = yaml.safe_load(GRID.read_text())
+    spec["base"] = str((GRID.parent / spec["base"]).resolve())
+    spec["outputs"] = {**spec.get("outputs", {}), "results": "parquet", "folder": None}
+    parts = write(tmp_path / "claims72_parquet.yaml", spec)
+    result = run_sweep(parts, out=tmp_path / "parts", workers=0)
+    assert result.results.name == "sweep" and not (tmp_path / "parts" / "sweep.csv").exists()
+    assert study_report(parts, tmp_path / "parts") == summary
+    assert (tmp_path / "parts" / "claims_map.csv").read_bytes() == (out / "claims_map.csv").read_bytes()

@@ -58,7 +58,7 @@ def test_local_cluster_results_equal_the_serial_run_bit_for_bit(tmp_path, study)
 
 def test_a_failing_case_is_a_row_with_its_error_and_the_others_complete(tmp_path, study):
     result = run_sweep(study, out=tmp_path / "out", workers=0)
-    rows = read(result.csv)
+    rows = read(result.results)
     failed = [r for r in rows if r["status"] == "error"]
     assert len(failed) == 2 and result.failed == 2
     assert all(r["plant.parameters.T2"] == "-1 T2N" for r in failed)
@@ -92,7 +92,7 @@ def test_settings_replayed_together_in_one_task_give_the_same_rows_and_a_failing
     together = run_sweep(study, out=tmp_path / "together", workers=0)
     assert "5 batched passes (5 tasks)" in alone.detail and "5 batched passes (1 tasks)" in together.detail
     assert (tmp_path / "alone" / "sweep.csv").read_bytes() == (tmp_path / "together" / "sweep.csv").read_bytes()
-    rows = read(together.csv)
+    rows = read(together.results)
     failed = [r for r in rows if r["status"] == "error"]
     assert together.failed == 2 and all("1e+300" in r["estimators[0].filter.P0"] for r in failed), failed
     assert all(r["error"].startswith("estimator: ") and "diverged" in r["error"] for r in failed), failed
@@ -175,10 +175,10 @@ def test_a_run_that_diverges_in_a_batch_fails_alone_and_its_partners_keep_their_
 def test_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study):
     full = run_sweep(study, out=tmp_path / "full", workers=0)
     first = run_sweep(study, out=tmp_path / "resumed", workers=0, limit=2)
-    assert first.executed == 2 and len(read(first.csv)) == 2
+    assert first.executed == 2 and len(read(first.results)) == 2
     second = run_sweep(study, out=tmp_path / "resumed", workers=0)
     assert second.skipped == 2 and second.executed == 4
-    assert (tmp_path / "resumed" / "sweep.csv").read_bytes() == full.csv.read_bytes()
+    assert (tmp_path / "resumed" / "sweep.csv").read_bytes() == full.results.read_bytes()
     third = run_sweep(study, out=tmp_path / "resumed", workers=0)
     assert third.executed == 2  # only the failing cases are tried again
 
@@ -190,7 +190,7 @@ def test_replay_and_full_cosimulation_give_identical_metrics(tmp_path, study):
     cosim_study = write(study.parent / "study_cosim.yaml", spec)
     full = run_sweep(cosim_study, out=tmp_path / "cosim", workers=0)
     assert replay.path == "replay" and full.path == "cosim"
-    a, b = read(replay.csv), read(full.csv)
+    a, b = read(replay.results), read(full.results)
     metric_columns = [c for c in a[0] if c.startswith("MNEKF")]
     for row_a, row_b in zip(a, b):
         assert row_a["status"] == row_b["status"]
@@ -229,7 +229,7 @@ def test_design_recommends_from_a_sweep(tmp_path):
 
 def test_a_ledger_with_other_columns_is_kept_aside_never_deleted(tmp_path, study):
     first = run_sweep(study, out=tmp_path / "out", workers=0)
-    old = first.csv.read_bytes()
+    old = first.results.read_bytes()
     spec = yaml.safe_load(study.read_text())
     spec["axes"]["noise.seed"] = [1, 2]  # another axis: another header
     write(study, spec)
@@ -246,7 +246,7 @@ def test_a_row_cut_short_is_dropped_and_its_case_runs_again(tmp_path, study):
     ledger.write_text(text[: len(text) - 40])  # killed while writing the last row
     resumed = run_sweep(study, out=tmp_path / "cut", workers=0)
     assert "cut short" in resumed.detail and resumed.skipped == 2
-    assert ledger.read_bytes() == full.csv.read_bytes()
+    assert ledger.read_bytes() == full.results.read_bytes()
 
 
 def test_bad_worker_and_limit_counts_are_one_line_errors(tmp_path, study):
@@ -286,7 +286,7 @@ def test_a_plant_failing_on_a_worker_is_rows_with_its_error(tmp_path):
         distributed = run_sweep(study, out=tmp_path / "dask", scheduler=cluster.scheduler_address)
     serial = run_sweep(study, out=tmp_path / "serial", workers=0)
     for result in (distributed, serial):
-        rows = read(result.csv)
+        rows = read(result.results)
         assert result.failed == 1 and [r["status"] for r in rows] == ["ok", "error", "ok"]
         assert rows[1]["error"].startswith("plant: ") and "setting parameters failed" in rows[1]["error"]
     assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (tmp_path / "serial" / "sweep.csv").read_bytes()
@@ -294,7 +294,7 @@ def test_a_plant_failing_on_a_worker_is_rows_with_its_error(tmp_path):
 
 def test_malformed_rows_of_the_ledger_are_dropped_kept_aside_and_run_again(tmp_path, study):
     full = run_sweep(study, out=tmp_path / "full", workers=0)
-    text = full.csv.read_text()
+    text = full.results.read_text()
     first_row = text.splitlines()[1]
     for what, extra in (("garbage", "\x00garbage,,,\n"), ("an extra field", first_row + ",extra\n")):
         out = tmp_path / what.replace(" ", "_")
@@ -304,9 +304,9 @@ def test_malformed_rows_of_the_ledger_are_dropped_kept_aside_and_run_again(tmp_p
         resumed = run_sweep(study, out=out, workers=0)
         assert "1 malformed rows of sweep.csv dropped" in resumed.detail, (what, resumed.detail)
         assert (out / "sweep.csv.previous-1").read_text() == edited  # nothing is lost
-        failed = sum(r["status"] != "ok" for r in read(full.csv))  # failed cases always run again
+        failed = sum(r["status"] != "ok" for r in read(full.results))  # failed cases always run again
         assert resumed.executed == 1 + failed and resumed.skipped == len(text.splitlines()) - 2 - failed
-        assert (out / "sweep.csv").read_bytes() == full.csv.read_bytes()
+        assert (out / "sweep.csv").read_bytes() == full.results.read_bytes()
 
 
 def test_a_request_for_more_workers_than_the_machine_holds_is_capped_with_a_warning():
@@ -390,10 +390,12 @@ def test_a_study_of_a_million_cases_starts_and_resumes_with_a_small_client(tmp_p
         peak_mib = int(re.search(r"^VmHWM:\s+(\d+) kB$", completed.stderr, re.M)[1]) / 1024
         assert peak_mib <= CLIENT_MEMORY_MIB, (run, peak_mib)
         assert f"1000000 cases, {2 * run} already done, 2 run (0 failed)" in completed.stdout, completed.stdout
-    rows = read(tmp_path / "out" / "sweep.csv")
-    assert [(r["case"], r["status"], r["noise.seed"], r["plant.parameters.T2"]) for r in rows] == [
-        ("0", "ok", "1", "0.5 T2N"), ("1", "ok", "1", "0.506006 T2N"), ("2", "ok", "1", "0.512012 T2N"),
-        ("3", "ok", "1", "0.518018 T2N")]
+    from cosim.studies.ledger import read_results
+
+    rows = read_results(tmp_path / "out")  # over 100,000 cases: Parquet parts
+    assert not (tmp_path / "out" / "sweep.csv").exists()
+    assert list(rows[["case", "status", "noise.seed", "plant.parameters.T2"]].itertuples(index=False, name=None)) == [
+        (0, "ok", 1, "0.5 T2N"), (1, "ok", 1, "0.506006 T2N"), (2, "ok", 1, "0.512012 T2N"), (3, "ok", 1, "0.518018 T2N")]
     assert json.loads((tmp_path / "out" / "sweep.json").read_text())["cases"] == 10**6
 
 
@@ -409,10 +411,10 @@ def test_the_columns_come_from_a_valid_case_of_every_estimator_setting(tmp_path)
         "estimators[0].name": ["A", "B", "D"], "plant.parameters.T2": ["-1 T2N", "1 T2N"],
         "estimators[0].filter.R": [0.1, -1]}, "cases": [{"estimators[0].name": "C"}]})
     result = run_sweep(study, out=tmp_path / "out", workers=0)
-    with open(result.csv, newline="") as handle:
+    with open(result.results, newline="") as handle:
         columns = next(csv.reader(handle))
     assert [c for c in columns if c.endswith(".T2") and "." not in c[:-3]] == ["A.T2", "B.T2", "D.T2", "C.T2"]
-    rows = read(result.csv)
+    rows = read(result.results)
     ok = [(r["estimators[0].name"], r["plant.parameters.T2"], r["estimators[0].filter.R"]) for r in rows
           if r["status"] == "ok"]
     assert ok == [("A", "1 T2N", "0.1"), ("B", "1 T2N", "0.1"), ("D", "1 T2N", "0.1"), ("C", "", "")], ok
@@ -430,7 +432,7 @@ def test_waves_that_split_a_trajectory_give_the_rows_of_whole_ones_on_a_cluster(
     monkeypatch.setattr(sweep, "WAVE_CASES", 1)
     split = run_sweep(study, out=tmp_path / "split", workers=2)
     assert "2 plant trajectories simulated once" in whole.detail and "2 plant trajectories simulated once" in split.detail
-    assert split.csv.read_bytes() == whole.csv.read_bytes()
+    assert split.results.read_bytes() == whole.results.read_bytes()
     assert not (tmp_path / "split" / sweep.TRAJECTORY_FOLDER).exists()
 
 
@@ -446,7 +448,7 @@ def test_cosimulations_submitted_a_few_at_a_time_give_the_serial_rows(tmp_path, 
     monkeypatch.setattr(sweep, "COSIM_WINDOW", 1)
     windowed = run_sweep(cosim_study, out=tmp_path / "windowed", workers=2)
     assert serial.path == windowed.path == "cosim" and "4 full runs" in windowed.detail
-    assert windowed.csv.read_bytes() == serial.csv.read_bytes()
+    assert windowed.results.read_bytes() == serial.results.read_bytes()
 
 
 def test_the_ledger_is_sorted_row_by_row_keeping_each_cases_latest_row(tmp_path):
@@ -534,7 +536,7 @@ def test_a_sweep_interrupted_keeps_every_finished_wave_and_its_trajectories_and_
     result = run_sweep(study, out=tmp_path / "out", workers=0)
     assert (result.skipped, result.executed, result.failed) == (sweep.WAVE_TRAJECTORIES, 6, 0)
     assert len(simulated) == 6 - kept and f"({kept} read back from an earlier run)" in result.detail
-    assert (tmp_path / "out" / "sweep.csv").read_bytes() == clean.csv.read_bytes()
+    assert (tmp_path / "out" / "sweep.csv").read_bytes() == clean.results.read_bytes()
     assert not (tmp_path / "out" / sweep.TRAJECTORY_FOLDER).exists()
     assert not (tmp_path / "clean" / sweep.TRAJECTORY_FOLDER).exists()
 
@@ -704,3 +706,158 @@ def test_a_lost_scheduler_is_an_interruption_that_keeps_the_finished_cases(tmp_p
     assert rows and {r["status"] for r in rows} == {"ok"} and len(rows) < 6, rows
     rerun = run_sweep(study, out=tmp_path / "out", workers=0)
     assert (rerun.skipped, rerun.executed, rerun.failed) == (len(rows), 6 - len(rows), 0)
+
+
+@pytest.mark.heavy
+def test_a_worker_killed_mid_sweep_changes_no_row(tmp_path):
+    """A real scheduler and a worker command of two processes; one process killed (SIGKILL)
+    while it runs a case's task: its nanny starts it again, Dask runs the lost tasks elsewhere,
+    and the ledger is the serial run's byte for byte."""
+    from dask.distributed import Client
+
+    write(tmp_path / "base.yaml", base_scenario(duration=240.0))  # about a second a trajectory
+    study = write(tmp_path / "study.yaml", {"name": "killed", "base": "base.yaml",
+                                            "axes": {"noise.seed": [1, 2, 3, 4, 5, 6]}})
+    scheduler_file = tmp_path / "scheduler.json"
+    shell = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--scheduler-file",
+                                  scheduler_file, "--no-dashboard", "--port", "0"], env=shell,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    worker = sweep = None
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists():
+            assert time.monotonic() < deadline and scheduler.poll() is None
+            time.sleep(0.1)
+        time.sleep(0.5)  # written, then read whole
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                   scheduler_file, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"], env=shell,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        with Client(scheduler_file=str(scheduler_file), timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+            sweep = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(study), "--out",
+                                      str(tmp_path / "out"), "--scheduler", str(scheduler_file)],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            busy = []
+            while not busy:  # a worker running one of the sweep's tasks
+                assert sweep.poll() is None and time.monotonic() < deadline + 120, sweep.communicate()
+                busy = [address for address, tasks in client.processing().items() if tasks]
+                time.sleep(0.05)
+            pid = client.run(os.getpid, workers=busy[:1])[busy[0]]
+            os.kill(pid, signal.SIGKILL)
+            stdout, stderr = sweep.communicate(timeout=300)
+            assert pid not in client.run(os.getpid).values()  # it died with its task; its nanny started another
+    finally:
+        for process in (sweep, scheduler, worker):
+            if process is not None and process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL) if process is not sweep else process.kill()
+            if process is not None:
+                process.wait()
+    assert sweep.returncode == 0 and "Traceback" not in stderr, stderr
+    assert "6 cases, 0 already done, 6 run (0 failed)" in stdout, stdout
+    serial = run_sweep(study, out=tmp_path / "serial", workers=0)
+    assert (tmp_path / "out" / "sweep.csv").read_bytes() == serial.results.read_bytes()
+
+
+def parquet_study(study, results="parquet"):
+    spec = yaml.safe_load(study.read_text())
+    spec["outputs"] = {"results": results}
+    return write(study.parent / f"study_{results}.yaml", spec)
+
+
+def same_rows(a, b):
+    """Two frames of a sweep's rows hold the same values (the CSV's empty fields and the
+    Parquet parts' nulls alike; every number exactly: the CSV writes repr)."""
+    import pandas as pd
+
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    def text(frame):
+        return frame.astype(object).where(frame.notna(), "").astype(str).reset_index(drop=True)
+
+    pd.testing.assert_frame_equal(text(a), text(b))
+
+
+def test_parquet_parts_hold_the_csv_rows_and_a_resume_reads_only_their_index(tmp_path, study, monkeypatch):
+    from cosim.studies import ledger
+    from cosim.studies.ledger import read_results
+
+    monkeypatch.setattr(ledger, "PART_ROWS", 2)  # several parts of a small study
+    csv_run = run_sweep(study, out=tmp_path / "csv", workers=0)
+    parts = parquet_study(study)
+    first = run_sweep(parts, out=tmp_path / "parts", workers=0, limit=3)
+    assert first.results == tmp_path / "parts" / "sweep" and not (tmp_path / "parts" / "sweep.csv").exists()
+    opened = []
+    with monkeypatch.context() as patched:  # the resume opens no part
+        patched.setattr("pyarrow.parquet.read_table", lambda *a, **k: opened.append(a))
+        second = run_sweep(parts, out=tmp_path / "parts", workers=0)
+    assert not opened
+    assert second.skipped == 3 and second.executed == 3
+    assert len(list((tmp_path / "parts" / "sweep").glob("part-*.parquet"))) == 4  # 2 + 1 rows, twice
+    same_rows(read_results(csv_run.results), read_results(second.results))
+    same_rows(read_results(tmp_path / "csv"), read_results(tmp_path / "parts"))
+    types = {f.name: str(f.type) for f in __import__("pyarrow.parquet").parquet.read_schema(
+        next((tmp_path / "parts" / "sweep").glob("part-*.parquet")))}
+    assert types["case"] == "int64" and types["MNEKF.T2"] == "double" and types["plant.parameters.T2"] == "string"
+    assert json.loads((tmp_path / "parts" / "sweep.json").read_text())["results"] == "sweep/"
+
+
+def test_a_part_never_listed_and_one_cut_short_are_removed_and_their_cases_run_again(tmp_path, study):
+    from cosim.studies.ledger import read_results
+
+    parts = parquet_study(study)
+    whole = run_sweep(parts, out=tmp_path / "whole", workers=0)
+    run_sweep(parts, out=tmp_path / "out", workers=0, limit=3)
+    folder = tmp_path / "out" / "sweep"
+    [written] = folder.glob("part-*.parquet")
+    unlisted = folder / "part-000002.parquet"  # killed after writing a part, before listing it
+    unlisted.write_bytes(written.read_bytes())
+    (folder / "part-000003.parquet.partial").write_bytes(b"PAR1 cut short")
+    index = folder / "index.csv"
+    index.write_bytes(index.read_bytes()[:-7])  # and its last listed row cut short
+    resumed = run_sweep(parts, out=tmp_path / "out", workers=0)
+    assert "the last line of sweep/index.csv was cut short" in resumed.detail
+    assert resumed.skipped == 2 and resumed.executed == 4
+    assert not (folder / "part-000003.parquet.partial").exists()
+    same_rows(read_results(whole.results), read_results(resumed.results))
+
+
+def test_parts_of_other_columns_are_kept_aside_and_auto_follows_the_study_s_size(tmp_path, study, monkeypatch):
+    from cosim.studies import ledger
+
+    parts = parquet_study(study)
+    run_sweep(parts, out=tmp_path / "out", workers=0, limit=2)
+    spec = yaml.safe_load(parts.read_text())
+    spec["axes"]["plant.parameters.T1"] = [0.0458]
+    write(parts, spec)
+    moved = run_sweep(parts, out=tmp_path / "out", workers=0)
+    assert "sweep/ had other columns (another study?): kept aside as sweep.previous-1/" in moved.detail
+    assert len(list((tmp_path / "out" / "sweep.previous-1").glob("part-*.parquet"))) == 1
+    assert moved.executed == 6
+
+    auto = parquet_study(study, "auto")
+    monkeypatch.setattr(ledger, "PARQUET_ABOVE", 6)
+    assert run_sweep(auto, out=tmp_path / "six", workers=0).results.name == "sweep.csv"
+    monkeypatch.setattr(ledger, "PARQUET_ABOVE", 5)
+    assert run_sweep(auto, out=tmp_path / "six", workers=0).results.name == "sweep.csv"  # a resume keeps its form
+    assert run_sweep(auto, out=tmp_path / "five", workers=0).results.name == "sweep"
+    monkeypatch.setattr(ledger.importlib.util, "find_spec", lambda name: None)  # pyarrow not installed
+    without = run_sweep(auto, out=tmp_path / "without", workers=0)
+    assert without.results.name == "sweep.csv" and "pip install 'mnekf-cosim[parquet]'" in without.detail
+    from cosim.studies.sweep import SweepError
+
+    with pytest.raises(SweepError, match=r"outputs.results: parquet needs pyarrow: pip install"):
+        run_sweep(parts, out=tmp_path / "none", workers=0)
+
+
+def test_parquet_parts_of_a_local_cluster_read_as_the_serial_run_s(tmp_path, study):
+    import pandas as pd
+
+    from cosim.studies.ledger import read_results
+
+    parts = parquet_study(study)
+    serial = run_sweep(parts, out=tmp_path / "serial", workers=0)
+    with dask_distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None) as cluster:
+        distributed = run_sweep(parts, out=tmp_path / "dask", scheduler=cluster.scheduler_address)
+    pd.testing.assert_frame_equal(read_results(serial.results), read_results(distributed.results))
+    assert len(read_results(serial.results)) == 6

@@ -195,11 +195,12 @@ def _short(value) -> str:
 
 
 def report(folder: Path, study, base_document, formats=("png",)) -> dict:
-    """The claims map of ``folder/sweep.csv`` (see the module docstring)."""
+    """The claims map of the sweep in ``folder`` (see the module docstring)."""
     from ..run.estimators import build_estimators, close_estimators
     from ..scenario import validate
+    from .ledger import read_results
 
-    frame = pd.read_csv(folder / "sweep.csv")
+    frame = read_results(folder)
     axes = [a for a in dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])]
     cases = case_table(frame, axes)
     scenario = validate(base_document)

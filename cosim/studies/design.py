@@ -23,6 +23,7 @@ import yaml
 
 from ..run.plots import save_figure, subplots
 from .figure5 import matrices
+from .ledger import read_results
 
 
 @dataclass
@@ -200,13 +201,13 @@ def design(request: DesignRequest) -> dict:
     sweep_csv = r.sweep_csv
     if sweep_csv is None:
         study = write_study(r.out, r.base, r.low, r.high, r.search_up_to, r.grid)
-        sweep_csv = run_sweep(study, out=r.out, workers=r.workers, scheduler=r.scheduler).csv
+        sweep_csv = run_sweep(study, out=r.out, workers=r.workers, scheduler=r.scheduler).results
     else:
         check_origin(sweep_csv, r.base)
     try:
-        frame = pd.read_csv(sweep_csv)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DesignError(f"--sweep {sweep_csv}: not a sweep.csv ({exc})") from None
+        frame = read_results(sweep_csv)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, OSError, ValueError) as exc:
+        raise DesignError(f"--sweep {sweep_csv}: not a sweep's results, sweep.csv or sweep/ ({exc})") from None
     check_coverage(frame, r.low, r.high, scenario.T2N)
     options, choice, reason = evaluate(frame, r, scenario.T2N)
     figure(r.out / "design", options, choice, r.max_error)

@@ -111,9 +111,11 @@ def figure5(stem: Path, error: pd.DataFrame, title: str = "Extended test", forma
 
 def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203, formats=("png",),
            cases: tuple[int, int] | None = None) -> dict:
-    """Matrices, Figure 5 and the claims of ``folder/sweep.csv``; ``cases`` = (finished,
+    """Matrices, Figure 5 and the claims of the sweep in ``folder``; ``cases`` = (finished,
     total) marks the verdicts partial in claims.json when the sweep is not complete."""
-    frame = pd.read_csv(folder / "sweep.csv")
+    from .ledger import read_results  # here: the report process imports the schema only now
+
+    frame = read_results(folder)
     tables = matrices(frame, estimator, T2N)
     for variable, table in tables.items():
         table.to_csv(folder / f"matrix_{variable}.csv")

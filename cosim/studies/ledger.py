@@ -1,17 +1,28 @@
-"""The ledger of a sweep: ``sweep.csv``, one row per case, appended as cases finish.
+"""The ledger of a sweep: one row per case, appended as cases finish, in one of two forms.
 
-A rerun reads the rows with status ``ok`` and skips those cases; a case that failed is a
-row with its error (and is run again next time). At the end the file is rewritten in
-case order, a failed row replaced by a later success of the same case.
+``sweep.csv``
+    A row written as each case finishes; at the end the file is rewritten in case order, a
+    failed row replaced by a later success of the same case.
+``sweep/`` (Parquet parts)
+    Rows gathered into ``part-NNNNNN.parquet`` files of up to :data:`PART_ROWS` rows (or what
+    :data:`PART_SECONDS` brought), each written whole and then listed, row by row, in the
+    append-only ``sweep/index.csv`` (``case,case_id,status,part,row``). Nothing is rewritten:
+    which row stands for a case is read from the index (:func:`read_results`).
+
+A rerun reads the finished cases (from the CSV, or from the index alone) and skips them; a
+case that failed is a row with its error (and is run again next time).
 """
 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 import json
+import time
 from array import array
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -22,9 +33,14 @@ from .study import Case, Study
 FIXED_COLUMNS = ("case", "case_id", "status", "path", "error")
 
 
+def metric_columns(labels: list[str]) -> list[str]:
+    """``<label>.<variable>``: each estimator's (and member's) error of Eq. (15) in each variable."""
+    return [f"{label}.{v}" for label in labels for v in metrics_module.VARIABLES]
+
+
 def header(study: Study, labels: list[str]) -> list[str]:
-    metrics = [f"{label}.{v}" for label in labels for v in metrics_module.VARIABLES]
-    return list(FIXED_COLUMNS) + list(dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])) + metrics
+    return list(FIXED_COLUMNS) + list(dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])) + \
+        metric_columns(labels)
 
 
 def finished_cases(csv_path: Path, columns: list[str]) -> tuple[tuple[list[int], list[str]], str]:
@@ -209,3 +225,183 @@ def _latest(numbers: np.ndarray, ids: np.ndarray, ok: np.ndarray) -> np.ndarray:
     kept = by_id[last_of_id]
     first_seen = np.lexsort((position, ids))[np.r_[True, ids[by_id][1:] != ids[by_id][:-1]]]
     return kept[np.lexsort((first_seen, numbers[kept]))]
+
+
+# -- Parquet parts ---------------------------------------------------------------------------
+
+# ``outputs.results: auto`` writes Parquet parts for a study of more than this many cases: the
+# size the CSV ledger was measured at end to end (the claims map over 22 seeds, 101,376 cases,
+# docs "Benchmarks"), past which its resume re-reads and its end re-sorts hundreds of MB (the
+# claims map's rows are 3.3 kB each; an index row about 36 bytes). Below it the CSV, as before
+# (one file any tool opens).
+PARQUET_ABOVE = 100_000
+# A part holds up to a wave's cases (sweep.WAVE_CASES) ...
+PART_ROWS = 4096
+# ... or what the last minute finished (slow co-simulations): a kill loses at most that.
+PART_SECONDS = 60.0
+PARTS_FOLDER = "sweep"
+INDEX_COLUMNS = ["case", "case_id", "status", "part", "row"]
+
+
+def results_format(requested: Literal["auto", "csv", "parquet"], cases: int, folder: Path) -> tuple[str, str]:
+    """``"csv"`` or ``"parquet"`` for ``outputs.results``, and a note for the output. ``auto``
+    keeps the form of an existing ledger in ``folder`` (a resume continues it), else Parquet
+    above :data:`PARQUET_ABOVE` cases where pyarrow is installed."""
+    parquet_available = importlib.util.find_spec("pyarrow") is not None
+    if requested == "parquet" and not parquet_available:
+        raise ValueError("outputs.results: parquet needs pyarrow: pip install 'mnekf-cosim[parquet]'")
+    if requested != "auto":
+        return requested, ""
+    if (folder / PARTS_FOLDER / "index.csv").exists():
+        return "parquet", ""
+    if (folder / "sweep.csv").exists() or cases <= PARQUET_ABOVE:
+        return "csv", ""
+    if not parquet_available:
+        return "csv", (f"{cases:,} cases to sweep.csv; with pyarrow (pip install 'mnekf-cosim[parquet]') they would "
+                       f"go to Parquet parts")
+    return "parquet", ""
+
+
+def column_types(columns: list[str], axis_values: dict[str, list], labels: list[str]):
+    """The Parquet type of each column: an axis whose values are all integers int64, all
+    numbers float64, all booleans bool, else text (lists and mappings as JSON, as in the CSV);
+    the metrics float64 (empty: null)."""
+    import pyarrow as pa
+
+    def axis_type(values):
+        present = [v for v in values if v is not None]
+        if present and all(isinstance(v, bool) for v in present):
+            return pa.bool_()
+        if present and all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+            return pa.int64()
+        if present and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+            return pa.float64()
+        return pa.string()
+
+    metrics = set(metric_columns(labels))
+    fixed = {"case": pa.int64(), "case_id": pa.string(), "status": pa.string(), "path": pa.string(),
+             "error": pa.string()}
+    return pa.schema([(c, fixed[c] if c in fixed else pa.float64() if c in metrics else axis_type(axis_values[c]))
+                      for c in columns])
+
+
+def finished_parts(parts: Path, columns: list[str]) -> tuple[tuple[list[int], list[str]], str]:
+    """As :func:`finished_cases`, from ``sweep/index.csv`` alone (no part is opened). Parts of
+    another header are moved aside with their folder (``sweep.previous-N``); a part written but
+    not yet listed (the sweep killed between the two) and a part cut short are removed: they
+    are this ledger's own files and the index does not count them, so their cases run again."""
+    index = parts / "index.csv"
+    if not index.exists():
+        return ([], []), ""
+    saved = parts / "columns.json"
+    if not saved.exists() or json.loads(saved.read_text()) != columns:
+        aside = _aside(parts)
+        return ([], []), f"{parts.name}/ had other columns (another study?): kept aside as {aside.name}/"
+    note = "the last line of sweep/index.csv was cut short: dropped, its case runs again" if _cut_short(index) else ""
+    numbers, ids, listed = [], [], set()
+    for row in _rows(index):
+        if len(row) != len(INDEX_COLUMNS) or not row[0].isdigit() or not row[3].isdigit():
+            continue
+        listed.add(int(row[3]))
+        if row[2] == "ok":
+            numbers.append(int(row[0]))
+            ids.append(row[1])
+    for stray in [*parts.glob("part-*.parquet.partial"),
+                  *(p for p in parts.glob("part-*.parquet") if _part_number(p) not in listed)]:
+        stray.unlink()
+    return (numbers, ids), note
+
+
+def _part_number(path: Path) -> int:
+    return int(path.name.split(".")[0].split("-")[1])
+
+
+class PartsLedger:
+    """Gathers finished cases into Parquet parts under ``sweep/`` and lists each part's rows in
+    ``sweep/index.csv`` once the part is whole (module docstring); counts the failures."""
+
+    def __init__(self, parts: Path, columns: list[str], schema, progress: Progress):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self._pa, self._pq = pa, pq
+        self.parts, self.columns, self.schema, self.progress = parts, columns, schema, progress
+        self.failed = 0
+        parts.mkdir(exist_ok=True)
+        saved = parts / "columns.json"
+        if not saved.exists():
+            saved.write_text(json.dumps(columns) + "\n")
+        index = parts / "index.csv"
+        new_index = not index.exists()
+        self._index = open(index, "a", newline="")
+        self._writer = csv.writer(self._index)
+        if new_index:
+            self._writer.writerow(INDEX_COLUMNS)
+            self._index.flush()
+        self._next = 1 + max((_part_number(p) for p in parts.glob("part-*.parquet")), default=0)
+        self._rows: list[dict] = []
+        self._since = time.monotonic()
+
+    def emit(self, case: Case, status: str, path: str, error: str = "", absolute: dict | None = None) -> None:
+        self.failed += status != "ok"
+        row = {"case": case.index, "case_id": case.case_id, "status": status, "path": path, "error": error}
+        for key, value in case.values.items():
+            kind = self.schema.field(key).type
+            row[key] = (json.dumps(value) if isinstance(value, (list, dict)) else str(value)) \
+                if kind == self._pa.string() else value
+        for label, errors in (absolute or {}).items():
+            for variable, value in errors.items():
+                if f"{label}.{variable}" in self.schema.names:
+                    row[f"{label}.{variable}"] = value
+        self._rows.append(row)
+        self.progress.advance()
+        if len(self._rows) >= PART_ROWS or time.monotonic() - self._since >= PART_SECONDS:
+            self._write_part()
+
+    def _write_part(self) -> None:
+        """The rows gathered so far as the next part, written to a temporary name and renamed
+        whole; then listed in the index (a kill in between leaves a part the next run removes)."""
+        self._since = time.monotonic()
+        if not self._rows:
+            return
+        name = f"part-{self._next:06d}.parquet"
+        table = self._pa.Table.from_pylist(self._rows, schema=self.schema)
+        partial = self.parts / f"{name}.partial"
+        self._pq.write_table(table, partial)
+        partial.replace(self.parts / name)
+        self._writer.writerows([row["case"], row["case_id"], row["status"], self._next, i]
+                               for i, row in enumerate(self._rows))
+        self._index.flush()
+        self._next += 1
+        self._rows = []
+
+    def close(self) -> None:
+        self._write_part()
+        self._index.close()
+
+
+def read_results(path: str | Path, columns: list[str] | None = None):
+    """A sweep's rows as a pandas DataFrame in case order, one row per case (its latest ok
+    row, else its first), from ``path``: a results folder, its ``sweep.csv`` or its ``sweep/``
+    parts. Of the parts only ``columns`` are read (default all), one part at a time."""
+    import pandas as pd
+
+    path = Path(path)
+    parts = path if (path / "index.csv").exists() else path / PARTS_FOLDER
+    if not (parts / "index.csv").exists():
+        csv_path = path if path.is_file() else path / "sweep.csv"
+        return pd.read_csv(csv_path, usecols=columns)
+    import pyarrow.parquet as pq
+
+    index = pd.read_csv(parts / "index.csv", dtype={"case_id": str, "status": str})
+    chosen = index.iloc[_latest(index["case"].to_numpy(np.int64), index["case_id"].to_numpy().astype("S"),
+                                (index["status"] == "ok").to_numpy())]
+    if not len(chosen):
+        return pd.DataFrame(columns=columns or json.loads((parts / "columns.json").read_text()))
+    frames, in_part = [], chosen["part"].to_numpy()
+    for part, rows in chosen.groupby("part", sort=True):  # a group keeps the case order
+        frame = pq.read_table(parts / f"part-{part:06d}.parquet", columns=columns).take(rows["row"].to_numpy())
+        frame = frame.to_pandas()
+        frame.index = np.flatnonzero(in_part == part)
+        frames.append(frame)
+    return pd.concat(frames).sort_index()

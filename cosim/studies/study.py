@@ -76,6 +76,10 @@ class StudyOutputs(_Strict):
     folder: str | None = None
     timeseries: bool = False
     figure_formats: list[Literal["png", "pdf"]] = Field(default=["png"], min_length=1)
+    results: Literal["auto", "csv", "parquet"] = "auto"
+    """The cases' rows: `csv` one `sweep.csv`, `parquet` Parquet parts under `sweep/` with an
+    append-only index (needs pyarrow); `auto` Parquet above 100,000 cases where pyarrow is
+    installed, and the form an existing ledger has."""
 
 
 class Study(_Strict):

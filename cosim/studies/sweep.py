@@ -13,9 +13,9 @@ cosim (closed loop, or when per-run timeseries are asked for)
 Both give the same numbers for an open-loop case (tests/test_sweep.py checks it bit for
 bit). Tasks run on a Dask cluster: a ``LocalCluster`` with one single-threaded worker
 process per core started by the command, or an existing scheduler (``--scheduler``).
-Rows are appended to ``sweep.csv`` as cases finish; a rerun skips the cases already
-there; a case that fails is a row with its error. At the end the file is rewritten in
-case order. On the replay path a simulated trajectory waits in ``OUT/trajectories/`` until
+Rows are appended to ``sweep.csv`` (or Parquet parts under ``sweep/``: :mod:`.ledger`) as
+cases finish; a rerun skips the cases already there; a case that fails is a row with its
+error. On the replay path a simulated trajectory waits in ``OUT/trajectories/`` until
 its cases are replayed, so that a rerun after an interruption does not simulate it again.
 """
 
@@ -41,7 +41,8 @@ from ..run import metrics as metrics_module
 from ..run.estimators import build_estimators, close_estimators
 from ..scenario import Document, ScenarioError, load_document, parse_key
 from ..progress import Progress
-from .ledger import Ledger, finished_cases, header
+from .ledger import PARTS_FOLDER, Ledger, PartsLedger, column_types, finished_cases, finished_parts, header, \
+    results_format
 from .study import Case, CaseSpace, Study, case_scenario, expand, load_study
 
 
@@ -383,7 +384,7 @@ def trajectory_key(scenario) -> str:
 @dataclass
 class SweepResult:
     folder: Path
-    csv: Path
+    results: Path  # sweep.csv, or the sweep/ folder of Parquet parts
     total: int
     skipped: int
     executed: int
@@ -669,9 +670,14 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     base_file, todo = plan(study, document)
     folder = Path(out) if out else Path(study.outputs.folder or Path("results") / study.name)
     folder.mkdir(parents=True, exist_ok=True)
-    csv_path = folder / "sweep.csv"
     columns = header(study, todo.labels)
-    finished, ledger_note = finished_cases(csv_path, columns)
+    try:
+        form, form_note = results_format(study.outputs.results, len(todo.space), folder)
+    except ValueError as exc:
+        raise SweepError(f"{study_path}: {exc}") from None
+    results = folder / (PARTS_FOLDER if form == "parquet" else "sweep.csv")
+    finished, ledger_note = (finished_parts if form == "parquet" else finished_cases)(results, columns)
+    ledger_note = "; ".join(filter(None, [form_note, ledger_note]))
     not_done = np.flatnonzero(~todo.space.done(*finished))
     pending = not_done if limit is None else not_done[:limit]
     use_replay = todo.open_loop and not study.outputs.timeseries
@@ -680,7 +686,9 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     detail = ""
     try:
         # progress None: on a terminal one line kept up to date, else a line every few seconds
-        ledger = Ledger(csv_path, columns, Progress(len(pending), study.name, progress))
+        meter = Progress(len(pending), study.name, progress)
+        ledger = PartsLedger(results, columns, column_types(columns, _axis_values(todo.space), todo.labels),
+                             meter) if form == "parquet" else Ledger(results, columns, meter)
     except BaseException:
         if pool is not None:
             pool.close()
@@ -702,13 +710,23 @@ def run_sweep(study_path: str | Path, out: str | Path | None = None, scheduler: 
     wall = clock.perf_counter() - started
     path = "replay" if use_replay else "cosim"
     already = len(todo.space) - len(not_done)
-    result = SweepResult(folder, csv_path, len(todo.space), already, len(pending), ledger.failed, path, wall,
+    result = SweepResult(folder, results, len(todo.space), already, len(pending), ledger.failed, path, wall,
                          "; ".join(filter(None, [ledger_note, where, detail])))
     (folder / "sweep.json").write_text(json.dumps({
-        "study": study.name, "base": str(base_file), "cases": len(todo.space), "executed": len(pending),
+        "study": study.name, "base": str(base_file), "results": results.name + ("/" if form == "parquet" else ""),
+        "cases": len(todo.space), "executed": len(pending),
         "already_done": already, "failed": ledger.failed, "path": path, "how": result.detail, "wall_time_s": wall},
         indent=2) + "\n")
     return result
+
+
+def _axis_values(space: CaseSpace) -> dict[str, list]:
+    """Every value each axis (or explicit case's key) takes, for the Parquet columns' types."""
+    values = {key: list(axis) for key, axis in zip(space.keys, space.axis_values)}
+    for case in space.explicit:
+        for key, value in case.items():
+            values.setdefault(key, []).append(value)
+    return values
 
 
 def _work_seconds(todo: Plan, pending: np.ndarray, use_replay: bool) -> float:

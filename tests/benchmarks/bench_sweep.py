@@ -114,7 +114,10 @@ def scaled_study(cases: int, folder: Path) -> tuple[Path, int, int]:
     per_seed = math.prod(len(values) for values in claims["axes"].values())
     seeds = max(2, math.ceil(cases / per_seed))
     study = {"name": f"claims_{seeds}_seeds", "base": str(ROOT / "scenarios" / "paper" / "claims_base.yaml"),
-             "axes": {"noise.seed": list(range(1, seeds + 1)), **claims["axes"]}}
+             "axes": {"noise.seed": list(range(1, seeds + 1)), **claims["axes"]},
+             # the ledger measured in the docs, and the one whose bytes are compared (above
+             # 100,000 cases `auto` writes Parquet parts)
+             "outputs": {"results": "csv"}}
     path = folder / "study.yaml"
     path.write_text(yaml.safe_dump(study, sort_keys=False))
     return path, seeds * per_seed, per_seed
