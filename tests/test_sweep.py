@@ -139,6 +139,20 @@ def test_replay_tasks_are_sized_from_the_cluster_and_the_work():
     assert check(two, 1) == [3, 3]
 
 
+def test_waves_grow_with_a_large_cluster_for_its_simulations_to_keep_every_worker_busy():
+    import numpy as np
+
+    import cosim.studies.sweep as sweep
+
+    assert [sweep.wave_bounds(w) for w in (0, 1, 2, 32)] == [(64, 4096)] * 4
+    assert sweep.wave_bounds(100) == (200, 12800) and sweep.wave_bounds(10**5) == (1024, 65536)
+    numbers = np.repeat(np.arange(300), 2)  # 300 trajectories of two cases each
+    waves = list(sweep._waves(numbers, np.arange(600), sweep.wave_bounds(100)))
+    assert [len(wave) for wave in waves] == [200, 100]
+    assert [len(wave) for wave in sweep._waves(numbers, np.arange(600), sweep.wave_bounds(2))] == [64] * 4 + [44]
+    assert [case for wave in waves for piece in wave for case in piece.unchecked] == list(range(600))
+
+
 def test_a_run_that_diverges_in_a_batch_fails_alone_and_its_partners_keep_their_numbers(tmp_path):
     """A batched replay stops at the first filter that fails; the batch is then replayed run
     by run: the run whose measured speed is NaN from 0.5 s is the error, naming the filter and
@@ -706,6 +720,8 @@ def test_a_lost_scheduler_is_an_interruption_that_keeps_the_finished_cases(tmp_p
     assert rows and {r["status"] for r in rows} == {"ok"} and len(rows) < 6, rows
     rerun = run_sweep(study, out=tmp_path / "out", workers=0)
     assert (rerun.skipped, rerun.executed, rerun.failed) == (len(rows), 6 - len(rows), 0)
+    serial = run_sweep(study, out=tmp_path / "serial", workers=0)
+    assert rerun.results.read_bytes() == serial.results.read_bytes()
 
 
 @pytest.mark.heavy
@@ -847,6 +863,8 @@ def test_parts_of_other_columns_are_kept_aside_and_auto_follows_the_study_s_size
 
     with pytest.raises(SweepError, match=r"outputs.results: parquet needs pyarrow: pip install"):
         run_sweep(parts, out=tmp_path / "none", workers=0)
+    with pytest.raises(SweepError, match=r"holds an earlier run's Parquet parts; to resume it pip install"):
+        run_sweep(auto, out=tmp_path / "five", workers=0)
 
 
 def test_parquet_parts_of_a_local_cluster_read_as_the_serial_run_s(tmp_path, study):

@@ -95,6 +95,17 @@ def _errors(row: dict, labels: list[str]) -> dict[str, dict[str, float]]:
     return {label: {v: float(row[f"{label}.{v}"]) for v in VARIABLES} for label in labels}
 
 
+def used_columns(columns: list[str], axes: list[str]) -> list[str]:
+    """What the claims are computed from, of a sweep's ``columns``: the status, the axes, and
+    the errors of test 1's members (Table 2) and of every fused estimator (the other tests'
+    members' columns, most of a claims study's, are not read)."""
+    def used(column: str) -> bool:
+        label, _, variable = column.rpartition(".")
+        return variable in VARIABLES and (label in TESTS or label.startswith("test1.")
+                                          or label in FIGURE5_SETS.values())
+    return ["status", *axes, *(c for c in columns if c not in axes and used(c))]
+
+
 def case_table(frame: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
     """One row per finished case: its axis values, every claim's margin and verdict."""
     ok = frame[frame["status"] == "ok"]
@@ -198,10 +209,10 @@ def report(folder: Path, study, base_document, formats=("png",)) -> dict:
     """The claims map of the sweep in ``folder`` (see the module docstring)."""
     from ..run.estimators import build_estimators, close_estimators
     from ..scenario import validate
-    from .ledger import read_results
+    from .ledger import read_results, result_columns
 
-    frame = read_results(folder)
     axes = [a for a in dict.fromkeys(list(study.axes) + [k for c in study.cases for k in c])]
+    frame = read_results(folder, used_columns(result_columns(folder), axes))
     cases = case_table(frame, axes)
     scenario = validate(base_document)
     settings = setting_table(frame, axes, scenario.T2N)

@@ -115,7 +115,7 @@ def report(folder: Path, estimator: str = "MNEKF", T2N: float = 0.203, formats=(
     total) marks the verdicts partial in claims.json when the sweep is not complete."""
     from .ledger import read_results  # here: the report process imports the schema only now
 
-    frame = read_results(folder)
+    frame = read_results(folder, ["status", SET_AXIS, T2_AXIS, *(f"{estimator}.{v}" for v in VARIABLES)])
     tables = matrices(frame, estimator, T2N)
     for variable, table in tables.items():
         table.to_csv(folder / f"matrix_{variable}.csv")

@@ -253,6 +253,9 @@ def results_format(requested: Literal["auto", "csv", "parquet"], cases: int, fol
     if requested != "auto":
         return requested, ""
     if (folder / PARTS_FOLDER / "index.csv").exists():
+        if not parquet_available:
+            raise ValueError(f"outputs.results: {folder / PARTS_FOLDER} holds an earlier run's Parquet parts; to resume "
+                             "it pip install 'mnekf-cosim[parquet]', or set results: csv to start again in sweep.csv")
         return "parquet", ""
     if (folder / "sweep.csv").exists() or cases <= PARQUET_ABOVE:
         return "csv", ""
@@ -378,6 +381,17 @@ class PartsLedger:
     def close(self) -> None:
         self._write_part()
         self._index.close()
+
+
+def result_columns(path: str | Path) -> list[str]:
+    """The columns of a sweep's rows at ``path`` (found as :func:`read_results` finds them),
+    from the CSV's header or the parts' ``columns.json``: no row is read."""
+    path = Path(path)
+    parts = path if (path / "index.csv").exists() else path / PARTS_FOLDER
+    if (parts / "columns.json").exists():
+        return json.loads((parts / "columns.json").read_text())
+    with open(path if path.is_file() else path / "sweep.csv", newline="") as handle:
+        return next(csv.reader(handle), [])
 
 
 def read_results(path: str | Path, columns: list[str] | None = None):

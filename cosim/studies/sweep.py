@@ -749,6 +749,20 @@ def _work_seconds(todo: Plan, pending: np.ndarray, use_replay: bool) -> float:
 # on each of 64 trajectories.
 WAVE_TRAJECTORIES = 64
 WAVE_CASES = 4096
+# On a cluster of more than WAVE_TRAJECTORIES / 2 workers a wave holds this many trajectories
+# for each worker (and WAVE_CASES / WAVE_TRAJECTORIES cases for each of those), so that its
+# simulations alone keep every worker busy; at most MAX_WAVE_TRAJECTORIES (512 workers' worth:
+# a wave's cases are validated and held by the client, about 1 KB each).
+WAVE_TRAJECTORIES_PER_WORKER = 2
+MAX_WAVE_TRAJECTORIES = 1024
+
+
+def wave_bounds(workers: int) -> tuple[int, int]:
+    """The trajectories and the cases of a wave on a cluster of ``workers`` (threads)."""
+    trajectories = min(MAX_WAVE_TRAJECTORIES, max(WAVE_TRAJECTORIES, WAVE_TRAJECTORIES_PER_WORKER * workers))
+    return trajectories, WAVE_CASES * trajectories // WAVE_TRAJECTORIES
+
+
 # The co-simulation path keeps at most this many cases submitted to the cluster and not yet
 # written (what the client holds of them: a future and its case), enough to keep hundreds of
 # workers busy.
@@ -832,9 +846,11 @@ class _Piece:
             self.cases.append((case, keys))
 
 
-def _waves(numbers: np.ndarray, pending: np.ndarray):
-    """The pending cases cut into waves: lists of :class:`_Piece`, the trajectories in the
-    order of their first case, each one's cases in order."""
+def _waves(numbers: np.ndarray, pending: np.ndarray, bounds: tuple[int, int]):
+    """The pending cases cut into waves of up to ``bounds`` = (trajectories, cases): lists of
+    :class:`_Piece`, the trajectories in the order of their first case, each one's cases in
+    order (a trajectory of more cases over several waves)."""
+    most_trajectories, most_cases = bounds
     if not len(pending):
         return
     unique, first, inverse = np.unique(numbers, return_index=True, return_inverse=True)
@@ -846,9 +862,9 @@ def _waves(numbers: np.ndarray, pending: np.ndarray):
     ends = np.r_[starts[1:], len(ordered)]
     wave, size = [], 0
     for start, end in zip(starts.tolist(), ends.tolist()):
-        for piece in range(start, end, WAVE_CASES):
-            stop = min(piece + WAVE_CASES, end)
-            if wave and (len(wave) == WAVE_TRAJECTORIES or size + stop - piece > WAVE_CASES):
+        for piece in range(start, end, most_cases):
+            stop = min(piece + most_cases, end)
+            if wave and (len(wave) == most_trajectories or size + stop - piece > most_cases):
                 yield wave
                 wave, size = [], 0
             wave.append(_Piece(int(ordered_numbers[start]), deque(ordered[piece:stop].tolist()), stop == end))
@@ -860,13 +876,14 @@ def _replay_path(pool, base_file: Path, todo: Plan, pending: np.ndarray, emit, c
     """Simulate each distinct trajectory once, then replay every estimator on all of its
     trajectories in batches of up to 64 runs (several settings on the same trajectories to a
     task, :func:`_replay_tasks`); a case is emitted when all its estimators are in. The cases
-    go in waves (:func:`_waves`): a wave's replays are queued, then the next wave's
+    go in waves (:func:`_waves`, larger on a large cluster: :func:`wave_bounds`, the workers
+    counted at the start): a wave's replays are queued, then the next wave's
     simulations behind them, and its cases validated here while the workers run. Each
     trajectory waits in ``cache`` until its last cases are replayed, so that a rerun after an
     interruption reads it back instead of simulating it again."""
     keep = todo.keep
     trajectories: dict[int, tuple[str, object]] = {}  # number -> (key, the replays' argument, or the plant's error)
-    waves = _waves(todo.trajectories(pending), pending)
+    waves = _waves(todo.trajectories(pending), pending, wave_bounds(pool.workers()))
     counts = [0, 0, 0, 0]  # trajectories simulated, estimator runs, batched passes, tasks
 
     def start(wave: list[_Piece]) -> tuple[list[_Piece], dict]:
