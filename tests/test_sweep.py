@@ -858,10 +858,10 @@ def test_parts_of_other_columns_are_kept_aside_and_auto_follows_the_study_s_size
     assert run_sweep(auto, out=tmp_path / "five", workers=0).results.name == "sweep"
     monkeypatch.setattr(ledger.importlib.util, "find_spec", lambda name: None)  # pyarrow not installed
     without = run_sweep(auto, out=tmp_path / "without", workers=0)
-    assert without.results.name == "sweep.csv" and "pip install 'mnekf-cosim[parquet]'" in without.detail
+    assert without.results.name == "sweep.csv" and 'pip install -e ".[parquet]"' in without.detail  # from the clone
     from cosim.studies.sweep import SweepError
 
-    with pytest.raises(SweepError, match=r"outputs.results: parquet needs pyarrow: pip install"):
+    with pytest.raises(SweepError, match=r"outputs.results: parquet needs pyarrow: pip install -e \"\.\[parquet\]\""):
         run_sweep(parts, out=tmp_path / "none", workers=0)
     with pytest.raises(SweepError, match=r"holds an earlier run's Parquet parts; to resume it pip install"):
         run_sweep(auto, out=tmp_path / "five", workers=0)

@@ -27,6 +27,7 @@ from typing import Literal
 import numpy as np
 
 from ..progress import Progress
+from ..shipped import install_extra
 from ..run import metrics as metrics_module
 from .study import Case, Study
 
@@ -249,19 +250,19 @@ def results_format(requested: Literal["auto", "csv", "parquet"], cases: int, fol
     above :data:`PARQUET_ABOVE` cases where pyarrow is installed."""
     parquet_available = importlib.util.find_spec("pyarrow") is not None
     if requested == "parquet" and not parquet_available:
-        raise ValueError("outputs.results: parquet needs pyarrow: pip install 'mnekf-cosim[parquet]'")
+        raise ValueError(f"outputs.results: parquet needs pyarrow: {install_extra('parquet')}")
     if requested != "auto":
         return requested, ""
     if (folder / PARTS_FOLDER / "index.csv").exists():
         if not parquet_available:
             raise ValueError(f"outputs.results: {folder / PARTS_FOLDER} holds an earlier run's Parquet parts; to resume "
-                             "it pip install 'mnekf-cosim[parquet]', or set results: csv to start again in sweep.csv")
+                             f"it {install_extra('parquet')}, or set results: csv to start again in sweep.csv")
         return "parquet", ""
     if (folder / "sweep.csv").exists() or cases <= PARQUET_ABOVE:
         return "csv", ""
     if not parquet_available:
-        return "csv", (f"{cases:,} cases to sweep.csv; with pyarrow (pip install 'mnekf-cosim[parquet]') they would "
-                       f"go to Parquet parts")
+        return "csv", (f"{cases:,} cases to sweep.csv; with pyarrow ({install_extra('parquet')}) they would go to "
+                       "Parquet parts")
     return "parquet", ""
 
 
