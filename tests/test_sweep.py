@@ -666,6 +666,19 @@ def test_a_scheduler_file_that_is_none_is_one_line(tmp_path):
     assert "expected a scheduler file as dask scheduler --scheduler-file writes it" in message
 
 
+def start_scheduler(scheduler_file: Path, **popen) -> subprocess.Popen:
+    """A ``dask scheduler`` process writing ``scheduler_file``, returned once it has written it."""
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--scheduler-file",
+                                  scheduler_file, "--no-dashboard", "--port", "0"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **popen)
+    deadline = time.monotonic() + 60
+    while not scheduler_file.exists():
+        assert time.monotonic() < deadline and scheduler.poll() is None
+        time.sleep(0.1)
+    time.sleep(0.5)  # written, then read whole
+    return scheduler
+
+
 @pytest.mark.heavy
 def test_a_lost_scheduler_is_an_interruption_that_keeps_the_finished_cases(tmp_path):
     """A real scheduler and worker processes; the scheduler killed while cases run: exit 130 and
@@ -675,16 +688,10 @@ def test_a_lost_scheduler_is_an_interruption_that_keeps_the_finished_cases(tmp_p
     study = write(tmp_path / "study.yaml", {"name": "lost", "base": "base.yaml", "outputs": {"timeseries": True},
                                             "axes": {"noise.seed": [1, 2, 3, 4, 5, 6]}})
     scheduler_file = tmp_path / "scheduler.json"
-    dask_cli = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
-    scheduler = subprocess.Popen([*dask_cli, "--scheduler-file", scheduler_file, "--no-dashboard", "--port", "0"],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    scheduler = start_scheduler(scheduler_file)
     worker = None
     try:
         deadline = time.monotonic() + 60
-        while not scheduler_file.exists():
-            assert time.monotonic() < deadline and scheduler.poll() is None
-            time.sleep(0.1)
-        time.sleep(0.5)  # written, then read whole
         address = json.loads(scheduler_file.read_text())["address"]
         # in a session of its own: its worker processes outlive a lost scheduler, and are ended with it
         worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
@@ -736,16 +743,10 @@ def test_a_worker_killed_mid_sweep_changes_no_row(tmp_path):
                                             "axes": {"noise.seed": [1, 2, 3, 4, 5, 6]}})
     scheduler_file = tmp_path / "scheduler.json"
     shell = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
-    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--scheduler-file",
-                                  scheduler_file, "--no-dashboard", "--port", "0"], env=shell,
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    scheduler = start_scheduler(scheduler_file, env=shell, start_new_session=True)
     worker = sweep = None
     try:
         deadline = time.monotonic() + 60
-        while not scheduler_file.exists():
-            assert time.monotonic() < deadline and scheduler.poll() is None
-            time.sleep(0.1)
-        time.sleep(0.5)  # written, then read whole
         worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
                                    scheduler_file, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"], env=shell,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)

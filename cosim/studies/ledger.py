@@ -331,6 +331,8 @@ class PartsLedger:
         self._pa, self._pq = pa, pq
         self.parts, self.columns, self.schema, self.progress = parts, columns, schema, progress
         self.failed = 0
+        self._text = {field.name for field in schema if field.type == pa.string()}  # written as the CSV has them
+        self._columns = set(schema.names)
         parts.mkdir(exist_ok=True)
         saved = parts / "columns.json"
         if not saved.exists():
@@ -350,12 +352,11 @@ class PartsLedger:
         self.failed += status != "ok"
         row = {"case": case.index, "case_id": case.case_id, "status": status, "path": path, "error": error}
         for key, value in case.values.items():
-            kind = self.schema.field(key).type
             row[key] = (json.dumps(value) if isinstance(value, (list, dict)) else str(value)) \
-                if kind == self._pa.string() else value
+                if key in self._text else value
         for label, errors in (absolute or {}).items():
             for variable, value in errors.items():
-                if f"{label}.{variable}" in self.schema.names:
+                if f"{label}.{variable}" in self._columns:
                     row[f"{label}.{variable}"] = value
         self._rows.append(row)
         self.progress.advance()
