@@ -47,10 +47,38 @@ def pytest_unconfigure(config):
     release_loaded_pythonfmu()
 
 
+def ci_selections() -> list[str]:
+    """The marker expressions of .ci/run's test passes, in order (a pass without ``-m`` runs the
+    default tier of pyproject.toml's addopts)."""
+    import re
+    import shlex
+    import tomllib
+
+    def marker_expression(arguments: list[str]) -> str | None:
+        return arguments[arguments.index("-m") + 1] if "-m" in arguments else None
+
+    addopts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["addopts"]
+    default = marker_expression(shlex.split(addopts))
+    passes = re.findall(r"^python -m pytest\b(.*)$", (ROOT / ".ci" / "run").read_text(), re.MULTILINE)
+    return [marker_expression(shlex.split(p)) or default for p in passes]
+
+
+def selects(expression: str, markers: set[str]) -> bool:
+    """pytest's ``-m`` grammar (names, not, and, or, parentheses) on a test's marker names."""
+    import re
+
+    tokens = re.findall(r"\(|\)|[A-Za-z_][A-Za-z_0-9]*", expression)
+    assert "".join(tokens) == re.sub(r"\s", "", expression), expression
+    python = " ".join(t if t in ("(", ")", "not", "and", "or") else str(t in markers) for t in tokens)
+    return eval(python, {"__builtins__": {}})  # only True, False and the grammar's words
+
+
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """A heavy test is run only by .ci/run's numerics pass, which leaves out the numerics-free
-    ones: a test that were both would never run."""
-    both = [item.nodeid for item in items
-            if item.get_closest_marker("numerics_free") and item.get_closest_marker("heavy")]
-    if both:
-        raise pytest.UsageError("marked both heavy and numerics_free (CI would never run them): " + ", ".join(both))
+    """Every test is run by one of .ci/run's passes at least: a test whose markers none of them
+    selects (say heavy and statistical at once) is refused before anything runs."""
+    expressions = ci_selections()
+    never = [item.nodeid for item in items
+             if not any(selects(e, {m.name for m in item.iter_markers()}) for e in expressions)]
+    if never:
+        raise pytest.UsageError("no pass of .ci/run runs these tests (their markers): " + ", ".join(never))

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import functools
+import json
+import multiprocessing
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -38,5 +43,38 @@ def write(path: Path, scenario: dict | str) -> Path:
     return path
 
 
+# The libraries a command imports, loaded once into the fork server every ``cosim`` of a test
+# process is forked from: a command then starts in milliseconds instead of an interpreter's
+# second, in a process of its own as from the shell (its exit status, streams, folder and
+# environment). Tests of what a fresh interpreter does (its imports, its terminal's encoding,
+# a module hidden from it) start one with subprocess instead.
+PRELOADED = ["command_child", "numpy", "scipy.linalg", "pandas", "yaml", "pydantic", "fmpy", "estimators",
+             "cosim.cli", "cosim.scenario", "cosim.run"]
+
+
+@functools.cache
+def _fresh_path() -> list[str]:
+    """``sys.path`` of an interpreter started here, but for its first entry (the script's folder)."""
+    listed = subprocess.run([sys.executable, "-c", "import json, sys; print(json.dumps(sys.path[1:]))"],
+                            capture_output=True, text=True, check=True, cwd="/")
+    return json.loads(listed.stdout)
+
+
 def cosim(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    """``cosim ARGS`` as a user types it, in a process of its own: its exit status and output."""
+    import command_child
+
+    argv = [str(a) for a in args]
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(PRELOADED)
+    with tempfile.TemporaryDirectory(prefix="cosim-command-") as folder:
+        out, err = Path(folder) / "stdout", Path(folder) / "stderr"
+        out.touch()
+        err.touch()
+        folder_of_command = os.path.abspath(cwd or os.getcwd())
+        child = context.Process(target=command_child.run, args=(argv, folder_of_command, _fresh_path(),
+                                                                dict(os.environ), str(out), str(err)))
+        child.start()
+        child.join()
+        return subprocess.CompletedProcess(["cosim", *argv], child.exitcode, out.read_text(errors="replace"),
+                                           err.read_text(errors="replace"))

@@ -174,6 +174,7 @@ def test_the_run_reports_the_delay_it_paired_the_data_with(tmp_path):
     assert resolved["estimators"][0]["filter"]["delay"] == 2
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_with_an_encoder_a_delay_and_a_current_loop_equals_the_in_process_estimator(tmp_path,
                                                                                                       drive):

@@ -74,6 +74,7 @@ def test_the_csv_formatter_compiles_as_strict_c99(tmp_path, int128):
     assert completed.returncode == 0, completed.stderr
 
 
+@pytest.mark.heavy
 @needs_cc
 @pytest.mark.parametrize("which", ["TwoMassDrive", "TwoMassPlant", "TwoMassBench", "TwoMassController", "TwoMassPI",
                                    "AdaptiveController",
@@ -85,6 +86,7 @@ def test_every_fmus_sources_compile_as_strict_c99(tmp_path, exported, which):
     assert completed.returncode == 0, completed.stderr
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(shutil.which("nm") is None, reason="binutils' nm is not installed")
 def test_the_estimator_fmu_exports_only_fmi2_functions(tmp_path, exported):
     with zipfile.ZipFile(exported["estimator"]) as archive:
@@ -97,6 +99,7 @@ def test_the_estimator_fmu_exports_only_fmi2_functions(tmp_path, exported):
     assert "fmi2DoStep" in symbols
 
 
+@pytest.mark.heavy
 def test_fmi3_get_and_set_refuse_null_arrays(tmp_path, exported):
     from fmpy import extract, read_model_description
     from fmpy.fmi3 import FMU3Slave

@@ -28,6 +28,7 @@ from scenario_support import cosim, write
 from test_joint_identification import online_rows
 import synthetic
 from synthetic import T2N, TC
+import tiers
 
 TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
 DURATION = 16.0
@@ -64,7 +65,7 @@ def template_run(tmp_path, log, *changes):
     return result, json.loads((tmp_path / "run" / "run.json").read_text())["identification"]
 
 
-@pytest.mark.parametrize("jump", JUMPS, ids=list(JUMPS))
+@pytest.mark.parametrize("jump", tiers.axis(JUMPS, default=["state x0.4 at 8 s", "PI x2 at 8 s"]))
 def test_an_unannounced_change_is_detected_and_T2_found_again(tmp_path, jump):
     controller, before, after, at = JUMPS[jump]
     result, identification = template_run(tmp_path, log_with_a_jump(tmp_path / "log.csv", controller, *JUMPS[jump][1:]))
@@ -113,7 +114,7 @@ def test_a_change_just_before_a_load_step_is_detected_with_the_load_steps_found(
     assert identification["trusted"], identification["warnings"]
 
 
-@pytest.mark.parametrize("jump", SMALL_JUMPS, ids=list(SMALL_JUMPS))
+@pytest.mark.parametrize("jump", tiers.axis(SMALL_JUMPS, default=["state x0.9 at 7 s", "PI x1.1 at 8.2 s"]))
 def test_a_small_change_is_followed_and_never_detected_early(tmp_path, jump):
     controller, before, after, at = SMALL_JUMPS[jump]
     result, identification = template_run(tmp_path, log_with_a_jump(tmp_path / "log.csv", *SMALL_JUMPS[jump]))
@@ -260,7 +261,7 @@ KINDS = {
 
 
 @pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("jump", ["state x0.4 at 8 s", "PI x2 at 8 s"])
+@pytest.mark.parametrize("jump", tiers.axis(["state x0.4 at 8 s", "PI x2 at 8 s"], default=["state x0.4 at 8 s"]))
 def test_a_single_NEKF_and_the_baselines_detect_the_change_too(kind, jump):
     """The detector works on each filter of a bank and on a single NEKF alike (every member,
     or the only one, over the threshold): the same recordings, the same acceptance."""
@@ -415,6 +416,7 @@ def stepped_like_the_kernel(scenario, fmu, d, y):
     return dict(zip(stepper.outputs, got.T)), got, columns
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_reopens_for_a_small_change_as_the_in_process_estimator(tmp_path):
     """x0.88, never called: the exported template re-opens the covariance where the kernel
@@ -438,6 +440,7 @@ def test_the_estimator_fmu_reopens_for_a_small_change_as_the_in_process_estimato
     assert "a small change of the load followed from" in completed.stdout
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_detects_the_same_change_as_the_in_process_estimator(tmp_path):
     """The template exported (it detects changes): under fmpy, the same samples detected and

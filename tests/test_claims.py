@@ -107,6 +107,7 @@ def test_the_map_counts_what_the_runs_errors_say(tmp_path):
 
 
 
+@pytest.mark.heavy
 def test_the_search_writes_settings_that_reproduce_what_it_reports(tmp_path):
     """A tiny search (seeded): its best settings, run as the scenario file it writes, give
     the margins and the distance it reports, bit for bit; a rerun finds the same."""

@@ -65,6 +65,7 @@ def test_paper_euler_form_is_biased_and_the_bias_is_recorded(data, record_proper
     assert abs(biases["substeps"]) < 0.01 and abs(biases["zoh"]) < 0.002
 
 
+@pytest.mark.heavy
 def test_posterior_error_source_is_the_better_default(record_property):
     """Mean |T2 - T2_true| over a grid of true T2, member counts and noise seeds."""
     config = FilterConfig(discretisation="zoh")

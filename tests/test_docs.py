@@ -64,3 +64,14 @@ def test_the_site_builds_strictly_with_every_key_and_command(tmp_path):
             row = re.search(rf"<code>{re.escape(constant.name)}</code></td>\s*<td>([^<]*)</td>\s*<td>[^<]*</td>\s*"
                             rf"<td>{constant.basis}: ", table)
             assert row and float(row.group(1)) == constant.value, (module, constant.name)
+
+
+def test_the_getting_started_page_gives_the_readmes_quick_start():
+    """The two places a newcomer starts say the same: the system packages, the two commands and
+    what the test tiers are, word for word."""
+    def quick_start(text: str) -> str:
+        start = text.index("On a fresh machine with Python")
+        return text[start:text.index("which the arithmetic cannot change.", start)]
+
+    assert quick_start((ROOT / "docs" / "getting-started.md").read_text()) == quick_start(
+        (ROOT / "README.md").read_text())

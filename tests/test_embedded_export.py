@@ -23,6 +23,7 @@ from cosim.scenario import load_scenario
 from cosim.studies.sweep import simulate_trajectory
 from numerics import UNIT_ROUNDOFF, assert_fmu_rounds_like_the_kernel, column_bounds, scale_error
 from scenario_support import cosim
+import tiers
 
 pytestmark = pytest.mark.xdist_group("embedded")
 
@@ -102,7 +103,7 @@ def in_process(path: Path, me, w1):
     return expected, estimator.columns, numpy_spec, scenario.step
 
 
-@pytest.mark.parametrize("name", ["identify", "bench", "motor"])
+@pytest.mark.parametrize("name", tiers.axis(["identify", "bench", "motor"], default=["identify"]))
 def test_the_host_build_equals_the_in_process_estimator(scenarios, runs, tmp_path, name):
     """Bit for bit where both are compiled with the kernel's own flags; under other flags
     (CI's second pass contracts into FMAs) within the computation's bound."""
@@ -116,6 +117,7 @@ def test_the_host_build_equals_the_in_process_estimator(scenarios, runs, tmp_pat
                                       list(columns))
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("name, precision", [("identify", "double"), ("identify", "float"), ("motor", "float"),
                                              ("bench", "float")])
 def test_moving_the_time_origin_changes_no_bit(scenarios, runs, tmp_path, name, precision):
@@ -133,6 +135,7 @@ def test_moving_the_time_origin_changes_no_bit(scenarios, runs, tmp_path, name, 
     assert np.array_equal(never, often, equal_nan=False)
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("name", TEMPLATES)
 def test_the_float_export_follows_the_double_one_on_the_templates(runs, tmp_path, name):
     """Every column within the bound float's rounding explains (the double bound of
@@ -166,6 +169,7 @@ def template_runs(tmp_path_factory, runs):
             "bounds": bounds}
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("target", cortex_m.TARGETS)
 def test_under_qemu_the_export_equals_its_host_build(template_runs, target):
     """identify.yaml's export, bare-metal under QEMU, on the template's run: every column within
@@ -199,6 +203,7 @@ LIBRARY = {"float": {"memcpy", "memset", "sqrtf", "sinf", "cosf", "expf", "logf"
            "double": {"memcpy", "memset", "sqrt", "sin", "cos", "exp", "log"}}
 
 
+@pytest.mark.heavy
 def test_the_export_links_only_what_its_scenario_uses(template_runs):
     """identify.yaml's float export for a Cortex-M4F, with change detection: built without
     inlining (so that every function the code keeps is a symbol), the image holds none of the
@@ -218,6 +223,7 @@ def test_the_export_links_only_what_its_scenario_uses(template_runs):
     assert {s for s in undefined if s != "U"} <= LIBRARY["float"]
 
 
+@pytest.mark.heavy
 def test_the_readme_states_the_static_storage_the_image_has(template_runs):
     """The README's bytes of static storage are the export's bss less its few structs of pointers."""
     if cortex_m.missing():
@@ -232,6 +238,7 @@ def test_the_readme_states_the_static_storage_the_image_has(template_runs):
     assert stated <= bss <= stated + 512
 
 
+@pytest.mark.heavy
 def test_a_cplusplus_firmware_calls_the_c_build(template_runs, tmp_path):
     """The API has C linkage: a C++ file that includes the header links against the C object
     and steps it."""

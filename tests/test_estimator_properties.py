@@ -23,6 +23,7 @@ from estimators import (
 from synthetic import T2N, simulate
 
 
+@pytest.mark.heavy
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -330,6 +330,7 @@ def test_an_estimator_that_cannot_be_exported_is_a_clear_error(tmp_path):
     assert completed.returncode == 2 and "load_torque' is of type steps; an SSP has no signal sources" in completed.stderr
 
 
+@pytest.mark.heavy
 def test_an_export_replaces_only_a_file_cosim_wrote(exported, tmp_path):
     """-o names a file that is there: replaced if cosim wrote it (every FMU and SSP it writes
     says so in its description), refused with one line if not, the file untouched."""

@@ -15,6 +15,7 @@ from fmpy.validation import validate_fmu
 
 from conftest import MODELICA, T2N
 from fmu_support import LoggedFMU, run_drive
+import tiers
 
 pytest.importorskip("rumoca")
 
@@ -77,6 +78,7 @@ def test_fmu_contents(drive_fmu):
         assert f'name="{name}"' in description
 
 
+@pytest.mark.heavy
 def test_rebuild_from_modelica_is_identical(project_root, drive_fmu, tmp_path):
     """The committed FMUs are not stale: `cosim build-fmu` rebuilds all of them from
     modelica/ with the same sources, and the drive gives bit-identical results."""
@@ -239,6 +241,7 @@ int main(int argc, char **argv)
 """
 
 
+@pytest.mark.heavy
 def test_the_fmu_binaries_load_into_a_c_program_without_libm(project_root, tmp_path):
     """A C master that does not itself link libm loads every project FMU (and an exported
     estimator FMU): the binaries bring their own libm dependency."""
@@ -272,7 +275,7 @@ def test_model_structure_declares_the_direct_dependencies(drive_fmu):
     assert derivatives["der(plant.w2)"] == {"plant.ms", "mL"}  # Eq. (2): T2 dw2/dt = ms - mL
 
 
-@pytest.mark.parametrize("interface", ["me", "both"])
+@pytest.mark.parametrize("interface", tiers.axis(["me", "both"], default=["both"]))
 def test_our_plant_as_model_exchange_gives_test4s_metrics(project_root, tmp_path, interface):
     """`cosim build-fmu --interface me|both`: the plant integrated by fmpy's CVODE (relative
     tolerance 1e-8) instead of the FMU's RK4 gives test 4's Eq. (15) errors within 1e-4 of

@@ -23,6 +23,7 @@ from estimators import measurement_noise_variance
 from scenario_support import write
 import synthetic
 from synthetic import T2N, simulate
+import tiers
 
 TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
 COLUMNS = {"time": "t_s", "me": "torque_ref_pu", "w1": "speed_motor_pu", "w1_measured": "speed_motor_meas_pu",
@@ -43,7 +44,7 @@ def replay(tmp_path, T2: float, **drive):
 
 
 @pytest.mark.parametrize("drive", BRISK, ids=list(BRISK))
-@pytest.mark.parametrize("factor", TRUE_T2, ids=[f"T2={f}T2N" for f in TRUE_T2])
+@pytest.mark.parametrize("factor", tiers.axis(TRUE_T2, default=[0.5, 2.0, 6.5]), ids=lambda f: f"T2={f}T2N")
 def test_the_template_identifies_T2_on_an_independent_recording(tmp_path, factor, drive):
     controller, profile, first = BRISK[drive]
     T2 = factor * T2N
@@ -63,7 +64,7 @@ def test_the_template_identifies_T2_on_an_independent_recording(tmp_path, factor
     assert identification["changes"]["MNEKF"] == [] and "followed" not in identification
 
 
-@pytest.mark.parametrize("controller", ["state", "pi"])
+@pytest.mark.parametrize("controller", tiers.axis(["state", "pi"], default=["state"]))
 def test_on_gentle_ramps_an_identification_is_right_or_says_it_is_uncertain(tmp_path, controller):
     """The trapezoid profile (two gentle ramps, loads switched at constant speed) leaves T2 badly
     determined at light loads (the findings table: up to +10 % at the end). No run may then be

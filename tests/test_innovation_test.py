@@ -20,6 +20,7 @@ from estimators import MNEKF, NEKF, FilterConfig
 from estimators.consistency import ALPHA, MIN_SAMPLES, InnovationMonitor, chi2_mean_quantile
 import synthetic
 from synthetic import T2N, TC
+import tiers
 
 TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
 BRISK = {"state controller, reversals": ("state", "reversals"), "PI on w1, staircase": ("pi", "staircase")}
@@ -160,8 +161,8 @@ def recording(tmp_path, T2: float, Tc: float, controller: str, profile: str, see
 
 
 @pytest.mark.parametrize("drive", BRISK, ids=list(BRISK))
-@pytest.mark.parametrize("T2_factor", [1.0, 2.5, 4.0], ids=lambda f: f"T2={f}T2N")
-@pytest.mark.parametrize("Tc_factor", [0.6, 0.8, 1.2, 1.6], ids=lambda f: f"Tc={f}x")
+@pytest.mark.parametrize("T2_factor", tiers.axis([1.0, 2.5, 4.0], default=[1.0, 4.0]), ids=lambda f: f"T2={f}T2N")
+@pytest.mark.parametrize("Tc_factor", tiers.axis([0.6, 0.8, 1.2, 1.6], default=[0.6, 1.6]), ids=lambda f: f"Tc={f}x")
 def test_a_wrong_shaft_is_said_and_never_trusted(tmp_path, drive, T2_factor, Tc_factor):
     """The filters assume Tc = 0.0026 s; the drive's shaft is 20-60 % softer or stiffer. T2
     then ends 28-630 % off (the documentation's table) with a small covariance: the run must say
@@ -178,7 +179,8 @@ def test_a_wrong_shaft_is_said_and_never_trusted(tmp_path, drive, T2_factor, Tc_
 
 
 @pytest.mark.parametrize("drive", BRISK, ids=list(BRISK))
-@pytest.mark.parametrize("T2_factor", [0.5, 1.0, 2.5, 4.0, 6.5], ids=lambda f: f"T2={f}T2N")
+@pytest.mark.parametrize("T2_factor", tiers.axis([0.5, 1.0, 2.5, 4.0, 6.5], default=[0.5, 6.5]),
+                         ids=lambda f: f"T2={f}T2N")
 def test_the_right_shaft_passes(tmp_path, drive, T2_factor):
     result, identification = recording(tmp_path, T2_factor * T2N, TC, *BRISK[drive])
     figures = identification["innovations"]["estimators"]["MNEKF"]

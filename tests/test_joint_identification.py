@@ -26,6 +26,7 @@ from estimators.zoh_closed_form import zoh_blocks_joint
 from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, estimator_bounds, scale_error
 from scenario_support import cosim, write
 import synthetic
+import tiers
 from synthetic import T2N, TC
 
 TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
@@ -59,7 +60,7 @@ def wrong_shaft(T2_factor: float, Tc_factor: float, controller: str = "state", d
 
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
-@pytest.mark.parametrize("kind", ["MNEKF", "NEKF"])
+@pytest.mark.parametrize("kind", tiers.axis(["MNEKF", "NEKF"], default=["MNEKF"]))
 def test_numpy_and_native_agree_on_the_joint_estimator(kind):
     d, y = wrong_shaft(2.5, 0.6)
     config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"))
@@ -107,7 +108,8 @@ def replay(tmp_path, T2_factor: float, Tc_factor: float, controller: str, *chang
 
 
 @pytest.mark.parametrize("controller", ["state", "pi"])
-@pytest.mark.parametrize("T2_factor, Tc_factor", [(1.0, 0.6), (4.0, 0.6), (1.0, 1.6), (4.0, 1.6), (2.5, 1.0)])
+@pytest.mark.parametrize("T2_factor, Tc_factor", tiers.axis([(1.0, 0.6), (4.0, 0.6), (1.0, 1.6), (4.0, 1.6), (2.5, 1.0)],
+                                                             default=[(1.0, 0.6), (4.0, 1.6)]))
 def test_the_template_with_identify_T2_Tc_finds_a_shaft_it_was_not_told(tmp_path, controller, T2_factor, Tc_factor):
     result, identification = replay(tmp_path, T2_factor, Tc_factor, controller, JOINT)
     T2, Tc = T2_factor * T2N, Tc_factor * TC
@@ -164,7 +166,8 @@ def test_with_a_load_step_every_second_the_joint_model_is_still_tested(tmp_path)
 
 @pytest.mark.parametrize("controller", ["state", "pi"])
 @pytest.mark.parametrize("T2_factor", [1.0, 3.0])
-@pytest.mark.parametrize("wrong", ["T1 x1.05", "T1 x0.95", "gain x1.05", "gain x0.95"])
+@pytest.mark.parametrize("wrong", tiers.axis(["T1 x1.05", "T1 x0.95", "gain x1.05", "gain x0.95"],
+                                             default=["T1 x1.05", "gain x0.95"]))
 def test_with_frequent_load_steps_a_wrong_motor_or_torque_is_said_not_to_fit(tmp_path, controller, T2_factor, wrong):
     """The issue's joint runs trusted without a test: T1 or the torque's gain 5 % off, with the
     load stepping every 1.1 s, under both controllers: the innovation test refuses each, with
@@ -211,6 +214,7 @@ def test_an_initial_Tc_without_identify_Tc_is_refused():
         MNEKF(FilterConfig(), [T2N], initial_Tc=[TC])
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_joint_estimator_fmu_equals_the_in_process_estimator(tmp_path):
     """Bit for bit with the kernel's own flags; within the computation's bound under others."""

@@ -13,6 +13,7 @@ import pytest
 from estimators import EstimatorConfigError, FilterConfig, LoadSteps, MNEKF, measurement_noise_variance
 from estimators.native import available as native_available
 from synthetic import T2N, TC, drive
+import tiers
 
 INITIAL_T2 = (6.5 * T2N, 2 * T2N, 0.5 * T2N)
 
@@ -42,8 +43,9 @@ def joint_estimator(y, Tc: float = TC, T1: float = 0.203, backend: str = "numpy"
     return MNEKF(config, INITIAL_T2, backend=backend)
 
 
-@pytest.mark.parametrize("controller, T2_factor, Tc_factor", [("state", 1.0, 1.0), ("pi", 1.0, 1.0),
-                                                              ("pi", 2.5, 1.6), ("state", 4.0, 0.6)])
+@pytest.mark.parametrize("controller, T2_factor, Tc_factor", tiers.axis(
+    [("state", 1.0, 1.0), ("pi", 1.0, 1.0), ("pi", 2.5, 1.6), ("state", 4.0, 0.6)],
+    default=[("state", 1.0, 1.0), ("pi", 2.5, 1.6)]))
 def test_every_load_step_is_found_by_every_filter_within_the_window(controller, T2_factor, Tc_factor):
     d, y = recording(controller, T2_factor, Tc_factor)
     estimator = joint_estimator(y)
@@ -61,7 +63,8 @@ def test_every_load_step_is_found_by_every_filter_within_the_window(controller, 
 
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
-@pytest.mark.parametrize("controller, T2_factor, Tc_factor", [("state", 4.0, 0.6), ("pi", 1.0, 1.0)])
+@pytest.mark.parametrize("controller, T2_factor, Tc_factor", tiers.axis([("state", 4.0, 0.6), ("pi", 1.0, 1.0)],
+                                                                         default=[("state", 4.0, 0.6)]))
 def test_numpy_and_the_kernel_find_the_same_steps(controller, T2_factor, Tc_factor):
     d, y = recording(controller, T2_factor, Tc_factor)
     runs = {b: stepped(joint_estimator(y, backend=b), d.me, y) for b in ("numpy", "native")}
@@ -83,7 +86,8 @@ def test_the_settings_are_validated():
         FilterConfig(load_steps="on")
 
 
-@pytest.mark.parametrize("controller, T2_factor", [("state", 0.7), ("pi", 0.7), ("state", 4.0), ("pi", 4.0)])
+@pytest.mark.parametrize("controller, T2_factor", tiers.axis([("state", 0.7), ("pi", 0.7), ("state", 4.0), ("pi", 4.0)],
+                                                              default=[("state", 0.7), ("pi", 4.0)]))
 def test_steps_found_where_the_load_is_held_leave_T2_within_two_percent(controller, T2_factor):
     """Where the load steps once and is then held, the test finds steps that are not there, most
     right after a speed reversal (the table of ``tests/findings/identification.py --steady-load``,

@@ -120,6 +120,7 @@ def test_on_the_bench_a_run_with_a_member_left_behind_is_not_trusted():
     assert any("left out of the fused T2" in w for w in verdict["warnings"])
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_holds_as_the_in_process_estimator(tmp_path):
     """Bit for bit with the kernel's own flags; within the computation's bound under others."""

@@ -26,6 +26,7 @@ from estimators.zoh_closed_form import zoh_blocks_joint_T1, zoh_blocks_T1
 from numerics import assert_agree, assert_fmu_rounds_like_the_kernel, estimator_bounds, scale_error
 from scenario_support import cosim, write
 import synthetic
+import tiers
 from synthetic import T2N, TC
 
 TEMPLATE = ROOT / "scenarios" / "identify_recording.yaml"
@@ -94,7 +95,7 @@ def online_rows(estimator, u, y) -> np.ndarray:
 
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 @pytest.mark.parametrize("identify", [("T1", "T2"), ("T1", "T2", "Tc")])
-@pytest.mark.parametrize("kind", ["MNEKF", "NEKF"])
+@pytest.mark.parametrize("kind", tiers.axis(["MNEKF", "NEKF"], default=["MNEKF"]))
 def test_numpy_and_native_agree_with_T1_identified(kind, identify):
     d, y = synthetic.drive(2.5 * T2N, 8.0, 1e-3, 5, "state", "reversals", 0.7 * TC)
     # the filters assume a motor 15 % heavier than the drive's
@@ -152,6 +153,7 @@ def test_a_wrong_T1_setting_is_a_one_line_error(tmp_path, change, words):
     assert words in completed.stderr and "Traceback" not in completed.stderr
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_with_T1_equals_the_in_process_estimator(tmp_path):
     """Bit for bit with the kernel's own flags; within the computation's bound under others."""

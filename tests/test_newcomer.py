@@ -81,6 +81,7 @@ def test_duplicate_axis_values_and_cases_are_errors_at_their_key(tmp_path):
         assert completed.returncode == 2 and key in completed.stderr, completed.stderr
 
 
+@pytest.mark.heavy
 def test_without_the_modelica_extra_the_estimator_still_exports_and_build_fmu_says_what_it_needs(tmp_path):
     """An installation without rumoca and sympy (the wheel without its modelica extra)."""
     import subprocess

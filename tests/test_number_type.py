@@ -38,6 +38,7 @@ def test_the_kernel_compiles_without_a_warning_in_either_number_type(tmp_path, n
     assert completed.returncode == 0, completed.stderr
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("target", CORTEX_M)
 def test_for_cortex_m_the_kernel_compiles_and_calls_only_memcpy_memset_and_its_maths(tmp_path, target):
     if ARM is None:

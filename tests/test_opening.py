@@ -176,6 +176,7 @@ def test_the_scenario_key_walk(tmp_path):
         assert "Traceback" not in completed.stderr and "OpeningSpec" not in completed.stderr
 
 
+@pytest.mark.heavy
 @pytest.mark.skipif(not native_available(), reason="the native kernel is not built")
 def test_the_estimator_fmu_opens_as_the_in_process_estimator(tmp_path):
     """Bit for bit with the kernel's own flags; within the computation's bound under others."""

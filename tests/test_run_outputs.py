@@ -157,6 +157,7 @@ def wait_for_lock(out, process, timeout=30.0):
         time.sleep(0.05)
 
 
+@pytest.mark.heavy
 def test_a_second_run_into_a_busy_folder_is_refused_and_the_first_completes(tmp_path):
     out = tmp_path / "out"
     first = start_run(long_scenario(tmp_path, 600.0), out)  # seconds of work: still running when the second starts
@@ -301,6 +302,7 @@ def test_an_interruption_while_writing_keeps_the_recording_and_goes_on_up(tmp_pa
     assert (tmp_path / "out" / ".timeseries.raw").stat().st_size > 0
 
 
+@pytest.mark.heavy
 def test_every_shipped_scenarios_resolved_file_runs_from_elsewhere_with_the_same_results(tmp_path):
     for name in ("test1", "paper/test1_slow", "identify_recording"):
         first = tmp_path / name

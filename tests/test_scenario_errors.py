@@ -327,8 +327,8 @@ def newcomer_cases(tmp_path, good: dict, study):
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path):
-    """Each case a command of its own (four at a time: each is mostly an interpreter starting);
-    every case that is not a one-line error with its expected text is reported."""
+    """Each case a command of its own (four at a time); every case that is not a one-line error
+    with its expected text is reported."""
     from concurrent.futures import ThreadPoolExecutor
 
     cases = bad_inputs(tmp_path)

@@ -18,6 +18,7 @@ import yaml
 from conftest import ROOT
 from cosim.studies.sweep import run_sweep
 from scenario_support import base_scenario, cosim, write
+import tiers
 
 dask_distributed = pytest.importorskip("dask.distributed")
 
@@ -44,6 +45,7 @@ def read(path):
         return list(csv.DictReader(handle))
 
 
+@pytest.mark.heavy
 def test_local_cluster_results_equal_the_serial_run_bit_for_bit(tmp_path, study):
     with dask_distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                        dashboard_address=None) as cluster:
@@ -336,7 +338,8 @@ def test_a_request_for_more_workers_than_the_machine_holds_is_capped_with_a_warn
     assert worker_count(None) == os.cpu_count() and worker_count(1) == 1
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("signum", tiers.axis([signal.SIGTERM, signal.SIGINT], default=[signal.SIGTERM]),
+                         ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_a_serial_sweep_on_the_cosimulation_path(tmp_path, signum):
     """Not one case marked failed and the rest run on: the sweep stops, the finished cases
     stay in the ledger, a rerun continues."""
@@ -383,6 +386,7 @@ def test_a_study_too_large_is_refused_before_a_case_is_made(tmp_path, axes, expe
 CLIENT_MEMORY_MIB = 500
 
 
+@pytest.mark.heavy
 def test_a_study_of_a_million_cases_starts_and_resumes_with_a_small_client(tmp_path):
     """No case is made before its turn: planned, started and resumed with --limit, the client
     stays under the memory asked (its peak resident memory, Linux's VmHWM), and the rows are
@@ -436,6 +440,7 @@ def test_the_columns_come_from_a_valid_case_of_every_estimator_setting(tmp_path)
     assert result.failed == 9 and len(rows) == 13
 
 
+@pytest.mark.heavy
 def test_waves_that_split_a_trajectory_give_the_rows_of_whole_ones_on_a_cluster(tmp_path, study, monkeypatch):
     """A trajectory with more cases than a wave holds (sweep.WAVE_CASES) is replayed over
     several waves, simulated once; with one case a wave, on a 2-worker cluster, the rows are
@@ -450,6 +455,7 @@ def test_waves_that_split_a_trajectory_give_the_rows_of_whole_ones_on_a_cluster(
     assert not (tmp_path / "split" / sweep.TRAJECTORY_FOLDER).exists()
 
 
+@pytest.mark.heavy
 def test_cosimulations_submitted_a_few_at_a_time_give_the_serial_rows(tmp_path, study, monkeypatch):
     """The co-simulation path submits cases as places free up (sweep.COSIM_WINDOW): with one
     at a time on a 2-worker cluster, the rows are the serial run's, byte for byte."""
@@ -868,6 +874,7 @@ def test_parts_of_other_columns_are_kept_aside_and_auto_follows_the_study_s_size
         run_sweep(auto, out=tmp_path / "five", workers=0)
 
 
+@pytest.mark.heavy
 def test_parquet_parts_of_a_local_cluster_read_as_the_serial_run_s(tmp_path, study):
     import pandas as pd
 

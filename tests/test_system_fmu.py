@@ -204,6 +204,7 @@ def test_a_missing_inner_fmu_is_an_error_with_a_message(built, tmp_path):
     assert any("TwoMassPlant.fmu" in line and "not found" in line for line in log), log
 
 
+@pytest.mark.heavy
 def test_a_hundred_cycles_leave_no_temporary_files(built, signals, tmp_path, monkeypatch):
     private = tmp_path / "tmp"  # this test's own temporary folder: what is left there is the FMUs'
     private.mkdir()

@@ -1,0 +1,43 @@
+"""The child of the tests' ``cosim`` helper (scenario_support.cosim): ``python -m cosim.cli``
+from its first line on, in a process forked from a server that has the libraries loaded."""
+
+from __future__ import annotations
+
+import io
+import locale
+import os
+import sys
+import traceback
+
+
+def run(argv: list[str], cwd: str, path: list[str], environ: dict[str, str], out: str, err: str) -> None:
+    """``cosim ARGV`` in ``cwd`` with ``environ``, its streams on the files ``out`` and ``err``; the
+    process ends with the command's exit status. ``path`` is a fresh interpreter's ``sys.path``
+    (the test process's may hold what an FMU put there, e.g. pythonfmu's resources)."""
+    os.environ.clear()
+    os.environ.update(environ)
+    os.chdir(cwd)
+    sys.path[:] = [cwd, *path]  # as `python -m` starts: the current folder first
+    for fd, name in ((1, out), (2, err)):
+        os.dup2(os.open(name, os.O_WRONLY | os.O_TRUNC), fd)
+    encoding = environ.get("PYTHONIOENCODING") or locale.getpreferredencoding(False)
+    sys.stdout = io.TextIOWrapper(io.FileIO(1, "w", closefd=False), encoding=encoding)
+    sys.stderr = io.TextIOWrapper(io.FileIO(2, "w", closefd=False), encoding=encoding, errors="backslashreplace",
+                                  line_buffering=True)
+    sys.argv = [os.path.join(os.path.dirname(sys.executable), "cosim"), *argv]
+    status = 1
+    try:
+        from cosim.cli import main
+
+        status = main(argv)
+    except SystemExit as exc:  # argparse's errors and --help end the interpreter so
+        status = exc.code if isinstance(exc.code, int) else 0 if exc.code is None else print(exc.code) or 1
+    except BaseException:
+        traceback.print_exc()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except OSError:
+                status = status or 120  # as the interpreter ends when flushing at exit fails
+        os._exit(status)
