@@ -31,7 +31,11 @@ def run(argv: list[str], cwd: str, path: list[str], environ: dict[str, str], out
 
         status = main(argv)
     except SystemExit as exc:  # argparse's errors and --help end the interpreter so
-        status = exc.code if isinstance(exc.code, int) else 0 if exc.code is None else print(exc.code) or 1
+        if exc.code is None or isinstance(exc.code, int):
+            status = exc.code or 0
+        else:  # a message: printed to stderr, status 1
+            print(exc.code, file=sys.stderr)
+            status = 1
     except BaseException:
         traceback.print_exc()
     finally:

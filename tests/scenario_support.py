@@ -60,13 +60,20 @@ def _fresh_path() -> list[str]:
     return json.loads(listed.stdout)
 
 
+@functools.cache
+def _fork_server():
+    """The multiprocessing context whose server (started at its first child) has PRELOADED."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(PRELOADED)
+    return context
+
+
 def cosim(*args, cwd=None) -> subprocess.CompletedProcess:
     """``cosim ARGS`` as a user types it, in a process of its own: its exit status and output."""
     import command_child
 
     argv = [str(a) for a in args]
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(PRELOADED)
+    context = _fork_server()
     with tempfile.TemporaryDirectory(prefix="cosim-command-") as folder:
         out, err = Path(folder) / "stdout", Path(folder) / "stderr"
         out.touch()

@@ -385,11 +385,16 @@ class PartsLedger:
         self._index.close()
 
 
+def _parts_of(path: Path) -> Path:
+    """The folder of Parquet parts ``path`` names: itself (``sweep/``) or its ``sweep/``."""
+    return path if (path / "index.csv").exists() else path / PARTS_FOLDER
+
+
 def result_columns(path: str | Path) -> list[str]:
     """The columns of a sweep's rows at ``path`` (found as :func:`read_results` finds them),
     from the CSV's header or the parts' ``columns.json``: no row is read."""
     path = Path(path)
-    parts = path if (path / "index.csv").exists() else path / PARTS_FOLDER
+    parts = _parts_of(path)
     if (parts / "columns.json").exists():
         return json.loads((parts / "columns.json").read_text())
     with open(path if path.is_file() else path / "sweep.csv", newline="") as handle:
@@ -403,7 +408,7 @@ def read_results(path: str | Path, columns: list[str] | None = None):
     import pandas as pd
 
     path = Path(path)
-    parts = path if (path / "index.csv").exists() else path / PARTS_FOLDER
+    parts = _parts_of(path)
     if not (parts / "index.csv").exists():
         csv_path = path if path.is_file() else path / "sweep.csv"
         return pd.read_csv(csv_path, usecols=columns)
