@@ -323,7 +323,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
                 loads.reset(reset)
             if detector is not None:
                 for r in range(runs):
-                    detector.clear(r)
+                    detector.restart(r)
         detected = None
         if detector is not None:
             eps, S = bank.prior_innovation(measured)
@@ -402,7 +402,7 @@ class MultipleModelEstimator(ChangeRecord, Reporting):
             if self._online.loads is not None:
                 self._online.loads.reset(indices)
             if self._online.detector is not None:
-                self._online.detector.clear(0)
+                self._online.detector.restart(0)
         self.innovation_monitor.restart()
 
     def row_writer(self, out: np.ndarray):

@@ -35,9 +35,13 @@ hypothesis of a 2 s window is one of 20 followed at once, every member must exce
 maximum over an hour of samples is far beyond a single quantile: its null distribution is
 measured (``tests/findings/changes.py --null``) and stands beside the threshold in
 :data:`CONSTANTS`. A change is detected when, for some hypothesis at least ``settle`` old, the
-smallest ``lambda`` over the members exceeds the threshold. The test runs once some member's
-variance of ``1/T2`` is below ``armed_below`` of ``P0``: during the first convergence the
-innovations are large by design.
+smallest ``lambda`` over the members exceeds the threshold. The test runs once the first
+convergence is over: some member's variance of ``1/T2`` below ``armed_below`` of ``P0``, and
+the fused T2 settled, having moved by less than ``settled_within`` of itself over each of the
+last ``settled_for`` seconds (checked at every whole second from the start). During the first
+convergence the innovations are large by design, and with the shaft identified the members'
+variances are small long before their estimates are right: a jump of ``1/T2`` then explains
+what is only the filters still converging.
 
 **The correction.** Each member takes the hypothesis' estimate of the jumps, ``beta = J^-1 a``
 (less what the filter was already corrected by, ``c``), into its state and the estimate's
@@ -97,6 +101,15 @@ CONSTANTS = Constants(
     Constant("settle", 0.4, "s", "tuned",
              "on the findings' 240 changes: with 0.25 s, 2 of 57 changes by x0.4-x0.6 ended 7-23 % off"),
     Constant("armed_below", 0.05, "1", "tuned", "with the first design on the findings' changes (not varied since)"),
+    Constant("settled_within", 0.05, "1", "checked",
+             "2,000 runs of 16 s without a change, T2 and Tc identified with the load's steps found "
+             "(changes.py --null-halves): chosen on seeds 0-999, where 22 runs detected a change without the "
+             "rule and none with it (0.02 also none, arming later), and reported on seeds 1000-1999 (the "
+             "documentation's findings)"),
+    Constant("settled_for", 2.0, "s", "checked", "with settled_within, on the same halves: over 1 s, 7 of the "
+             "1,000 runs chosen on still detected a change"),
+    Constant("SETTLED_CHECK", 1.0, "s", "checked", "with settled_within, on the same halves: checked every 0.5 s "
+             "over 1.5 s, 3 of the 1,000 runs chosen on still detected a change"),
     Constant("confirm", 4.0, "s", "tuned", "on the findings' profiles (reversals every 1.5 s): a chain of "
              "detections each within 4 s is a misfit there"),
     Constant("repeats", 2, "1", "tuned", "on the findings' 240 changes: a large change may take two corrections; "
@@ -120,6 +133,7 @@ CONSTANTS = Constants(
 WIDEN = CONSTANTS.value("WIDEN")  # the correction's covariance: (2 sigma)^2 times the jump estimate's
 FREE = CONSTANTS.value("FREE")  # 1/T2 free to move by this fraction of its correction again
 SETTLED = CONSTANTS.value("SETTLED")  # s after a detection the innovation test leaves out with the span since the onset
+SETTLED_CHECK = CONSTANTS.value("SETTLED_CHECK")  # s between the checks that the fused T2 has settled
 NUISANCE_COLUMNS = int(CONSTANTS.value("NUISANCE_COLUMNS"))  # found load steps a hypothesis can hold
 STOPPED, REOPENED = -1, -2  # the detector's decisions besides a detection's lookback (> 0) and nothing (0)
 THETA_COLUMN = 0  # the tested column of every hypothesis (the mL jump at the onset is column 1)
@@ -139,7 +153,10 @@ class ChangeDetection:
     settle
         a hypothesis detects once it is at least this old (s).
     armed_below
-        the test runs once some member's variance of ``1/T2`` is below this fraction of P0.
+        the test runs once some member's variance of ``1/T2`` is below this fraction of P0,
+    settled_within, settled_for
+        and once the fused T2 has moved by less than this fraction of itself over each of the
+        last ``settled_for`` seconds (a whole number; checked every second).
     confirm, repeats
         more than ``repeats`` detections in a row, each within ``confirm`` s of the one
         before: the model does not fit; the run's detection stops.
@@ -153,6 +170,8 @@ class ChangeDetection:
     window: float = CONSTANTS.value("window")
     settle: float = CONSTANTS.value("settle")
     armed_below: float = CONSTANTS.value("armed_below")
+    settled_within: float = CONSTANTS.value("settled_within")
+    settled_for: float = CONSTANTS.value("settled_for")
     confirm: float = CONSTANTS.value("confirm")
     repeats: int = CONSTANTS.value("repeats")
     reopen: float = CONSTANTS.value("reopen")
@@ -161,8 +180,8 @@ class ChangeDetection:
     reopen_hold: float = CONSTANTS.value("reopen_hold")
 
     def __post_init__(self):
-        for name in ("threshold", "spacing", "window", "settle", "armed_below", "confirm", "reopen",
-                     "reopen_after", "reopen_within"):
+        for name in ("threshold", "spacing", "window", "settle", "armed_below", "settled_within", "confirm",
+                     "reopen", "reopen_after", "reopen_within"):
             object.__setattr__(self, name, positive(name, getattr(self, name)))
         object.__setattr__(self, "reopen_hold", positive("reopen_hold", self.reopen_hold, allow_zero=True))
         if self.reopen > self.threshold:
@@ -170,6 +189,10 @@ class ChangeDetection:
                                        self.reopen)
         if self.armed_below >= 1:
             raise EstimatorConfigError("armed_below", "a fraction of P0 below 1", self.armed_below)
+        object.__setattr__(self, "settled_for", positive("settled_for", self.settled_for, allow_zero=True))
+        if self.settled_for != round(self.settled_for / SETTLED_CHECK) * SETTLED_CHECK:
+            raise EstimatorConfigError("settled_for", f"a whole number of seconds (checked every {SETTLED_CHECK:g} s)",
+                                       self.settled_for)
         if self.spacing > self.window:
             raise EstimatorConfigError("spacing", f"at most the window ({self.window:g} s)", self.spacing)
         if self.settle >= self.window:
@@ -179,9 +202,13 @@ class ChangeDetection:
 
     def samples(self, Ts: float) -> dict:
         """The durations in samples: ``spacing``, ``hypotheses`` (how many are followed at
-        once), ``settle``, ``confirm``, ``reopen_after``, ``reopen_hold``."""
+        once), ``settled_check`` (samples between the checks that T2 settled) and
+        ``settled_checks`` (how many in a row arm the test), ``settle``, ``confirm``,
+        ``reopen_after``, ``reopen_hold``."""
         spacing = max(1, int(round(self.spacing / Ts)))
         return {"spacing": spacing, "hypotheses": max(1, int(round(self.window / Ts)) // spacing),
+                "settled_check": max(1, int(round(SETTLED_CHECK / Ts))),
+                "settled_checks": int(round(self.settled_for / SETTLED_CHECK)),
                 "settle": max(1, int(round(self.settle / Ts))), "confirm": max(1, int(round(self.confirm / Ts))),
                 "reopen_after": max(1, int(round(self.reopen_after / Ts))),
                 "reopen_hold": int(round(self.reopen_hold / Ts))}
@@ -232,6 +259,7 @@ class ChangeDetector:
         self.settings, self.config, self.n, self.runs = settings, config, n, runs
         counts = settings.samples(config.Ts)
         self.spacing, self.m = counts["spacing"], counts["hypotheses"]
+        self.settled_check, self.settled_checks = counts["settled_check"], counts["settled_checks"]
         self.settle, self.confirm = counts["settle"], counts["confirm"]
         self.reopen_after, self.reopen_hold = counts["reopen_after"], counts["reopen_hold"]
         self.armed_level = settings.armed_below * config.P0[INV_T2, INV_T2]
@@ -251,9 +279,29 @@ class ChangeDetector:
         return self.bank.onset.reshape(self.runs, self.n, self.m).max(axis=1)
 
     def clear(self, run: int) -> None:
-        """An announced reset of the run (or a correction): every hypothesis starts again."""
+        """A correction (or a reset): every hypothesis of the run starts again."""
         self.bank.clear(self._filters(run))
         self.seen[run] = -1.0
+
+    def restart(self, run: int) -> None:
+        """An announced reset of the run: its hypotheses start again, and the test waits for T2
+        to settle again before it arms."""
+        self.clear(run)
+        self.T2_checked[run] = 0.0
+        self.calm[run] = 0.0
+        self.settled[run] = 0.0
+
+    def _check_settled(self, sample: int) -> None:
+        """Every ``settled_check`` samples: whether the fused T2 moved by less than
+        ``settled_within`` of itself since the last check; ``settled_checks`` such checks in a
+        row and the run's test may arm, until a reset."""
+        if sample % self.settled_check != 0:
+            return
+        T2, before = self.T2_last, self.T2_checked
+        calm = (before > 0.0) & (np.abs(T2 - before) < self.settings.settled_within * T2)
+        self.calm[:] = np.where(calm, self.calm + 1.0, 0.0)
+        self.T2_checked[:] = T2
+        self.settled[self.calm >= self.settled_checks] = 1.0
 
     def before_update(self, sample: int, eps: np.ndarray, S: np.ndarray, x: np.ndarray, P: np.ndarray) -> np.ndarray:
         """The test on the prior innovations ``eps`` ``(filters,)`` (variances ``S``) of the
@@ -266,7 +314,9 @@ class ChangeDetector:
         bank = self.bank
         self.detected[:] = 0.0
         self.level[:] = 0.0
-        armed = (P[:, INV_T2, INV_T2].reshape(runs, n).min(axis=1) < self.armed_level) & (self.stopped == 0)
+        self._check_settled(sample)
+        armed = ((P[:, INV_T2, INV_T2].reshape(runs, n).min(axis=1) < self.armed_level) & (self.stopped == 0)
+                 & (self.settled != 0))
         following = (self._starts() >= 0).any(axis=1)
         for r in np.flatnonzero(~armed & following):
             self.clear(r)

@@ -321,20 +321,74 @@ def test_a_batched_replay_detects_each_run_on_its_own():
     assert np.count_nonzero(batched.changes[:, 0] > 0) == 1 and not (batched.changes[:, 1] > 0).any()
 
 
-def test_a_shaft_that_does_not_fit_stops_detection_and_is_never_trusted(tmp_path):
-    """A Tc 60 % off: the GLR sees a jump at transient after transient, each correction
-    soon followed by another. That chain is no change of the load; the detection stops, the
-    innovation test sees the whole misfit."""
+def test_a_shaft_that_does_not_fit_is_never_trusted_and_its_T2_never_arms_the_test(tmp_path):
+    """A Tc 60 % off: T2 is pulled at every transient and never settles, so the change test
+    never arms (a jump of 1/T2 would only excuse the misfit); the innovation test sees the
+    misfit and names the shaft."""
     log = tmp_path / "log.csv"
     synthetic.bench_log(4.0 * T2N, 8.0, 1e-3, 5, controller="pi", profile="staircase", Tc=1.6 * TC).to_csv(log, index=False)
     result = run_scenario(TEMPLATE, [f"plant.recording={log}", f"plant.T2={4.0 * T2N}"], out=tmp_path / "run",
                           figures=False)
     identification = json.loads((tmp_path / "run" / "run.json").read_text())["identification"]
     assert identification["trusted"] is False and identification["innovations"]["consistent"] is False
-    assert identification["changes"]["MNEKF"][-1]["confirmed"] is False
-    stopped = [w for w in identification["warnings"] if "not a change of the load" in w]
-    assert len(stopped) == 1 and "identify: [T2, Tc]" in stopped[0]
-    assert stopped[0] in result.problems
+    assert identification["changes"]["MNEKF"] == []
+    misfit = [w for w in identification["warnings"] if "model does not fit the data" in w]
+    assert len(misfit) == 1 and "identify: [T2, Tc]" in misfit[0] and misfit[0] in result.problems
+
+
+def armed_at(T2: np.ndarray, settings: ChangeDetection, Ts: float, start: int = 0) -> int | None:
+    """The sample the change test may arm at by the rule of ``ChangeDetection.settled_within``,
+    from the fused T2 after each sample (``T2[k]``), the checks every whole second from
+    ``start`` on (the sample the estimator started, or was reset, at: the first check has
+    nothing to compare with); None: never."""
+    counts = settings.samples(Ts)
+    every, need = counts["settled_check"], counts["settled_checks"]
+    calm, before = 0, 0.0
+    for k in range(start - start % every + every * (start % every > 0), len(T2), every):
+        now = T2[k - 1] if k > 0 else 0.0  # the fused T2 of the sample before the check
+        calm = calm + 1 if before > 0 and abs(now - before) < settings.settled_within * now else 0
+        before = now
+        if calm >= need:
+            return k
+    return None
+
+
+@pytest.mark.parametrize("backend", ["numpy", "native"] if native_available() else ["numpy"])
+def test_the_test_arms_once_T2_has_settled_and_again_only_after_a_reset(backend):
+    """No hypothesis is tested before the fused T2 has moved by less than settled_within over
+    each of the last settled_for seconds (checked every second), none during the first
+    convergence after an announced reset, and the test is armed soon after each."""
+    d, y = synthetic.drive(5.9 * T2N, 12.0, 1e-3, 5, "pi", "staircase")
+    settings = ChangeDetection()
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"))
+    estimator = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=settings, backend=backend)
+    reset_at = int(round(6.0 / config.Ts))
+    T2, level = np.zeros(len(y)), np.zeros(len(y))
+    for k, (u, m) in enumerate(zip(d.me, y)):
+        if k == reset_at:
+            estimator.reset([1, 2, 3])
+        T2[k] = estimator.step(u, m).T2
+        level[k] = estimator.change_statistic
+    settle = settings.samples(config.Ts)["settle"]
+    first, again = armed_at(T2[:reset_at], settings, config.Ts), armed_at(T2, settings, config.Ts, reset_at)
+    assert first is not None and again is not None and first < reset_at < again
+    assert not level[:first + settle].any() and level[first + settle:reset_at].any()
+    assert not level[reset_at:again + settle].any() and level[again + settle:].any()
+
+
+def test_a_chain_of_detections_is_a_misfit_and_stops_the_detection():
+    """The same misfit with the test armed from the first convergence on (``settled_for`` 0):
+    the GLR sees a jump at transient after transient, each correction soon followed by
+    another; that chain is no change of the load: the detection stops and the chain's
+    changes are unconfirmed."""
+    d, y = synthetic.drive(4.0 * T2N, 8.0, 1e-3, 5, "pi", "staircase", Tc=1.6 * TC)
+    estimator = MNEKF(FilterConfig(R=measurement_noise_variance(y)), [6.5 * T2N, 2 * T2N, 0.5 * T2N],
+                      changes=ChangeDetection(settled_for=0.0))
+    for u, m in zip(d.me, y):
+        estimator.step(u, m)
+    assert estimator.detection_stopped is not None
+    chain = [c for c in estimator.changes if estimator.detection_stopped - c.time < 3 * ChangeDetection().confirm]
+    assert len(chain) == ChangeDetection().repeats and not any(c.confirmed for c in chain)
 
 
 def test_a_change_just_before_the_end_is_not_trusted_yet(tmp_path):

@@ -171,11 +171,13 @@ MAX_SHIFT = 2 ** 22
 def period(image) -> int:
     """The samples after which every counter the state cycles with is back where it was: the
     delay line's slot (sample mod delay), the change test's hypothesis slot (sample / spacing
-    mod slots) and ring, the load-step test's slot (sample mod its window) and ring."""
+    mod slots), ring and checks that T2 settled, the load-step test's slot (sample mod its
+    window) and ring."""
     cycles = [int(image.filter.delay) or 1]
     if image.detection is not None:
         dims = image.state["mnekf_detector"][0]
-        cycles += [int(image.detection.spacing) * int(dims["slots"]), int(dims.get("ring", 0)) or 1]
+        cycles += [int(image.detection.spacing) * int(dims["slots"]), int(dims.get("ring", 0)) or 1,
+                   int(image.detection.settled_check)]
     if image.load_steps is not None:
         dims = image.state["mnekf_loads"][0]
         cycles += [int(dims["slots"]), int(dims.get("ring", 0)) or 1, int(image.load_steps.window)]
@@ -193,7 +195,8 @@ def _origin_c(image, samples: list) -> list[str]:
         " * origin moves on by that many samples, so that sample numbers stay exact in the number type",
         " * (below 2^24 in float) and in a 32-bit long. The shift is a multiple of every period the",
         " * state cycles with (MNEKF_EMBEDDED_PERIOD: the delay line's, the tests' hypothesis slots' and",
-        " * rings'), and of more samples than a hypothesis lives: the estimate does not change by a bit.",
+        " * rings', the checks that T2 settled), and of more samples than a hypothesis lives: the estimate",
+        " * does not change by a bit.",
         " * A sample number older than the shift (a detection long ago) becomes 0, still long ago. */",
         f"#define MNEKF_EMBEDDED_PERIOD {p}L",
         "#ifndef MNEKF_EMBEDDED_SHIFT",

@@ -32,6 +32,7 @@ outputs (after each step: the estimate of the sample the step started with)
     ``change_onset`` (s) of the last detected change, ``change_T2_before`` (s) the fused T2
     at the onset of the last change or re-opening, and the parameters
     ``changes.threshold``, ``changes.settle`` (s), ``changes.armed_below``,
+    ``changes.settled_within``, ``changes.settled_for`` (s),
     ``changes.confirm`` (s), ``changes.repeats``, ``changes.reopen``,
     ``changes.reopen_after`` (s), ``changes.reopen_within`` and ``changes.reopen_hold`` (s);
     the hypotheses' spacing and window are
@@ -258,6 +259,9 @@ def variables(settings: EstimatorSettings) -> tuple[list[EstimatorVariable], dic
                 ("threshold", c.threshold, "1", "the GLR level every member must exceed"),
                 ("settle", c.settle, "s", "a hypothesised onset detects once it is this old"),
                 ("armed_below", c.armed_below, "1", "the test runs once a member's P(1/T2) < armed_below P0"),
+                ("settled_within", c.settled_within, "1", "... and once the fused T2 moved by less than this "
+                 "fraction of itself over each of the last settled_for seconds"),
+                ("settled_for", c.settled_for, "s", "... (whole seconds, checked every second)"),
                 ("confirm", c.confirm, "s", "detections this close or closer form a chain"),
                 ("repeats", float(c.repeats), "1", "a chain of more detections stops the detection (a misfit)"),
                 ("reopen", c.reopen, "1", "a GLR level below threshold that re-opens P(1/T2) for a small change"),

@@ -95,6 +95,8 @@ def detection_struct(detection, config: FilterConfig):
     d = ffi.new("mnekf_detection *")
     d.threshold = detection.threshold
     d.armed_level = detection.armed_below * config.P0[4, 4]
+    d.settled_within = detection.settled_within
+    d.settled_check, d.settled_checks = counts["settled_check"], counts["settled_checks"]
     d.spacing, d.settle, d.confirm, d.repeats = (counts["spacing"], counts["settle"], counts["confirm"],
                                                  detection.repeats)
     d.reopen, d.reopen_within = detection.reopen, detection.reopen_within

@@ -8,5 +8,6 @@
 #define MNEKF_WIDEN MNEKF_LITERAL(4.0) /* estimators.changes.CONSTANTS["WIDEN"] */
 #define MNEKF_FREE MNEKF_LITERAL(0.25) /* estimators.changes.CONSTANTS["FREE"] */
 #define MNEKF_AMBIGUOUS_R2 MNEKF_LITERAL(0.5) /* estimators.load_steps.CONSTANTS["AMBIGUOUS_R2"] */
+#define MNEKF_SETTLED_CHECK MNEKF_LITERAL(1.0) /* estimators.changes.CONSTANTS["SETTLED_CHECK"] */
 
 #endif

@@ -61,7 +61,8 @@ C_FILE = HERE / "zoh_closed_form.h"
 LAYOUT_FILE = HERE / "layout.h"  # the state structs, from estimators/layout.py
 CONSTANTS_FILE = HERE / "constants.h"  # the kernel's constants, from the modules' provenance tables
 KERNEL_CONSTANTS = (("MNEKF_WIDEN", "estimators.changes", "WIDEN"), ("MNEKF_FREE", "estimators.changes", "FREE"),
-                    ("MNEKF_AMBIGUOUS_R2", "estimators.load_steps", "AMBIGUOUS_R2"))
+                    ("MNEKF_AMBIGUOUS_R2", "estimators.load_steps", "AMBIGUOUS_R2"),
+                    ("MNEKF_SETTLED_CHECK", "estimators.changes", "SETTLED_CHECK"))
 
 
 def constants_header() -> str:

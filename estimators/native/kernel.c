@@ -709,6 +709,30 @@ static void detect_clear(mnekf_estimator *e, int r)
     e->detector.seen[r] = -1;
 }
 
+/* An announced reset of run r: its hypotheses start again and the test waits for T2 to settle
+ * again (ChangeDetector.restart). */
+static void detect_restart(mnekf_estimator *e, int r)
+{
+    detect_clear(e, r);
+    e->detector.T2_checked[r] = 0;
+    e->detector.calm[r] = 0;
+    e->detector.settled[r] = 0;
+}
+
+/* Every settled_check samples, whether run r's fused T2 moved by less than settled_within of
+ * itself since the last check; settled_checks such checks in a row and the run's test may arm,
+ * until a reset (ChangeDetector._check_settled). */
+static void detect_check_settled(mnekf_estimator *e, int r)
+{
+    const mnekf_detection *d = e->detection;
+    mnekf_detector *det = &e->detector;
+    if (e->sample % d->settled_check != 0) return;
+    const mnekf_real T2 = det->T2_last[r], before = det->T2_checked[r];
+    det->calm[r] = before > 0 && mnekf_fabs(T2 - before) < d->settled_within * T2 ? det->calm[r] + 1 : 0;
+    det->T2_checked[r] = T2;
+    if (det->calm[r] >= (mnekf_real)d->settled_checks) det->settled[r] = 1;
+}
+
 /* Hypothesis h of run r: the onset the run's members follow it from, -1 none. */
 static mnekf_real detect_start(const mnekf_estimator *e, int r, int h)
 {
@@ -825,12 +849,13 @@ static void detect_run(mnekf_estimator *e, int r, mnekf_real y)
     const long sample = e->sample;
     det->detected[r] = 0;
     det->level[r] = 0;
+    detect_check_settled(e, r);
     int armed = 0, following = 0;
     for (int j = 0; j < n; j++) {
         if (P_OF(&e->bank, n * r + j)[AT(INV_T2, INV_T2)] < d->armed_level) armed = 1;
         if (glr_following(g, n * r + j)) following = 1;
     }
-    if (det->stopped[r] != 0) armed = 0;
+    if (det->stopped[r] != 0 || det->settled[r] == 0) armed = 0;
     if (!armed) {
         if (following) detect_clear(e, r);
         return;
@@ -1114,7 +1139,7 @@ static void reset_due(mnekf_estimator *e)
                 reset_filter(e->filter, &e->bank, e->members * r + j);
                 if (STEP_TEST(e)) load_reset(&e->loads, e->load_steps, e->members * r + j);
             }
-        if (DETECTING(e)) detect_clear(e, r);
+        if (DETECTING(e)) detect_restart(e, r);
     }
 }
 
@@ -1216,7 +1241,7 @@ void mnekf_reset(mnekf_estimator *e, const unsigned char *mask)
             reset_filter(e->filter, &e->bank, j);
             if (STEP_TEST(e)) load_reset(&e->loads, e->load_steps, j);
         }
-    if (DETECTING(e)) detect_clear(e, 0);
+    if (DETECTING(e)) detect_restart(e, 0);
 }
 
 int mnekf_online_step(mnekf_online *s, mnekf_real u, mnekf_real y)

@@ -56,6 +56,8 @@ typedef struct {
 /* The change test's settings (estimators.ChangeDetection, durations in samples). */
 typedef struct {
     mnekf_real threshold, armed_level; /* the GLR level; armed once a member's P[1/T2] < armed_level */
+    mnekf_real settled_within; /* ... and once the fused T2 moved by less than this fraction of itself */
+    int settled_check, settled_checks; /* ... between checks settled_check samples apart, settled_checks in a row */
     int spacing;            /* a hypothesis begins at every sample that is a multiple of this */
     int settle;             /* a hypothesis detects once it is this many samples old */
     int confirm, repeats;   /* a chain of more than `repeats` detections `confirm` apart or less: a misfit */

@@ -48,6 +48,9 @@ typedef struct {
     mnekf_real *start_T2; /* (runs, slots): the fused T2 at each hypothesis' onset */
     mnekf_real *confounded; /* (runs, slots): 1 where a hypothesis spans an ambiguous load step (no re-opening) */
     mnekf_real *T2_last; /* (runs): the fused T2 of the last sample */
+    mnekf_real *T2_checked; /* (runs): the fused T2 at the last check that it settled (0: none yet) */
+    mnekf_real *calm; /* (runs): checks in a row at which T2 had moved by less than settled_within */
+    mnekf_real *settled; /* (runs): 1 once T2 has settled after the start or a reset (the test may arm) */
     mnekf_real *last; /* (runs): the sample of the last detection, -1 none */
     mnekf_real *chain; /* (runs): detections in a row, each within `confirm` of the one before */
     mnekf_real *detected; /* (runs): the last sample's decision: samples since the onset + 1, 0, STOPPED or REOPENED */

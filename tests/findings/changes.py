@@ -6,6 +6,8 @@
     python tests/findings/changes.py --walk-inv-T2 1e-6         # a trial: another random walk of 1/T2
     python tests/findings/changes.py --load steps               # a trial: T2 alone with the load's steps found
     python tests/findings/changes.py --null                     # the statistic where nothing changed, per configuration
+    python tests/findings/changes.py --null-halves              # T2 and Tc: false alarms over 2 x 1,000 runs, with and
+                                                                # without the wait for T2 to settle (35-40 min)
     python tests/findings/changes.py --bench                    # on the bench plant, one effect at a time (3 min)
 
 Seeded runs of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque
@@ -73,14 +75,16 @@ class Trial:
     joint: bool = False
     walk: float | None = None
     load: str = "auto"
+    settled_for: float | None = None  # ChangeDetection.settled_for (None: the default)
 
     def estimator(self, y: np.ndarray):
         """The trial's estimator, R read off the measurement ``y``, ``changes: detect``."""
         config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc") if self.joint else ("T2",),
                               **trial_walk(walk_of_inv_T2(self.walk, self.joint)), load_steps=LOAD_MODELS[self.load])
+        detection = ChangeDetection() if self.settled_for is None else ChangeDetection(settled_for=self.settled_for)
         if self.kind == "NEKF":
-            return NEKF(config, 2.0 * T2N, changes=ChangeDetection())
-        return KINDS[self.kind](config, [x * T2N for x in INITIAL_T2], changes=ChangeDetection())
+            return NEKF(config, 2.0 * T2N, changes=detection)
+        return KINDS[self.kind](config, [x * T2N for x in INITIAL_T2], changes=detection)
 
     def title(self) -> str:
         return (f"{self.kind}{', identify: [T2, Tc]' if self.joint else ''}"
@@ -222,6 +226,35 @@ def null_table(runs: int, kind: str) -> None:
               f"{sum(r[0] for r in rows) / hours:.1f} | {steps} |")
 
 
+HALVES = {"seeds 0-999 (chosen on)": range(0, 1000), "seeds 1000-1999 (held out)": range(1000, 2000)}
+
+
+def null_halves_table() -> None:
+    """``--null-halves``: the runs without a change of :func:`without_change` (their four
+    profiles, T2 0.5-6.5 T2N), T2 and Tc identified with the load's steps found, over the half
+    of the seeds ``ChangeDetection.settled_within`` and ``settled_for`` were chosen on and the
+    half held out; with the test armed only once T2 has settled (the default) and from the
+    first convergence on (``settled_for`` 0)."""
+    threshold = ChangeDetection().threshold
+    print(f"MNEKF, identify: [T2, Tc], the load's steps found: runs of {DURATION:g} s without a change "
+          f"(threshold {threshold:g})")
+    print()
+    print("| seeds | the test arms | runs | runs detecting a change | detections | false alarms per hour "
+          "| runs' largest statistic: median / 99 % / largest | small changes reported as followed |")
+    print("|---|---|---|---|---|---|---|---|")
+    for half, seeds in HALVES.items():
+        for label, settled_for in (("once T2 has settled", None), ("from the first convergence", 0.0)):
+            trial = Trial(joint=True, load="steps", settled_for=settled_for)
+            with ProcessPoolExecutor(2) as pool:
+                rows = list(pool.map(without_change, seeds, [trial] * len(seeds), chunksize=8))
+            largest = np.array([r[2][:, 0].max() for r in rows])
+            hours = len(rows) * DURATION / 3600
+            detections = sum(r[0] for r in rows)
+            print(f"| {half} | {label} | {len(rows)} | {sum(r[0] > 0 for r in rows)} | {detections} | "
+                  f"{detections / hours:.2f} | {np.median(largest):.1f} / {np.quantile(largest, 0.99):.1f} / "
+                  f"{largest.max():.1f} | {sum(r[1] for r in rows)} |", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=240, help="runs with a change, and as many without")
@@ -236,10 +269,16 @@ def main() -> None:
     parser.add_argument("--null", action="store_true",
                         help="the change test's statistic where nothing changed, per configuration (its null)")
     parser.add_argument("--bench", action="store_true", help="on the bench plant, one effect at a time")
+    parser.add_argument("--null-halves", action="store_true",
+                        help="T2 and Tc: false alarms on the seeds the test's wait for T2 to settle was chosen on and "
+                             "on held-out ones")
     args = parser.parse_args()
     trial = Trial(args.kind, args.joint, args.walk_inv_T2, args.load)
     if args.bench:
         bench_table()
+        return
+    if args.null_halves:
+        null_halves_table()
         return
     if args.null:
         null_table(args.runs, args.kind)

@@ -96,6 +96,9 @@ static void detection_settings(const double *r, mnekf_detection *d)
     const double Ts = r[VR_SAMPLE_TIME];
     d->threshold = r[VR_CHANGES_THRESHOLD];
     d->armed_level = r[VR_CHANGES_ARMED_BELOW] * r[VR_P0 + 4];
+    d->settled_within = r[VR_CHANGES_SETTLED_WITHIN];
+    d->settled_check = samples_of(MNEKF_SETTLED_CHECK, Ts, 1);
+    d->settled_checks = (int)(r[VR_CHANGES_SETTLED_FOR] / MNEKF_SETTLED_CHECK + 0.5);
     d->spacing = SPACING_SAMPLES;
     d->repeats = (int)(r[VR_CHANGES_REPEATS] + 0.5);
     d->settle = samples_of(r[VR_CHANGES_SETTLE], Ts, 1);
@@ -194,8 +197,10 @@ static int model_initialize(double *r, char *message, size_t size)
         || !(r[VR_CHANGES_REPEATS] >= 1.0)
         || !(0.0 < r[VR_CHANGES_REOPEN] && r[VR_CHANGES_REOPEN] <= r[VR_CHANGES_THRESHOLD])
         || !(r[VR_CHANGES_REOPEN_AFTER] > 0.0) || !(r[VR_CHANGES_REOPEN_WITHIN] > 0.0)
-        || !(r[VR_CHANGES_REOPEN_HOLD] >= 0.0))
-        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, confirm > 0, repeats >= 1, "
+        || !(r[VR_CHANGES_REOPEN_HOLD] >= 0.0) || !(r[VR_CHANGES_SETTLED_WITHIN] > 0.0)
+        || !(r[VR_CHANGES_SETTLED_FOR] >= 0.0))
+        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, settled_within > 0, settled_for >= 0, "
+                                       "confirm > 0, repeats >= 1, "
                                        "0 < reopen <= threshold, reopen_after > 0, reopen_within > 0, reopen_hold >= 0 and "
                                        "0 < settle < the window (%g s) are required",
                         HYPOTHESES * SPACING_SAMPLES * r[VR_SAMPLE_TIME]), 0;
