@@ -524,3 +524,34 @@ def test_the_python_driven_fmu_refuses_detection(tmp_path):
     assert completed.returncode != 0 and not (tmp_path / "p.fmu").exists()
     assert "changes: detect" in completed.stderr and "--kind native" in completed.stderr
     assert "Traceback" not in completed.stderr
+
+
+# runs without a change for the false alarms: seeds neither half of `changes.py --null-halves`
+# (which settled_within was chosen on, and checked on) used
+FALSE_ALARM_SEED = 22_000
+NULL_PROFILES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "staircase"), ("pi", "trapezoid"))
+
+
+def detections_without_a_change(i: int) -> int:
+    """Run ``i``: T2 drawn from 0.5-6.5 T2N, 16 s on one of the findings' four profiles, T2 and
+    Tc identified with the load's steps found (the default there): its detections."""
+    rng = np.random.default_rng(FALSE_ALARM_SEED + i)
+    controller, profile = NULL_PROFILES[i % len(NULL_PROFILES)]
+    d, y = synthetic.drive(rng.uniform(0.5, 6.5) * T2N, DURATION, 1e-3, FALSE_ALARM_SEED + i, controller, profile)
+    config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), load_steps=LoadSteps())
+    run = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection()).run(d.me, y)
+    return int(np.count_nonzero(run.changes > 0))
+
+
+@pytest.mark.statistical
+def test_with_the_shaft_identified_the_change_test_raises_at_most_a_false_alarm_in_two_hours():
+    """240 runs of 16 s without a change (1.07 h): at the documented rate of at most 0.5 false
+    alarms an hour (0.53 expected) more than 3 detections come with a probability of 0.2 %
+    (Poisson); at the rate before the test waited for T2 to settle (4.7-5.1 an hour, 5.3
+    expected) at most 3 with 22 %."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        detections = list(pool.map(detections_without_a_change, range(240), chunksize=8))
+    assert sum(detections) <= 3, [i for i, n in enumerate(detections) if n]
+
