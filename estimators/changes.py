@@ -103,13 +103,12 @@ CONSTANTS = Constants(
     Constant("armed_below", 0.05, "1", "tuned", "with the first design on the findings' changes (not varied since)"),
     Constant("settled_within", 0.05, "1", "checked",
              "2,000 runs of 16 s without a change, T2 and Tc identified with the load's steps found "
-             "(changes.py --null-halves): chosen on seeds 0-999, where 22 runs detected a change without the "
-             "rule and none with it (0.02 also none, arming later), and reported on seeds 1000-1999 (the "
-             "documentation's findings)"),
-    Constant("settled_for", 2.0, "s", "checked", "with settled_within, on the same halves: over 1 s, 7 of the "
-             "1,000 runs chosen on still detected a change"),
-    Constant("SETTLED_CHECK", 1.0, "s", "checked", "with settled_within, on the same halves: checked every 0.5 s "
-             "over 1.5 s, 3 of the 1,000 runs chosen on still detected a change"),
+             "(changes.py --null-halves): chosen on seeds 0-999, where 21 runs detected a change without the wait "
+             "and none with it, in a replay of those runs with the test's threshold off, among spans of 1, 2 and 5 % "
+             "checked every 0.5 or 1 s over 1-2 s (the shortest wait, then the widest span, that left none), and "
+             "reported on seeds 1000-1999 (the documentation's findings)"),
+    Constant("settled_for", 2.0, "s", "checked", "with settled_within, on the same halves and replay"),
+    Constant("SETTLED_CHECK", 1.0, "s", "checked", "with settled_within, on the same halves and replay"),
     Constant("confirm", 4.0, "s", "tuned", "on the findings' profiles (reversals every 1.5 s): a chain of "
              "detections each within 4 s is a misfit there"),
     Constant("repeats", 2, "1", "tuned", "on the findings' 240 changes: a large change may take two corrections; "
