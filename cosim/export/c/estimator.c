@@ -198,8 +198,10 @@ static int model_initialize(double *r, char *message, size_t size)
         || !(0.0 < r[VR_CHANGES_REOPEN] && r[VR_CHANGES_REOPEN] <= r[VR_CHANGES_THRESHOLD])
         || !(r[VR_CHANGES_REOPEN_AFTER] > 0.0) || !(r[VR_CHANGES_REOPEN_WITHIN] > 0.0)
         || !(r[VR_CHANGES_REOPEN_HOLD] >= 0.0) || !(r[VR_CHANGES_SETTLED_WITHIN] > 0.0)
-        || !(r[VR_CHANGES_SETTLED_FOR] >= 0.0))
-        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, settled_within > 0, settled_for >= 0, "
+        || !(r[VR_CHANGES_SETTLED_FOR] >= 0.0 && r[VR_CHANGES_SETTLED_FOR] <= 1e6) /* in range of the cast below */
+        || r[VR_CHANGES_SETTLED_FOR] != (double)(long)(r[VR_CHANGES_SETTLED_FOR] / MNEKF_SETTLED_CHECK + 0.5) * MNEKF_SETTLED_CHECK)
+        return snprintf(message, size, "changes: threshold > 0, 0 < armed_below < 1, settled_within > 0, settled_for "
+                                       "whole seconds >= 0, "
                                        "confirm > 0, repeats >= 1, "
                                        "0 < reopen <= threshold, reopen_after > 0, reopen_within > 0, reopen_hold >= 0 and "
                                        "0 < settle < the window (%g s) are required",
