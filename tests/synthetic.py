@@ -135,6 +135,9 @@ PROFILES["trapezoid"] = (trapezoid, on_off_load)
 PROFILES["staircase"] = (staircase, on_off_load)
 PROFILES["steady"] = (reference, steady_load)  # the brisk reversals over a load that steps once
 PROFILES["frequent"] = (reference, frequent_load)  # the brisk reversals over a load stepping every 1.1 s
+# the drives of the findings' runs whose T2 stays constant (the identification tables' four), as
+# (controller, profile): the change test's null (tests/findings/changes.py, its false-alarm test)
+CONSTANT_T2_DRIVES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "staircase"), ("pi", "trapezoid"))
 
 
 @lru_cache(maxsize=32)

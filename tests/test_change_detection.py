@@ -529,14 +529,13 @@ def test_the_python_driven_fmu_refuses_detection(tmp_path):
 # runs without a change for the false alarms: seeds neither half of `changes.py --null-halves`
 # (which settled_within was chosen on, and checked on) used
 FALSE_ALARM_SEED = 22_000
-NULL_PROFILES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "staircase"), ("pi", "trapezoid"))
 
 
 def detections_without_a_change(i: int) -> int:
     """Run ``i``: T2 drawn from 0.5-6.5 T2N, 16 s on one of the findings' four profiles, T2 and
     Tc identified with the load's steps found (the default there): its detections."""
     rng = np.random.default_rng(FALSE_ALARM_SEED + i)
-    controller, profile = NULL_PROFILES[i % len(NULL_PROFILES)]
+    controller, profile = synthetic.CONSTANT_T2_DRIVES[i % len(synthetic.CONSTANT_T2_DRIVES)]
     d, y = synthetic.drive(rng.uniform(0.5, 6.5) * T2N, DURATION, 1e-3, FALSE_ALARM_SEED + i, controller, profile)
     config = FilterConfig(R=measurement_noise_variance(y), identify=("T2", "Tc"), load_steps=LoadSteps())
     run = MNEKF(config, [6.5 * T2N, 2 * T2N, 0.5 * T2N], changes=ChangeDetection()).run(d.me, y)

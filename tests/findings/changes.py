@@ -52,13 +52,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from estimators import IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
-from synthetic import T2N, T2_at, drive  # noqa: E402
+from synthetic import CONSTANT_T2_DRIVES, T2N, T2_at, drive  # noqa: E402
 from calibration import LOAD_MODELS, coverage, judged_online, trial_walk, walk_of_inv_T2  # noqa: E402
 
 SEED = 9000
 DURATION, NOISE = 16.0, 1e-3
 INITIAL_T2 = (6.5, 2.0, 0.5)
-CONSTANT_PROFILES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "staircase"), ("pi", "trapezoid"))
 BINS = ((0.4, 0.6), (0.6, 0.85), (0.85, 1.2), (1.2, 1.7), (1.7, 2.5))
 
 
@@ -179,7 +178,7 @@ def without_change(i: int, trial: Trial) -> tuple[int, int, np.ndarray]:
     small changes it reports as followed, and the change test's statistic at every sample (its
     null distribution)."""
     rng = np.random.default_rng(SEED + 10_000 + i)
-    controller, profile = CONSTANT_PROFILES[i % len(CONSTANT_PROFILES)]
+    controller, profile = CONSTANT_T2_DRIVES[i % len(CONSTANT_T2_DRIVES)]
     d, y = drive(rng.uniform(0.5, 6.5) * T2N, DURATION, NOISE, SEED + 10_000 + i, controller, profile)
     estimator = trial.estimator(y)
 
