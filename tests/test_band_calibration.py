@@ -2,8 +2,8 @@
 
 The runs of ``calibration.py`` (the independent simulator; true T2 0.7-5 T2N and, with the
 shaft identified, true Tc 0.6-1.6x the assumed; both brisk drives) from seeds other than
-the calibration study's (``tests/findings/band_calibration.py``, seeds 5000 on). About two
-and a half minutes on two cores.
+the calibration study's (``tests/findings/band_calibration.py``, seeds 5000 on) and the
+settledness rule's (9000, 9500). About four minutes on two cores.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ JOINT_RUNS = pytest.mark.xdist_group("band_calibration")
 
 @pytest.fixture(scope="module")
 def joint_runs():
-    return study(200, SEED, joint=True)
+    return study(200, SEED, joint=True, cut=1.0)  # column 7: the verdict without the last 1 s
 
 
 @JOINT_RUNS
@@ -75,3 +75,15 @@ def test_identifying_T2_alone_the_band_holds_at_least_90_percent():
     trusted = runs[:, 4] == 1.0
     assert trusted.all()
     assert coverage(runs[:, 0], runs[:, 1]) >= 0.90
+
+
+@JOINT_RUNS
+def test_the_verdict_does_not_hang_on_the_last_second(joint_runs):
+    """A trusted, settled run stays trusted when its log's last second is left out (a fresh
+    estimator over the first 5 s): at least 90 % of the trusted runs here. The rule "moved by
+    less than its band over the window" kept 96.1 % of the 853 trusted runs it was checked on,
+    so 90 % of about 185 lies 4 standard deviations of a binomial share below it; the trend test
+    it replaced (within 1.5 sigma) kept 83.4 % and fails this."""
+    trusted = joint_runs[:, 4] == 1.0
+    kept = trusted & (joint_runs[:, 7] == 1.0)
+    assert kept.sum() >= 0.90 * trusted.sum(), (kept.sum(), trusted.sum())

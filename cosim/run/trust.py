@@ -11,11 +11,16 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   but it is the T2 that best excuses the wrong model: it can be off by half;
 
 - **not settled**: over the last ``SETTLING_WINDOW`` seconds (at most the last fifth of the
-  run) the fused T2 still spans more than ``SETTLED_SPAN`` of its final value, or its trend
-  there (a straight line fitted through it, its rise over the window) exceeds ``DRIFT``
-  standard deviations of it: a converged estimate wanders within its band, one still following a change (a
-  change of the load too small to be detected is followed through the random walk of 1/T2)
-  drifts, and its band describes where it is, not where it is going;
+  run) the fused T2 still spans more than ``SETTLED_SPAN`` of its final value, or, identifying
+  T2 alone, its trend there (a straight line fitted through it, its rise over the window)
+  exceeds ``DRIFT`` standard deviations of it: a converged estimate wanders within its band,
+  one still following a change (a change of the load too small to be detected is followed
+  through the random walk of 1/T2) drifts, and its band describes where it is, not where it is
+  going. Identifying the shaft as well, T2 is settled where it moved by less than its band
+  over the window, ``|T2(end) - T2(end - window)| <= MOVE_JOINT sigma`` with ``MOVE_JOINT = 2``
+  (the band is 2 sigma): those filters converge under an opened walk (:mod:`estimators.opening`)
+  to the end of a short run, and the stricter trend test refused right answers that one second
+  more or less of log would have trusted. An identified T1 is judged by the same rule;
 - **members disagree**: a member's final T2 differs from the fused one by more than
   ``MEMBER_SPREAD``. Members that all saw the same data and still disagree have not
   converged, whatever their fusion says. A member the data left behind, its weight held at
@@ -75,8 +80,11 @@ CONSTANTS = Constants(
     Constant("DRIFT", 1.0, "sigma", "measured", "on the 240 constant-T2 runs of tests/findings/changes.py (largest "
              "trend 0.3 sigma) and the band calibration's 6 s runs (0.8 sigma), with the walk of 1/T2 at 1e-6; two "
              "changes too small to be detected drifted by 1.9 and 0.6 sigma"),
-    Constant("DRIFT_JOINT", 1.5, "sigma", "tuned", "on the band calibration study's 300 joint runs (walk of 1/T2 "
-             "1e-6): 1.0 / 1.5 / 2.0 sigma trusted 250 / 276 / 285, the band holding 99.6 / 99.6 / 99.3 %"),
+    Constant("MOVE_JOINT", 2.0, "sigma", "measured", "the rule 'moved by less than its band (2 sigma) over the "
+             "window', checked on 900 joint runs of the band calibration's runs with seeds 9000 and 9500 (the findings "
+             "report seeds 5000): 96.1 % of the trusted runs stay trusted with the log's last 1 s left out (the trend "
+             "within 1.5 sigma before: 83.4 %; the move within 1.5 sigma: 93.4 %), the trusted runs outside their band "
+             "6 of 853 (6 of 845 before)"),
     Constant("MEMBER_SPREAD", 0.10, "1", "tuned", "with the first design: |member / fused - 1| at the end"),
     Constant("UNCERTAIN", 0.10, "1", "tuned", "with the first design: 2 sigma / T2 at the end (the gentle "
              "profiles' errors above 5 % all warned)"),
@@ -93,7 +101,7 @@ SETTLED_SPAN = CONSTANTS.value("SETTLED_SPAN")  # (max - min) / final of the fus
 # the trend of the fused T2 over the window in standard deviations of its band: a straight
 # line through it that rises or falls by more than this there is no wandering within the band
 DRIFT = CONSTANTS.value("DRIFT")
-DRIFT_JOINT = CONSTANTS.value("DRIFT_JOINT")  # the same identifying the shaft: those filters converge later
+MOVE_JOINT = CONSTANTS.value("MOVE_JOINT")  # identifying the shaft or T1: |T2(end) - T2(start)| over the window, in sigma
 MEMBER_SPREAD = CONSTANTS.value("MEMBER_SPREAD")  # |member / fused - 1| at the end
 UNCERTAIN = CONSTANTS.value("UNCERTAIN")  # 2 sigma / T2 at the end
 # the variance of 1/T2 at the end below this fraction of its P0 in at least one member: the
@@ -302,13 +310,17 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                                             **_measurement(estimator)}
         found = result.warnings
         span = (fused[tail].max() - fused[tail].min()) / final
-        drift = _trend(time[tail], fused[tail]) * window / final
         if span > SETTLED_SPAN:
             found.append(f"{estimator.name}: T2 has not settled, it still moved by {100 * span:.1f} % of its final value "
                          f"over the last {window:g} s: the identification is not to be trusted yet; record longer")
-        elif std is not None and drift > (limit := DRIFT_JOINT if estimator.joint else DRIFT) * std / final:
+        elif std is not None and estimator.joint and (move := _move(fused[tail]) / final) > MOVE_JOINT * std / final:
+            found.append(f"{estimator.name}: T2 has not settled, it moved by {100 * move:.1f} % over the last "
+                         f"{window:g} s, more than its band ± {200 * std / final:.1f} % (2σ): it is still converging "
+                         "or following a change, and the identification is not to be trusted yet; record longer")
+        elif (std is not None and not estimator.joint
+              and (drift := _trend(time[tail], fused[tail]) * window / final) > DRIFT * std / final):
             found.append(f"{estimator.name}: T2 has not settled, it still drifts by {100 * drift:.1f} % over the last "
-                         f"{window:g} s, more than {limit:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
+                         f"{window:g} s, more than {DRIFT:g}σ (its band ± {200 * std / final:.1f} % is 2σ): "
                          "it is still following a change (of the load, too small to be detected?), and the "
                          "identification is not to be trusted yet; record longer")
         held = estimator.held_members()  # left behind by the data, weight 0: not part of the fused T2
@@ -374,6 +386,11 @@ def _clip_check(estimator, tails: dict[str, np.ndarray], window: float) -> str |
                         f"{window:g} s; filter.inv_T2_bounds): the data push it beyond, so it is no identification; "
                         "if the drive's T2 can lie there, widen inv_T2_bounds")
     return None
+
+
+def _move(values: np.ndarray) -> float:
+    """How far ``values`` moved over the window: ``|last - first|``."""
+    return abs(float(values[-1] - values[0]))
 
 
 def _trend(time: np.ndarray, values: np.ndarray) -> float:
@@ -509,16 +526,16 @@ def _shaft_check(estimator, Tc: float, weights: dict[str, float], result: Identi
 def _motor_check(estimator, time: np.ndarray, trajectory: np.ndarray, weights: dict[str, float],
                  result: Identification) -> None:
     """The final T1 with its band, and the checks T2 has: determined, and settled over the
-    last window (``time``, ``trajectory``), its trend within DRIFT_JOINT of its band."""
+    last window (``time``, ``trajectory``): moved by less than MOVE_JOINT sigma, as T2 in joint mode."""
     T1 = float(trajectory[-1])
     std = band_std(estimator.member_T1_std(), [weights[m] for m in estimator.member_labels] or [1.0])
     result.motor[estimator.name] = {"T1": T1, "T1_std": std}
     window = time[-1] - time[0]
     span = (trajectory.max() - trajectory.min()) / T1
-    drift = _trend(time, trajectory) * window / T1
-    if span > SETTLED_SPAN or (std is not None and drift > DRIFT_JOINT * std / T1):
+    move = _move(trajectory) / T1
+    if span > SETTLED_SPAN or (std is not None and move > MOVE_JOINT * std / T1):
         result.warnings.append(f"{estimator.name}: the motor's T1 has not settled, it still moves by "
-                               f"{100 * max(span, drift):.1f} % over the last {window:g} s (its band ± "
+                               f"{100 * max(span, move):.1f} % over the last {window:g} s (its band ± "
                                f"{'—' if std is None else f'{200 * std / T1:.1f}'} % is 2σ): not to be trusted yet; "
                                "record longer, with speed changes under torque and load steps")
     if std is not None and 2 * std > UNCERTAIN * T1:
