@@ -16,7 +16,7 @@ def test_the_summary_gives_T2_to_four_digits_and_its_error_against_a_known_truth
     completed = cosim("run", ROOT / "scenarios" / "test4.yaml", "--out", tmp_path / "out", "--no-figures")
     assert completed.returncode == 0, completed.stderr
     line = next(line for line in completed.stdout.splitlines() if line.startswith("MNEKF: T2 = "))
-    match = re.fullmatch(r"MNEKF: T2 = (\d\.\d{4}) s ± [\d.]+ % \(2σ\); true (0\.406) s: ([+-]\d+\.\d) %; "
+    match = re.fullmatch(r"MNEKF: T2 = (\d\.\d{4}) s ± [\d.]+ % \(2σ, an upper bound\); true (0\.406) s: ([+-]\d+\.\d) %; "
                          r"given Tc = 0\.0026 s \(T2 moves (\d\.\d) % per % of error in Tc\); "
                          r"the model fits the data \(innovation test\)", line)
     assert match, line

@@ -38,8 +38,8 @@ def test_the_report_holds_the_verdict_the_band_and_the_figures_and_renders(tmp_p
     result = run_scenario(ROOT / "scenarios" / "identify_recording.yaml", out=tmp_path / "run")
     page = tmp_path / "run" / "report.html"
     text = page.read_text()
-    assert result.identified[0] in text  # "MNEKF: T2 = ... s ± ... % (2σ); true ...; the model fits ..."
-    assert re.search(r"± \d+\.\d % \(2σ\)", text)
+    assert result.identified[0] in text  # "MNEKF: T2 = ... s ± ... % (2σ, an upper bound); true ..."
+    assert re.search(r"± \d+\.\d % \(2σ, an upper bound\)", text)
     assert text.count('src="data:image/png;base64,') == 2  # figures 3 and 4, embedded
     # self-contained: nothing fetched from elsewhere
     assert not re.search(r"""(src|href)=["'](https?:|//)""", text) and "<script" not in text and "<link" not in text

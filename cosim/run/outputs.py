@@ -50,7 +50,7 @@ class RunResult:
     wall_time: float
     problems: list[str]
     columns: dict[str, np.ndarray] | None  # None for runs too long to hold in memory
-    identified: list[str] = field(default_factory=list)  # "NAME: T2 = ... s ± ... % (2σ)"
+    identified: list[str] = field(default_factory=list)  # "NAME: T2 = ... s ± ... % (2σ, an upper bound)"
     kept: Path | None = None  # a complete earlier result this incomplete run did not replace
 
     def table(self) -> str:

@@ -201,12 +201,14 @@ class Identification:
         return out
 
     def lines(self) -> list[str]:
-        """``NAME: T2 = 0.6090 s ± 0.5 % (2σ); true 0.609 s: +0.0 %``, one per estimator, for
-        the summary (four significant digits, trailing zeros kept)."""
+        """``NAME: T2 = 0.6090 s ± 0.5 % (2σ, an upper bound); true 0.609 s: +0.0 %``, one per
+        estimator, for the summary (four significant digits, trailing zeros kept). T2's band is
+        said to be an upper bound: where the model fits it holds every final error or nearly
+        (the band calibration study: 3.9-4.0x the RMS error), where Tc's is calibrated."""
         out = []
         for name, estimate in self.estimates.items():
             std = estimate["T2_std"]
-            band = "" if std is None else f" ± {percent(200 * std / estimate['T2'])} % (2σ)"
+            band = "" if std is None else f" ± {percent(200 * std / estimate['T2'])} % (2σ, an upper bound)"
             inertia = f", load inertia {estimate['J_load_kg_m2']:#.4g} kg·m²" if "J_load_kg_m2" in estimate else ""
             truth = (f"; true {estimate['true_T2']:.4g} s: {estimate['error_percent']:+.1f} %"
                      if "true_T2" in estimate else "")
