@@ -131,10 +131,27 @@ def frequent_load(t: float) -> float:
     return (0.6, 0.2, 0.5, 0.1, 0.4)[int((t - 0.5) // 1.1) % 5]
 
 
+def irregular_load(t: float) -> float:
+    """Load steps at irregular times and of irregular sizes: 0.5 pu at 0.8 s, 0.15 at 2.9 s, 0.6 at
+    3.4 s, 0 at 6.1 s, 0.3 at 7.0 s (some at constant speed, some during a ramp)."""
+    value = 0.0
+    for start, level in ((0.8, 0.5), (2.9, 0.15), (3.4, 0.6), (6.1, 0.0), (7.0, 0.3)):
+        if t >= start:
+            value = level
+    return value
+
+
+def ramp_load(t: float) -> float:
+    """A load that grows slowly: 0 until 1 s, then linearly to 0.6 pu at 7 s (a conveyor filling)."""
+    return float(np.interp(t, (1.0, 7.0), (0.0, 0.6)))
+
+
 PROFILES["trapezoid"] = (trapezoid, on_off_load)
 PROFILES["staircase"] = (staircase, on_off_load)
 PROFILES["steady"] = (reference, steady_load)  # the brisk reversals over a load that steps once
 PROFILES["frequent"] = (reference, frequent_load)  # the brisk reversals over a load stepping every 1.1 s
+PROFILES["irregular"] = (trapezoid, irregular_load)  # gentle: the trapezoid's dwells, irregular load steps
+PROFILES["ramp"] = (trapezoid, ramp_load)  # gentle: the trapezoid under a slowly growing load
 # the drives of the findings' runs whose T2 stays constant (the identification tables' four), as
 # (controller, profile): the change test's null (tests/findings/changes.py, its false-alarm test)
 CONSTANT_T2_DRIVES = (("state", "reversals"), ("state", "trapezoid"), ("pi", "staircase"), ("pi", "trapezoid"))
