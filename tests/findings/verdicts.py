@@ -82,6 +82,7 @@ class Case:
     """One recording: the drive, the truth, and what of it the filters are not told."""
 
     index: int
+    seed: int
     misfit: str | None  # one of MISFITS, or None: the null set
     T2: float  # s, before any change
     controller: str
@@ -101,11 +102,11 @@ class Case:
         return self.profile in GENTLE
 
 
-def drawn(index: int, misfit: bool) -> Case:
+def drawn(index: int, misfit: bool, seed: int = SEED) -> Case:
     """Case ``index`` of the null set or, ``misfit``, of the misfit set (each depends on its
-    index and set alone)."""
-    rng = np.random.default_rng([SEED, int(misfit), index])
-    base = dict(index=index, T2=float(rng.uniform(0.7, 5.0)) * T2N, controller=("state", "pi")[index % 2],
+    index, set and ``seed`` alone; the test draws from another seed)."""
+    rng = np.random.default_rng([seed, int(misfit), index])
+    base = dict(index=index, seed=seed, T2=float(rng.uniform(0.7, 5.0)) * T2N, controller=("state", "pi")[index % 2],
                 profile=(BRISK + GENTLE)[(index // 2) % 6], noise=float(rng.choice(NOISES)))
     if not misfit:
         return Case(misfit=None, **base)
@@ -123,7 +124,7 @@ def drawn(index: int, misfit: bool) -> Case:
 
 def judged(case: Case) -> list[tuple]:
     """Per mode: (misfit in this mode, trusted, final relative error, relative 2σ band)."""
-    data, measured = drive(case.T2, DURATION, case.noise, SEED + case.index, case.controller, case.profile,
+    data, measured = drive(case.T2, DURATION, case.noise, case.seed + case.index, case.controller, case.profile,
                            case.Tc, case.change)
     logged = case.gain * data.me
     rows = []
