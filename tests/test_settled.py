@@ -1,9 +1,10 @@
 """The settledness check of ``cosim.run.trust`` as a rule: where it says "not settled".
 
-A right-model run of the independent simulator (10 s, so that the window is SETTLING_WINDOW; the state controller's reversals, the
-template's MNEKF) gives the band; its fused T2 is then replaced by trajectories that end at the
-same value and move over the check's window by a chosen multiple of that band, and the check
-judges them (the members follow the fused T2, so that nothing else differs).
+A right-model run of the independent simulator (10 s, so that the check's window is the whole
+SETTLING_WINDOW; the state controller's reversals; the template's MNEKF) gives the band; its
+fused T2 (or T1) is then replaced by trajectories that end at the same value and move over the
+window by a chosen multiple of that band, and the check judges them (the members follow the
+fused T2, so that nothing else differs).
 """
 
 from __future__ import annotations
@@ -27,11 +28,15 @@ def right_model_run(identified):
     return data.time, estimator, online, final, std
 
 
-def not_settled(time, estimator, online, trajectory) -> list[str]:
-    """The check's findings on ``trajectory`` as the fused and every member's T2."""
+def not_settled(time, estimator, online, trajectory, T1=None) -> list[str]:
+    """The check's findings on ``trajectory`` as the fused and every member's T2 (and ``T1`` as
+    the fused T1, else the run's own)."""
     T2 = {label: trajectory for label in estimator.labels}
-    Tc = {estimator.name: float(online.recorded[-1, online.column[f"{estimator.name}.Tc"]])} if estimator.joint else None
-    found = identify(time, T2, online.weights, [estimator], Tc).warnings
+    column, name = online.column, estimator.name
+    Tc = {name: float(online.recorded[-1, column[f"{name}.Tc"]])} if estimator.joint else None
+    if f"{name}.T1" in column:
+        T1 = {name: online.recorded[:, column[f"{name}.T1"]] if T1 is None else T1}
+    found = identify(time, T2, online.weights, [estimator], Tc, T1).warnings
     return [w for w in found if "has not settled" in w]
 
 
@@ -65,3 +70,15 @@ def test_identifying_T2_alone_a_trend_beyond_one_sigma_is_not_settled():
     assert not_settled(time, estimator, online, ramp(time, final, 0.8 * std / final)) == []
     found = not_settled(time, estimator, online, ramp(time, final, 1.2 * std / final))
     assert found and "more than 1σ" in found[0], found
+
+
+def test_an_identified_T1_is_settled_where_it_moved_less_than_its_band():
+    """Identifying T1 and T2, the motor's T1 is judged by the joint rule: a move of 0.9 of its band
+    over the window settled, 1.1 not."""
+    time, estimator, online, final, std = right_model_run(("T1", "T2"))
+    T2 = online.recorded[:, online.column[f"{estimator.name}.T2"]]
+    T1 = float(online.recorded[-1, online.column[f"{estimator.name}.T1"]])
+    T1_std = band_std(estimator.member_T1_std(), list(online.weights.values()))
+    assert not_settled(time, estimator, online, T2, ramp(time, T1, 0.9 * 2 * T1_std / T1)) == []
+    found = not_settled(time, estimator, online, T2, ramp(time, T1, 1.1 * 2 * T1_std / T1))
+    assert found and "the motor's T1 has not settled" in found[0], found

@@ -81,10 +81,10 @@ CONSTANTS = Constants(
              "trend 0.3 sigma) and the band calibration's 6 s runs (0.8 sigma), with the walk of 1/T2 at 1e-6; two "
              "changes too small to be detected drifted by 1.9 and 0.6 sigma"),
     Constant("MOVE_JOINT", 2.0, "sigma", "measured", "the rule 'moved by less than its band (2 sigma) over the "
-             "window', checked on 900 joint runs of the band calibration's runs with seeds 9000 and 9500 (the findings "
-             "report seeds 5000): 96.1 % of the trusted runs stay trusted with the log's last 1 s left out (the trend "
-             "within 1.5 sigma before: 83.4 %; the move within 1.5 sigma: 93.4 %), the trusted runs outside their band "
-             "6 of 853 (6 of 845 before)"),
+             "window', checked on 900 joint runs of tests/calibration.py with seeds 9000 and 9500 (the findings report "
+             "seeds 5000, the test 7000): 96.1 % of the trusted runs stay trusted with the log's last 1 s left out (a "
+             "trend within 1.5 sigma, the rule before: 83.4 %; a move within 1.5 sigma: 93.4 %), trusted runs outside "
+             "their band 6 of 853 (6 of 845 before)"),
     Constant("MEMBER_SPREAD", 0.10, "1", "tuned", "with the first design: |member / fused - 1| at the end"),
     Constant("UNCERTAIN", 0.10, "1", "tuned", "with the first design: 2 sigma / T2 at the end (the gentle "
              "profiles' errors above 5 % all warned)"),
@@ -101,7 +101,7 @@ SETTLED_SPAN = CONSTANTS.value("SETTLED_SPAN")  # (max - min) / final of the fus
 # the trend of the fused T2 over the window in standard deviations of its band: a straight
 # line through it that rises or falls by more than this there is no wandering within the band
 DRIFT = CONSTANTS.value("DRIFT")
-MOVE_JOINT = CONSTANTS.value("MOVE_JOINT")  # identifying the shaft or T1: |T2(end) - T2(start)| over the window, in sigma
+MOVE_JOINT = CONSTANTS.value("MOVE_JOINT")  # T2 with the shaft, and T1: |end - start| over the window, in sigma
 MEMBER_SPREAD = CONSTANTS.value("MEMBER_SPREAD")  # |member / fused - 1| at the end
 UNCERTAIN = CONSTANTS.value("UNCERTAIN")  # 2 sigma / T2 at the end
 # the variance of 1/T2 at the end below this fraction of its P0 in at least one member: the
@@ -204,7 +204,7 @@ class Identification:
         """``NAME: T2 = 0.6090 s ± 0.5 % (2σ, an upper bound); true 0.609 s: +0.0 %``, one per
         estimator, for the summary (four significant digits, trailing zeros kept). T2's band is
         said to be an upper bound: where the model fits it holds every final error or nearly
-        (the band calibration study: 3.9-4.0x the RMS error), where Tc's is calibrated."""
+        (the band calibration study: about 4x the RMS error); Tc's, calibrated, is "(2σ)"."""
         out = []
         for name, estimate in self.estimates.items():
             std = estimate["T2_std"]
