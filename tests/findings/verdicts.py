@@ -1,6 +1,6 @@
 """The verdict as a classifier: how often a run trusts a wrong T2 and refuses a right one.
 
-    python tests/findings/verdicts.py [--runs N]    # N null and N misfit recordings (400 each: about 25 min)
+    python tests/findings/verdicts.py [--runs N]    # N null and N misfit recordings (400 each: about 12 min)
 
 Recordings of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque held
 over each sample), 8 s each, true T2 drawn from 0.7-5 T2N, the project's state controller and a
