@@ -1,6 +1,7 @@
 """The verdict as a classifier: how often a run trusts a wrong T2 and refuses a right one.
 
     python tests/findings/verdicts.py [--runs N]    # N null and N misfit recordings (400 each: about 12 min)
+    python tests/findings/verdicts.py --cut 1       # the null set's verdicts without the logs' last second
 
 Recordings of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque held
 over each sample), 8 s each, true T2 drawn from 0.7-5 T2N, the project's state controller and a
@@ -141,6 +142,43 @@ def judged(case: Case) -> list[tuple]:
     return rows
 
 
+def judged_cut(case: Case, cut: float) -> list[tuple[bool, bool]]:
+    """Per mode: whether the run is trusted over the whole recording, and over the same
+    recording without its last ``cut`` seconds (a fresh estimator, R read off the shorter log,
+    as a user who had stopped the logger earlier)."""
+    data, measured = drive(case.T2, DURATION, case.noise, case.seed + case.index, case.controller, case.profile,
+                           case.Tc, case.change)
+    logged = case.gain * data.me
+    kept = len(measured) - round(cut / (data.time[1] - data.time[0]))
+    rows = []
+    for mode in MODES:
+        whole = judged_online(mode.estimator(measured, case.T1_told), data.time, logged, measured)
+        shorter = judged_online(mode.estimator(measured[:kept], case.T1_told), data.time[:kept], logged[:kept],
+                                measured[:kept])
+        rows.append((not whole.verdict.warnings, not shorter.verdict.warnings))
+    return rows
+
+
+def cut_table(runs: int, cut: float) -> None:
+    """``--cut``: on the null set, whether a trusted run stays trusted without its last ``cut``
+    seconds (the issue asks 95 %), per mode and kind of profile, both halves together (no
+    threshold is chosen here)."""
+    cases = [drawn(i, False) for i in range(runs)]
+    with ProcessPoolExecutor(2) as pool:
+        results = list(pool.map(judged_cut, cases, [cut] * len(cases), chunksize=4))
+    print(f"| mode | profiles | null runs | trusted at {DURATION:g} s | of those, trusted without the last {cut:g} s | "
+          f"trusted only without the last {cut:g} s |")
+    print("|---|---|---|---|---|---|")
+    for m, mode in enumerate(MODES):
+        for gentle in (False, True):
+            rows = [r[m] for c, r in zip(cases, results) if c.gentle == gentle]
+            whole = np.array([r[0] for r in rows])
+            shorter = np.array([r[1] for r in rows])
+            kept = (whole & shorter).sum()
+            print(f"| {mode.name} | {'gentle' if gentle else 'brisk'} | {len(rows)} | {whole.sum()} | {kept} "
+                  f"({100 * kept / max(whole.sum(), 1):.1f} %) | {(shorter & ~whole).sum()} |")
+
+
 def table(cases: list[Case], results: list[list[tuple]]) -> None:
     print("| mode | set | profiles | half | runs | trusted, within band | refused, within band | "
           "trusted, outside band | confidently wrong | misfits > 5 % off: refused |")
@@ -208,7 +246,11 @@ def by_misfit(cases: list[Case], results: list[list[tuple]]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=400, help="recordings in each of the null and misfit sets")
+    parser.add_argument("--cut", type=float, default=None, metavar="SECONDS",
+                        help="instead: whether the null set's verdicts stay when the logs' last SECONDS are left out")
     args = parser.parse_args()
+    if args.cut:
+        return cut_table(args.runs, args.cut)
     cases = [drawn(i, misfit) for misfit in (False, True) for i in range(args.runs)]
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(judged, cases, chunksize=4))
