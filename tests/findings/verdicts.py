@@ -123,15 +123,20 @@ def drawn(index: int, misfit: bool, seed: int = SEED) -> Case:
     return Case(misfit=kind, change=(float(rng.uniform(3.0, 7.0)), after), **base)
 
 
-def judged(case: Case) -> list[tuple]:
-    """Per mode: (misfit in this mode, trusted, final relative error, relative 2σ band)."""
+def recording(case: Case) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The case's log: time, the torque as logged (``gain`` times the applied) and the measured speed."""
     data, measured = drive(case.T2, DURATION, case.noise, case.seed + case.index, case.controller, case.profile,
                            case.Tc, case.change)
-    logged = case.gain * data.me
+    return data.time, case.gain * data.me, measured
+
+
+def judged(case: Case) -> list[tuple]:
+    """Per mode: (misfit in this mode, trusted, final relative error, relative 2σ band)."""
+    time, logged, measured = recording(case)
     rows = []
     for mode in MODES:
         estimator = mode.estimator(measured, case.T1_told)
-        online = judged_online(estimator, data.time, logged, measured)
+        online = judged_online(estimator, time, logged, measured)
         estimate = online.verdict.estimates.get(estimator.name)
         if estimate is None or estimate["T2_std"] is None:
             error, band = np.inf, 0.0
@@ -146,14 +151,12 @@ def judged_cut(case: Case, cut: float) -> list[tuple[bool, bool]]:
     """Per mode: whether the run is trusted over the whole recording, and over the same
     recording without its last ``cut`` seconds (a fresh estimator, R read off the shorter log,
     as a user who had stopped the logger earlier)."""
-    data, measured = drive(case.T2, DURATION, case.noise, case.seed + case.index, case.controller, case.profile,
-                           case.Tc, case.change)
-    logged = case.gain * data.me
-    kept = len(measured) - round(cut / (data.time[1] - data.time[0]))
+    time, logged, measured = recording(case)
+    kept = len(measured) - round(cut / (time[1] - time[0]))
     rows = []
     for mode in MODES:
-        whole = judged_online(mode.estimator(measured, case.T1_told), data.time, logged, measured)
-        shorter = judged_online(mode.estimator(measured[:kept], case.T1_told), data.time[:kept], logged[:kept],
+        whole = judged_online(mode.estimator(measured, case.T1_told), time, logged, measured)
+        shorter = judged_online(mode.estimator(measured[:kept], case.T1_told), time[:kept], logged[:kept],
                                 measured[:kept])
         rows.append((not whole.verdict.warnings, not shorter.verdict.warnings))
     return rows
