@@ -10,10 +10,14 @@ import sys
 import traceback
 
 
-def run(argv: list[str], cwd: str, path: list[str], environ: dict[str, str], out: str, err: str) -> None:
+def run(argv: list[str], cwd: str, path: list[str], environ: dict[str, str], out: str, err: str,
+        status_file: str) -> None:
     """``cosim ARGV`` in ``cwd`` with ``environ``, its streams on the files ``out`` and ``err``; the
-    process ends with the command's exit status. ``path`` is a fresh interpreter's ``sys.path``
-    (the test process's may hold what an FMU put there, e.g. pythonfmu's resources)."""
+    process ends with the command's exit status, also written to ``status_file``: the fork
+    server's report of it can be lost when threads start and join children at once (CPython
+    gh-130895: two polls of one child race, and the loser records 255). ``path`` is a fresh
+    interpreter's ``sys.path`` (the test process's may hold what an FMU put there, e.g.
+    pythonfmu's resources)."""
     os.environ.clear()
     os.environ.update(environ)
     os.chdir(cwd)
@@ -44,4 +48,6 @@ def run(argv: list[str], cwd: str, path: list[str], environ: dict[str, str], out
                 stream.flush()
             except OSError:
                 status = status or 120  # as the interpreter ends when flushing at exit fails
+        with open(status_file, "w") as record:
+            record.write(str(status))
         os._exit(status)

@@ -75,13 +75,16 @@ def cosim(*args, cwd=None) -> subprocess.CompletedProcess:
     argv = [str(a) for a in args]
     context = _fork_server()
     with tempfile.TemporaryDirectory(prefix="cosim-command-") as folder:
-        out, err = Path(folder) / "stdout", Path(folder) / "stderr"
+        out, err, status = Path(folder) / "stdout", Path(folder) / "stderr", Path(folder) / "status"
         out.touch()
         err.touch()
         folder_of_command = os.path.abspath(cwd or os.getcwd())
         child = context.Process(target=command_child.run, args=(argv, folder_of_command, _fresh_path(),
-                                                                dict(os.environ), str(out), str(err)))
+                                                                dict(os.environ), str(out), str(err), str(status)))
         child.start()
         child.join()
-        return subprocess.CompletedProcess(["cosim", *argv], child.exitcode, out.read_text(errors="replace"),
+        # the child's own record of its status; the process's exit code where it died before
+        # writing one (a signal)
+        returncode = int(status.read_text()) if status.exists() else child.exitcode
+        return subprocess.CompletedProcess(["cosim", *argv], returncode, out.read_text(errors="replace"),
                                            err.read_text(errors="replace"))
