@@ -22,6 +22,7 @@ from .noise import measurement_noise_variance
 from .opening import WalkOpening
 from .reporting import ESTIMATE_FIELDS, MEMBER_FIELDS, Reporting, estimate_fields, fused_T2_std, member_fields
 from .results import ESTIMATE_PARTS, Estimate, Trajectory
+from .shaft_check import ShaftCheck
 from .two_mass_model import DISCRETISATIONS, TwoMassModel
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "LostMembers",
     "WalkOpening",
     "SecondLayer",
+    "ShaftCheck",
     "Trajectory",
     "TwoMassModel",
     "chains",

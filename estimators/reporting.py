@@ -230,6 +230,11 @@ class Reporting:
         a delay, a current loop), or None where they were declared."""
         return None
 
+    def shaft_check(self) -> dict | None:
+        """What the data said of the shaft the filters were given (:class:`~estimators.ShaftCheck`:
+        copies on a softer and a stiffer one), or None where nobody asked."""
+        return None
+
     def close(self) -> None:
         """Release what the estimator holds outside Python's memory (nothing, here)."""
 

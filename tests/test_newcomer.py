@@ -17,7 +17,7 @@ def test_the_summary_gives_T2_to_four_digits_and_its_error_against_a_known_truth
     assert completed.returncode == 0, completed.stderr
     line = next(line for line in completed.stdout.splitlines() if line.startswith("MNEKF: T2 = "))
     match = re.fullmatch(r"MNEKF: T2 = (\d\.\d{4}) s ± [\d.]+ % \(2σ, an upper bound\); true (0\.406) s: ([+-]\d+\.\d) %; "
-                         r"given Tc = 0\.0026 s \(T2 moves (\d\.\d) % per % of error in Tc\); "
+                         r"given Tc = 0\.0026 s \(T2 moves (\d\.\d) % per % of error in Tc; a Tc 25 % off ruled out by the data\); "
                          r"the model fits the data \(innovation test\)", line)
     assert match, line
     assert float(match[3]) == pytest.approx(100 * (float(match[1]) / 0.406 - 1), abs=0.06)

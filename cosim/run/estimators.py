@@ -13,18 +13,19 @@ from estimators import EstimatorConfigError
 
 from ..scenario import Document, Scenario
 
-FILTER_KEYS = {"T1", "Tc", "Ts", "Q", "R", "P0", "discretisation", "substeps", "inv_T2_bounds"}
+FILTER_KEYS = {"T1", "Tc", "Tc_tolerance", "Ts", "Q", "R", "P0", "discretisation", "substeps", "inv_T2_bounds"}
 
 
 def build_estimators(scenario: Scenario, document: Document) -> list:
-    """The scenario's estimators; on a bad one, those built are closed and the error points
-    at its key. Estimator FMUs are opened here: close them with :func:`close_estimators`."""
+    """The scenario's estimators as a run judges them (with their shaft checks); on a bad
+    one, those built are closed and the error points at its key. Estimator FMUs are opened
+    here: close them with :func:`close_estimators`."""
     built = []
     base = Path(document.file).resolve().parent
     try:
         for i, spec in enumerate(scenario.estimators):
             try:
-                built.append(spec.build(scenario.step, base))
+                built.append(spec.build(scenario.step, base, checked=True))
             except EstimatorConfigError as error:
                 argument = error.argument.split(".")[0].split(",")[0]
                 path = ("estimators", i, "filter", argument) if argument in FILTER_KEYS else ("estimators", i, argument)

@@ -1,7 +1,7 @@
 """Whether an identification is to be trusted: the checks at the end of a run.
 
 A filter always returns a number; whether it is the load time constant is another matter.
-At the end of a run each estimator's fused T2 is checked for five signs that it is not:
+At the end of a run each estimator's fused T2 is checked for these signs that it is not:
 
 - **the model does not fit**: the innovations of the member that carries the fused estimate
   (the largest final weight) fail the innovation test of :mod:`estimators.consistency` (their
@@ -35,6 +35,13 @@ At the end of a run each estimator's fused T2 is checked for five signs that it 
   ``AT_BOUND`` of one of the filters' bounds (``inv_T2_bounds``) over the window: the data
   push it beyond, and a clipped estimate is no identification (that its model fits is then not
   said; that it does not fit still is);
+- **a wrong shaft not ruled out**: identifying T2 alone, the filters take the shaft's Tc as
+  given, and a Tc off by a fraction moves 1/T2 by about ``1 + T2/T1`` times it.
+  :class:`estimators.ShaftCheck` runs copies of the estimator on a shaft ``filter.Tc_tolerance``
+  softer and stiffer; where one of them explains the data about as well (its log-likelihood
+  within ``estimators.input_search.LEAD`` of the given shaft's, or ahead) and ends with a T2
+  outside the band, the band does not say what the data say about T2: gentle speed changes
+  leave the shaft unseen;
 - **not determined by the data**: two standard deviations of the fused T2 exceed
   ``UNCERTAIN`` of its value. The standard deviation is the filters' own: each member's
   posterior covariance of 1/T2 taken to T2 by the delta method, combined for the fused
@@ -118,7 +125,8 @@ class Identification:
     ``T2`` (s) with ``T2_std`` (s; None when the estimator publishes no covariance) and,
     identifying T2 alone, ``given_Tc`` and ``T2_per_Tc`` (what the band rests on), and
     ``speed``, ``delay_samples`` and ``torque_lag_s`` (how the filters took the data,
-    ``searched`` where the data chose); the
+    ``searched`` where the data chose), ``shaft_check`` (what the copies on another shaft
+    said, :meth:`estimators.ShaftCheck.shaft_check`); the
     figures of its innovation test (``innovations``; absent when it was not made); ``shaft``:
     the final ``Tc`` with ``Tc_std`` of the estimators that identify it; ``motor``: the final
     ``T1`` with ``T1_std`` of those that identify T1."""
@@ -216,7 +224,7 @@ class Identification:
             fit = ("" if test is None else "; the model fits the data (innovation test)" if test["consistent"]
                    else "; the model does NOT fit the data (innovation test)")
             given = (f"; given Tc = {estimate['given_Tc']:.4g} s (T2 moves {estimate['T2_per_Tc']:.1f} % per % of "
-                     "error in Tc)" if "given_Tc" in estimate else "")
+                     f"error in Tc{self._shaft_check_text(name)})" if "given_Tc" in estimate else "")
             held = ("; left out, the data having left them behind: " + ", ".join(estimate["held"])
                     if estimate.get("held") else "")
             out.append(f"{name}: T2 = {estimate['T2']:#.4g} s{band}{inertia}{truth}{given}{self._inputs_text(name)}"
@@ -252,6 +260,15 @@ class Identification:
         elif searched_lag:
             text += "; no current loop found (torque_lag: auto)"
         return text
+
+    def _shaft_check_text(self, name: str) -> str:
+        """``; a Tc 25 % off ruled out by the data`` (or ``not ruled out``) where the run asked the
+        data (:class:`estimators.ShaftCheck`), else empty."""
+        check = self.estimates[name].get("shaft_check")
+        if check is None:
+            return ""
+        ruled = all(c["ruled_out"] for c in check["copies"])
+        return f"; a Tc {100 * check['tolerance']:.0f} % off {'' if ruled else 'not '}ruled out by the data"
 
     def _shaft_text(self, name: str) -> str:
         """``; Tc = 0.002600 s ± 0.8 % (2σ), stiffness ... N·m/rad; true ...`` for an estimator
@@ -360,6 +377,12 @@ def identify(time: np.ndarray, T2: dict[str, np.ndarray], weights: dict[str, flo
                          "excite the drive with brisker or more speed changes"
                          + (", or record longer (a change of the load being followed at the end widens it too)"
                             if estimator.detects_changes else ""))
+        shaft = estimator.shaft_check()
+        if shaft is not None and std is not None:
+            result.estimates[estimator.name]["shaft_check"] = shaft
+            finding = _shaft_finding(estimator.name, shaft, final, 2 * std / final)
+            if finding:
+                found.append(finding)
         if Tc and estimator.name in Tc:
             _shaft_check(estimator, float(Tc[estimator.name]), weights, result)
         if T1 and estimator.name in T1:
@@ -514,6 +537,29 @@ def _given_shaft(estimator, T2: float) -> dict:
     if config is None or config.joint:
         return {}
     return {"given_Tc": config.Tc, "T2_per_Tc": 1.0 + T2 / config.T1}
+
+
+def _shaft_finding(name: str, shaft: dict, T2: float, band: float) -> str | None:
+    """The finding where a shaft ``tolerance`` off the given one (:class:`estimators.ShaftCheck`'s
+    copies) is not ruled out by the data, its log-likelihood within ``lead`` of the given
+    shaft's, and puts T2 outside the band (``band``: 2 sigma / T2): of such copies, the one
+    farthest from ``T2``."""
+    open_ = [c for c in shaft["copies"] if not c["ruled_out"] and c["T2"] is not None and abs(c["T2"] / T2 - 1) > band]
+    if not open_:
+        return None
+    copy = max(open_, key=lambda c: abs(c["T2"] / T2 - 1))
+    lower = copy["Tc"] < shaft["Tc"]
+    which = (f"a shaft with Tc {100 * shaft['tolerance']:.0f} % {'lower' if lower else 'higher'} "
+             f"({'stiffer' if lower else 'softer'}, {copy['Tc']:.3g} s instead of {shaft['Tc']:.3g} s)")
+    if copy["behind"] < -shaft["lead"]:
+        said = (f"the data prefer {which}: filters on it explain them better (log-likelihood "
+                f"{-copy['behind']:.1f} ahead) and")
+    else:
+        said = (f"the data cannot rule out {which}: filters on it explain them about as well (log-likelihood "
+                f"{copy['behind']:+.1f} behind; more than {shaft['lead']:.1f} would rule it out) and")
+    return (f"{name}: {said} end at T2 = {copy['T2']:.4g} s ({100 * (copy['T2'] / T2 - 1):+.0f} %), outside the "
+            f"band ± {100 * band:.1f} %: T2 rests on the Tc given, not to be trusted; identify the shaft too "
+            "(identify: [T2, Tc]), or make it ring with brisker speed changes and load steps")
 
 
 def _shaft_check(estimator, Tc: float, weights: dict[str, float], result: Identification) -> None:

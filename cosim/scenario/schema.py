@@ -40,9 +40,10 @@ from pydantic import (
 import numpy as np
 
 from estimators import (IMM, MMAE, MNEKF, NEKF, ChangeDetection, FilterConfig, InputSearch, LoadSteps, LostMembers,
-                        Reset, SecondLayer, WalkOpening)
+                        Reset, SecondLayer, ShaftCheck, WalkOpening)
 from estimators.config import MAX_DELAY, MAX_TORQUE_LAG
 from estimators.input_search import DELAYS, LAGS
+from estimators.shaft_check import TOLERANCE as SHAFT_TOLERANCE
 
 DEFAULT_T2N = 0.203
 _MULTIPLE = re.compile(r"^\s*([-+0-9.eE]+)\s*\*?\s*T2N\s*$")
@@ -529,6 +530,10 @@ class FilterSpec(Strict):
     """The motor's time constant the filters assume (s), or `plant`."""
     Tc: PositiveFloat | Literal["plant"] = 0.0026
     """The shaft's time constant the filters assume (s), or `plant`."""
+    Tc_tolerance: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = SHAFT_TOLERANCE
+    """How far off `Tc` may be (a fraction), identifying T2 alone: the filters run on it and on a shaft that much
+    softer and stiffer, and where the data cannot tell those apart but put T2 outside its band, the run is not
+    trusted (`estimators.shaft_check`); `0`: the data are not asked."""
     Q: list[Finite] | list[list[Finite]] | None = None
     """Process noise: 5 variances or a 5x5 matrix, one more for each of Tc and T1 identified (psi, then 1/T1);
     left out, the defaults of `estimators.FilterConfig` for what is identified."""
@@ -584,11 +589,12 @@ class FilterSpec(Strict):
         return (DELAYS if self.delay == "auto" else None), (LAGS if self.torque_lag == "auto" else None)
 
     def config(self, Ts: float, identify=("T2",), delay: int | None = None,
-               torque_lag: float | None = None) -> FilterConfig:
+               torque_lag: float | None = None, Tc: float | None = None) -> FilterConfig:
         """The estimators' :class:`~estimators.FilterConfig` (it checks Q and P0 itself);
         ``R: auto``, ``delay: sensor`` and ``speed: sensor`` have been resolved when the
         scenario was loaded (:mod:`cosim.scenario.complete`); ``delay`` and ``torque_lag``
-        give one candidate's where they are ``auto``. Q and P0 left out are the defaults for
+        give one candidate's where they are ``auto``, ``Tc`` a shaft other than the given one
+        (:class:`~estimators.ShaftCheck`'s copies). Q and P0 left out are the defaults for
         what is identified (``identify``)."""
         delay = self.delay if delay is None else delay
         torque_lag = self.torque_lag if torque_lag is None else torque_lag
@@ -598,7 +604,7 @@ class FilterSpec(Strict):
                              "loaded, delay and torque_lag: auto by the estimator's search")
         return FilterConfig(
             T1=self.T1,
-            Tc=self.Tc,
+            Tc=self.Tc if Tc is None else Tc,
             Ts=Ts,
             Q=None if self.Q is None else np.array(self.Q, dtype=float),
             R=self.R,
@@ -665,10 +671,12 @@ class _EstimatorBase(Strict):
     """`detect`: a change of the load nobody announces is detected from the innovations and the
     filters are corrected at it (`estimators.changes`); `off`: only `resets` restart them (the paper's set-ups)."""
 
-    def config(self, Ts: float, delay: int | None = None, torque_lag: float | None = None) -> FilterConfig:
+    def config(self, Ts: float, delay: int | None = None, torque_lag: float | None = None,
+               Tc: float | None = None) -> FilterConfig:
         """The filters' settings with what this estimator identifies (``delay``, ``torque_lag``:
-        one candidate's where the filter spec leaves them to the data, ``auto``)."""
-        return self.filter.config(Ts, self.identify, delay, torque_lag)
+        one candidate's where the filter spec leaves them to the data, ``auto``; ``Tc``: a shaft
+        other than the given one)."""
+        return self.filter.config(Ts, self.identify, delay, torque_lag, Tc)
 
     def detection(self) -> ChangeDetection | None:
         """The change detection's settings (the defaults), or None with `changes: off`."""
@@ -679,18 +687,26 @@ class _EstimatorBase(Strict):
         """How many NEKFs the estimator runs (1 for a single NEKF)."""
         return len(self.initial_T2) if isinstance(self.initial_T2, list) else 1
 
-    def build(self, Ts: float, base: Path | None = None):
+    def build(self, Ts: float, base: Path | None = None, checked: bool = False):
         """The estimator this spec describes, stepping every ``Ts`` seconds (files relative to ``base``):
         with ``delay: auto`` or ``torque_lag: auto`` an :class:`~estimators.InputSearch` over
-        the candidates.
+        the candidates. ``checked``: as a run judges it, identifying T2 alone (``Tc`` given)
+        with a ``Tc_tolerance``, a :class:`~estimators.ShaftCheck` of it (a replay or an export
+        takes the estimator alone).
 
         Raises :class:`~estimators.EstimatorConfigError` for values only the estimators
         can judge (definiteness of Q and P0, bounds of the initial T2 ...).
         """
+        if not checked or "Tc" in self.identify or self.filter.Tc_tolerance == 0:
+            return self._on_shaft(Ts, None)
+        return ShaftCheck(lambda Tc: self._on_shaft(Ts, Tc), self.filter.Tc, self.filter.Tc_tolerance)
+
+    def _on_shaft(self, Ts: float, Tc: float | None):
+        """The estimator on the shaft ``Tc`` (None: the given one)."""
         delays, lags = self.filter.candidates()
         if delays is None and lags is None:
-            return self._make(self.config(Ts))
-        return InputSearch(lambda d, q: self._make(self.config(Ts, d, q)), delays or [self.filter.delay],
+            return self._make(self.config(Ts, Tc=Tc))
+        return InputSearch(lambda d, q: self._make(self.config(Ts, d, q, Tc)), delays or [self.filter.delay],
                            lags or [self.filter.torque_lag], name=self.name)
 
     def _make(self, config: FilterConfig):
@@ -814,7 +830,8 @@ class FmuEstimatorSpec(Strict):
     def members(self) -> None:
         return None  # known once the FMU is opened
 
-    def build(self, Ts: float, base: Path | None = None):
+    def build(self, Ts: float, base: Path | None = None, checked: bool = False):
+        """The estimator FMU (``checked`` asks nothing more of it: it publishes no likelihood)."""
         from ..fmi.estimator import FmuEstimator
 
         path = (base or Path(".")) / self.fmu

@@ -19,7 +19,8 @@ Tc 0.70-0.75x or 1.25-1.30x the filters'; the filters told a T1 0.85-0.95x or 1.
 motor's; the logged torque 5 % above or below the one applied (a torque constant off); an
 unannounced change of the load's T2 by x0.5-x2 at 3-7 s. Each recording is replayed in three
 modes with the template's MNEKF (started at 6.5, 2 and 0.5 T2N, the default settings, R read
-off the measurement), stepped online and judged at the end as ``cosim run`` judges it
+off the measurement; identifying T2 alone, with the shaft check's copies on a Tc 25 % lower and
+higher), stepped online and judged at the end as ``cosim run`` judges it
 (``cosim.run.trust``): T2 alone without change detection (``changes: off``), T2 alone as the
 template ships (``changes: detect``), and T2 with Tc (``identify: [T2, Tc]``, ``changes:
 detect``). Identifying the shaft, a wrong Tc is no misfit: those runs count as null there.
@@ -50,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from calibration import INITIAL_T2, judged_online  # noqa: E402
-from estimators import MNEKF, ChangeDetection, FilterConfig, measurement_noise_variance  # noqa: E402
+from estimators import MNEKF, ChangeDetection, FilterConfig, ShaftCheck, measurement_noise_variance  # noqa: E402
 from synthetic import T1, T2N, TC, drive  # noqa: E402
 
 SEED = 31_000  # not a seed of the other findings or tests
@@ -70,8 +71,15 @@ class Mode:
     detect: bool
 
     def estimator(self, measured: np.ndarray, T1_told: float):
-        config = FilterConfig(R=measurement_noise_variance(measured), identify=self.identify, T1=T1_told)
-        return MNEKF(config, [f * T2N for f in INITIAL_T2], changes=ChangeDetection() if self.detect else None)
+        """The template's MNEKF as ``cosim run`` builds it: identifying T2 alone, with the
+        shaft check (copies on a Tc 25 % lower and higher, :class:`estimators.ShaftCheck`)."""
+        R = measurement_noise_variance(measured)
+
+        def on_shaft(Tc: float):
+            config = FilterConfig(R=R, identify=self.identify, T1=T1_told, Tc=Tc)
+            return MNEKF(config, [f * T2N for f in INITIAL_T2], changes=ChangeDetection() if self.detect else None)
+
+        return on_shaft(TC) if "Tc" in self.identify else ShaftCheck(on_shaft, TC)
 
 
 MODES = (Mode("T2, changes: off", ("T2",), False), Mode("T2 (the template)", ("T2",), True),
