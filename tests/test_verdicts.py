@@ -3,8 +3,10 @@
 ``tests/findings/verdicts.py`` measures the verdict over null and misfit recordings of brisk and
 gentle profiles (the documentation's "The verdict as a classifier"). What holds there on the
 brisk profiles is asserted here, on 24 null and 24 misfit recordings of another seed, each in
-the study's three modes (about a minute and a half on two cores). The gentle profiles are not
-asserted: there the verdict trusts misfits it cannot see (the study's finding).
+the study's three modes (about a minute and a half on two cores). Of the gentle profiles, what the
+shaft check (estimators.ShaftCheck) holds there is asserted: a wrong shaft, unseen by the
+innovation test, is not trusted with T2 alone. The rest is not: there the verdict trusts other
+misfits it cannot see (the study's finding).
 """
 
 from __future__ import annotations
@@ -50,3 +52,25 @@ def test_on_brisk_profiles_no_misfit_is_trusted_beyond_the_checks_own_limit(bris
         assert max(trusted, default=0.0) < UNCERTAIN, mode.name
     far_off = [r for case, rows in brisk for r in rows if r[0] and abs(r[2]) > UNCERTAIN]
     assert len(far_off) >= 10  # not vacuous: misfits that leave T2 that far off are there, and refused
+
+
+@pytest.fixture(scope="module")
+def gentle_wrong_shaft():
+    """(case, per mode (misfit, trusted, error, band)) for the gentle cases with a Tc 25-30 %
+    off of 96 indices of the misfit set."""
+    cases = [case for i in range(96) if (case := drawn(i, True, SEED)).gentle and case.misfit == "Tc"]
+    with ProcessPoolExecutor(2) as pool:
+        return list(zip(cases, pool.map(judged, cases, chunksize=2)))
+
+
+def test_on_gentle_profiles_a_wrong_shaft_is_not_trusted_with_T2_alone(gentle_wrong_shaft):
+    """The study's confidently wrong runs with T2 alone were, first of all, a shaft 25-30 % off on
+    gentle profiles (14-16 of the held-out half before the shaft check): the copy on the
+    shaft nearer the drive's explains the data about as well, its T2 outside the band, and
+    the run is not trusted, outside its band or not."""
+    assert len(gentle_wrong_shaft) >= 10
+    for m, mode in enumerate(MODES):
+        if "Tc" in mode.identify:
+            continue
+        trusted = [case.index for case, rows in gentle_wrong_shaft if rows[m][1]]
+        assert not trusted, (mode.name, trusted)

@@ -101,8 +101,8 @@ def _identification(identification: dict) -> list[str]:
     if not estimates:
         return []
     innovations = (identification.get("innovations") or {}).get("estimators", {})
-    rows = ["<h2>Identification</h2>", "<table><tr><th>estimator</th><th>T2 [s]</th><th>±2σ [%]</th>"
-            "<th>true T2 [s]</th><th>error [%]</th><th>innovation test</th></tr>"]
+    rows = ["<h2>Identification</h2>", "<table><tr><th>estimator</th><th>T2 [s]</th><th>±2σ [%], an upper bound</th>"
+            "<th>true T2 [s]</th><th>error [%]</th><th>innovation test</th><th>given shaft</th></tr>"]
     for name, estimate in estimates.items():
         std = estimate.get("T2_std")
         band = "—" if std is None else f"{200 * std / estimate['T2']:.1f}"
@@ -114,9 +114,23 @@ def _identification(identification: dict) -> list[str]:
             f"{'fits' if test['consistent'] else 'does NOT fit'} (worst NIS {test['nis_worst_window']:.2f} / "
             f"{test['nis_bound']:.2f}, ρ₁ {test['lag1_correlation']:+.2f} / {test['correlation_bound']:.2f})")
         rows.append(f"<tr><td>{html.escape(name)}</td><td>{estimate['T2']:.4g}</td><td>{band}</td>"
-                    f"<td>{true_cell}</td><td>{error_cell}</td><td>{fit}</td></tr>")
+                    f"<td>{true_cell}</td><td>{error_cell}</td><td>{fit}</td>"
+                    f"<td>{html.escape(_shaft_check(estimate))}</td></tr>")
     rows.append("</table>")
     return rows + _shaft(identification.get("Tc") or {}) + _motor(identification.get("T1") or {})
+
+
+def _shaft_check(estimate: dict) -> str:
+    """What the shaft check found (``cosim.run.trust``): each copy's Tc, how far its
+    log-likelihood ended behind the given shaft's and its T2; "—" where the run did not ask."""
+    check = estimate.get("shaft_check")
+    if check is None:
+        return "—" if "given_Tc" not in estimate else f"Tc {estimate['given_Tc']:.4g} s, not checked"
+    copies = "; ".join(f"{c['Tc']:.4g} s: " + ("diverged" if c["T2"] is None else f"T2 {c['T2']:.4g} s")
+                       + f", log-likelihood {abs(c['behind']):.1f} {'behind' if c['behind'] >= 0 else 'ahead'}, "
+                       + ("ruled out" if c["ruled_out"] else "NOT ruled out")
+                       for c in check["copies"])
+    return f"Tc {check['Tc']:.4g} s; {copies}"
 
 
 def _shaft(estimates: dict) -> list[str]:

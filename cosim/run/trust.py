@@ -556,7 +556,8 @@ def _shaft_finding(name: str, shaft: dict, T2: float, band: float) -> str | None
                 f"{-copy['behind']:.1f} ahead) and")
     else:
         said = (f"the data cannot rule out {which}: filters on it explain them about as well (log-likelihood "
-                f"{copy['behind']:+.1f} behind; more than {shaft['lead']:.1f} would rule it out) and")
+                f"{abs(copy['behind']):.1f} {'behind' if copy['behind'] >= 0 else 'ahead'}; more than "
+                f"{shaft['lead']:.1f} behind would rule it out) and")
     return (f"{name}: {said} end at T2 = {copy['T2']:.4g} s ({100 * (copy['T2'] / T2 - 1):+.0f} %), outside the "
             f"band ± {100 * band:.1f} %: T2 rests on the Tc given, not to be trusted; identify the shaft too "
             "(identify: [T2, Tc]), or make it ring with brisker speed changes and load steps")
