@@ -77,6 +77,8 @@ def test_a_run_says_what_the_shaft_check_found(tmp_path):
     status = json.loads((tmp_path / "a" / "run.json").read_text())
     copies = status["identification"]["T2"]["MNEKF"]["shaft_check"]["copies"]
     assert [c["Tc"] for c in copies] == pytest.approx([0.75 * 0.0026, 1.25 * 0.0026])
+    report = (tmp_path / "a" / "report.html").read_text()
+    assert "<th>given shaft</th>" in report and "Tc 0.0026 s given; on 0.00195 s T2" in report
     for name, change in (("b", {"identify": ["T2", "Tc"]}), ("c", {"filter": {"Tc_tolerance": 0}})):
         other = dict(spec, estimators=[dict(spec["estimators"][0], **change)])
         completed = cosim("run", write(tmp_path / f"{name}.yaml", other), "--out", tmp_path / name, "--no-figures")

@@ -126,11 +126,11 @@ def _shaft_check(estimate: dict) -> str:
     check = estimate.get("shaft_check")
     if check is None:
         return "—" if "given_Tc" not in estimate else f"Tc {estimate['given_Tc']:.4g} s, not checked"
-    copies = "; ".join(f"{c['Tc']:.4g} s: " + ("diverged" if c["T2"] is None else f"T2 {c['T2']:.4g} s")
-                       + f", log-likelihood {abs(c['behind']):.1f} {'behind' if c['behind'] >= 0 else 'ahead'}, "
-                       + ("ruled out" if c["ruled_out"] else "NOT ruled out")
+    copies = "; ".join(f"on {c['Tc']:.4g} s " + ("diverged" if c["T2"] is None else f"T2 {c['T2']:.4g} s")
+                       + f", log-likelihood {abs(c['behind']):.1f} {'behind' if c['behind'] >= 0 else 'ahead'} ("
+                       + ("ruled out" if c["ruled_out"] else "NOT ruled out") + ")"
                        for c in check["copies"])
-    return f"Tc {check['Tc']:.4g} s; {copies}"
+    return f"Tc {check['Tc']:.4g} s given; {copies}"
 
 
 def _shaft(estimates: dict) -> list[str]:
