@@ -29,7 +29,8 @@ components:
     outputs: {me: me}
 order: [plant, controller]
 signals:
-  speed_reference: {type: reversal, amplitude: 1.0, period: 3.0, start: 0.05, ramp_time: 1.0}
+  # ramps of 0.5 s, as identify.yaml: brisk enough that the data rule out a shaft 25 % off (the shaft check)
+  speed_reference: {type: reversal, amplitude: 1.0, period: 3.0, start: 0.05, ramp_time: 0.5}
   load_torque: {type: steps, steps: [[1.0, 0.5], [4.0, 0.8], [7.0, 0.3]]}
 noise:
   seed: 1
