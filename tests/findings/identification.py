@@ -388,7 +388,8 @@ def main() -> None:
 # the kinds of reasons a run gives for not trusting itself (cosim.run.trust), by a phrase of each
 REASONS = {"has not settled": "not settled", "does not fit": "the model does not fit", "disagree": "members disagree",
            "determine": "not determined", "no information": "no information", "stopped": "detection stopped",
-           "before the end": "a change before the end", "left out of the fused": "a member left behind"}
+           "before the end": "a change before the end", "left out of the fused": "a member left behind",
+           "rests on the Tc given": "a wrong shaft not ruled out"}
 
 
 def bench_cell(case) -> tuple:
