@@ -28,6 +28,7 @@ CONSTANT_MODULES = {
     "estimators.load_steps": "The load-step test (`LoadSteps`)",
     "estimators.opening": "The opened walk of the parameters (`WalkOpening`)",
     "estimators.consistency": "The innovation test",
+    "estimators.side_by_side": "Estimators side by side: the input search, the shaft check",
     "estimators.shaft_check": "The shaft check (`ShaftCheck`)",
     "cosim.run.trust": "The end-of-run trust checks",
 }

@@ -35,13 +35,13 @@ from typing import Callable
 import numpy as np
 
 from .changes import REOPENED
-from .errors import EstimatorConfigError, FilterDivergedError
+from .errors import EstimatorConfigError
 from .provenance import Constant, Constants
 from .results import ESTIMATE_PARTS, Trajectory
+from .side_by_side import CONSTANTS as SIDE_BY_SIDE, SideBySide
 
 CONSTANTS = Constants(
-    Constant("LEAD", math.log(100.0), "1", "derived", "a likelihood ratio of 100, decisive evidence on Jeffreys' "
-             "scale: the lead changes hands, and a delay counts as determined, only beyond it"),
+    SIDE_BY_SIDE["LEAD"],  # the lead changes hands, and a delay counts as determined, only beyond it
     Constant("LAG_RATIO", math.sqrt(2.0), "1", "derived", "the lag grid's ratio: every lag in 0.5-8 ms is within "
              "19 % of a candidate (sqrt of the ratio), which moves T2 by well under 1 % on the bench (the lag "
              "undeclared moves it by 1-5 %); the parabola refines the reported value"),
@@ -52,7 +52,7 @@ DELAYS = (0, 1, 2, 3)  # whole samples: a logger's, a fieldbus's or a speed comp
 LAGS = (0.0,) + tuple(0.5e-3 * CONSTANTS.value("LAG_RATIO") ** i for i in range(9))
 
 
-class InputSearch:
+class InputSearch(SideBySide):
     """The estimator ``make(delay, torque_lag)`` once per candidate of ``delays`` x ``lags``,
     stepped on the same samples; everything read of it is the leader's (the module docstring).
 
@@ -67,44 +67,22 @@ class InputSearch:
             raise EstimatorConfigError("delays, lags", "at least one candidate of each", (delays, lags))
         self.candidates = [(d, q) for d in self.delays for q in self.lags]
         self._make = make
-        self.estimators = [make(d, q) for d, q in self.candidates]
-        self.name = name
-        self.scores = np.zeros(len(self.candidates))
         self.leader = 0
-        self.diverged: list[int] = []  # candidates whose filters diverged: no longer stepped, never leaders
+        self.name = name
+        # a candidate whose filters diverge (a wrong delay may) is dropped and never leads
+        super().__init__([make(d, q) for d, q in self.candidates])
+
+    _OWN = ("estimators", "leader", "_make")
 
     @property
-    def chosen(self):
-        """The candidate estimator that leads (whose estimates are published)."""
+    def published(self):
+        """The candidate estimator that leads."""
         return self.estimators[self.leader]
 
-    def __getattr__(self, attribute: str):
-        # what is read of the estimator (its columns, config, tests, bands) is the leader's
-        if attribute in ("estimators", "leader", "_make"):  # not set yet: no recursion
-            raise AttributeError(attribute)
-        return getattr(self.estimators[self.leader], attribute)
-
-    def _each(self, step: Callable[[int], object]) -> list:
-        """``step(i)`` for every candidate still stepped; one whose filters diverge is dropped
-        (the others go on: a wrong delay may well diverge), the error raised when none is left."""
-        out = [None] * len(self.estimators)
-        for i in range(len(self.estimators)):
-            if i in self.diverged:
-                continue
-            try:
-                out[i] = step(i)
-            except FilterDivergedError:
-                self.diverged.append(i)
-                self.scores[i] = -np.inf
-                if len(self.diverged) == len(self.estimators):
-                    raise
-        return out
+    chosen = published
 
     def _scored(self) -> None:
-        """Add the last sample's log-likelihoods and hand the lead on (the module docstring)."""
-        for i, estimator in enumerate(self.estimators):
-            if i not in self.diverged:
-                self.scores[i] += estimator.sample_log_likelihood()
+        """Hand the lead on after a sample (the module docstring)."""
         best = int(np.argmax(self.scores))
         if self.leader in self.diverged or self.scores[best] > self.scores[self.leader] + LEAD:
             self.leader = best
@@ -129,14 +107,6 @@ class InputSearch:
             out[:] = buffers[self.leader]
 
         return write
-
-    def reset(self, filters) -> None:
-        for estimator in self.estimators:
-            estimator.reset(filters)
-
-    def close(self) -> None:
-        for estimator in self.estimators:
-            estimator.close()
 
     def run(self, u, y) -> Trajectory:
         """Replay ``u``, ``y`` ``(N,)`` or ``(N, R)``: each run the online search sample by

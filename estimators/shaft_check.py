@@ -10,12 +10,12 @@ right shaft, with another T2.
 
 :class:`ShaftCheck` steps the estimator ``make(Tc)`` on the given shaft and two copies on
 ``Tc (1 - tolerance)`` and ``Tc (1 + tolerance)`` on the same samples, and scores each as
-:mod:`estimators.input_search` scores its candidates, by the log-likelihood of its
-innovations under its own model, weighted by its second layer (Eq. 11-13),
+:mod:`estimators.input_search` scores its candidates (:mod:`estimators.side_by_side`), by the
+log-likelihood of its innovations under its own model, weighted by its second layer (Eq. 11-13),
 
     L_s(k) = L_s(k-1) + sum_j w_j(k) (-1/2) (log(2 pi S_j(k)) + nu_j(k)^2 / S_j(k)).
 
-A copy whose ``L`` ends within :data:`~estimators.input_search.LEAD` of the given shaft's
+A copy whose ``L`` ends within :data:`~estimators.side_by_side.LEAD` of the given shaft's
 (or ahead of it) is a shaft the data do not rule out (a likelihood ratio below 100); where its
 T2 lies outside the given shaft's band, the band does not describe what the data say about
 T2 (:meth:`ShaftCheck.shaft_check` gives the figures, ``cosim.run.trust`` the verdict).
@@ -30,9 +30,9 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import EstimatorConfigError, FilterDivergedError
-from .input_search import LEAD
+from .errors import EstimatorConfigError
 from .provenance import Constant, Constants
+from .side_by_side import LEAD, SideBySide
 
 CONSTANTS = Constants(
     Constant("TOLERANCE", 0.25, "1", "derived", "from how well a drive's shaft is known without identifying it: "
@@ -42,7 +42,7 @@ CONSTANTS = Constants(
 TOLERANCE = CONSTANTS.value("TOLERANCE")
 
 
-class ShaftCheck:
+class ShaftCheck(SideBySide):
     """The estimator ``make(Tc)`` on the given shaft ``Tc`` (s), stepped with copies on
     ``Tc (1 -+ tolerance)``; everything read of it is the given shaft's (the module docstring).
 
@@ -56,47 +56,29 @@ class ShaftCheck:
             raise EstimatorConfigError("Tc_tolerance", "a fraction in (0, 1)", tolerance)
         self.Tc, self.tolerance = float(Tc), float(tolerance)
         self.shafts = (self.Tc, self.Tc * (1 - self.tolerance), self.Tc * (1 + self.tolerance))
-        self.estimators = [make(Tc) for Tc in self.shafts]
-        self.scores = np.zeros(len(self.shafts))
         self.T2 = np.full(len(self.shafts), np.nan)  # each one's fused T2 after the last sample
-        self.diverged: list[int] = []  # copies whose filters diverged: no longer stepped
+        super().__init__([make(Tc) for Tc in self.shafts])
 
     @property
-    def given(self):
-        """The estimator on the given shaft (whose estimates are published)."""
+    def published(self):
+        """The estimator on the given shaft."""
         return self.estimators[0]
 
-    def __getattr__(self, attribute: str):
-        # what is read of the estimator (its columns, config, tests, bands) is the given shaft's
-        if attribute == "estimators":  # not set yet: no recursion
-            raise AttributeError(attribute)
-        return getattr(self.estimators[0], attribute)
+    given = published
 
-    def _each(self, step: Callable[[int], float]) -> None:
-        """``step(i)`` (it returns the fused T2) for the given shaft and every copy still
-        stepped; a copy whose filters diverge is dropped, the given shaft's error raised."""
-        for i in range(len(self.estimators)):
-            if i in self.diverged:
-                continue
-            try:
-                self.T2[i] = step(i)
-            except FilterDivergedError:
-                if i == 0:
-                    raise
-                self.diverged.append(i)
-                self.scores[i] = -np.inf
-                continue
-            self.scores[i] += self.estimators[i].sample_log_likelihood()
+    def _dropped(self, i: int) -> bool:
+        return i != 0  # a copy that diverges is ruled out; the given shaft's error is the run's
+
+    def _T2(self, T2: list) -> None:
+        """Keep each stepped estimator's fused T2 (None: not stepped, it diverged)."""
+        for i, value in enumerate(T2):
+            if value is not None:
+                self.T2[i] = value
 
     def step(self, u: float, y: float):
         """One sample of the given shaft's estimator and of the copies; the given shaft's estimate."""
-        estimates = [None] * len(self.estimators)
-
-        def one(i: int) -> float:
-            estimates[i] = self.estimators[i].step(u, y)
-            return estimates[i].T2
-
-        self._each(one)
+        estimates = self._each(lambda i: self.estimators[i].step(u, y))
+        self._T2([None if e is None else e.T2 for e in estimates])
         return estimates[0]
 
     def step_into(self, u: float, y: float, out: np.ndarray) -> None:
@@ -114,24 +96,16 @@ class ShaftCheck:
                 writers[i](u, y)
                 return buffers[i][T2]
 
-            self._each(one)
+            self._T2(self._each(one))
 
         return write
-
-    def reset(self, filters) -> None:
-        for estimator in self.estimators:
-            estimator.reset(filters)
-
-    def close(self) -> None:
-        for estimator in self.estimators:
-            estimator.close()
 
     def shaft_check(self) -> dict:
         """What the data said of the shaft after the last sample: ``Tc`` (s) given, its
         ``tolerance``, and per copy (``Tc (1 - tolerance)``, a stiffer shaft, first) its ``Tc``, its fused ``T2`` (s; None where it
         diverged) and ``behind``, how far its log-likelihood ends behind the given shaft's
         (negative: ahead; ``inf`` where it diverged); ``ruled_out`` where that exceeds
-        :data:`~estimators.input_search.LEAD`."""
+        :data:`~estimators.side_by_side.LEAD`."""
         copies = []
         for i in (1, 2):
             behind = float(self.scores[0] - self.scores[i])

@@ -12,7 +12,7 @@ import yaml
 from calibration import INITIAL_T2, judged_online
 from conftest import ROOT
 from estimators import MNEKF, ChangeDetection, FilterConfig, ShaftCheck, measurement_noise_variance
-from estimators.input_search import LEAD
+from estimators.side_by_side import LEAD
 from scenario_support import cosim, write
 from synthetic import T2N, TC, drive
 

@@ -39,7 +39,7 @@ At the end of a run each estimator's fused T2 is checked for these signs that it
   given, and a Tc off by a fraction moves 1/T2 by about ``1 + T2/T1`` times it.
   :class:`estimators.ShaftCheck` runs copies of the estimator on a shaft ``filter.Tc_tolerance``
   softer and stiffer; where one of them explains the data about as well (its log-likelihood
-  within ``estimators.input_search.LEAD`` of the given shaft's, or ahead) and ends with a T2
+  within ``estimators.side_by_side.LEAD`` of the given shaft's, or ahead) and ends with a T2
   outside the band, the band does not say what the data say about T2: gentle speed changes
   leave the shaft unseen;
 - **not determined by the data**: two standard deviations of the fused T2 exceed
