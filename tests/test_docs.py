@@ -63,7 +63,8 @@ def test_the_site_builds_strictly_with_every_key_and_command(tmp_path):
         for constant in importlib.import_module(module).CONSTANTS.values():
             row = re.search(rf"<code>{re.escape(constant.name)}</code></td>\s*<td>([^<]*)</td>\s*<td>[^<]*</td>\s*"
                             rf"<td>{constant.basis}: ", table)
-            assert row and float(row.group(1)) == constant.value, (module, constant.name)
+            # the table prints six significant digits (:g): within half a unit of the sixth
+            assert row and float(row.group(1)) == pytest.approx(constant.value, rel=5e-6), (module, constant.name)
 
 
 def test_the_getting_started_page_gives_the_readmes_quick_start():
