@@ -12,6 +12,9 @@ class EstimatorConfigError(ValueError):
         self.got = got
         super().__init__(f"{argument}: expected {expected}, got {_short(got)}")
 
+    def __reduce__(self):  # pickled with its arguments: it crosses process and Dask worker boundaries
+        return type(self), (self.argument, self.expected, self.got), self.__dict__
+
 
 class FilterDivergedError(RuntimeError):
     """A filter's state or covariance stopped being finite or positive definite.
@@ -26,6 +29,9 @@ class FilterDivergedError(RuntimeError):
         self.time = time
         self.reason = reason
         super().__init__(f"{filter} diverged at sample {sample} (t = {time:.6g} s): {reason}")
+
+    def __reduce__(self):  # pickled with its arguments and what was kept (partial): it crosses process boundaries
+        return type(self), (self.filter, self.sample, self.time, self.reason), self.__dict__
 
 
 def _short(value: object) -> str:

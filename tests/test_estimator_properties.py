@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -184,6 +186,12 @@ def test_divergence_names_the_filter_and_the_sample():
     assert error.filter == "MNEKF.NEKF1" and error.sample == 17
     assert str(error) == "MNEKF.NEKF1 diverged at sample 17 (t = 0.085 s): state or covariance is not finite"
     assert len(error.partial) == 17  # what was computed before the failure is kept
+    # a worker process's error reaches the caller whole (a process pool, a Dask worker pickle it)
+    again = pickle.loads(pickle.dumps(error))
+    assert (type(again), str(again), again.filter, again.sample, len(again.partial)) == (
+        FilterDivergedError, str(error), error.filter, 17, 17)
+    config_error = pickle.loads(pickle.dumps(EstimatorConfigError("R", "a positive variance", -1.0)))
+    assert (str(config_error), config_error.argument) == ("R: expected a positive variance, got -1.0", "R")
 
     bank = FilterBank(config, initial_states(config, [T2N, 2 * T2N]))
     bank.P[1] = np.diag([1.0, 1.0, -1.0, 1.0, 1.0])
