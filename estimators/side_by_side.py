@@ -33,7 +33,8 @@ class SideBySide:
     (``-inf`` for one whose filters diverged: no longer stepped); what is read of it
     (its columns, config, tests, bands) is :attr:`published`'s."""
 
-    # set by the subclass before anything is read (no recursion through __getattr__)
+    # never delegated to the published estimator: read before it is set, one raises
+    # AttributeError instead of recursing through __getattr__
     _OWN = ("estimators",)
 
     def __init__(self, estimators: list):
