@@ -243,15 +243,22 @@ def test_on_the_bench_a_declared_effect_identifies_as_well_as_none(effect):
     end wherever the same drive without the effect (its speed sampled with white noise of the
     variance the filters take) is, and never more than a tenth worse where it is not (the late
     filters lag their own time by the delay, a few ms of the same convergence; the torques'
-    means leave their timing inside the sample), and trusted."""
+    means leave their timing inside the sample), and trusted wherever that drive is (under the
+    state controller, which damps the shaft's resonance, the shaft check refuses some of both:
+    the data do not rule out a shaft 25 % off)."""
     name, size, told, white = DECLARED[effect]
+    trusted = 0
     for controller in CONTROLLERS:
         for T2 in T2_RANGE:
-            clean = largest_error_from(Case("none", 0, controller, T2).run(extra=[f"noise.std={{w1: {white!r}}}"]), 4.0)
+            none = Case("none", 0, controller, T2).run(extra=[f"noise.std={{w1: {white!r}}}"])
+            clean = largest_error_from(none, 4.0)
             run = Case(name, size, controller, T2).run(extra=told)
             error = largest_error_from(run, 4.0)
             assert error <= max(0.02, 1.1 * clean), (controller, T2, error, clean)
-            assert run["identification"]["trusted"], (controller, T2, run["identification"]["warnings"])
+            if none["identification"]["trusted"]:
+                assert run["identification"]["trusted"], (controller, T2, run["identification"]["warnings"])
+                trusted += 1
+    assert trusted >= len(T2_RANGE)  # not vacuous: every PI run without the effect is trusted, and more
 
 
 @pytest.mark.heavy
