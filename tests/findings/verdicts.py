@@ -1,6 +1,6 @@
 """The verdict as a classifier: how often a run trusts a wrong T2 and refuses a right one.
 
-    python tests/findings/verdicts.py [--runs N]    # N null and N misfit recordings (400 each: about 12 min)
+    python tests/findings/verdicts.py [--runs N]    # N null and N misfit recordings (400 each: about 20 min)
     python tests/findings/verdicts.py --cut 1       # the null set's verdicts without the logs' last second
 
 Recordings of the independent simulator (``tests/synthetic.py``: scipy RK45, the torque held
